@@ -1,0 +1,112 @@
+//! One sample through the whole sensing core: readings to wrench,
+//! compensation and tare, contact, recognition. Pure: the caller passes the
+//! time and the arm's motion; nothing here reads a clock.
+
+use crate::compensation::{ShellMass, Tare};
+use crate::config::NodeSetup;
+use crate::contact::{ContactEstimate, ContactEstimator};
+use crate::math::{STANDARD_GRAVITY, Vec3};
+use crate::recognition::{Recognizer, Step};
+use crate::sensors::{Wrench, WrenchSolver};
+
+/// What the arm tells the pipeline about the armor's motion, armor frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Gravity, m/s^2 (at home orientation `(0, 0, -g)`).
+    pub gravity: Vec3,
+    /// Linear acceleration of the shell, m/s^2 (zero when unknown).
+    pub acceleration: Vec3,
+}
+
+impl Motion {
+    /// The armor frame at home orientation and at rest.
+    pub fn at_rest() -> Motion {
+        Motion {
+            gravity: Vec3::new(0.0, 0.0, -STANDARD_GRAVITY),
+            acceleration: Vec3::zeros(),
+        }
+    }
+}
+
+impl Default for Motion {
+    fn default() -> Self {
+        Motion::at_rest()
+    }
+}
+
+/// The pipeline's answer for one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    /// False until the tare has learned the bias; nothing else is valid then.
+    pub tared: bool,
+    /// The external wrench (bias, weight and inertia removed).
+    pub external: Wrench,
+    pub contact: ContactEstimate,
+    pub step: Step,
+}
+
+/// The sensing core for one armor.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    solver: WrenchSolver,
+    mass: ShellMass,
+    tare: Tare,
+    estimator: ContactEstimator,
+    recognizer: Recognizer,
+}
+
+impl Pipeline {
+    pub fn new(setup: NodeSetup) -> Pipeline {
+        let cov = *setup.solver.noise_covariance();
+        Pipeline {
+            mass: setup.mass,
+            tare: Tare::new(setup.tare),
+            estimator: ContactEstimator::new(setup.shell, setup.contact, cov),
+            recognizer: Recognizer::new(setup.recognition),
+            solver: setup.solver,
+        }
+    }
+
+    /// Number of reading channels each sample must have.
+    pub fn channels(&self) -> usize {
+        self.solver.channels()
+    }
+
+    pub fn estimator(&self) -> &ContactEstimator {
+        &self.estimator
+    }
+
+    pub fn recognizer(&self) -> &Recognizer {
+        &self.recognizer
+    }
+
+    pub fn tare(&self) -> &Tare {
+        &self.tare
+    }
+
+    /// Processes one sample of `readings` (length [`Self::channels`]) taken
+    /// at time `t`, seconds.
+    pub fn process(&mut self, t: f64, readings: &[f64], motion: &Motion) -> Output {
+        let measured = self.solver.wrench(readings);
+        let unbiased = measured - self.mass.load(&motion.gravity, &motion.acceleration);
+        let Some(bias) = self.tare.bias() else {
+            self.tare.update(t, &unbiased, true);
+            return Output {
+                tared: false,
+                external: Wrench::default(),
+                contact: self.estimator.estimate(&Wrench::default()),
+                step: Step::default(),
+            };
+        };
+        let external = unbiased - bias;
+        let contact = self.estimator.estimate(&external);
+        let step = self.recognizer.step(t, &contact);
+        self.tare.update(t, &unbiased, self.recognizer.is_untouched());
+        Output {
+            tared: true,
+            external,
+            contact,
+            step,
+        }
+    }
+}

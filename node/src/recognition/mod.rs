@@ -1,0 +1,480 @@
+//! Touch-command recognition: the paper's flowchart (Fig. 7) as a state
+//! machine fed one sample at a time, with time passed in.
+//!
+//! ```text
+//!            every sample: |F| > F_th or |dF/dt| > dF_th ──> emergency_stop
+//!                          (outranks everything, any time in a touch)
+//! idle ──|F| > F_contact for debounce──> onset ──(where did it start?)──┐
+//!  ^                                                                    │
+//!  │            inside the definite area: gesture ── at release: stroke ┤
+//!  │            outside: force following ── direction from the force    │
+//!  └──────────────── |F| < F_release for release_hold ──────────────────┘
+//! ```
+//!
+//! "Where it started" is decided robustly: during the first `onset_s` of
+//! a touch the located points are fitted (weighted by inverse variance, so
+//! the noisy points of the first light touch count little) by a line in time,
+//! and the fit is evaluated at the touch's first sample. A moving finger is
+//! therefore placed where it landed, not where it was `onset_s` later.
+//!
+//! Following uses only the force, never the point, which is what makes palm
+//! pushes (several contacts, a wandering resultant) as reliable as finger
+//! pushes.
+
+pub mod stroke;
+mod trend;
+
+use crate::contact::ContactEstimate;
+use crate::math::Vec3;
+use haptic_proto::{Command, ContactFlag, ContactPhase, EmergencyCause};
+pub use stroke::{Rejection, Stroke, StrokeParams, StrokeTemplate, TrackPoint};
+pub use trend::{Fit, Trend};
+
+/// The gesture ("definite") area: a disc on a face of the shell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DefiniteArea {
+    /// Centre of the disc, armor frame, m.
+    pub center: Vec3,
+    /// Unit outward normal of the face it lies on.
+    pub normal: Vec3,
+    /// Unit vector in the face giving the area's u axis (v = normal x u).
+    pub u_axis: Vec3,
+    pub radius_m: f64,
+    /// A start point further than this from the area's plane is not in it, m.
+    pub plane_tolerance_m: f64,
+}
+
+impl DefiniteArea {
+    /// The v axis of the area's coordinates.
+    pub fn v_axis(&self) -> Vec3 {
+        self.normal.cross(&self.u_axis)
+    }
+
+    /// Area coordinates of a point (projected onto the area's plane).
+    pub fn uv(&self, p: &Vec3) -> [f64; 2] {
+        let r = p - self.center;
+        [r.dot(&self.u_axis), r.dot(&self.v_axis())]
+    }
+
+    pub fn contains(&self, p: &Vec3) -> bool {
+        let r = p - self.center;
+        let h = r.dot(&self.normal);
+        let radial = r - self.normal * h;
+        h.abs() <= self.plane_tolerance_m && radial.norm() <= self.radius_m
+    }
+}
+
+/// Force following parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FollowParams {
+    /// Speed per newton above the contact threshold, (m/s)/N.
+    pub gain_mps_per_n: f64,
+    /// Speed cap, m/s.
+    pub max_speed_mps: f64,
+    /// The dominant axis (x or z) must carry at least this share of |F|.
+    pub min_dominance: f64,
+}
+
+impl FollowParams {
+    /// Following speed for a force magnitude, given the contact threshold.
+    pub fn speed(&self, force_n: f64, contact_threshold_n: f64) -> f64 {
+        (self.gain_mps_per_n * (force_n - contact_threshold_n)).clamp(0.0, self.max_speed_mps)
+    }
+}
+
+/// All recognition parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecognitionParams {
+    /// |F| above which a touch starts, N.
+    pub contact_threshold_n: f64,
+    /// |F| below which a touch ends (hysteresis), N.
+    pub release_threshold_n: f64,
+    /// |F| must stay above the contact threshold this long, s.
+    pub contact_debounce_s: f64,
+    /// ... and below the release threshold this long, s.
+    pub release_hold_s: f64,
+    /// Time constant of the low-pass on F used for contact and speed, s.
+    pub force_filter_s: f64,
+    /// Emergency when |F| exceeds this, N.
+    pub emergency_force_n: f64,
+    /// Emergency when |dF/dt| exceeds this, N/s.
+    pub emergency_force_rate_n_per_s: f64,
+    /// Window of the line fit that gives F and dF/dt for the emergency test, s.
+    pub force_rate_window_s: f64,
+    /// How long the start of a touch is observed to place it, s.
+    pub onset_s: f64,
+    pub definite_area: DefiniteArea,
+    pub following: FollowParams,
+    pub stroke: StrokeParams,
+}
+
+/// A recognised command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandEvent {
+    pub command: Command,
+    /// For an emergency: what tripped it.
+    pub cause: Option<EmergencyCause>,
+    /// |F| when decided, N.
+    pub force_n: f64,
+    /// |dF/dt| when decided, N/s.
+    pub force_rate_n_per_s: f64,
+    /// For following: unit direction of motion, armor frame.
+    pub direction: Option<Vec3>,
+    /// For following: the speed at the start, m/s.
+    pub speed_mps: Option<f64>,
+    /// Where the touch started, when it was located.
+    pub start: Option<Vec3>,
+    /// For a stroke: its summary.
+    pub stroke: Option<Stroke>,
+}
+
+/// What the recognizer says about one sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Step {
+    /// `Some` for every sample of a touch.
+    pub phase: Option<ContactPhase>,
+    pub command: Option<CommandEvent>,
+    /// While following: the current speed, m/s.
+    pub follow_speed_mps: Option<f64>,
+    /// Smoothed |F| and |dF/dt| (the emergency test's inputs).
+    pub force_n: f64,
+    pub force_rate_n_per_s: f64,
+    /// A stroke rejected at the end of this touch, and why.
+    pub rejection: Option<Rejection>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    /// Touch observed, start not yet placed.
+    Onset,
+    /// Started outside the area; waiting for a clear direction.
+    FollowPending,
+    Following(Command),
+    /// Started inside the area: recording the stroke.
+    Gesture,
+    /// An emergency was raised in this touch; nothing else until release.
+    Stopped,
+}
+
+/// Weighted sums for the line fit of the start point.
+#[derive(Debug, Clone, Copy, Default)]
+struct OnsetFit {
+    w: f64,
+    wt: f64,
+    wtt: f64,
+    wp: Vec3,
+    wtp: Vec3,
+    n: u32,
+}
+
+impl OnsetFit {
+    fn push(&mut self, t: f64, p: Vec3, w: f64) {
+        self.w += w;
+        self.wt += w * t;
+        self.wtt += w * t * t;
+        self.wp += p * w;
+        self.wtp += p * (w * t);
+        self.n += 1;
+    }
+
+    /// The fitted point at `t = 0` (the touch's first sample).
+    fn start(&self) -> Option<Vec3> {
+        if self.n == 0 || self.w <= 0.0 {
+            return None;
+        }
+        let mean = self.wp / self.w;
+        let det = self.w * self.wtt - self.wt * self.wt;
+        if self.n < 4 || det <= 1e-18 * self.w * self.w {
+            return Some(mean);
+        }
+        let slope = (self.wtp * self.w - self.wp * self.wt) / det;
+        Some(mean - slope * (self.wt / self.w))
+    }
+}
+
+/// The recognizer's state.
+#[derive(Debug, Clone)]
+pub struct Recognizer {
+    params: RecognitionParams,
+    trend: Trend,
+    lpf: Vec3,
+    last_t: Option<f64>,
+    /// First sample above the contact threshold, while debouncing.
+    above_since: Option<f64>,
+    /// First sample below the release threshold, while in a touch.
+    below_since: Option<f64>,
+    /// The touch in progress: its first sample's time and its mode.
+    touch: Option<(f64, Mode)>,
+    /// An emergency raised outside a touch (a slap faster than the debounce).
+    stopped_untouched: bool,
+    onset: OnsetFit,
+    track: Vec<TrackPoint>,
+    bins: Vec<[f64; 3]>,
+}
+
+/// A stroke longer than this many samples keeps only its first part.
+const MAX_TRACK: usize = 60_000;
+
+impl Recognizer {
+    pub fn new(params: RecognitionParams) -> Recognizer {
+        Recognizer {
+            trend: Trend::new(params.force_rate_window_s),
+            params,
+            lpf: Vec3::zeros(),
+            last_t: None,
+            above_since: None,
+            below_since: None,
+            touch: None,
+            stopped_untouched: false,
+            onset: OnsetFit::default(),
+            track: Vec::with_capacity(4096),
+            bins: Vec::with_capacity(512),
+        }
+    }
+
+    pub fn params(&self) -> &RecognitionParams {
+        &self.params
+    }
+
+    /// Replaces the parameters; refused (returns false) during a touch.
+    pub fn set_params(&mut self, params: RecognitionParams) -> bool {
+        if self.in_touch() {
+            return false;
+        }
+        self.trend = Trend::new(params.force_rate_window_s);
+        self.params = params;
+        true
+    }
+
+    /// Whether a touch is in progress (or an emergency is waiting for release).
+    pub fn in_touch(&self) -> bool {
+        self.touch.is_some() || self.above_since.is_some() || self.stopped_untouched
+    }
+
+    /// Whether the shell counts as untouched for the tare: no touch and the
+    /// filtered force under the release threshold.
+    pub fn is_untouched(&self) -> bool {
+        !self.in_touch() && self.lpf.norm() < self.params.release_threshold_n
+    }
+
+    /// Processes one sample of external force and its contact estimate.
+    pub fn step(&mut self, t: f64, est: &ContactEstimate) -> Step {
+        let p = &self.params;
+        let dt = self.last_t.map_or(0.0, |l| (t - l).max(0.0));
+        self.last_t = Some(t);
+        let alpha = if dt > 0.0 {
+            1.0 - (-dt / p.force_filter_s).exp()
+        } else if self.lpf == Vec3::zeros() {
+            1.0
+        } else {
+            0.0
+        };
+        self.lpf += (est.force - self.lpf) * alpha;
+        let fit = self.trend.push(t, est.force);
+        let force_n = fit.value.norm();
+        let rate = fit.rate.norm();
+        let lpf_n = self.lpf.norm();
+        let mut step = Step {
+            force_n,
+            force_rate_n_per_s: rate,
+            ..Step::default()
+        };
+
+        // 1. Emergency, at any time, once per touch.
+        let stopped = self.stopped_untouched || matches!(self.touch, Some((_, Mode::Stopped)));
+        if !stopped {
+            let cause = if force_n > p.emergency_force_n {
+                Some(EmergencyCause::Force)
+            } else if rate > p.emergency_force_rate_n_per_s {
+                Some(EmergencyCause::ForceRate)
+            } else {
+                None
+            };
+            if let Some(cause) = cause {
+                step.command = Some(CommandEvent {
+                    command: Command::EmergencyStop,
+                    cause: Some(cause),
+                    force_n,
+                    force_rate_n_per_s: rate,
+                    direction: None,
+                    speed_mps: None,
+                    start: None,
+                    stroke: None,
+                });
+                match &mut self.touch {
+                    Some((_, mode)) => *mode = Mode::Stopped,
+                    None => self.stopped_untouched = true,
+                }
+            }
+        }
+
+        // 2. Touch start and end, with hysteresis and debounce.
+        let Some((t0, mode)) = self.touch else {
+            if lpf_n > p.contact_threshold_n {
+                let since = *self.above_since.get_or_insert(t);
+                if t - since >= p.contact_debounce_s - 1e-9 {
+                    let mode = if self.stopped_untouched {
+                        Mode::Stopped
+                    } else {
+                        Mode::Onset
+                    };
+                    self.stopped_untouched = false;
+                    self.touch = Some((since, mode));
+                    self.below_since = None;
+                    self.onset = OnsetFit::default();
+                    self.track.clear();
+                    step.phase = Some(ContactPhase::Start);
+                    self.observe(t, since, est, &mut step);
+                }
+            } else {
+                self.above_since = None;
+                if self.stopped_untouched && lpf_n < p.release_threshold_n {
+                    // A slap too short to become a touch: released.
+                    self.stopped_untouched = false;
+                }
+            }
+            return step;
+        };
+        if lpf_n < p.release_threshold_n {
+            let since = *self.below_since.get_or_insert(t);
+            if t - since >= p.release_hold_s - 1e-9 {
+                step.phase = Some(ContactPhase::End);
+                self.end_touch(t, mode, &mut step);
+                return step;
+            }
+        } else {
+            self.below_since = None;
+        }
+        step.phase = Some(ContactPhase::Update);
+        self.observe(t, t0, est, &mut step);
+        step
+    }
+
+    /// Works on one sample inside a touch that started at `t0`.
+    fn observe(&mut self, t: f64, t0: f64, est: &ContactEstimate, step: &mut Step) {
+        let Some((_, mode)) = self.touch else {
+            return;
+        };
+        // Samples after the force fell under the release threshold belong to
+        // the lifting finger: they neither place nor draw anything.
+        let usable = self.below_since.is_none();
+        let located = est
+            .located
+            .filter(|_| usable && !est.flags.contains(ContactFlag::Weak));
+        let weight = located.map(|l| 1.0 / (l.sigma.norm_squared() + 1e-8));
+        match mode {
+            Mode::Stopped => {}
+            Mode::Onset => {
+                if let (Some(l), Some(w)) = (located, weight) {
+                    self.onset.push(t - t0, l.position, w);
+                    self.track_point(t, &l.position, w);
+                }
+                if t - t0 >= self.params.onset_s - 1e-9 && self.onset.n >= 3 {
+                    let start = self.onset.start();
+                    let inside = start.is_some_and(|s| self.params.definite_area.contains(&s));
+                    if inside {
+                        self.set_mode(Mode::Gesture);
+                    } else {
+                        self.set_mode(Mode::FollowPending);
+                        self.try_follow(start, step);
+                    }
+                }
+            }
+            Mode::FollowPending => {
+                let start = self.onset.start();
+                self.try_follow(start, step);
+            }
+            Mode::Following(_) => {
+                let p = &self.params;
+                step.follow_speed_mps =
+                    Some(p.following.speed(self.lpf.norm(), p.contact_threshold_n));
+            }
+            Mode::Gesture => {
+                if let (Some(l), Some(w)) = (located, weight) {
+                    self.track_point(t, &l.position, w);
+                }
+            }
+        }
+    }
+
+    fn set_mode(&mut self, mode: Mode) {
+        if let Some((_, m)) = &mut self.touch {
+            *m = mode;
+        }
+    }
+
+    fn track_point(&mut self, t: f64, pos: &Vec3, weight: f64) {
+        if self.track.len() < MAX_TRACK {
+            self.track.push(TrackPoint {
+                t,
+                uv: self.params.definite_area.uv(pos),
+                weight,
+            });
+        }
+    }
+
+    /// Emits a following command once the force has a clear direction.
+    fn try_follow(&mut self, start: Option<Vec3>, step: &mut Step) {
+        let p = &self.params;
+        let f = self.lpf;
+        let mag = f.norm();
+        if mag <= p.contact_threshold_n {
+            return;
+        }
+        let (axis_value, command) = if f.x.abs() >= f.z.abs() {
+            (f.x, if f.x < 0.0 { Command::FollowLeft } else { Command::FollowRight })
+        } else {
+            (f.z, if f.z < 0.0 { Command::FollowDown } else { Command::FollowUp })
+        };
+        if axis_value.abs() < p.following.min_dominance * mag {
+            return;
+        }
+        let speed = p.following.speed(mag, p.contact_threshold_n);
+        step.command = Some(CommandEvent {
+            command,
+            cause: None,
+            force_n: mag,
+            force_rate_n_per_s: step.force_rate_n_per_s,
+            direction: command.follow_direction().map(Vec3::from),
+            speed_mps: Some(speed),
+            start,
+            stroke: None,
+        });
+        step.follow_speed_mps = Some(speed);
+        self.set_mode(Mode::Following(command));
+    }
+
+    fn end_touch(&mut self, _t: f64, mode: Mode, step: &mut Step) {
+        let p = &self.params;
+        if let Mode::Gesture | Mode::Onset = mode {
+            // A touch that ended before it was placed is judged as a stroke
+            // only if it started inside the area.
+            let start = self.onset.start();
+            let inside = mode == Mode::Gesture || start.is_some_and(|s| p.definite_area.contains(&s));
+            if inside {
+                match stroke::classify(&self.track, &p.stroke, &mut self.bins) {
+                    Ok(s) => {
+                        step.command = Some(CommandEvent {
+                            command: s.command,
+                            cause: None,
+                            force_n: step.force_n,
+                            force_rate_n_per_s: step.force_rate_n_per_s,
+                            direction: None,
+                            speed_mps: None,
+                            start,
+                            stroke: Some(s),
+                        });
+                    }
+                    Err(r) => step.rejection = Some(r),
+                }
+            }
+        }
+        self.touch = None;
+        self.above_since = None;
+        self.below_since = None;
+        self.track.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests;

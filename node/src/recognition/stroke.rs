@@ -1,0 +1,331 @@
+//! Stroke gestures: the contact-point trajectory of a touch that started in
+//! the definite area, smoothed and matched against templates.
+//!
+//! The trajectory is first smoothed into time bins (each the
+//! uncertainty-weighted mean of its samples, so the noisy points of a light
+//! landing or lifting finger count little), then gated — long enough, straight
+//! enough — and finally compared with every template after both are
+//! resampled by arc length and normalised (translated to start at the
+//! origin, scaled by their chord). A stroke is accepted only when the best
+//! template is close and clearly closer than the runner-up: an ambiguous
+//! stroke is rejected, never guessed.
+//!
+//! Templates are polylines in the area's (u, v) coordinates, so gestures
+//! beyond the paper's four straight strokes (an L, a zig-zag) are data, not
+//! code. Closed shapes, whose chord is zero, would need another
+//! normalisation.
+
+use haptic_proto::Command;
+
+/// Number of points both stroke and template are resampled to.
+const RESAMPLE: usize = 16;
+
+/// A gesture template.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StrokeTemplate {
+    pub command: Command,
+    /// Polyline in area coordinates; only its shape matters.
+    pub path: Vec<[f64; 2]>,
+    /// The template resampled and normalised.
+    normalized: [[f64; 2]; RESAMPLE],
+}
+
+impl StrokeTemplate {
+    /// `None` when the path has fewer than two points or no extent.
+    pub fn new(command: Command, path: Vec<[f64; 2]>) -> Option<StrokeTemplate> {
+        let normalized = normalize(&path)?;
+        Some(StrokeTemplate {
+            command,
+            path,
+            normalized,
+        })
+    }
+}
+
+/// Gates and thresholds of stroke recognition.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StrokeParams {
+    /// Width of a smoothing bin, s.
+    pub smoothing_s: f64,
+    /// Shortest accepted stroke (start to end), m.
+    pub min_length_m: f64,
+    /// Straightness gate: the RMS distance of the smoothed path from its
+    /// chord, as a fraction of the chord's length, must be at most this.
+    pub max_lateral_ratio: f64,
+    /// Largest accepted mean distance between the normalised stroke and the
+    /// best template (in chord lengths).
+    pub max_template_distance: f64,
+    /// The runner-up template must be at least this much further away.
+    pub min_template_margin: f64,
+    pub templates: Vec<StrokeTemplate>,
+}
+
+/// Why a stroke was not recognised.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Rejection {
+    TooFewPoints,
+    TooShort { length_m: f64 },
+    NotStraight { lateral_ratio: f64 },
+    NoTemplate { distance: f64 },
+    Ambiguous { best: Command, runner_up: Command },
+}
+
+/// A recognised stroke.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stroke {
+    pub command: Command,
+    pub length_m: f64,
+    pub lateral_ratio: f64,
+    /// Mean distance to the template, in chord lengths.
+    pub template_distance: f64,
+    pub start: [f64; 2],
+    pub end: [f64; 2],
+}
+
+/// One trajectory sample: time, area coordinates, weight (inverse variance).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackPoint {
+    pub t: f64,
+    pub uv: [f64; 2],
+    pub weight: f64,
+}
+
+/// Classifies a finished trajectory. `bins` is scratch space, reused
+/// between calls to keep the sensing loop free of allocation.
+pub fn classify(
+    track: &[TrackPoint],
+    params: &StrokeParams,
+    bins: &mut Vec<[f64; 3]>,
+) -> Result<Stroke, Rejection> {
+    smooth(track, params.smoothing_s, bins);
+    if bins.len() < 3 {
+        return Err(Rejection::TooFewPoints);
+    }
+    let pts: Vec<[f64; 2]> = bins.iter().map(|b| [b[0], b[1]]).collect();
+    let (start, end) = (pts[0], pts[pts.len() - 1]);
+    let chord = [end[0] - start[0], end[1] - start[1]];
+    let length = chord[0].hypot(chord[1]);
+    if length < params.min_length_m {
+        return Err(Rejection::TooShort { length_m: length });
+    }
+    let (cu, cv) = (chord[0] / length, chord[1] / length);
+    let lateral_ms = pts
+        .iter()
+        .map(|p| {
+            let d = (p[0] - start[0]) * cv - (p[1] - start[1]) * cu;
+            d * d
+        })
+        .sum::<f64>()
+        / pts.len() as f64;
+    let lateral_ratio = lateral_ms.sqrt() / length;
+    if lateral_ratio > params.max_lateral_ratio {
+        return Err(Rejection::NotStraight { lateral_ratio });
+    }
+    let Some(shape) = normalize(&pts) else {
+        return Err(Rejection::TooShort { length_m: length });
+    };
+    let mut scored: Vec<(f64, Command)> = params
+        .templates
+        .iter()
+        .map(|tpl| {
+            let d = shape
+                .iter()
+                .zip(&tpl.normalized)
+                .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+                .sum::<f64>()
+                / RESAMPLE as f64;
+            (d, tpl.command)
+        })
+        .collect();
+    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let Some(&(best_d, best)) = scored.first() else {
+        return Err(Rejection::NoTemplate {
+            distance: f64::INFINITY,
+        });
+    };
+    if best_d > params.max_template_distance {
+        return Err(Rejection::NoTemplate { distance: best_d });
+    }
+    if let Some(&(second_d, runner_up)) = scored.get(1) {
+        if second_d - best_d < params.min_template_margin && runner_up != best {
+            return Err(Rejection::Ambiguous { best, runner_up });
+        }
+    }
+    Ok(Stroke {
+        command: best,
+        length_m: length,
+        lateral_ratio,
+        template_distance: best_d,
+        start,
+        end,
+    })
+}
+
+/// Time bins of `width_s`: `[u, v, weight]`, dropping bins whose weight is
+/// under 5 % of the heaviest (landing and lifting, where the force is small
+/// and the point is noisy).
+fn smooth(track: &[TrackPoint], width_s: f64, bins: &mut Vec<[f64; 3]>) {
+    bins.clear();
+    let Some(first) = track.first() else {
+        return;
+    };
+    let mut bin_start = first.t;
+    let mut acc = [0.0f64; 3];
+    let flush = |acc: &mut [f64; 3], bins: &mut Vec<[f64; 3]>| {
+        if acc[2] > 0.0 {
+            bins.push([acc[0] / acc[2], acc[1] / acc[2], acc[2]]);
+        }
+        *acc = [0.0; 3];
+    };
+    for p in track {
+        if p.t - bin_start >= width_s {
+            flush(&mut acc, bins);
+            bin_start = p.t;
+        }
+        acc[0] += p.uv[0] * p.weight;
+        acc[1] += p.uv[1] * p.weight;
+        acc[2] += p.weight;
+    }
+    flush(&mut acc, bins);
+    let heaviest = bins.iter().map(|b| b[2]).fold(0.0, f64::max);
+    bins.retain(|b| b[2] >= 0.05 * heaviest);
+}
+
+/// Resamples a polyline to `RESAMPLE` points equally spaced along its arc,
+/// starting at the origin and scaled by its chord.
+fn normalize(path: &[[f64; 2]]) -> Option<[[f64; 2]; RESAMPLE]> {
+    if path.len() < 2 {
+        return None;
+    }
+    let (start, end) = (path[0], path[path.len() - 1]);
+    let chord = (end[0] - start[0]).hypot(end[1] - start[1]);
+    let seg = |i: usize| (path[i + 1][0] - path[i][0]).hypot(path[i + 1][1] - path[i][1]);
+    let total: f64 = (0..path.len() - 1).map(seg).sum();
+    if chord < 1e-12 || total < 1e-12 {
+        return None;
+    }
+    let mut out = [[0.0; 2]; RESAMPLE];
+    let mut i = 0;
+    let mut walked = 0.0;
+    for (k, slot) in out.iter_mut().enumerate() {
+        let target = total * k as f64 / (RESAMPLE - 1) as f64;
+        while i < path.len() - 2 && walked + seg(i) < target {
+            walked += seg(i);
+            i += 1;
+        }
+        let len = seg(i);
+        let a = if len > 0.0 {
+            ((target - walked) / len).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let p = [
+            path[i][0] + a * (path[i + 1][0] - path[i][0]),
+            path[i][1] + a * (path[i + 1][1] - path[i][1]),
+        ];
+        *slot = [(p[0] - start[0]) / chord, (p[1] - start[1]) / chord];
+    }
+    Some(out)
+}
+
+/// The paper's four strokes on the top face, with u = +x and v = +y.
+pub fn paper_templates() -> Vec<StrokeTemplate> {
+    [
+        (Command::MoveLeft, [-1.0, 0.0]),
+        (Command::MoveRight, [1.0, 0.0]),
+        (Command::GoForward, [0.0, -1.0]),
+        (Command::GoBackward, [0.0, 1.0]),
+    ]
+    .into_iter()
+    .filter_map(|(c, end)| StrokeTemplate::new(c, vec![[0.0, 0.0], end]))
+    .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    fn params() -> StrokeParams {
+        StrokeParams {
+            smoothing_s: 0.01,
+            min_length_m: 0.02,
+            max_lateral_ratio: 0.2,
+            max_template_distance: 0.3,
+            min_template_margin: 0.05,
+            templates: paper_templates(),
+        }
+    }
+
+    fn line(from: [f64; 2], to: [f64; 2], noise: f64, rng: &mut Rng) -> Vec<TrackPoint> {
+        (0..300)
+            .map(|i| {
+                let a = i as f64 / 299.0;
+                TrackPoint {
+                    t: i as f64 * 1e-3,
+                    uv: [
+                        from[0] + a * (to[0] - from[0]) + rng.normal() * noise,
+                        from[1] + a * (to[1] - from[1]) + rng.normal() * noise,
+                    ],
+                    weight: 1.0,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_four_strokes_are_recognised_through_noise() {
+        let mut rng = Rng::seed(4);
+        let mut bins = Vec::new();
+        for (to, want) in [
+            ([-0.04, 0.0], Command::MoveLeft),
+            ([0.04, 0.003], Command::MoveRight),
+            ([0.002, -0.035], Command::GoForward),
+            ([-0.004, 0.035], Command::GoBackward),
+        ] {
+            let track = line([0.0, 0.0], to, 0.002, &mut rng);
+            let s = classify(&track, &params(), &mut bins).unwrap();
+            assert_eq!(s.command, want);
+        }
+    }
+
+    #[test]
+    fn short_crooked_and_diagonal_strokes_are_rejected() {
+        let mut rng = Rng::seed(5);
+        let mut bins = Vec::new();
+        let short = line([0.0, 0.0], [0.01, 0.0], 0.0005, &mut rng);
+        assert!(matches!(classify(&short, &params(), &mut bins), Err(Rejection::TooShort { .. })));
+        let diagonal = line([0.0, 0.0], [0.03, 0.03], 0.0005, &mut rng);
+        assert!(matches!(
+            classify(&diagonal, &params(), &mut bins),
+            Err(Rejection::NoTemplate { .. } | Rejection::Ambiguous { .. })
+        ));
+        // An L: out along +x, then back along +y.
+        let mut l = line([0.0, 0.0], [0.04, 0.0], 0.0005, &mut rng);
+        let mut up = line([0.04, 0.0], [0.04, 0.04], 0.0005, &mut rng);
+        for p in &mut up {
+            p.t += 0.3;
+        }
+        l.extend(up);
+        assert!(matches!(classify(&l, &params(), &mut bins), Err(Rejection::NotStraight { .. })));
+    }
+
+    #[test]
+    fn a_new_template_is_only_data() {
+        let mut p = params();
+        // A "hook": right then forward, recognised once it is a template.
+        p.max_lateral_ratio = 1.0;
+        p.templates
+            .push(StrokeTemplate::new(Command::GoForward, vec![[0.0, 0.0], [1.0, 0.0], [1.0, -1.0]]).unwrap());
+        let mut rng = Rng::seed(6);
+        let mut track = line([0.0, 0.0], [0.04, 0.0], 0.0005, &mut rng);
+        let mut down = line([0.04, 0.0], [0.04, -0.04], 0.0005, &mut rng);
+        for q in &mut down {
+            q.t += 0.3;
+        }
+        track.extend(down);
+        let s = classify(&track, &p, &mut Vec::new()).unwrap();
+        assert_eq!(s.command, Command::GoForward);
+        assert!(s.template_distance < 0.1);
+    }
+}

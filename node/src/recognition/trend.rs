@@ -1,0 +1,128 @@
+//! Force value and rate from a short least-squares line fit.
+//!
+//! A plain two-sample difference of a force with 0.05 N of noise per sensor
+//! axis at 1 kHz has a noise of over 100 N/s per axis, a quarter of the
+//! emergency threshold. Fitting a line to the last few milliseconds cuts that
+//! to about 40 N/s (4 samples) while a slap's rising edge still shows within
+//! 2-3 samples; a first-order low-pass of the same lag would blur the edge.
+
+use crate::math::Vec3;
+
+/// Ring capacity; the window is expected to hold a handful of samples.
+const CAP: usize = 64;
+
+#[derive(Debug, Clone)]
+pub struct Trend {
+    window_s: f64,
+    times: [f64; CAP],
+    values: [Vec3; CAP],
+    /// Index of the newest sample.
+    head: usize,
+    len: usize,
+}
+
+/// The fitted line at the newest sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fit {
+    /// Fitted force at the newest sample's time, N.
+    pub value: Vec3,
+    /// Slope, N/s.
+    pub rate: Vec3,
+}
+
+impl Trend {
+    pub fn new(window_s: f64) -> Trend {
+        Trend {
+            window_s,
+            times: [0.0; CAP],
+            values: [Vec3::zeros(); CAP],
+            head: CAP - 1,
+            len: 0,
+        }
+    }
+
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// Adds a sample and fits the samples of the last `window_s` seconds.
+    pub fn push(&mut self, t: f64, f: Vec3) -> Fit {
+        self.head = (self.head + 1) % CAP;
+        self.times[self.head] = t;
+        self.values[self.head] = f;
+        self.len = (self.len + 1).min(CAP);
+        // Samples within the window, newest first.
+        let mut n = 0;
+        while n < self.len {
+            let i = (self.head + CAP - n) % CAP;
+            if t - self.times[i] > self.window_s + 1e-9 {
+                break;
+            }
+            n += 1;
+        }
+        self.len = n.max(1);
+        let (mut st, mut sf) = (0.0, Vec3::zeros());
+        for k in 0..n {
+            let i = (self.head + CAP - k) % CAP;
+            st += self.times[i] - t;
+            sf += self.values[i];
+        }
+        let nf = n as f64;
+        let (tm, fm) = (st / nf, sf / nf);
+        let (mut stt, mut stf) = (0.0, Vec3::zeros());
+        for k in 0..n {
+            let i = (self.head + CAP - k) % CAP;
+            let dt = self.times[i] - t - tm;
+            stt += dt * dt;
+            stf += (self.values[i] - fm) * dt;
+        }
+        if stt <= 1e-18 {
+            return Fit {
+                value: f,
+                rate: Vec3::zeros(),
+            };
+        }
+        let rate = stf / stt;
+        Fit {
+            value: fm - rate * tm,
+            rate,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ramp_is_fitted_exactly() {
+        let mut trend = Trend::new(0.003);
+        let mut fit = None;
+        for i in 0..10 {
+            let t = i as f64 * 1e-3;
+            fit = Some(trend.push(t, Vec3::new(100.0 * t, -50.0 * t, 2.0)));
+        }
+        let fit = fit.unwrap();
+        assert!((fit.rate - Vec3::new(100.0, -50.0, 0.0)).norm() < 1e-9);
+        assert!((fit.value - Vec3::new(0.9, -0.45, 2.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn the_window_drops_old_samples() {
+        let mut trend = Trend::new(0.003);
+        for i in 0..10 {
+            trend.push(i as f64 * 1e-3, Vec3::new(if i < 6 { 50.0 } else { 0.0 }, 0.0, 0.0));
+        }
+        // The last four samples (6..9) are all zero: no rate left.
+        let fit = trend.push(0.010, Vec3::zeros());
+        assert!(fit.rate.norm() < 1e-9, "{fit:?}");
+    }
+
+    #[test]
+    fn repeated_timestamps_do_not_divide_by_zero() {
+        let mut trend = Trend::new(0.003);
+        trend.push(1.0, Vec3::new(1.0, 0.0, 0.0));
+        let fit = trend.push(1.0, Vec3::new(3.0, 0.0, 0.0));
+        assert!(fit.rate.iter().all(|r| r.is_finite()));
+    }
+}
