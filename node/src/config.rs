@@ -277,7 +277,7 @@ impl Default for StrokeConfig {
             path: vec![[0.0, 0.0], end],
         };
         StrokeConfig {
-            smoothing_s: 0.01,
+            smoothing_s: 0.02,
             min_length_m: 0.02,
             max_lateral_ratio: 0.2,
             max_template_distance: 0.3,

@@ -1,1 +1,152 @@
-fn main() {}
+//! `haptic-node`: the haptic armor's command-line front end.
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use haptic_node::config::{NodeConfig, NodeSetup};
+use haptic_node::sensors::SensorLayout;
+use haptic_node::sim::scenario::Scenario;
+use haptic_node::trace::TraceWriter;
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Haptic armor: touch sensing and command recognition for a robot arm.
+#[derive(Debug, Parser)]
+#[command(version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+/// Options every subcommand shares.
+#[derive(Debug, clap::Args)]
+struct ConfigArgs {
+    /// Node configuration (TOML); the paper's armor when omitted.
+    #[arg(long, short = 'c', value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override one configuration key, e.g. `--set recognition.emergency_force_n=30`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Replay a recorded sensor trace (CSV) and print contacts and commands
+    /// as JSON lines on stdout.
+    Replay {
+        /// The trace: header `t,f1x,f1y,f1z,...`, one row per sample; `-` for stdin.
+        trace: PathBuf,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+    /// Simulate a touch scenario (TOML) into a trace and its ground truth.
+    Simulate {
+        /// The scenario file.
+        scenario: PathBuf,
+        /// Where to write the trace [default: the scenario's name with .csv].
+        #[arg(long, short = 'o', value_name = "FILE")]
+        out: Option<PathBuf>,
+        /// Where to write the ground truth [default: the trace's name with .truth.json].
+        #[arg(long, value_name = "FILE")]
+        truth: Option<PathBuf>,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+    /// Check a configuration file and print it with every default filled in.
+    Config {
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn load(args: &ConfigArgs) -> Result<(NodeConfig, NodeSetup)> {
+    let cfg = NodeConfig::load(args.config.as_deref(), &args.overrides)?;
+    let setup = cfg.validate()?;
+    Ok((cfg, setup))
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Cmd::Replay { trace, config } => {
+            let (_, setup) = load(&config)?;
+            let stdout = std::io::stdout().lock();
+            let out = BufWriter::with_capacity(1 << 16, stdout);
+            let stats = if trace == Path::new("-") {
+                haptic_node::replay::replay(setup, std::io::stdin().lock(), out)
+            } else {
+                let file = File::open(&trace).with_context(|| format!("cannot open {}", trace.display()))?;
+                haptic_node::replay::replay(setup, BufReader::with_capacity(1 << 16, file), out)
+            }
+            .with_context(|| format!("replaying {}", trace.display()))?;
+            tracing::debug!(?stats, "replay done");
+            Ok(())
+        }
+        Cmd::Simulate {
+            scenario,
+            out,
+            truth,
+            config,
+        } => {
+            let (_, setup) = load(&config)?;
+            let text = std::fs::read_to_string(&scenario)
+                .with_context(|| format!("cannot read {}", scenario.display()))?;
+            let spec = Scenario::from_toml(&text, &scenario.display().to_string())?;
+            let six_axis = matches!(setup.solver.layout(), SensorLayout::SixAxis { .. });
+            let sim = spec
+                .plan(&setup)
+                .with_context(|| format!("in {}", scenario.display()))?;
+            let out = out.unwrap_or_else(|| scenario.with_extension("csv"));
+            let truth_path = truth.unwrap_or_else(|| out.with_extension("truth.json"));
+            let file = File::create(&out).with_context(|| format!("cannot create {}", out.display()))?;
+            let mut writer = TraceWriter::new(BufWriter::new(file), sim.channels(), six_axis)?;
+            let mut failure = None;
+            let truth = sim.run(|t, r| {
+                if failure.is_none() {
+                    if let Err(e) = writer.row(t, r) {
+                        failure = Some(e);
+                    }
+                }
+            });
+            if let Some(e) = failure {
+                return Err(e).with_context(|| format!("writing {}", out.display()));
+            }
+            writer.finish().with_context(|| format!("writing {}", out.display()))?;
+            let json = serde_json::to_string_pretty(&truth)?;
+            std::fs::write(&truth_path, json + "\n")
+                .with_context(|| format!("writing {}", truth_path.display()))?;
+            tracing::info!(
+                samples = truth.samples,
+                episodes = truth.episodes.len(),
+                trace = %out.display(),
+                truth = %truth_path.display(),
+                "simulated"
+            );
+            Ok(())
+        }
+        Cmd::Config { config } => {
+            let (cfg, _) = load(&config)?;
+            let mut stdout = std::io::stdout().lock();
+            stdout.write_all(cfg.to_toml().as_bytes())?;
+            Ok(())
+        }
+    }
+}

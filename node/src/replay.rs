@@ -1,1 +1,169 @@
+//! `haptic-node replay`: a recorded trace through the pipeline, one JSON
+//! object per line out.
+//!
+//! ```text
+//! {"t":1.234,"type":"contact","phase":"update","position":[x,y,z],"sigma_m":[sx,sy,sz],
+//!  "force":[fx,fy,fz],"force_n":3.0,"face":"top","flags":[],"follow_speed_mps":0.05}
+//! {"t":1.262,"type":"command","command":"follow_left","force_n":2.1,"force_rate_n_per_s":12.0,
+//!  "direction":[-1,0,0],"speed_mps":0.03,"start":[x,y,z]}
+//! {"t":2.001,"type":"command","command":"emergency_stop","cause":"force_rate",...}
+//! {"t":3.500,"type":"rejected","reason":"too_short","detail":"stroke 8.1 mm < 20.0 mm"}
+//! ```
+//!
+//! A `contact` line is written for every sample in a touch; a `command` line
+//! once, at the sample where the command is decided; a `rejected` line when
+//! a touch in the gesture area ends without a recognisable stroke. Positions
+//! in metres and forces in newtons, armor frame. In replay an emergency does
+//! not latch: after the shell is released, touches are recognised again.
 
+use crate::config::NodeSetup;
+use crate::pipeline::{Motion, Output, Pipeline};
+use crate::recognition::Rejection;
+use crate::sensors::SensorLayout;
+use crate::trace::{TraceError, TraceReader};
+use haptic_proto::{Command, ContactFlag, ContactPhase, EmergencyCause};
+use serde::Serialize;
+use std::io::{BufRead, Write};
+
+/// Counts from one replay.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ReplayStats {
+    pub samples: u64,
+    pub contact_samples: u64,
+    pub commands: u64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error(transparent)]
+    Trace(#[from] TraceError),
+    #[error("writing the output: {0}")]
+    Output(std::io::Error),
+}
+
+/// One output line.
+#[derive(Debug, Serialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Line<'a> {
+    Contact {
+        t: f64,
+        phase: ContactPhase,
+        position: Option<[f64; 3]>,
+        sigma_m: Option<[f64; 3]>,
+        force: [f64; 3],
+        force_n: f64,
+        face: Option<&'a str>,
+        flags: Vec<ContactFlag>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        follow_speed_mps: Option<f64>,
+    },
+    Command {
+        t: f64,
+        command: Command,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        cause: Option<EmergencyCause>,
+        force_n: f64,
+        force_rate_n_per_s: f64,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        direction: Option<[f64; 3]>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        speed_mps: Option<f64>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        start: Option<[f64; 3]>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        stroke_length_m: Option<f64>,
+    },
+    Rejected {
+        t: f64,
+        reason: &'static str,
+        detail: String,
+    },
+}
+
+/// The lines for one sample's output, in the order they are written.
+pub fn lines<'a>(t: f64, out: &Output, pipeline: &'a Pipeline) -> impl Iterator<Item = Line<'a>> {
+    let step = &out.step;
+    let contact = step.phase.map(|phase| {
+        let located = out.contact.located;
+        Line::Contact {
+            t,
+            phase,
+            position: located.map(|l| l.position.into()),
+            sigma_m: located.map(|l| l.sigma.into()),
+            force: out.contact.force.into(),
+            force_n: out.contact.force.norm(),
+            face: located.map(|l| pipeline.estimator().shell().surfaces()[l.surface].name.as_str()),
+            flags: out.contact.flags.iter().collect(),
+            follow_speed_mps: step.follow_speed_mps,
+        }
+    });
+    let command = step.command.map(|c| Line::Command {
+        t,
+        command: c.command,
+        cause: c.cause,
+        force_n: c.force_n,
+        force_rate_n_per_s: c.force_rate_n_per_s,
+        direction: c.direction.map(Into::into),
+        speed_mps: c.speed_mps,
+        start: c.start.map(Into::into),
+        stroke_length_m: c.stroke.map(|s| s.length_m),
+    });
+    let rejected = step.rejection.map(|r| {
+        let (reason, detail) = describe(r);
+        Line::Rejected { t, reason, detail }
+    });
+    contact.into_iter().chain(command).chain(rejected)
+}
+
+fn describe(r: Rejection) -> (&'static str, String) {
+    match r {
+        Rejection::TooFewPoints => ("too_few_points", "the touch was too brief to draw a stroke".into()),
+        Rejection::TooShort { length_m } => (
+            "too_short",
+            format!("stroke {:.1} mm is shorter than the minimum", length_m * 1e3),
+        ),
+        Rejection::NotStraight { lateral_ratio } => (
+            "not_straight",
+            format!("lateral deviation {:.0} % of the stroke's length", lateral_ratio * 100.0),
+        ),
+        Rejection::NoTemplate { distance } => (
+            "no_template",
+            format!("nearest template {distance:.2} chord lengths away"),
+        ),
+        Rejection::Ambiguous { best, runner_up } => (
+            "ambiguous",
+            format!("between {best} and {runner_up}"),
+        ),
+    }
+}
+
+/// Replays a trace: reads samples from `input`, writes JSON lines to `output`.
+pub fn replay<R: BufRead, W: Write>(
+    setup: NodeSetup,
+    input: R,
+    mut output: W,
+) -> Result<ReplayStats, ReplayError> {
+    let six_axis = matches!(setup.solver.layout(), SensorLayout::SixAxis { .. });
+    let mut pipeline = Pipeline::new(setup);
+    let channels = pipeline.channels();
+    let mut reader = TraceReader::new(input, channels, six_axis)?;
+    let mut readings = vec![0.0; channels];
+    let motion = Motion::at_rest();
+    let mut stats = ReplayStats::default();
+    while let Some(t) = reader.next_sample(&mut readings)? {
+        let out = pipeline.process(t, &readings, &motion);
+        stats.samples += 1;
+        if out.step.phase.is_some() {
+            stats.contact_samples += 1;
+        }
+        if out.step.command.is_some() {
+            stats.commands += 1;
+        }
+        for line in lines(t, &out, &pipeline) {
+            serde_json::to_writer(&mut output, &line).map_err(|e| ReplayError::Output(e.into()))?;
+            output.write_all(b"\n").map_err(ReplayError::Output)?;
+        }
+    }
+    output.flush().map_err(ReplayError::Output)?;
+    Ok(stats)
+}

@@ -205,8 +205,6 @@ pub struct Recognizer {
     below_since: Option<f64>,
     /// The touch in progress: its first sample's time and its mode.
     touch: Option<(f64, Mode)>,
-    /// An emergency raised outside a touch (a slap faster than the debounce).
-    stopped_untouched: bool,
     onset: OnsetFit,
     track: Vec<TrackPoint>,
     bins: Vec<[f64; 3]>,
@@ -225,7 +223,6 @@ impl Recognizer {
             above_since: None,
             below_since: None,
             touch: None,
-            stopped_untouched: false,
             onset: OnsetFit::default(),
             track: Vec::with_capacity(4096),
             bins: Vec::with_capacity(512),
@@ -248,7 +245,7 @@ impl Recognizer {
 
     /// Whether a touch is in progress (or an emergency is waiting for release).
     pub fn in_touch(&self) -> bool {
-        self.touch.is_some() || self.above_since.is_some() || self.stopped_untouched
+        self.touch.is_some() || self.above_since.is_some()
     }
 
     /// Whether the shell counts as untouched for the tare: no touch and the
@@ -281,7 +278,7 @@ impl Recognizer {
         };
 
         // 1. Emergency, at any time, once per touch.
-        let stopped = self.stopped_untouched || matches!(self.touch, Some((_, Mode::Stopped)));
+        let stopped = matches!(self.touch, Some((_, Mode::Stopped)));
         if !stopped {
             let cause = if force_n > p.emergency_force_n {
                 Some(EmergencyCause::Force)
@@ -303,7 +300,15 @@ impl Recognizer {
                 });
                 match &mut self.touch {
                     Some((_, mode)) => *mode = Mode::Stopped,
-                    None => self.stopped_untouched = true,
+                    // An impact faster than the debounce: the touch starts
+                    // now, already stopped, and ends like any other.
+                    None => {
+                        self.touch = Some((self.above_since.unwrap_or(t), Mode::Stopped));
+                        self.below_since = None;
+                        self.track.clear();
+                        step.phase = Some(ContactPhase::Start);
+                        return step;
+                    }
                 }
             }
         }
@@ -313,13 +318,7 @@ impl Recognizer {
             if lpf_n > p.contact_threshold_n {
                 let since = *self.above_since.get_or_insert(t);
                 if t - since >= p.contact_debounce_s - 1e-9 {
-                    let mode = if self.stopped_untouched {
-                        Mode::Stopped
-                    } else {
-                        Mode::Onset
-                    };
-                    self.stopped_untouched = false;
-                    self.touch = Some((since, mode));
+                    self.touch = Some((since, Mode::Onset));
                     self.below_since = None;
                     self.onset = OnsetFit::default();
                     self.track.clear();
@@ -328,10 +327,6 @@ impl Recognizer {
                 }
             } else {
                 self.above_since = None;
-                if self.stopped_untouched && lpf_n < p.release_threshold_n {
-                    // A slap too short to become a touch: released.
-                    self.stopped_untouched = false;
-                }
             }
             return step;
         };

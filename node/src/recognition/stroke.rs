@@ -91,54 +91,79 @@ pub struct TrackPoint {
 }
 
 /// Classifies a finished trajectory. `bins` is scratch space, reused
-/// between calls to keep the sensing loop free of allocation.
+/// between calls.
+///
+/// The stroke's ends are the weighted means of its first and last fifths
+/// (at least one bin each), so a single noisy bin where the finger lands or
+/// lifts cannot swing its direction; the straightness gate measures the
+/// smoothed path's RMS distance from the line between those ends.
 pub fn classify(
     track: &[TrackPoint],
     params: &StrokeParams,
     bins: &mut Vec<[f64; 3]>,
 ) -> Result<Stroke, Rejection> {
     smooth(track, params.smoothing_s, bins);
-    if bins.len() < 3 {
+    let n = bins.len();
+    if n < 3 {
         return Err(Rejection::TooFewPoints);
     }
-    let pts: Vec<[f64; 2]> = bins.iter().map(|b| [b[0], b[1]]).collect();
-    let (start, end) = (pts[0], pts[pts.len() - 1]);
+    let k = (n / 5).max(1);
+    let mean = |bs: &[[f64; 3]]| {
+        let w: f64 = bs.iter().map(|b| b[2]).sum();
+        [bs.iter().map(|b| b[0] * b[2]).sum::<f64>() / w, bs.iter().map(|b| b[1] * b[2]).sum::<f64>() / w]
+    };
+    let (start, end) = (mean(&bins[..k]), mean(&bins[n - k..]));
     let chord = [end[0] - start[0], end[1] - start[1]];
     let length = chord[0].hypot(chord[1]);
     if length < params.min_length_m {
         return Err(Rejection::TooShort { length_m: length });
     }
     let (cu, cv) = (chord[0] / length, chord[1] / length);
-    let lateral_ms = pts
-        .iter()
-        .map(|p| {
-            let d = (p[0] - start[0]) * cv - (p[1] - start[1]) * cu;
-            d * d
-        })
-        .sum::<f64>()
-        / pts.len() as f64;
-    let lateral_ratio = lateral_ms.sqrt() / length;
+    let (mut lat, mut wsum) = (0.0, 0.0);
+    for b in bins.iter() {
+        let d = (b[0] - start[0]) * cv - (b[1] - start[1]) * cu;
+        lat += d * d * b[2];
+        wsum += b[2];
+    }
+    let lateral_ratio = (lat / wsum).sqrt() / length;
     if lateral_ratio > params.max_lateral_ratio {
         return Err(Rejection::NotStraight { lateral_ratio });
     }
-    let Some(shape) = normalize(&pts) else {
+    // The shape: the bins smoothed once more (3-bin moving average) between
+    // the two ends.
+    let mut pts: Vec<[f64; 2]> = Vec::with_capacity(n + 2);
+    pts.push(start);
+    for i in 0..n {
+        let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+        let m = mean(&bins[a..=b]);
+        pts.push(m);
+    }
+    pts.push(end);
+    let Some(shape) = normalize_between(&pts, start, length) else {
         return Err(Rejection::TooShort { length_m: length });
     };
-    let mut scored: Vec<(f64, Command)> = params
-        .templates
-        .iter()
-        .map(|tpl| {
-            let d = shape
-                .iter()
-                .zip(&tpl.normalized)
-                .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
-                .sum::<f64>()
-                / RESAMPLE as f64;
-            (d, tpl.command)
-        })
-        .collect();
-    scored.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let Some(&(best_d, best)) = scored.first() else {
+    let mut best: Option<(f64, Command)> = None;
+    let mut runner_up: Option<(f64, Command)> = None;
+    for tpl in &params.templates {
+        let d = shape
+            .iter()
+            .zip(&tpl.normalized)
+            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+            .sum::<f64>()
+            / RESAMPLE as f64;
+        match best {
+            Some((bd, _)) if d >= bd => {
+                if runner_up.is_none_or(|(rd, _)| d < rd) {
+                    runner_up = Some((d, tpl.command));
+                }
+            }
+            _ => {
+                runner_up = best;
+                best = Some((d, tpl.command));
+            }
+        }
+    }
+    let Some((best_d, best)) = best else {
         return Err(Rejection::NoTemplate {
             distance: f64::INFINITY,
         });
@@ -146,9 +171,12 @@ pub fn classify(
     if best_d > params.max_template_distance {
         return Err(Rejection::NoTemplate { distance: best_d });
     }
-    if let Some(&(second_d, runner_up)) = scored.get(1) {
-        if second_d - best_d < params.min_template_margin && runner_up != best {
-            return Err(Rejection::Ambiguous { best, runner_up });
+    if let Some((second_d, second)) = runner_up {
+        if second != best && second_d - best_d < params.min_template_margin {
+            return Err(Rejection::Ambiguous {
+                best,
+                runner_up: second,
+            });
         }
     }
     Ok(Stroke {
@@ -162,7 +190,7 @@ pub fn classify(
 }
 
 /// Time bins of `width_s`: `[u, v, weight]`, dropping bins whose weight is
-/// under 5 % of the heaviest (landing and lifting, where the force is small
+/// under 10 % of the heaviest (landing and lifting, where the force is small
 /// and the point is noisy).
 fn smooth(track: &[TrackPoint], width_s: f64, bins: &mut Vec<[f64; 3]>) {
     bins.clear();
@@ -188,20 +216,15 @@ fn smooth(track: &[TrackPoint], width_s: f64, bins: &mut Vec<[f64; 3]>) {
     }
     flush(&mut acc, bins);
     let heaviest = bins.iter().map(|b| b[2]).fold(0.0, f64::max);
-    bins.retain(|b| b[2] >= 0.05 * heaviest);
+    bins.retain(|b| b[2] >= 0.1 * heaviest);
 }
 
-/// Resamples a polyline to `RESAMPLE` points equally spaced along its arc,
-/// starting at the origin and scaled by its chord.
-fn normalize(path: &[[f64; 2]]) -> Option<[[f64; 2]; RESAMPLE]> {
-    if path.len() < 2 {
-        return None;
-    }
-    let (start, end) = (path[0], path[path.len() - 1]);
-    let chord = (end[0] - start[0]).hypot(end[1] - start[1]);
+/// Resamples a polyline by arc length, translated by `origin` and scaled by
+/// `scale`.
+fn normalize_between(path: &[[f64; 2]], origin: [f64; 2], scale: f64) -> Option<[[f64; 2]; RESAMPLE]> {
     let seg = |i: usize| (path[i + 1][0] - path[i][0]).hypot(path[i + 1][1] - path[i][1]);
-    let total: f64 = (0..path.len() - 1).map(seg).sum();
-    if chord < 1e-12 || total < 1e-12 {
+    let total: f64 = (0..path.len().saturating_sub(1)).map(seg).sum();
+    if path.len() < 2 || total < 1e-12 || scale < 1e-12 {
         return None;
     }
     let mut out = [[0.0; 2]; RESAMPLE];
@@ -214,18 +237,20 @@ fn normalize(path: &[[f64; 2]]) -> Option<[[f64; 2]; RESAMPLE]> {
             i += 1;
         }
         let len = seg(i);
-        let a = if len > 0.0 {
-            ((target - walked) / len).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let p = [
-            path[i][0] + a * (path[i + 1][0] - path[i][0]),
-            path[i][1] + a * (path[i + 1][1] - path[i][1]),
+        let a = if len > 0.0 { ((target - walked) / len).clamp(0.0, 1.0) } else { 0.0 };
+        *slot = [
+            (path[i][0] + a * (path[i + 1][0] - path[i][0]) - origin[0]) / scale,
+            (path[i][1] + a * (path[i + 1][1] - path[i][1]) - origin[1]) / scale,
         ];
-        *slot = [(p[0] - start[0]) / chord, (p[1] - start[1]) / chord];
     }
     Some(out)
+}
+
+/// A template: resampled from its first point, scaled by its chord.
+fn normalize(path: &[[f64; 2]]) -> Option<[[f64; 2]; RESAMPLE]> {
+    let (first, last) = (path.first()?, path.last()?);
+    let chord = (last[0] - first[0]).hypot(last[1] - first[1]);
+    normalize_between(path, *first, chord)
 }
 
 /// The paper's four strokes on the top face, with u = +x and v = +y.
@@ -248,7 +273,7 @@ mod tests {
 
     fn params() -> StrokeParams {
         StrokeParams {
-            smoothing_s: 0.01,
+            smoothing_s: 0.02,
             min_length_m: 0.02,
             max_lateral_ratio: 0.2,
             max_template_distance: 0.3,
