@@ -195,6 +195,8 @@ pub struct RecognitionConfig {
     pub emergency_force_rate_n_per_s: f64,
     pub force_rate_window_s: f64,
     pub onset_s: f64,
+    pub onset_max_s: f64,
+    pub onset_sigma_m: f64,
     pub definite_area: DefiniteAreaConfig,
     pub following: FollowingConfig,
     pub stroke: StrokeConfig,
@@ -212,6 +214,8 @@ impl Default for RecognitionConfig {
             emergency_force_rate_n_per_s: 400.0,
             force_rate_window_s: 0.003,
             onset_s: 0.03,
+            onset_max_s: 0.08,
+            onset_sigma_m: 0.003,
             definite_area: DefiniteAreaConfig::default(),
             following: FollowingConfig::default(),
             stroke: StrokeConfig::default(),
@@ -646,6 +650,10 @@ impl NodeConfig {
             v.problem("recognition.force_rate_window_s", "longer than 50 ms would blur the slap an emergency must catch".into());
         }
         v.positive("recognition.onset_s", r.onset_s, false);
+        v.positive("recognition.onset_sigma_m", r.onset_sigma_m, false);
+        if !(r.onset_max_s.is_finite() && r.onset_max_s >= r.onset_s) {
+            v.problem("recognition.onset_max_s", format!("must be at least onset_s ({} s)", r.onset_s));
+        }
         let a = &r.definite_area;
         let center = v.vec3("recognition.definite_area.center_m", a.center_m);
         let normal = v.direction("recognition.definite_area.normal", a.normal);
@@ -704,6 +712,8 @@ impl NodeConfig {
             emergency_force_rate_n_per_s: r.emergency_force_rate_n_per_s,
             force_rate_window_s: r.force_rate_window_s,
             onset_s: r.onset_s,
+            onset_max_s: r.onset_max_s,
+            onset_sigma_m: r.onset_sigma_m,
             definite_area: DefiniteArea {
                 center: center?,
                 normal: normal?,

@@ -12,7 +12,8 @@
 //! ```
 //!
 //! "Where it started" is decided robustly: during the first `onset_s` of
-//! a touch the located points are fitted (weighted by inverse variance, so
+//! a touch (longer, up to `onset_max_s`, while the estimate is still too
+//! uncertain) the located points are fitted (weighted by inverse variance, so
 //! the noisy points of the first light touch count little) by a line in time,
 //! and the fit is evaluated at the touch's first sample. A moving finger is
 //! therefore placed where it landed, not where it was `onset_s` later.
@@ -101,8 +102,12 @@ pub struct RecognitionParams {
     pub emergency_force_rate_n_per_s: f64,
     /// Window of the line fit that gives F and dF/dt for the emergency test, s.
     pub force_rate_window_s: f64,
-    /// How long the start of a touch is observed to place it, s.
+    /// How long the start of a touch is observed at least to place it, s.
     pub onset_s: f64,
+    /// ... and longer, up to `onset_max_s`, until the start point's 1-sigma
+    /// is below `onset_sigma_m` (a light first touch is noisy).
+    pub onset_max_s: f64,
+    pub onset_sigma_m: f64,
     pub definite_area: DefiniteArea,
     pub following: FollowParams,
     pub stroke: StrokeParams,
@@ -175,6 +180,12 @@ impl OnsetFit {
         self.wp += p * w;
         self.wtp += p * (w * t);
         self.n += 1;
+    }
+
+    /// Rough 1-sigma of the fitted start point, m: that of the weighted
+    /// mean, doubled for the extrapolation to the first sample.
+    fn start_sigma(&self) -> f64 {
+        if self.w > 0.0 { 2.0 / self.w.sqrt() } else { f64::INFINITY }
     }
 
     /// The fitted point at `t = 0` (the touch's first sample).
@@ -364,7 +375,11 @@ impl Recognizer {
                     self.onset.push(t - t0, l.position, w);
                     self.track_point(t, &l.position, w);
                 }
-                if t - t0 >= self.params.onset_s - 1e-9 && self.onset.n >= 3 {
+                let age = t - t0;
+                let placed = self.onset.start_sigma() <= self.params.onset_sigma_m;
+                if (age >= self.params.onset_s - 1e-9 && placed && self.onset.n >= 3)
+                    || (age >= self.params.onset_max_s - 1e-9 && self.onset.n >= 1)
+                {
                     let start = self.onset.start();
                     let inside = start.is_some_and(|s| self.params.definite_area.contains(&s));
                     if inside {

@@ -94,7 +94,7 @@ pub struct TrackPoint {
 /// between calls.
 ///
 /// The stroke's ends are the weighted means of its first and last fifths
-/// (at least one bin each), so a single noisy bin where the finger lands or
+/// (one to three bins each), so a single noisy bin where the finger lands or
 /// lifts cannot swing its direction; the straightness gate measures the
 /// smoothed path's RMS distance from the line between those ends.
 pub fn classify(
@@ -107,18 +107,29 @@ pub fn classify(
     if n < 3 {
         return Err(Rejection::TooFewPoints);
     }
-    let k = (n / 5).max(1);
+    let k = (n / 5).clamp(1, 3);
     let mean = |bs: &[[f64; 3]]| {
         let w: f64 = bs.iter().map(|b| b[2]).sum();
         [bs.iter().map(|b| b[0] * b[2]).sum::<f64>() / w, bs.iter().map(|b| b[1] * b[2]).sum::<f64>() / w]
     };
     let (start, end) = (mean(&bins[..k]), mean(&bins[n - k..]));
     let chord = [end[0] - start[0], end[1] - start[1]];
-    let length = chord[0].hypot(chord[1]);
+    let chord_len = chord[0].hypot(chord[1]);
+    if chord_len < 1e-9 {
+        return Err(Rejection::TooShort { length_m: 0.0 });
+    }
+    let (cu, cv) = (chord[0] / chord_len, chord[1] / chord_len);
+    // The length is the bins' extent along the chord: the averaged ends sit
+    // inside the path when the finger moves during the first or last fifth,
+    // the extent does not.
+    let (lo, hi) = bins
+        .iter()
+        .map(|b| (b[0] - start[0]) * cu + (b[1] - start[1]) * cv)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s), hi.max(s)));
+    let length = hi - lo;
     if length < params.min_length_m {
         return Err(Rejection::TooShort { length_m: length });
     }
-    let (cu, cv) = (chord[0] / length, chord[1] / length);
     let (mut lat, mut wsum) = (0.0, 0.0);
     for b in bins.iter() {
         let d = (b[0] - start[0]) * cv - (b[1] - start[1]) * cu;
@@ -129,15 +140,11 @@ pub fn classify(
     if lateral_ratio > params.max_lateral_ratio {
         return Err(Rejection::NotStraight { lateral_ratio });
     }
-    // The shape: the bins smoothed once more (3-bin moving average) between
-    // the two ends.
+    // The shape: the path smoothed once more (3-bin moving average)
+    // between the two ends.
     let mut pts: Vec<[f64; 2]> = Vec::with_capacity(n + 2);
     pts.push(start);
-    for i in 0..n {
-        let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
-        let m = mean(&bins[a..=b]);
-        pts.push(m);
-    }
+    pts.extend((0..n).map(|i| mean(&bins[i.saturating_sub(1)..=(i + 1).min(n - 1)])));
     pts.push(end);
     let Some(shape) = normalize_between(&pts, start, length) else {
         return Err(Rejection::TooShort { length_m: length });
@@ -351,6 +358,6 @@ mod tests {
         track.extend(down);
         let s = classify(&track, &p, &mut Vec::new()).unwrap();
         assert_eq!(s.command, Command::GoForward);
-        assert!(s.template_distance < 0.1);
+        assert!(s.template_distance < 0.1, "{s:?}");
     }
 }

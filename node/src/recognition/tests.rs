@@ -1,0 +1,242 @@
+//! Recognition through the whole pipeline, on simulated touches.
+
+use crate::config::NodeConfig;
+use crate::math::{STANDARD_GRAVITY, Vec3, rotation_from_rpy};
+use crate::pipeline::{Motion, Pipeline};
+use crate::recognition::CommandEvent;
+use crate::sim::scenario::{Scenario, Truth};
+use crate::sim::{SensorErrors, SimArmor};
+use haptic_proto::{Command, EmergencyCause};
+
+struct Run {
+    truth: Truth,
+    commands: Vec<(f64, CommandEvent)>,
+    contact_samples: usize,
+}
+
+fn run(scenario: &str) -> Run {
+    let setup = NodeConfig::default().validate().unwrap();
+    let sim = Scenario::from_toml(scenario, "test").unwrap().plan(&setup).unwrap();
+    let mut pipeline = Pipeline::new(setup);
+    let mut commands = Vec::new();
+    let mut contact_samples = 0;
+    let truth = sim.run(|t, r| {
+        let out = pipeline.process(t, r, &Motion::at_rest());
+        if out.step.phase.is_some() {
+            contact_samples += 1;
+        }
+        if let Some(c) = out.step.command {
+            commands.push((t, c));
+        }
+    });
+    Run {
+        truth,
+        commands,
+        contact_samples,
+    }
+}
+
+fn names(run: &Run) -> Vec<Command> {
+    run.commands.iter().map(|(_, c)| c.command).collect()
+}
+
+#[test]
+fn a_minute_of_noise_never_trips_anything() {
+    // No episodes: 60 s of untouched shell at the worst noise level.
+    let r = run("lead_in_s = 60.0\n[sensors]\nnoise_n = 0.05\ngain_error = 0.02\nbias_n = 1.0\n");
+    assert!(r.commands.is_empty(), "{:?}", r.commands);
+    assert_eq!(r.contact_samples, 0);
+    assert!(r.truth.samples >= 60_000);
+}
+
+#[test]
+fn the_gentlest_slap_is_stopped_within_three_samples() {
+    // 5 N over 20 ms has the slowest rising edge the corpus allows.
+    let r = run(
+        "[sensors]\nnoise_n = 0.05\n[[episode]]\nkind = \"slap\"\npoint_m = [0.05, 0.0, 0.107]\npeak_n = 5.0\nduration_s = 0.02\n",
+    );
+    assert_eq!(names(&r), vec![Command::EmergencyStop]);
+    let (t, c) = r.commands[0];
+    assert_eq!(c.cause, Some(EmergencyCause::ForceRate));
+    let delay = t - r.truth.episodes[0].t_start;
+    assert!(delay <= 0.003 + 1e-9, "stopped {:.1} ms after onset", delay * 1e3);
+    // The force was far below F_th: only the rate could catch it.
+    assert!(c.force_n < 5.0);
+}
+
+#[test]
+fn a_slow_overload_is_stopped_on_force_before_35_newtons() {
+    let r = run("[[episode]]\nkind = \"overload\"\npoint_m = [0.0, 0.0, 0.107]\nrate_n_per_s = 30.0\n");
+    assert_eq!(names(&r), vec![Command::EmergencyStop]);
+    let (t, c) = r.commands[0];
+    assert_eq!(c.cause, Some(EmergencyCause::Force));
+    assert!(t < r.truth.episodes[0].t_over_35_n.unwrap());
+    assert!(c.force_n > 25.0 && c.force_n < 27.0, "{}", c.force_n);
+}
+
+#[test]
+fn pushes_are_followed_in_their_direction_faster_when_harder() {
+    let r = run(
+        r#"
+        [[episode]]
+        kind = "press"
+        point_m = [0.1, 0.0, 0.05]
+        direction = [-1.0, 0.0, -0.2]
+        force_n = 3.0
+        [[episode]]
+        kind = "press"
+        point_m = [-0.1, 0.01, 0.06]
+        force_n = 8.0
+        [[episode]]
+        kind = "press"
+        point_m = [0.03, 0.0, 0.0]
+        force_n = 4.0
+        [[episode]]
+        kind = "press"
+        point_m = [0.07, 0.02, 0.107]
+        force_n = 4.0
+        "#,
+    );
+    assert_eq!(
+        names(&r),
+        vec![Command::FollowLeft, Command::FollowRight, Command::FollowUp, Command::FollowDown]
+    );
+    let left = r.commands[0].1;
+    assert_eq!(left.direction, Some(Vec3::new(-1.0, 0.0, 0.0)));
+    assert!(left.speed_mps.unwrap() > 0.0);
+}
+
+#[test]
+fn a_palm_push_is_followed_like_a_finger() {
+    let r = run(
+        r#"
+        seed = 21
+        [sensors]
+        noise_n = 0.05
+        [[episode]]
+        kind = "press"
+        point_m = [0.1, 0.0, 0.055]
+        direction = [-1.0, 0.0, 0.0]
+        force_n = 6.0
+        hold_s = 1.5
+        palm_radius_m = 0.04
+        palm_points = 6
+        "#,
+    );
+    assert_eq!(names(&r), vec![Command::FollowLeft]);
+}
+
+#[test]
+fn emergency_outranks_following_at_any_time() {
+    let r = run(
+        r#"
+        [[episode]]
+        kind = "overload"
+        point_m = [0.1, 0.0, 0.05]
+        direction = [-1.0, 0.0, 0.0]
+        rate_n_per_s = 20.0
+        "#,
+    );
+    assert_eq!(names(&r), vec![Command::FollowLeft, Command::EmergencyStop]);
+}
+
+#[test]
+fn strokes_in_the_area_are_gestures_and_outside_are_following() {
+    let r = run(
+        r#"
+        [[episode]]
+        kind = "stroke"
+        from_m = [0.01, 0.0, 0.107]
+        to_m = [-0.04, 0.0, 0.107]
+        [[episode]]
+        kind = "stroke"
+        from_m = [0.0, 0.01, 0.107]
+        to_m = [0.0, -0.03, 0.107]
+        [[episode]]
+        kind = "stroke"
+        from_m = [0.06, 0.0, 0.107]
+        to_m = [0.095, 0.0, 0.107]
+        "#,
+    );
+    assert_eq!(names(&r), vec![Command::MoveLeft, Command::GoForward, Command::FollowDown]);
+    let s = r.commands[0].1.stroke.unwrap();
+    assert!((s.length_m - 0.05).abs() < 0.01, "{}", s.length_m);
+}
+
+#[test]
+fn a_still_press_in_the_area_and_a_light_touch_mean_nothing() {
+    let r = run(
+        r#"
+        [[episode]]
+        kind = "press"
+        point_m = [0.005, 0.0, 0.107]
+        force_n = 4.0
+        [[episode]]
+        kind = "press"
+        point_m = [0.1, 0.0, 0.05]
+        force_n = 0.3
+        "#,
+    );
+    assert!(r.commands.is_empty(), "{:?}", r.commands);
+}
+
+#[test]
+fn new_parameters_are_refused_during_a_touch() {
+    let setup = NodeConfig::default().validate().unwrap();
+    let mut rec = super::Recognizer::new(setup.recognition.clone());
+    let est = |f: Vec3| crate::contact::ContactEstimate {
+        force: f,
+        located: None,
+        flags: Default::default(),
+    };
+    for i in 0..20 {
+        rec.step(i as f64 * 1e-3, &est(Vec3::new(0.0, 0.0, -2.0)));
+    }
+    assert!(rec.in_touch());
+    assert!(!rec.set_params(setup.recognition.clone()));
+    for i in 20..60 {
+        rec.step(i as f64 * 1e-3, &est(Vec3::zeros()));
+    }
+    assert!(!rec.in_touch());
+    assert!(rec.set_params(setup.recognition));
+}
+
+/// Tilting the armor changes how its weight loads the sensors; with the
+/// orientation passed in, the pipeline must see no contact. Without it (the
+/// control) the same tilt reads as a touch.
+#[test]
+fn a_tilting_accelerating_arm_makes_no_phantom_contact() {
+    let setup = NodeConfig::default().validate().unwrap();
+    let errors = SensorErrors {
+        noise_n: 0.02,
+        bias_n: 0.5,
+        ..SensorErrors::default()
+    };
+    let mut sim = SimArmor::new(setup.solver.layout().clone(), setup.mass, errors, 4);
+    let mut compensated = Pipeline::new(setup.clone());
+    let mut control = Pipeline::new(setup);
+    let mut readings = vec![0.0; 9];
+    let (mut phantom, mut control_contacts) = (0, 0);
+    for k in 0..6000 {
+        let t = k as f64 * 1e-3;
+        // Still for 0.5 s, then tilt up to 40 degrees about x and y while
+        // accelerating at up to 3 m/s^2.
+        let s = ((t - 0.5).max(0.0) * 1.5).min(1.0);
+        let r = rotation_from_rpy([0.7 * s * (2.0 * t).sin(), 0.5 * s, 0.0]);
+        let gravity = r.transpose() * Vec3::new(0.0, 0.0, -STANDARD_GRAVITY);
+        let acceleration = Vec3::new(3.0 * s * (3.0 * t).sin(), 0.0, 2.0 * s * (5.0 * t).cos());
+        let motion = Motion {
+            gravity,
+            acceleration,
+        };
+        sim.readings(t, &[], &motion, &mut readings);
+        if compensated.process(t, &readings, &motion).step.phase.is_some() {
+            phantom += 1;
+        }
+        if control.process(t, &readings, &Motion::at_rest()).step.phase.is_some() {
+            control_contacts += 1;
+        }
+    }
+    assert_eq!(phantom, 0);
+    assert!(control_contacts > 1000, "the control must see the tilt: {control_contacts}");
+}
