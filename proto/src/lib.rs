@@ -19,8 +19,9 @@ use std::fmt;
 pub const SCHEMA_VERSION: u32 = 1;
 
 /// A command recognized from touches on the haptic armor, in the paper's
-/// priority order (emergency first, then force following, then strokes).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+/// priority order (emergency first, then force following, then strokes);
+/// the derived ordering is that order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Command {
     /// Stop now: force or force rate over its threshold.

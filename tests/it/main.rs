@@ -1,1 +1,14 @@
-mod placeholder {}
+//! The integration tests, as one binary (see ARCHITECTURE.md).
+//!
+//! - `corpus`: the labelled corpus in `tests/corpus/` scored end to end.
+//! - `accuracy`: contact accuracy on presses, as in the paper's Table I.
+//! - `roundtrip`: random contacts to sensor loads and back.
+//! - `cli`: the `haptic-node` binary, exactly as an outside tool drives it.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod accuracy;
+mod cli;
+mod corpus;
+mod roundtrip;
+mod support;

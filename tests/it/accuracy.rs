@@ -1,0 +1,138 @@
+//! Contact accuracy on presses at 9 top and 9 side points, as in the
+//! paper's Table I (11, 24 and 7 mm mean error in x, y, z on hardware).
+//!
+//! Each press is held; its estimate is the inverse-variance weighted mean of
+//! the located points during the hold, as a person reading Fig. 8 would take
+//! it. Targets (issue 2): at 3 N, mean error per axis at most 0.5 mm with
+//! 0.02 N noise and no calibration error, at most 2 mm with 3 % gain error
+//! (1-sigma per channel). The per-sample 1-sigma must cover the true
+//! coordinate about 68 % of the time.
+
+use crate::support::{default_setup, simulate_and_run};
+use haptic_node::math::Vec3;
+use haptic_node::sim::SensorErrors;
+use haptic_node::sim::scenario::{EpisodeSpec, Scenario};
+
+/// The 18 points: a 3x3 grid on the top face and one on the front face
+/// (towards the person), with the force pushing straight in.
+fn points() -> Vec<([f64; 3], [f64; 3])> {
+    let mut out = Vec::new();
+    for x in [-0.06, 0.0, 0.06] {
+        for y in [-0.03, 0.0, 0.03] {
+            out.push(([x, y, 0.107], [0.0, 0.0, -1.0]));
+        }
+    }
+    for x in [-0.06, 0.0, 0.06] {
+        for z in [0.025, 0.055, 0.085] {
+            out.push(([x, -0.0505, z], [0.0, 1.0, 0.0]));
+        }
+    }
+    out
+}
+
+struct Accuracy {
+    /// Mean absolute error per axis over the presses, m.
+    mean_error: Vec3,
+    /// Share of per-sample coordinates within their 1-sigma (axes with a
+    /// non-zero sigma only).
+    coverage: f64,
+}
+
+fn measure(force_n: f64, errors: SensorErrors, seed: u64) -> Accuracy {
+    let setup = default_setup();
+    let pts = points();
+    let scenario = Scenario {
+        seed,
+        rate_hz: 1000.0,
+        lead_in_s: 0.5,
+        gap_s: 0.3,
+        sensors: errors,
+        episodes: pts
+            .iter()
+            .map(|(p, d)| EpisodeSpec::Press {
+                point_m: *p,
+                direction: Some(*d),
+                force_n,
+                ramp_s: 0.1,
+                hold_s: 0.5,
+                palm_radius_m: 0.0,
+                palm_points: 0,
+                expect: None,
+            })
+            .collect(),
+        batches: Vec::new(),
+    };
+    let mut samples = Vec::new();
+    let truth = simulate_and_run(&scenario, &setup, |t, out| {
+        if let Some(l) = out.contact.located {
+            samples.push((t, l.position, l.sigma));
+        }
+    });
+    let (mut err_sum, mut inside, mut counted) = (Vec3::zeros(), 0usize, 0usize);
+    for e in &truth.episodes {
+        let [h0, h1] = e.hold.unwrap();
+        let truth_p = Vec3::from(e.point_m);
+        let (mut wsum, mut psum) = (0.0, Vec3::zeros());
+        for (_, p, s) in samples.iter().filter(|(t, _, _)| *t >= h0 && *t <= h1) {
+            let w = 1.0 / (s.norm_squared() + 1e-12);
+            wsum += w;
+            psum += p * w;
+            for axis in 0..3 {
+                if s[axis] > 1e-6 {
+                    counted += 1;
+                    inside += usize::from((p[axis] - truth_p[axis]).abs() <= s[axis]);
+                }
+            }
+        }
+        assert!(wsum > 0.0, "press {} was never located", e.index);
+        err_sum += (psum / wsum - truth_p).abs();
+    }
+    Accuracy {
+        mean_error: err_sum / truth.episodes.len() as f64,
+        coverage: inside as f64 / counted as f64,
+    }
+}
+
+fn noise_only() -> SensorErrors {
+    SensorErrors {
+        noise_n: 0.02,
+        bias_n: 0.3,
+        gain_error: 0.0,
+        cross_talk: 0.0,
+        ..SensorErrors::default()
+    }
+}
+
+fn mm(v: Vec3) -> String {
+    format!("x {:.3} y {:.3} z {:.3} mm", v.x * 1e3, v.y * 1e3, v.z * 1e3)
+}
+
+#[test]
+fn presses_are_located_within_half_a_millimetre() {
+    for force in [1.0, 3.0, 10.0] {
+        let a = measure(force, noise_only(), 31);
+        eprintln!("noise 0.02 N, {force:>4} N: mean error {}, 1-sigma coverage {:.1} %", mm(a.mean_error), a.coverage * 100.0);
+        if force >= 3.0 {
+            assert!(a.mean_error.max() <= 0.0005, "{force} N: {}", mm(a.mean_error));
+        }
+        assert!((0.63..=0.73).contains(&a.coverage), "{force} N: 1-sigma covers {:.3}", a.coverage);
+    }
+}
+
+#[test]
+fn presses_are_located_within_two_millimetres_with_gain_error() {
+    let errors = SensorErrors {
+        gain_error: 0.03,
+        ..noise_only()
+    };
+    // Several draws of the sensors' gains: the figure must hold for each.
+    for seed in [41, 42, 43] {
+        for force in [1.0, 3.0, 10.0] {
+            let a = measure(force, errors, seed);
+            eprintln!("gain error 3 %, seed {seed}, {force:>4} N: mean error {}", mm(a.mean_error));
+            if force >= 3.0 {
+                assert!(a.mean_error.max() <= 0.002, "{force} N: {}", mm(a.mean_error));
+            }
+        }
+    }
+}
