@@ -71,10 +71,12 @@ impl Window {
             self.start_t = t;
         }
         self.n += 1;
-        let v = [w.force.x, w.force.y, w.force.z, w.moment.x, w.moment.y, w.moment.z];
-        for i in 0..6 {
-            self.sum[i] += v[i];
-            self.sum_sq[i] += v[i] * v[i];
+        let v = [
+            w.force.x, w.force.y, w.force.z, w.moment.x, w.moment.y, w.moment.z,
+        ];
+        for ((sum, sq), x) in self.sum.iter_mut().zip(&mut self.sum_sq).zip(v) {
+            *sum += x;
+            *sq += x * x;
         }
     }
 
@@ -91,7 +93,10 @@ impl Window {
             let mean = self.sum[i] / n;
             (self.sum_sq[i] / n - mean * mean).max(0.0).sqrt()
         };
-        ((0..3).map(sd).fold(0.0, f64::max), (3..6).map(sd).fold(0.0, f64::max))
+        (
+            (0..3).map(sd).fold(0.0, f64::max),
+            (3..6).map(sd).fold(0.0, f64::max),
+        )
     }
 }
 
@@ -245,7 +250,10 @@ mod tests {
         let g = Vec3::new(0.0, 0.0, -crate::math::STANDARD_GRAVITY);
         let rest = m.load(&g, &Vec3::zeros());
         assert!((rest.force.z + 0.313 * 9.80665).abs() < 1e-12);
-        assert!(rest.moment.norm() < 1e-12, "weight through the origin's vertical");
+        assert!(
+            rest.moment.norm() < 1e-12,
+            "weight through the origin's vertical"
+        );
         // Accelerating upwards at g doubles the apparent weight.
         let up = m.load(&g, &Vec3::new(0.0, 0.0, crate::math::STANDARD_GRAVITY));
         assert!((up.force.z - 2.0 * rest.force.z).abs() < 1e-12);

@@ -406,7 +406,10 @@ impl NodeConfig {
             (Some(s), Some(c)) => match Shell::new(s, c) {
                 Ok(shell) => Some(shell),
                 Err(e) => {
-                    v.problem("armor.surfaces", format!("{e} (the centre of mass is used as the interior point)"));
+                    v.problem(
+                        "armor.surfaces",
+                        format!("{e} (the centre of mass is used as the interior point)"),
+                    );
                     None
                 }
             },
@@ -432,8 +435,16 @@ impl NodeConfig {
         let c = &self.contact;
         v.positive("contact.min_locate_force_n", c.min_locate_force_n, false);
         v.positive("contact.max_miss_m", c.max_miss_m, true);
-        v.positive("contact.multi_contact_sigmas", c.multi_contact_sigmas, false);
-        v.positive("contact.multi_contact_floor_nm", c.multi_contact_floor_nm, true);
+        v.positive(
+            "contact.multi_contact_sigmas",
+            c.multi_contact_sigmas,
+            false,
+        );
+        v.positive(
+            "contact.multi_contact_floor_nm",
+            c.multi_contact_floor_nm,
+            true,
+        );
         let recognition = self.recognition(v, shell.as_ref());
         let shell = shell?;
         let solver = solver?;
@@ -476,12 +487,18 @@ impl NodeConfig {
                     max_m,
                     untouchable,
                 } => {
-                    let (Some(lo), Some(hi)) = (v.vec3(&field("min_m"), *min_m), v.vec3(&field("max_m"), *max_m)) else {
+                    let (Some(lo), Some(hi)) = (
+                        v.vec3(&field("min_m"), *min_m),
+                        v.vec3(&field("max_m"), *max_m),
+                    ) else {
                         ok = false;
                         continue;
                     };
                     if (0..3).any(|k| lo[k] >= hi[k]) {
-                        v.problem(&field("max_m"), "must be larger than min_m on every axis".into());
+                        v.problem(
+                            &field("max_m"),
+                            "must be larger than min_m on every axis".into(),
+                        );
                         ok = false;
                         continue;
                     }
@@ -567,7 +584,10 @@ impl NodeConfig {
         let mut names: Vec<&str> = out.iter().map(|s| s.name.as_str()).collect();
         names.sort_unstable();
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            v.problem("armor.surfaces", format!("two surfaces are named `{}`", w[0]));
+            v.problem(
+                "armor.surfaces",
+                format!("two surfaces are named `{}`", w[0]),
+            );
             ok = false;
         }
         ok.then_some(out)
@@ -578,7 +598,10 @@ impl NodeConfig {
         v.positive("sensors.noise_n", s.noise_n, false);
         let layout = match (&s.six_axis, s.three_axis.is_empty()) {
             (Some(_), false) => {
-                v.problem("sensors", "give either three_axis sensors or one six_axis sensor, not both".into());
+                v.problem(
+                    "sensors",
+                    "give either three_axis sensors or one six_axis sensor, not both".into(),
+                );
                 return None;
             }
             (None, true) => {
@@ -588,7 +611,11 @@ impl NodeConfig {
             (Some(six), true) => {
                 let p = v.vec3("sensors.six_axis.position_m", six.position_m);
                 let r = v.vec3("sensors.six_axis.rotation_rpy_rad", six.rotation_rpy_rad);
-                v.positive("sensors.six_axis.torque_noise_nm", six.torque_noise_nm, false);
+                v.positive(
+                    "sensors.six_axis.torque_noise_nm",
+                    six.torque_noise_nm,
+                    false,
+                );
                 SensorLayout::SixAxis {
                     mounting: Mounting {
                         position: p?,
@@ -600,13 +627,22 @@ impl NodeConfig {
             }
             (None, false) => {
                 if s.three_axis.len() < 3 {
-                    v.problem("sensors.three_axis", format!("{} sensors cannot resolve a moment: at least 3 are needed", s.three_axis.len()));
+                    v.problem(
+                        "sensors.three_axis",
+                        format!(
+                            "{} sensors cannot resolve a moment: at least 3 are needed",
+                            s.three_axis.len()
+                        ),
+                    );
                     return None;
                 }
                 let mut sensors = Vec::new();
                 for (i, t) in s.three_axis.iter().enumerate() {
                     let p = v.vec3(&format!("sensors.three_axis[{i}].position_m"), t.position_m);
-                    let r = v.vec3(&format!("sensors.three_axis[{i}].rotation_rpy_rad"), t.rotation_rpy_rad);
+                    let r = v.vec3(
+                        &format!("sensors.three_axis[{i}].rotation_rpy_rad"),
+                        t.rotation_rpy_rad,
+                    );
                     sensors.push(Mounting {
                         position: p?,
                         rotation: rotation_from_rpy(r?.into()),
@@ -616,10 +652,17 @@ impl NodeConfig {
                 let base = sensors[0].position;
                 let spread = sensors
                     .iter()
-                    .flat_map(|a| sensors.iter().map(move |b| (a.position - base).cross(&(b.position - base)).norm()))
+                    .flat_map(|a| {
+                        sensors
+                            .iter()
+                            .map(move |b| (a.position - base).cross(&(b.position - base)).norm())
+                    })
                     .fold(0.0, f64::max);
                 if spread < 1e-6 {
-                    v.problem("sensors.three_axis", "the sensors lie on one line: the moment about it is unobservable".into());
+                    v.problem(
+                        "sensors.three_axis",
+                        "the sensors lie on one line: the moment about it is unobservable".into(),
+                    );
                     return None;
                 }
                 SensorLayout::ThreeAxis {
@@ -633,73 +676,152 @@ impl NodeConfig {
 
     fn recognition(&self, v: &mut Validator, shell: Option<&Shell>) -> Option<RecognitionParams> {
         let r = &self.recognition;
-        let ok_contact = v.positive("recognition.contact_threshold_n", r.contact_threshold_n, false);
-        let ok_release = v.positive("recognition.release_threshold_n", r.release_threshold_n, false);
+        let ok_contact = v.positive(
+            "recognition.contact_threshold_n",
+            r.contact_threshold_n,
+            false,
+        );
+        let ok_release = v.positive(
+            "recognition.release_threshold_n",
+            r.release_threshold_n,
+            false,
+        );
         if ok_contact && ok_release && r.release_threshold_n >= r.contact_threshold_n {
-            v.problem("recognition.release_threshold_n", format!("must be below contact_threshold_n ({} N) for hysteresis", r.contact_threshold_n));
+            v.problem(
+                "recognition.release_threshold_n",
+                format!(
+                    "must be below contact_threshold_n ({} N) for hysteresis",
+                    r.contact_threshold_n
+                ),
+            );
         }
         if r.emergency_force_n <= r.contact_threshold_n || !r.emergency_force_n.is_finite() {
-            v.problem("recognition.emergency_force_n", format!("must be finite and above contact_threshold_n ({} N)", r.contact_threshold_n));
+            v.problem(
+                "recognition.emergency_force_n",
+                format!(
+                    "must be finite and above contact_threshold_n ({} N)",
+                    r.contact_threshold_n
+                ),
+            );
         }
-        v.positive("recognition.emergency_force_rate_n_per_s", r.emergency_force_rate_n_per_s, false);
+        v.positive(
+            "recognition.emergency_force_rate_n_per_s",
+            r.emergency_force_rate_n_per_s,
+            false,
+        );
         v.positive("recognition.contact_debounce_s", r.contact_debounce_s, true);
         v.positive("recognition.release_hold_s", r.release_hold_s, true);
         v.positive("recognition.force_filter_s", r.force_filter_s, false);
-        v.positive("recognition.force_rate_window_s", r.force_rate_window_s, false);
+        v.positive(
+            "recognition.force_rate_window_s",
+            r.force_rate_window_s,
+            false,
+        );
         if r.force_rate_window_s > 0.05 {
-            v.problem("recognition.force_rate_window_s", "longer than 50 ms would blur the slap an emergency must catch".into());
+            v.problem(
+                "recognition.force_rate_window_s",
+                "longer than 50 ms would blur the slap an emergency must catch".into(),
+            );
         }
         v.positive("recognition.onset_s", r.onset_s, false);
         v.positive("recognition.onset_sigma_m", r.onset_sigma_m, false);
         if !(r.onset_max_s.is_finite() && r.onset_max_s >= r.onset_s) {
-            v.problem("recognition.onset_max_s", format!("must be at least onset_s ({} s)", r.onset_s));
+            v.problem(
+                "recognition.onset_max_s",
+                format!("must be at least onset_s ({} s)", r.onset_s),
+            );
         }
         let a = &r.definite_area;
         let center = v.vec3("recognition.definite_area.center_m", a.center_m);
         let normal = v.direction("recognition.definite_area.normal", a.normal);
         let u = v.direction("recognition.definite_area.u_axis", a.u_axis);
         v.positive("recognition.definite_area.radius_m", a.radius_m, false);
-        v.positive("recognition.definite_area.plane_tolerance_m", a.plane_tolerance_m, false);
+        v.positive(
+            "recognition.definite_area.plane_tolerance_m",
+            a.plane_tolerance_m,
+            false,
+        );
         if let (Some(n), Some(u)) = (normal, u) {
             if n.dot(&u).abs() > 1e-6 {
-                v.problem("recognition.definite_area.u_axis", "must be perpendicular to the normal".into());
+                v.problem(
+                    "recognition.definite_area.u_axis",
+                    "must be perpendicular to the normal".into(),
+                );
             }
         }
         if let (Some(c), Some(shell)) = (center, shell) {
             let (d, _) = shell.signed_distance(&c);
             if d.abs() > a.plane_tolerance_m {
-                v.problem("recognition.definite_area.center_m", format!("is {:.1} mm off the shell's surface", d * 1000.0));
+                v.problem(
+                    "recognition.definite_area.center_m",
+                    format!("is {:.1} mm off the shell's surface", d * 1000.0),
+                );
             }
         }
         let f = &r.following;
-        v.positive("recognition.following.gain_mps_per_n", f.gain_mps_per_n, true);
-        v.positive("recognition.following.max_speed_mps", f.max_speed_mps, false);
+        v.positive(
+            "recognition.following.gain_mps_per_n",
+            f.gain_mps_per_n,
+            true,
+        );
+        v.positive(
+            "recognition.following.max_speed_mps",
+            f.max_speed_mps,
+            false,
+        );
         if f.max_speed_mps > 0.25 {
-            v.problem("recognition.following.max_speed_mps", "above 0.25 m/s, the hand-guiding limit of ISO 10218-1".into());
+            v.problem(
+                "recognition.following.max_speed_mps",
+                "above 0.25 m/s, the hand-guiding limit of ISO 10218-1".into(),
+            );
         }
         if !(f.min_dominance > 0.0 && f.min_dominance <= 1.0) {
-            v.problem("recognition.following.min_dominance", "must be in (0, 1]".into());
+            v.problem(
+                "recognition.following.min_dominance",
+                "must be in (0, 1]".into(),
+            );
         }
         let s = &r.stroke;
         v.positive("recognition.stroke.smoothing_s", s.smoothing_s, false);
         v.positive("recognition.stroke.min_length_m", s.min_length_m, false);
-        v.positive("recognition.stroke.max_lateral_ratio", s.max_lateral_ratio, false);
-        v.positive("recognition.stroke.max_template_distance", s.max_template_distance, false);
-        v.positive("recognition.stroke.min_template_margin", s.min_template_margin, true);
+        v.positive(
+            "recognition.stroke.max_lateral_ratio",
+            s.max_lateral_ratio,
+            false,
+        );
+        v.positive(
+            "recognition.stroke.max_template_distance",
+            s.max_template_distance,
+            false,
+        );
+        v.positive(
+            "recognition.stroke.min_template_margin",
+            s.min_template_margin,
+            true,
+        );
         let mut templates = Vec::new();
         for (i, t) in s.templates.iter().enumerate() {
             let field = format!("recognition.stroke.templates[{i}]");
             if t.command.class() != CommandClass::Gesture {
-                v.problem(&format!("{field}.command"), format!("`{}` is not a gesture command", t.command));
+                v.problem(
+                    &format!("{field}.command"),
+                    format!("`{}` is not a gesture command", t.command),
+                );
                 continue;
             }
             if t.path.iter().flatten().any(|c| !c.is_finite()) {
-                v.problem(&format!("{field}.path"), "has a non-finite coordinate".into());
+                v.problem(
+                    &format!("{field}.path"),
+                    "has a non-finite coordinate".into(),
+                );
                 continue;
             }
             match StrokeTemplate::new(t.command, t.path.clone()) {
                 Some(tpl) => templates.push(tpl),
-                None => v.problem(&format!("{field}.path"), "needs at least two points with distinct ends".into()),
+                None => v.problem(
+                    &format!("{field}.path"),
+                    "needs at least two points with distinct ends".into(),
+                ),
             }
         }
         Some(RecognitionParams {
@@ -766,7 +888,11 @@ impl Validator {
     fn positive(&mut self, field: &str, x: f64, allow_zero: bool) -> bool {
         let ok = x.is_finite() && (x > 0.0 || (allow_zero && x == 0.0));
         if !ok {
-            let want = if allow_zero { "zero or positive" } else { "positive" };
+            let want = if allow_zero {
+                "zero or positive"
+            } else {
+                "positive"
+            };
             self.problem(field, format!("must be finite and {want}, got {x}"));
         }
         ok
@@ -799,7 +925,9 @@ fn apply_override(root: &mut toml::Table, item: &str) -> Result<(), ConfigError>
         item: item.to_owned(),
         message: message.to_owned(),
     };
-    let (key, raw) = item.split_once('=').ok_or_else(|| bad("expected key=value"))?;
+    let (key, raw) = item
+        .split_once('=')
+        .ok_or_else(|| bad("expected key=value"))?;
     let key = key.trim();
     if key.is_empty() || key.split('.').any(str::is_empty) {
         return Err(bad("the key is empty or has an empty part"));
@@ -846,9 +974,13 @@ mod tests {
 
     #[test]
     fn unknown_keys_are_refused_with_their_name() {
-        let err = NodeConfig::from_toml("[recognition]\nemergency_force = 3.0\n", "test.toml").unwrap_err();
+        let err = NodeConfig::from_toml("[recognition]\nemergency_force = 3.0\n", "test.toml")
+            .unwrap_err();
         let msg = err.to_string();
-        assert!(msg.contains("emergency_force") && msg.contains("test.toml"), "{msg}");
+        assert!(
+            msg.contains("emergency_force") && msg.contains("test.toml"),
+            "{msg}"
+        );
         let err = NodeConfig::from_toml(
             "[[armor.surfaces]]\nkind = \"sphere\"\nname = \"d\"\ncenter_m = [0,0,0]\nradius_m = 1.0\ncolour = 1\n",
             "t",
@@ -880,14 +1012,18 @@ mod tests {
     fn overrides_change_one_key_and_bad_ones_are_named() {
         let cfg = NodeConfig::load(
             None,
-            &["recognition.emergency_force_n=30".into(), "sensors.noise_n = 0.05".into()],
+            &[
+                "recognition.emergency_force_n=30".into(),
+                "sensors.noise_n = 0.05".into(),
+            ],
         )
         .unwrap();
         assert_eq!(cfg.recognition.emergency_force_n, 30.0);
         assert_eq!(cfg.sensors.noise_n, 0.05);
         let err = NodeConfig::load(None, &["recognition.emergency_force_n".into()]).unwrap_err();
         assert!(err.to_string().contains("key=value"), "{err}");
-        let err = NodeConfig::load(None, &["recognition.emergency_force_n=lots".into()]).unwrap_err();
+        let err =
+            NodeConfig::load(None, &["recognition.emergency_force_n=lots".into()]).unwrap_err();
         assert!(err.to_string().contains("emergency_force_n"), "{err}");
     }
 
@@ -926,7 +1062,10 @@ mod tests {
             [recognition.definite_area]
             center_m = [0.0, 0.0, 0.06]
         "#;
-        let setup = NodeConfig::from_toml(text, "t").unwrap().validate().unwrap();
+        let setup = NodeConfig::from_toml(text, "t")
+            .unwrap()
+            .validate()
+            .unwrap();
         assert_eq!(setup.solver.channels(), 6);
         assert_eq!(setup.shell.surfaces().len(), 4);
     }

@@ -190,7 +190,8 @@ impl ContactEstimator {
 /// Jacobian of the contact point with respect to the wrench `[F; M]`, for a
 /// point `p` on a surface with outward normal `n`.
 pub fn point_jacobian(f: &Vec3, p: &Vec3, n: &Vec3) -> Mat3x6 {
-    let a = Mat3::identity() * f.norm_squared() - f * f.transpose() + n * n.transpose() * f.norm_squared();
+    let a = Mat3::identity() * f.norm_squared() - f * f.transpose()
+        + n * n.transpose() * f.norm_squared();
     // The normal term is scaled by |F|^2 so that `a` stays well conditioned;
     // the solution is the same because n . dP = 0 is homogeneous.
     let b = a.try_inverse().unwrap_or_else(Mat3::zeros);
@@ -224,7 +225,10 @@ mod tests {
             multi_contact_sigmas: 5.0,
             multi_contact_floor_nm: 0.002,
         };
-        (ContactEstimator::new(shell, params, *solver.noise_covariance()), solver)
+        (
+            ContactEstimator::new(shell, params, *solver.noise_covariance()),
+            solver,
+        )
     }
 
     #[test]
@@ -260,7 +264,10 @@ mod tests {
             let q = est.estimate(&dw).located.unwrap().position;
             let fd = (q - p) / h;
             let an = j.column(k);
-            assert!((fd - an).norm() < 1e-4 * (1.0 + fd.norm()), "column {k}: {fd:?} vs {an:?}");
+            assert!(
+                (fd - an).norm() < 1e-4 * (1.0 + fd.norm()),
+                "column {k}: {fd:?} vs {an:?}"
+            );
         }
     }
 
@@ -270,7 +277,10 @@ mod tests {
         let e = est.estimate(&Wrench::new(Vec3::new(0.0, 0.0, -0.1), Vec3::zeros()));
         assert!(e.located.is_none() && e.flags.contains(ContactFlag::Weak));
         // A twist: 1 N with a moment that puts the line 30 cm away.
-        let e = est.estimate(&Wrench::new(Vec3::new(0.0, 0.0, -1.0), Vec3::new(0.3, 0.0, 0.0)));
+        let e = est.estimate(&Wrench::new(
+            Vec3::new(0.0, 0.0, -1.0),
+            Vec3::new(0.3, 0.0, 0.0),
+        ));
         assert!(e.located.is_none() && e.flags.contains(ContactFlag::Weak));
     }
 
@@ -278,7 +288,10 @@ mod tests {
     fn a_grazing_line_gets_the_nearest_point_and_a_flag() {
         let (est, _) = estimator(0.02);
         // Pushing straight down 2 mm outside the right face.
-        let e = est.estimate(&Wrench::of_force_at(Vec3::new(0.0, 0.0, -2.0), Vec3::new(0.102, 0.0, 0.05)));
+        let e = est.estimate(&Wrench::of_force_at(
+            Vec3::new(0.0, 0.0, -2.0),
+            Vec3::new(0.102, 0.0, 0.05),
+        ));
         let loc = e.located.unwrap();
         assert!(e.flags.contains(ContactFlag::OffShell));
         assert!((loc.miss_m - 0.002).abs() < 1e-6);
@@ -302,7 +315,11 @@ mod tests {
         let (mut inside, mut total) = (0usize, 0usize);
         for _ in 0..4000 {
             let p = Vec3::new(rng.uniform(-0.09, 0.09), rng.uniform(-0.045, 0.045), 0.107);
-            let f = Vec3::new(rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), -rng.uniform(1.0, 10.0));
+            let f = Vec3::new(
+                rng.uniform(-0.5, 0.5),
+                rng.uniform(-0.5, 0.5),
+                -rng.uniform(1.0, 10.0),
+            );
             let clean = solver.min_norm_readings(&Wrench::of_force_at(f, p));
             let noisy: Vec<f64> = clean.iter().map(|r| r + rng.normal() * 0.02).collect();
             let e = est.estimate(&solver.wrench(&noisy));

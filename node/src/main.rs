@@ -93,7 +93,8 @@ fn run(cli: Cli) -> Result<()> {
             let stats = if trace == Path::new("-") {
                 haptic_node::replay::replay(setup, std::io::stdin().lock(), out)
             } else {
-                let file = File::open(&trace).with_context(|| format!("cannot open {}", trace.display()))?;
+                let file = File::open(&trace)
+                    .with_context(|| format!("cannot open {}", trace.display()))?;
                 haptic_node::replay::replay(setup, BufReader::with_capacity(1 << 16, file), out)
             }
             .with_context(|| format!("replaying {}", trace.display()))?;
@@ -116,7 +117,8 @@ fn run(cli: Cli) -> Result<()> {
                 .with_context(|| format!("in {}", scenario.display()))?;
             let out = out.unwrap_or_else(|| scenario.with_extension("csv"));
             let truth_path = truth.unwrap_or_else(|| out.with_extension("truth.json"));
-            let file = File::create(&out).with_context(|| format!("cannot create {}", out.display()))?;
+            let file =
+                File::create(&out).with_context(|| format!("cannot create {}", out.display()))?;
             let mut writer = TraceWriter::new(BufWriter::new(file), sim.channels(), six_axis)?;
             let mut failure = None;
             let truth = sim.run(|t, r| {
@@ -129,7 +131,9 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(e) = failure {
                 return Err(e).with_context(|| format!("writing {}", out.display()));
             }
-            writer.finish().with_context(|| format!("writing {}", out.display()))?;
+            writer
+                .finish()
+                .with_context(|| format!("writing {}", out.display()))?;
             let json = serde_json::to_string_pretty(&truth)?;
             std::fs::write(&truth_path, json + "\n")
                 .with_context(|| format!("writing {}", truth_path.display()))?;

@@ -101,7 +101,8 @@ impl Pipeline {
         let external = unbiased - bias;
         let contact = self.estimator.estimate(&external);
         let step = self.recognizer.step(t, &contact);
-        self.tare.update(t, &unbiased, self.recognizer.is_untouched());
+        self.tare
+            .update(t, &unbiased, self.recognizer.is_untouched());
         Output {
             tared: true,
             external,

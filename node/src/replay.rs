@@ -92,7 +92,11 @@ pub fn lines<'a>(t: f64, out: &Output, pipeline: &'a Pipeline) -> impl Iterator<
             sigma_m: located.map(|l| l.sigma.into()),
             force: out.contact.force.into(),
             force_n: out.contact.force.norm(),
-            face: located.map(|l| pipeline.estimator().shell().surfaces()[l.surface].name.as_str()),
+            face: located.map(|l| {
+                pipeline.estimator().shell().surfaces()[l.surface]
+                    .name
+                    .as_str()
+            }),
             flags: out.contact.flags.iter().collect(),
             follow_speed_mps: step.follow_speed_mps,
         }
@@ -117,23 +121,31 @@ pub fn lines<'a>(t: f64, out: &Output, pipeline: &'a Pipeline) -> impl Iterator<
 
 fn describe(r: Rejection) -> (&'static str, String) {
     match r {
-        Rejection::TooFewPoints => ("too_few_points", "the touch was too brief to draw a stroke".into()),
+        Rejection::TooFewPoints => (
+            "too_few_points",
+            "the touch was too brief to draw a stroke".into(),
+        ),
         Rejection::TooShort { length_m } => (
             "too_short",
-            format!("stroke {:.1} mm is shorter than the minimum", length_m * 1e3),
+            format!(
+                "stroke {:.1} mm is shorter than the minimum",
+                length_m * 1e3
+            ),
         ),
         Rejection::NotStraight { lateral_ratio } => (
             "not_straight",
-            format!("lateral deviation {:.0} % of the stroke's length", lateral_ratio * 100.0),
+            format!(
+                "lateral deviation {:.0} % of the stroke's length",
+                lateral_ratio * 100.0
+            ),
         ),
         Rejection::NoTemplate { distance } => (
             "no_template",
             format!("nearest template {distance:.2} chord lengths away"),
         ),
-        Rejection::Ambiguous { best, runner_up } => (
-            "ambiguous",
-            format!("between {best} and {runner_up}"),
-        ),
+        Rejection::Ambiguous { best, runner_up } => {
+            ("ambiguous", format!("between {best} and {runner_up}"))
+        }
     }
 }
 

@@ -117,9 +117,9 @@ impl WrenchSolver {
                 jac.push((stack(tm.0, tm.1), torque_noise_nm * torque_noise_nm));
             }
         }
-        let noise = jac
-            .iter()
-            .fold(Mat6::zeros(), |acc, (j, var)| acc + j * j.transpose() * *var);
+        let noise = jac.iter().fold(Mat6::zeros(), |acc, (j, var)| {
+            acc + j * j.transpose() * *var
+        });
         WrenchSolver {
             layout,
             blocks,
@@ -284,7 +284,12 @@ mod tests {
         let c = solver.noise_covariance();
         for i in 0..6 {
             let rel = (acc[(i, i)] - c[(i, i)]).abs() / c[(i, i)].max(1e-12);
-            assert!(rel < 0.05, "variance {i}: sampled {} predicted {}", acc[(i, i)], c[(i, i)]);
+            assert!(
+                rel < 0.05,
+                "variance {i}: sampled {} predicted {}",
+                acc[(i, i)],
+                c[(i, i)]
+            );
         }
     }
 }

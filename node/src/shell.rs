@@ -25,7 +25,11 @@ pub enum SurfaceShape {
     Sphere { center: Vec3, radius: f64 },
     /// The infinite cylinder of points within `radius` of the line through
     /// `point` along the unit vector `axis`. Cap it with planes.
-    Cylinder { point: Vec3, axis: Vec3, radius: f64 },
+    Cylinder {
+        point: Vec3,
+        axis: Vec3,
+        radius: f64,
+    },
 }
 
 /// A named surface of the shell.
@@ -131,7 +135,11 @@ fn quadratic_interval(a: f64, r: Vec3, d: Vec3, radius: f64) -> Option<(f64, f64
 
 /// Some unit vector perpendicular to the unit vector `v`.
 pub fn any_perpendicular(v: &Vec3) -> Vec3 {
-    let helper = if v.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() };
+    let helper = if v.x.abs() < 0.9 {
+        Vec3::x()
+    } else {
+        Vec3::y()
+    };
     v.cross(&helper).normalize()
 }
 
@@ -165,7 +173,9 @@ pub enum ShellError {
     Empty,
     #[error("surface `{name}`: {reason}")]
     BadSurface { name: String, reason: String },
-    #[error("the point {point:?} must be strictly inside the shell, but is outside surface `{surface}`")]
+    #[error(
+        "the point {point:?} must be strictly inside the shell, but is outside surface `{surface}`"
+    )]
     InteriorOutside { point: [f64; 3], surface: String },
     #[error("the shell is unbounded along direction {direction:?}: add surfaces to close it")]
     Unbounded { direction: [f64; 3] },
@@ -190,7 +200,7 @@ impl Shell {
                     }
                 }
                 SurfaceShape::Sphere { center, radius } => {
-                    if !is_finite(center) || !(radius.is_finite() && *radius > 0.0) {
+                    if !(is_finite(center) && radius.is_finite() && *radius > 0.0) {
                         return Err(bad("a sphere needs a finite centre and a positive radius"));
                     }
                 }
@@ -199,9 +209,10 @@ impl Shell {
                     axis,
                     radius,
                 } => {
-                    if !is_finite(point) || !is_unit(axis) || !(radius.is_finite() && *radius > 0.0)
-                    {
-                        return Err(bad("a cylinder needs a finite point, a unit axis and a positive radius"));
+                    if !(is_finite(point) && is_unit(axis) && radius.is_finite() && *radius > 0.0) {
+                        return Err(bad(
+                            "a cylinder needs a finite point, a unit axis and a positive radius",
+                        ));
                     }
                 }
             }
@@ -427,7 +438,9 @@ mod tests {
         assert!((hit.enter_s - (0.5 - 0.107)).abs() < 1e-12);
         assert_eq!(hit.exit_surface, shell.surface_index("bottom").unwrap());
         // The same line pushed upwards enters through the underside.
-        let up = shell.clip_line(&Vec3::new(0.02, 0.01, 0.5), &Vec3::z()).unwrap();
+        let up = shell
+            .clip_line(&Vec3::new(0.02, 0.01, 0.5), &Vec3::z())
+            .unwrap();
         assert_eq!(up.enter_surface, shell.surface_index("bottom").unwrap());
     }
 

@@ -77,7 +77,10 @@ impl<R: BufRead> TraceReader<R> {
         if got != want {
             return Err(TraceError::Malformed {
                 line: line_no,
-                message: format!("bad header `{}`: expected `{want}` for the configured sensors", line.trim()),
+                message: format!(
+                    "bad header `{}`: expected `{want}` for the configured sensors",
+                    line.trim()
+                ),
             });
         }
         Ok(TraceReader {
@@ -111,15 +114,22 @@ impl<R: BufRead> TraceReader<R> {
             let bad = |message: String| TraceError::Malformed { line, message };
             let mut fields = text.split(',');
             let mut parse = |name: &dyn Fn() -> String| -> Result<f64, TraceError> {
-                let raw = fields
-                    .next()
-                    .ok_or_else(|| bad(format!("too few columns: expected {}", self.channels + 1)))?;
-                let v: f64 = raw
-                    .trim()
-                    .parse()
-                    .map_err(|_| bad(format!("column `{}`: `{}` is not a number", name(), raw.trim())))?;
+                let raw = fields.next().ok_or_else(|| {
+                    bad(format!("too few columns: expected {}", self.channels + 1))
+                })?;
+                let v: f64 = raw.trim().parse().map_err(|_| {
+                    bad(format!(
+                        "column `{}`: `{}` is not a number",
+                        name(),
+                        raw.trim()
+                    ))
+                })?;
                 if !v.is_finite() {
-                    return Err(bad(format!("column `{}`: {} is not finite", name(), raw.trim())));
+                    return Err(bad(format!(
+                        "column `{}`: {} is not finite",
+                        name(),
+                        raw.trim()
+                    )));
                 }
                 Ok(v)
             };
@@ -134,7 +144,10 @@ impl<R: BufRead> TraceReader<R> {
                 )));
             }
             if t < self.last_t {
-                return Err(bad(format!("time goes backwards: {t} s after {} s", self.last_t)));
+                return Err(bad(format!(
+                    "time goes backwards: {t} s after {} s",
+                    self.last_t
+                )));
             }
             self.last_t = t;
             return Ok(Some(t));
@@ -199,7 +212,10 @@ mod tests {
 
     #[test]
     fn crlf_spaces_and_blank_lines_are_tolerated() {
-        let text = format!("{}\r\n0.0, 1,2,3,4,5,6,7,8,9\r\n\r\n0.001,1,2,3,4,5,6,7,8,9\r\n", HEAD.trim());
+        let text = format!(
+            "{}\r\n0.0, 1,2,3,4,5,6,7,8,9\r\n\r\n0.001,1,2,3,4,5,6,7,8,9\r\n",
+            HEAD.trim()
+        );
         assert_eq!(read_all(&text).unwrap().len(), 2);
     }
 
@@ -207,12 +223,28 @@ mod tests {
     fn malformed_input_names_the_line_and_the_problem() {
         let cases = [
             ("t,a,b\n0,1,2\n", 1, "bad header"),
-            (&format!("{HEAD}0,1,2,3,4,5,6,7,8\n") as &str, 2, "too few columns"),
-            (&format!("{HEAD}0,1,2,3,4,5,6,7,8,9,10\n"), 2, "too many columns"),
-            (&format!("{HEAD}0,1,2,3,4,5,6,7,8,9\n0.001,1,2,x,4,5,6,7,8,9\n"), 3, "`x` is not a number"),
+            (
+                &format!("{HEAD}0,1,2,3,4,5,6,7,8\n") as &str,
+                2,
+                "too few columns",
+            ),
+            (
+                &format!("{HEAD}0,1,2,3,4,5,6,7,8,9,10\n"),
+                2,
+                "too many columns",
+            ),
+            (
+                &format!("{HEAD}0,1,2,3,4,5,6,7,8,9\n0.001,1,2,x,4,5,6,7,8,9\n"),
+                3,
+                "`x` is not a number",
+            ),
             (&format!("{HEAD}0,1,2,3,NaN,5,6,7,8,9\n"), 2, "not finite"),
             (&format!("{HEAD}0,1,2,3,inf,5,6,7,8,9\n"), 2, "not finite"),
-            (&format!("{HEAD}0.002,1,2,3,4,5,6,7,8,9\n0.001,1,2,3,4,5,6,7,8,9\n"), 3, "backwards"),
+            (
+                &format!("{HEAD}0.002,1,2,3,4,5,6,7,8,9\n0.001,1,2,3,4,5,6,7,8,9\n"),
+                3,
+                "backwards",
+            ),
             ("", 1, "empty"),
         ];
         for (text, line, what) in cases {

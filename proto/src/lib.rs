@@ -82,9 +82,10 @@ impl Command {
     pub fn class(self) -> CommandClass {
         match self {
             Command::EmergencyStop => CommandClass::Emergency,
-            Command::FollowLeft | Command::FollowRight | Command::FollowUp | Command::FollowDown => {
-                CommandClass::ForceFollowing
-            }
+            Command::FollowLeft
+            | Command::FollowRight
+            | Command::FollowUp
+            | Command::FollowDown => CommandClass::ForceFollowing,
             Command::MoveLeft | Command::MoveRight | Command::GoForward | Command::GoBackward => {
                 CommandClass::Gesture
             }
@@ -185,7 +186,10 @@ mod tests {
     #[test]
     fn only_following_commands_have_a_direction() {
         for c in Command::ALL {
-            assert_eq!(c.follow_direction().is_some(), c.class() == CommandClass::ForceFollowing);
+            assert_eq!(
+                c.follow_direction().is_some(),
+                c.class() == CommandClass::ForceFollowing
+            );
         }
     }
 }

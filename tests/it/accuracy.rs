@@ -104,18 +104,35 @@ fn noise_only() -> SensorErrors {
 }
 
 fn mm(v: Vec3) -> String {
-    format!("x {:.3} y {:.3} z {:.3} mm", v.x * 1e3, v.y * 1e3, v.z * 1e3)
+    format!(
+        "x {:.3} y {:.3} z {:.3} mm",
+        v.x * 1e3,
+        v.y * 1e3,
+        v.z * 1e3
+    )
 }
 
 #[test]
 fn presses_are_located_within_half_a_millimetre() {
     for force in [1.0, 3.0, 10.0] {
         let a = measure(force, noise_only(), 31);
-        eprintln!("noise 0.02 N, {force:>4} N: mean error {}, 1-sigma coverage {:.1} %", mm(a.mean_error), a.coverage * 100.0);
+        eprintln!(
+            "noise 0.02 N, {force:>4} N: mean error {}, 1-sigma coverage {:.1} %",
+            mm(a.mean_error),
+            a.coverage * 100.0
+        );
         if force >= 3.0 {
-            assert!(a.mean_error.max() <= 0.0005, "{force} N: {}", mm(a.mean_error));
+            assert!(
+                a.mean_error.max() <= 0.0005,
+                "{force} N: {}",
+                mm(a.mean_error)
+            );
         }
-        assert!((0.63..=0.73).contains(&a.coverage), "{force} N: 1-sigma covers {:.3}", a.coverage);
+        assert!(
+            (0.63..=0.73).contains(&a.coverage),
+            "{force} N: 1-sigma covers {:.3}",
+            a.coverage
+        );
     }
 }
 
@@ -129,9 +146,16 @@ fn presses_are_located_within_two_millimetres_with_gain_error() {
     for seed in [41, 42, 43] {
         for force in [1.0, 3.0, 10.0] {
             let a = measure(force, errors, seed);
-            eprintln!("gain error 3 %, seed {seed}, {force:>4} N: mean error {}", mm(a.mean_error));
+            eprintln!(
+                "gain error 3 %, seed {seed}, {force:>4} N: mean error {}",
+                mm(a.mean_error)
+            );
             if force >= 3.0 {
-                assert!(a.mean_error.max() <= 0.002, "{force} N: {}", mm(a.mean_error));
+                assert!(
+                    a.mean_error.max() <= 0.002,
+                    "{force} N: {}",
+                    mm(a.mean_error)
+                );
             }
         }
     }

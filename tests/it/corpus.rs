@@ -31,7 +31,11 @@ fn the_corpus_is_recognised() {
         let text = std::fs::read_to_string(file).unwrap();
         let scenario = Scenario::from_toml(&text, &file.display().to_string()).unwrap();
         noise_levels.insert((scenario.sensors.noise_n * 1000.0).round() as i64);
-        assert!(scenario.sensors.gain_error >= 0.02, "{}: the corpus needs 2 % gain error", file.display());
+        assert!(
+            scenario.sensors.gain_error >= 0.02,
+            "{}: the corpus needs 2 % gain error",
+            file.display()
+        );
         let mut decided = Vec::new();
         let truth = simulate_and_run(&scenario, &setup, |t, out| {
             if let Some(c) = out.step.command {
@@ -42,7 +46,12 @@ fn the_corpus_is_recognised() {
                 });
             }
         });
-        assert_eq!(before_first(&truth, &decided), 0, "{}: commands before any touch", file.display());
+        assert_eq!(
+            before_first(&truth, &decided),
+            0,
+            "{}: commands before any touch",
+            file.display()
+        );
         let verdicts = score(&truth, &decided);
         let mut file_exact = 0;
         for v in &verdicts {
@@ -73,7 +82,12 @@ fn the_corpus_is_recognised() {
                     }
                     if e.kind == "overload" {
                         let limit = e.t_over_35_n.expect("overloads pass 35 N");
-                        assert!(stop.t < limit, "episode {}: stopped at {} s, 35 N at {limit} s", e.index, stop.t);
+                        assert!(
+                            stop.t < limit,
+                            "episode {}: stopped at {} s, 35 N at {limit} s",
+                            e.index,
+                            stop.t
+                        );
                         highest_overload_n = highest_overload_n.max(stop.force_n);
                     }
                 }
@@ -96,10 +110,20 @@ fn the_corpus_is_recognised() {
         eprintln!("  miss: {f}");
     }
     assert!(total >= 300, "only {total} episodes");
-    assert_eq!(kinds.len(), 9, "all nine commands must be exercised: {kinds:?}");
-    assert!(noise_levels.len() >= 3, "three noise levels: {noise_levels:?}");
+    assert_eq!(
+        kinds.len(),
+        9,
+        "all nine commands must be exercised: {kinds:?}"
+    );
+    assert!(
+        noise_levels.len() >= 3,
+        "three noise levels: {noise_levels:?}"
+    );
     assert!(palms >= 30, "palm pushes: {palms}");
     assert_eq!(false_stops, 0);
-    assert!(slowest_slap_ms <= 3.0 + 1e-6, "a slap took {slowest_slap_ms} ms");
+    assert!(
+        slowest_slap_ms <= 3.0 + 1e-6,
+        "a slap took {slowest_slap_ms} ms"
+    );
     assert!(rate >= 0.99, "{:.2} % exact", rate * 100.0);
 }

@@ -41,7 +41,10 @@ fn contact_on(shell: &Shell, surface: usize, rng: &mut Rng) -> Option<(Vec3, Vec
 }
 
 fn check_layout(text: &str, per_surface: usize, seed: u64) {
-    let setup = NodeConfig::from_toml(text, "test").unwrap().validate().unwrap();
+    let setup = NodeConfig::from_toml(text, "test")
+        .unwrap()
+        .validate()
+        .unwrap();
     let errors = SensorErrors {
         noise_n: 0.0,
         bias_n: 0.0,
@@ -49,16 +52,25 @@ fn check_layout(text: &str, per_surface: usize, seed: u64) {
     };
     let sim = SimArmor::new(setup.solver.layout().clone(), setup.mass, errors, seed);
     let solver = WrenchSolver::new(setup.solver.layout().clone());
-    let est = ContactEstimator::new(setup.shell.clone(), setup.contact, *solver.noise_covariance());
+    let est = ContactEstimator::new(
+        setup.shell.clone(),
+        setup.contact,
+        *solver.noise_covariance(),
+    );
     let mut rng = Rng::seed(seed);
     let mut readings = vec![0.0; sim.channels()];
     for surface in 0..setup.shell.surfaces().len() {
         for _ in 0..per_surface {
-            let (p, f) = contact_on(&setup.shell, surface, &mut rng).expect("a point on every surface");
+            let (p, f) =
+                contact_on(&setup.shell, surface, &mut rng).expect("a point on every surface");
             sim.clean_readings(&Wrench::of_force_at(f, p), &mut readings);
             let e = est.estimate(&solver.wrench(&readings));
             let loc = e.located.expect("located");
-            assert!((loc.position - p).norm() < 1e-7, "surface {surface}: {:?} vs {p:?}", loc.position);
+            assert!(
+                (loc.position - p).norm() < 1e-7,
+                "surface {surface}: {:?} vs {p:?}",
+                loc.position
+            );
             assert_eq!(loc.surface, surface);
             assert!((e.force - f).norm() < 1e-9);
             assert!(e.flags.is_empty(), "{:?}", e.flags);
@@ -148,7 +160,12 @@ fn the_pipeline_gives_back_point_and_force_after_the_tare() {
     for k in 0..300 {
         let surface = k % shell.surfaces().len();
         let (p, f) = contact_on(&shell, surface, &mut rng).unwrap();
-        sim.readings(t, &[PointForce { point: p, force: f }], &motion, &mut readings);
+        sim.readings(
+            t,
+            &[PointForce { point: p, force: f }],
+            &motion,
+            &mut readings,
+        );
         let out = pipeline.process(t, &readings, &motion);
         t += 1e-3;
         let loc = out.contact.located.unwrap();

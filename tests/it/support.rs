@@ -47,11 +47,17 @@ pub struct Verdict<'a> {
 
 impl Verdict<'_> {
     pub fn exact(&self) -> bool {
-        self.got.iter().map(|d| d.command).eq(self.episode.expected.iter().copied())
+        self.got
+            .iter()
+            .map(|d| d.command)
+            .eq(self.episode.expected.iter().copied())
     }
 
     pub fn emergency(&self) -> Option<&Decided> {
-        self.got.iter().copied().find(|d| d.command == Command::EmergencyStop)
+        self.got
+            .iter()
+            .copied()
+            .find(|d| d.command == Command::EmergencyStop)
     }
 }
 
@@ -74,6 +80,24 @@ pub fn score<'a>(truth: &'a Truth, decided: &'a [Decided]) -> Vec<Verdict<'a>> {
 
 /// Commands recognised before the first episode's window.
 pub fn before_first(truth: &Truth, decided: &[Decided]) -> usize {
-    let first = truth.episodes.first().map_or(f64::INFINITY, |e| e.t_start - 0.05);
+    let first = truth
+        .episodes
+        .first()
+        .map_or(f64::INFINITY, |e| e.t_start - 0.05);
     decided.iter().filter(|d| d.t < first).count()
+}
+
+/// Path of a workspace binary. The test command builds them first
+/// (`cargo build --workspace --bins`, see README.md).
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    // target/<profile>/deps/it-<hash> -> target/<profile>/<name>
+    let dir = exe.parent().and_then(|d| d.parent()).unwrap();
+    let path = dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        path.exists(),
+        "{} is missing: build the binaries first with `cargo build --workspace --bins` (README.md)",
+        path.display()
+    );
+    path
 }

@@ -185,7 +185,11 @@ impl OnsetFit {
     /// Rough 1-sigma of the fitted start point, m: that of the weighted
     /// mean, doubled for the extrapolation to the first sample.
     fn start_sigma(&self) -> f64 {
-        if self.w > 0.0 { 2.0 / self.w.sqrt() } else { f64::INFINITY }
+        if self.w > 0.0 {
+            2.0 / self.w.sqrt()
+        } else {
+            f64::INFINITY
+        }
     }
 
     /// The fitted point at `t = 0` (the touch's first sample).
@@ -432,9 +436,23 @@ impl Recognizer {
             return;
         }
         let (axis_value, command) = if f.x.abs() >= f.z.abs() {
-            (f.x, if f.x < 0.0 { Command::FollowLeft } else { Command::FollowRight })
+            (
+                f.x,
+                if f.x < 0.0 {
+                    Command::FollowLeft
+                } else {
+                    Command::FollowRight
+                },
+            )
         } else {
-            (f.z, if f.z < 0.0 { Command::FollowDown } else { Command::FollowUp })
+            (
+                f.z,
+                if f.z < 0.0 {
+                    Command::FollowDown
+                } else {
+                    Command::FollowUp
+                },
+            )
         };
         if axis_value.abs() < p.following.min_dominance * mag {
             return;
@@ -460,7 +478,8 @@ impl Recognizer {
             // A touch that ended before it was placed is judged as a stroke
             // only if it started inside the area.
             let start = self.onset.start();
-            let inside = mode == Mode::Gesture || start.is_some_and(|s| p.definite_area.contains(&s));
+            let inside =
+                mode == Mode::Gesture || start.is_some_and(|s| p.definite_area.contains(&s));
             if inside {
                 match stroke::classify(&self.track, &p.stroke, &mut self.bins) {
                     Ok(s) => {

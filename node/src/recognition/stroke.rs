@@ -110,7 +110,10 @@ pub fn classify(
     let k = (n / 5).clamp(1, 3);
     let mean = |bs: &[[f64; 3]]| {
         let w: f64 = bs.iter().map(|b| b[2]).sum();
-        [bs.iter().map(|b| b[0] * b[2]).sum::<f64>() / w, bs.iter().map(|b| b[1] * b[2]).sum::<f64>() / w]
+        [
+            bs.iter().map(|b| b[0] * b[2]).sum::<f64>() / w,
+            bs.iter().map(|b| b[1] * b[2]).sum::<f64>() / w,
+        ]
     };
     let (start, end) = (mean(&bins[..k]), mean(&bins[n - k..]));
     let chord = [end[0] - start[0], end[1] - start[1]];
@@ -125,7 +128,9 @@ pub fn classify(
     let (lo, hi) = bins
         .iter()
         .map(|b| (b[0] - start[0]) * cu + (b[1] - start[1]) * cv)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s), hi.max(s)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
+            (lo.min(s), hi.max(s))
+        });
     let length = hi - lo;
     if length < params.min_length_m {
         return Err(Rejection::TooShort { length_m: length });
@@ -228,7 +233,11 @@ fn smooth(track: &[TrackPoint], width_s: f64, bins: &mut Vec<[f64; 3]>) {
 
 /// Resamples a polyline by arc length, translated by `origin` and scaled by
 /// `scale`.
-fn normalize_between(path: &[[f64; 2]], origin: [f64; 2], scale: f64) -> Option<[[f64; 2]; RESAMPLE]> {
+fn normalize_between(
+    path: &[[f64; 2]],
+    origin: [f64; 2],
+    scale: f64,
+) -> Option<[[f64; 2]; RESAMPLE]> {
     let seg = |i: usize| (path[i + 1][0] - path[i][0]).hypot(path[i + 1][1] - path[i][1]);
     let total: f64 = (0..path.len().saturating_sub(1)).map(seg).sum();
     if path.len() < 2 || total < 1e-12 || scale < 1e-12 {
@@ -244,7 +253,11 @@ fn normalize_between(path: &[[f64; 2]], origin: [f64; 2], scale: f64) -> Option<
             i += 1;
         }
         let len = seg(i);
-        let a = if len > 0.0 { ((target - walked) / len).clamp(0.0, 1.0) } else { 0.0 };
+        let a = if len > 0.0 {
+            ((target - walked) / len).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         *slot = [
             (path[i][0] + a * (path[i + 1][0] - path[i][0]) - origin[0]) / scale,
             (path[i][1] + a * (path[i + 1][1] - path[i][1]) - origin[1]) / scale,
@@ -326,7 +339,10 @@ mod tests {
         let mut rng = Rng::seed(5);
         let mut bins = Vec::new();
         let short = line([0.0, 0.0], [0.01, 0.0], 0.0005, &mut rng);
-        assert!(matches!(classify(&short, &params(), &mut bins), Err(Rejection::TooShort { .. })));
+        assert!(matches!(
+            classify(&short, &params(), &mut bins),
+            Err(Rejection::TooShort { .. })
+        ));
         let diagonal = line([0.0, 0.0], [0.03, 0.03], 0.0005, &mut rng);
         assert!(matches!(
             classify(&diagonal, &params(), &mut bins),
@@ -339,7 +355,10 @@ mod tests {
             p.t += 0.3;
         }
         l.extend(up);
-        assert!(matches!(classify(&l, &params(), &mut bins), Err(Rejection::NotStraight { .. })));
+        assert!(matches!(
+            classify(&l, &params(), &mut bins),
+            Err(Rejection::NotStraight { .. })
+        ));
     }
 
     #[test]
@@ -347,8 +366,13 @@ mod tests {
         let mut p = params();
         // A "hook": right then forward, recognised once it is a template.
         p.max_lateral_ratio = 1.0;
-        p.templates
-            .push(StrokeTemplate::new(Command::GoForward, vec![[0.0, 0.0], [1.0, 0.0], [1.0, -1.0]]).unwrap());
+        p.templates.push(
+            StrokeTemplate::new(
+                Command::GoForward,
+                vec![[0.0, 0.0], [1.0, 0.0], [1.0, -1.0]],
+            )
+            .unwrap(),
+        );
         let mut rng = Rng::seed(6);
         let mut track = line([0.0, 0.0], [0.04, 0.0], 0.0005, &mut rng);
         let mut down = line([0.04, 0.0], [0.04, -0.04], 0.0005, &mut rng);

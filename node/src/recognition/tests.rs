@@ -16,7 +16,10 @@ struct Run {
 
 fn run(scenario: &str) -> Run {
     let setup = NodeConfig::default().validate().unwrap();
-    let sim = Scenario::from_toml(scenario, "test").unwrap().plan(&setup).unwrap();
+    let sim = Scenario::from_toml(scenario, "test")
+        .unwrap()
+        .plan(&setup)
+        .unwrap();
     let mut pipeline = Pipeline::new(setup);
     let mut commands = Vec::new();
     let mut contact_samples = 0;
@@ -59,14 +62,19 @@ fn the_gentlest_slap_is_stopped_within_three_samples() {
     let (t, c) = r.commands[0];
     assert_eq!(c.cause, Some(EmergencyCause::ForceRate));
     let delay = t - r.truth.episodes[0].t_start;
-    assert!(delay <= 0.003 + 1e-9, "stopped {:.1} ms after onset", delay * 1e3);
+    assert!(
+        delay <= 0.003 + 1e-9,
+        "stopped {:.1} ms after onset",
+        delay * 1e3
+    );
     // The force was far below F_th: only the rate could catch it.
     assert!(c.force_n < 5.0);
 }
 
 #[test]
 fn a_slow_overload_is_stopped_on_force_before_35_newtons() {
-    let r = run("[[episode]]\nkind = \"overload\"\npoint_m = [0.0, 0.0, 0.107]\nrate_n_per_s = 30.0\n");
+    let r =
+        run("[[episode]]\nkind = \"overload\"\npoint_m = [0.0, 0.0, 0.107]\nrate_n_per_s = 30.0\n");
     assert_eq!(names(&r), vec![Command::EmergencyStop]);
     let (t, c) = r.commands[0];
     assert_eq!(c.cause, Some(EmergencyCause::Force));
@@ -76,8 +84,7 @@ fn a_slow_overload_is_stopped_on_force_before_35_newtons() {
 
 #[test]
 fn pushes_are_followed_in_their_direction_faster_when_harder() {
-    let r = run(
-        r#"
+    let r = run(r#"
         [[episode]]
         kind = "press"
         point_m = [0.1, 0.0, 0.05]
@@ -95,11 +102,15 @@ fn pushes_are_followed_in_their_direction_faster_when_harder() {
         kind = "press"
         point_m = [0.07, 0.02, 0.107]
         force_n = 4.0
-        "#,
-    );
+        "#);
     assert_eq!(
         names(&r),
-        vec![Command::FollowLeft, Command::FollowRight, Command::FollowUp, Command::FollowDown]
+        vec![
+            Command::FollowLeft,
+            Command::FollowRight,
+            Command::FollowUp,
+            Command::FollowDown
+        ]
     );
     let left = r.commands[0].1;
     assert_eq!(left.direction, Some(Vec3::new(-1.0, 0.0, 0.0)));
@@ -108,8 +119,7 @@ fn pushes_are_followed_in_their_direction_faster_when_harder() {
 
 #[test]
 fn a_palm_push_is_followed_like_a_finger() {
-    let r = run(
-        r#"
+    let r = run(r#"
         seed = 21
         [sensors]
         noise_n = 0.05
@@ -121,29 +131,25 @@ fn a_palm_push_is_followed_like_a_finger() {
         hold_s = 1.5
         palm_radius_m = 0.04
         palm_points = 6
-        "#,
-    );
+        "#);
     assert_eq!(names(&r), vec![Command::FollowLeft]);
 }
 
 #[test]
 fn emergency_outranks_following_at_any_time() {
-    let r = run(
-        r#"
+    let r = run(r#"
         [[episode]]
         kind = "overload"
         point_m = [0.1, 0.0, 0.05]
         direction = [-1.0, 0.0, 0.0]
         rate_n_per_s = 20.0
-        "#,
-    );
+        "#);
     assert_eq!(names(&r), vec![Command::FollowLeft, Command::EmergencyStop]);
 }
 
 #[test]
 fn strokes_in_the_area_are_gestures_and_outside_are_following() {
-    let r = run(
-        r#"
+    let r = run(r#"
         [[episode]]
         kind = "stroke"
         from_m = [0.01, 0.0, 0.107]
@@ -156,17 +162,18 @@ fn strokes_in_the_area_are_gestures_and_outside_are_following() {
         kind = "stroke"
         from_m = [0.06, 0.0, 0.107]
         to_m = [0.095, 0.0, 0.107]
-        "#,
+        "#);
+    assert_eq!(
+        names(&r),
+        vec![Command::MoveLeft, Command::GoForward, Command::FollowDown]
     );
-    assert_eq!(names(&r), vec![Command::MoveLeft, Command::GoForward, Command::FollowDown]);
     let s = r.commands[0].1.stroke.unwrap();
     assert!((s.length_m - 0.05).abs() < 0.01, "{}", s.length_m);
 }
 
 #[test]
 fn a_still_press_in_the_area_and_a_light_touch_mean_nothing() {
-    let r = run(
-        r#"
+    let r = run(r#"
         [[episode]]
         kind = "press"
         point_m = [0.005, 0.0, 0.107]
@@ -175,8 +182,7 @@ fn a_still_press_in_the_area_and_a_light_touch_mean_nothing() {
         kind = "press"
         point_m = [0.1, 0.0, 0.05]
         force_n = 0.3
-        "#,
-    );
+        "#);
     assert!(r.commands.is_empty(), "{:?}", r.commands);
 }
 
@@ -230,13 +236,26 @@ fn a_tilting_accelerating_arm_makes_no_phantom_contact() {
             acceleration,
         };
         sim.readings(t, &[], &motion, &mut readings);
-        if compensated.process(t, &readings, &motion).step.phase.is_some() {
+        if compensated
+            .process(t, &readings, &motion)
+            .step
+            .phase
+            .is_some()
+        {
             phantom += 1;
         }
-        if control.process(t, &readings, &Motion::at_rest()).step.phase.is_some() {
+        if control
+            .process(t, &readings, &Motion::at_rest())
+            .step
+            .phase
+            .is_some()
+        {
             control_contacts += 1;
         }
     }
     assert_eq!(phantom, 0);
-    assert!(control_contacts > 1000, "the control must see the tilt: {control_contacts}");
+    assert!(
+        control_contacts > 1000,
+        "the control must see the tilt: {control_contacts}"
+    );
 }

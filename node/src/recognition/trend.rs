@@ -111,7 +111,10 @@ mod tests {
     fn the_window_drops_old_samples() {
         let mut trend = Trend::new(0.003);
         for i in 0..10 {
-            trend.push(i as f64 * 1e-3, Vec3::new(if i < 6 { 50.0 } else { 0.0 }, 0.0, 0.0));
+            trend.push(
+                i as f64 * 1e-3,
+                Vec3::new(if i < 6 { 50.0 } else { 0.0 }, 0.0, 0.0),
+            );
         }
         // The last four samples (6..9) are all zero: no rate left.
         let fit = trend.push(0.010, Vec3::zeros());

@@ -99,7 +99,11 @@ impl SimArmor {
                 let ratio = errors.shear_stiffness_ratio.max(1e-3);
                 let ks: Vec<Mat3> = sensors
                     .iter()
-                    .map(|m| m.rotation * Mat3::from_diagonal(&Vec3::new(ratio, ratio, 1.0)) * m.rotation.transpose())
+                    .map(|m| {
+                        m.rotation
+                            * Mat3::from_diagonal(&Vec3::new(ratio, ratio, 1.0))
+                            * m.rotation.transpose()
+                    })
                     .collect();
                 // H x = w with x = (u, theta): the springs' total wrench.
                 let mut h = Mat6::zeros();
@@ -107,7 +111,8 @@ impl SimArmor {
                 for (m, k) in sensors.iter().zip(&ks) {
                     let mut a = nalgebra::Matrix3x6::<f64>::zeros();
                     a.fixed_view_mut::<3, 3>(0, 0).copy_from(&Mat3::identity());
-                    a.fixed_view_mut::<3, 3>(0, 3).copy_from(&-skew(&m.position));
+                    a.fixed_view_mut::<3, 3>(0, 3)
+                        .copy_from(&-skew(&m.position));
                     let f = k * a; // load for a unit (u, theta)
                     let px = skew(&m.position);
                     let mut rows = Mat6::zeros();
@@ -135,7 +140,11 @@ impl SimArmor {
                 let mut m = Mat3::identity();
                 for i in 0..3 {
                     for j in 0..3 {
-                        let s = if i == j { errors.gain_error } else { errors.cross_talk };
+                        let s = if i == j {
+                            errors.gain_error
+                        } else {
+                            errors.cross_talk
+                        };
                         m[(i, j)] += rng.normal() * s;
                     }
                 }
@@ -143,11 +152,21 @@ impl SimArmor {
             })
             .collect();
         let torque_scale = |c: usize| {
-            if matches!(layout, SensorLayout::SixAxis { .. }) && c >= 3 { 0.05 } else { 1.0 }
+            if matches!(layout, SensorLayout::SixAxis { .. }) && c >= 3 {
+                0.05
+            } else {
+                1.0
+            }
         };
-        let bias = (0..channels).map(|c| rng.normal() * errors.bias_n * torque_scale(c)).collect();
-        let drift = (0..channels).map(|c| rng.normal() * errors.drift_n_per_s * torque_scale(c)).collect();
-        let noise = (0..channels).map(|c| errors.noise_n * torque_scale(c)).collect();
+        let bias = (0..channels)
+            .map(|c| rng.normal() * errors.bias_n * torque_scale(c))
+            .collect();
+        let drift = (0..channels)
+            .map(|c| rng.normal() * errors.drift_n_per_s * torque_scale(c))
+            .collect();
+        let noise = (0..channels)
+            .map(|c| errors.noise_n * torque_scale(c))
+            .collect();
         SimArmor {
             layout,
             mass,
@@ -169,7 +188,9 @@ impl SimArmor {
 
     /// The error-free loads on the sensors for a total wrench on them.
     pub fn clean_readings(&self, w: &Wrench, out: &mut [f64]) {
-        let wv = nalgebra::Vector6::new(w.force.x, w.force.y, w.force.z, w.moment.x, w.moment.y, w.moment.z);
+        let wv = nalgebra::Vector6::new(
+            w.force.x, w.force.y, w.force.z, w.moment.x, w.moment.y, w.moment.z,
+        );
         match &self.layout {
             SensorLayout::ThreeAxis { .. } => {
                 for (block, share) in out.chunks_exact_mut(3).zip(&self.shares) {
@@ -195,11 +216,18 @@ impl SimArmor {
         }
         let mut clean = std::mem::take(&mut self.clean);
         self.clean_readings(&w, &mut clean);
-        for (b, (src, dst)) in clean.chunks_exact(3).zip(out.chunks_exact_mut(3)).enumerate() {
+        for (b, (src, dst)) in clean
+            .chunks_exact(3)
+            .zip(out.chunks_exact_mut(3))
+            .enumerate()
+        {
             let v = self.errors.mix[b] * Vec3::new(src[0], src[1], src[2]);
             for k in 0..3 {
                 let c = 3 * b + k;
-                dst[k] = v[k] + self.errors.bias[c] + self.errors.drift[c] * t + self.rng.normal() * self.errors.noise[c];
+                dst[k] = v[k]
+                    + self.errors.bias[c]
+                    + self.errors.drift[c] * t
+                    + self.rng.normal() * self.errors.noise[c];
             }
         }
         self.clean = clean;

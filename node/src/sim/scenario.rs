@@ -356,10 +356,16 @@ impl Scenario {
             message,
         };
         if !(self.rate_hz.is_finite() && self.rate_hz >= 50.0 && self.rate_hz <= 100_000.0) {
-            return Err(invalid("rate_hz", format!("must be within 50..100000 Hz, got {}", self.rate_hz)));
+            return Err(invalid(
+                "rate_hz",
+                format!("must be within 50..100000 Hz, got {}", self.rate_hz),
+            ));
         }
         if !(self.lead_in_s >= 0.3 && self.lead_in_s.is_finite()) {
-            return Err(invalid("lead_in_s", "must be at least 0.3 s: the tare needs an untouched start".into()));
+            return Err(invalid(
+                "lead_in_s",
+                "must be at least 0.3 s: the tare needs an untouched start".into(),
+            ));
         }
         if !(self.gap_s >= 0.05 && self.gap_s.is_finite()) {
             return Err(invalid("gap_s", "must be at least 0.05 s".into()));
@@ -373,11 +379,17 @@ impl Scenario {
             ("sensors.drift_n_per_s", e.drift_n_per_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(invalid(name, format!("must be finite and non-negative, got {v}")));
+                return Err(invalid(
+                    name,
+                    format!("must be finite and non-negative, got {v}"),
+                ));
             }
         }
         if !(e.shear_stiffness_ratio.is_finite() && e.shear_stiffness_ratio > 0.0) {
-            return Err(invalid("sensors.shear_stiffness_ratio", "must be positive".into()));
+            return Err(invalid(
+                "sensors.shear_stiffness_ratio",
+                "must be positive".into(),
+            ));
         }
         let shell = &setup.shell;
         let mut rng = Rng::seed(self.seed);
@@ -421,10 +433,19 @@ impl Scenario {
                 t_over_25_n: first_25.map(|x| t + x),
                 t_over_35_n: first_35.map(|x| t + x),
             };
-            planned.push(Planned { touch, t0: t, truth });
+            planned.push(Planned {
+                touch,
+                t0: t,
+                truth,
+            });
             t += duration + self.gap_s;
         }
-        let armor = SimArmor::new(setup.solver.layout().clone(), setup.mass, self.sensors, self.seed ^ 0xA5A5_5A5A);
+        let armor = SimArmor::new(
+            setup.solver.layout().clone(),
+            setup.mass,
+            self.sensors,
+            self.seed ^ 0xA5A5_5A5A,
+        );
         Ok(Simulation {
             planned,
             armor,
@@ -467,7 +488,9 @@ impl Simulation {
         for k in 0..n {
             let t = k as f64 / self.rate_hz;
             contacts.clear();
-            while next < self.planned.len() && t > self.planned[next].t0 + self.planned[next].touch.duration() {
+            while next < self.planned.len()
+                && t > self.planned[next].t0 + self.planned[next].touch.duration()
+            {
                 next += 1;
             }
             if let Some(p) = self.planned.get(next) {
@@ -512,7 +535,9 @@ impl Touch {
 
     fn start_point(&self) -> Vec3 {
         match self {
-            Touch::Press { point, .. } | Touch::Slap { point, .. } | Touch::Overload { point, .. } => *point,
+            Touch::Press { point, .. }
+            | Touch::Slap { point, .. }
+            | Touch::Overload { point, .. } => *point,
             Touch::Stroke { from, .. } => *from,
         }
     }
@@ -526,14 +551,18 @@ impl Touch {
             Touch::Press { force, .. } => *force,
             Touch::Slap { peak, .. } | Touch::Overload { peak, .. } => *peak,
             Touch::Stroke {
-                normal_force, friction, ..
+                normal_force,
+                friction,
+                ..
             } => normal_force * (1.0 + friction * friction).sqrt(),
         }
     }
 
     fn hold(&self) -> Option<(f64, f64)> {
         match self {
-            Touch::Press { ramp, hold, palm, .. } if palm.is_empty() => Some((*ramp, ramp + hold)),
+            Touch::Press {
+                ramp, hold, palm, ..
+            } if palm.is_empty() => Some((*ramp, ramp + hold)),
             _ => None,
         }
     }
@@ -541,7 +570,9 @@ impl Touch {
     /// The magnitude of the total force at `t` (since the episode's start).
     fn magnitude(&self, t: f64) -> f64 {
         match self {
-            Touch::Press { force, ramp, hold, .. } => {
+            Touch::Press {
+                force, ramp, hold, ..
+            } => {
                 if t < *ramp {
                     force * raised_cosine(t / ramp)
                 } else if t < ramp + hold {
@@ -559,7 +590,11 @@ impl Touch {
             }
             Touch::Overload { rate, peak, .. } => {
                 let up = peak / rate;
-                if t < up { rate * t } else { (peak - rate * (t - up)).max(0.0) }
+                if t < up {
+                    rate * t
+                } else {
+                    (peak - rate * (t - up)).max(0.0)
+                }
             }
             Touch::Stroke { .. } => self.peak(),
         }
@@ -568,7 +603,12 @@ impl Touch {
     /// The point forces at `t` since the episode's start.
     fn contacts(&self, t: f64, shell: &Shell, out: &mut Vec<PointForce>) {
         match self {
-            Touch::Press { point, dir, palm, .. } | Touch::Overload { point, dir, palm, .. } => {
+            Touch::Press {
+                point, dir, palm, ..
+            }
+            | Touch::Overload {
+                point, dir, palm, ..
+            } => {
                 let f = self.magnitude(t);
                 spread(*point, *dir, f, palm, t, out);
             }
@@ -612,7 +652,8 @@ impl Touch {
                 // pre-sliding law, as in Dahl's model) instead of stepping
                 // to mu N, which would be an impact no finger makes.
                 let travelled = (to - from).norm() * s;
-                let tangential = along * (friction * normal * (1.0 - (-travelled / PRESLIDING_M).exp()));
+                let tangential =
+                    along * (friction * normal * (1.0 - (-travelled / PRESLIDING_M).exp()));
                 out.push(PointForce {
                     point: p,
                     force: -n * normal + tangential,
@@ -625,7 +666,10 @@ impl Touch {
 /// A force of magnitude `f` along `dir` at `point`, or spread over a palm.
 fn spread(point: Vec3, dir: Vec3, f: f64, palm: &[PalmPoint], t: f64, out: &mut Vec<PointForce>) {
     if palm.is_empty() {
-        out.push(PointForce { point, force: dir * f });
+        out.push(PointForce {
+            point,
+            force: dir * f,
+        });
         return;
     }
     let shares: Vec<f64> = palm
@@ -635,8 +679,16 @@ fn spread(point: Vec3, dir: Vec3, f: f64, palm: &[PalmPoint], t: f64, out: &mut 
     let total: f64 = shares.iter().sum();
     // Scale so that the resultant's magnitude is `f` even though the
     // contacts do not push exactly the same way.
-    let resultant: Vec3 = palm.iter().zip(&shares).map(|(p, s)| p.dir * (s / total)).sum();
-    let scale = if resultant.norm() > 1e-9 { f / resultant.norm() } else { 0.0 };
+    let resultant: Vec3 = palm
+        .iter()
+        .zip(&shares)
+        .map(|(p, s)| p.dir * (s / total))
+        .sum();
+    let scale = if resultant.norm() > 1e-9 {
+        f / resultant.norm()
+    } else {
+        0.0
+    };
     for (p, s) in palm.iter().zip(&shares) {
         out.push(PointForce {
             point: p.point,
@@ -670,7 +722,11 @@ fn intent(touch: &Touch, setup: &NodeSetup) -> Vec<Command> {
     let in_area = area.contains(&touch.start_point());
     let follow = |dir: &Vec3| {
         if dir.x.abs() >= dir.z.abs() {
-            if dir.x < 0.0 { Command::FollowLeft } else { Command::FollowRight }
+            if dir.x < 0.0 {
+                Command::FollowLeft
+            } else {
+                Command::FollowRight
+            }
         } else if dir.z < 0.0 {
             Command::FollowDown
         } else {
@@ -701,7 +757,11 @@ fn intent(touch: &Touch, setup: &NodeSetup) -> Vec<Command> {
             let [u0, v0] = area.uv(from);
             let (du, dv) = (u - u0, v - v0);
             vec![if du.abs() >= dv.abs() {
-                if du < 0.0 { Command::MoveLeft } else { Command::MoveRight }
+                if du < 0.0 {
+                    Command::MoveLeft
+                } else {
+                    Command::MoveRight
+                }
             } else if dv < 0.0 {
                 Command::GoForward
             } else {
@@ -735,7 +795,12 @@ fn inward(shell: &Shell, p: &Vec3) -> Vec3 {
     -shell.surfaces()[k].outward_normal(p)
 }
 
-fn direction(shell: &Shell, point: &Vec3, dir: Option<[f64; 3]>, field: &str) -> Result<Vec3, ScenarioError> {
+fn direction(
+    shell: &Shell,
+    point: &Vec3,
+    dir: Option<[f64; 3]>,
+    field: &str,
+) -> Result<Vec3, ScenarioError> {
     let Some(d) = dir else {
         return Ok(inward(shell, point));
     };
@@ -789,7 +854,14 @@ fn resolve(
             let point = on_shell(shell, *point_m, &f("point_m"))?;
             let dir = direction(shell, &point, *d, &f("direction"))?;
             let palm = if *palm_radius_m > 0.0 {
-                make_palm(shell, point, dir, *palm_radius_m, (*palm_points).max(2), rng)
+                make_palm(
+                    shell,
+                    point,
+                    dir,
+                    *palm_radius_m,
+                    (*palm_points).max(2),
+                    rng,
+                )
             } else {
                 Vec::new()
             };
@@ -842,7 +914,8 @@ fn resolve(
                     message: "a stroke needs distinct ends".into(),
                 });
             }
-            if !(dwell_s.is_finite() && *dwell_s >= 0.0) || !(wobble_m.is_finite() && *wobble_m >= 0.0) {
+            if !(dwell_s.is_finite() && *dwell_s >= 0.0 && wobble_m.is_finite() && *wobble_m >= 0.0)
+            {
                 return Err(ScenarioError::Invalid {
                     field: f("dwell_s"),
                     message: "dwell_s and wobble_m must be finite and non-negative".into(),
@@ -899,7 +972,14 @@ fn resolve(
 
 /// Contacts of a palm centred at `center`: points within `radius` on the
 /// same surface, each pushing within about 10 degrees of `dir`.
-fn make_palm(shell: &Shell, center: Vec3, dir: Vec3, radius: f64, n: usize, rng: &mut Rng) -> Vec<PalmPoint> {
+fn make_palm(
+    shell: &Shell,
+    center: Vec3,
+    dir: Vec3,
+    radius: f64,
+    n: usize,
+    rng: &mut Rng,
+) -> Vec<PalmPoint> {
     let (_, k) = shell.signed_distance(&center);
     let normal = shell.surfaces()[k].outward_normal(&center);
     let e1 = crate::shell::any_perpendicular(&normal);
@@ -930,7 +1010,13 @@ fn make_palm(shell: &Shell, center: Vec3, dir: Vec3, radius: f64, n: usize, rng:
 
 /// A random point on the named surface, at least `margin` inside its edges,
 /// accepted by `keep`.
-fn point_on(shell: &Shell, surface: &str, margin: f64, rng: &mut Rng, keep: impl Fn(&Vec3) -> bool) -> Option<Vec3> {
+fn point_on(
+    shell: &Shell,
+    surface: &str,
+    margin: f64,
+    rng: &mut Rng,
+    keep: impl Fn(&Vec3) -> bool,
+) -> Option<Vec3> {
     let k = shell.surface_index(surface)?;
     for _ in 0..10_000 {
         let dir = rng.unit_vector();
@@ -982,14 +1068,24 @@ fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng) -> Option
     let area = &setup.recognition.definite_area;
     let outside_area = |p: &Vec3| {
         let r = p - area.center;
-        (r - area.normal * r.dot(&area.normal)).norm() > area.radius_m + 0.02 || r.dot(&area.normal).abs() > 0.02
+        (r - area.normal * r.dot(&area.normal)).norm() > area.radius_m + 0.02
+            || r.dot(&area.normal).abs() > 0.02
     };
     let pick = |all: &[Command], rng: &mut Rng| -> Command {
-        let list = if batch.commands.is_empty() { all } else { &batch.commands[..] };
+        let list = if batch.commands.is_empty() {
+            all
+        } else {
+            &batch.commands[..]
+        };
         let _ = rng;
         list[k % list.len()]
     };
-    let follows = [Command::FollowLeft, Command::FollowRight, Command::FollowUp, Command::FollowDown];
+    let follows = [
+        Command::FollowLeft,
+        Command::FollowRight,
+        Command::FollowUp,
+        Command::FollowDown,
+    ];
     let faces = ["right", "left", "back", "front", "top", "bottom"];
     match batch.kind {
         BatchKind::Follow | BatchKind::Overload => {
@@ -997,9 +1093,15 @@ fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng) -> Option
             let (face, axis) = follow_face(c)?;
             let palm = rng.unit() < batch.palm_fraction;
             let radius = if palm { rng.uniform(0.02, 0.03) } else { 0.0 };
-            let point = point_on(shell, face, 0.01 + radius * 0.7, rng, |p| outside_area(p) && (!palm || p.x.abs() > 0.06 || face != "top"))?;
+            let point = point_on(shell, face, 0.01 + radius * 0.7, rng, |p| {
+                outside_area(p) && (!palm || p.x.abs() > 0.06 || face != "top")
+            })?;
             let dir = jittered(axis, batch.angle_jitter_deg, rng);
-            let palm = if palm { make_palm(shell, point, dir, radius, 5, rng) } else { Vec::new() };
+            let palm = if palm {
+                make_palm(shell, point, dir, radius, 5, rng)
+            } else {
+                Vec::new()
+            };
             Some(if batch.kind == BatchKind::Follow {
                 Touch::Press {
                     point,
@@ -1020,7 +1122,12 @@ fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng) -> Option
             })
         }
         BatchKind::Stroke => {
-            let gestures = [Command::MoveLeft, Command::MoveRight, Command::GoForward, Command::GoBackward];
+            let gestures = [
+                Command::MoveLeft,
+                Command::MoveRight,
+                Command::GoForward,
+                Command::GoBackward,
+            ];
             let c = pick(&gestures, rng);
             let (axis, len) = match c {
                 Command::MoveLeft => (-area.u_axis, rng.uniform(0.03, 0.06)),
@@ -1032,7 +1139,9 @@ fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng) -> Option
             let r = 0.012 * rng.unit().sqrt();
             let a = rng.uniform(0.0, 2.0 * PI);
             let from = area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin());
-            let angle = rng.uniform(-batch.angle_jitter_deg, batch.angle_jitter_deg).to_radians();
+            let angle = rng
+                .uniform(-batch.angle_jitter_deg, batch.angle_jitter_deg)
+                .to_radians();
             let dir = axis * angle.cos() + area.normal.cross(&axis) * angle.sin();
             let (to, _) = shell.project_to_surface(from + dir * len);
             if shell.signed_distance(&(from + dir * len)).0.abs() > 1e-6 {
@@ -1105,7 +1214,10 @@ mod tests {
             kind = "slap"
             point_m = [0.0, 0.0, 0.107]
         "#;
-        let sim = Scenario::from_toml(text, "t").unwrap().plan(&setup).unwrap();
+        let sim = Scenario::from_toml(text, "t")
+            .unwrap()
+            .plan(&setup)
+            .unwrap();
         let truth = sim.run(|_, _| {});
         let e = &truth.episodes;
         assert_eq!(e.len(), 2);
@@ -1119,10 +1231,16 @@ mod tests {
     fn bad_episodes_are_named() {
         let setup = NodeConfig::default().validate().unwrap();
         let off = "[[episode]]\nkind = \"press\"\npoint_m = [0.0, 0.0, 0.3]\n";
-        let err = Scenario::from_toml(off, "t").unwrap().plan(&setup).unwrap_err();
+        let err = Scenario::from_toml(off, "t")
+            .unwrap()
+            .plan(&setup)
+            .unwrap_err();
         assert!(err.to_string().starts_with("episode[0].point_m"), "{err}");
         let outward = "[[episode]]\nkind = \"slap\"\npoint_m = [0.0, 0.0, 0.107]\ndirection = [0.0, 0.0, 1.0]\n";
-        let err = Scenario::from_toml(outward, "t").unwrap().plan(&setup).unwrap_err();
+        let err = Scenario::from_toml(outward, "t")
+            .unwrap()
+            .plan(&setup)
+            .unwrap_err();
         assert!(err.to_string().contains("push into the shell"), "{err}");
         let unknown = "[[episode]]\nkind = \"tickle\"\n";
         assert!(Scenario::from_toml(unknown, "t").is_err());
@@ -1134,11 +1252,15 @@ mod tests {
         let text = "seed = 9\n[[batch]]\nkind = \"follow\"\ncount = 8\npalm_fraction = 0.5\n[[batch]]\nkind = \"stroke\"\ncount = 8\n";
         let run = || {
             let mut rows = Vec::new();
-            let truth = Scenario::from_toml(text, "t").unwrap().plan(&setup).unwrap().run(|t, r| {
-                if rows.len() < 5000 {
-                    rows.push((t, r.to_vec()));
-                }
-            });
+            let truth = Scenario::from_toml(text, "t")
+                .unwrap()
+                .plan(&setup)
+                .unwrap()
+                .run(|t, r| {
+                    if rows.len() < 5000 {
+                        rows.push((t, r.to_vec()));
+                    }
+                });
             (truth, rows)
         };
         let (a, ra) = run();
