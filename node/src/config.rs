@@ -194,6 +194,7 @@ pub struct RecognitionConfig {
     pub emergency_force_n: f64,
     pub emergency_force_rate_n_per_s: f64,
     pub force_rate_window_s: f64,
+    pub command_force_n: f64,
     pub onset_s: f64,
     pub onset_max_s: f64,
     pub onset_sigma_m: f64,
@@ -213,6 +214,7 @@ impl Default for RecognitionConfig {
             emergency_force_n: 25.0,
             emergency_force_rate_n_per_s: 400.0,
             force_rate_window_s: 0.003,
+            command_force_n: 0.8,
             onset_s: 0.03,
             onset_max_s: 0.08,
             onset_sigma_m: 0.003,
@@ -723,6 +725,15 @@ impl NodeConfig {
                 "longer than 50 ms would blur the slap an emergency must catch".into(),
             );
         }
+        if !(r.command_force_n.is_finite() && r.command_force_n >= r.contact_threshold_n) {
+            v.problem(
+                "recognition.command_force_n",
+                format!(
+                    "must be at least contact_threshold_n ({} N)",
+                    r.contact_threshold_n
+                ),
+            );
+        }
         v.positive("recognition.onset_s", r.onset_s, false);
         v.positive("recognition.onset_sigma_m", r.onset_sigma_m, false);
         if !(r.onset_max_s.is_finite() && r.onset_max_s >= r.onset_s) {
@@ -833,6 +844,7 @@ impl NodeConfig {
             emergency_force_n: r.emergency_force_n,
             emergency_force_rate_n_per_s: r.emergency_force_rate_n_per_s,
             force_rate_window_s: r.force_rate_window_s,
+            command_force_n: r.command_force_n,
             onset_s: r.onset_s,
             onset_max_s: r.onset_max_s,
             onset_sigma_m: r.onset_sigma_m,

@@ -121,6 +121,10 @@ pub fn lines<'a>(t: f64, out: &Output, pipeline: &'a Pipeline) -> impl Iterator<
 
 fn describe(r: Rejection) -> (&'static str, String) {
     match r {
+        Rejection::TooLight { peak_n } => (
+            "too_light",
+            format!("the touch peaked at {peak_n:.2} N, below the command force"),
+        ),
         Rejection::TooFewPoints => (
             "too_few_points",
             "the touch was too brief to draw a stroke".into(),

@@ -2,7 +2,7 @@
 //! machine fed one sample at a time, with time passed in.
 //!
 //! ```text
-//!            every sample: |F| > F_th or |dF/dt| > dF_th ──> emergency_stop
+//!            every sample: |F| > F_th or d|F|/dt > dF_th ──> emergency_stop
 //!                          (outranks everything, any time in a touch)
 //! idle ──|F| > F_contact for debounce──> onset ──(where did it start?)──┐
 //!  ^                                                                    │
@@ -98,10 +98,15 @@ pub struct RecognitionParams {
     pub force_filter_s: f64,
     /// Emergency when |F| exceeds this, N.
     pub emergency_force_n: f64,
-    /// Emergency when |dF/dt| exceeds this, N/s.
+    /// Emergency when |F| grows faster than this, N/s (the rate of the
+    /// magnitude: an impact makes the force grow, friction turning the
+    /// force sideways as a stroke starts does not).
     pub emergency_force_rate_n_per_s: f64,
-    /// Window of the line fit that gives F and dF/dt for the emergency test, s.
+    /// Window of the line fit that gives |F| and its rate for the emergency test, s.
     pub force_rate_window_s: f64,
+    /// Following and strokes need the filtered |F| to reach this, N: a
+    /// touch hovering at the contact threshold commands nothing.
+    pub command_force_n: f64,
     /// How long the start of a touch is observed at least to place it, s.
     pub onset_s: f64,
     /// ... and longer, up to `onset_max_s`, until the start point's 1-sigma
@@ -121,7 +126,7 @@ pub struct CommandEvent {
     pub cause: Option<EmergencyCause>,
     /// |F| when decided, N.
     pub force_n: f64,
-    /// |dF/dt| when decided, N/s.
+    /// d|F|/dt when decided, N/s.
     pub force_rate_n_per_s: f64,
     /// For following: unit direction of motion, armor frame.
     pub direction: Option<Vec3>,
@@ -141,7 +146,7 @@ pub struct Step {
     pub command: Option<CommandEvent>,
     /// While following: the current speed, m/s.
     pub follow_speed_mps: Option<f64>,
-    /// Smoothed |F| and |dF/dt| (the emergency test's inputs).
+    /// Smoothed |F| and d|F|/dt (the emergency test's inputs).
     pub force_n: f64,
     pub force_rate_n_per_s: f64,
     /// A stroke rejected at the end of this touch, and why.
@@ -221,6 +226,8 @@ pub struct Recognizer {
     /// The touch in progress: its first sample's time and its mode.
     touch: Option<(f64, Mode)>,
     onset: OnsetFit,
+    /// Largest filtered |F| of the touch in progress, N.
+    peak_n: f64,
     track: Vec<TrackPoint>,
     bins: Vec<[f64; 3]>,
 }
@@ -239,6 +246,7 @@ impl Recognizer {
             below_since: None,
             touch: None,
             onset: OnsetFit::default(),
+            peak_n: 0.0,
             track: Vec::with_capacity(4096),
             bins: Vec::with_capacity(512),
         }
@@ -283,8 +291,8 @@ impl Recognizer {
         };
         self.lpf += (est.force - self.lpf) * alpha;
         let fit = self.trend.push(t, est.force);
-        let force_n = fit.value.norm();
-        let rate = fit.rate.norm();
+        let force_n = fit.magnitude;
+        let rate = fit.magnitude_rate;
         let lpf_n = self.lpf.norm();
         let mut step = Step {
             force_n,
@@ -336,6 +344,7 @@ impl Recognizer {
                     self.touch = Some((since, Mode::Onset));
                     self.below_since = None;
                     self.onset = OnsetFit::default();
+                    self.peak_n = lpf_n;
                     self.track.clear();
                     step.phase = Some(ContactPhase::Start);
                     self.observe(t, since, est, &mut step);
@@ -356,6 +365,7 @@ impl Recognizer {
             self.below_since = None;
         }
         step.phase = Some(ContactPhase::Update);
+        self.peak_n = self.peak_n.max(lpf_n);
         self.observe(t, t0, est, &mut step);
         step
     }
@@ -432,7 +442,7 @@ impl Recognizer {
         let p = &self.params;
         let f = self.lpf;
         let mag = f.norm();
-        if mag <= p.contact_threshold_n {
+        if mag < p.command_force_n {
             return;
         }
         let (axis_value, command) = if f.x.abs() >= f.z.abs() {
@@ -480,7 +490,11 @@ impl Recognizer {
             let start = self.onset.start();
             let inside =
                 mode == Mode::Gesture || start.is_some_and(|s| p.definite_area.contains(&s));
-            if inside {
+            if inside && self.peak_n < p.command_force_n {
+                step.rejection = Some(Rejection::TooLight {
+                    peak_n: self.peak_n,
+                });
+            } else if inside {
                 match stroke::classify(&self.track, &p.stroke, &mut self.bins) {
                     Ok(s) => {
                         step.command = Some(CommandEvent {

@@ -63,11 +63,24 @@ pub struct StrokeParams {
 /// Why a stroke was not recognised.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Rejection {
+    /// The touch never pressed hard enough to command anything.
+    TooLight {
+        peak_n: f64,
+    },
     TooFewPoints,
-    TooShort { length_m: f64 },
-    NotStraight { lateral_ratio: f64 },
-    NoTemplate { distance: f64 },
-    Ambiguous { best: Command, runner_up: Command },
+    TooShort {
+        length_m: f64,
+    },
+    NotStraight {
+        lateral_ratio: f64,
+    },
+    NoTemplate {
+        distance: f64,
+    },
+    Ambiguous {
+        best: Command,
+        runner_up: Command,
+    },
 }
 
 /// A recognised stroke.

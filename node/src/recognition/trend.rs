@@ -5,8 +5,14 @@
 //! emergency threshold. Fitting a line to the last few milliseconds cuts that
 //! to about 40 N/s (4 samples) while a slap's rising edge still shows within
 //! 2-3 samples; a first-order low-pass of the same lag would blur the edge.
+//!
+//! The fit runs on the force vector and on its magnitude together: the
+//! emergency test uses the rate of the magnitude (an impact makes the force
+//! grow), which a finger's friction building up sideways as a stroke starts
+//! barely moves, while it can swing the vector by over 400 N/s.
 
 use crate::math::Vec3;
+use nalgebra::Vector4;
 
 /// Ring capacity; the window is expected to hold a handful of samples.
 const CAP: usize = 64;
@@ -15,7 +21,8 @@ const CAP: usize = 64;
 pub struct Trend {
     window_s: f64,
     times: [f64; CAP],
-    values: [Vec3; CAP],
+    /// (Fx, Fy, Fz, |F|).
+    values: [Vector4<f64>; CAP],
     /// Index of the newest sample.
     head: usize,
     len: usize,
@@ -28,6 +35,21 @@ pub struct Fit {
     pub value: Vec3,
     /// Slope, N/s.
     pub rate: Vec3,
+    /// Fitted |F| at the newest sample's time, N.
+    pub magnitude: f64,
+    /// Slope of |F|, N/s (positive when the force grows).
+    pub magnitude_rate: f64,
+}
+
+impl Fit {
+    fn from(value: Vector4<f64>, rate: Vector4<f64>) -> Fit {
+        Fit {
+            value: value.xyz(),
+            rate: rate.xyz(),
+            magnitude: value.w,
+            magnitude_rate: rate.w,
+        }
+    }
 }
 
 impl Trend {
@@ -35,7 +57,7 @@ impl Trend {
         Trend {
             window_s,
             times: [0.0; CAP],
-            values: [Vec3::zeros(); CAP],
+            values: [Vector4::zeros(); CAP],
             head: CAP - 1,
             len: 0,
         }
@@ -49,6 +71,7 @@ impl Trend {
     pub fn push(&mut self, t: f64, f: Vec3) -> Fit {
         self.head = (self.head + 1) % CAP;
         self.times[self.head] = t;
+        let f = Vector4::new(f.x, f.y, f.z, f.norm());
         self.values[self.head] = f;
         self.len = (self.len + 1).min(CAP);
         // Samples within the window, newest first.
@@ -61,7 +84,7 @@ impl Trend {
             n += 1;
         }
         self.len = n.max(1);
-        let (mut st, mut sf) = (0.0, Vec3::zeros());
+        let (mut st, mut sf) = (0.0, Vector4::zeros());
         for k in 0..n {
             let i = (self.head + CAP - k) % CAP;
             st += self.times[i] - t;
@@ -69,7 +92,7 @@ impl Trend {
         }
         let nf = n as f64;
         let (tm, fm) = (st / nf, sf / nf);
-        let (mut stt, mut stf) = (0.0, Vec3::zeros());
+        let (mut stt, mut stf) = (0.0, Vector4::zeros());
         for k in 0..n {
             let i = (self.head + CAP - k) % CAP;
             let dt = self.times[i] - t - tm;
@@ -77,16 +100,10 @@ impl Trend {
             stf += (self.values[i] - fm) * dt;
         }
         if stt <= 1e-18 {
-            return Fit {
-                value: f,
-                rate: Vec3::zeros(),
-            };
+            return Fit::from(f, Vector4::zeros());
         }
         let rate = stf / stt;
-        Fit {
-            value: fm - rate * tm,
-            rate,
-        }
+        Fit::from(fm - rate * tm, rate)
     }
 }
 
@@ -105,6 +122,33 @@ mod tests {
         let fit = fit.unwrap();
         assert!((fit.rate - Vec3::new(100.0, -50.0, 0.0)).norm() < 1e-9);
         assert!((fit.value - Vec3::new(0.9, -0.45, 2.0)).norm() < 1e-12);
+        // |F| = sqrt(12500 t^2 + 4) is nearly linear over 3 ms.
+        let slope = (fit.value.norm() - Vec3::new(0.8, -0.4, 2.0).norm()) / 1e-3;
+        assert!(
+            (fit.magnitude_rate - slope).abs() < 0.5,
+            "{} vs {slope}",
+            fit.magnitude_rate
+        );
+    }
+
+    #[test]
+    fn friction_swinging_the_force_sideways_barely_moves_the_magnitude() {
+        let mut trend = Trend::new(0.003);
+        let mut worst: f64 = 0.0;
+        for i in 0..20 {
+            // 3 N pressing down; from sample 10 on, 1.5 N of friction appears at once.
+            let side = if i >= 10 { 1.5 } else { 0.0 };
+            let fit = trend.push(i as f64 * 1e-3, Vec3::new(side, 0.0, -3.0));
+            worst = worst.max(fit.magnitude_rate);
+            if i == 11 {
+                assert!(
+                    fit.rate.norm() > 400.0,
+                    "the vector rate does see it: {}",
+                    fit.rate.norm()
+                );
+            }
+        }
+        assert!(worst < 200.0, "magnitude rate {worst}");
     }
 
     #[test]

@@ -123,6 +123,10 @@ pub enum EpisodeSpec {
         wobble_m: f64,
         #[serde(default = "default_friction")]
         friction: f64,
+        /// Travel over which friction builds up (skin shearing before it
+        /// slides), m; 0 is plain Coulomb friction, a step as motion starts.
+        #[serde(default = "default_presliding")]
+        presliding_m: f64,
         #[serde(default)]
         expect: Option<Vec<Command>>,
     },
@@ -175,6 +179,9 @@ fn default_stroke_ramp() -> f64 {
 fn default_friction() -> f64 {
     0.3
 }
+fn default_presliding() -> f64 {
+    0.001
+}
 fn default_overload_rate() -> f64 {
     40.0
 }
@@ -223,6 +230,9 @@ pub struct BatchSpec {
     /// Largest angle between a push or stroke and its axis, degrees.
     #[serde(default = "default_jitter")]
     pub angle_jitter_deg: f64,
+    /// For strokes: the friction build-up travel (0: a Coulomb step), m.
+    #[serde(default = "default_presliding")]
+    pub presliding_m: f64,
 }
 
 fn default_jitter() -> f64 {
@@ -296,6 +306,7 @@ enum Touch {
         ramp: f64,
         wobble: f64,
         friction: f64,
+        presliding: f64,
     },
     Overload {
         point: Vec3,
@@ -332,9 +343,6 @@ pub struct Simulation {
     end_t: f64,
     seed: u64,
 }
-
-/// Travel over which a finger's friction builds up, m.
-const PRESLIDING_M: f64 = 0.001;
 
 fn raised_cosine(x: f64) -> f64 {
     let x = x.clamp(0.0, 1.0);
@@ -625,6 +633,7 @@ impl Touch {
                 ramp,
                 wobble,
                 friction,
+                presliding,
             } => {
                 let travel = (to - from).norm() / speed;
                 let move_start = ramp + dwell;
@@ -652,8 +661,14 @@ impl Touch {
                 // pre-sliding law, as in Dahl's model) instead of stepping
                 // to mu N, which would be an impact no finger makes.
                 let travelled = (to - from).norm() * s;
-                let tangential =
-                    along * (friction * normal * (1.0 - (-travelled / PRESLIDING_M).exp()));
+                let built = if *presliding > 0.0 {
+                    1.0 - (-travelled / presliding).exp()
+                } else if travelled > 0.0 {
+                    1.0
+                } else {
+                    0.0
+                };
+                let tangential = along * (friction * normal * built);
                 out.push(PointForce {
                     point: p,
                     force: -n * normal + tangential,
@@ -904,6 +919,7 @@ fn resolve(
             ramp_s,
             wobble_m,
             friction,
+            presliding_m,
             expect,
         } => {
             let from = on_shell(shell, *from_m, &f("from_m"))?;
@@ -927,6 +943,12 @@ fn resolve(
                     message: "must be within 0..1.5".into(),
                 });
             }
+            if !(presliding_m.is_finite() && *presliding_m >= 0.0) {
+                return Err(ScenarioError::Invalid {
+                    field: f("presliding_m"),
+                    message: "must be finite and non-negative".into(),
+                });
+            }
             (
                 Touch::Stroke {
                     from,
@@ -937,6 +959,7 @@ fn resolve(
                     ramp: positive(*ramp_s, &f("ramp_s"))?,
                     wobble: *wobble_m,
                     friction: *friction,
+                    presliding: *presliding_m,
                 },
                 expect.clone(),
             )
@@ -1156,6 +1179,7 @@ fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng) -> Option
                 ramp: rng.uniform(0.03, 0.06),
                 wobble: rng.uniform(0.0, 0.002),
                 friction: rng.uniform(0.2, 0.5),
+                presliding: batch.presliding_m.max(0.0),
             })
         }
         BatchKind::Slap => {
