@@ -122,8 +122,10 @@ mod tests {
         let fit = fit.unwrap();
         assert!((fit.rate - Vec3::new(100.0, -50.0, 0.0)).norm() < 1e-9);
         assert!((fit.value - Vec3::new(0.9, -0.45, 2.0)).norm() < 1e-12);
-        // |F| = sqrt(12500 t^2 + 4) is nearly linear over 3 ms.
-        let slope = (fit.value.norm() - Vec3::new(0.8, -0.4, 2.0).norm()) / 1e-3;
+        // |F| = sqrt(12500 t^2 + 4) is nearly linear over the 3 ms window:
+        // the fitted slope is its derivative at the window's middle.
+        let tc: f64 = 0.0075;
+        let slope = 12500.0 * tc / (12500.0 * tc * tc + 4.0).sqrt();
         assert!(
             (fit.magnitude_rate - slope).abs() < 0.5,
             "{} vs {slope}",
