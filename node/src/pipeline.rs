@@ -4,10 +4,11 @@
 
 use crate::compensation::{ShellMass, Tare};
 use crate::config::NodeSetup;
-use crate::contact::{ContactEstimate, ContactEstimator};
+use crate::contact::{ContactEstimate, ContactEstimator, Located};
 use crate::math::{STANDARD_GRAVITY, Vec3};
 use crate::recognition::{Recognizer, Step};
 use crate::sensors::{Wrench, WrenchSolver};
+use haptic_proto::ContactPhase;
 
 /// What the arm tells the pipeline about the armor's motion, armor frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,6 +54,8 @@ pub struct Pipeline {
     tare: Tare,
     estimator: ContactEstimator,
     recognizer: Recognizer,
+    /// The last located point of the touch in progress.
+    last_located: Option<Located>,
 }
 
 impl Pipeline {
@@ -64,6 +67,7 @@ impl Pipeline {
             estimator: ContactEstimator::new(setup.shell, setup.contact, cov),
             recognizer: Recognizer::new(setup.recognition),
             solver: setup.solver,
+            last_located: None,
         }
     }
 
@@ -99,8 +103,16 @@ impl Pipeline {
             };
         };
         let external = unbiased - bias;
-        let contact = self.estimator.estimate(&external);
+        let mut contact = self.estimator.estimate(&external);
         let step = self.recognizer.step(t, &contact);
+        // Within a touch, a sample too weak to locate (a finger lifting)
+        // keeps the touch's last point, flagged weak.
+        match (step.phase, contact.located) {
+            (None, _) => self.last_located = None,
+            (Some(ContactPhase::Start), None) => self.last_located = None,
+            (Some(_), Some(l)) => self.last_located = Some(l),
+            (Some(_), None) => contact.located = self.last_located,
+        }
         self.tare
             .update(t, &unbiased, self.recognizer.is_untouched());
         Output {

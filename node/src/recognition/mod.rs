@@ -218,6 +218,8 @@ pub struct Recognizer {
     params: RecognitionParams,
     trend: Trend,
     lpf: Vec3,
+    /// The low-pass gain for the last sample interval: (dt, alpha).
+    alpha_dt: (f64, f64),
     last_t: Option<f64>,
     /// First sample above the contact threshold, while debouncing.
     above_since: Option<f64>,
@@ -241,6 +243,7 @@ impl Recognizer {
             trend: Trend::new(params.force_rate_window_s),
             params,
             lpf: Vec3::zeros(),
+            alpha_dt: (f64::NAN, 0.0),
             last_t: None,
             above_since: None,
             below_since: None,
@@ -262,6 +265,7 @@ impl Recognizer {
             return false;
         }
         self.trend = Trend::new(params.force_rate_window_s);
+        self.alpha_dt = (f64::NAN, 0.0);
         self.params = params;
         true
     }
@@ -283,7 +287,11 @@ impl Recognizer {
         let dt = self.last_t.map_or(0.0, |l| (t - l).max(0.0));
         self.last_t = Some(t);
         let alpha = if dt > 0.0 {
-            1.0 - (-dt / p.force_filter_s).exp()
+            // Rows come at a steady rate: reuse the gain while dt repeats.
+            if dt != self.alpha_dt.0 {
+                self.alpha_dt = (dt, 1.0 - (-dt / p.force_filter_s).exp());
+            }
+            self.alpha_dt.1
         } else if self.lpf == Vec3::zeros() {
             1.0
         } else {
