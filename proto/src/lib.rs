@@ -11,6 +11,8 @@
 //! with no I/O. Key expressions and the Zenoh payloads join this crate with
 //! the robot node (issue 3).
 
+pub mod touch;
+
 use serde::{Deserialize, Serialize};
 use std::fmt;
 

@@ -11,7 +11,7 @@
 use crate::support::{default_setup, simulate_and_run};
 use haptic_node::math::Vec3;
 use haptic_node::sim::SensorErrors;
-use haptic_node::sim::scenario::{EpisodeSpec, Scenario};
+use haptic_node::sim::scenario::{EpisodeSpec, Scenario, VirtualTouch};
 
 /// The 18 points: a 3x3 grid on the top face and one on the front face
 /// (towards the person), with the force pushing straight in.
@@ -49,14 +49,16 @@ fn measure(force_n: f64, errors: SensorErrors, seed: u64) -> Accuracy {
         sensors: errors,
         episodes: pts
             .iter()
-            .map(|(p, d)| EpisodeSpec::Press {
-                point_m: *p,
-                direction: Some(*d),
-                force_n,
-                ramp_s: 0.1,
-                hold_s: 0.5,
-                palm_radius_m: 0.0,
-                palm_points: 0,
+            .map(|(p, d)| EpisodeSpec {
+                touch: VirtualTouch::Press {
+                    point_m: *p,
+                    direction: Some(*d),
+                    force_n,
+                    ramp_s: 0.1,
+                    hold_s: 0.5,
+                    palm_radius_m: 0.0,
+                    palm_points: 0,
+                },
                 expect: None,
             })
             .collect(),

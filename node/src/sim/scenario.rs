@@ -32,11 +32,12 @@ use crate::pipeline::Motion;
 use crate::rng::Rng;
 use crate::shell::Shell;
 use haptic_proto::Command;
+pub use haptic_proto::touch::VirtualTouch;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 /// A scenario file.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
     #[serde(default = "default_seed")]
@@ -70,123 +71,29 @@ fn default_gap() -> f64 {
     0.4
 }
 
-/// One scripted touch.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum EpisodeSpec {
-    /// A press or push at a point: raised-cosine ramp, hold, release.
-    /// `direction` defaults to the inward normal; `palm_radius_m > 0` spreads
-    /// it over `palm_points` contacts whose shares wander (a palm).
-    Press {
-        point_m: [f64; 3],
-        #[serde(default)]
-        direction: Option<[f64; 3]>,
-        #[serde(default = "default_press_force")]
-        force_n: f64,
-        #[serde(default = "default_ramp")]
-        ramp_s: f64,
-        #[serde(default = "default_hold")]
-        hold_s: f64,
-        #[serde(default)]
-        palm_radius_m: f64,
-        #[serde(default = "default_palm_points")]
-        palm_points: usize,
-        #[serde(default)]
-        expect: Option<Vec<Command>>,
-    },
-    /// A half-sine impact.
-    Slap {
-        point_m: [f64; 3],
-        #[serde(default)]
-        direction: Option<[f64; 3]>,
-        #[serde(default = "default_slap_peak")]
-        peak_n: f64,
-        #[serde(default = "default_slap_duration")]
-        duration_s: f64,
-        #[serde(default)]
-        expect: Option<Vec<Command>>,
-    },
-    /// A finger drawn over the surface from `from_m` to `to_m`, pressing
-    /// with `force_n` normal force, with friction and lateral wobble.
-    Stroke {
-        from_m: [f64; 3],
-        to_m: [f64; 3],
-        #[serde(default = "default_stroke_force")]
-        force_n: f64,
-        #[serde(default = "default_stroke_speed")]
-        speed_mps: f64,
-        #[serde(default = "default_dwell")]
-        dwell_s: f64,
-        #[serde(default = "default_stroke_ramp")]
-        ramp_s: f64,
-        #[serde(default)]
-        wobble_m: f64,
-        #[serde(default = "default_friction")]
-        friction: f64,
-        /// Travel over which friction builds up (skin shearing before it
-        /// slides), m; 0 is plain Coulomb friction, a step as motion starts.
-        #[serde(default = "default_presliding")]
-        presliding_m: f64,
-        #[serde(default)]
-        expect: Option<Vec<Command>>,
-    },
-    /// A push that grows slowly past the emergency force.
-    Overload {
-        point_m: [f64; 3],
-        #[serde(default)]
-        direction: Option<[f64; 3]>,
-        #[serde(default = "default_overload_rate")]
-        rate_n_per_s: f64,
-        #[serde(default = "default_overload_peak")]
-        peak_n: f64,
-        #[serde(default)]
-        palm_radius_m: f64,
-        #[serde(default)]
-        expect: Option<Vec<Command>>,
-    },
+/// One scripted touch and, optionally, the commands it means (otherwise
+/// derived from its intent). In the file, `expect` sits beside the touch's
+/// own keys.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeSpec {
+    pub touch: VirtualTouch,
+    pub expect: Option<Vec<Command>>,
 }
 
-fn default_press_force() -> f64 {
-    3.0
-}
-fn default_ramp() -> f64 {
-    0.1
-}
-fn default_hold() -> f64 {
-    0.5
-}
-fn default_palm_points() -> usize {
-    5
-}
-fn default_slap_peak() -> f64 {
-    10.0
-}
-fn default_slap_duration() -> f64 {
-    0.012
-}
-fn default_stroke_force() -> f64 {
-    2.5
-}
-fn default_stroke_speed() -> f64 {
-    0.12
-}
-fn default_dwell() -> f64 {
-    0.05
-}
-fn default_stroke_ramp() -> f64 {
-    0.04
-}
-fn default_friction() -> f64 {
-    0.3
-}
-fn default_presliding() -> f64 {
-    0.001
-}
-fn default_overload_rate() -> f64 {
-    40.0
-}
-fn default_overload_peak() -> f64 {
-    40.0
+impl<'de> Deserialize<'de> for EpisodeSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut table = toml::Table::deserialize(d)?;
+        let expect = table
+            .remove("expect")
+            .map(|v| v.try_into::<Vec<Command>>())
+            .transpose()
+            .map_err(|e| D::Error::custom(format!("expect: {e}")))?;
+        let touch = toml::Value::Table(table)
+            .try_into::<VirtualTouch>()
+            .map_err(D::Error::custom)?;
+        Ok(EpisodeSpec { touch, expect })
+    }
 }
 
 /// What a batch generates.
@@ -233,6 +140,10 @@ pub struct BatchSpec {
     /// For strokes: the friction build-up travel (0: a Coulomb step), m.
     #[serde(default = "default_presliding")]
     pub presliding_m: f64,
+}
+
+fn default_presliding() -> f64 {
+    haptic_proto::touch::DEFAULT_PRESLIDING_M
 }
 
 fn default_jitter() -> f64 {
@@ -855,8 +766,8 @@ fn resolve(
     at: &str,
 ) -> Result<(Touch, Option<Vec<Command>>), ScenarioError> {
     let f = |k: &str| format!("{at}.{k}");
-    Ok(match spec {
-        EpisodeSpec::Press {
+    Ok(match &spec.touch {
+        VirtualTouch::Press {
             point_m,
             direction: d,
             force_n,
@@ -864,7 +775,6 @@ fn resolve(
             hold_s,
             palm_radius_m,
             palm_points,
-            expect,
         } => {
             let point = on_shell(shell, *point_m, &f("point_m"))?;
             let dir = direction(shell, &point, *d, &f("direction"))?;
@@ -889,15 +799,14 @@ fn resolve(
                     hold: positive(*hold_s, &f("hold_s"))?,
                     palm,
                 },
-                expect.clone(),
+                spec.expect.clone(),
             )
         }
-        EpisodeSpec::Slap {
+        VirtualTouch::Slap {
             point_m,
             direction: d,
             peak_n,
             duration_s,
-            expect,
         } => {
             let point = on_shell(shell, *point_m, &f("point_m"))?;
             (
@@ -907,10 +816,10 @@ fn resolve(
                     peak: positive(*peak_n, &f("peak_n"))?,
                     duration: positive(*duration_s, &f("duration_s"))?,
                 },
-                expect.clone(),
+                spec.expect.clone(),
             )
         }
-        EpisodeSpec::Stroke {
+        VirtualTouch::Stroke {
             from_m,
             to_m,
             force_n,
@@ -920,7 +829,6 @@ fn resolve(
             wobble_m,
             friction,
             presliding_m,
-            expect,
         } => {
             let from = on_shell(shell, *from_m, &f("from_m"))?;
             let to = on_shell(shell, *to_m, &f("to_m"))?;
@@ -961,16 +869,15 @@ fn resolve(
                     friction: *friction,
                     presliding: *presliding_m,
                 },
-                expect.clone(),
+                spec.expect.clone(),
             )
         }
-        EpisodeSpec::Overload {
+        VirtualTouch::Overload {
             point_m,
             direction: d,
             rate_n_per_s,
             peak_n,
             palm_radius_m,
-            expect,
         } => {
             let point = on_shell(shell, *point_m, &f("point_m"))?;
             let dir = direction(shell, &point, *d, &f("direction"))?;
@@ -987,7 +894,7 @@ fn resolve(
                     peak: positive(*peak_n, &f("peak_n"))?,
                     palm,
                 },
-                expect.clone(),
+                spec.expect.clone(),
             )
         }
     })
