@@ -7,10 +7,15 @@
 //! - [`SCHEMA_VERSION`]: carried by every payload so that clients in any
 //!   language can tell which shape they are reading.
 //!
+//! - [`keys`]: every Zenoh key expression, with its payload, publisher and
+//!   consumers; [`msg`]: the JSON payloads and their one encode/decode entry
+//!   point; [`touch`]: virtual touches for simulated armor.
+//!
 //! Everything here is plain serde data (JSON on the wire, snake_case names),
-//! with no I/O. Key expressions and the Zenoh payloads join this crate with
-//! the robot node (issue 3).
+//! with no I/O.
 
+pub mod keys;
+pub mod msg;
 pub mod touch;
 
 use serde::{Deserialize, Serialize};
@@ -128,8 +133,10 @@ pub enum CommandClass {
 pub enum EmergencyCause {
     /// |F| exceeded the force threshold.
     Force,
-    /// |dF/dt| exceeded the force-rate threshold (an impact or a slap).
+    /// |F| grew faster than the force-rate threshold (an impact or a slap).
     ForceRate,
+    /// A sensor stopped answering, got stuck, saturated or read NaN/inf.
+    SensorFault,
 }
 
 /// Phase of a contact within one touch.

@@ -1,0 +1,146 @@
+//! Every Zenoh key expression of the system, built by one function each.
+//!
+//! All keys live under [`PREFIX`] (`haptic/v1`); a robot's keys have its id
+//! as one chunk: `haptic/v1/robot/<id>/<leaf>`. Payloads are JSON (Zenoh
+//! encoding `application/json`) of the types in [`crate::msg`], each carrying
+//! [`crate::SCHEMA_VERSION`], so any Zenoh client in any language can use them.
+//!
+//! | key | kind | payload | publisher | consumers |
+//! |---|---|---|---|---|
+//! | `robot/<id>/contact` | put | [`ContactEvent`](crate::msg::ContactEvent), start/update/end, updates decimated (100 Hz default) | node | gateway, workstations |
+//! | `robot/<id>/command` | put | [`CommandEvent`](crate::msg::CommandEvent), once per recognized command | node | gateway, workstations |
+//! | `robot/<id>/emergency` | put, real-time priority, blocking, express | [`EmergencyEvent`](crate::msg::EmergencyEvent) raised / cleared | node | gateway, workstations |
+//! | `robot/<id>/state` | put (50 Hz) and queryable (current state) | [`RobotState`](crate::msg::RobotState) | node | gateway, workstations |
+//! | `robot/<id>/wrench` | put (100 Hz) | [`WrenchEvent`](crate::msg::WrenchEvent) | node | workstations |
+//! | `robot/<id>/goal` | put | [`Goal`](crate::msg::Goal) | gateway | node |
+//! | `robot/<id>/goal/status` | put | [`GoalStatus`](crate::msg::GoalStatus) | node | gateway |
+//! | `robot/<id>/touch` | put | [`VirtualTouch`](crate::touch::VirtualTouch) (with a [`Header`](crate::msg::Header)-less body) | gateway, workstations | simulated node |
+//! | `robot/<id>/reset` | queryable, query payload [`ResetRequest`](crate::msg::ResetRequest) | reply [`Reply`](crate::msg::Reply) | gateway, workstations | node |
+//! | `robot/<id>/config` | queryable: no payload answers the active [`NodeConfigDoc`](crate::msg::NodeConfigDoc); a payload [`ConfigUpdate`](crate::msg::ConfigUpdate) applies it | reply [`Reply`](crate::msg::Reply) or the config | gateway | node |
+//! | `robot/<id>/sensors` | put | [`SensorSample`](crate::msg::SensorSample), raw readings or a wrench | an external sensor driver | node (source `zenoh`) |
+//! | `robot/<id>/alive` | liveliness token | — | node | gateway, workstations |
+//! | `gateway/<id>/alive` | liveliness token | — | gateway | nodes (deadman of network goals) |
+
+/// The version prefix of every key.
+pub const PREFIX: &str = "haptic/v1";
+
+/// Why a robot or gateway id cannot be used in a key.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BadId(pub String);
+
+impl std::fmt::Display for BadId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "`{}` is not a valid id: use 1 to 64 characters among A-Z a-z 0-9 _ -",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for BadId {}
+
+/// Checks that an id is one safe key chunk (no `/`, `*`, `$`, `#`, `?`).
+pub fn check_id(id: &str) -> Result<(), BadId> {
+    let ok = !id.is_empty()
+        && id.len() <= 64
+        && id
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+    if ok {
+        Ok(())
+    } else {
+        Err(BadId(id.to_owned()))
+    }
+}
+
+fn robot(id: &str, leaf: &str) -> String {
+    format!("{PREFIX}/robot/{id}/{leaf}")
+}
+
+pub fn contact(robot_id: &str) -> String {
+    robot(robot_id, "contact")
+}
+pub fn command(robot_id: &str) -> String {
+    robot(robot_id, "command")
+}
+pub fn emergency(robot_id: &str) -> String {
+    robot(robot_id, "emergency")
+}
+pub fn state(robot_id: &str) -> String {
+    robot(robot_id, "state")
+}
+pub fn wrench(robot_id: &str) -> String {
+    robot(robot_id, "wrench")
+}
+pub fn goal(robot_id: &str) -> String {
+    robot(robot_id, "goal")
+}
+pub fn goal_status(robot_id: &str) -> String {
+    robot(robot_id, "goal/status")
+}
+pub fn touch(robot_id: &str) -> String {
+    robot(robot_id, "touch")
+}
+pub fn reset(robot_id: &str) -> String {
+    robot(robot_id, "reset")
+}
+pub fn config(robot_id: &str) -> String {
+    robot(robot_id, "config")
+}
+pub fn sensors(robot_id: &str) -> String {
+    robot(robot_id, "sensors")
+}
+pub fn robot_alive(robot_id: &str) -> String {
+    robot(robot_id, "alive")
+}
+pub fn gateway_alive(gateway_id: &str) -> String {
+    format!("{PREFIX}/gateway/{gateway_id}/alive")
+}
+
+/// `leaf` of every robot, e.g. `haptic/v1/robot/*/command`.
+pub fn all_robots(leaf: &str) -> String {
+    robot("*", leaf)
+}
+
+/// Every gateway's liveliness token.
+pub fn all_gateways_alive() -> String {
+    format!("{PREFIX}/gateway/*/alive")
+}
+
+/// The robot id in a robot key, if it is one.
+pub fn robot_of(key: &str) -> Option<&str> {
+    let rest = key.strip_prefix(PREFIX)?.strip_prefix("/robot/")?;
+    let id = rest.split('/').next()?;
+    check_id(id).ok().map(|_| id)
+}
+
+/// The gateway id in a gateway liveliness key, if it is one.
+pub fn gateway_of(key: &str) -> Option<&str> {
+    let rest = key.strip_prefix(PREFIX)?.strip_prefix("/gateway/")?;
+    let id = rest.strip_suffix("/alive")?;
+    check_id(id).ok().map(|_| id)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_put_the_robot_in_one_chunk_under_the_prefix() {
+        assert_eq!(emergency("arm-1"), "haptic/v1/robot/arm-1/emergency");
+        assert_eq!(goal_status("a"), "haptic/v1/robot/a/goal/status");
+        assert_eq!(robot_of(&goal_status("arm_2")), Some("arm_2"));
+        assert_eq!(robot_of("haptic/v1/gateway/g/alive"), None);
+        assert_eq!(gateway_of(&gateway_alive("gw")), Some("gw"));
+        assert_eq!(all_robots("state"), "haptic/v1/robot/*/state");
+    }
+
+    #[test]
+    fn ids_that_would_break_a_key_are_refused() {
+        for bad in ["", "a/b", "*", "a b", "x$", &"x".repeat(65)] {
+            assert!(check_id(bad).is_err(), "{bad:?}");
+        }
+        assert!(check_id("Robot_A-1").is_ok());
+    }
+}

@@ -1,0 +1,426 @@
+//! The JSON payloads on the keys of [`crate::keys`].
+//!
+//! Events published by a node carry a [`Header`] (schema version, robot id,
+//! per-key sequence number, wall-clock stamp); requests sent to a node carry
+//! at least the schema version. [`encode`] and [`decode`] are the one entry
+//! point for both directions; [`decode`] refuses a payload of another schema
+//! version with a message saying so.
+
+use crate::touch::VirtualTouch;
+use crate::{Command, ContactFlag, ContactPhase, EmergencyCause, SCHEMA_VERSION};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+/// Common fields of every event a node publishes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// [`SCHEMA_VERSION`] of the payload.
+    pub schema: u32,
+    /// The publishing robot.
+    pub robot: String,
+    /// Per key and robot, +1 for every message (gaps mean loss, repeats
+    /// duplicates).
+    pub seq: u64,
+    /// Wall-clock time of the sample the event is about, seconds since the
+    /// Unix epoch.
+    pub stamp_s: f64,
+}
+
+impl Header {
+    pub fn new(robot: &str, seq: u64, stamp_s: f64) -> Header {
+        Header {
+            schema: SCHEMA_VERSION,
+            robot: robot.to_owned(),
+            seq,
+            stamp_s,
+        }
+    }
+}
+
+/// A payload that says which schema it follows.
+pub trait Versioned {
+    fn schema(&self) -> u32;
+}
+
+macro_rules! versioned_by_header {
+    ($($t:ty),*) => {$(
+        impl Versioned for $t {
+            fn schema(&self) -> u32 {
+                self.header.schema
+            }
+        }
+    )*};
+}
+
+macro_rules! versioned_by_field {
+    ($($t:ty),*) => {$(
+        impl Versioned for $t {
+            fn schema(&self) -> u32 {
+                self.schema
+            }
+        }
+    )*};
+}
+
+/// A touch on the shell: its start, updates (decimated) and end.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ContactEvent {
+    #[serde(flatten)]
+    pub header: Header,
+    pub phase: ContactPhase,
+    /// Contact point, armor frame; absent until the touch could be located.
+    pub position_m: Option<[f64; 3]>,
+    /// 1-sigma of each coordinate of the point.
+    pub sigma_m: Option<[f64; 3]>,
+    /// External force, armor frame.
+    pub force_n: [f64; 3],
+    pub magnitude_n: f64,
+    /// The shell surface touched.
+    pub face: Option<String>,
+    pub flags: Vec<ContactFlag>,
+    /// While following: the speed commanded to the arm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub follow_speed_mps: Option<f64>,
+}
+
+/// A recognized command.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommandEvent {
+    #[serde(flatten)]
+    pub header: Header,
+    pub command: Command,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cause: Option<EmergencyCause>,
+    pub force_n: f64,
+    pub force_rate_n_per_s: f64,
+    /// For following: unit direction of motion, armor frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub direction: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_mps: Option<f64>,
+    /// Where the touch started.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_m: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stroke_length_m: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EmergencyState {
+    /// The arm was halted; the stop is latched until a reset.
+    Raised,
+    /// A reset cleared it.
+    Cleared,
+}
+
+/// An emergency stop raised by the node's own reflex, or cleared by a reset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EmergencyEvent {
+    #[serde(flatten)]
+    pub header: Header,
+    pub state: EmergencyState,
+    pub cause: EmergencyCause,
+    /// Human-readable: the force, the rate, or which sensor failed how.
+    pub detail: String,
+    /// For a clear: who reset it and why.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reset_by: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reset_reason: Option<String>,
+}
+
+/// The external wrench at the standard point, armor frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WrenchEvent {
+    #[serde(flatten)]
+    pub header: Header,
+    pub force_n: [f64; 3],
+    pub moment_nm: [f64; 3],
+}
+
+/// A pose of the armor frame in the workspace frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub position_m: [f64; 3],
+    /// Roll, pitch, yaw about the fixed x, y, z axes (REP 103).
+    #[serde(default)]
+    pub rpy_rad: [f64; 3],
+}
+
+/// What the arm is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MotionState {
+    Idle,
+    /// Moving to a goal.
+    ToGoal,
+    /// Following a person's push.
+    Following,
+    /// Decelerating to a stop.
+    Stopping,
+    /// Halted by an emergency stop.
+    Halted,
+}
+
+/// A motion goal for a robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Goal {
+    pub schema: u32,
+    /// Chosen by the sender; echoed in [`GoalStatus`].
+    pub goal_id: String,
+    /// Who sent it: a gateway id whose liveliness the node watches (the
+    /// deadman), or any other name for goals that need no watching.
+    pub source: String,
+    pub pose: Pose,
+    /// Cruise speed, capped by the arm's own limit.
+    #[serde(default)]
+    pub max_speed_mps: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalState {
+    Active,
+    Reached,
+    /// Given up: an emergency, a touch, a newer goal, or the loss of its source.
+    Aborted,
+    /// Never started (emergency latched, touched, invalid pose).
+    Refused,
+}
+
+/// What became of a goal.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GoalStatus {
+    #[serde(flatten)]
+    pub header: Header,
+    pub goal_id: String,
+    pub source: String,
+    pub state: GoalState,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+/// A latched emergency stop, as the state reports it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LatchedEmergency {
+    pub cause: EmergencyCause,
+    pub detail: String,
+    pub since_s: f64,
+}
+
+/// The current goal, as the state reports it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CurrentGoal {
+    pub goal_id: String,
+    pub source: String,
+    pub pose: Pose,
+}
+
+/// Timing of the node's sensing loop.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct LoopStats {
+    pub rate_hz: f64,
+    pub ticks: u64,
+    /// Ticks whose work did not fit in the period.
+    pub overruns: u64,
+    /// Lateness of the tick's start behind its deadline, over the last
+    /// second: median, 99th percentile and maximum.
+    pub jitter_p50_s: f64,
+    pub jitter_p99_s: f64,
+    pub jitter_max_s: f64,
+}
+
+/// A robot's state (published at 50 Hz, and answered by its queryable).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotState {
+    #[serde(flatten)]
+    pub header: Header,
+    pub pose: Pose,
+    pub velocity_mps: [f64; 3],
+    pub acceleration_mps2: [f64; 3],
+    pub motion: MotionState,
+    pub goal: Option<CurrentGoal>,
+    pub emergency: Option<LatchedEmergency>,
+    /// A touch is in progress.
+    pub touched: bool,
+    /// The tare has learned the sensors' bias.
+    pub tared: bool,
+    /// The last command recognized, with its stamp.
+    pub last_command: Option<Command>,
+    pub last_command_s: Option<f64>,
+    /// The sensor source: `sim`, `replay` or `zenoh`.
+    pub source: String,
+    #[serde(rename = "loop")]
+    pub loop_stats: LoopStats,
+}
+
+/// A virtual touch for a simulated robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TouchRequest {
+    pub schema: u32,
+    pub touch: VirtualTouch,
+}
+
+/// Clears a latched emergency stop (refused while the shell is pressed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResetRequest {
+    pub schema: u32,
+    /// Who asks, kept in the history.
+    pub by: String,
+    pub reason: String,
+}
+
+/// Replaces the node's configuration (the keys of `config/node.toml`, as
+/// JSON; a missing key takes its default). Validated first; refused during
+/// a touch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConfigUpdate {
+    pub schema: u32,
+    pub by: String,
+    pub config: serde_json::Value,
+}
+
+/// The node's active configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NodeConfigDoc {
+    #[serde(flatten)]
+    pub header: Header,
+    pub config: serde_json::Value,
+}
+
+/// The answer to a request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reply {
+    pub schema: u32,
+    pub accepted: bool,
+    /// Why it was refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+impl Reply {
+    pub fn accepted() -> Reply {
+        Reply {
+            schema: SCHEMA_VERSION,
+            accepted: true,
+            reason: None,
+        }
+    }
+
+    pub fn refused(reason: impl Into<String>) -> Reply {
+        Reply {
+            schema: SCHEMA_VERSION,
+            accepted: false,
+            reason: Some(reason.into()),
+        }
+    }
+}
+
+/// Raw readings from an external sensor driver, in the node's configured
+/// layout (three values per three-axis sensor, or fx fy fz mx my mz).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorSample {
+    pub schema: u32,
+    pub readings: Vec<f64>,
+}
+
+versioned_by_header!(
+    ContactEvent,
+    CommandEvent,
+    EmergencyEvent,
+    WrenchEvent,
+    GoalStatus,
+    RobotState,
+    NodeConfigDoc
+);
+versioned_by_field!(
+    Goal,
+    TouchRequest,
+    ResetRequest,
+    ConfigUpdate,
+    Reply,
+    SensorSample
+);
+
+/// Why a payload could not be read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DecodeError(pub String);
+
+impl std::fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for DecodeError {}
+
+/// The JSON bytes of a payload.
+pub fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
+    // Serialising these plain data types cannot fail: no maps with
+    // non-string keys, no custom serialisers.
+    serde_json::to_vec(msg).unwrap_or_default()
+}
+
+/// Reads a payload, checking its schema version.
+pub fn decode<T: DeserializeOwned + Versioned>(bytes: &[u8]) -> Result<T, DecodeError> {
+    let msg: T = serde_json::from_slice(bytes).map_err(|e| {
+        DecodeError(format!(
+            "not a valid {} payload: {e}",
+            std::any::type_name::<T>().rsplit("::").next().unwrap_or("")
+        ))
+    })?;
+    if msg.schema() != SCHEMA_VERSION {
+        return Err(DecodeError(format!(
+            "schema version {} is not supported (this side speaks {SCHEMA_VERSION})",
+            msg.schema()
+        )));
+    }
+    Ok(msg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn events_round_trip_with_a_flat_header() {
+        let e = EmergencyEvent {
+            header: Header::new("a", 7, 1.5),
+            state: EmergencyState::Raised,
+            cause: EmergencyCause::ForceRate,
+            detail: "d|F|/dt 812 N/s".into(),
+            reset_by: None,
+            reset_reason: None,
+        };
+        let bytes = encode(&e);
+        let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        assert_eq!(v["schema"], 1);
+        assert_eq!(v["robot"], "a");
+        assert_eq!(v["seq"], 7);
+        assert_eq!(v["cause"], "force_rate");
+        assert_eq!(decode::<EmergencyEvent>(&bytes).unwrap(), e);
+    }
+
+    #[test]
+    fn requests_of_another_schema_or_shape_are_refused_with_a_reason() {
+        let err = decode::<ResetRequest>(br#"{"schema":2,"by":"x","reason":"y"}"#).unwrap_err();
+        assert!(err.0.contains("schema version 2"), "{err}");
+        let err = decode::<ResetRequest>(br#"{"schema":1,"by":"x"}"#).unwrap_err();
+        assert!(
+            err.0.contains("ResetRequest") && err.0.contains("reason"),
+            "{err}"
+        );
+        let err = decode::<Goal>(b"not json").unwrap_err();
+        assert!(err.0.contains("Goal"), "{err}");
+    }
+
+    #[test]
+    fn a_touch_request_reads_like_a_scenario_episode() {
+        let t: TouchRequest = decode(
+            br#"{"schema":1,"touch":{"kind":"slap","point_m":[0.0,0.0,0.107],"peak_n":12.0}}"#,
+        )
+        .unwrap();
+        assert!(matches!(t.touch, VirtualTouch::Slap { peak_n, .. } if peak_n == 12.0));
+    }
+}
