@@ -28,6 +28,117 @@ pub struct NodeConfig {
     pub tare: TareConfig,
     pub contact: ContactConfig,
     pub recognition: RecognitionConfig,
+    /// The live node (`haptic-node run`); ignored by replay and simulate.
+    pub node: RuntimeConfig,
+    /// The arm; the simulated one uses all of it.
+    pub arm: ArmConfig,
+    /// The simulated armor's sensors (source `sim`).
+    pub sim: SimConfig,
+}
+
+/// Where the live node's sensor readings come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceKind {
+    /// The simulated armor, touched over Zenoh.
+    Sim,
+    /// A recorded trace (`node.replay_file`), played in real time.
+    Replay,
+    /// Raw readings published by an external driver on `robot/<id>/sensors`.
+    Zenoh,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RuntimeConfig {
+    /// One key chunk: letters, digits, `_` and `-`.
+    pub robot_id: String,
+    /// Sensing loop rate, Hz.
+    pub rate_hz: f64,
+    pub source: SourceKind,
+    /// For source `replay`.
+    pub replay_file: Option<String>,
+    /// Contact updates are published at most this often (start and end always), Hz.
+    pub contact_rate_hz: f64,
+    pub state_rate_hz: f64,
+    pub wrench_rate_hz: f64,
+    /// A network goal is abandoned when its source's liveliness is gone this long, s.
+    pub deadman_timeout_s: f64,
+    /// Follow along the full 3-D force instead of the recognized axis.
+    pub follow_full_3d: bool,
+    /// Sensor faults: saturation level (N), frozen time (s), silence (s).
+    pub saturation_n: f64,
+    pub stuck_s: f64,
+    pub no_data_s: f64,
+}
+
+impl Default for RuntimeConfig {
+    fn default() -> Self {
+        RuntimeConfig {
+            robot_id: "robot-1".into(),
+            rate_hz: 1000.0,
+            source: SourceKind::Sim,
+            replay_file: None,
+            contact_rate_hz: 100.0,
+            state_rate_hz: 50.0,
+            wrench_rate_hz: 100.0,
+            deadman_timeout_s: 0.5,
+            follow_full_3d: false,
+            saturation_n: 200.0,
+            stuck_s: 0.1,
+            no_data_s: 0.05,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmConfig {
+    /// The armor frame's pose at start, workspace frame.
+    pub home_position_m: [f64; 3],
+    pub home_rpy_rad: [f64; 3],
+    pub max_speed_mps: f64,
+    pub max_accel_mps2: f64,
+    pub max_angular_speed_rad_s: f64,
+    pub bounds_min_m: [f64; 3],
+    pub bounds_max_m: [f64; 3],
+}
+
+impl Default for ArmConfig {
+    fn default() -> Self {
+        ArmConfig {
+            home_position_m: [0.3, 0.4, 0.3],
+            home_rpy_rad: [0.0; 3],
+            max_speed_mps: 0.25,
+            max_accel_mps2: 1.0,
+            max_angular_speed_rad_s: 1.0,
+            bounds_min_m: [-0.6, 0.1, 0.05],
+            bounds_max_m: [0.6, 0.8, 0.8],
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    pub noise_n: f64,
+    pub bias_n: f64,
+    pub gain_error: f64,
+    pub seed: u64,
+    /// A scenario played once at start-up.
+    pub startup_scenario: Option<String>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            noise_n: 0.02,
+            bias_n: 0.3,
+            gain_error: 0.0,
+            seed: 1,
+            startup_scenario: None,
+        }
+    }
 }
 
 /// The shell: its surfaces and mass.
@@ -448,6 +559,7 @@ impl NodeConfig {
             true,
         );
         let recognition = self.recognition(v, shell.as_ref());
+        self.runtime_checks(v);
         let shell = shell?;
         let solver = solver?;
         let recognition = recognition?;
@@ -472,6 +584,88 @@ impl NodeConfig {
             solver,
             recognition,
         })
+    }
+
+    fn runtime_checks(&self, v: &mut Validator) {
+        let n = &self.node;
+        if let Err(e) = haptic_proto::keys::check_id(&n.robot_id) {
+            v.problem("node.robot_id", e.to_string());
+        }
+        if !(n.rate_hz.is_finite() && (10.0..=10_000.0).contains(&n.rate_hz)) {
+            v.problem(
+                "node.rate_hz",
+                format!("must be within 10..10000 Hz, got {}", n.rate_hz),
+            );
+        }
+        for (f, x) in [
+            ("node.contact_rate_hz", n.contact_rate_hz),
+            ("node.state_rate_hz", n.state_rate_hz),
+            ("node.wrench_rate_hz", n.wrench_rate_hz),
+            ("node.deadman_timeout_s", n.deadman_timeout_s),
+            ("node.saturation_n", n.saturation_n),
+            ("node.stuck_s", n.stuck_s),
+            ("node.no_data_s", n.no_data_s),
+        ] {
+            v.positive(f, x, false);
+        }
+        if n.source == SourceKind::Replay && n.replay_file.is_none() {
+            v.problem(
+                "node.replay_file",
+                "source `replay` needs a trace file".into(),
+            );
+        }
+        let a = &self.arm;
+        v.positive("arm.max_speed_mps", a.max_speed_mps, false);
+        if a.max_speed_mps > 0.25 {
+            v.problem(
+                "arm.max_speed_mps",
+                "above 0.25 m/s, the hand-guiding limit of ISO 10218-1".into(),
+            );
+        }
+        v.positive("arm.max_accel_mps2", a.max_accel_mps2, false);
+        v.positive(
+            "arm.max_angular_speed_rad_s",
+            a.max_angular_speed_rad_s,
+            false,
+        );
+        let (lo, hi, home) = (
+            v.vec3("arm.bounds_min_m", a.bounds_min_m),
+            v.vec3("arm.bounds_max_m", a.bounds_max_m),
+            v.vec3("arm.home_position_m", a.home_position_m),
+        );
+        v.vec3("arm.home_rpy_rad", a.home_rpy_rad);
+        if let (Some(lo), Some(hi), Some(home)) = (lo, hi, home) {
+            if (0..3).any(|i| lo[i] >= hi[i]) {
+                v.problem(
+                    "arm.bounds_max_m",
+                    "must be larger than bounds_min_m on every axis".into(),
+                );
+            } else if (0..3).any(|i| home[i] < lo[i] || home[i] > hi[i]) {
+                v.problem("arm.home_position_m", "is outside the bounds".into());
+            }
+        }
+        let s = &self.sim;
+        v.positive("sim.noise_n", s.noise_n, true);
+        v.positive("sim.bias_n", s.bias_n, true);
+        v.positive("sim.gain_error", s.gain_error, true);
+    }
+
+    /// The sections a running node can change without a restart: armor,
+    /// sensors, tare, contact and recognition. `Err` names the first other
+    /// section that differs.
+    pub fn live_update_allowed(&self, new: &NodeConfig) -> Result<(), String> {
+        for (name, same) in [
+            ("node", self.node == new.node),
+            ("arm", self.arm == new.arm),
+            ("sim", self.sim == new.sim),
+        ] {
+            if !same {
+                return Err(format!(
+                    "section `{name}` cannot change while the node runs: restart it"
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn surfaces(&self, v: &mut Validator) -> Option<Vec<Surface>> {

@@ -16,9 +16,11 @@
 //! - [`config`]: `config/node.toml`, typed and validated.
 //! - [`trace`]: the replay CSV format; [`replay`]: trace in, JSON lines out.
 
+pub mod arm;
 pub mod compensation;
 pub mod config;
 pub mod contact;
+pub mod faults;
 pub mod math;
 pub mod pipeline;
 pub mod recognition;

@@ -191,9 +191,9 @@ pub enum ScenarioError {
     Placement { batch: usize, kind: BatchKind },
 }
 
-/// A touch with everything resolved.
+/// A touch with everything resolved: what the simulated armor plays.
 #[derive(Debug, Clone)]
-enum Touch {
+pub enum Touch {
     Press {
         point: Vec3,
         dir: Vec3,
@@ -230,7 +230,7 @@ enum Touch {
 
 /// One contact of a palm: where, which way, and how its share wanders.
 #[derive(Debug, Clone, Copy)]
-struct PalmPoint {
+pub struct PalmPoint {
     point: Vec3,
     dir: Vec3,
     freq_hz: f64,
@@ -436,7 +436,22 @@ impl Touch {
         }
     }
 
-    fn duration(&self) -> f64 {
+    /// Resolves a virtual touch on a shell (points checked to lie on it,
+    /// directions to push into it); `rng` draws a palm's contacts.
+    pub fn resolve(
+        touch: &VirtualTouch,
+        shell: &Shell,
+        rng: &mut Rng,
+    ) -> Result<Touch, ScenarioError> {
+        let spec = EpisodeSpec {
+            touch: touch.clone(),
+            expect: None,
+        };
+        resolve(&spec, shell, rng, "touch").map(|(t, _)| t)
+    }
+
+    /// How long the touch lasts, s.
+    pub fn duration(&self) -> f64 {
         match self {
             Touch::Press { ramp, hold, .. } => 2.0 * ramp + hold,
             Touch::Slap { duration, .. } => *duration,
@@ -519,8 +534,8 @@ impl Touch {
         }
     }
 
-    /// The point forces at `t` since the episode's start.
-    fn contacts(&self, t: f64, shell: &Shell, out: &mut Vec<PointForce>) {
+    /// The point forces at `t` since the touch's start.
+    pub fn contacts(&self, t: f64, shell: &Shell, out: &mut Vec<PointForce>) {
         match self {
             Touch::Press {
                 point, dir, palm, ..
