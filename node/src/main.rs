@@ -3,6 +3,8 @@
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use haptic_node::config::{NodeConfig, NodeSetup};
+use haptic_node::runtime::NodeOptions;
+use haptic_node::runtime::zenoh_config::ZenohArgs;
 use haptic_node::sensors::SensorLayout;
 use haptic_node::sim::scenario::Scenario;
 use haptic_node::trace::TraceWriter;
@@ -32,6 +34,26 @@ struct ConfigArgs {
 
 #[derive(Debug, Subcommand)]
 enum Cmd {
+    /// Run the live node: the 1 kHz sensing loop with its safety reflex, the
+    /// (simulated by default) arm, and everything on Zenoh.
+    Run {
+        #[command(flatten)]
+        config: ConfigArgs,
+        /// The robot's id (overrides `node.robot_id`).
+        #[arg(long, value_name = "ID")]
+        robot_id: Option<String>,
+        /// Sensor source: sim, replay or zenoh (overrides `node.source`).
+        #[arg(long, value_name = "SOURCE")]
+        source: Option<String>,
+        /// The trace for `--source replay` (overrides `node.replay_file`).
+        #[arg(long, value_name = "FILE")]
+        replay_file: Option<String>,
+        /// Record every sample sensed, in the replay CSV format.
+        #[arg(long, value_name = "FILE")]
+        record: Option<PathBuf>,
+        #[command(flatten)]
+        zenoh: ZenohArgs,
+    },
     /// Replay a recorded sensor trace (CSV) and print contacts and commands
     /// as JSON lines on stdout.
     Replay {
@@ -78,6 +100,11 @@ fn main() -> ExitCode {
     }
 }
 
+/// A TOML string literal.
+fn toml_string(s: &str) -> String {
+    toml::Value::String(s.to_owned()).to_string()
+}
+
 fn load(args: &ConfigArgs) -> Result<(NodeConfig, NodeSetup)> {
     let cfg = NodeConfig::load(args.config.as_deref(), &args.overrides)?;
     let setup = cfg.validate()?;
@@ -86,6 +113,42 @@ fn load(args: &ConfigArgs) -> Result<(NodeConfig, NodeSetup)> {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Cmd::Run {
+            mut config,
+            robot_id,
+            source,
+            replay_file,
+            record,
+            zenoh,
+        } => {
+            if let Some(id) = robot_id {
+                config.overrides.push(format!("node.robot_id=\"{id}\""));
+            }
+            if let Some(src) = source {
+                config.overrides.push(format!("node.source=\"{src}\""));
+            }
+            if let Some(f) = replay_file {
+                config
+                    .overrides
+                    .push(format!("node.replay_file={}", toml_string(&f)));
+            }
+            let (cfg, _) = load(&config)?;
+            let opts = NodeOptions {
+                config: cfg,
+                zenoh: zenoh.to_config()?,
+                record,
+            };
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()
+                .context("starting the async runtime")?;
+            rt.block_on(haptic_node::runtime::run(opts, None, async {
+                let _ = tokio::signal::ctrl_c().await;
+                tracing::info!("Ctrl-C: stopping");
+            }))?;
+            Ok(())
+        }
         Cmd::Replay { trace, config } => {
             let (_, setup) = load(&config)?;
             let stdout = std::io::stdout().lock();

@@ -71,6 +71,12 @@ impl Pipeline {
         }
     }
 
+    /// Takes over another pipeline's learned bias (same sensors and shell
+    /// mass assumed: the caller checks).
+    pub fn adopt_tare(&mut self, other: &Pipeline) {
+        self.tare = other.tare.clone();
+    }
+
     /// Number of reading channels each sample must have.
     pub fn channels(&self) -> usize {
         self.solver.channels()

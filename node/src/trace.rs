@@ -92,6 +92,11 @@ impl<R: BufRead> TraceReader<R> {
         })
     }
 
+    /// Reading columns per row.
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+
     /// The number of the line read last.
     pub fn line_no(&self) -> usize {
         self.line_no

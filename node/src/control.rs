@@ -1,0 +1,493 @@
+//! The robot node's brain, one tick at a time: sensing, the safety reflex,
+//! force following, goals and their deadman, and the events to publish.
+//!
+//! Pure like the rest of the core: the runtime passes the loop time `t`
+//! (monotonic seconds), the wall-clock `stamp` for the events, the readings
+//! of the tick (or none when the sensor was silent) and every input; it gets
+//! back the events to publish. The safety reflex is here, so it runs inside
+//! the sensing loop: an emergency halts the arm in the very tick that
+//! detects it, before any event leaves, and nothing here waits on anything.
+
+use crate::arm::Arm;
+use crate::config::{NodeConfig, NodeSetup};
+use crate::faults::{Fault, FaultDetector, FaultParams};
+use crate::math::Vec3;
+use crate::pipeline::{Output, Pipeline};
+use haptic_proto::msg::{
+    CommandEvent, ContactEvent, CurrentGoal, EmergencyEvent, EmergencyState, Goal, GoalState,
+    GoalStatus, Header, LatchedEmergency, LoopStats, Reply, ResetRequest, RobotState, WrenchEvent,
+};
+use haptic_proto::{Command, CommandClass, ContactPhase, EmergencyCause, SCHEMA_VERSION};
+use std::collections::HashMap;
+
+/// Something for the runtime to publish.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// Safety traffic: real-time priority, never dropped.
+    Emergency(EmergencyEvent),
+    /// Never dropped.
+    Command(CommandEvent),
+    GoalStatus(GoalStatus),
+    /// Telemetry: may be dropped under congestion.
+    Contact(ContactEvent),
+    Wrench(WrenchEvent),
+    State(RobotState),
+}
+
+impl Event {
+    /// Whether the event may be dropped under load.
+    pub fn is_telemetry(&self) -> bool {
+        matches!(self, Event::Contact(_) | Event::Wrench(_) | Event::State(_))
+    }
+}
+
+/// A goal being executed.
+#[derive(Debug, Clone)]
+struct ActiveGoal {
+    goal: Goal,
+    /// When the source was last seen missing (the deadman runs from then).
+    missing_since: Option<f64>,
+}
+
+/// Per-key sequence counters.
+#[derive(Debug, Clone, Default)]
+struct Seqs {
+    contact: u64,
+    command: u64,
+    emergency: u64,
+    wrench: u64,
+    state: u64,
+    goal_status: u64,
+}
+
+/// The node's state machine.
+pub struct Control {
+    config: NodeConfig,
+    robot: String,
+    source_name: String,
+    pipeline: Pipeline,
+    arm: Box<dyn Arm>,
+    faults: FaultDetector,
+    latched: Option<LatchedEmergency>,
+    /// The following command of the touch in progress and its direction
+    /// (armor frame).
+    following: Option<(Command, Vec3)>,
+    goal: Option<ActiveGoal>,
+    /// Gateways whose liveliness token is present.
+    gateways_alive: HashMap<String, bool>,
+    seq: Seqs,
+    next_contact_t: f64,
+    next_wrench_t: f64,
+    next_state_t: f64,
+    last_output: Option<Output>,
+    last_command: Option<(Command, f64)>,
+    loop_stats: LoopStats,
+    period_s: f64,
+}
+
+impl std::fmt::Debug for Control {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Control")
+            .field("robot", &self.robot)
+            .field("latched", &self.latched)
+            .field("following", &self.following)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Control {
+    pub fn new(
+        config: NodeConfig,
+        setup: NodeSetup,
+        arm: Box<dyn Arm>,
+        source_name: &str,
+    ) -> Control {
+        let n = &config.node;
+        let faults = FaultDetector::new(
+            FaultParams {
+                saturation_n: n.saturation_n,
+                stuck_s: n.stuck_s,
+                no_data_s: n.no_data_s,
+            },
+            setup.solver.channels(),
+        );
+        Control {
+            robot: n.robot_id.clone(),
+            source_name: source_name.to_owned(),
+            period_s: 1.0 / n.rate_hz,
+            pipeline: Pipeline::new(setup),
+            arm,
+            faults,
+            latched: None,
+            following: None,
+            goal: None,
+            gateways_alive: HashMap::new(),
+            seq: Seqs::default(),
+            next_contact_t: 0.0,
+            next_wrench_t: 0.0,
+            next_state_t: 0.0,
+            last_output: None,
+            last_command: None,
+            loop_stats: LoopStats::default(),
+            config,
+        }
+    }
+
+    pub fn config(&self) -> &NodeConfig {
+        &self.config
+    }
+
+    pub fn arm(&self) -> &dyn Arm {
+        self.arm.as_ref()
+    }
+
+    pub fn pipeline(&self) -> &Pipeline {
+        &self.pipeline
+    }
+
+    pub fn latched(&self) -> Option<&LatchedEmergency> {
+        self.latched.as_ref()
+    }
+
+    pub fn set_loop_stats(&mut self, stats: LoopStats) {
+        self.loop_stats = stats;
+    }
+
+    fn header(robot: &str, seq: &mut u64, stamp: f64) -> Header {
+        *seq += 1;
+        Header::new(robot, *seq, stamp)
+    }
+
+    /// Halts the arm and latches the stop, once.
+    fn emergency(
+        &mut self,
+        stamp: f64,
+        cause: EmergencyCause,
+        detail: String,
+        out: &mut Vec<Event>,
+    ) {
+        self.arm.halt();
+        self.following = None;
+        if let Some(g) = self.goal.take() {
+            self.goal_status(
+                stamp,
+                &g.goal,
+                GoalState::Aborted,
+                Some("emergency stop"),
+                out,
+            );
+        }
+        if self.latched.is_some() {
+            return;
+        }
+        self.latched = Some(LatchedEmergency {
+            cause,
+            detail: detail.clone(),
+            since_s: stamp,
+        });
+        out.push(Event::Emergency(EmergencyEvent {
+            header: Self::header(&self.robot, &mut self.seq.emergency, stamp),
+            state: EmergencyState::Raised,
+            cause,
+            detail,
+            reset_by: None,
+            reset_reason: None,
+        }));
+    }
+
+    fn goal_status(
+        &mut self,
+        stamp: f64,
+        goal: &Goal,
+        state: GoalState,
+        reason: Option<&str>,
+        out: &mut Vec<Event>,
+    ) {
+        out.push(Event::GoalStatus(GoalStatus {
+            header: Self::header(&self.robot, &mut self.seq.goal_status, stamp),
+            goal_id: goal.goal_id.clone(),
+            source: goal.source.clone(),
+            state,
+            reason: reason.map(str::to_owned),
+        }));
+    }
+
+    /// One tick of the sensing loop. `readings` is `None` when the sensor
+    /// gave nothing this tick.
+    pub fn tick(&mut self, t: f64, stamp: f64, readings: Option<&[f64]>, out: &mut Vec<Event>) {
+        let dt = self.period_s;
+        // 1. Sensor health: a fault is an emergency.
+        let fault = match readings {
+            Some(r) => self.faults.sample(t, r),
+            None => self.faults.missing(t),
+        };
+        if let Some(f) = &fault {
+            self.emergency(stamp, EmergencyCause::SensorFault, f.to_string(), out);
+        }
+        // 2. Sensing and recognition, when there is a usable sample.
+        let usable = readings.filter(|_| !matches!(fault, Some(Fault::NotFinite { .. })));
+        if let Some(r) = usable {
+            let motion = self.arm.state().armor_motion();
+            let o = self.pipeline.process(t, r, &motion);
+            self.act(stamp, &o, out);
+            self.telemetry(t, stamp, &o, out);
+            self.last_output = Some(o);
+        }
+        // 3. Goals: reached, or abandoned by the deadman.
+        self.watch_goal(t, stamp, out);
+        // 4. The arm moves.
+        self.arm.step(dt);
+        if t >= self.next_state_t {
+            self.next_state_t = t + 1.0 / self.config.node.state_rate_hz;
+            let state = self.state(stamp);
+            out.push(Event::State(state));
+        }
+    }
+
+    /// The safety reflex and force following.
+    fn act(&mut self, stamp: f64, o: &Output, out: &mut Vec<Event>) {
+        if let Some(c) = o.step.command {
+            self.last_command = Some((c.command, stamp));
+            out.push(Event::Command(CommandEvent {
+                header: Self::header(&self.robot, &mut self.seq.command, stamp),
+                command: c.command,
+                cause: c.cause,
+                force_n: c.force_n,
+                force_rate_n_per_s: c.force_rate_n_per_s,
+                direction: c.direction.map(Into::into),
+                speed_mps: c.speed_mps,
+                start_m: c.start.map(Into::into),
+                stroke_length_m: c.stroke.map(|s| s.length_m),
+            }));
+            match c.command.class() {
+                CommandClass::Emergency => {
+                    let cause = c.cause.unwrap_or(EmergencyCause::Force);
+                    let detail = match cause {
+                        EmergencyCause::ForceRate => {
+                            format!("|F| grew at {:.0} N/s", c.force_rate_n_per_s)
+                        }
+                        _ => format!("|F| reached {:.1} N", c.force_n),
+                    };
+                    self.emergency(stamp, cause, detail, out);
+                }
+                CommandClass::ForceFollowing if self.latched.is_none() => {
+                    if let Some(g) = self.goal.take() {
+                        self.goal_status(
+                            stamp,
+                            &g.goal,
+                            GoalState::Aborted,
+                            Some("a person took the arm"),
+                            out,
+                        );
+                    }
+                    let dir = c.direction.unwrap_or_else(Vec3::zeros);
+                    self.following = Some((c.command, dir));
+                }
+                _ => {}
+            }
+        }
+        if let Some((_, dir)) = self.following {
+            match (o.step.phase, o.step.follow_speed_mps) {
+                (Some(ContactPhase::End) | None, _) => {
+                    self.following = None;
+                    self.arm.stop();
+                }
+                (_, Some(speed)) => {
+                    let along = if self.config.node.follow_full_3d && o.external.force.norm() > 1e-9
+                    {
+                        o.external.force.normalize()
+                    } else {
+                        dir
+                    };
+                    let state = self.arm.state();
+                    self.arm.follow(state.to_workspace(&along) * speed);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn telemetry(&mut self, t: f64, stamp: f64, o: &Output, out: &mut Vec<Event>) {
+        if let Some(phase) = o.step.phase {
+            let due = t >= self.next_contact_t;
+            if phase != ContactPhase::Update || due {
+                self.next_contact_t = t + 1.0 / self.config.node.contact_rate_hz;
+                let located = o.contact.located;
+                let shell = self.pipeline.estimator().shell();
+                out.push(Event::Contact(ContactEvent {
+                    header: Self::header(&self.robot, &mut self.seq.contact, stamp),
+                    phase,
+                    position_m: located.map(|l| l.position.into()),
+                    sigma_m: located.map(|l| l.sigma.into()),
+                    force_n: o.contact.force.into(),
+                    magnitude_n: o.contact.force.norm(),
+                    face: located.map(|l| shell.surfaces()[l.surface].name.clone()),
+                    flags: o.contact.flags.iter().collect(),
+                    follow_speed_mps: o.step.follow_speed_mps,
+                }));
+            }
+        }
+        if o.tared && t >= self.next_wrench_t {
+            self.next_wrench_t = t + 1.0 / self.config.node.wrench_rate_hz;
+            out.push(Event::Wrench(WrenchEvent {
+                header: Self::header(&self.robot, &mut self.seq.wrench, stamp),
+                force_n: o.external.force.into(),
+                moment_nm: o.external.moment.into(),
+            }));
+        }
+    }
+
+    fn watch_goal(&mut self, t: f64, stamp: f64, out: &mut Vec<Event>) {
+        let Some(active) = &mut self.goal else {
+            return;
+        };
+        if self.arm.goal_reached() {
+            let g = active.goal.clone();
+            self.goal = None;
+            self.goal_status(stamp, &g, GoalState::Reached, None, out);
+            return;
+        }
+        let alive = self
+            .gateways_alive
+            .get(&active.goal.source)
+            .copied()
+            .unwrap_or(false);
+        if alive {
+            active.missing_since = None;
+            return;
+        }
+        let since = *active.missing_since.get_or_insert(t);
+        if t - since >= self.config.node.deadman_timeout_s {
+            let g = active.goal.clone();
+            self.goal = None;
+            self.arm.stop();
+            self.goal_status(
+                stamp,
+                &g,
+                GoalState::Aborted,
+                Some("lost the goal's source"),
+                out,
+            );
+        }
+    }
+
+    /// A goal from the network.
+    pub fn goal(&mut self, stamp: f64, goal: Goal, out: &mut Vec<Event>) {
+        let refuse = if self.latched.is_some() {
+            Some("an emergency stop is latched".to_owned())
+        } else if self.pipeline.recognizer().in_touch() {
+            Some("the robot is being touched".to_owned())
+        } else {
+            self.arm.goal(goal.pose, goal.max_speed_mps).err()
+        };
+        if let Some(reason) = refuse {
+            self.goal_status(stamp, &goal, GoalState::Refused, Some(&reason), out);
+            return;
+        }
+        if let Some(old) = self.goal.take() {
+            self.goal_status(
+                stamp,
+                &old.goal,
+                GoalState::Aborted,
+                Some("replaced by a newer goal"),
+                out,
+            );
+        }
+        self.goal_status(stamp, &goal, GoalState::Active, None, out);
+        self.goal = Some(ActiveGoal {
+            goal,
+            missing_since: None,
+        });
+    }
+
+    /// A gateway's liveliness appeared or vanished.
+    pub fn gateway(&mut self, id: &str, alive: bool) {
+        self.gateways_alive.insert(id.to_owned(), alive);
+    }
+
+    /// Clears a latched emergency, unless the shell is still pressed or the
+    /// sensor is still at fault.
+    pub fn reset(&mut self, t: f64, stamp: f64, req: &ResetRequest, out: &mut Vec<Event>) -> Reply {
+        let Some(latched) = self.latched.clone() else {
+            return Reply::refused("no emergency stop is latched");
+        };
+        if self.pipeline.recognizer().in_touch() {
+            return Reply::refused("the shell is still being pressed: release it first");
+        }
+        if latched.cause == EmergencyCause::SensorFault && self.faults.missing(t).is_some() {
+            return Reply::refused("the sensor is still silent");
+        }
+        self.latched = None;
+        self.arm.release();
+        out.push(Event::Emergency(EmergencyEvent {
+            header: Self::header(&self.robot, &mut self.seq.emergency, stamp),
+            state: EmergencyState::Cleared,
+            cause: latched.cause,
+            detail: latched.detail,
+            reset_by: Some(req.by.clone()),
+            reset_reason: Some(req.reason.clone()),
+        }));
+        Reply::accepted()
+    }
+
+    /// Applies a new configuration: validated, only the live sections, and
+    /// never during a touch. The old one stays on any refusal.
+    pub fn configure(&mut self, new: NodeConfig) -> Reply {
+        if let Err(reason) = self.config.live_update_allowed(&new) {
+            return Reply::refused(reason);
+        }
+        if self.pipeline.recognizer().in_touch() {
+            return Reply::refused("a touch is in progress: try again once the shell is released");
+        }
+        let setup = match new.validate() {
+            Ok(s) => s,
+            Err(e) => return Reply::refused(e.to_string()),
+        };
+        if setup.solver.channels() != self.pipeline.channels() {
+            return Reply::refused(
+                "the number of sensor channels cannot change while the node runs",
+            );
+        }
+        // The learned bias carries over when the sensors and the shell's
+        // mass are unchanged; otherwise the new pipeline tares again on the
+        // next still window.
+        let keep_tare = new.sensors == self.config.sensors
+            && new.armor.mass_kg == self.config.armor.mass_kg
+            && new.armor.center_of_mass_m == self.config.armor.center_of_mass_m;
+        let mut pipeline = Pipeline::new(setup);
+        if keep_tare {
+            pipeline.adopt_tare(&self.pipeline);
+        }
+        self.pipeline = pipeline;
+        self.config = new;
+        Reply {
+            schema: SCHEMA_VERSION,
+            accepted: true,
+            reason: None,
+        }
+    }
+
+    /// The state, as published and queried.
+    pub fn state(&mut self, stamp: f64) -> RobotState {
+        let a = self.arm.state();
+        RobotState {
+            header: Self::header(&self.robot, &mut self.seq.state, stamp),
+            pose: a.pose(),
+            velocity_mps: a.velocity.into(),
+            acceleration_mps2: a.acceleration.into(),
+            motion: a.motion,
+            goal: self.goal.as_ref().map(|g| CurrentGoal {
+                goal_id: g.goal.goal_id.clone(),
+                source: g.goal.source.clone(),
+                pose: g.goal.pose,
+            }),
+            emergency: self.latched.clone(),
+            touched: self.pipeline.recognizer().in_touch(),
+            tared: self.pipeline.tare().is_ready(),
+            last_command: self.last_command.map(|c| c.0),
+            last_command_s: self.last_command.map(|c| c.1),
+            source: self.source_name.clone(),
+            loop_stats: self.loop_stats,
+        }
+    }
+}

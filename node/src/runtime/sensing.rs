@@ -1,0 +1,337 @@
+//! The sensing loop thread: a steady tick at the configured rate, reading
+//! the sensor source, running [`Control`], and handing events to the
+//! network tasks without ever waiting on them.
+
+use crate::control::{Control, Event};
+use crate::pipeline::Motion;
+use crate::rng::Rng;
+use crate::shell::Shell;
+use crate::sim::SimArmor;
+use crate::sim::scenario::Touch;
+use crate::trace::{TraceReader, TraceWriter};
+use haptic_proto::msg::{Goal, LoopStats, Reply, ResetRequest, RobotState};
+use haptic_proto::touch::VirtualTouch;
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, TryRecvError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use tokio::sync::{mpsc, oneshot};
+
+/// What the network sends into the loop.
+#[derive(Debug)]
+pub enum LoopInput {
+    Touch(VirtualTouch),
+    Goal(Goal),
+    Reset(ResetRequest, oneshot::Sender<Reply>),
+    Config(Box<crate::config::NodeConfig>, oneshot::Sender<Reply>),
+    Gateway { id: String, alive: bool },
+    Sensors(Vec<f64>),
+}
+
+/// Where readings come from.
+pub enum Source {
+    /// The simulated armor and the touches being played on it.
+    Sim {
+        armor: SimArmor,
+        shell: Shell,
+        rng: Rng,
+        playing: Vec<(f64, Touch)>,
+    },
+    /// A trace played in real time.
+    Replay {
+        reader: TraceReader<BufReader<File>>,
+        /// Loop time minus trace time, set at the first row.
+        offset: Option<f64>,
+        pending: Option<(f64, Vec<f64>)>,
+        done: bool,
+    },
+    /// The latest readings an external driver published.
+    Zenoh { latest: Option<Vec<f64>> },
+}
+
+impl std::fmt::Debug for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl Source {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Source::Sim { .. } => "sim",
+            Source::Replay { .. } => "replay",
+            Source::Zenoh { .. } => "zenoh",
+        }
+    }
+
+    /// The readings of the tick at loop time `t`, or `None`.
+    fn read(&mut self, t: f64, motion: &Motion, out: &mut Vec<f64>) -> bool {
+        match self {
+            Source::Sim {
+                armor,
+                shell,
+                playing,
+                ..
+            } => {
+                playing.retain(|(t0, touch)| t - t0 <= touch.duration());
+                let mut contacts = Vec::new();
+                for (t0, touch) in playing.iter() {
+                    touch.contacts(t - t0, shell, &mut contacts);
+                }
+                out.resize(armor.channels(), 0.0);
+                armor.readings(t, &contacts, motion, out);
+                true
+            }
+            Source::Replay {
+                reader,
+                offset,
+                pending,
+                done,
+            } => {
+                // Play every row whose time has come; hand out the newest.
+                let mut got = false;
+                loop {
+                    if pending.is_none() && !*done {
+                        let mut buf = vec![0.0; reader.channels()];
+                        match reader.next_sample(&mut buf) {
+                            Ok(Some(rt)) => *pending = Some((rt, buf)),
+                            Ok(None) => *done = true,
+                            Err(e) => {
+                                tracing::error!("replay stopped: {e}");
+                                *done = true;
+                            }
+                        }
+                    }
+                    let Some((rt, _)) = pending.as_ref() else {
+                        break;
+                    };
+                    let off = *offset.get_or_insert(t - rt);
+                    if rt + off > t + 1e-9 {
+                        break;
+                    }
+                    if let Some((_, r)) = pending.take() {
+                        *out = r;
+                        got = true;
+                    }
+                }
+                got
+            }
+            Source::Zenoh { latest } => match latest.take() {
+                Some(r) => {
+                    *out = r;
+                    true
+                }
+                None => false,
+            },
+        }
+    }
+}
+
+/// What the loop shares with the queryables.
+#[derive(Debug)]
+pub struct Shared {
+    pub state: RobotState,
+    pub config: crate::config::NodeConfig,
+}
+
+/// The loop's channels and flags.
+#[derive(Debug)]
+pub struct LoopIo {
+    pub inputs: Receiver<LoopInput>,
+    /// Emergencies, commands, goal status: unbounded, never dropped.
+    pub safety: mpsc::UnboundedSender<Event>,
+    /// Contacts, wrenches, states: bounded, dropped when full.
+    pub telemetry: mpsc::Sender<Event>,
+    pub shared: Arc<Mutex<Shared>>,
+    pub stop: Arc<AtomicBool>,
+    pub record: Option<TraceWriter<BufWriter<File>>>,
+}
+
+fn wall_clock() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// Lateness samples of the last second, for the loop statistics.
+#[derive(Debug)]
+struct Jitter {
+    window: Vec<f64>,
+    next: usize,
+    ticks: u64,
+    overruns: u64,
+}
+
+impl Jitter {
+    fn stats(&self, rate_hz: f64) -> LoopStats {
+        let mut w = self.window.clone();
+        w.sort_by(f64::total_cmp);
+        let pick = |q: f64| {
+            w.get(((w.len() as f64 - 1.0) * q).round() as usize)
+                .copied()
+                .unwrap_or(0.0)
+        };
+        LoopStats {
+            rate_hz,
+            ticks: self.ticks,
+            overruns: self.overruns,
+            jitter_p50_s: pick(0.5),
+            jitter_p99_s: pick(0.99),
+            jitter_max_s: w.last().copied().unwrap_or(0.0),
+        }
+    }
+}
+
+/// Runs the loop until `io.stop` is set. Returns the control for inspection.
+pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Control {
+    let rate = control.config().node.rate_hz;
+    let period = Duration::from_secs_f64(1.0 / rate);
+    let start = Instant::now();
+    let mut deadline = start;
+    let mut events = Vec::with_capacity(64);
+    let mut readings = Vec::with_capacity(16);
+    let mut jitter = Jitter {
+        window: Vec::with_capacity(rate as usize),
+        next: 0,
+        ticks: 0,
+        overruns: 0,
+    };
+    let window = (rate as usize).max(1);
+    let mut k: u64 = 0;
+    while !io.stop.load(Ordering::Relaxed) {
+        // Sleep to the tick's deadline. No spinning: the loop must stay a
+        // few percent of one core; the kernel's timer slack is the jitter.
+        let now = Instant::now();
+        if deadline > now {
+            std::thread::sleep(deadline - now);
+        }
+        let woke = Instant::now();
+        let late = woke.saturating_duration_since(deadline).as_secs_f64();
+        if jitter.window.len() < window {
+            jitter.window.push(late);
+        } else {
+            jitter.window[jitter.next] = late;
+            jitter.next = (jitter.next + 1) % window;
+        }
+        jitter.ticks += 1;
+        let t = k as f64 / rate;
+        let stamp = wall_clock();
+
+        // Inputs, without blocking.
+        loop {
+            match io.inputs.try_recv() {
+                Ok(input) => handle_input(
+                    &mut control,
+                    &mut source,
+                    &io.shared,
+                    t,
+                    stamp,
+                    input,
+                    &mut events,
+                ),
+                Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
+            }
+        }
+        // Sense and act.
+        let motion = control.arm().state().armor_motion();
+        let got = source.read(t, &motion, &mut readings);
+        if got {
+            if let Some(rec) = io.record.as_mut() {
+                if let Err(e) = rec.row(t, &readings) {
+                    tracing::error!("recording stopped: {e}");
+                    io.record = None;
+                }
+            }
+        }
+        control.tick(t, stamp, got.then_some(readings.as_slice()), &mut events);
+        if k % (window as u64 / 10).max(1) == 0 {
+            control.set_loop_stats(jitter.stats(rate));
+        }
+        // Hand out the events: safety ones always, telemetry if there is room.
+        for e in events.drain(..) {
+            if let Event::State(s) = &e {
+                if let Ok(mut shared) = io.shared.lock() {
+                    shared.state = s.clone();
+                }
+            }
+            if e.is_telemetry() {
+                let _ = io.telemetry.try_send(e);
+            } else {
+                let _ = io.safety.send(e);
+            }
+        }
+        k += 1;
+        deadline = start + period.mul_f64(k as f64);
+        if Instant::now() > deadline + period {
+            jitter.overruns += 1;
+            // Do not try to catch up with a burst of ticks: skip to now.
+            let behind = (Instant::now() - start).as_secs_f64() * rate;
+            k = behind.floor() as u64;
+            deadline = start + period.mul_f64(k as f64);
+        }
+    }
+    if let Some(rec) = io.record.take() {
+        if let Err(e) = rec.finish() {
+            tracing::error!("finishing the recording: {e}");
+        }
+    }
+    control
+}
+
+fn handle_input(
+    control: &mut Control,
+    source: &mut Source,
+    shared: &Mutex<Shared>,
+    t: f64,
+    stamp: f64,
+    input: LoopInput,
+    events: &mut Vec<Event>,
+) {
+    match input {
+        LoopInput::Touch(vt) => match source {
+            Source::Sim {
+                shell,
+                rng,
+                playing,
+                ..
+            } => match Touch::resolve(&vt, shell, rng) {
+                Ok(touch) => playing.push((t, touch)),
+                Err(e) => tracing::warn!("virtual touch refused: {e}"),
+            },
+            _ => tracing::warn!(
+                "virtual touch ignored: the sensor source is {}",
+                source.name()
+            ),
+        },
+        LoopInput::Goal(g) => control.goal(stamp, g, events),
+        LoopInput::Reset(req, reply) => {
+            let r = control.reset(t, stamp, &req, events);
+            let _ = reply.send(r);
+        }
+        LoopInput::Config(cfg, reply) => {
+            let r = control.configure(*cfg);
+            if r.accepted {
+                if let Ok(mut s) = shared.lock() {
+                    s.config = control.config().clone();
+                }
+            }
+            let _ = reply.send(r);
+        }
+        LoopInput::Gateway { id, alive } => control.gateway(&id, alive),
+        LoopInput::Sensors(r) => {
+            if let Source::Zenoh { latest } = source {
+                if r.len() == control.pipeline().channels() {
+                    *latest = Some(r);
+                } else {
+                    tracing::warn!(
+                        "sensor sample with {} readings ignored: the layout has {}",
+                        r.len(),
+                        control.pipeline().channels()
+                    );
+                }
+            }
+        }
+    }
+}
