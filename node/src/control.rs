@@ -193,6 +193,9 @@ impl Control {
             reset_by: None,
             reset_reason: None,
         }));
+        // The state changed: say so now, not at the next 50 Hz tick.
+        let state = self.state(stamp);
+        out.push(Event::State(state));
     }
 
     fn goal_status(
@@ -427,6 +430,8 @@ impl Control {
             reset_by: Some(req.by.clone()),
             reset_reason: Some(req.reason.clone()),
         }));
+        let state = self.state(stamp);
+        out.push(Event::State(state));
         Reply::accepted()
     }
 
@@ -489,5 +494,214 @@ impl Control {
             source: self.source_name.clone(),
             loop_stats: self.loop_stats,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arm::{ArmLimits, SimArm};
+    use crate::rng::Rng;
+    use crate::sim::scenario::Touch;
+    use crate::sim::{SensorErrors, SimArmor};
+    use haptic_proto::msg::{MotionState, Pose};
+    use haptic_proto::touch::VirtualTouch;
+
+    struct Rig {
+        control: Control,
+        armor: SimArmor,
+        shell: crate::shell::Shell,
+        playing: Vec<(f64, Touch)>,
+        k: u64,
+    }
+
+    impl Rig {
+        fn new() -> Rig {
+            let config = NodeConfig::default();
+            let setup = config.validate().unwrap();
+            let a = &config.arm;
+            let arm = SimArm::new(
+                ArmLimits {
+                    max_speed_mps: a.max_speed_mps,
+                    max_accel_mps2: a.max_accel_mps2,
+                    max_angular_speed_rad_s: a.max_angular_speed_rad_s,
+                    bounds_min_m: a.bounds_min_m.into(),
+                    bounds_max_m: a.bounds_max_m.into(),
+                },
+                Pose {
+                    position_m: a.home_position_m,
+                    rpy_rad: a.home_rpy_rad,
+                },
+            );
+            let armor = SimArmor::new(
+                setup.solver.layout().clone(),
+                setup.mass,
+                SensorErrors::default(),
+                3,
+            );
+            let shell = setup.shell.clone();
+            Rig {
+                control: Control::new(config, setup, Box::new(arm), "sim"),
+                armor,
+                shell,
+                playing: Vec::new(),
+                k: 0,
+            }
+        }
+
+        fn t(&self) -> f64 {
+            self.k as f64 * 1e-3
+        }
+
+        fn play(&mut self, touch: VirtualTouch) {
+            let t = Touch::resolve(&touch, &self.shell, &mut Rng::seed(1)).unwrap();
+            self.playing.push((self.t(), t));
+        }
+
+        /// One tick; returns its events.
+        fn tick(&mut self) -> Vec<Event> {
+            let t = self.t();
+            let mut contacts = Vec::new();
+            for (t0, touch) in &self.playing {
+                if t - t0 <= touch.duration() {
+                    touch.contacts(t - t0, &self.shell, &mut contacts);
+                }
+            }
+            let mut r = vec![0.0; 9];
+            let motion = self.control.arm().state().armor_motion();
+            self.armor.readings(t, &contacts, &motion, &mut r);
+            let mut out = Vec::new();
+            self.control.tick(t, t, Some(&r), &mut out);
+            self.k += 1;
+            out
+        }
+
+        fn run(&mut self, ticks: usize) -> Vec<Event> {
+            (0..ticks).flat_map(|_| self.tick()).collect()
+        }
+    }
+
+    fn push(hold_s: f64) -> VirtualTouch {
+        VirtualTouch::Press {
+            point_m: [0.1, 0.0, 0.05],
+            direction: Some([-1.0, 0.0, 0.0]),
+            force_n: 6.0,
+            ramp_s: 0.1,
+            hold_s,
+            palm_radius_m: 0.0,
+            palm_points: 5,
+        }
+    }
+
+    #[test]
+    fn an_emergency_halts_the_arm_in_the_tick_that_detects_it() {
+        let mut rig = Rig::new();
+        rig.run(300);
+        rig.play(push(2.0));
+        rig.run(400);
+        assert!(rig.control.arm().state().velocity.x < -0.05, "following");
+        rig.play(VirtualTouch::Slap {
+            point_m: [0.0, 0.0, 0.107],
+            direction: None,
+            peak_n: 8.0,
+            duration_s: 0.012,
+        });
+        let mut ticks = 0;
+        loop {
+            let events = rig.tick();
+            ticks += 1;
+            if events.iter().any(|e| matches!(e, Event::Emergency(_))) {
+                let s = rig.control.arm().state();
+                assert_eq!(s.motion, MotionState::Halted);
+                assert_eq!(s.velocity, Vec3::zeros());
+                break;
+            }
+            assert!(ticks < 10, "no emergency within 10 ticks");
+        }
+        // The slap's first tick is its onset (zero force): detected at most
+        // 3 ms after it.
+        assert!(
+            ticks - 1 <= 3,
+            "detected {} ms after the slap's onset",
+            ticks - 1
+        );
+        // A goal is refused while latched.
+        let mut out = Vec::new();
+        rig.control.goal(
+            0.0,
+            Goal {
+                schema: SCHEMA_VERSION,
+                goal_id: "g".into(),
+                source: "x".into(),
+                pose: rig.control.arm().state().pose(),
+                max_speed_mps: None,
+            },
+            &mut out,
+        );
+        assert!(matches!(&out[0], Event::GoalStatus(g) if g.state == GoalState::Refused));
+    }
+
+    #[test]
+    fn a_sensor_fault_is_an_emergency_with_its_cause() {
+        let mut rig = Rig::new();
+        rig.run(200);
+        let mut out = Vec::new();
+        let bad = [0.0, 0.0, -1.0, 0.0, f64::NAN, -1.0, 0.0, 0.0, -1.0];
+        rig.control.tick(rig.t(), 0.0, Some(&bad), &mut out);
+        let e = out
+            .iter()
+            .find_map(|e| match e {
+                Event::Emergency(e) => Some(e.clone()),
+                _ => None,
+            })
+            .expect("an emergency");
+        assert_eq!(e.cause, EmergencyCause::SensorFault);
+        assert!(e.detail.contains("channel 5"), "{}", e.detail);
+        assert_eq!(rig.control.arm().state().motion, MotionState::Halted);
+        // Silence is a fault too, and blocks the reset while it lasts.
+        let mut out = Vec::new();
+        for k in 0..100 {
+            rig.control
+                .tick(rig.t() + k as f64 * 1e-3, 0.0, None, &mut out);
+        }
+        let req = ResetRequest {
+            schema: SCHEMA_VERSION,
+            by: "t".into(),
+            reason: "r".into(),
+        };
+        let r = rig.control.reset(rig.t() + 0.1, 0.0, &req, &mut out);
+        assert!(!r.accepted && r.reason.unwrap().contains("silent"));
+    }
+
+    #[test]
+    fn following_stops_promptly_on_release() {
+        let mut rig = Rig::new();
+        rig.run(300);
+        rig.play(push(0.5));
+        let events = rig.run(2000);
+        // The arm follows, then the touch ends; within 0.3 s of the end
+        // (deceleration at 1 m/s^2 from at most 0.1 m/s) it is still.
+        let ended = events
+            .iter()
+            .rposition(|e| matches!(e, Event::Contact(c) if c.phase == ContactPhase::End))
+            .expect("the touch ended");
+        let followed = events[..ended]
+            .iter()
+            .any(|e| matches!(e, Event::State(s) if s.motion == MotionState::Following));
+        assert!(followed);
+        let idle_after = events[ended..]
+            .iter()
+            .filter_map(|e| match e {
+                Event::State(s) => Some(s),
+                _ => None,
+            })
+            .take(15)
+            .any(|s| s.motion == MotionState::Idle);
+        assert!(
+            idle_after,
+            "not stopped within 15 state periods of the release"
+        );
+        assert_eq!(rig.control.arm().state().motion, MotionState::Idle);
+        assert_eq!(rig.control.arm().state().velocity, Vec3::zeros());
     }
 }

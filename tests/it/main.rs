@@ -10,5 +10,6 @@
 mod accuracy;
 mod cli;
 mod corpus;
+mod node;
 mod roundtrip;
 mod support;

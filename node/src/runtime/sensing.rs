@@ -14,7 +14,7 @@ use haptic_proto::touch::VirtualTouch;
 use std::fs::File;
 use std::io::{BufReader, BufWriter};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, TryRecvError};
+use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use tokio::sync::{mpsc, oneshot};
@@ -31,6 +31,7 @@ pub enum LoopInput {
 }
 
 /// Where readings come from.
+#[allow(clippy::large_enum_variant)] // one per node, never moved in a hot path
 pub enum Source {
     /// The simulated armor and the touches being played on it.
     Sim {
@@ -220,19 +221,16 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         let stamp = wall_clock();
 
         // Inputs, without blocking.
-        loop {
-            match io.inputs.try_recv() {
-                Ok(input) => handle_input(
-                    &mut control,
-                    &mut source,
-                    &io.shared,
-                    t,
-                    stamp,
-                    input,
-                    &mut events,
-                ),
-                Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
-            }
+        while let Ok(input) = io.inputs.try_recv() {
+            handle_input(
+                &mut control,
+                &mut source,
+                &io.shared,
+                t,
+                stamp,
+                input,
+                &mut events,
+            );
         }
         // Sense and act.
         let motion = control.arm().state().armor_motion();

@@ -1,0 +1,387 @@
+//! The live node on real Zenoh sessions over loopback: the node runs
+//! in-process (its sensing thread at 1 kHz, its simulated armor and arm),
+//! a test session talks to it with the documented keys and JSON payloads.
+//! Every wait is bounded; synchronisation is on liveliness and on events,
+//! never on sleeps.
+
+use haptic_node::config::NodeConfig;
+use haptic_node::runtime::zenoh_config::ZenohArgs;
+use haptic_node::runtime::{NodeOptions, run};
+use haptic_proto::msg::{
+    self, CommandEvent, ConfigUpdate, EmergencyEvent, EmergencyState, Goal, GoalState, GoalStatus,
+    MotionState, Pose, Reply, ResetRequest, RobotState, TouchRequest,
+};
+use haptic_proto::touch::VirtualTouch;
+use haptic_proto::{Command, EmergencyCause, SCHEMA_VERSION, keys};
+use serde::de::DeserializeOwned;
+use std::time::Duration;
+use tokio::sync::oneshot;
+use tokio::time::timeout;
+use zenoh::Session;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::Subscriber;
+use zenoh::sample::Sample;
+
+const WAIT: Duration = Duration::from_secs(10);
+
+/// A node under test and a workstation session connected to it.
+pub struct Harness {
+    pub robot: String,
+    pub ws: Session,
+    stop: Option<oneshot::Sender<()>>,
+    task: Option<tokio::task::JoinHandle<()>>,
+}
+
+impl Harness {
+    pub async fn start(robot: &str, tweak: impl FnOnce(&mut NodeConfig)) -> Harness {
+        let mut config = NodeConfig::default();
+        config.node.robot_id = robot.to_owned();
+        tweak(&mut config);
+        let zenoh = ZenohArgs::default().to_config().unwrap();
+        let (ready_tx, ready_rx) = oneshot::channel();
+        let (stop_tx, stop_rx) = oneshot::channel::<()>();
+        let opts = NodeOptions {
+            config,
+            zenoh,
+            record: None,
+        };
+        let task = tokio::spawn(async move {
+            run(opts, Some(ready_tx), async {
+                let _ = stop_rx.await;
+            })
+            .await
+            .unwrap();
+        });
+        let running = timeout(WAIT, ready_rx).await.unwrap().unwrap();
+        let ws = open_client(&running.locators).await;
+        // The node declared everything before its liveliness token: once the
+        // token is seen, its subscribers and queryables are reachable.
+        let alive = ws
+            .liveliness()
+            .declare_subscriber(keys::robot_alive(robot))
+            .history(true)
+            .await
+            .unwrap();
+        timeout(WAIT, alive.recv_async())
+            .await
+            .expect("node liveliness")
+            .unwrap();
+        Harness {
+            robot: robot.to_owned(),
+            ws,
+            stop: Some(stop_tx),
+            task: Some(task),
+        }
+    }
+
+    pub async fn subscribe(&self, key: String) -> Subscriber<FifoChannelHandler<Sample>> {
+        self.ws.declare_subscriber(key).await.unwrap()
+    }
+
+    pub async fn touch(&self, touch: VirtualTouch) {
+        let req = TouchRequest {
+            schema: SCHEMA_VERSION,
+            touch,
+        };
+        self.ws
+            .put(keys::touch(&self.robot), msg::encode(&req))
+            .await
+            .unwrap();
+    }
+
+    pub async fn query<T: DeserializeOwned + msg::Versioned>(
+        &self,
+        key: String,
+        payload: Option<Vec<u8>>,
+    ) -> T {
+        let mut get = self.ws.get(key).timeout(WAIT);
+        if let Some(p) = payload {
+            get = get.payload(p);
+        }
+        let replies = get.await.unwrap();
+        let reply = timeout(WAIT, replies.recv_async()).await.unwrap().unwrap();
+        let sample = reply.result().expect("an ok reply");
+        msg::decode(&sample.payload().to_bytes()).unwrap()
+    }
+
+    pub async fn state(&self) -> RobotState {
+        self.query(keys::state(&self.robot), None).await
+    }
+
+    pub async fn reset(&self) -> Reply {
+        let req = ResetRequest {
+            schema: SCHEMA_VERSION,
+            by: "test".into(),
+            reason: "checking".into(),
+        };
+        self.query(keys::reset(&self.robot), Some(msg::encode(&req)))
+            .await
+    }
+
+    pub async fn stop(mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.task.take() {
+            timeout(WAIT, t).await.unwrap().unwrap();
+        }
+        self.ws.close().await.unwrap();
+    }
+}
+
+/// A client-side session connected to `locators`, no scouting, no listener.
+pub async fn open_client(locators: &[String]) -> Session {
+    let args = ZenohArgs {
+        mode: Some("peer".into()),
+        connect: locators.to_vec(),
+        listen: vec!["tcp/127.0.0.1:0".into()],
+        ..ZenohArgs::default()
+    };
+    zenoh::open(args.to_config().unwrap()).await.unwrap()
+}
+
+/// Waits for the first message on `sub` that `pick` accepts.
+pub async fn next<T: DeserializeOwned + msg::Versioned>(
+    sub: &Subscriber<FifoChannelHandler<Sample>>,
+    mut pick: impl FnMut(&T) -> bool,
+) -> T {
+    timeout(WAIT, async {
+        loop {
+            let s = sub.recv_async().await.unwrap();
+            let m: T = msg::decode(&s.payload().to_bytes()).unwrap();
+            if pick(&m) {
+                return m;
+            }
+        }
+    })
+    .await
+    .expect("the awaited message did not come")
+}
+
+/// Waits until the state satisfies `pick`, from the 50 Hz state stream.
+pub async fn state_until(
+    states: &Subscriber<FifoChannelHandler<Sample>>,
+    pick: impl FnMut(&RobotState) -> bool,
+) -> RobotState {
+    next(states, pick).await
+}
+
+fn push(force_n: f64, hold_s: f64) -> VirtualTouch {
+    VirtualTouch::Press {
+        point_m: [0.1, 0.0, 0.05],
+        direction: Some([-1.0, 0.0, 0.0]),
+        force_n,
+        ramp_s: 0.1,
+        hold_s,
+        palm_radius_m: 0.0,
+        palm_points: 5,
+    }
+}
+
+fn slap() -> VirtualTouch {
+    VirtualTouch::Slap {
+        point_m: [0.0, 0.0, 0.107],
+        direction: None,
+        peak_n: 10.0,
+        duration_s: 0.012,
+    }
+}
+
+async fn tared(states: &Subscriber<FifoChannelHandler<Sample>>) {
+    state_until(states, |s| s.tared).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_slap_stops_the_arm_and_the_reset_waits_for_release() {
+    let h = Harness::start("slap", |_| {}).await;
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    let emergencies = h.subscribe(keys::emergency(&h.robot)).await;
+    tared(&states).await;
+    // Start moving (a push), then slap while it moves.
+    h.touch(push(6.0, 3.0)).await;
+    state_until(&states, |s| {
+        s.motion == MotionState::Following && s.velocity_mps[0] < -0.02
+    })
+    .await;
+    h.touch(slap()).await;
+    let e: EmergencyEvent = next(&emergencies, |_| true).await;
+    assert_eq!(e.state, EmergencyState::Raised);
+    assert_eq!(e.cause, EmergencyCause::ForceRate);
+    let s = h.state().await;
+    assert_eq!(s.motion, MotionState::Halted);
+    assert_eq!(s.velocity_mps, [0.0; 3]);
+    assert!(s.emergency.is_some());
+    // Still pressed (the push holds for 3 s): the reset is refused.
+    let r = h.reset().await;
+    assert!(
+        !r.accepted && r.reason.as_deref().unwrap_or("").contains("pressed"),
+        "{r:?}"
+    );
+    // Once released it clears, with an event saying who did it.
+    state_until(&states, |s| !s.touched).await;
+    let r = h.reset().await;
+    assert!(r.accepted, "{r:?}");
+    let cleared: EmergencyEvent = next(&emergencies, |e: &EmergencyEvent| {
+        e.state == EmergencyState::Cleared
+    })
+    .await;
+    assert_eq!(cleared.reset_by.as_deref(), Some("test"));
+    assert!(h.state().await.emergency.is_none());
+    h.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_push_is_followed_faster_when_harder_and_stops_on_release() {
+    let h = Harness::start("push", |_| {}).await;
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    let commands = h.subscribe(keys::command(&h.robot)).await;
+    tared(&states).await;
+    let mut peaks = Vec::new();
+    for force in [3.0, 8.0] {
+        h.touch(push(force, 0.8)).await;
+        let c: CommandEvent = next(&commands, |_| true).await;
+        assert_eq!(c.command, Command::FollowLeft);
+        let mut peak: f64 = 0.0;
+        let x0 = h.state().await.pose.position_m[0];
+        let end = state_until(&states, |s| {
+            peak = peak.max(-s.velocity_mps[0]);
+            assert!(s.velocity_mps[1].abs() < 1e-9 && s.velocity_mps[2].abs() < 1e-9);
+            peak > 0.01 && !s.touched && s.motion == MotionState::Idle
+        })
+        .await;
+        assert!(
+            end.pose.position_m[0] < x0 - 0.01,
+            "moved left: {x0} -> {:?}",
+            end.pose.position_m
+        );
+        assert_eq!(end.velocity_mps, [0.0; 3]);
+        peaks.push(peak);
+    }
+    assert!(peaks[1] > peaks[0] * 1.5, "harder is faster: {peaks:?}");
+    assert!(peaks[1] <= 0.25 + 1e-9);
+    h.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_tilting_arm_makes_no_phantom_contact() {
+    let h = Harness::start("tilt", |_| {}).await;
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    let contacts = h.subscribe(keys::contact(&h.robot)).await;
+    let status = h.subscribe(keys::goal_status(&h.robot)).await;
+    tared(&states).await;
+    let _token =
+        h.ws.liveliness()
+            .declare_token(keys::gateway_alive("gw-tilt"))
+            .await
+            .unwrap();
+    let goal = Goal {
+        schema: SCHEMA_VERSION,
+        goal_id: "tilt-1".into(),
+        source: "gw-tilt".into(),
+        pose: Pose {
+            position_m: [0.0, 0.5, 0.4],
+            rpy_rad: [0.6, -0.5, 0.3],
+        },
+        max_speed_mps: None,
+    };
+    h.ws.put(keys::goal(&h.robot), msg::encode(&goal))
+        .await
+        .unwrap();
+    let done: GoalStatus = next(&status, |g: &GoalStatus| g.state != GoalState::Active).await;
+    assert_eq!(done.state, GoalState::Reached, "{done:?}");
+    let s = h.state().await;
+    assert!((s.pose.rpy_rad[0] - 0.6).abs() < 1e-6);
+    assert!(
+        contacts.try_recv().unwrap().is_none(),
+        "a contact was reported while tilting"
+    );
+    assert!(!s.touched);
+    h.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
+    let h = Harness::start("config", |_| {}).await;
+    let mut cfg = NodeConfig::default();
+    cfg.node.robot_id = "config".into();
+    cfg.recognition.release_threshold_n = 5.0; // above the contact threshold
+    let update = ConfigUpdate {
+        schema: SCHEMA_VERSION,
+        by: "test".into(),
+        config: serde_json::to_value(&cfg).unwrap(),
+    };
+    let r: Reply = h
+        .query(keys::config(&h.robot), Some(msg::encode(&update)))
+        .await;
+    assert!(!r.accepted);
+    assert!(
+        r.reason
+            .unwrap()
+            .contains("recognition.release_threshold_n")
+    );
+    let doc: msg::NodeConfigDoc = h.query(keys::config(&h.robot), None).await;
+    let active: NodeConfig = serde_json::from_value(doc.config).unwrap();
+    assert_eq!(active.recognition.release_threshold_n, 0.3);
+    // A valid one applies, without restart.
+    cfg.recognition.release_threshold_n = 0.2;
+    cfg.recognition.emergency_force_n = 30.0;
+    let update = ConfigUpdate {
+        schema: SCHEMA_VERSION,
+        by: "test".into(),
+        config: serde_json::to_value(&cfg).unwrap(),
+    };
+    let r: Reply = h
+        .query(keys::config(&h.robot), Some(msg::encode(&update)))
+        .await;
+    assert!(r.accepted, "{r:?}");
+    let doc: msg::NodeConfigDoc = h.query(keys::config(&h.robot), None).await;
+    let active: NodeConfig = serde_json::from_value(doc.config).unwrap();
+    assert_eq!(active.recognition.emergency_force_n, 30.0);
+    h.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn losing_the_goal_source_stops_a_network_goal() {
+    let h = Harness::start("deadman", |_| {}).await;
+    let status = h.subscribe(keys::goal_status(&h.robot)).await;
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    let token =
+        h.ws.liveliness()
+            .declare_token(keys::gateway_alive("gw-1"))
+            .await
+            .unwrap();
+    let goal = Goal {
+        schema: SCHEMA_VERSION,
+        goal_id: "far".into(),
+        source: "gw-1".into(),
+        pose: Pose {
+            position_m: [-0.5, 0.4, 0.3],
+            rpy_rad: [0.0; 3],
+        },
+        max_speed_mps: Some(0.1),
+    };
+    h.ws.put(keys::goal(&h.robot), msg::encode(&goal))
+        .await
+        .unwrap();
+    let _active: GoalStatus = next(&status, |g: &GoalStatus| g.state == GoalState::Active).await;
+    state_until(&states, |s| {
+        s.motion == MotionState::ToGoal && s.velocity_mps[0] < -0.05
+    })
+    .await;
+    let lost_at = std::time::Instant::now();
+    token.undeclare().await.unwrap();
+    let aborted: GoalStatus = next(&status, |g: &GoalStatus| g.state != GoalState::Active).await;
+    let waited = lost_at.elapsed();
+    assert_eq!(aborted.state, GoalState::Aborted);
+    assert!(aborted.reason.unwrap().contains("source"));
+    assert!(
+        waited >= Duration::from_millis(450) && waited < Duration::from_secs(2),
+        "{waited:?}"
+    );
+    let s = state_until(&states, |s| s.motion == MotionState::Idle).await;
+    assert!(
+        s.pose.position_m[0] > -0.5 + 0.05,
+        "stopped short of the goal"
+    );
+    h.stop().await;
+}
