@@ -385,3 +385,180 @@ async fn losing_the_goal_source_stops_a_network_goal() {
     );
     h.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_recorded_session_replays_offline_to_the_same_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("live.csv");
+    let robot = "rec";
+    let mut config = NodeConfig::default();
+    config.node.robot_id = robot.into();
+    let (ready_tx, ready_rx) = oneshot::channel();
+    let (stop_tx, stop_rx) = oneshot::channel::<()>();
+    let opts = NodeOptions {
+        config,
+        zenoh: ZenohArgs::default().to_config().unwrap(),
+        record: Some(path.clone()),
+    };
+    let task = tokio::spawn(async move {
+        run(opts, Some(ready_tx), async {
+            let _ = stop_rx.await;
+        })
+        .await
+        .unwrap()
+    });
+    let running = timeout(WAIT, ready_rx).await.unwrap().unwrap();
+    let ws = open_client(&running.locators).await;
+    let alive = ws
+        .liveliness()
+        .declare_subscriber(keys::robot_alive(robot))
+        .history(true)
+        .await
+        .unwrap();
+    timeout(WAIT, alive.recv_async()).await.unwrap().unwrap();
+    let states = ws.declare_subscriber(keys::state(robot)).await.unwrap();
+    let commands = ws.declare_subscriber(keys::command(robot)).await.unwrap();
+    next::<RobotState>(&states, |s| s.tared).await;
+    let stroke = VirtualTouch::Stroke {
+        from_m: [0.01, 0.0, 0.107],
+        to_m: [-0.04, 0.0, 0.107],
+        force_n: 2.5,
+        speed_mps: 0.12,
+        dwell_s: 0.05,
+        ramp_s: 0.04,
+        wobble_m: 0.0,
+        friction: 0.3,
+        presliding_m: 0.001,
+    };
+    let req = TouchRequest {
+        schema: SCHEMA_VERSION,
+        touch: stroke,
+    };
+    ws.put(keys::touch(robot), msg::encode(&req)).await.unwrap();
+    let live: CommandEvent = next(&commands, |_| true).await;
+    assert_eq!(live.command, Command::MoveLeft);
+    // Let the shell settle after the stroke, then stop (the file is flushed).
+    next::<RobotState>(&states, |s| !s.touched).await;
+    stop_tx.send(()).unwrap();
+    timeout(WAIT, task).await.unwrap().unwrap();
+    ws.close().await.unwrap();
+    // Offline: the same recognizer on the recorded file.
+    let setup = NodeConfig::default().validate().unwrap();
+    let file = std::io::BufReader::new(std::fs::File::open(&path).unwrap());
+    let mut out = Vec::new();
+    let stats = haptic_node::replay::replay(setup, file, &mut out).unwrap();
+    assert!(stats.samples > 500, "{stats:?}");
+    let text = String::from_utf8(out).unwrap();
+    let offline: Vec<&str> = text
+        .lines()
+        .filter(|l| l.contains("\"type\":\"command\""))
+        .collect();
+    assert_eq!(offline.len(), 1, "{offline:?}");
+    assert!(offline[0].contains("\"move_left\""));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replayed_trace_plays_in_real_time_and_its_slap_stops_the_arm() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("slap.csv");
+    // A trace made by the simulator: 0.5 s untouched, then a slap.
+    let setup = NodeConfig::default().validate().unwrap();
+    let scenario = haptic_node::sim::scenario::Scenario::from_toml(
+        "[[episode]]\nkind = \"slap\"\npoint_m = [0.0, 0.0, 0.107]\npeak_n = 10.0\n",
+        "test",
+    )
+    .unwrap();
+    let sim = scenario.plan(&setup).unwrap();
+    let mut w =
+        haptic_node::trace::TraceWriter::new(std::fs::File::create(&trace).unwrap(), 9, false)
+            .unwrap();
+    sim.run(|t, r| w.row(t, r).unwrap());
+    w.finish().unwrap();
+    let started = std::time::Instant::now();
+    let h = Harness::start("replayed", |c| {
+        c.node.source = haptic_node::config::SourceKind::Replay;
+        c.node.replay_file = Some(trace.display().to_string());
+    })
+    .await;
+    let emergencies = h.subscribe(keys::emergency(&h.robot)).await;
+    let e: EmergencyEvent = next(&emergencies, |_| true).await;
+    assert_eq!(e.cause, EmergencyCause::ForceRate, "{e:?}");
+    // Played in real time: the slap at 0.5 s cannot arrive much earlier.
+    assert!(
+        started.elapsed() >= Duration::from_millis(450),
+        "{:?}",
+        started.elapsed()
+    );
+    let s = h.state().await;
+    assert_eq!(s.source, "replay");
+    assert_eq!(
+        s.emergency.map(|e| e.cause),
+        Some(EmergencyCause::ForceRate)
+    );
+    h.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_external_driver_feeds_the_node_over_zenoh() {
+    let h = Harness::start("driven", |c| {
+        c.node.source = haptic_node::config::SourceKind::Zenoh
+    })
+    .await;
+    let commands = h.subscribe(keys::command(&h.robot)).await;
+    let emergencies = h.subscribe(keys::emergency(&h.robot)).await;
+    // The driver: the simulated armor's loads, published at 1 kHz, with a
+    // push on the left face towards +x after 0.4 s.
+    let setup = NodeConfig::default().validate().unwrap();
+    let mut armor = haptic_node::sim::SimArmor::new(
+        setup.solver.layout().clone(),
+        setup.mass,
+        haptic_node::sim::SensorErrors::default(),
+        9,
+    );
+    let publisher =
+        h.ws.declare_publisher(keys::sensors(&h.robot))
+            .await
+            .unwrap();
+    let mut tick = tokio::time::interval(Duration::from_millis(1));
+    let mut readings = vec![0.0; 9];
+    let mut got = None;
+    for k in 0..3000u32 {
+        tick.tick().await;
+        let t = f64::from(k) * 1e-3;
+        let force = if t > 0.4 {
+            (t - 0.4).min(0.2) / 0.2 * 4.0
+        } else {
+            0.0
+        };
+        let contacts = [haptic_node::sim::PointForce {
+            point: haptic_node::math::Vec3::new(-0.1, 0.0, 0.05),
+            force: haptic_node::math::Vec3::new(force, 0.0, 0.0),
+        }];
+        armor.readings(
+            t,
+            &contacts,
+            &haptic_node::pipeline::Motion::at_rest(),
+            &mut readings,
+        );
+        let sample = msg::SensorSample {
+            schema: SCHEMA_VERSION,
+            readings: readings.clone(),
+        };
+        publisher.put(msg::encode(&sample)).await.unwrap();
+        if let Ok(Some(s)) = commands.try_recv() {
+            got = Some(msg::decode::<CommandEvent>(&s.payload().to_bytes()).unwrap());
+            break;
+        }
+    }
+    let c = got.expect("a command from the driven node");
+    assert_eq!(c.command, Command::FollowRight);
+    assert!(
+        emergencies.try_recv().unwrap().is_none(),
+        "no sensor fault while the driver runs"
+    );
+    // The driver stops: silence is a sensor fault.
+    let e: EmergencyEvent = next(&emergencies, |_| true).await;
+    assert_eq!(e.cause, EmergencyCause::SensorFault);
+    assert!(e.detail.contains("no sensor data"), "{}", e.detail);
+    h.stop().await;
+}
