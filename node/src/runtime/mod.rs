@@ -304,34 +304,39 @@ pub async fn run(
         let _ = ready.send(Running { locators });
     }
 
-    let publish = async {
-        loop {
-            tokio::select! {
-                biased;
-                Some(e) = safety_rx.recv() => {
-                    let r = match &e {
-                        Event::Emergency(m) => emergency_pub.put(msg::encode(m)).await,
-                        Event::Command(m) => command_pub.put(msg::encode(m)).await,
-                        Event::GoalStatus(m) => goal_status_pub.put(msg::encode(m)).await,
-                        _ => Ok(()),
-                    };
-                    if let Err(e) = r { tracing::warn!("publishing: {e}"); }
-                }
-                Some(e) = telemetry_rx.recv() => {
-                    let r = match &e {
-                        Event::Contact(m) => contact_pub.put(msg::encode(m)).await,
-                        Event::State(m) => state_pub.put(msg::encode(m)).await,
-                        Event::Wrench(m) => wrench_pub.put(msg::encode(m)).await,
-                        _ => Ok(()),
-                    };
-                    if let Err(e) = r { tracing::debug!("telemetry: {e}"); }
-                }
-                else => break,
+    // Three independent tasks: a publisher stalled by a slow subscriber
+    // (blocking congestion control) must delay neither the telemetry nor
+    // the answers to resets and queries, and none of them touches the loop.
+    let safety_task = tokio::spawn(async move {
+        while let Some(e) = safety_rx.recv().await {
+            let r = match &e {
+                Event::Emergency(m) => emergency_pub.put(msg::encode(m)).await,
+                Event::Command(m) => command_pub.put(msg::encode(m)).await,
+                Event::GoalStatus(m) => goal_status_pub.put(msg::encode(m)).await,
+                _ => Ok(()),
+            };
+            if let Err(e) = r {
+                tracing::warn!("publishing: {e}");
             }
         }
-    };
+    });
+    let telemetry_task = tokio::spawn(async move {
+        while let Some(e) = telemetry_rx.recv().await {
+            let r = match &e {
+                Event::Contact(m) => contact_pub.put(msg::encode(m)).await,
+                Event::State(m) => state_pub.put(msg::encode(m)).await,
+                Event::Wrench(m) => wrench_pub.put(msg::encode(m)).await,
+                _ => Ok(()),
+            };
+            if let Err(e) = r {
+                tracing::debug!("telemetry: {e}");
+            }
+        }
+    });
 
-    let inputs = async {
+    let robot_q = robot.clone();
+    let inputs_task = tokio::spawn(async move {
+        let robot = robot_q;
         let goal_in = forward(input_tx.clone(), "goal");
         let touch_in = forward(input_tx.clone(), "virtual touch");
         let sensors_in = forward(input_tx.clone(), "sensor sample");
@@ -386,15 +391,15 @@ pub async fn run(
                 else => break,
             }
         }
-    };
+    });
 
-    tokio::select! {
-        _ = shutdown => {}
-        _ = publish => {}
-        _ = inputs => {}
-    }
+    shutdown.await;
     stop.store(true, Ordering::Relaxed);
     let _ = tokio::task::spawn_blocking(move || loop_handle.join()).await;
+    // The loop has dropped its senders: the publishers drain and end.
+    inputs_task.abort();
+    let _ = tokio::time::timeout(Duration::from_secs(2), safety_task).await;
+    let _ = tokio::time::timeout(Duration::from_secs(2), telemetry_task).await;
     let _ = token.undeclare().await;
     session.close().await.map_err(zerr)?;
     tracing::info!(robot = %robot, "node stopped");
