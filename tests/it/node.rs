@@ -562,3 +562,20 @@ async fn an_external_driver_feeds_the_node_over_zenoh() {
     assert!(e.detail.contains("no sensor data"), "{}", e.detail);
     h.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_start_up_scenario_is_played_on_the_simulated_armor() {
+    let tour = crate::support::root().join("scenarios/tour.toml");
+    let h = Harness::start("tour", |c| {
+        c.sim.startup_scenario = Some(tour.display().to_string())
+    })
+    .await;
+    let commands = h.subscribe(keys::command(&h.robot)).await;
+    // The tour's fifth touch, 5.5 s in, is a stroke to the left.
+    let c: CommandEvent = next(&commands, |c: &CommandEvent| {
+        c.command.class() == haptic_proto::CommandClass::Gesture
+    })
+    .await;
+    assert_eq!(c.command, Command::MoveLeft);
+    h.stop().await;
+}

@@ -534,8 +534,12 @@ impl Touch {
         }
     }
 
-    /// The point forces at `t` since the touch's start.
+    /// The point forces at `t` since the touch's start (none before it
+    /// starts or after it ends).
     pub fn contacts(&self, t: f64, shell: &Shell, out: &mut Vec<PointForce>) {
+        if !(0.0..=self.duration()).contains(&t) {
+            return;
+        }
         match self {
             Touch::Press {
                 point, dir, palm, ..
@@ -1171,6 +1175,27 @@ mod tests {
         assert!((e[1].t_start - (e[0].t_end + 0.4)).abs() < 1e-12);
         assert_eq!(e[0].expected, vec![Command::FollowLeft]);
         assert_eq!(e[1].expected, vec![Command::EmergencyStop]);
+    }
+
+    #[test]
+    fn a_touch_pushes_only_while_it_lasts() {
+        let setup = NodeConfig::default().validate().unwrap();
+        let overload = VirtualTouch::Overload {
+            point_m: [0.0, 0.0, 0.107],
+            direction: None,
+            rate_n_per_s: 40.0,
+            peak_n: 40.0,
+            palm_radius_m: 0.0,
+        };
+        let touch = Touch::resolve(&overload, &setup.shell, &mut Rng::seed(1)).unwrap();
+        for t in [-5.0, -0.001, touch.duration() + 0.001, 100.0] {
+            let mut out = Vec::new();
+            touch.contacts(t, &setup.shell, &mut out);
+            assert!(out.is_empty(), "a force at {t} s: {out:?}");
+        }
+        let mut out = Vec::new();
+        touch.contacts(0.5, &setup.shell, &mut out);
+        assert!((out[0].force.norm() - 20.0).abs() < 1e-9);
     }
 
     #[test]
