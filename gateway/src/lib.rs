@@ -1,5 +1,11 @@
 //! The haptic gateway: maps gesture commands of every robot onto goals in the
-//! two-territory shared workspace and serves the HTTP API.
+//! shared workspace and serves the HTTP API (issue 4).
 //!
-//! Not built yet: see issue 4. The crate exists so the workspace layout is
-//! final from the start.
+//! # Layout
+//! - [`workspace`]: territories and approach levels, the paper's mapping of
+//!   gestures onto goals, and arbitration. Pure.
+//!
+//! The Zenoh runtime, the robots' state machines, the HTTP API and the
+//! persistence are still to come (issue 4).
+
+pub mod workspace;
