@@ -40,27 +40,8 @@ count = 1
 /// An untouched shell: the sensing loop's common case.
 const UNTOUCHED: &str = "lead_in_s = 5.0\n";
 
-const CURVED: &str = r#"
-[armor]
-center_of_mass_m = [0.0, 0.0, 0.05]
-[[armor.surfaces]]
-kind = "box"
-min_m = [-0.1, -0.06, 0.0]
-max_m = [0.1, 0.06, 0.10]
-[[armor.surfaces]]
-kind = "sphere"
-name = "dome"
-center_m = [0.0, 0.0, -0.06]
-radius_m = 0.17
-[[armor.surfaces]]
-kind = "cylinder"
-name = "barrel"
-point_m = [0.0, 0.0, 0.02]
-axis = [0.0, 1.0, 0.0]
-radius_m = 0.11
-[recognition.definite_area]
-center_m = [0.0, 0.0, 0.10]
-"#;
+/// The curved shell shipped as an example configuration.
+const CURVED: &str = include_str!("../../config/curved-shell.toml");
 
 const SIX_AXIS: &str = r#"
 [sensors]

@@ -34,6 +34,15 @@ pub struct Harness {
 
 impl Harness {
     pub async fn start(robot: &str, tweak: impl FnOnce(&mut NodeConfig)) -> Harness {
+        Harness::start_recording(robot, tweak, None).await
+    }
+
+    /// Starts the node, recording what it senses to `record` if given.
+    pub async fn start_recording(
+        robot: &str,
+        tweak: impl FnOnce(&mut NodeConfig),
+        record: Option<std::path::PathBuf>,
+    ) -> Harness {
         let mut config = NodeConfig::default();
         config.node.robot_id = robot.to_owned();
         tweak(&mut config);
@@ -43,7 +52,7 @@ impl Harness {
         let opts = NodeOptions {
             config,
             zenoh,
-            record: None,
+            record,
         };
         let task = tokio::spawn(async move {
             run(opts, Some(ready_tx), async {
@@ -390,35 +399,10 @@ async fn losing_the_goal_source_stops_a_network_goal() {
 async fn a_recorded_session_replays_offline_to_the_same_commands() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("live.csv");
-    let robot = "rec";
-    let mut config = NodeConfig::default();
-    config.node.robot_id = robot.into();
-    let (ready_tx, ready_rx) = oneshot::channel();
-    let (stop_tx, stop_rx) = oneshot::channel::<()>();
-    let opts = NodeOptions {
-        config,
-        zenoh: ZenohArgs::default().to_config().unwrap(),
-        record: Some(path.clone()),
-    };
-    let task = tokio::spawn(async move {
-        run(opts, Some(ready_tx), async {
-            let _ = stop_rx.await;
-        })
-        .await
-        .unwrap()
-    });
-    let running = timeout(WAIT, ready_rx).await.unwrap().unwrap();
-    let ws = open_client(&running.locators).await;
-    let alive = ws
-        .liveliness()
-        .declare_subscriber(keys::robot_alive(robot))
-        .history(true)
-        .await
-        .unwrap();
-    timeout(WAIT, alive.recv_async()).await.unwrap().unwrap();
-    let states = ws.declare_subscriber(keys::state(robot)).await.unwrap();
-    let commands = ws.declare_subscriber(keys::command(robot)).await.unwrap();
-    next::<RobotState>(&states, |s| s.tared).await;
+    let h = Harness::start_recording("rec", |_| {}, Some(path.clone())).await;
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    let commands = h.subscribe(keys::command(&h.robot)).await;
+    tared(&states).await;
     let stroke = VirtualTouch::Stroke {
         from_m: [0.01, 0.0, 0.107],
         to_m: [-0.04, 0.0, 0.107],
@@ -430,18 +414,12 @@ async fn a_recorded_session_replays_offline_to_the_same_commands() {
         friction: 0.3,
         presliding_m: 0.001,
     };
-    let req = TouchRequest {
-        schema: SCHEMA_VERSION,
-        touch: stroke,
-    };
-    ws.put(keys::touch(robot), msg::encode(&req)).await.unwrap();
+    h.touch(stroke).await;
     let live: CommandEvent = next(&commands, |_| true).await;
     assert_eq!(live.command, Command::MoveLeft);
     // Let the shell settle after the stroke, then stop (the file is flushed).
     next::<RobotState>(&states, |s| !s.touched).await;
-    stop_tx.send(()).unwrap();
-    timeout(WAIT, task).await.unwrap().unwrap();
-    ws.close().await.unwrap();
+    h.stop().await;
     // Offline: the same recognizer on the recorded file.
     let setup = NodeConfig::default().validate().unwrap();
     let file = std::io::BufReader::new(std::fs::File::open(&path).unwrap());

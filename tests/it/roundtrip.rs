@@ -85,34 +85,13 @@ fn every_face_of_the_default_armor_gives_back_point_and_force() {
 
 #[test]
 fn a_curved_shell_on_a_six_axis_sensor_gives_back_point_and_force() {
-    let text = r#"
-        [armor]
-        center_of_mass_m = [0.0, 0.0, 0.05]
-        [[armor.surfaces]]
-        kind = "box"
-        min_m = [-0.1, -0.06, 0.0]
-        max_m = [0.1, 0.06, 0.10]
-        [[armor.surfaces]]
-        kind = "sphere"
-        name = "dome"
-        center_m = [0.0, 0.0, -0.06]
-        radius_m = 0.17
-        [[armor.surfaces]]
-        kind = "cylinder"
-        name = "barrel"
-        point_m = [0.0, 0.0, 0.02]
-        axis = [0.0, 1.0, 0.0]
-        radius_m = 0.11
-        [sensors]
-        three_axis = []
-        [sensors.six_axis]
-        position_m = [0.0, 0.0, -0.04]
-        rotation_rpy_rad = [0.0, 0.0, 0.4]
-        torque_noise_nm = 0.002
-        [recognition.definite_area]
-        center_m = [0.0, 0.0, 0.10]
-    "#;
-    check_layout(text, 200, 2);
+    // The shipped curved-shell example, carried by a turned six-axis sensor.
+    let text =
+        std::fs::read_to_string(crate::support::root().join("config/curved-shell.toml")).unwrap();
+    let text = format!(
+        "{text}\n[sensors]\nthree_axis = []\n[sensors.six_axis]\nposition_m = [0.0, 0.0, -0.04]\nrotation_rpy_rad = [0.0, 0.0, 0.4]\ntorque_noise_nm = 0.002\n"
+    );
+    check_layout(&text, 200, 2);
 }
 
 #[test]
