@@ -246,6 +246,8 @@ pub enum Denied {
     Emergency,
     #[error("a person is touching the robot")]
     Touched,
+    #[error("no territory and level `{0}` in the workspace")]
+    UnknownPlace(String),
     #[error(transparent)]
     Mapping(#[from] Refusal),
 }
