@@ -7,9 +7,12 @@
 //! - [`robots`]: every robot's state machine (presence, place, goal) and the
 //!   actions each event calls for. Pure.
 //!
-//! The Zenoh runtime, the robots' state machines, the HTTP API and the
-//! persistence are still to come (issue 4).
+//! - [`config`]: the typed `config/gateway.toml`.
+//! - [`runtime`]: the Zenoh side: presence, commands to goals, events.
+//!
+//! The HTTP API and the persistence are still to come (issue 4).
 
 pub mod config;
 pub mod robots;
+pub mod runtime;
 pub mod workspace;

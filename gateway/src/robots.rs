@@ -42,6 +42,8 @@ pub struct RobotView {
 #[serde(rename_all = "snake_case")]
 pub enum EventKind {
     Presence,
+    /// The robot's territory or level changed.
+    Place,
     Command,
     Emergency,
     Reset,
@@ -53,6 +55,7 @@ impl EventKind {
     pub fn as_str(self) -> &'static str {
         match self {
             EventKind::Presence => "presence",
+            EventKind::Place => "place",
             EventKind::Command => "command",
             EventKind::Emergency => "emergency",
             EventKind::Reset => "reset",
@@ -183,16 +186,24 @@ impl RobotBook {
         out
     }
 
-    /// A state update: where the robot is now.
-    pub fn state(&mut self, state: RobotState, t: f64) {
+    /// A state update: where the robot is now. Says so when its territory
+    /// or level changed.
+    pub fn state(&mut self, state: RobotState, t: f64) -> Vec<Action> {
         let id = state.header.robot.clone();
         let place = self.workspace.locate(state.pose.position_m);
         let (territory, level) = self.names(place);
         let v = self.entry(&id, t);
         v.online = true;
+        let moved = v.territory.as_deref() != Some(territory.as_str())
+            || v.level.as_deref() != Some(level.as_str());
+        v.state = Some(state);
+        if !moved {
+            return Vec::new();
+        }
+        let detail = serde_json::json!({ "territory": territory, "level": level });
         v.territory = Some(territory);
         v.level = Some(level);
-        v.state = Some(state);
+        vec![record(&id, EventKind::Place, t, detail)]
     }
 
     /// A recognized command: gestures become goals (or refusals).

@@ -10,6 +10,7 @@
 mod accuracy;
 mod cli;
 mod corpus;
+mod gateway;
 mod node;
 mod roundtrip;
 mod support;

@@ -34,19 +34,26 @@ pub struct Harness {
 
 impl Harness {
     pub async fn start(robot: &str, tweak: impl FnOnce(&mut NodeConfig)) -> Harness {
-        Harness::start_recording(robot, tweak, None).await
+        Harness::launch(robot, tweak, None, Vec::new()).await
     }
 
-    /// Starts the node, recording what it senses to `record` if given.
-    pub async fn start_recording(
+    /// Starts the node, recording what it senses to `record` if given and
+    /// connecting to `connect` (a gateway, a router) if not empty.
+    pub async fn launch(
         robot: &str,
         tweak: impl FnOnce(&mut NodeConfig),
         record: Option<std::path::PathBuf>,
+        connect: Vec<String>,
     ) -> Harness {
         let mut config = NodeConfig::default();
         config.node.robot_id = robot.to_owned();
         tweak(&mut config);
-        let zenoh = ZenohArgs::default().to_config().unwrap();
+        let zenoh = ZenohArgs {
+            connect,
+            ..ZenohArgs::default()
+        }
+        .to_config()
+        .unwrap();
         let (ready_tx, ready_rx) = oneshot::channel();
         let (stop_tx, stop_rx) = oneshot::channel::<()>();
         let opts = NodeOptions {
@@ -399,7 +406,7 @@ async fn losing_the_goal_source_stops_a_network_goal() {
 async fn a_recorded_session_replays_offline_to_the_same_commands() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("live.csv");
-    let h = Harness::start_recording("rec", |_| {}, Some(path.clone())).await;
+    let h = Harness::launch("rec", |_| {}, Some(path.clone()), Vec::new()).await;
     let states = h.subscribe(keys::state(&h.robot)).await;
     let commands = h.subscribe(keys::command(&h.robot)).await;
     tared(&states).await;

@@ -1,0 +1,153 @@
+//! The gateway with a live node on real Zenoh sessions over loopback.
+
+use crate::node::{Harness, next};
+use haptic_gateway::config::GatewayConfig;
+use haptic_gateway::robots::{EventKind, HistoryEvent};
+use haptic_gateway::runtime::{GatewayOptions, Running, run};
+use haptic_node::runtime::zenoh_config::ZenohArgs;
+use haptic_proto::keys;
+use haptic_proto::msg::{GoalState, GoalStatus};
+use haptic_proto::touch::VirtualTouch;
+use std::time::Duration;
+use tokio::sync::{broadcast, oneshot};
+use tokio::time::timeout;
+
+const WAIT: Duration = Duration::from_secs(10);
+
+struct Gateway {
+    running: Running,
+    stop: Option<oneshot::Sender<()>>,
+    task: Option<tokio::task::JoinHandle<()>>,
+}
+
+impl Gateway {
+    async fn start() -> Gateway {
+        let (ready_tx, ready_rx) = oneshot::channel();
+        let (stop_tx, stop_rx) = oneshot::channel::<()>();
+        let opts = GatewayOptions {
+            config: GatewayConfig::default(),
+            zenoh: ZenohArgs::default().to_config().unwrap(),
+        };
+        let task = tokio::spawn(async move {
+            run(opts, Some(ready_tx), async {
+                let _ = stop_rx.await;
+            })
+            .await
+            .unwrap();
+        });
+        let running = timeout(WAIT, ready_rx).await.unwrap().unwrap();
+        Gateway {
+            running,
+            stop: Some(stop_tx),
+            task: Some(task),
+        }
+    }
+
+    async fn stop(mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.task.take() {
+            timeout(WAIT, t).await.unwrap().unwrap();
+        }
+    }
+}
+
+/// The next history event `pick` accepts.
+async fn event(
+    rx: &mut broadcast::Receiver<HistoryEvent>,
+    pick: impl Fn(&HistoryEvent) -> bool,
+) -> HistoryEvent {
+    timeout(WAIT, async {
+        loop {
+            let e = rx.recv().await.unwrap();
+            eprintln!("EV {} {:?} {}", e.robot, e.kind, e.detail);
+            if pick(&e) {
+                return e;
+            }
+        }
+    })
+    .await
+    .expect("the awaited gateway event did not come")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
+    let gw = Gateway::start().await;
+    let mut events = gw.running.events.subscribe();
+    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
+    event(&mut events, |e| {
+        e.kind == EventKind::Presence && e.robot == "arm-a"
+    })
+    .await;
+    let status = h.subscribe(keys::goal_status(&h.robot)).await;
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    crate::node::state_until(&states, |s| s.tared).await;
+    assert_eq!(
+        gw.running
+            .book
+            .lock()
+            .unwrap()
+            .robot("arm-a")
+            .unwrap()
+            .territory
+            .as_deref(),
+        Some("territory-1")
+    );
+    h.touch(VirtualTouch::Stroke {
+        from_m: [0.01, 0.0, 0.107],
+        to_m: [-0.04, 0.0, 0.107],
+        force_n: 2.5,
+        speed_mps: 0.12,
+        dwell_s: 0.05,
+        ramp_s: 0.04,
+        wobble_m: 0.0,
+        friction: 0.3,
+        presliding_m: 0.001,
+    })
+    .await;
+    let sent = event(&mut events, |e| {
+        e.kind == EventKind::Goal && e.detail["state"] == "sent"
+    })
+    .await;
+    assert_eq!(sent.detail["territory"], "territory-2");
+    // Nearer to territory 2 than to territory 1 half way there: the
+    // gateway's place changes before the goal is reached.
+    let place = event(&mut events, |e| {
+        e.kind == EventKind::Place && e.detail["territory"] == "territory-2"
+    })
+    .await;
+    assert_eq!(place.detail["level"], "home");
+    let reached: GoalStatus = next(&status, |g: &GoalStatus| g.state != GoalState::Active).await;
+    assert_eq!(reached.state, GoalState::Reached, "{reached:?}");
+    let seen = event(&mut events, |e| {
+        e.kind == EventKind::Goal && e.detail["state"] == "reached"
+    })
+    .await;
+    assert_eq!(seen.robot, "arm-a");
+    assert_eq!(
+        gw.running
+            .book
+            .lock()
+            .unwrap()
+            .robot("arm-a")
+            .unwrap()
+            .territory
+            .as_deref(),
+        Some("territory-2")
+    );
+    // A node that goes away is offline at once.
+    let stopped = std::time::Instant::now();
+    h.stop().await;
+    let off = event(&mut events, |e| {
+        e.kind == EventKind::Presence && e.detail["online"] == false
+    })
+    .await;
+    assert_eq!(off.robot, "arm-a");
+    assert!(
+        stopped.elapsed() < Duration::from_secs(1),
+        "{:?}",
+        stopped.elapsed()
+    );
+    gw.stop().await;
+}
