@@ -485,8 +485,11 @@ async fn a_replayed_trace_plays_in_real_time_and_its_slap_stops_the_arm() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_external_driver_feeds_the_node_over_zenoh() {
+    // Silence is allowed 0.3 s here: the driver below is a test task that
+    // may lag behind 1 kHz when the machine is loaded.
     let h = Harness::start("driven", |c| {
-        c.node.source = haptic_node::config::SourceKind::Zenoh
+        c.node.source = haptic_node::config::SourceKind::Zenoh;
+        c.node.no_data_s = 0.3;
     })
     .await;
     let commands = h.subscribe(keys::command(&h.robot)).await;

@@ -247,13 +247,15 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         if k % (window as u64 / 10).max(1) == 0 {
             control.set_loop_stats(jitter.stats(rate));
         }
+        // The queryable's state first, so that whoever receives this tick's
+        // events and then asks for the state sees it already.
+        if let Some(Event::State(s)) = events.iter().rev().find(|e| matches!(e, Event::State(_))) {
+            if let Ok(mut shared) = io.shared.lock() {
+                shared.state = s.clone();
+            }
+        }
         // Hand out the events: safety ones always, telemetry if there is room.
         for e in events.drain(..) {
-            if let Event::State(s) = &e {
-                if let Ok(mut shared) = io.shared.lock() {
-                    shared.state = s.clone();
-                }
-            }
             if e.is_telemetry() {
                 let _ = io.telemetry.try_send(e);
             } else {
