@@ -13,6 +13,7 @@
 //! The HTTP API and the persistence are still to come (issue 4).
 
 pub mod config;
+pub mod history;
 pub mod robots;
 pub mod runtime;
 pub mod workspace;
