@@ -12,6 +12,8 @@ pub struct GatewayConfig {
     pub gateway_id: String,
     /// Cruise speed of the goals sent to robots, m/s.
     pub goal_speed_mps: f64,
+    pub http: HttpConfig,
+    pub history: HistoryConfig,
     pub workspace: WorkspaceConfig,
 }
 
@@ -20,7 +22,53 @@ impl Default for GatewayConfig {
         GatewayConfig {
             gateway_id: "gateway-1".into(),
             goal_speed_mps: 0.2,
+            http: HttpConfig::default(),
+            history: HistoryConfig::default(),
             workspace: WorkspaceConfig::default(),
+        }
+    }
+}
+
+/// The HTTP API.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HttpConfig {
+    /// Address to bind; loopback by default.
+    pub listen: String,
+    /// Environment variable holding the bearer token for write requests.
+    pub token_env: String,
+    /// Largest accepted request body, bytes.
+    pub max_body_bytes: usize,
+    /// Longest a request may take, s.
+    pub request_timeout_s: f64,
+}
+
+impl Default for HttpConfig {
+    fn default() -> Self {
+        HttpConfig {
+            listen: "127.0.0.1:8080".into(),
+            token_env: "HAPTIC_TOKEN".into(),
+            max_body_bytes: 64 * 1024,
+            request_timeout_s: 10.0,
+        }
+    }
+}
+
+/// The event history.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HistoryConfig {
+    /// SQLite file; relative paths are relative to the working directory.
+    pub database: String,
+    /// Events older than this are deleted, days.
+    pub retention_days: f64,
+}
+
+impl Default for HistoryConfig {
+    fn default() -> Self {
+        HistoryConfig {
+            database: "haptic-history.sqlite".into(),
+            retention_days: 30.0,
         }
     }
 }
@@ -100,6 +148,21 @@ impl GatewayConfig {
         };
         haptic_proto::keys::check_id(&self.gateway_id)
             .map_err(|e| invalid("gateway_id", e.to_string()))?;
+        if self.http.listen.parse::<std::net::SocketAddr>().is_err() {
+            return Err(invalid(
+                "http.listen",
+                format!("`{}` is not an address:port", self.http.listen),
+            ));
+        }
+        if self.http.max_body_bytes == 0 {
+            return Err(invalid("http.max_body_bytes", "must be positive".into()));
+        }
+        if !(self.http.request_timeout_s.is_finite() && self.http.request_timeout_s > 0.0) {
+            return Err(invalid("http.request_timeout_s", "must be positive".into()));
+        }
+        if !(self.history.retention_days.is_finite() && self.history.retention_days > 0.0) {
+            return Err(invalid("history.retention_days", "must be positive".into()));
+        }
         if !(self.goal_speed_mps.is_finite()
             && self.goal_speed_mps > 0.0
             && self.goal_speed_mps <= 0.25)

@@ -10,10 +10,12 @@
 //! - [`config`]: the typed `config/gateway.toml`.
 //! - [`runtime`]: the Zenoh side: presence, commands to goals, events.
 //!
-//! The HTTP API and the persistence are still to come (issue 4).
+//! - [`history`]: the event history in SQLite.
+//! - [`http`]: the HTTP API (axum) and its one error type.
 
 pub mod config;
 pub mod history;
+pub mod http;
 pub mod robots;
 pub mod runtime;
 pub mod workspace;

@@ -57,6 +57,7 @@ fn start(mut cli: Cli) -> Result<()> {
     let opts = GatewayOptions {
         config,
         zenoh: cli.zenoh.to_config()?,
+        token: None,
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

@@ -6,12 +6,14 @@
 //! own token, which the nodes watch as the deadman of the goals it sends.
 
 use crate::config::GatewayConfig;
-use crate::robots::{Action, HistoryEvent, RobotBook};
+use crate::history::{History, StoredEvent};
+use crate::http::{AppState, Outbound, record};
+use crate::robots::{Action, RobotBook};
 use haptic_proto::keys;
 use haptic_proto::msg::{self, CommandEvent, EmergencyEvent, GoalStatus, RobotState};
 use std::future::Future;
 use std::sync::{Arc, Mutex};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use tokio::sync::{broadcast, oneshot};
 use zenoh::bytes::Encoding;
 use zenoh::qos::{CongestionControl, Priority};
@@ -24,6 +26,13 @@ pub enum GatewayError {
     Config(#[from] crate::config::GatewayConfigError),
     #[error("zenoh: {0}")]
     Zenoh(String),
+    #[error(transparent)]
+    History(#[from] crate::history::HistoryError),
+    #[error("binding the HTTP API on {addr}: {source}")]
+    Bind {
+        addr: String,
+        source: std::io::Error,
+    },
 }
 
 fn zerr(e: impl std::fmt::Display) -> GatewayError {
@@ -36,19 +45,24 @@ fn now_s() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-/// What a running gateway shares with its callers (the HTTP layer, tests).
+/// What a running gateway shares with its callers (tests, the demo).
 #[derive(Debug, Clone)]
 pub struct Running {
     pub locators: Vec<String>,
+    /// Where the HTTP API listens.
+    pub http_addr: std::net::SocketAddr,
     pub book: Arc<Mutex<RobotBook>>,
-    /// Every history event, as it happens.
-    pub events: broadcast::Sender<HistoryEvent>,
+    /// Every history event, as it is stored.
+    pub events: broadcast::Sender<StoredEvent>,
 }
 
 #[derive(Debug)]
 pub struct GatewayOptions {
     pub config: GatewayConfig,
     pub zenoh: zenoh::Config,
+    /// The API token; `None` reads it from the variable named by
+    /// `http.token_env` (without either, write requests are refused).
+    pub token: Option<String>,
 }
 
 /// Runs the gateway until `shutdown` resolves.
@@ -64,7 +78,40 @@ pub async fn run(
         workspace,
         opts.config.goal_speed_mps,
     )));
-    let (events, _) = broadcast::channel::<HistoryEvent>(4096);
+    let (events, _) = broadcast::channel::<StoredEvent>(4096);
+    let history = History::open(std::path::Path::new(&opts.config.history.database))?;
+    let pruned = history.prune(now_s() - opts.config.history.retention_days * 86_400.0)?;
+    if pruned > 0 {
+        tracing::info!(pruned, "old history events deleted");
+    }
+    let token = opts
+        .token
+        .or_else(|| std::env::var(&opts.config.http.token_env).ok())
+        .filter(|t| !t.is_empty());
+    if token.is_none() {
+        tracing::warn!(var = %opts.config.http.token_env, "no API token: write requests will be refused");
+    }
+    let (outbound_tx, mut outbound_rx) = tokio::sync::mpsc::channel::<Outbound>(256);
+    let state = AppState {
+        book: book.clone(),
+        history: Arc::new(Mutex::new(history)),
+        events: events.clone(),
+        outbound: outbound_tx,
+        token: token.map(Into::into),
+    };
+    let bind_err = |source| GatewayError::Bind {
+        addr: opts.config.http.listen.clone(),
+        source,
+    };
+    let listener = tokio::net::TcpListener::bind(&opts.config.http.listen)
+        .await
+        .map_err(bind_err)?;
+    let http_addr = listener.local_addr().map_err(bind_err)?;
+    let router = crate::http::app(
+        state.clone(),
+        opts.config.http.max_body_bytes,
+        Duration::from_secs_f64(opts.config.http.request_timeout_s),
+    );
 
     let session = zenoh::open(opts.zenoh).await.map_err(zerr)?;
     let robots_alive = session
@@ -89,11 +136,58 @@ pub async fn run(
         .declare_subscriber(keys::all_robots("goal/status"))
         .await
         .map_err(zerr)?;
-    let token = session
+    let liveliness = session
         .liveliness()
         .declare_token(keys::gateway_alive(&id))
         .await
         .map_err(zerr)?;
+
+    let (http_stop_tx, http_stop_rx) = oneshot::channel::<()>();
+    let http_task = tokio::spawn(async move {
+        let served = axum::serve(listener, router)
+            .with_graceful_shutdown(async {
+                let _ = http_stop_rx.await;
+            })
+            .await;
+        if let Err(e) = served {
+            tracing::error!("HTTP server: {e}");
+        }
+    });
+
+    // Requests from the HTTP side, carried out on Zenoh.
+    let outbound_session = session.clone();
+    let outbound_task = tokio::spawn(async move {
+        while let Some(o) = outbound_rx.recv().await {
+            match o {
+                Outbound::Goal { robot, goal } => put_goal(&outbound_session, &robot, &goal).await,
+                Outbound::Touch { robot, touch } => {
+                    let req = msg::TouchRequest {
+                        schema: haptic_proto::SCHEMA_VERSION,
+                        touch,
+                    };
+                    if let Err(e) = outbound_session
+                        .put(keys::touch(&robot), msg::encode(&req))
+                        .await
+                    {
+                        tracing::warn!(robot, "sending a touch: {e}");
+                    }
+                }
+                Outbound::Reset {
+                    robot,
+                    by,
+                    reason,
+                    reply,
+                } => {
+                    let req = msg::ResetRequest {
+                        schema: haptic_proto::SCHEMA_VERSION,
+                        by,
+                        reason,
+                    };
+                    let _ = reply.send(ask_reset(&outbound_session, &robot, &req).await);
+                }
+            }
+        }
+    });
 
     let locators: Vec<String> = session
         .info()
@@ -102,10 +196,11 @@ pub async fn run(
         .iter()
         .map(|l| l.to_string())
         .collect();
-    tracing::info!(gateway = %id, ?locators, "gateway running");
+    tracing::info!(gateway = %id, ?locators, http = %http_addr, "gateway running");
     if let Some(ready) = ready {
         let _ = ready.send(Running {
             locators,
+            http_addr,
             book: book.clone(),
             events: events.clone(),
         });
@@ -113,23 +208,14 @@ pub async fn run(
 
     let act = |actions: Vec<Action>| {
         let session = session.clone();
-        let events = events.clone();
+        let state = state.clone();
         async move {
             for a in actions {
                 match a {
-                    Action::SendGoal { robot, goal } => {
-                        let put = session
-                            .put(keys::goal(&robot), msg::encode(&goal))
-                            .encoding(Encoding::APPLICATION_JSON)
-                            .priority(Priority::InteractiveHigh)
-                            .congestion_control(CongestionControl::Block);
-                        if let Err(e) = put.await {
-                            tracing::warn!(robot, "sending a goal: {e}");
-                        }
-                    }
+                    Action::SendGoal { robot, goal } => put_goal(&session, &robot, &goal).await,
                     Action::Record(e) => {
                         tracing::info!(robot = %e.robot, kind = e.kind.as_str(), detail = %e.detail, "event");
-                        let _ = events.send(e);
+                        record(&state, &e);
                     }
                 }
             }
@@ -180,8 +266,45 @@ pub async fn run(
         _ = shutdown => {}
         _ = work => {}
     }
-    let _ = token.undeclare().await;
+    let _ = http_stop_tx.send(());
+    let _ = tokio::time::timeout(Duration::from_secs(5), http_task).await;
+    outbound_task.abort();
+    let _ = liveliness.undeclare().await;
     session.close().await.map_err(zerr)?;
     tracing::info!(gateway = %id, "gateway stopped");
     Ok(())
+}
+
+async fn put_goal(session: &zenoh::Session, robot: &str, goal: &msg::Goal) {
+    let put = session
+        .put(keys::goal(robot), msg::encode(goal))
+        .encoding(Encoding::APPLICATION_JSON)
+        .priority(Priority::InteractiveHigh)
+        .congestion_control(CongestionControl::Block);
+    if let Err(e) = put.await {
+        tracing::warn!(robot, "sending a goal: {e}");
+    }
+}
+
+/// Asks a node to reset its emergency stop; its first reply answers.
+async fn ask_reset(session: &zenoh::Session, robot: &str, req: &msg::ResetRequest) -> msg::Reply {
+    let get = session
+        .get(keys::reset(robot))
+        .payload(msg::encode(req))
+        .timeout(Duration::from_secs(2));
+    let replies = match get.await {
+        Ok(r) => r,
+        Err(e) => return msg::Reply::refused(format!("asking the robot: {e}")),
+    };
+    match replies.recv_async().await {
+        Ok(reply) => match reply.result() {
+            Ok(sample) => msg::decode::<msg::Reply>(&sample.payload().to_bytes())
+                .unwrap_or_else(|e| msg::Reply::refused(format!("the robot's answer: {e}"))),
+            Err(e) => msg::Reply::refused(format!(
+                "the robot answered an error: {:?}",
+                e.payload().try_to_string()
+            )),
+        },
+        Err(_) => msg::Reply::refused("the robot did not answer"),
+    }
 }

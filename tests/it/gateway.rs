@@ -2,7 +2,7 @@
 
 use crate::node::{Harness, next};
 use haptic_gateway::config::GatewayConfig;
-use haptic_gateway::robots::{EventKind, HistoryEvent};
+use haptic_gateway::history::StoredEvent;
 use haptic_gateway::runtime::{GatewayOptions, Running, run};
 use haptic_node::runtime::zenoh_config::ZenohArgs;
 use haptic_proto::keys;
@@ -14,19 +14,26 @@ use tokio::time::timeout;
 
 const WAIT: Duration = Duration::from_secs(10);
 
-struct Gateway {
-    running: Running,
+pub const TOKEN: &str = "test-token";
+
+pub struct Gateway {
+    pub running: Running,
     stop: Option<oneshot::Sender<()>>,
     task: Option<tokio::task::JoinHandle<()>>,
 }
 
 impl Gateway {
-    async fn start() -> Gateway {
+    /// A gateway with its history in `dir`, HTTP on a free loopback port.
+    pub async fn start(dir: &std::path::Path) -> Gateway {
         let (ready_tx, ready_rx) = oneshot::channel();
         let (stop_tx, stop_rx) = oneshot::channel::<()>();
+        let mut config = GatewayConfig::default();
+        config.http.listen = "127.0.0.1:0".into();
+        config.history.database = dir.join("history.sqlite").display().to_string();
         let opts = GatewayOptions {
-            config: GatewayConfig::default(),
+            config,
             zenoh: ZenohArgs::default().to_config().unwrap(),
+            token: Some(TOKEN.into()),
         };
         let task = tokio::spawn(async move {
             run(opts, Some(ready_tx), async {
@@ -43,7 +50,7 @@ impl Gateway {
         }
     }
 
-    async fn stop(mut self) {
+    pub async fn stop(mut self) {
         if let Some(s) = self.stop.take() {
             let _ = s.send(());
         }
@@ -54,10 +61,10 @@ impl Gateway {
 }
 
 /// The next history event `pick` accepts.
-async fn event(
-    rx: &mut broadcast::Receiver<HistoryEvent>,
-    pick: impl Fn(&HistoryEvent) -> bool,
-) -> HistoryEvent {
+pub async fn event(
+    rx: &mut broadcast::Receiver<StoredEvent>,
+    pick: impl Fn(&StoredEvent) -> bool,
+) -> StoredEvent {
     timeout(WAIT, async {
         loop {
             let e = rx.recv().await.unwrap();
@@ -73,13 +80,11 @@ async fn event(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
-    let gw = Gateway::start().await;
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
     let mut events = gw.running.events.subscribe();
     let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
-    event(&mut events, |e| {
-        e.kind == EventKind::Presence && e.robot == "arm-a"
-    })
-    .await;
+    event(&mut events, |e| e.kind == "presence" && e.robot == "arm-a").await;
     let status = h.subscribe(keys::goal_status(&h.robot)).await;
     let states = h.subscribe(keys::state(&h.robot)).await;
     crate::node::state_until(&states, |s| s.tared).await;
@@ -107,21 +112,21 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
     })
     .await;
     let sent = event(&mut events, |e| {
-        e.kind == EventKind::Goal && e.detail["state"] == "sent"
+        e.kind == "goal" && e.detail["state"] == "sent"
     })
     .await;
     assert_eq!(sent.detail["territory"], "territory-2");
     // Nearer to territory 2 than to territory 1 half way there: the
     // gateway's place changes before the goal is reached.
     let place = event(&mut events, |e| {
-        e.kind == EventKind::Place && e.detail["territory"] == "territory-2"
+        e.kind == "place" && e.detail["territory"] == "territory-2"
     })
     .await;
     assert_eq!(place.detail["level"], "home");
     let reached: GoalStatus = next(&status, |g: &GoalStatus| g.state != GoalState::Active).await;
     assert_eq!(reached.state, GoalState::Reached, "{reached:?}");
     let seen = event(&mut events, |e| {
-        e.kind == EventKind::Goal && e.detail["state"] == "reached"
+        e.kind == "goal" && e.detail["state"] == "reached"
     })
     .await;
     assert_eq!(seen.robot, "arm-a");
@@ -140,7 +145,7 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
     let stopped = std::time::Instant::now();
     h.stop().await;
     let off = event(&mut events, |e| {
-        e.kind == EventKind::Presence && e.detail["online"] == false
+        e.kind == "presence" && e.detail["online"] == false
     })
     .await;
     assert_eq!(off.robot, "arm-a");

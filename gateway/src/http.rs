@@ -1,0 +1,473 @@
+//! The HTTP API (axum): robots, their state and history, a live event
+//! stream, and write requests (goals, resets, virtual touches) behind a
+//! bearer token. Every error is a JSON problem document (RFC 9457).
+//!
+//! ```text
+//! GET  /healthz, /readyz, /metrics
+//! GET  /api/v1/robots                      every robot, with presence
+//! GET  /api/v1/robots/{id}                 one robot's state, place, goal
+//! GET  /api/v1/events?robot&kind&since_s&until_s&after_id&limit
+//! GET  /api/v1/events/stream               Server-Sent Events, `id:` = event id,
+//!                                          resumes after `Last-Event-ID`
+//! POST /api/v1/robots/{id}/goal            {"territory":..,"level":..,"by":..}   (token)
+//! POST /api/v1/robots/{id}/reset           {"by":..,"reason":..}                 (token)
+//! POST /api/v1/robots/{id}/touch           {"touch":{"kind":"slap",..}}          (token)
+//! ```
+
+use crate::history::{Filter, History, StoredEvent};
+use crate::robots::RobotBook;
+use axum::extract::rejection::JsonRejection;
+use axum::extract::{FromRequest, Path, Query, Request, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use haptic_proto::msg::Reply;
+use haptic_proto::touch::VirtualTouch;
+use serde::{Deserialize, Serialize};
+use std::convert::Infallible;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::sync::{broadcast, mpsc, oneshot};
+use tokio_stream::StreamExt;
+use tokio_stream::wrappers::BroadcastStream;
+
+/// A request the HTTP layer hands to the Zenoh side.
+#[derive(Debug)]
+pub enum Outbound {
+    Goal {
+        robot: String,
+        goal: haptic_proto::msg::Goal,
+    },
+    Touch {
+        robot: String,
+        touch: VirtualTouch,
+    },
+    Reset {
+        robot: String,
+        by: String,
+        reason: String,
+        reply: oneshot::Sender<Reply>,
+    },
+}
+
+/// What the handlers share.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    pub book: Arc<Mutex<RobotBook>>,
+    pub history: Arc<Mutex<History>>,
+    pub events: broadcast::Sender<StoredEvent>,
+    pub outbound: mpsc::Sender<Outbound>,
+    /// Write requests need `Authorization: Bearer <token>`; `None` refuses
+    /// them all.
+    pub token: Option<Arc<str>>,
+}
+
+/// The one error type of the API, rendered as `application/problem+json`.
+#[derive(Debug)]
+pub struct ApiError {
+    status: StatusCode,
+    title: &'static str,
+    detail: String,
+}
+
+impl ApiError {
+    pub fn new(status: StatusCode, title: &'static str, detail: impl Into<String>) -> ApiError {
+        ApiError {
+            status,
+            title,
+            detail: detail.into(),
+        }
+    }
+
+    fn not_found(what: String) -> ApiError {
+        ApiError::new(StatusCode::NOT_FOUND, "not found", what)
+    }
+
+    fn internal(e: impl std::fmt::Display) -> ApiError {
+        // The details of a 5xx are logged, not shown.
+        tracing::error!("internal error: {e}");
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal error",
+            "see the gateway's log",
+        )
+    }
+}
+
+#[derive(Serialize)]
+struct Problem<'a> {
+    #[serde(rename = "type")]
+    kind: &'a str,
+    title: &'a str,
+    status: u16,
+    detail: &'a str,
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = Problem {
+            kind: "about:blank",
+            title: self.title,
+            status: self.status.as_u16(),
+            detail: &self.detail,
+        };
+        let json = serde_json::to_vec(&body).unwrap_or_default();
+        (
+            self.status,
+            [(header::CONTENT_TYPE, "application/problem+json")],
+            json,
+        )
+            .into_response()
+    }
+}
+
+/// `Json` whose rejections are problem documents naming what is wrong.
+#[derive(Debug)]
+pub struct ApiJson<T>(pub T);
+
+impl<S: Send + Sync, T: serde::de::DeserializeOwned> FromRequest<S> for ApiJson<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        match Json::<T>::from_request(req, state).await {
+            Ok(Json(v)) => Ok(ApiJson(v)),
+            Err(rejection) => Err(ApiError::new(
+                rejection.status(),
+                "bad request body",
+                rejection_detail(&rejection),
+            )),
+        }
+    }
+}
+
+fn rejection_detail(r: &JsonRejection) -> String {
+    r.body_text()
+}
+
+fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
+    let Some(token) = &state.token else {
+        return Err(ApiError::new(
+            StatusCode::UNAUTHORIZED,
+            "unauthorized",
+            "no API token is configured: write requests are disabled",
+        ));
+    };
+    let given = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "));
+    // Compare without an early exit on the first differing byte.
+    let ok = given.is_some_and(|g| {
+        g.len() == token.len()
+            && g.bytes()
+                .zip(token.bytes())
+                .fold(0u8, |acc, (a, b)| acc | (a ^ b))
+                == 0
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(ApiError::new(
+            StatusCode::UNAUTHORIZED,
+            "unauthorized",
+            "a valid bearer token is required",
+        ))
+    }
+}
+
+/// The router.
+pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router {
+    Router::new()
+        .route(
+            "/healthz",
+            get(|| async { Json(serde_json::json!({ "status": "ok" })) }),
+        )
+        .route(
+            "/readyz",
+            get(|| async { Json(serde_json::json!({ "status": "ready" })) }),
+        )
+        .route("/metrics", get(metrics))
+        .route("/api/v1/robots", get(robots))
+        .route("/api/v1/robots/{id}", get(robot))
+        .route("/api/v1/robots/{id}/goal", post(goal))
+        .route("/api/v1/robots/{id}/reset", post(reset))
+        .route("/api/v1/robots/{id}/touch", post(touch))
+        .route("/api/v1/events", get(events))
+        .route("/api/v1/events/stream", get(stream))
+        .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "not found", "no such route") })
+        .layer(axum::extract::DefaultBodyLimit::max(max_body_bytes))
+        .layer(tower_http::timeout::TimeoutLayer::with_status_code(
+            StatusCode::REQUEST_TIMEOUT,
+            timeout,
+        ))
+        .with_state(state)
+}
+
+async fn robots(State(s): State<AppState>) -> Result<Response, ApiError> {
+    let book = s.book.lock().map_err(ApiError::internal)?;
+    let list: Vec<_> = book.robots().cloned().collect();
+    Ok(Json(serde_json::json!({ "robots": list })).into_response())
+}
+
+async fn robot(State(s): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let book = s.book.lock().map_err(ApiError::internal)?;
+    match book.robot(&id) {
+        Some(v) => Ok(Json(v.clone()).into_response()),
+        None => Err(ApiError::not_found(format!("no robot `{id}`"))),
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GoalRequest {
+    territory: String,
+    level: String,
+    by: String,
+}
+
+async fn goal(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    ApiJson(req): ApiJson<GoalRequest>,
+) -> Result<Response, ApiError> {
+    authorize(&s, &headers)?;
+    let now = now_s();
+    let actions = {
+        let mut book = s.book.lock().map_err(ApiError::internal)?;
+        if book.robot(&id).is_none() {
+            return Err(ApiError::not_found(format!("no robot `{id}`")));
+        }
+        book.request(&id, &req.territory, &req.level, &req.by, now)
+            .map_err(|e| ApiError::new(StatusCode::CONFLICT, "goal refused", e.to_string()))?
+    };
+    let mut goal_id = None;
+    for a in actions {
+        match a {
+            crate::robots::Action::SendGoal { robot, goal } => {
+                goal_id = Some(goal.goal_id.clone());
+                s.outbound
+                    .send(Outbound::Goal { robot, goal })
+                    .await
+                    .map_err(ApiError::internal)?;
+            }
+            crate::robots::Action::Record(e) => record(&s, &e),
+        }
+    }
+    Ok((
+        StatusCode::ACCEPTED,
+        Json(serde_json::json!({ "goal_id": goal_id })),
+    )
+        .into_response())
+}
+
+/// Stores and announces an event (the HTTP side's own events).
+pub fn record(s: &AppState, e: &crate::robots::HistoryEvent) {
+    let stored = s
+        .history
+        .lock()
+        .map_err(|e| e.to_string())
+        .and_then(|h| h.append(e).map_err(|e| e.to_string()));
+    match stored {
+        Ok(stored) => {
+            let _ = s.events.send(stored);
+        }
+        Err(err) => tracing::error!("recording an event: {err}"),
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ResetBody {
+    by: String,
+    reason: String,
+}
+
+async fn reset(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    ApiJson(body): ApiJson<ResetBody>,
+) -> Result<Response, ApiError> {
+    authorize(&s, &headers)?;
+    if s.book
+        .lock()
+        .map_err(ApiError::internal)?
+        .robot(&id)
+        .is_none()
+    {
+        return Err(ApiError::not_found(format!("no robot `{id}`")));
+    }
+    let (tx, rx) = oneshot::channel();
+    s.outbound
+        .send(Outbound::Reset {
+            robot: id.clone(),
+            by: body.by,
+            reason: body.reason,
+            reply: tx,
+        })
+        .await
+        .map_err(ApiError::internal)?;
+    let reply = tokio::time::timeout(Duration::from_secs(3), rx)
+        .await
+        .map_err(|_| {
+            ApiError::new(
+                StatusCode::GATEWAY_TIMEOUT,
+                "no answer",
+                format!("robot `{id}` did not answer"),
+            )
+        })?
+        .map_err(ApiError::internal)?;
+    if reply.accepted {
+        Ok(Json(reply).into_response())
+    } else {
+        Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "reset refused",
+            reply.reason.unwrap_or_default(),
+        ))
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TouchBody {
+    touch: VirtualTouch,
+}
+
+async fn touch(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    ApiJson(body): ApiJson<TouchBody>,
+) -> Result<Response, ApiError> {
+    authorize(&s, &headers)?;
+    if s.book
+        .lock()
+        .map_err(ApiError::internal)?
+        .robot(&id)
+        .is_none()
+    {
+        return Err(ApiError::not_found(format!("no robot `{id}`")));
+    }
+    s.outbound
+        .send(Outbound::Touch {
+            robot: id,
+            touch: body.touch,
+        })
+        .await
+        .map_err(ApiError::internal)?;
+    Ok(StatusCode::ACCEPTED.into_response())
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EventQuery {
+    robot: Option<String>,
+    kind: Option<String>,
+    since_s: Option<f64>,
+    until_s: Option<f64>,
+    after_id: Option<i64>,
+    limit: Option<usize>,
+}
+
+async fn events(
+    State(s): State<AppState>,
+    q: Result<Query<EventQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, ApiError> {
+    let Query(q) =
+        q.map_err(|r| ApiError::new(StatusCode::BAD_REQUEST, "bad query", r.body_text()))?;
+    let limit = q.limit.unwrap_or(100);
+    if limit == 0 || limit > 1000 {
+        return Err(ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "bad query",
+            "limit must be within 1..1000",
+        ));
+    }
+    let filter = Filter {
+        robot: q.robot,
+        kind: q.kind,
+        since_s: q.since_s,
+        until_s: q.until_s,
+        after_id: q.after_id,
+        limit,
+    };
+    let events = s
+        .history
+        .lock()
+        .map_err(ApiError::internal)?
+        .query(&filter)
+        .map_err(ApiError::internal)?;
+    let next = (events.len() == limit)
+        .then(|| events.last().map(|e| e.id))
+        .flatten();
+    Ok(Json(serde_json::json!({ "events": events, "next_after_id": next })).into_response())
+}
+
+fn sse_event(e: &StoredEvent) -> Event {
+    Event::default()
+        .id(e.id.to_string())
+        .event(e.kind.as_str())
+        .data(serde_json::to_string(e).unwrap_or_default())
+}
+
+async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Response, ApiError> {
+    // Subscribe first, then read the backlog: nothing falls in between; the
+    // live part skips what the backlog already gave.
+    let live = BroadcastStream::new(s.events.subscribe());
+    let after = headers
+        .get("last-event-id")
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.trim().parse::<i64>().ok());
+    let backlog = match after {
+        Some(id) => s
+            .history
+            .lock()
+            .map_err(ApiError::internal)?
+            .query(&Filter {
+                after_id: Some(id),
+                limit: 10_000,
+                ..Filter::default()
+            })
+            .map_err(ApiError::internal)?,
+        None => Vec::new(),
+    };
+    let last = backlog.last().map(|e| e.id).or(after).unwrap_or(i64::MIN);
+    let backlog = tokio_stream::iter(
+        backlog
+            .into_iter()
+            .map(|e| Ok::<_, Infallible>(sse_event(&e))),
+    );
+    let live = live.filter_map(move |r| match r {
+        Ok(e) if e.id > last => Some(Ok(sse_event(&e))),
+        Ok(_) => None,
+        // A client that fell behind by more than the buffer is told so.
+        Err(_) => Some(Ok(Event::default().event("lagged").data("{}"))),
+    });
+    Ok(Sse::new(backlog.chain(live))
+        .keep_alive(KeepAlive::default())
+        .into_response())
+}
+
+async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
+    let book = s.book.lock().map_err(ApiError::internal)?;
+    let (online, total) = book
+        .robots()
+        .fold((0, 0), |(on, all), r| (on + usize::from(r.online), all + 1));
+    let body = format!(
+        "# HELP haptic_robots Robots known to the gateway.\n# TYPE haptic_robots gauge\nhaptic_robots {total}\n\
+         # HELP haptic_robots_online Robots whose node is online.\n# TYPE haptic_robots_online gauge\nhaptic_robots_online {online}\n\
+         # HELP haptic_event_stream_clients Live event stream clients.\n# TYPE haptic_event_stream_clients gauge\nhaptic_event_stream_clients {}\n",
+        s.events.receiver_count()
+    );
+    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body).into_response())
+}
+
+fn now_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
