@@ -62,6 +62,8 @@ pub struct AppState {
     /// Write requests need `Authorization: Bearer <token>`; `None` refuses
     /// them all.
     pub token: Option<Arc<str>>,
+    /// Turns true when the gateway shuts down: live streams end then.
+    pub closing: tokio::sync::watch::Receiver<bool>,
 }
 
 /// The one error type of the API, rendered as `application/problem+json`.
@@ -439,15 +441,21 @@ async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Respons
     let backlog = tokio_stream::iter(
         backlog
             .into_iter()
-            .map(|e| Ok::<_, Infallible>(sse_event(&e))),
+            .map(|e| Some(Ok::<_, Infallible>(sse_event(&e)))),
     );
     let live = live.filter_map(move |r| match r {
-        Ok(e) if e.id > last => Some(Ok(sse_event(&e))),
+        Ok(e) if e.id > last => Some(Some(Ok(sse_event(&e)))),
         Ok(_) => None,
         // A client that fell behind by more than the buffer is told so.
-        Err(_) => Some(Ok(Event::default().event("lagged").data("{}"))),
+        Err(_) => Some(Some(Ok(Event::default().event("lagged").data("{}")))),
     });
-    Ok(Sse::new(backlog.chain(live))
+    // The stream ends when the gateway closes, so that shutting down does
+    // not wait on clients that would listen forever.
+    let closing = tokio_stream::wrappers::WatchStream::new(s.closing.clone())
+        .filter(|c| *c)
+        .map(|_| None);
+    let events = backlog.chain(live).merge(closing).map_while(|e| e);
+    Ok(Sse::new(events)
         .keep_alive(KeepAlive::default())
         .into_response())
 }

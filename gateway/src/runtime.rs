@@ -92,7 +92,9 @@ pub async fn run(
         tracing::warn!(var = %opts.config.http.token_env, "no API token: write requests will be refused");
     }
     let (outbound_tx, mut outbound_rx) = tokio::sync::mpsc::channel::<Outbound>(256);
+    let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
     let state = AppState {
+        closing: closing_rx,
         book: book.clone(),
         history: Arc::new(Mutex::new(history)),
         events: events.clone(),
@@ -266,6 +268,7 @@ pub async fn run(
         _ = shutdown => {}
         _ = work => {}
     }
+    let _ = closing_tx.send(true);
     let _ = http_stop_tx.send(());
     let _ = tokio::time::timeout(Duration::from_secs(5), http_task).await;
     outbound_task.abort();

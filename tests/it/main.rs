@@ -11,6 +11,7 @@ mod accuracy;
 mod cli;
 mod corpus;
 mod gateway;
+mod http;
 mod node;
 mod roundtrip;
 mod support;

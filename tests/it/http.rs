@@ -1,0 +1,304 @@
+//! The gateway's HTTP API, over real HTTP on loopback, with a live node.
+
+use crate::gateway::{Gateway, TOKEN};
+use crate::node::Harness;
+use reqwest::{Client, StatusCode};
+use serde_json::{Value, json};
+use std::time::Duration;
+use tokio::time::timeout;
+use tokio_stream_lite::SseReader;
+
+const WAIT: Duration = Duration::from_secs(10);
+
+mod tokio_stream_lite {
+    //! A minimal Server-Sent Events reader over a reqwest body stream.
+    use reqwest::Response;
+
+    pub struct SseReader {
+        response: Response,
+        buffer: String,
+    }
+
+    /// One event: its id, its name and its data.
+    #[derive(Debug)]
+    pub struct SseEvent {
+        pub id: Option<String>,
+        pub event: Option<String>,
+        pub data: String,
+    }
+
+    impl SseReader {
+        pub fn new(response: Response) -> SseReader {
+            SseReader {
+                response,
+                buffer: String::new(),
+            }
+        }
+
+        pub async fn next(&mut self) -> Option<SseEvent> {
+            loop {
+                if let Some(end) = self.buffer.find("\n\n") {
+                    let block: String = self.buffer.drain(..end + 2).collect();
+                    let mut e = SseEvent {
+                        id: None,
+                        event: None,
+                        data: String::new(),
+                    };
+                    for line in block.lines() {
+                        if let Some(v) = line.strip_prefix("id:") {
+                            e.id = Some(v.trim().to_owned());
+                        } else if let Some(v) = line.strip_prefix("event:") {
+                            e.event = Some(v.trim().to_owned());
+                        } else if let Some(v) = line.strip_prefix("data:") {
+                            e.data.push_str(v.trim_start());
+                        }
+                    }
+                    if e.event.is_some() || !e.data.is_empty() {
+                        return Some(e);
+                    }
+                    continue;
+                }
+                let chunk = self.response.chunk().await.ok()??;
+                self.buffer.push_str(&String::from_utf8_lossy(&chunk));
+            }
+        }
+    }
+}
+
+fn url(gw: &Gateway, path: &str) -> String {
+    format!("http://{}{path}", gw.running.http_addr)
+}
+
+async fn wait_sse(sse: &mut SseReader, pick: impl Fn(&str, &Value) -> bool) -> Value {
+    timeout(WAIT, async {
+        loop {
+            let e = sse.next().await.expect("the stream ended");
+            let data: Value = serde_json::from_str(&e.data).unwrap_or(Value::Null);
+            if pick(e.event.as_deref().unwrap_or(""), &data) {
+                return data;
+            }
+        }
+    })
+    .await
+    .expect("the awaited stream event did not come")
+}
+
+async fn online(gw: &Gateway, robot: &str) {
+    let mut events = gw.running.events.subscribe();
+    if gw
+        .running
+        .book
+        .lock()
+        .unwrap()
+        .robot(robot)
+        .is_some_and(|r| r.online && r.territory.is_some())
+    {
+        return;
+    }
+    crate::gateway::event(&mut events, |e| e.kind == "place" && e.robot == robot).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_requests_get_clear_4xx_problems() {
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let h = Harness::launch("http-a", |_| {}, None, gw.running.locators.clone()).await;
+    online(&gw, "http-a").await;
+    let c = Client::new();
+    let robots: Value = c
+        .get(url(&gw, "/api/v1/robots"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(robots["robots"][0]["id"], "http-a");
+    assert_eq!(robots["robots"][0]["online"], true);
+
+    let missing = c.get(url(&gw, "/api/v1/robots/nope")).send().await.unwrap();
+    assert_eq!(missing.status(), StatusCode::NOT_FOUND);
+    assert_eq!(
+        missing.headers()["content-type"],
+        "application/problem+json"
+    );
+    let goal = url(&gw, "/api/v1/robots/http-a/goal");
+    let body = json!({ "territory": "territory-2", "level": "home", "by": "alice" });
+    let r = c.post(&goal).json(&body).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::UNAUTHORIZED);
+    let r = c
+        .post(&goal)
+        .bearer_auth("wrong")
+        .json(&body)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::UNAUTHORIZED);
+    let r = c
+        .post(&goal)
+        .bearer_auth(TOKEN)
+        .header("content-type", "application/json")
+        .body("{\"territory\": ")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::BAD_REQUEST);
+    let p: Value = r.json().await.unwrap();
+    assert!(p["detail"].as_str().unwrap().contains("EOF"), "{p}");
+    let r = c
+        .post(&goal)
+        .bearer_auth(TOKEN)
+        .json(&json!({ "territory": "x", "levle": "home", "by": "a" }))
+        .send()
+        .await
+        .unwrap();
+    assert!(r.status().is_client_error(), "{}", r.status());
+    let p: Value = r.json().await.unwrap();
+    assert!(p["detail"].as_str().unwrap().contains("levle"), "{p}");
+    let big = "x".repeat(100_000);
+    let r = c
+        .post(&goal)
+        .bearer_auth(TOKEN)
+        .json(&json!({ "territory": big, "level": "home", "by": "a" }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::PAYLOAD_TOO_LARGE);
+    let r = c
+        .post(&goal)
+        .bearer_auth(TOKEN)
+        .json(&json!({ "territory": "kitchen", "level": "home", "by": "a" }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::CONFLICT);
+    let p: Value = r.json().await.unwrap();
+    assert!(p["detail"].as_str().unwrap().contains("kitchen"), "{p}");
+    let r = c
+        .get(url(&gw, "/api/v1/events?limit=0"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::BAD_REQUEST);
+    let r = c
+        .get(url(&gw, "/api/v1/events?since_s=yesterday"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::BAD_REQUEST);
+    let metrics = c
+        .get(url(&gw, "/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(metrics.contains("haptic_robots_online 1"), "{metrics}");
+    h.stop().await;
+    gw.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn rest_goals_slaps_and_resets_show_on_the_stream_and_survive_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let h = Harness::launch("http-b", |_| {}, None, gw.running.locators.clone()).await;
+    online(&gw, "http-b").await;
+    let states = h.subscribe(haptic_proto::keys::state(&h.robot)).await;
+    crate::node::state_until(&states, |s| s.tared).await;
+    drop(states);
+    let c = Client::new();
+    let mut sse = SseReader::new(
+        c.get(url(&gw, "/api/v1/events/stream"))
+            .send()
+            .await
+            .unwrap(),
+    );
+    // A goal through REST: the robot goes to territory 2.
+    let r = c
+        .post(url(&gw, "/api/v1/robots/http-b/goal"))
+        .bearer_auth(TOKEN)
+        .json(&json!({ "territory": "territory-2", "level": "home", "by": "alice" }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    wait_sse(&mut sse, |kind, d| {
+        kind == "place" && d["detail"]["territory"] == "territory-2"
+    })
+    .await;
+    wait_sse(&mut sse, |kind, d| {
+        kind == "goal" && d["detail"]["state"] == "reached"
+    })
+    .await;
+    let robot: Value = c
+        .get(url(&gw, "/api/v1/robots/http-b"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(robot["territory"], "territory-2");
+    // A slap through REST, then the reset.
+    let slap = json!({ "touch": { "kind": "slap", "point_m": [0.0, 0.0, 0.107], "peak_n": 12.0 } });
+    let r = c
+        .post(url(&gw, "/api/v1/robots/http-b/touch"))
+        .bearer_auth(TOKEN)
+        .json(&slap)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let stop = wait_sse(&mut sse, |kind, _| kind == "emergency").await;
+    assert_eq!(stop["detail"]["cause"], "force_rate");
+    let reset = json!({ "by": "alice", "reason": "checked the arm" });
+    let mut accepted = false;
+    for _ in 0..50 {
+        let r = c
+            .post(url(&gw, "/api/v1/robots/http-b/reset"))
+            .bearer_auth(TOKEN)
+            .json(&reset)
+            .send()
+            .await
+            .unwrap();
+        if r.status() == StatusCode::OK {
+            accepted = true;
+            break;
+        }
+        // Refused while the slap is still on the shell: a 409 with why.
+        assert_eq!(r.status(), StatusCode::CONFLICT);
+        let p: Value = r.json().await.unwrap();
+        assert!(p["detail"].as_str().unwrap().contains("pressed"), "{p}");
+    }
+    assert!(accepted);
+    let cleared = wait_sse(&mut sse, |kind, _| kind == "reset").await;
+    assert_eq!(cleared["detail"]["by"], "alice");
+    let last_id = cleared["id"].as_i64().unwrap();
+    h.stop().await;
+    gw.stop().await;
+
+    // A new gateway on the same database has the history.
+    let gw = Gateway::start(dir.path()).await;
+    let page: Value = c
+        .get(url(&gw, "/api/v1/events?robot=http-b&kind=emergency"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(page["events"].as_array().unwrap().len(), 1, "{page}");
+    // A stream resumed from before the reset gives it again.
+    let r = c
+        .get(url(&gw, "/api/v1/events/stream"))
+        .header("Last-Event-ID", (last_id - 1).to_string())
+        .send()
+        .await
+        .unwrap();
+    let mut sse = SseReader::new(r);
+    let again = wait_sse(&mut sse, |kind, _| kind == "reset").await;
+    assert_eq!(again["id"], last_id);
+    gw.stop().await;
+}
