@@ -14,6 +14,9 @@ pub struct GatewayConfig {
     pub goal_speed_mps: f64,
     pub http: HttpConfig,
     pub history: HistoryConfig,
+    /// Where the shared configuration (workspace and node settings) is kept
+    /// once changed through the API; it overrides `workspace` below.
+    pub config_store: String,
     pub workspace: WorkspaceConfig,
 }
 
@@ -24,6 +27,7 @@ impl Default for GatewayConfig {
             goal_speed_mps: 0.2,
             http: HttpConfig::default(),
             history: HistoryConfig::default(),
+            config_store: "haptic-config.json".into(),
             workspace: WorkspaceConfig::default(),
         }
     }

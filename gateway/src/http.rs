@@ -12,6 +12,9 @@
 //! POST /api/v1/robots/{id}/goal            {"territory":..,"level":..,"by":..}   (token)
 //! POST /api/v1/robots/{id}/reset           {"by":..,"reason":..}                 (token)
 //! POST /api/v1/robots/{id}/touch           {"touch":{"kind":"slap",..}}          (token)
+//! GET  /api/v1/config                      the shared configuration, with its ETag
+//! PUT  /api/v1/config                      replace it (token, If-Match required)
+//! PATCH /api/v1/config                     merge-patch it (token, If-Match required)
 //! ```
 
 use crate::history::{Filter, History, StoredEvent};
@@ -50,6 +53,13 @@ pub enum Outbound {
         reason: String,
         reply: oneshot::Sender<Reply>,
     },
+    /// Push a node configuration to every online robot; the reply maps each
+    /// robot to its answer.
+    Config {
+        update: haptic_proto::msg::ConfigUpdate,
+        robots: Vec<String>,
+        reply: oneshot::Sender<std::collections::BTreeMap<String, Reply>>,
+    },
 }
 
 /// What the handlers share.
@@ -64,6 +74,7 @@ pub struct AppState {
     pub token: Option<Arc<str>>,
     /// Turns true when the gateway shuts down: live streams end then.
     pub closing: tokio::sync::watch::Receiver<bool>,
+    pub store: Arc<Mutex<crate::store::ConfigStore>>,
 }
 
 /// The one error type of the API, rendered as `application/problem+json`.
@@ -196,6 +207,10 @@ pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router 
         .route("/api/v1/robots/{id}/goal", post(goal))
         .route("/api/v1/robots/{id}/reset", post(reset))
         .route("/api/v1/robots/{id}/touch", post(touch))
+        .route(
+            "/api/v1/config",
+            get(get_config).put(put_config).patch(patch_config),
+        )
         .route("/api/v1/events", get(events))
         .route("/api/v1/events/stream", get(stream))
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "not found", "no such route") })
@@ -478,4 +493,125 @@ fn now_s() -> f64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64())
+}
+
+async fn get_config(State(s): State<AppState>) -> Result<Response, ApiError> {
+    let store = s.store.lock().map_err(ApiError::internal)?;
+    Ok(([(header::ETAG, store.etag())], Json(store.config().clone())).into_response())
+}
+
+/// Checks `If-Match` against the current version.
+fn precondition(headers: &HeaderMap, etag: &str) -> Result<(), ApiError> {
+    match headers.get(header::IF_MATCH).and_then(|v| v.to_str().ok()) {
+        None => Err(ApiError::new(
+            StatusCode::PRECONDITION_REQUIRED,
+            "precondition required",
+            "send If-Match with the ETag of the configuration you edited",
+        )),
+        Some(given) if given.trim() == etag || given.trim() == "*" => Ok(()),
+        Some(given) => Err(ApiError::new(
+            StatusCode::PRECONDITION_FAILED,
+            "stale configuration",
+            format!(
+                "the configuration changed since {given} (now {etag}): reload it and apply your edit again"
+            ),
+        )),
+    }
+}
+
+async fn put_config(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    ApiJson(new): ApiJson<crate::store::SharedConfig>,
+) -> Result<Response, ApiError> {
+    authorize(&s, &headers)?;
+    apply_config(&s, &headers, |_| Ok(new)).await
+}
+
+async fn patch_config(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    ApiJson(patch): ApiJson<serde_json::Value>,
+) -> Result<Response, ApiError> {
+    authorize(&s, &headers)?;
+    apply_config(&s, &headers, |current| {
+        let mut doc = serde_json::to_value(current).map_err(ApiError::internal)?;
+        crate::store::merge_patch(&mut doc, &patch);
+        serde_json::from_value(doc).map_err(|e| {
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid configuration",
+                e.to_string(),
+            )
+        })
+    })
+    .await
+}
+
+/// The common path of PUT and PATCH: precondition, validation,
+/// persistence, the new workspace, and the push to the robots.
+async fn apply_config(
+    s: &AppState,
+    headers: &HeaderMap,
+    make: impl FnOnce(&crate::store::SharedConfig) -> Result<crate::store::SharedConfig, ApiError>,
+) -> Result<Response, ApiError> {
+    let (etag, node, version) = {
+        let mut store = s.store.lock().map_err(ApiError::internal)?;
+        precondition(headers, &store.etag())?;
+        let new = make(store.config())?;
+        let workspace = store.replace(new).map_err(|e| match e {
+            crate::store::StoreError::Invalid { .. } => ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid configuration",
+                e.to_string(),
+            ),
+            other => ApiError::internal(other),
+        })?;
+        s.book
+            .lock()
+            .map_err(ApiError::internal)?
+            .set_workspace(workspace);
+        (store.etag(), store.config().node.clone(), store.version())
+    };
+    let robots: Vec<String> = {
+        let book = s.book.lock().map_err(ApiError::internal)?;
+        book.robots()
+            .filter(|r| r.online)
+            .map(|r| r.id.clone())
+            .collect()
+    };
+    let by = "http".to_owned();
+    let update = haptic_proto::msg::ConfigUpdate {
+        schema: haptic_proto::SCHEMA_VERSION,
+        by: by.clone(),
+        config: serde_json::to_value(&node).map_err(ApiError::internal)?,
+    };
+    let (tx, rx) = oneshot::channel();
+    s.outbound
+        .send(Outbound::Config {
+            update,
+            robots,
+            reply: tx,
+        })
+        .await
+        .map_err(ApiError::internal)?;
+    let acks = tokio::time::timeout(Duration::from_secs(5), rx)
+        .await
+        .ok()
+        .and_then(Result::ok)
+        .unwrap_or_default();
+    record(
+        s,
+        &crate::robots::HistoryEvent {
+            robot: String::new(),
+            kind: crate::robots::EventKind::Config,
+            t_s: now_s(),
+            detail: serde_json::json!({ "version": version, "acknowledged": acks }),
+        },
+    );
+    Ok((
+        [(header::ETAG, etag.clone())],
+        Json(serde_json::json!({ "version": version, "etag": etag, "acknowledged": acks })),
+    )
+        .into_response())
 }

@@ -12,10 +12,12 @@
 //!
 //! - [`history`]: the event history in SQLite.
 //! - [`http`]: the HTTP API (axum) and its one error type.
+//! - [`store`]: the shared configuration, versioned and written atomically.
 
 pub mod config;
 pub mod history;
 pub mod http;
 pub mod robots;
 pub mod runtime;
+pub mod store;
 pub mod workspace;

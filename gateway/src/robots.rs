@@ -49,6 +49,8 @@ pub enum EventKind {
     Reset,
     Goal,
     Refusal,
+    /// The shared configuration changed.
+    Config,
 }
 
 impl EventKind {
@@ -61,6 +63,7 @@ impl EventKind {
             EventKind::Reset => "reset",
             EventKind::Goal => "goal",
             EventKind::Refusal => "refusal",
+            EventKind::Config => "config",
         }
     }
 }
@@ -114,6 +117,12 @@ impl RobotBook {
 
     pub fn workspace(&self) -> &Workspace {
         &self.workspace
+    }
+
+    /// A new workspace (from a configuration change); places are re-derived
+    /// at each robot's next state.
+    pub fn set_workspace(&mut self, workspace: Workspace) {
+        self.workspace = workspace;
     }
 
     pub fn robots(&self) -> impl Iterator<Item = &RobotView> {

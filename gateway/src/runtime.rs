@@ -28,6 +28,8 @@ pub enum GatewayError {
     Zenoh(String),
     #[error(transparent)]
     History(#[from] crate::history::HistoryError),
+    #[error(transparent)]
+    Store(#[from] crate::store::StoreError),
     #[error("binding the HTTP API on {addr}: {source}")]
     Bind {
         addr: String,
@@ -93,7 +95,20 @@ pub async fn run(
     }
     let (outbound_tx, mut outbound_rx) = tokio::sync::mpsc::channel::<Outbound>(256);
     let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
+    let store = crate::store::ConfigStore::open(
+        std::path::Path::new(&opts.config.config_store),
+        crate::store::SharedConfig {
+            workspace: opts.config.workspace.clone(),
+            node: haptic_node::config::NodeConfig::default(),
+        },
+    )?;
+    // A stored configuration (edited through the API) wins over the file's.
+    let workspace = crate::store::validate(store.config())?;
+    if let Ok(mut b) = book.lock() {
+        b.set_workspace(workspace);
+    }
     let state = AppState {
+        store: Arc::new(Mutex::new(store)),
         closing: closing_rx,
         book: book.clone(),
         history: Arc::new(Mutex::new(history)),
@@ -186,6 +201,23 @@ pub async fn run(
                         reason,
                     };
                     let _ = reply.send(ask_reset(&outbound_session, &robot, &req).await);
+                }
+                Outbound::Config {
+                    update,
+                    robots,
+                    reply,
+                } => {
+                    let mut acks = std::collections::BTreeMap::new();
+                    for robot in robots {
+                        let r = ask(
+                            &outbound_session,
+                            &keys::config(&robot),
+                            msg::encode(&update),
+                        )
+                        .await;
+                        acks.insert(robot, r);
+                    }
+                    let _ = reply.send(acks);
                 }
             }
         }
@@ -289,11 +321,16 @@ async fn put_goal(session: &zenoh::Session, robot: &str, goal: &msg::Goal) {
     }
 }
 
-/// Asks a node to reset its emergency stop; its first reply answers.
+/// Asks a node to reset its emergency stop.
 async fn ask_reset(session: &zenoh::Session, robot: &str, req: &msg::ResetRequest) -> msg::Reply {
+    ask(session, &keys::reset(robot), msg::encode(req)).await
+}
+
+/// A query with a payload to a node; its first reply answers.
+async fn ask(session: &zenoh::Session, key: &str, payload: Vec<u8>) -> msg::Reply {
     let get = session
-        .get(keys::reset(robot))
-        .payload(msg::encode(req))
+        .get(key)
+        .payload(payload)
         .timeout(Duration::from_secs(2));
     let replies = match get.await {
         Ok(r) => r,

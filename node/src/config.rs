@@ -650,24 +650,6 @@ impl NodeConfig {
         v.positive("sim.gain_error", s.gain_error, true);
     }
 
-    /// The sections a running node can change without a restart: armor,
-    /// sensors, tare, contact and recognition. `Err` names the first other
-    /// section that differs.
-    pub fn live_update_allowed(&self, new: &NodeConfig) -> Result<(), String> {
-        for (name, same) in [
-            ("node", self.node == new.node),
-            ("arm", self.arm == new.arm),
-            ("sim", self.sim == new.sim),
-        ] {
-            if !same {
-                return Err(format!(
-                    "section `{name}` cannot change while the node runs: restart it"
-                ));
-            }
-        }
-        Ok(())
-    }
-
     fn surfaces(&self, v: &mut Validator) -> Option<Vec<Surface>> {
         let mut out = Vec::new();
         let mut ok = true;

@@ -437,10 +437,18 @@ impl Control {
 
     /// Applies a new configuration: validated, only the live sections, and
     /// never during a touch. The old one stays on any refusal.
+    ///
+    /// Only the live sections (armor, sensors, tare, contact, recognition)
+    /// are taken from `new`: the runtime sections (`node`, `arm`, `sim`) are
+    /// this node's own and need a restart to change, so the same update can
+    /// be sent to every robot.
     pub fn configure(&mut self, new: NodeConfig) -> Reply {
-        if let Err(reason) = self.config.live_update_allowed(&new) {
-            return Reply::refused(reason);
-        }
+        let new = NodeConfig {
+            node: self.config.node.clone(),
+            arm: self.config.arm.clone(),
+            sim: self.config.sim.clone(),
+            ..new
+        };
         if self.pipeline.recognizer().in_touch() {
             return Reply::refused("a touch is in progress: try again once the shell is released");
         }

@@ -271,9 +271,10 @@ pub struct ResetRequest {
     pub reason: String,
 }
 
-/// Replaces the node's configuration (the keys of `config/node.toml`, as
-/// JSON; a missing key takes its default). Validated first; refused during
-/// a touch.
+/// Replaces the node's live configuration (the keys of `config/node.toml`,
+/// as JSON; a missing key takes its default). Only the sections armor,
+/// sensors, tare, contact and recognition are applied: `node`, `arm` and
+/// `sim` are each node's own. Validated first; refused during a touch.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ConfigUpdate {
     pub schema: u32,

@@ -30,6 +30,7 @@ impl Gateway {
         let mut config = GatewayConfig::default();
         config.http.listen = "127.0.0.1:0".into();
         config.history.database = dir.join("history.sqlite").display().to_string();
+        config.config_store = dir.join("config.json").display().to_string();
         let opts = GatewayOptions {
             config,
             zenoh: ZenohArgs::default().to_config().unwrap(),

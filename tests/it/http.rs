@@ -302,3 +302,93 @@ async fn rest_goals_slaps_and_resets_show_on_the_stream_and_survive_a_restart() 
     assert_eq!(again["id"], last_id);
     gw.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_config_edits_lose_nothing_and_reach_the_robots() {
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let h = Harness::launch("http-c", |_| {}, None, gw.running.locators.clone()).await;
+    online(&gw, "http-c").await;
+    let c = Client::new();
+    let cfg = url(&gw, "/api/v1/config");
+    let r = c.get(&cfg).send().await.unwrap();
+    let etag = r.headers()["etag"].to_str().unwrap().to_owned();
+    assert_eq!(etag, "\"1\"");
+    let doc: Value = r.json().await.unwrap();
+    assert_eq!(doc["node"]["recognition"]["emergency_force_n"], 25.0);
+
+    // No If-Match: refused, nothing changes.
+    let r = c
+        .put(&cfg)
+        .bearer_auth(TOKEN)
+        .json(&doc)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::PRECONDITION_REQUIRED);
+    // Alice edits version 1 first; Bob, who also read version 1, is refused.
+    let alice = json!({ "node": { "recognition": { "emergency_force_n": 30.0 } } });
+    let r = c
+        .patch(&cfg)
+        .bearer_auth(TOKEN)
+        .header("If-Match", &etag)
+        .json(&alice)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
+    assert_eq!(r.headers()["etag"], "\"2\"");
+    let done: Value = r.json().await.unwrap();
+    assert_eq!(done["acknowledged"]["http-c"]["accepted"], true, "{done}");
+    let bob = json!({ "node": { "recognition": { "emergency_force_n": 20.0 } } });
+    let r = c
+        .patch(&cfg)
+        .bearer_auth(TOKEN)
+        .header("If-Match", &etag)
+        .json(&bob)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::PRECONDITION_FAILED);
+    // An invalid edit is refused with its field; the stored one stays.
+    let bad = json!({ "node": { "recognition": { "release_threshold_n": 9.0 } } });
+    let r = c
+        .patch(&cfg)
+        .bearer_auth(TOKEN)
+        .header("If-Match", "\"2\"")
+        .json(&bad)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    let p: Value = r.json().await.unwrap();
+    assert!(
+        p["detail"]
+            .as_str()
+            .unwrap()
+            .contains("release_threshold_n"),
+        "{p}"
+    );
+    let r = c
+        .patch(&cfg)
+        .bearer_auth(TOKEN)
+        .header("If-Match", "\"2\"")
+        .json(&json!({ "node": { "colour": 1 } }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    // The robot runs with Alice's value.
+    let doc: haptic_proto::msg::NodeConfigDoc =
+        h.query(haptic_proto::keys::config(&h.robot), None).await;
+    assert_eq!(doc.config["recognition"]["emergency_force_n"], 30.0);
+    h.stop().await;
+    gw.stop().await;
+    // And after a restart, so does the gateway.
+    let gw = Gateway::start(dir.path()).await;
+    let r = c.get(url(&gw, "/api/v1/config")).send().await.unwrap();
+    assert_eq!(r.headers()["etag"], "\"2\"");
+    let doc: Value = r.json().await.unwrap();
+    assert_eq!(doc["node"]["recognition"]["emergency_force_n"], 30.0);
+    gw.stop().await;
+}

@@ -1,0 +1,240 @@
+//! The shared configuration the gateway serves and pushes: the workspace's
+//! territories and the robots' live node configuration (thresholds, areas,
+//! gains). Versioned for optimistic concurrency, persisted atomically.
+
+use crate::config::WorkspaceConfig;
+use crate::workspace::Workspace;
+use haptic_node::config::NodeConfig;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The configuration document of `/api/v1/config`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SharedConfig {
+    pub workspace: WorkspaceConfig,
+    /// Sent to every robot; each keeps its own `node`, `arm` and `sim`.
+    pub node: NodeConfig,
+}
+
+/// The file: the document and its version.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Stored {
+    version: u64,
+    config: SharedConfig,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error(
+        "{path} is not a configuration this gateway wrote ({message}); it is left untouched: fix or remove it"
+    )]
+    Corrupt { path: String, message: String },
+    #[error("{field}: {message}")]
+    Invalid { field: String, message: String },
+}
+
+/// Checks a document; returns its workspace.
+pub fn validate(c: &SharedConfig) -> Result<Workspace, StoreError> {
+    let ws = crate::config::GatewayConfig {
+        workspace: c.workspace.clone(),
+        ..crate::config::GatewayConfig::default()
+    };
+    let workspace = ws.validate().map_err(|e| match e {
+        crate::config::GatewayConfigError::Invalid { field, message } => {
+            StoreError::Invalid { field, message }
+        }
+        other => StoreError::Invalid {
+            field: "workspace".into(),
+            message: other.to_string(),
+        },
+    })?;
+    c.node.validate().map_err(|e| {
+        let p = e.problems();
+        match p.first() {
+            Some(first) => StoreError::Invalid {
+                field: format!("node.{}", first.field),
+                message: p
+                    .iter()
+                    .map(|p| format!("node.{p}"))
+                    .collect::<Vec<_>>()
+                    .join("; "),
+            },
+            None => StoreError::Invalid {
+                field: "node".into(),
+                message: e.to_string(),
+            },
+        }
+    })?;
+    Ok(workspace)
+}
+
+/// The configuration, its version and its file.
+#[derive(Debug)]
+pub struct ConfigStore {
+    path: PathBuf,
+    version: u64,
+    config: SharedConfig,
+}
+
+impl ConfigStore {
+    /// Loads the file if it exists, else starts from `initial` at version 1
+    /// (written at the first change). A file that cannot be read as ours is
+    /// an error, never overwritten.
+    pub fn open(path: &Path, initial: SharedConfig) -> Result<ConfigStore, StoreError> {
+        let shown = path.display().to_string();
+        match std::fs::read_to_string(path) {
+            Ok(text) => {
+                let stored: Stored =
+                    serde_json::from_str(&text).map_err(|e| StoreError::Corrupt {
+                        path: shown.clone(),
+                        message: e.to_string(),
+                    })?;
+                validate(&stored.config).map_err(|e| StoreError::Corrupt {
+                    path: shown,
+                    message: e.to_string(),
+                })?;
+                Ok(ConfigStore {
+                    path: path.to_owned(),
+                    version: stored.version,
+                    config: stored.config,
+                })
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(ConfigStore {
+                path: path.to_owned(),
+                version: 1,
+                config: initial,
+            }),
+            Err(source) => Err(StoreError::Io {
+                path: shown,
+                source,
+            }),
+        }
+    }
+
+    pub fn config(&self) -> &SharedConfig {
+        &self.config
+    }
+
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// The entity tag of the current version.
+    pub fn etag(&self) -> String {
+        format!("\"{}\"", self.version)
+    }
+
+    /// Replaces the configuration: validated, written to a temporary file,
+    /// synced, then renamed over the old one (a crash leaves the old file
+    /// or the new one, never a torn one).
+    pub fn replace(&mut self, new: SharedConfig) -> Result<Workspace, StoreError> {
+        let workspace = validate(&new)?;
+        let stored = Stored {
+            version: self.version + 1,
+            config: new,
+        };
+        let io = |source| StoreError::Io {
+            path: self.path.display().to_string(),
+            source,
+        };
+        let tmp = self.path.with_extension("json.tmp");
+        {
+            let mut f = std::fs::File::create(&tmp).map_err(io)?;
+            f.write_all(&serde_json::to_vec_pretty(&stored).unwrap_or_default())
+                .map_err(io)?;
+            f.sync_all().map_err(io)?;
+        }
+        std::fs::rename(&tmp, &self.path).map_err(io)?;
+        if let Some(dir) = self.path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            if let Ok(d) = std::fs::File::open(dir) {
+                let _ = d.sync_all();
+            }
+        }
+        self.version = stored.version;
+        self.config = stored.config;
+        Ok(workspace)
+    }
+}
+
+/// RFC 7386 JSON merge patch.
+pub fn merge_patch(target: &mut serde_json::Value, patch: &serde_json::Value) {
+    match patch {
+        serde_json::Value::Object(p) => {
+            if !target.is_object() {
+                *target = serde_json::Value::Object(serde_json::Map::new());
+            }
+            if let Some(t) = target.as_object_mut() {
+                for (k, v) in p {
+                    if v.is_null() {
+                        t.remove(k);
+                    } else {
+                        merge_patch(t.entry(k.clone()).or_insert(serde_json::Value::Null), v);
+                    }
+                }
+            }
+        }
+        other => *target = other.clone(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn initial() -> SharedConfig {
+        SharedConfig {
+            workspace: WorkspaceConfig::default(),
+            node: NodeConfig::default(),
+        }
+    }
+
+    #[test]
+    fn changes_persist_with_their_version_and_bad_ones_change_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("config.json");
+        let mut store = ConfigStore::open(&path, initial()).unwrap();
+        assert_eq!(store.etag(), "\"1\"");
+        let mut c = initial();
+        c.node.recognition.emergency_force_n = 30.0;
+        store.replace(c.clone()).unwrap();
+        let mut bad = c.clone();
+        bad.node.recognition.release_threshold_n = 9.0;
+        let err = store.replace(bad).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("node.recognition.release_threshold_n"),
+            "{err}"
+        );
+        let reopened = ConfigStore::open(&path, initial()).unwrap();
+        assert_eq!(reopened.version(), 2);
+        assert_eq!(reopened.config(), &c);
+    }
+
+    #[test]
+    fn a_corrupt_file_is_refused_and_left_alone() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("config.json");
+        std::fs::write(&path, "{ torn").unwrap();
+        let err = ConfigStore::open(&path, initial()).unwrap_err();
+        assert!(err.to_string().contains("left untouched"), "{err}");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "{ torn");
+    }
+
+    #[test]
+    fn merge_patch_follows_rfc_7386() {
+        let mut t = serde_json::json!({ "a": { "b": 1, "c": 2 }, "d": [1] });
+        merge_patch(
+            &mut t,
+            &serde_json::json!({ "a": { "b": null, "e": 3 }, "d": [2] }),
+        );
+        assert_eq!(t, serde_json::json!({ "a": { "c": 2, "e": 3 }, "d": [2] }));
+    }
+}
