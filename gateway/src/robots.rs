@@ -226,7 +226,7 @@ impl RobotBook {
             &id,
             EventKind::Command,
             t,
-            serde_json::json!({ "command": cmd.command, "seq": cmd.header.seq }),
+            serde_json::json!({ "command": cmd.command, "seq": cmd.header.seq, "stamp_s": cmd.header.stamp_s }),
         )];
         if cmd.command.class() != CommandClass::Gesture {
             return out;
