@@ -159,6 +159,14 @@ fn rejection_detail(r: &JsonRejection) -> String {
     r.body_text()
 }
 
+/// 404 unless the gateway knows the robot.
+fn known(s: &AppState, id: &str) -> Result<(), ApiError> {
+    match s.book.lock().map_err(ApiError::internal)?.robot(id) {
+        Some(_) => Ok(()),
+        None => Err(ApiError::not_found(format!("no robot `{id}`"))),
+    }
+}
+
 fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
     let Some(token) = &state.token else {
         return Err(ApiError::new(
@@ -309,14 +317,7 @@ async fn reset(
     ApiJson(body): ApiJson<ResetBody>,
 ) -> Result<Response, ApiError> {
     authorize(&s, &headers)?;
-    if s.book
-        .lock()
-        .map_err(ApiError::internal)?
-        .robot(&id)
-        .is_none()
-    {
-        return Err(ApiError::not_found(format!("no robot `{id}`")));
-    }
+    known(&s, &id)?;
     let (tx, rx) = oneshot::channel();
     s.outbound
         .send(Outbound::Reset {
@@ -361,14 +362,7 @@ async fn touch(
     ApiJson(body): ApiJson<TouchBody>,
 ) -> Result<Response, ApiError> {
     authorize(&s, &headers)?;
-    if s.book
-        .lock()
-        .map_err(ApiError::internal)?
-        .robot(&id)
-        .is_none()
-    {
-        return Err(ApiError::not_found(format!("no robot `{id}`")));
-    }
+    known(&s, &id)?;
     s.outbound
         .send(Outbound::Touch {
             robot: id,
