@@ -205,10 +205,7 @@ pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router 
             "/healthz",
             get(|| async { Json(serde_json::json!({ "status": "ok" })) }),
         )
-        .route(
-            "/readyz",
-            get(|| async { Json(serde_json::json!({ "status": "ready" })) }),
-        )
+        .route("/readyz", get(readyz))
         .route("/metrics", get(metrics))
         .route("/api/v1/robots", get(robots))
         .route("/api/v1/robots/{id}", get(robot))
@@ -608,4 +605,31 @@ async fn apply_config(
         Json(serde_json::json!({ "version": version, "etag": etag, "acknowledged": acks })),
     )
         .into_response())
+}
+
+/// Ready while the history answers and the gateway is not shutting down.
+async fn readyz(State(s): State<AppState>) -> Result<Response, ApiError> {
+    if *s.closing.borrow() {
+        return Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "not ready",
+            "shutting down",
+        ));
+    }
+    let probe = s
+        .history
+        .lock()
+        .map_err(ApiError::internal)?
+        .query(&Filter {
+            limit: 1,
+            ..Filter::default()
+        });
+    match probe {
+        Ok(_) => Ok(Json(serde_json::json!({ "status": "ready" })).into_response()),
+        Err(e) => Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "not ready",
+            e.to_string(),
+        )),
+    }
 }

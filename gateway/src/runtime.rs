@@ -171,6 +171,26 @@ pub async fn run(
         }
     });
 
+    // Retention: old events go every hour, not only at start-up.
+    let retention_s = opts.config.history.retention_days * 86_400.0;
+    let prune_history = state.history.clone();
+    let prune_task = tokio::spawn(async move {
+        let mut every = tokio::time::interval(Duration::from_secs(3600));
+        every.tick().await;
+        loop {
+            every.tick().await;
+            let pruned = prune_history
+                .lock()
+                .map_err(|e| e.to_string())
+                .and_then(|h| h.prune(now_s() - retention_s).map_err(|e| e.to_string()));
+            match pruned {
+                Ok(0) => {}
+                Ok(n) => tracing::info!(pruned = n, "old history events deleted"),
+                Err(e) => tracing::error!("pruning the history: {e}"),
+            }
+        }
+    });
+
     // Requests from the HTTP side, carried out on Zenoh.
     let outbound_session = session.clone();
     let outbound_task = tokio::spawn(async move {
@@ -304,6 +324,7 @@ pub async fn run(
     let _ = http_stop_tx.send(());
     let _ = tokio::time::timeout(Duration::from_secs(5), http_task).await;
     outbound_task.abort();
+    prune_task.abort();
     let _ = liveliness.undeclare().await;
     session.close().await.map_err(zerr)?;
     tracing::info!(gateway = %id, "gateway stopped");

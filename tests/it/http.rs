@@ -186,6 +186,8 @@ async fn bad_requests_get_clear_4xx_problems() {
         .await
         .unwrap();
     assert_eq!(r.status(), StatusCode::BAD_REQUEST);
+    let ready = c.get(url(&gw, "/readyz")).send().await.unwrap();
+    assert_eq!(ready.status(), StatusCode::OK);
     let metrics = c
         .get(url(&gw, "/metrics"))
         .send()
