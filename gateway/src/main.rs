@@ -64,9 +64,6 @@ fn start(mut cli: Cli) -> Result<()> {
         .enable_all()
         .build()
         .context("starting the async runtime")?;
-    rt.block_on(run(opts, None, async {
-        let _ = tokio::signal::ctrl_c().await;
-        tracing::info!("Ctrl-C: stopping");
-    }))?;
+    rt.block_on(run(opts, None, haptic_node::runtime::shutdown_signal()))?;
     Ok(())
 }

@@ -143,10 +143,11 @@ fn run(cli: Cli) -> Result<()> {
                 .enable_all()
                 .build()
                 .context("starting the async runtime")?;
-            rt.block_on(haptic_node::runtime::run(opts, None, async {
-                let _ = tokio::signal::ctrl_c().await;
-                tracing::info!("Ctrl-C: stopping");
-            }))?;
+            rt.block_on(haptic_node::runtime::run(
+                opts,
+                None,
+                haptic_node::runtime::shutdown_signal(),
+            ))?;
             Ok(())
         }
         Cmd::Replay { trace, config } => {

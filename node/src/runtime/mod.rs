@@ -73,6 +73,30 @@ pub struct Running {
     pub locators: Vec<String>,
 }
 
+/// Resolves on Ctrl-C or SIGTERM: what the binaries pass as `shutdown`.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+    tracing::info!("stopping");
+}
+
 /// Builds the sensor source named in the configuration.
 fn make_source(config: &NodeConfig, setup: &crate::config::NodeSetup) -> Result<Source, NodeError> {
     Ok(match config.node.source {
