@@ -24,7 +24,7 @@ use axum::extract::{FromRequest, Path, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
+use axum::routing::get;
 use axum::{Json, Router};
 use haptic_proto::msg::Reply;
 use haptic_proto::touch::VirtualTouch;
@@ -109,22 +109,23 @@ impl ApiError {
     }
 }
 
-#[derive(Serialize)]
-struct Problem<'a> {
+/// An RFC 9457 problem document: every error of the API.
+#[derive(Serialize, utoipa::ToSchema)]
+struct Problem {
     #[serde(rename = "type")]
-    kind: &'a str,
-    title: &'a str,
+    kind: String,
+    title: String,
     status: u16,
-    detail: &'a str,
+    detail: String,
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let body = Problem {
-            kind: "about:blank",
-            title: self.title,
+            kind: "about:blank".into(),
+            title: self.title.into(),
             status: self.status.as_u16(),
-            detail: &self.detail,
+            detail: self.detail,
         };
         let json = serde_json::to_vec(&body).unwrap_or_default();
         (
@@ -198,26 +199,57 @@ fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
     }
 }
 
-/// The router.
+/// The OpenAPI document's frame; the paths come from the handlers.
+#[derive(utoipa::OpenApi)]
+#[openapi(
+    info(title = "haptic gateway", version = "1", description = "Robots, their events and the shared workspace configuration."),
+    components(schemas(Problem)),
+    modifiers(&BearerAuth)
+)]
+struct ApiDoc;
+
+/// Declares the bearer token scheme the write routes require.
+struct BearerAuth;
+
+impl utoipa::Modify for BearerAuth {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
+    }
+}
+
+/// The router, and the OpenAPI 3.1 document generated from the same
+/// handlers (served at `/api/v1/openapi.json`).
 pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router {
-    Router::new()
+    use utoipa::OpenApi as _;
+    use utoipa_axum::router::OpenApiRouter;
+    use utoipa_axum::routes;
+    let (router, doc) = OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(healthz))
+        .routes(routes!(readyz))
+        .routes(routes!(metrics))
+        .routes(routes!(robots))
+        .routes(routes!(robot))
+        .routes(routes!(goal))
+        .routes(routes!(reset))
+        .routes(routes!(touch))
+        .routes(routes!(get_config, put_config, patch_config))
+        .routes(routes!(events))
+        .routes(routes!(stream))
+        .split_for_parts();
+    let doc = Arc::new(doc);
+    router
         .route(
-            "/healthz",
-            get(|| async { Json(serde_json::json!({ "status": "ok" })) }),
+            "/api/v1/openapi.json",
+            get(move || {
+                let doc = doc.clone();
+                async move { Json(doc.as_ref().clone()) }
+            }),
         )
-        .route("/readyz", get(readyz))
-        .route("/metrics", get(metrics))
-        .route("/api/v1/robots", get(robots))
-        .route("/api/v1/robots/{id}", get(robot))
-        .route("/api/v1/robots/{id}/goal", post(goal))
-        .route("/api/v1/robots/{id}/reset", post(reset))
-        .route("/api/v1/robots/{id}/touch", post(touch))
-        .route(
-            "/api/v1/config",
-            get(get_config).put(put_config).patch(patch_config),
-        )
-        .route("/api/v1/events", get(events))
-        .route("/api/v1/events/stream", get(stream))
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "not found", "no such route") })
         .layer(axum::extract::DefaultBodyLimit::max(max_body_bytes))
         .layer(tower_http::timeout::TimeoutLayer::with_status_code(
@@ -227,12 +259,19 @@ pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router 
         .with_state(state)
 }
 
+#[utoipa::path(get, path = "/healthz", responses((status = 200, description = "the process is alive")))]
+async fn healthz() -> Json<serde_json::Value> {
+    Json(serde_json::json!({ "status": "ok" }))
+}
+
+#[utoipa::path(get, path = "/api/v1/robots", responses((status = 200, description = "every robot known, with presence, state, territory, level and goal")))]
 async fn robots(State(s): State<AppState>) -> Result<Response, ApiError> {
     let book = s.book.lock().map_err(ApiError::internal)?;
     let list: Vec<_> = book.robots().cloned().collect();
     Ok(Json(serde_json::json!({ "robots": list })).into_response())
 }
 
+#[utoipa::path(get, path = "/api/v1/robots/{id}", params(("id" = String, Path, description = "robot id")), responses((status = 200, description = "the robot"), (status = 404, body = Problem)))]
 async fn robot(State(s): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
     let book = s.book.lock().map_err(ApiError::internal)?;
     match book.robot(&id) {
@@ -241,7 +280,8 @@ async fn robot(State(s): State<AppState>, Path(id): Path<String>) -> Result<Resp
     }
 }
 
-#[derive(Debug, Deserialize)]
+/// A goal request: a territory and one of its levels.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 struct GoalRequest {
     territory: String,
@@ -249,6 +289,7 @@ struct GoalRequest {
     by: String,
 }
 
+#[utoipa::path(post, path = "/api/v1/robots/{id}/goal", params(("id" = String, Path, description = "robot id")), request_body = GoalRequest, security(("bearer" = [])), responses((status = 202, description = "sent; body has the goal id"), (status = 400, body = Problem), (status = 401, body = Problem), (status = 404, body = Problem), (status = 413, body = Problem), (status = 409, body = Problem)))]
 async fn goal(
     State(s): State<AppState>,
     Path(id): Path<String>,
@@ -300,13 +341,15 @@ pub fn record(s: &AppState, e: &crate::robots::HistoryEvent) {
     }
 }
 
-#[derive(Debug, Deserialize)]
+/// Who resets a latched emergency stop, and why (kept in the history).
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 struct ResetBody {
     by: String,
     reason: String,
 }
 
+#[utoipa::path(post, path = "/api/v1/robots/{id}/reset", params(("id" = String, Path, description = "robot id")), request_body = ResetBody, security(("bearer" = [])), responses((status = 200, description = "cleared"), (status = 400, body = Problem), (status = 401, body = Problem), (status = 404, body = Problem), (status = 413, body = Problem), (status = 409, body = Problem, description = "refused, e.g. the shell is pressed"), (status = 504, body = Problem)))]
 async fn reset(
     State(s): State<AppState>,
     Path(id): Path<String>,
@@ -346,12 +389,16 @@ async fn reset(
     }
 }
 
-#[derive(Debug, Deserialize)]
+/// A virtual touch for a simulated robot (kinds: press, slap, stroke,
+/// overload; the fields of `proto::touch::VirtualTouch`).
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 struct TouchBody {
+    #[schema(value_type = Object)]
     touch: VirtualTouch,
 }
 
+#[utoipa::path(post, path = "/api/v1/robots/{id}/touch", params(("id" = String, Path, description = "robot id")), request_body = TouchBody, security(("bearer" = [])), responses((status = 202, description = "sent to the simulated armor"), (status = 400, body = Problem), (status = 401, body = Problem), (status = 404, body = Problem), (status = 413, body = Problem)))]
 async fn touch(
     State(s): State<AppState>,
     Path(id): Path<String>,
@@ -370,7 +417,9 @@ async fn touch(
     Ok(StatusCode::ACCEPTED.into_response())
 }
 
-#[derive(Debug, Deserialize)]
+/// History filters and paging.
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 #[serde(deny_unknown_fields)]
 struct EventQuery {
     robot: Option<String>,
@@ -381,6 +430,7 @@ struct EventQuery {
     limit: Option<usize>,
 }
 
+#[utoipa::path(get, path = "/api/v1/events", params(EventQuery), responses((status = 200, description = "events oldest first, and `next_after_id` when there may be more"), (status = 400, body = Problem)))]
 async fn events(
     State(s): State<AppState>,
     q: Result<Query<EventQuery>, axum::extract::rejection::QueryRejection>,
@@ -422,6 +472,7 @@ fn sse_event(e: &StoredEvent) -> Event {
         .data(serde_json::to_string(e).unwrap_or_default())
 }
 
+#[utoipa::path(get, path = "/api/v1/events/stream", params(("Last-Event-ID" = Option<i64>, Header, description = "resume after this event id")), responses((status = 200, description = "text/event-stream of events; `id:` is the event id, `event:` its kind")))]
 async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Response, ApiError> {
     // Subscribe first, then read the backlog: nothing falls in between; the
     // live part skips what the backlog already gave.
@@ -466,6 +517,7 @@ async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Respons
         .into_response())
 }
 
+#[utoipa::path(get, path = "/metrics", responses((status = 200, description = "Prometheus text format")))]
 async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
     let book = s.book.lock().map_err(ApiError::internal)?;
     let (online, total) = book
@@ -486,6 +538,7 @@ fn now_s() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
+#[utoipa::path(get, path = "/api/v1/config", responses((status = 200, description = "the shared configuration; ETag header")))]
 async fn get_config(State(s): State<AppState>) -> Result<Response, ApiError> {
     let store = s.store.lock().map_err(ApiError::internal)?;
     Ok(([(header::ETAG, store.etag())], Json(store.config().clone())).into_response())
@@ -510,6 +563,7 @@ fn precondition(headers: &HeaderMap, etag: &str) -> Result<(), ApiError> {
     }
 }
 
+#[utoipa::path(put, path = "/api/v1/config", request_body(content = Object, description = "the whole shared configuration: workspace and node"), params(("If-Match" = String, Header, description = "the ETag read")), security(("bearer" = [])), responses((status = 200, description = "stored and pushed; body lists the robots' acknowledgements"), (status = 400, body = Problem), (status = 401, body = Problem), (status = 404, body = Problem), (status = 413, body = Problem), (status = 412, body = Problem), (status = 422, body = Problem), (status = 428, body = Problem)))]
 async fn put_config(
     State(s): State<AppState>,
     headers: HeaderMap,
@@ -519,6 +573,7 @@ async fn put_config(
     apply_config(&s, &headers, |_| Ok(new)).await
 }
 
+#[utoipa::path(patch, path = "/api/v1/config", request_body(content = Object, description = "an RFC 7386 merge patch"), params(("If-Match" = String, Header, description = "the ETag read")), security(("bearer" = [])), responses((status = 200, description = "stored and pushed"), (status = 400, body = Problem), (status = 401, body = Problem), (status = 404, body = Problem), (status = 413, body = Problem), (status = 412, body = Problem), (status = 422, body = Problem), (status = 428, body = Problem)))]
 async fn patch_config(
     State(s): State<AppState>,
     headers: HeaderMap,
@@ -608,6 +663,7 @@ async fn apply_config(
 }
 
 /// Ready while the history answers and the gateway is not shutting down.
+#[utoipa::path(get, path = "/readyz", responses((status = 200, description = "ready"), (status = 503, body = Problem)))]
 async fn readyz(State(s): State<AppState>) -> Result<Response, ApiError> {
     if *s.closing.borrow() {
         return Err(ApiError::new(

@@ -394,3 +394,55 @@ async fn concurrent_config_edits_lose_nothing_and_reach_the_robots() {
     assert_eq!(doc["node"]["recognition"]["emergency_force_n"], 30.0);
     gw.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_openapi_document_is_served_and_matches_the_routes() {
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let c = Client::new();
+    let doc: Value = c
+        .get(url(&gw, "/api/v1/openapi.json"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert!(
+        doc["openapi"].as_str().unwrap().starts_with("3.1"),
+        "{}",
+        doc["openapi"]
+    );
+    assert!(doc["components"]["securitySchemes"]["bearer"].is_object());
+    let paths = doc["paths"].as_object().unwrap();
+    assert!(paths.len() >= 11, "{:?}", paths.keys().collect::<Vec<_>>());
+    // Every documented operation is served: nothing falls to the 404 of
+    // unknown routes (a robot that does not exist is a different 404).
+    for (path, ops) in paths {
+        let concrete = path.replace("{id}", "nobody");
+        for method in ops.as_object().unwrap().keys() {
+            let m = reqwest::Method::from_bytes(method.to_uppercase().as_bytes()).unwrap();
+            if path.ends_with("/stream") {
+                continue; // an endless stream; served, checked elsewhere
+            }
+            let r = c.request(m, url(&gw, &concrete)).send().await.unwrap();
+            if r.status() == StatusCode::NOT_FOUND {
+                let p: Value = r.json().await.unwrap();
+                assert_ne!(
+                    p["detail"], "no such route",
+                    "{method} {path} is documented but not served"
+                );
+            }
+        }
+    }
+    let unknown: Value = c
+        .get(url(&gw, "/api/v1/nothing"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(unknown["detail"], "no such route");
+    gw.stop().await;
+}
