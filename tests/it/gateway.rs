@@ -89,6 +89,14 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
     let status = h.subscribe(keys::goal_status(&h.robot)).await;
     let states = h.subscribe(keys::state(&h.robot)).await;
     crate::node::state_until(&states, |s| s.tared).await;
+    // A workstation watching the HTTP event stream.
+    let http = reqwest::Client::new();
+    let mut sse = crate::http::tokio_stream_lite::SseReader::new(
+        http.get(crate::http::url(&gw, "/api/v1/events/stream"))
+            .send()
+            .await
+            .unwrap(),
+    );
     assert_eq!(
         gw.running
             .book
@@ -142,6 +150,21 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
             .as_deref(),
         Some("territory-2")
     );
+    // The workstation's stream and REST show it too.
+    crate::http::wait_sse(&mut sse, |kind, d| {
+        kind == "place" && d["detail"]["territory"] == "territory-2"
+    })
+    .await;
+    let robot: serde_json::Value = http
+        .get(crate::http::url(&gw, "/api/v1/robots/arm-a"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(robot["territory"], "territory-2");
+    assert_eq!(robot["level"], "home");
     // A node that goes away is offline at once.
     let stopped = std::time::Instant::now();
     h.stop().await;
@@ -155,5 +178,51 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
         "{:?}",
         stopped.elapsed()
     );
+    gw.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_node_process_is_offline_within_a_second_and_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let mut events = gw.running.events.subscribe();
+    let mut child = std::process::Command::new(crate::support::bin("haptic-node"))
+        .args(["run", "--robot-id", "doomed", "--listen", "tcp/127.0.0.1:0"])
+        .args(
+            gw.running
+                .locators
+                .iter()
+                .flat_map(|l| ["--connect".to_owned(), l.clone()]),
+        )
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    event(&mut events, |e| {
+        e.kind == "presence" && e.robot == "doomed" && e.detail["online"] == true
+    })
+    .await;
+    let killed = std::time::Instant::now();
+    child.kill().unwrap(); // SIGKILL: no goodbye from the node
+    let off = event(&mut events, |e| e.kind == "presence" && e.robot == "doomed").await;
+    let took = killed.elapsed();
+    let _ = child.wait();
+    assert_eq!(off.detail["online"], false);
+    assert!(took < Duration::from_secs(1), "offline after {took:?}");
+    // The history has both presence changes.
+    let page: serde_json::Value = reqwest::Client::new()
+        .get(crate::http::url(
+            &gw,
+            "/api/v1/events?robot=doomed&kind=presence",
+        ))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(page["events"].as_array().unwrap().len(), 2, "{page}");
+    eprintln!("killed node offline after {took:?}");
     gw.stop().await;
 }

@@ -10,7 +10,7 @@ use tokio_stream_lite::SseReader;
 
 const WAIT: Duration = Duration::from_secs(10);
 
-mod tokio_stream_lite {
+pub mod tokio_stream_lite {
     //! A minimal Server-Sent Events reader over a reqwest body stream.
     use reqwest::Response;
 
@@ -65,11 +65,11 @@ mod tokio_stream_lite {
     }
 }
 
-fn url(gw: &Gateway, path: &str) -> String {
+pub fn url(gw: &Gateway, path: &str) -> String {
     format!("http://{}{path}", gw.running.http_addr)
 }
 
-async fn wait_sse(sse: &mut SseReader, pick: impl Fn(&str, &Value) -> bool) -> Value {
+pub async fn wait_sse(sse: &mut SseReader, pick: impl Fn(&str, &Value) -> bool) -> Value {
     timeout(WAIT, async {
         loop {
             let e = sse.next().await.expect("the stream ended");
