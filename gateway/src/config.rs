@@ -39,6 +39,9 @@ impl Default for GatewayConfig {
 pub struct HttpConfig {
     /// Address to bind; loopback by default.
     pub listen: String,
+    /// The bearer token for write requests; when absent it is read from
+    /// the variable named by `token_env`. Never logged.
+    pub token: Option<String>,
     /// Environment variable holding the bearer token for write requests.
     pub token_env: String,
     /// Largest accepted request body, bytes.
@@ -51,6 +54,7 @@ impl Default for HttpConfig {
     fn default() -> Self {
         HttpConfig {
             listen: "127.0.0.1:8080".into(),
+            token: None,
             token_env: "HAPTIC_TOKEN".into(),
             max_body_bytes: 64 * 1024,
             request_timeout_s: 10.0,

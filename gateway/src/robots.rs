@@ -4,7 +4,8 @@
 
 use crate::workspace::{Conditions, Denied, Place, Workspace, arbitrate_gesture, arbitrate_remote};
 use haptic_proto::msg::{
-    CommandEvent, EmergencyEvent, EmergencyState, Goal, GoalState, GoalStatus, RobotState,
+    CommandEvent, ContactEvent, EmergencyEvent, EmergencyState, Goal, GoalState, GoalStatus,
+    RobotState,
 };
 use haptic_proto::{Command, CommandClass, SCHEMA_VERSION};
 use serde::Serialize;
@@ -35,6 +36,8 @@ pub struct RobotView {
     pub goal: Option<PendingGoal>,
     pub last_command: Option<Command>,
     pub last_command_s: Option<f64>,
+    /// The last contact event (start, decimated update or end).
+    pub last_contact: Option<ContactEvent>,
 }
 
 /// What kind of history event.
@@ -146,7 +149,16 @@ impl RobotBook {
                 goal: None,
                 last_command: None,
                 last_command_s: None,
+                last_contact: None,
             })
+    }
+
+    /// A contact event: kept as the robot's last contact.
+    pub fn contact(&mut self, c: ContactEvent, t: f64) {
+        let id = c.header.robot.clone();
+        let v = self.entry(&id, t);
+        v.online = true;
+        v.last_contact = Some(c);
     }
 
     fn conditions(v: &RobotView) -> Conditions {

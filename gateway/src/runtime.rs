@@ -88,6 +88,7 @@ pub async fn run(
     }
     let token = opts
         .token
+        .or_else(|| opts.config.http.token.clone())
         .or_else(|| std::env::var(&opts.config.http.token_env).ok())
         .filter(|t| !t.is_empty());
     if token.is_none() {
@@ -139,6 +140,10 @@ pub async fn run(
         .map_err(zerr)?;
     let commands = session
         .declare_subscriber(keys::all_robots("command"))
+        .await
+        .map_err(zerr)?;
+    let contacts = session
+        .declare_subscriber(keys::all_robots("contact"))
         .await
         .map_err(zerr)?;
     let states = session
@@ -292,6 +297,12 @@ pub async fn run(
                     match msg::decode::<RobotState>(&s.payload().to_bytes()) {
                         Ok(st) => act(with_book(&|b| b.state(st.clone(), now_s()))).await,
                         Err(e) => tracing::warn!(key = %s.key_expr(), "state ignored: {e}"),
+                    }
+                }
+                Ok(s) = contacts.recv_async() => {
+                    match msg::decode::<msg::ContactEvent>(&s.payload().to_bytes()) {
+                        Ok(c) => { let _ = with_book(&|b| { b.contact(c.clone(), now_s()); Vec::new() }); }
+                        Err(e) => tracing::warn!(key = %s.key_expr(), "contact ignored: {e}"),
                     }
                 }
                 Ok(s) = commands.recv_async() => {

@@ -278,6 +278,21 @@ async fn rest_goals_slaps_and_resets_show_on_the_stream_and_survive_a_restart() 
     let cleared = wait_sse(&mut sse, |kind, _| kind == "reset").await;
     assert_eq!(cleared["detail"]["by"], "alice");
     let last_id = cleared["id"].as_i64().unwrap();
+    // The slap was a contact too: the robot's last contact is on record.
+    let robot: Value = c
+        .get(url(&gw, "/api/v1/robots/http-b"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert!(
+        robot["last_contact"]["phase"].is_string(),
+        "{}",
+        robot["last_contact"]
+    );
+    assert_eq!(robot["last_command"], "emergency_stop");
     h.stop().await;
     gw.stop().await;
 
