@@ -446,10 +446,11 @@ async fn a_recorded_session_replays_offline_to_the_same_commands() {
 async fn a_replayed_trace_plays_in_real_time_and_its_slap_stops_the_arm() {
     let dir = tempfile::tempdir().unwrap();
     let trace = dir.path().join("slap.csv");
-    // A trace made by the simulator: 0.5 s untouched, then a slap.
+    // A trace made by the simulator: 1.5 s untouched (time for this test to
+    // subscribe, even on a loaded machine), then a slap.
     let setup = NodeConfig::default().validate().unwrap();
     let scenario = haptic_node::sim::scenario::Scenario::from_toml(
-        "[[episode]]\nkind = \"slap\"\npoint_m = [0.0, 0.0, 0.107]\npeak_n = 10.0\n",
+        "lead_in_s = 1.5\n[[episode]]\nkind = \"slap\"\npoint_m = [0.0, 0.0, 0.107]\npeak_n = 10.0\n",
         "test",
     )
     .unwrap();
@@ -468,9 +469,9 @@ async fn a_replayed_trace_plays_in_real_time_and_its_slap_stops_the_arm() {
     let emergencies = h.subscribe(keys::emergency(&h.robot)).await;
     let e: EmergencyEvent = next(&emergencies, |_| true).await;
     assert_eq!(e.cause, EmergencyCause::ForceRate, "{e:?}");
-    // Played in real time: the slap at 0.5 s cannot arrive much earlier.
+    // Played in real time: the slap at 1.5 s cannot arrive much earlier.
     assert!(
-        started.elapsed() >= Duration::from_millis(450),
+        started.elapsed() >= Duration::from_millis(1450),
         "{:?}",
         started.elapsed()
     );

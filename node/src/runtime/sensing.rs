@@ -91,33 +91,32 @@ impl Source {
                 pending,
                 done,
             } => {
-                // Play every row whose time has come; hand out the newest.
-                let mut got = false;
-                loop {
-                    if pending.is_none() && !*done {
-                        let mut buf = vec![0.0; reader.channels()];
-                        match reader.next_sample(&mut buf) {
-                            Ok(Some(rt)) => *pending = Some((rt, buf)),
-                            Ok(None) => *done = true,
-                            Err(e) => {
-                                tracing::error!("replay stopped: {e}");
-                                *done = true;
-                            }
+                // One row per tick, in order, once its time has come: when
+                // the loop runs late (a loaded machine) it catches up row by
+                // row instead of skipping any, so the recognizer sees every
+                // sample of a slap.
+                if pending.is_none() && !*done {
+                    let mut buf = vec![0.0; reader.channels()];
+                    match reader.next_sample(&mut buf) {
+                        Ok(Some(rt)) => *pending = Some((rt, buf)),
+                        Ok(None) => *done = true,
+                        Err(e) => {
+                            tracing::error!("replay stopped: {e}");
+                            *done = true;
                         }
                     }
-                    let Some((rt, _)) = pending.as_ref() else {
-                        break;
-                    };
-                    let off = *offset.get_or_insert(t - rt);
-                    if rt + off > t + 1e-9 {
-                        break;
-                    }
-                    if let Some((_, r)) = pending.take() {
-                        *out = r;
-                        got = true;
-                    }
                 }
-                got
+                let due = pending.as_ref().is_some_and(|(rt, _)| {
+                    let off = *offset.get_or_insert(t - rt);
+                    rt + off <= t + 1e-9
+                });
+                match pending.take_if(|_| due) {
+                    Some((_, r)) => {
+                        *out = r;
+                        true
+                    }
+                    None => false,
+                }
             }
             Source::Zenoh { latest } => match latest.take() {
                 Some(r) => {
