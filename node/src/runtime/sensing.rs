@@ -199,6 +199,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         overruns: 0,
     };
     let window = (rate as usize).max(1);
+    let catch_up_after_overrun = !matches!(source, Source::Zenoh { .. });
     let mut k: u64 = 0;
     while !io.stop.load(Ordering::Relaxed) {
         // Sleep to the tick's deadline. No spinning: the loop must stay a
@@ -265,10 +266,15 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         deadline = start + period.mul_f64(k as f64);
         if Instant::now() > deadline + period {
             jitter.overruns += 1;
-            // Do not try to catch up with a burst of ticks: skip to now.
-            let behind = (Instant::now() - start).as_secs_f64() * rate;
-            k = behind.floor() as u64;
-            deadline = start + period.mul_f64(k as f64);
+            // A live sensor's missed samples are gone: skip to now rather
+            // than burst through ticks that would all find no data. A
+            // simulated or replayed one can still give every sample: catch
+            // up, so that no part of a touch is lost.
+            if !catch_up_after_overrun {
+                let behind = (Instant::now() - start).as_secs_f64() * rate;
+                k = behind.floor() as u64;
+                deadline = start + period.mul_f64(k as f64);
+            }
         }
     }
     if let Some(rec) = io.record.take() {
