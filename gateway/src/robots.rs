@@ -157,7 +157,6 @@ impl RobotBook {
     pub fn contact(&mut self, c: ContactEvent, t: f64) {
         let id = c.header.robot.clone();
         let v = self.entry(&id, t);
-        v.online = true;
         v.last_contact = Some(c);
     }
 
@@ -180,10 +179,12 @@ impl RobotBook {
         (t.name.clone(), t.levels[p.level].name.clone())
     }
 
-    /// A robot's liveliness appeared or vanished. Going offline cancels its goal.
+    /// A robot's liveliness appeared or vanished: the only source of
+    /// presence (a state or command that arrives first does not make a
+    /// robot online). Going offline cancels its goal.
     pub fn presence(&mut self, id: &str, online: bool, t: f64) -> Vec<Action> {
         let v = self.entry(id, t);
-        if v.online == online && v.state.is_some() {
+        if v.online == online {
             return Vec::new();
         }
         v.online = online;
@@ -214,7 +215,6 @@ impl RobotBook {
         let place = self.workspace.locate(state.pose.position_m);
         let (territory, level) = self.names(place);
         let v = self.entry(&id, t);
-        v.online = true;
         let moved = v.territory.as_deref() != Some(territory.as_str())
             || v.level.as_deref() != Some(level.as_str());
         v.state = Some(state);
@@ -231,7 +231,6 @@ impl RobotBook {
     pub fn command(&mut self, cmd: &CommandEvent, t: f64) -> Vec<Action> {
         let id = cmd.header.robot.clone();
         let v = self.entry(&id, t);
-        v.online = true;
         v.last_command = Some(cmd.command);
         v.last_command_s = Some(cmd.header.stamp_s);
         let mut out = vec![record(
