@@ -26,6 +26,7 @@ use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
+use haptic_node::runtime::sensing::wall_clock_s;
 use haptic_proto::msg::Reply;
 use haptic_proto::touch::VirtualTouch;
 use serde::{Deserialize, Serialize};
@@ -297,7 +298,7 @@ async fn goal(
     ApiJson(req): ApiJson<GoalRequest>,
 ) -> Result<Response, ApiError> {
     authorize(&s, &headers)?;
-    let now = now_s();
+    let now = wall_clock_s();
     let actions = {
         let mut book = s.book.lock().map_err(ApiError::internal)?;
         if book.robot(&id).is_none() {
@@ -532,12 +533,6 @@ async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
     Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body).into_response())
 }
 
-fn now_s() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
 #[utoipa::path(get, path = "/api/v1/config", responses((status = 200, description = "the shared configuration; ETag header")))]
 async fn get_config(State(s): State<AppState>) -> Result<Response, ApiError> {
     let store = s.store.lock().map_err(ApiError::internal)?;
@@ -651,7 +646,7 @@ async fn apply_config(
         &crate::robots::HistoryEvent {
             robot: String::new(),
             kind: crate::robots::EventKind::Config,
-            t_s: now_s(),
+            t_s: wall_clock_s(),
             detail: serde_json::json!({ "version": version, "acknowledged": acks }),
         },
     );

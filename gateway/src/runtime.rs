@@ -9,11 +9,12 @@ use crate::config::GatewayConfig;
 use crate::history::{History, StoredEvent};
 use crate::http::{AppState, Outbound, record};
 use crate::robots::{Action, RobotBook};
+use haptic_node::runtime::sensing::wall_clock_s;
 use haptic_proto::keys;
 use haptic_proto::msg::{self, CommandEvent, EmergencyEvent, GoalStatus, RobotState};
 use std::future::Future;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 use tokio::sync::{broadcast, oneshot};
 use zenoh::bytes::Encoding;
 use zenoh::qos::{CongestionControl, Priority};
@@ -39,12 +40,6 @@ pub enum GatewayError {
 
 fn zerr(e: impl std::fmt::Display) -> GatewayError {
     GatewayError::Zenoh(e.to_string())
-}
-
-fn now_s() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 /// What a running gateway shares with its callers (tests, the demo).
@@ -82,7 +77,7 @@ pub async fn run(
     )));
     let (events, _) = broadcast::channel::<StoredEvent>(4096);
     let history = History::open(std::path::Path::new(&opts.config.history.database))?;
-    let pruned = history.prune(now_s() - opts.config.history.retention_days * 86_400.0)?;
+    let pruned = history.prune(wall_clock_s() - opts.config.history.retention_days * 86_400.0)?;
     if pruned > 0 {
         tracing::info!(pruned, "old history events deleted");
     }
@@ -187,7 +182,10 @@ pub async fn run(
             let pruned = prune_history
                 .lock()
                 .map_err(|e| e.to_string())
-                .and_then(|h| h.prune(now_s() - retention_s).map_err(|e| e.to_string()));
+                .and_then(|h| {
+                    h.prune(wall_clock_s() - retention_s)
+                        .map_err(|e| e.to_string())
+                });
             match pruned {
                 Ok(0) => {}
                 Ok(n) => tracing::info!(pruned = n, "old history events deleted"),
@@ -290,36 +288,36 @@ pub async fn run(
                 Ok(s) = robots_alive.recv_async() => {
                     if let Some(robot) = keys::robot_of(s.key_expr().as_str()) {
                         let online = s.kind() == SampleKind::Put;
-                        act(with_book(&|b| b.presence(robot, online, now_s()))).await;
+                        act(with_book(&|b| b.presence(robot, online, wall_clock_s()))).await;
                     }
                 }
                 Ok(s) = states.recv_async() => {
                     match msg::decode::<RobotState>(&s.payload().to_bytes()) {
-                        Ok(st) => act(with_book(&|b| b.state(st.clone(), now_s()))).await,
+                        Ok(st) => act(with_book(&|b| b.state(st.clone(), wall_clock_s()))).await,
                         Err(e) => tracing::warn!(key = %s.key_expr(), "state ignored: {e}"),
                     }
                 }
                 Ok(s) = contacts.recv_async() => {
                     match msg::decode::<msg::ContactEvent>(&s.payload().to_bytes()) {
-                        Ok(c) => { let _ = with_book(&|b| { b.contact(c.clone(), now_s()); Vec::new() }); }
+                        Ok(c) => { let _ = with_book(&|b| { b.contact(c.clone(), wall_clock_s()); Vec::new() }); }
                         Err(e) => tracing::warn!(key = %s.key_expr(), "contact ignored: {e}"),
                     }
                 }
                 Ok(s) = commands.recv_async() => {
                     match msg::decode::<CommandEvent>(&s.payload().to_bytes()) {
-                        Ok(c) => act(with_book(&|b| b.command(&c, now_s()))).await,
+                        Ok(c) => act(with_book(&|b| b.command(&c, wall_clock_s()))).await,
                         Err(e) => tracing::warn!(key = %s.key_expr(), "command ignored: {e}"),
                     }
                 }
                 Ok(s) = emergencies.recv_async() => {
                     match msg::decode::<EmergencyEvent>(&s.payload().to_bytes()) {
-                        Ok(e) => act(with_book(&|b| b.emergency(&e, now_s()))).await,
+                        Ok(e) => act(with_book(&|b| b.emergency(&e, wall_clock_s()))).await,
                         Err(e) => tracing::warn!(key = %s.key_expr(), "emergency ignored: {e}"),
                     }
                 }
                 Ok(s) = statuses.recv_async() => {
                     match msg::decode::<GoalStatus>(&s.payload().to_bytes()) {
-                        Ok(g) => act(with_book(&|b| b.goal_status(&g, now_s()))).await,
+                        Ok(g) => act(with_book(&|b| b.goal_status(&g, wall_clock_s()))).await,
                         Err(e) => tracing::warn!(key = %s.key_expr(), "goal status ignored: {e}"),
                     }
                 }

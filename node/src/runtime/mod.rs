@@ -73,6 +73,18 @@ pub struct Running {
     pub locators: Vec<String>,
 }
 
+/// Logs to stderr, filtered by `RUST_LOG` (default `info`): what the
+/// binaries install first.
+pub fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+}
+
 /// Resolves on Ctrl-C or SIGTERM: what the binaries pass as `shutdown`.
 pub async fn shutdown_signal() {
     #[cfg(unix)]
@@ -387,7 +399,7 @@ pub async fn run(
                         None => {
                             let cfg = shared.lock().map(|s| s.config.clone()).ok();
                             cfg.map(|c| msg::encode(&NodeConfigDoc {
-                                header: msg::Header::new(&robot, 0, sensing_wall_clock()),
+                                header: msg::Header::new(&robot, 0, sensing::wall_clock_s()),
                                 config: serde_json::to_value(&c).unwrap_or_default(),
                             }))
                         }
@@ -428,12 +440,6 @@ pub async fn run(
     session.close().await.map_err(zerr)?;
     tracing::info!(robot = %robot, "node stopped");
     Ok(())
-}
-
-fn sensing_wall_clock() -> f64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 /// Decodes a configuration update and has the loop apply it.

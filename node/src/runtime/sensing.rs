@@ -149,7 +149,8 @@ pub struct LoopIo {
     pub record: Option<TraceWriter<BufWriter<File>>>,
 }
 
-fn wall_clock() -> f64 {
+/// Wall-clock time, seconds since the Unix epoch: the stamp of events.
+pub fn wall_clock_s() -> f64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64())
@@ -218,7 +219,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         }
         jitter.ticks += 1;
         let t = k as f64 / rate;
-        let stamp = wall_clock();
+        let stamp = wall_clock_s();
 
         // Inputs, without blocking.
         while let Ok(input) = io.inputs.try_recv() {
