@@ -13,8 +13,10 @@
 //! - [`history`]: the event history in SQLite.
 //! - [`http`]: the HTTP API (axum) and its one error type.
 //! - [`store`]: the shared configuration, versioned and written atomically.
+//! - [`demo`]: the whole system in one process, and the scripted tour.
 
 pub mod config;
+pub mod demo;
 pub mod history;
 pub mod http;
 pub mod robots;

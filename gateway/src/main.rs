@@ -5,6 +5,7 @@ use clap::Parser;
 use haptic_gateway::config::GatewayConfig;
 use haptic_gateway::runtime::{GatewayOptions, run};
 use haptic_node::runtime::zenoh_config::ZenohArgs;
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -16,6 +17,9 @@ struct Cli {
     /// Gateway configuration (TOML); the paper's two territories when omitted.
     #[arg(long, short = 'c', value_name = "FILE")]
     config: Option<PathBuf>,
+    /// Where the HTTP API listens (overrides `http.listen`).
+    #[arg(long, value_name = "ADDR")]
+    http_listen: Option<String>,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -36,7 +40,7 @@ fn main() -> ExitCode {
 }
 
 fn start(mut cli: Cli) -> Result<()> {
-    let config = match &cli.config {
+    let mut config = match &cli.config {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("cannot read {}", p.display()))?;
@@ -44,6 +48,9 @@ fn start(mut cli: Cli) -> Result<()> {
         }
         None => GatewayConfig::default(),
     };
+    if let Some(addr) = &cli.http_listen {
+        config.http.listen = addr.clone();
+    }
     config.validate()?;
     if cli.zenoh.listen.is_empty() && cli.zenoh.config_file.is_none() {
         cli.zenoh.listen.push(DEFAULT_LISTEN.to_owned());
@@ -58,6 +65,22 @@ fn start(mut cli: Cli) -> Result<()> {
         .enable_all()
         .build()
         .context("starting the async runtime")?;
-    rt.block_on(run(opts, None, haptic_node::runtime::shutdown_signal()))?;
+    let (ready_tx, ready_rx) = tokio::sync::oneshot::channel::<haptic_gateway::runtime::Running>();
+    rt.spawn(async move {
+        if let Ok(r) = ready_rx.await {
+            // Where to look, on stdout (tests read the `HTTP API` line).
+            let mut out = std::io::stdout().lock();
+            let _ = writeln!(out, "haptic-gateway ready");
+            for line in haptic_gateway::demo::where_to_look(r.http_addr, &r.locators) {
+                let _ = writeln!(out, "{line}");
+            }
+            let _ = out.flush();
+        }
+    });
+    rt.block_on(run(
+        opts,
+        Some(ready_tx),
+        haptic_node::runtime::shutdown_signal(),
+    ))?;
     Ok(())
 }

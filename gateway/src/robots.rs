@@ -368,7 +368,7 @@ impl RobotBook {
             &id,
             kind,
             t,
-            serde_json::json!({ "state": e.state, "cause": e.cause, "detail": e.detail, "by": e.reset_by, "reason": e.reset_reason }),
+            serde_json::json!({ "state": e.state, "cause": e.cause, "detail": e.detail, "by": e.reset_by, "reason": e.reset_reason, "seq": e.header.seq, "stamp_s": e.header.stamp_s }),
         )]
     }
 }

@@ -13,5 +13,7 @@ mod corpus;
 mod gateway;
 mod http;
 mod node;
+mod procs;
 mod roundtrip;
 mod support;
+mod system;

@@ -76,11 +76,16 @@ pub struct Running {
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`): what the
 /// binaries install first.
 pub fn init_logging() {
+    init_logging_default("info");
+}
+
+/// Logs to stderr, filtered by `RUST_LOG`, else by `default`.
+pub fn init_logging_default(default: &str) {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default)),
         )
         .init();
 }
@@ -345,6 +350,20 @@ pub async fn run(
     // the answers to resets and queries, and none of them touches the loop.
     let safety_task = tokio::spawn(async move {
         while let Some(e) = safety_rx.recv().await {
+            // Logged after the fact: the arm was halted in the tick that
+            // detected it, before this event was even queued.
+            match &e {
+                Event::Emergency(m) if m.state == msg::EmergencyState::Raised => tracing::warn!(
+                    cause = ?m.cause,
+                    stamp_s = m.header.stamp_s,
+                    "emergency stop: arm halted"
+                ),
+                Event::Emergency(m) => tracing::info!(by = ?m.reset_by, "emergency cleared"),
+                Event::GoalStatus(g) if g.state != msg::GoalState::Active => {
+                    tracing::info!(goal = %g.goal_id, state = ?g.state, reason = ?g.reason, "goal finished")
+                }
+                _ => {}
+            }
             let r = match &e {
                 Event::Emergency(m) => emergency_pub.put(msg::encode(m)).await,
                 Event::Command(m) => command_pub.put(msg::encode(m)).await,

@@ -1,0 +1,110 @@
+//! `haptic-demo`: the whole system on one machine, with simulated robots.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use haptic_gateway::config::GatewayConfig;
+use haptic_gateway::demo::{DemoOptions, run};
+use haptic_node::config::NodeConfig;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// The haptic system on one machine: the gateway with its HTTP API and
+/// simulated robot nodes (simulated armor and arm), joined by Zenoh over
+/// loopback. Runs until Ctrl-C.
+#[derive(Debug, Parser)]
+#[command(version, about, long_about = None)]
+struct Cli {
+    /// Play a scripted tour: a stroke that sends robot-1 to the other
+    /// territory, a push it follows, a slap that stops it, a reset, and a
+    /// stroke back.
+    #[arg(long)]
+    tour: bool,
+    /// How many simulated robots.
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    robots: usize,
+    /// Where the HTTP API listens.
+    #[arg(long, default_value = "127.0.0.1:8080", value_name = "ADDR")]
+    http_listen: String,
+    /// Where the gateway's Zenoh router listens (connect Zenoh clients here).
+    #[arg(long, default_value = "tcp/127.0.0.1:7447", value_name = "ENDPOINT")]
+    zenoh_listen: String,
+    /// Gateway configuration (TOML); the paper's two territories when omitted.
+    #[arg(long, value_name = "FILE")]
+    gateway_config: Option<PathBuf>,
+    /// Robot node configuration (TOML); the paper's armor when omitted.
+    #[arg(long, value_name = "FILE")]
+    node_config: Option<PathBuf>,
+    /// Keep the history and shared configuration here [default: a fresh
+    /// temporary directory, removed at exit].
+    #[arg(long, value_name = "DIR")]
+    data_dir: Option<PathBuf>,
+    /// The API token for write requests [default: $HAPTIC_TOKEN, else `demo`].
+    #[arg(long, value_name = "TOKEN")]
+    token: Option<String>,
+}
+
+fn main() -> ExitCode {
+    haptic_node::runtime::init_logging_default("warn");
+    match start(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn start(cli: Cli) -> Result<()> {
+    let mut gateway = match &cli.gateway_config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            GatewayConfig::from_toml(&text, &p.display().to_string())?
+        }
+        None => GatewayConfig::default(),
+    };
+    gateway.http.listen = cli.http_listen.clone();
+    gateway.validate()?;
+    let node = NodeConfig::load(cli.node_config.as_deref(), &[])?;
+    node.validate()?;
+    let temp;
+    let data_dir = match &cli.data_dir {
+        Some(d) => d.clone(),
+        None => {
+            temp = tempfile::tempdir().context("creating a temporary directory")?;
+            temp.path().to_owned()
+        }
+    };
+    let token = cli
+        .token
+        .clone()
+        .or_else(|| std::env::var(&gateway.http.token_env).ok())
+        .unwrap_or_else(|| "demo".into());
+    let opts = DemoOptions {
+        robots: cli.robots,
+        gateway,
+        node,
+        zenoh_listen: cli.zenoh_listen.clone(),
+        data_dir,
+        token,
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    let say = |line: String| {
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "{line}");
+        let _ = out.flush();
+    };
+    rt.block_on(run(
+        opts,
+        cli.tour,
+        say,
+        haptic_node::runtime::shutdown_signal(),
+    ))?;
+    say("stopped".into());
+    Ok(())
+}

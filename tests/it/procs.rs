@@ -1,0 +1,124 @@
+//! Real child processes of the built binaries, with their output read line
+//! by line (to wait on what they print) and killed when dropped.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+pub struct Proc {
+    pub name: String,
+    child: Child,
+    lines: tokio::sync::mpsc::UnboundedReceiver<String>,
+    log: Arc<Mutex<Vec<String>>>,
+}
+
+impl Proc {
+    /// Starts `bin` (a workspace binary) with `args`; `RUST_LOG` defaults to
+    /// `info` so the tests can wait on log lines.
+    pub fn spawn(name: &str, bin: &str, args: &[String]) -> Proc {
+        Proc::spawn_path(name, &crate::support::bin(bin), args)
+    }
+
+    /// Starts the program at `path`.
+    pub fn spawn_path(name: &str, path: &std::path::Path, args: &[String]) -> Proc {
+        let mut child = Command::new(path)
+            .args(args)
+            .env(
+                "RUST_LOG",
+                std::env::var("HAPTIC_TEST_LOG").unwrap_or_else(|_| "info".into()),
+            )
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {}: {e}", path.display()));
+        let (tx, lines) = tokio::sync::mpsc::unbounded_channel();
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let out = child.stdout.take().unwrap();
+        let err = child.stderr.take().unwrap();
+        for stream in [
+            Box::new(out) as Box<dyn std::io::Read + Send>,
+            Box::new(err),
+        ] {
+            let tx = tx.clone();
+            let log = log.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(stream).lines().map_while(Result::ok) {
+                    log.lock().unwrap().push(line.clone());
+                    let _ = tx.send(line);
+                }
+            });
+        }
+        Proc {
+            name: name.to_owned(),
+            child,
+            lines,
+            log,
+        }
+    }
+
+    /// The next output line `pick` accepts, within `within`.
+    pub async fn wait_line(&mut self, within: Duration, pick: impl Fn(&str) -> bool) -> String {
+        let deadline = tokio::time::Instant::now() + within;
+        loop {
+            match tokio::time::timeout_at(deadline, self.lines.recv()).await {
+                Ok(Some(l)) if pick(&l) => return l,
+                Ok(Some(_)) => {}
+                _ => panic!(
+                    "{}: the awaited line did not come within {within:?}; output:\n{}",
+                    self.name,
+                    self.tail()
+                ),
+            }
+        }
+    }
+
+    /// The last lines of output, for failure messages.
+    pub fn tail(&self) -> String {
+        let log = self.log.lock().unwrap();
+        let from = log.len().saturating_sub(40);
+        log[from..].join("\n")
+    }
+
+    /// SIGKILL: no goodbye, no flush, sockets closed by the kernel.
+    pub fn kill9(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// SIGINT, as Ctrl-C, and the exit status within `within`.
+    pub fn interrupt(&mut self, within: Duration) -> ExitStatus {
+        let ok = Command::new("kill")
+            .args(["-INT", &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(ok.success(), "kill -INT {}", self.child.id());
+        let deadline = Instant::now() + within;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "{} did not stop within {within:?} of SIGINT; output:\n{}",
+                self.name,
+                self.tail()
+            );
+            // Polling the exit status (no notification exists for it).
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        if std::thread::panicking() {
+            eprintln!("--- {} output (last lines):\n{}", self.name, self.tail());
+        }
+    }
+}
