@@ -9,12 +9,16 @@
 //! GET  /api/v1/events?robot&kind&since_s&until_s&after_id&limit
 //! GET  /api/v1/events/stream               Server-Sent Events, `id:` = event id,
 //!                                          resumes after `Last-Event-ID`
+//! GET  /api/v1/robots/{id}/live            Server-Sent Events, not stored: the
+//!                                          robot's force, contacts, commands, pose
+//!                                          (decimated, see `live`)
 //! POST /api/v1/robots/{id}/goal            {"territory":..,"level":..,"by":..}   (token)
 //! POST /api/v1/robots/{id}/reset           {"by":..,"reason":..}                 (token)
 //! POST /api/v1/robots/{id}/touch           {"touch":{"kind":"slap",..}}          (token)
 //! GET  /api/v1/config                      the shared configuration, with its ETag
 //! PUT  /api/v1/config                      replace it (token, If-Match required)
 //! PATCH /api/v1/config                     merge-patch it (token, If-Match required)
+//! GET  /, /assets/{file}                   the dashboard (see `dashboard`)
 //! ```
 
 use crate::history::{Filter, History, StoredEvent};
@@ -76,6 +80,8 @@ pub struct AppState {
     /// Turns true when the gateway shuts down: live streams end then.
     pub closing: tokio::sync::watch::Receiver<bool>,
     pub store: Arc<Mutex<crate::store::ConfigStore>>,
+    /// Every robot's live view, decimated; lagging clients skip.
+    pub live: broadcast::Sender<crate::live::LiveMsg>,
 }
 
 /// The one error type of the API, rendered as `application/problem+json`.
@@ -84,6 +90,8 @@ pub struct ApiError {
     status: StatusCode,
     title: &'static str,
     detail: String,
+    /// For an invalid configuration: the dotted path of the field.
+    field: Option<String>,
 }
 
 impl ApiError {
@@ -92,7 +100,14 @@ impl ApiError {
             status,
             title,
             detail: detail.into(),
+            field: None,
         }
+    }
+
+    /// Names the field a validation problem is about.
+    pub fn with_field(mut self, field: impl Into<String>) -> ApiError {
+        self.field = Some(field.into());
+        self
     }
 
     fn not_found(what: String) -> ApiError {
@@ -118,6 +133,9 @@ struct Problem {
     title: String,
     status: u16,
     detail: String,
+    /// An extension member: the dotted path of the invalid field (422).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    field: Option<String>,
 }
 
 impl IntoResponse for ApiError {
@@ -127,6 +145,7 @@ impl IntoResponse for ApiError {
             title: self.title.into(),
             status: self.status.as_u16(),
             detail: self.detail,
+            field: self.field,
         };
         let json = serde_json::to_vec(&body).unwrap_or_default();
         (
@@ -241,6 +260,7 @@ pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router 
         .routes(routes!(get_config, put_config, patch_config))
         .routes(routes!(events))
         .routes(routes!(stream))
+        .routes(routes!(live))
         .split_for_parts();
     let doc = Arc::new(doc);
     router
@@ -251,6 +271,7 @@ pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router 
                 async move { Json(doc.as_ref().clone()) }
             }),
         )
+        .merge(crate::dashboard::routes())
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "not found", "no such route") })
         .layer(axum::extract::DefaultBodyLimit::max(max_body_bytes))
         .layer(tower_http::timeout::TimeoutLayer::with_status_code(
@@ -518,6 +539,29 @@ async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Respons
         .into_response())
 }
 
+#[utoipa::path(get, path = "/api/v1/robots/{id}/live", params(("id" = String, Path, description = "robot id")), responses((status = 200, description = "text/event-stream, not stored and not resumable: `sample` (at most 50 Hz: the last force, the peak |F| and |d|F|/dt| of the window, its last contact), `command` (each recognized command with the recognizer's force and rate), `state` (10 Hz: position, motion, goal position), `lagged` (this client fell behind and skipped some)", body = crate::live::LiveMsg), (status = 404, body = Problem)))]
+async fn live(State(s): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    known(&s, &id)?;
+    // A broadcast channel: a slow browser lags and skips, it never holds up
+    // the gateway or the other clients.
+    let live = BroadcastStream::new(s.live.subscribe()).filter_map(move |r| match r {
+        Ok(m) if m.robot() == id => Some(Some(Ok::<_, Infallible>(
+            Event::default()
+                .event(m.kind())
+                .data(serde_json::to_string(&m).unwrap_or_default()),
+        ))),
+        Ok(_) => None,
+        Err(_) => Some(Some(Ok(Event::default().event("lagged").data("{}")))),
+    });
+    let closing = tokio_stream::wrappers::WatchStream::new(s.closing.clone())
+        .filter(|c| *c)
+        .map(|_| None);
+    let events = live.merge(closing).map_while(|e| e);
+    Ok(Sse::new(events)
+        .keep_alive(KeepAlive::default())
+        .into_response())
+}
+
 #[utoipa::path(get, path = "/metrics", responses((status = 200, description = "Prometheus text format")))]
 async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
     let book = s.book.lock().map_err(ApiError::internal)?;
@@ -600,12 +644,13 @@ async fn apply_config(
         let mut store = s.store.lock().map_err(ApiError::internal)?;
         precondition(headers, &store.etag())?;
         let new = make(store.config())?;
-        let workspace = store.replace(new).map_err(|e| match e {
-            crate::store::StoreError::Invalid { .. } => ApiError::new(
+        let workspace = store.replace(new).map_err(|e| match &e {
+            crate::store::StoreError::Invalid { field, .. } => ApiError::new(
                 StatusCode::UNPROCESSABLE_ENTITY,
                 "invalid configuration",
                 e.to_string(),
-            ),
+            )
+            .with_field(field.clone()),
             other => ApiError::internal(other),
         })?;
         s.book

@@ -13,10 +13,15 @@
 //! - [`history`]: the event history in SQLite.
 //! - [`http`]: the HTTP API (axum) and its one error type.
 //! - [`store`]: the shared configuration, versioned and written atomically.
+//! - [`live`]: a robot's live view (force, contacts, commands, pose),
+//!   decimated for browsers. Pure.
+//! - [`dashboard`]: the workstation page, embedded, served at `/`.
 
 pub mod config;
+pub mod dashboard;
 pub mod history;
 pub mod http;
+pub mod live;
 pub mod robots;
 pub mod runtime;
 pub mod store;

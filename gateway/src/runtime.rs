@@ -76,6 +76,8 @@ pub async fn run(
         opts.config.goal_speed_mps,
     )));
     let (events, _) = broadcast::channel::<StoredEvent>(4096);
+    // About 2 s of 10 robots' live views: a browser further behind skips.
+    let (live, _) = broadcast::channel::<crate::live::LiveMsg>(1024);
     let history = History::open(std::path::Path::new(&opts.config.history.database))?;
     let pruned = history.prune(wall_clock_s() - opts.config.history.retention_days * 86_400.0)?;
     if pruned > 0 {
@@ -111,6 +113,7 @@ pub async fn run(
         events: events.clone(),
         outbound: outbound_tx,
         token: token.map(Into::into),
+        live: live.clone(),
     };
     let bind_err = |source| GatewayError::Bind {
         addr: opts.config.http.listen.clone(),
@@ -139,6 +142,10 @@ pub async fn run(
         .map_err(zerr)?;
     let contacts = session
         .declare_subscriber(keys::all_robots("contact"))
+        .await
+        .map_err(zerr)?;
+    let wrenches = session
+        .declare_subscriber(keys::all_robots("wrench"))
         .await
         .map_err(zerr)?;
     let states = session
@@ -282,30 +289,56 @@ pub async fn run(
         book.lock().map(|mut b| f(&mut b)).unwrap_or_default()
     };
 
+    // Only this task touches the decimator; a send without any live client
+    // is not an error.
+    let mut decimator = crate::live::Decimator::new();
+    let forward = |m: Option<crate::live::LiveMsg>| {
+        if let Some(m) = m {
+            let _ = live.send(m);
+        }
+    };
     let work = async {
         loop {
             tokio::select! {
                 Ok(s) = robots_alive.recv_async() => {
                     if let Some(robot) = keys::robot_of(s.key_expr().as_str()) {
                         let online = s.kind() == SampleKind::Put;
+                        if !online {
+                            decimator.forget(robot);
+                        }
                         act(with_book(&|b| b.presence(robot, online, wall_clock_s()))).await;
                     }
                 }
                 Ok(s) = states.recv_async() => {
                     match msg::decode::<RobotState>(&s.payload().to_bytes()) {
-                        Ok(st) => act(with_book(&|b| b.state(st.clone(), wall_clock_s()))).await,
+                        Ok(st) => {
+                            forward(decimator.state(&st));
+                            act(with_book(&|b| b.state(st.clone(), wall_clock_s()))).await;
+                        }
                         Err(e) => tracing::warn!(key = %s.key_expr(), "state ignored: {e}"),
                     }
                 }
                 Ok(s) = contacts.recv_async() => {
                     match msg::decode::<msg::ContactEvent>(&s.payload().to_bytes()) {
-                        Ok(c) => { let _ = with_book(&|b| { b.contact(c.clone(), wall_clock_s()); Vec::new() }); }
+                        Ok(c) => {
+                            forward(decimator.contact(&c));
+                            let _ = with_book(&|b| { b.contact(c.clone(), wall_clock_s()); Vec::new() });
+                        }
                         Err(e) => tracing::warn!(key = %s.key_expr(), "contact ignored: {e}"),
+                    }
+                }
+                Ok(s) = wrenches.recv_async() => {
+                    match msg::decode::<msg::WrenchEvent>(&s.payload().to_bytes()) {
+                        Ok(w) => forward(decimator.wrench(&w)),
+                        Err(e) => tracing::warn!(key = %s.key_expr(), "wrench ignored: {e}"),
                     }
                 }
                 Ok(s) = commands.recv_async() => {
                     match msg::decode::<CommandEvent>(&s.payload().to_bytes()) {
-                        Ok(c) => act(with_book(&|b| b.command(&c, wall_clock_s()))).await,
+                        Ok(c) => {
+                            forward(Some(crate::live::Decimator::command(&c)));
+                            act(with_book(&|b| b.command(&c, wall_clock_s()))).await;
+                        }
                         Err(e) => tracing::warn!(key = %s.key_expr(), "command ignored: {e}"),
                     }
                 }

@@ -1,0 +1,122 @@
+// The gateway's HTTP API: JSON in and out, problem documents as errors,
+// and the bearer token for write requests (asked once, kept in this tab's
+// session storage, never put in a URL).
+
+const TOKEN_KEY = 'haptic.token';
+const NAME_KEY = 'haptic.name';
+
+/** An error answer of the API: its status and RFC 9457 problem document. */
+export class ApiProblem extends Error {
+  constructor(status, problem) {
+    super(problem.detail || problem.title || `HTTP ${status}`);
+    this.status = status;
+    this.problem = problem;
+  }
+}
+
+async function problemOf(response) {
+  try {
+    return await response.json();
+  } catch {
+    return { title: response.statusText, detail: `HTTP ${response.status}` };
+  }
+}
+
+export async function getJSON(path) {
+  const response = await fetch(path, { headers: { accept: 'application/json' } });
+  if (!response.ok) throw new ApiProblem(response.status, await problemOf(response));
+  return { body: await response.json(), etag: response.headers.get('etag') };
+}
+
+export function signedIn() {
+  return sessionStorage.getItem(TOKEN_KEY) !== null;
+}
+
+export function operator() {
+  return sessionStorage.getItem(NAME_KEY) || 'dashboard';
+}
+
+export function signOut() {
+  sessionStorage.removeItem(TOKEN_KEY);
+  document.dispatchEvent(new Event('haptic-auth'));
+}
+
+let pending = null;
+
+/** Asks for the operator's name and the token in a dialog. */
+export function askToken() {
+  if (pending) return pending;
+  const dialog = document.getElementById('token-dialog');
+  const form = document.getElementById('token-form');
+  const name = document.getElementById('token-name');
+  const input = document.getElementById('token-input');
+  name.value = sessionStorage.getItem(NAME_KEY) || '';
+  input.value = '';
+  pending = new Promise((resolve) => {
+    const done = (token) => {
+      form.removeEventListener('submit', submit);
+      cancel.removeEventListener('click', abort);
+      if (dialog.open) dialog.close();
+      pending = null;
+      document.dispatchEvent(new Event('haptic-auth'));
+      resolve(token);
+    };
+    const submit = (e) => {
+      e.preventDefault();
+      if (!input.value) return;
+      sessionStorage.setItem(TOKEN_KEY, input.value);
+      sessionStorage.setItem(NAME_KEY, name.value || 'dashboard');
+      done(input.value);
+    };
+    const cancel = document.getElementById('token-cancel');
+    const abort = () => done(null);
+    form.addEventListener('submit', submit);
+    cancel.addEventListener('click', abort);
+    dialog.showModal();
+    (name.value ? input : name).focus();
+  });
+  return pending;
+}
+
+async function token() {
+  return sessionStorage.getItem(TOKEN_KEY) ?? (await askToken());
+}
+
+/**
+ * A write request with the bearer token (asked for when missing). Resolves
+ * to { body, etag }; throws ApiProblem on an error answer.
+ */
+export async function write(method, path, body, headers = {}) {
+  const t = await token();
+  if (t === null) throw new ApiProblem(401, { title: 'not signed in', detail: 'no token given' });
+  const response = await fetch(path, {
+    method,
+    headers: {
+      'content-type': method === 'PATCH' ? 'application/merge-patch+json' : 'application/json',
+      accept: 'application/json',
+      authorization: `Bearer ${t}`,
+      ...headers,
+    },
+    body: JSON.stringify(body),
+  });
+  if (response.status === 401) signOut();
+  if (!response.ok) throw new ApiProblem(response.status, await problemOf(response));
+  const text = await response.text();
+  return { body: text ? JSON.parse(text) : null, etag: response.headers.get('etag') };
+}
+
+/** A touch for a robot's simulated armor (proto/src/touch.rs). */
+export function touch(robot, t) {
+  return write('POST', `/api/v1/robots/${encodeURIComponent(robot)}/touch`, { touch: t });
+}
+
+export function goal(robot, territory, level) {
+  return write('POST', `/api/v1/robots/${encodeURIComponent(robot)}/goal`, { territory, level, by: operator() });
+}
+
+export function reset(robot) {
+  return write('POST', `/api/v1/robots/${encodeURIComponent(robot)}/reset`, {
+    by: operator(),
+    reason: 'reset from the workstation dashboard',
+  });
+}

@@ -1,0 +1,389 @@
+// The workstation dashboard: wires the API, the two event streams and the
+// views together. State comes from REST at start, then live from
+// /api/v1/events/stream (every robot's history events) and
+// /api/v1/robots/{id}/live (the selected robot's force, contacts, pose).
+
+import * as api from './api.js';
+import { Shell } from './geometry.js';
+import { ShellViews } from './shell.js';
+import { Plots } from './plots.js';
+import { WorkspaceView } from './workspace.js';
+import { ConfigEditor } from './config.js';
+
+const $ = (id) => document.getElementById(id);
+const LOG_MAX = 200;
+const POLL_MS = 1000; // other robots' positions; presence and places are pushed
+
+const app = {
+  config: null,
+  robots: new Map(),
+  selected: null,
+  live: null,
+  emergencies: new Map(), // robot -> { cause, detail, since_s }
+  emergencyAt: new Map(), // robot -> time of its last emergency or reset event
+  stats: { frames: [], renders: [], liveDelays: [], eventDelays: [], samples: 0, events: 0 },
+};
+
+// Errors are kept for the browser test and shown in the console.
+window.dashboardErrors = [];
+window.addEventListener('error', (e) => window.dashboardErrors.push(String(e.message)));
+window.addEventListener('unhandledrejection', (e) => window.dashboardErrors.push(String(e.reason)));
+
+const shell = new ShellViews({
+  top: $('top-view'),
+  side: $('side-view'),
+  readout: $('contact-readout'),
+  slap: $('slap-mode'),
+  message: $('touch-msg'),
+  onTouch: (t) => {
+    if (!app.selected) throw new Error('no robot selected');
+    return api.touch(app.selected, t);
+  },
+});
+const plots = new Plots({ force: $('plot-force'), rate: $('plot-rate'), contact: $('plot-contact') });
+const workspace = new WorkspaceView($('workspace-view'), (territory, level) => {
+  $('goal-territory').value = territory;
+  fillLevels();
+  $('goal-level').value = level;
+});
+const editor = new ConfigEditor({
+  form: $('config-form'),
+  fields: $('config-fields'),
+  message: $('config-msg'),
+  version: $('config-version'),
+  reload: $('config-reload'),
+});
+editor.onReload = () => loadConfig(true);
+
+// ---- configuration: the shell, the gesture area, thresholds, territories
+
+async function loadConfig(force = false) {
+  const { body, etag } = await api.getJSON('/api/v1/config');
+  app.config = body;
+  shell.geometry(new Shell(body.node.armor), body.node.recognition.definite_area);
+  plots.setThresholds(body.node.recognition);
+  workspace.setWorkspace(body.workspace);
+  editor.load(body, etag, force);
+  fillTerritories();
+}
+
+function fillTerritories() {
+  const sel = $('goal-territory');
+  const keep = sel.value;
+  sel.replaceChildren(...app.config.workspace.territories.map((t) => new Option(t.name, t.name)));
+  if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+  fillLevels();
+}
+
+function fillLevels() {
+  const t = app.config.workspace.territories.find((x) => x.name === $('goal-territory').value);
+  const sel = $('goal-level');
+  const keep = sel.value;
+  sel.replaceChildren(...(t ? t.levels : []).map((l) => new Option(l.name, l.name)));
+  if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
+  else if (t) sel.value = t.entry_level;
+}
+$('goal-territory').addEventListener('change', fillLevels);
+
+// ---- robots
+
+async function loadRobots() {
+  const { body } = await api.getJSON('/api/v1/robots');
+  for (const r of body.robots) {
+    const old = app.robots.get(r.id);
+    // The live stream is fresher for the selected robot's pose.
+    if (old && r.id === app.selected && old.state && r.state && old.state.header_t > r.state.stamp_s) {
+      r.state.pose = old.state.pose;
+      r.state.header_t = old.state.header_t;
+    }
+    app.robots.set(r.id, r);
+    // A state older than the last emergency or reset event is stale on that.
+    if (r.state && r.state.stamp_s > (app.emergencyAt.get(r.id) ?? 0) + 0.2) {
+      if (r.state.emergency) app.emergencies.set(r.id, r.state.emergency);
+      else app.emergencies.delete(r.id);
+    }
+  }
+  if (!app.selected || !app.robots.has(app.selected)) {
+    const wanted = decodeURIComponent(location.hash.replace(/^#robot=/, ''));
+    const first = app.robots.has(wanted) ? wanted : [...app.robots.keys()][0];
+    if (first) select(first);
+  }
+  robotsChanged();
+}
+
+function robotsChanged() {
+  const nav = $('robots');
+  const ids = [...app.robots.keys()];
+  // Rebuilt only when the set changes; otherwise updated in place.
+  if (nav.dataset.ids !== ids.join('\n')) {
+    nav.dataset.ids = ids.join('\n');
+    nav.replaceChildren(...ids.map((id) => {
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.dataset.robot = id;
+      b.innerHTML = '<span class="dot"></span><span class="id"></span><span class="where"></span>';
+      b.querySelector('.id').textContent = id;
+      b.addEventListener('click', () => select(id));
+      return b;
+    }));
+  }
+  for (const b of nav.children) {
+    const r = app.robots.get(b.dataset.robot);
+    b.classList.toggle('online', r.online);
+    b.classList.toggle('emergency', app.emergencies.has(r.id));
+    b.setAttribute('aria-pressed', String(r.id === app.selected));
+    b.title = `${r.id}: ${r.online ? 'online' : 'offline'}`;
+    b.querySelector('.where').textContent = r.territory ? `${r.territory} · ${r.level}` : '';
+  }
+  const r = app.robots.get(app.selected);
+  if (r) {
+    $('robot-name').textContent = r.id;
+    $('robot-motion').textContent = r.online ? (r.state ? r.state.motion.replace('_', ' ') : '') : 'offline';
+    $('place').textContent = r.territory ? `${r.territory} · ${r.level}` : 'unknown';
+    $('goal').textContent = r.goal ? `${r.goal.territory} · ${r.goal.level} (by ${r.goal.requested_by})` : 'none';
+    shell.online(r.online);
+  }
+  workspace.setRobots(app.robots);
+  banner();
+}
+
+function select(id) {
+  if (app.selected === id) return;
+  app.selected = id;
+  history.replaceState(null, '', `#robot=${encodeURIComponent(id)}`);
+  shell.clear();
+  plots.clear();
+  workspace.select(id);
+  openLive(id);
+  robotsChanged();
+}
+
+// ---- the selected robot's live stream
+
+function openLive(id) {
+  if (app.live) app.live.close();
+  const es = new EventSource(`/api/v1/robots/${encodeURIComponent(id)}/live`);
+  app.live = es;
+  es.addEventListener('sample', (m) => {
+    const s = JSON.parse(m.data);
+    app.stats.samples += 1;
+    app.lastSample = s;
+    shell.sample(s);
+    plots.sample(s);
+  });
+  es.addEventListener('command', (m) => plots.command(JSON.parse(m.data)));
+  es.addEventListener('state', (m) => {
+    const s = JSON.parse(m.data);
+    const r = app.robots.get(id);
+    if (r && r.state) {
+      r.state.pose = { ...r.state.pose, position_m: s.position_m };
+      r.state.header_t = s.t_s;
+      r.state.motion = s.motion;
+      r.state.goal = s.goal_position_m ? { ...(r.state.goal || {}), pose: { position_m: s.goal_position_m } } : null;
+      $('robot-motion').textContent = s.motion.replace('_', ' ');
+    }
+    workspace.state(s);
+    workspace.setRobots(app.robots);
+  });
+}
+
+// ---- history events: presence, places, commands, emergencies, goals
+
+function logLine(e) {
+  const d = e.detail || {};
+  switch (e.kind) {
+    case 'command': return [`${d.command.replaceAll('_', ' ')}`, d.command === 'emergency_stop' ? 'emergency' : ''];
+    case 'emergency': return [`EMERGENCY STOP: ${d.cause} (${d.detail})`, 'emergency'];
+    case 'reset': return [`emergency reset by ${d.by ?? '?'}: ${d.reason ?? ''}`, ''];
+    case 'goal': return [`goal ${d.state}${d.territory ? ` → ${d.territory} · ${d.level}` : ''}${d.by ? ` by ${d.by}` : ''}${d.reason ? `: ${d.reason}` : ''}`, ''];
+    case 'refusal': return [`refused ${d.command ?? ''}: ${d.reason}`, 'refusal'];
+    case 'place': return [`now at ${d.territory} · ${d.level}`, ''];
+    case 'presence': return [d.online ? 'online' : 'offline', ''];
+    case 'config': return [`configuration version ${d.version}`, ''];
+    default: return [e.kind, ''];
+  }
+}
+
+function log(e) {
+  const [text, cls] = logLine(e);
+  const li = document.createElement('li');
+  li.dataset.kind = e.kind;
+  const time = document.createElement('time');
+  const t = new Date(e.t_s * 1000);
+  time.dateTime = t.toISOString();
+  time.textContent = t.toLocaleTimeString([], { hour12: false });
+  const what = document.createElement('span');
+  what.className = cls;
+  what.textContent = `${e.robot ? `${e.robot}: ` : ''}${text}`;
+  li.append(time, what);
+  const list = $('log');
+  list.prepend(li);
+  while (list.children.length > LOG_MAX) list.lastChild.remove();
+}
+
+function onEvent(e) {
+  app.stats.events += 1;
+  const r = app.robots.get(e.robot);
+  const d = e.detail || {};
+  if (e.kind === 'presence') {
+    if (r) r.online = d.online;
+    else loadRobots();
+  } else if (e.kind === 'place' && r) {
+    r.territory = d.territory;
+    r.level = d.level;
+  }
+  if (e.kind === 'emergency' || e.kind === 'reset') app.emergencyAt.set(e.robot, e.t_s);
+  if (e.kind === 'emergency') {
+    app.emergencies.set(e.robot, { cause: d.cause, detail: d.detail, since_s: e.t_s });
+  } else if (e.kind === 'reset') {
+    app.emergencies.delete(e.robot);
+  } else if (e.kind === 'goal' && r) {
+    if (d.state === 'sent') r.goal = { goal_id: d.goal_id, territory: d.territory, level: d.level, requested_by: d.by };
+    else if (r.goal && r.goal.goal_id === d.goal_id) r.goal = null;
+  } else if (e.kind === 'config') {
+    loadConfig();
+  }
+  if (e.kind !== 'presence' || e.robot) log(e);
+  robotsChanged();
+  // Delay from the event's record to its display (figures only).
+  requestAnimationFrame(() => record(app.stats.eventDelays, Date.now() - e.t_s * 1000));
+}
+
+function openEvents() {
+  const es = new EventSource('/api/v1/events/stream');
+  const kinds = ['presence', 'place', 'command', 'emergency', 'reset', 'goal', 'refusal', 'config'];
+  for (const k of kinds) es.addEventListener(k, (m) => onEvent(JSON.parse(m.data)));
+  es.addEventListener('lagged', () => loadRobots());
+  es.onopen = () => { $('link').textContent = 'live'; $('link').classList.remove('down'); loadRobots(); };
+  es.onerror = () => { $('link').textContent = 'reconnecting…'; $('link').classList.add('down'); };
+}
+
+async function loadLog() {
+  // The last ten minutes, newest shown first.
+  let after = null;
+  const since = Date.now() / 1000 - 600;
+  for (let page = 0; page < 5; page++) {
+    const q = `/api/v1/events?since_s=${since}&limit=1000${after !== null ? `&after_id=${after}` : ''}`;
+    const { body } = await api.getJSON(q);
+    for (const e of body.events) log(e);
+    if (body.next_after_id === null) break;
+    after = body.next_after_id;
+  }
+}
+
+// ---- the emergency banner
+
+function banner() {
+  const list = $('banner-list');
+  const ids = [...app.emergencies.keys()].sort();
+  $('banner').hidden = ids.length === 0;
+  // Rebuilt only when what it says changes: a button being clicked stays.
+  const key = JSON.stringify(ids.map((id) => [id, app.emergencies.get(id).cause, app.emergencies.get(id).detail]));
+  if (list.dataset.key === key) return;
+  list.dataset.key = key;
+  list.replaceChildren(...ids.map((id) => {
+    const e = app.emergencies.get(id);
+    const li = document.createElement('li');
+    li.dataset.robot = id;
+    const what = document.createElement('span');
+    what.className = 'cause';
+    what.textContent = `${id}: ${e.cause.replaceAll('_', ' ')}, ${e.detail}`;
+    const button = document.createElement('button');
+    button.type = 'button';
+    button.className = 'reset';
+    button.textContent = 'Reset';
+    const msg = document.createElement('span');
+    msg.className = 'msg';
+    button.addEventListener('click', async () => {
+      msg.textContent = 'resetting…';
+      try {
+        await api.reset(id);
+        msg.textContent = 'cleared';
+      } catch (err) {
+        msg.textContent = `refused: ${err.message}`;
+      }
+    });
+    li.append(what, button, msg);
+    return li;
+  }));
+}
+
+// ---- goals, sign-in
+
+$('goal-form').addEventListener('submit', async (e) => {
+  e.preventDefault();
+  const msg = $('goal-msg');
+  msg.className = 'msg';
+  msg.textContent = 'sending…';
+  try {
+    const { body } = await api.goal(app.selected, $('goal-territory').value, $('goal-level').value);
+    msg.textContent = `sent (${body.goal_id})`;
+    msg.classList.add('ok');
+  } catch (err) {
+    msg.textContent = err.message;
+    msg.classList.add('error');
+  }
+});
+
+function authChanged() {
+  $('token-button').textContent = api.signedIn() ? `${api.operator()} · sign out` : 'sign in';
+}
+$('token-button').addEventListener('click', () => {
+  if (api.signedIn()) api.signOut(); else api.askToken();
+});
+document.addEventListener('haptic-auth', authChanged);
+
+// ---- drawing: at most once per frame
+
+function record(list, v) {
+  list.push(v);
+  if (list.length > 600) list.shift();
+}
+
+let lastFrame = null;
+function frame(now) {
+  if (lastFrame !== null) record(app.stats.frames, now - lastFrame);
+  lastFrame = now;
+  const t0 = performance.now();
+  shell.render();
+  plots.render();
+  workspace.render();
+  record(app.stats.renders, performance.now() - t0);
+  if (app.lastSample) {
+    record(app.stats.liveDelays, Date.now() - app.lastSample.t_s * 1000);
+    app.lastSample = null;
+  }
+  requestAnimationFrame(frame);
+}
+
+/** Figures for the browser test and a manual check: p50/p99/max in ms. */
+window.dashboardStats = () => {
+  const q = (list) => {
+    const v = [...list].sort((a, b) => a - b);
+    const at = (p) => (v.length ? v[Math.min(v.length - 1, Math.round((v.length - 1) * p))] : null);
+    return { n: v.length, p50: at(0.5), p99: at(0.99), max: at(1) };
+  };
+  const s = app.stats;
+  return { frame_ms: q(s.frames), render_ms: q(s.renders), live_delay_ms: q(s.liveDelays), event_delay_ms: q(s.eventDelays), samples: s.samples, events: s.events, robots: app.robots.size };
+};
+
+window.dashboard = {
+  screenOf: (view, p) => shell.screenOf(view, p),
+  selected: () => app.selected,
+  select,
+};
+
+setInterval(() => loadRobots().catch(() => {}), POLL_MS);
+authChanged();
+requestAnimationFrame(frame);
+(async () => {
+  await loadConfig();
+  await loadRobots();
+  await loadLog();
+  openEvents();
+  document.body.dataset.ready = 'true';
+})().catch((e) => {
+  window.dashboardErrors.push(String(e));
+  $('link').textContent = `not loaded: ${e.message}`;
+  $('link').classList.add('down');
+});
