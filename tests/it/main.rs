@@ -4,10 +4,12 @@
 //! - `accuracy`: contact accuracy on presses, as in the paper's Table I.
 //! - `roundtrip`: random contacts to sensor loads and back.
 //! - `cli`: the `haptic-node` binary, exactly as an outside tool drives it.
+//! - `browser`: the dashboard in headless chromium over WebDriver.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod accuracy;
+mod browser;
 mod cli;
 mod corpus;
 mod gateway;

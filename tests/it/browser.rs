@@ -1,0 +1,569 @@
+//! The dashboard in a real headless browser (Debian's chromium and
+//! chromium-driver), driven over the W3C WebDriver protocol from the test:
+//! a gateway and a live simulated node, strokes and a slap with the mouse on
+//! the shell views, in a wide and a narrow window; and ten fake robots
+//! streaming at realistic rates, with the page's frame and delay figures
+//! printed (never asserted). Screenshots go to `target/artifacts/`.
+
+use crate::gateway::{Gateway, TOKEN};
+use crate::node::Harness;
+use haptic_proto::keys;
+use haptic_proto::msg::{self, ContactEvent, Header, LoopStats, MotionState, Pose, RobotState};
+use serde_json::{Value, json};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
+const CHROMIUM: &str = "/usr/bin/chromium";
+/// How long any page condition may take to come true.
+const WAIT: Duration = Duration::from_secs(20);
+/// How often a condition is polled while waiting for it.
+const POLL: Duration = Duration::from_millis(50);
+const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
+
+/// A chromedriver child process, killed when dropped.
+struct Driver {
+    child: Child,
+    base: String,
+    http: reqwest::Client,
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Driver {
+    async fn start() -> Driver {
+        for (path, what) in [(CHROMEDRIVER, "chromedriver"), (CHROMIUM, "chromium")] {
+            assert!(
+                std::path::Path::new(path).exists(),
+                "{path} ({what}) is missing: the browser test needs it; install with \
+                 `apt-get install chromium chromium-driver` (Debian; .ci/run does it)"
+            );
+        }
+        // A free loopback port for the driver.
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let child = Command::new(CHROMEDRIVER)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("starting chromedriver");
+        let driver = Driver {
+            child,
+            base: format!("http://127.0.0.1:{port}"),
+            http: reqwest::Client::new(),
+        };
+        let deadline = Instant::now() + WAIT;
+        loop {
+            let ready = driver
+                .http
+                .get(format!("{}/status", driver.base))
+                .timeout(Duration::from_secs(2))
+                .send()
+                .await;
+            if let Ok(r) = ready
+                && let Ok(v) = r.json::<Value>().await
+                && v["value"]["ready"] == true
+            {
+                return driver;
+            }
+            assert!(Instant::now() < deadline, "chromedriver did not get ready");
+            tokio::time::sleep(POLL).await;
+        }
+    }
+
+    async fn session(&self, width: u32, height: u32) -> Session<'_> {
+        let caps = json!({ "capabilities": { "alwaysMatch": {
+            "browserName": "chrome",
+            "goog:chromeOptions": {
+                "binary": CHROMIUM,
+                "args": ["--headless=new", "--no-sandbox", "--disable-gpu",
+                         "--disable-dev-shm-usage", format!("--window-size={width},{height}")],
+            },
+        }}});
+        let r: Value = self
+            .http
+            .post(format!("{}/session", self.base))
+            .json(&caps)
+            .timeout(Duration::from_secs(60))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let id = r["value"]["sessionId"]
+            .as_str()
+            .unwrap_or_else(|| panic!("no WebDriver session: {r}"))
+            .to_owned();
+        Session { driver: self, id }
+    }
+}
+
+/// One browser session.
+struct Session<'a> {
+    driver: &'a Driver,
+    id: String,
+}
+
+impl Session<'_> {
+    async fn call(&self, method: reqwest::Method, path: &str, body: Option<Value>) -> Value {
+        let url = format!("{}/session/{}{path}", self.driver.base, self.id);
+        let mut req = self
+            .driver
+            .http
+            .request(method, &url)
+            .timeout(Duration::from_secs(30));
+        if let Some(b) = body {
+            req = req.json(&b);
+        }
+        let r: Value = req.send().await.unwrap().json().await.unwrap();
+        if let Some(err) = r["value"]["error"].as_str() {
+            panic!("WebDriver {path}: {err}: {}", r["value"]["message"]);
+        }
+        r["value"].clone()
+    }
+
+    async fn post(&self, path: &str, body: Value) -> Value {
+        self.call(reqwest::Method::POST, path, Some(body)).await
+    }
+
+    async fn goto(&self, url: &str) {
+        self.post("/url", json!({ "url": url })).await;
+    }
+
+    async fn find(&self, css: &str) -> String {
+        let v = self
+            .post("/element", json!({ "using": "css selector", "value": css }))
+            .await;
+        v[ELEMENT].as_str().unwrap().to_owned()
+    }
+
+    async fn click(&self, css: &str) {
+        let e = self.find(css).await;
+        self.post(&format!("/element/{e}/click"), json!({})).await;
+    }
+
+    async fn type_into(&self, css: &str, text: &str) {
+        let e = self.find(css).await;
+        self.post(&format!("/element/{e}/value"), json!({ "text": text }))
+            .await;
+    }
+
+    async fn js(&self, script: &str) -> Value {
+        self.post("/execute/sync", json!({ "script": script, "args": [] }))
+            .await
+    }
+
+    /// Polls `script` (an expression) until it is truthy; returns its value.
+    async fn until(&self, what: &str, script: &str) -> Value {
+        let deadline = Instant::now() + WAIT;
+        let wrapped = format!("try {{ return ({script}); }} catch (e) {{ return null; }}");
+        loop {
+            let v = self.js(&wrapped).await;
+            let truthy = match &v {
+                Value::Null => false,
+                Value::Bool(b) => *b,
+                Value::String(s) => !s.is_empty(),
+                Value::Number(n) => n.as_f64() != Some(0.0),
+                _ => true,
+            };
+            if truthy {
+                return v;
+            }
+            if Instant::now() > deadline {
+                let errors = self.js("return window.dashboardErrors || []").await;
+                let shot = self.screenshot("timeout").await;
+                panic!(
+                    "the page did not show {what} within {WAIT:?} ({script}); page errors: {errors}; screenshot {}",
+                    shot.display()
+                );
+            }
+            tokio::time::sleep(POLL).await;
+        }
+    }
+
+    /// The viewport position of an armor-frame point on a shell view.
+    async fn at(&self, view: &str, p: [f64; 3]) -> (i64, i64) {
+        let v = self
+            .js(&format!(
+                "const q = window.dashboard.screenOf('{view}', {p:?}); return [Math.round(q.x), Math.round(q.y)];"
+            ))
+            .await;
+        (v[0].as_i64().unwrap(), v[1].as_i64().unwrap())
+    }
+
+    /// Press at `from`, move to `to` in steps, release.
+    async fn drag(&self, from: (i64, i64), to: (i64, i64)) {
+        let mut moves = vec![
+            json!({ "type": "pointerMove", "duration": 0, "origin": "viewport", "x": from.0, "y": from.1 }),
+            json!({ "type": "pointerDown", "button": 0 }),
+        ];
+        for k in 1..=8 {
+            let x = from.0 + (to.0 - from.0) * k / 8;
+            let y = from.1 + (to.1 - from.1) * k / 8;
+            moves.push(json!({ "type": "pointerMove", "duration": 40, "origin": "viewport", "x": x, "y": y }));
+        }
+        moves.push(json!({ "type": "pointerUp", "button": 0 }));
+        self.post(
+            "/actions",
+            json!({ "actions": [{ "type": "pointer", "id": "mouse", "parameters": { "pointerType": "mouse" }, "actions": moves }] }),
+        )
+        .await;
+        self.call(reqwest::Method::DELETE, "/actions", None).await;
+    }
+
+    /// Shift+click at a point.
+    async fn shift_click(&self, at: (i64, i64)) {
+        let shift = "\u{E008}";
+        self.post(
+            "/actions",
+            json!({ "actions": [
+                { "type": "key", "id": "keyboard", "actions": [
+                    { "type": "keyDown", "value": shift }, { "type": "pause" }, { "type": "pause" },
+                    { "type": "keyUp", "value": shift } ] },
+                { "type": "pointer", "id": "mouse", "parameters": { "pointerType": "mouse" }, "actions": [
+                    { "type": "pointerMove", "duration": 0, "origin": "viewport", "x": at.0, "y": at.1 },
+                    { "type": "pointerDown", "button": 0 }, { "type": "pointerUp", "button": 0 },
+                    { "type": "pause" } ] },
+            ] }),
+        )
+        .await;
+        self.call(reqwest::Method::DELETE, "/actions", None).await;
+    }
+
+    async fn resize(&self, width: u32, height: u32) {
+        self.post("/window/rect", json!({ "width": width, "height": height }))
+            .await;
+    }
+
+    /// Saves a PNG screenshot under `target/artifacts/`.
+    async fn screenshot(&self, name: &str) -> std::path::PathBuf {
+        let v = self.call(reqwest::Method::GET, "/screenshot", None).await;
+        let png = base64_decode(v.as_str().unwrap());
+        let dir = crate::support::root().join("target").join("artifacts");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(format!("dashboard-{name}.png"));
+        std::fs::write(&path, png).unwrap();
+        eprintln!("screenshot: {}", path.display());
+        path
+    }
+
+    async fn quit(self) {
+        self.call(reqwest::Method::DELETE, "", None).await;
+    }
+}
+
+/// Standard base64 (the WebDriver screenshot encoding).
+fn base64_decode(s: &str) -> Vec<u8> {
+    let value = |c: u8| -> Option<u32> {
+        match c {
+            b'A'..=b'Z' => Some(u32::from(c - b'A')),
+            b'a'..=b'z' => Some(u32::from(c - b'a') + 26),
+            b'0'..=b'9' => Some(u32::from(c - b'0') + 52),
+            b'+' => Some(62),
+            b'/' => Some(63),
+            _ => None,
+        }
+    };
+    let mut out = Vec::with_capacity(s.len() * 3 / 4);
+    let (mut acc, mut bits) = (0u32, 0);
+    for v in s.bytes().filter_map(value) {
+        acc = (acc << 6) | v;
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+            acc &= (1 << bits) - 1;
+        }
+    }
+    out
+}
+
+#[test]
+fn base64_decodes_what_webdriver_sends() {
+    assert_eq!(base64_decode("aGFwdGlj"), b"haptic");
+    assert_eq!(base64_decode("aGFwdGljIQ=="), b"haptic!");
+}
+
+/// The page has no horizontal overflow (nothing cut off on a tablet).
+async fn fits(s: &Session<'_>) {
+    let v = s
+        .js("return [document.documentElement.scrollWidth, window.innerWidth]")
+        .await;
+    let (scroll, inner) = (v[0].as_i64().unwrap(), v[1].as_i64().unwrap());
+    assert!(
+        scroll <= inner,
+        "the page is {scroll} px wide in a {inner} px window"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
+    let driver = Driver::start().await;
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let h = Harness::launch("arm-1", |_| {}, None, gw.running.locators.clone()).await;
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    crate::node::state_until(&states, |s| s.tared).await;
+    drop(states);
+
+    let s = driver.session(1400, 900).await;
+    s.goto(&crate::http::url(&gw, "/")).await;
+    s.until(
+        "the robot in territory 1",
+        "document.body.dataset.ready === 'true' && document.querySelector('#place').textContent.includes('territory-1')",
+    )
+    .await;
+    s.until("the live stream", "window.dashboardStats().samples > 5")
+        .await;
+    fits(&s).await;
+
+    // Sign in once; the token stays in the tab's session storage.
+    s.click("#token-button").await;
+    s.until(
+        "the sign-in dialog",
+        "document.querySelector('#token-dialog').open",
+    )
+    .await;
+    s.type_into("#token-name", "tester").await;
+    s.type_into("#token-input", TOKEN).await;
+    s.click("#token-ok").await;
+    s.until(
+        "the token kept",
+        "sessionStorage.getItem('haptic.token') !== null && !document.querySelector('#token-dialog').open",
+    )
+    .await;
+
+    // A stroke to the left on the top face: move_left, territory 2.
+    let from = s.at("top", [0.01, 0.0, 0.107]).await;
+    let to = s.at("top", [-0.04, 0.0, 0.107]).await;
+    s.drag(from, to).await;
+    let sent = s
+        .until(
+            "the stroke sent",
+            "document.querySelector('#touch-msg').textContent",
+        )
+        .await;
+    assert!(sent.as_str().unwrap().starts_with("sent: stroke"), "{sent}");
+    s.until(
+        "the stroke trail",
+        "Math.max(...[...document.querySelectorAll('#top-view .trail')].map((e) => (e.getAttribute('points') || '').split(' ').length)) > 3",
+    )
+    .await;
+    s.until(
+        "territory 2",
+        "document.querySelector('#place').textContent.includes('territory-2')",
+    )
+    .await;
+    s.until(
+        "the command in the log",
+        "document.querySelector('#log').textContent.includes('move left')",
+    )
+    .await;
+    s.screenshot("wide-stroke").await;
+    s.until(
+        "the goal reached",
+        "document.querySelector('#goal').textContent === 'none'",
+    )
+    .await;
+
+    // A slap: the emergency banner with its cause; a reset clears it.
+    let centre = s.at("top", [0.0, 0.0, 0.107]).await;
+    s.shift_click(centre).await;
+    let banner = s
+        .until(
+            "the emergency banner",
+            "!document.querySelector('#banner').hidden && document.querySelector('#banner-list').textContent",
+        )
+        .await;
+    assert!(banner.as_str().unwrap().contains("arm-1"), "{banner}");
+    assert!(banner.as_str().unwrap().contains("force rate"), "{banner}");
+    s.screenshot("wide-emergency").await;
+    s.click("#banner-list li[data-robot='arm-1'] button.reset")
+        .await;
+    s.until(
+        "the banner cleared",
+        "document.querySelector('#banner').hidden",
+    )
+    .await;
+    s.until(
+        "the reset in the log",
+        "document.querySelector('#log').textContent.includes('emergency reset by tester')",
+    )
+    .await;
+
+    // A tablet-sized window: same page, one stroke back to territory 1.
+    s.resize(800, 1100).await;
+    s.until("the narrow window", "window.innerWidth <= 800")
+        .await;
+    fits(&s).await;
+    s.js("document.getElementById('top-view').scrollIntoView({ block: 'center' })")
+        .await;
+    let from = s.at("top", [-0.01, 0.0, 0.107]).await;
+    let to = s.at("top", [0.04, 0.0, 0.107]).await;
+    s.drag(from, to).await;
+    s.until(
+        "territory 1 again",
+        "document.querySelector('#place').textContent.includes('territory-1')",
+    )
+    .await;
+    s.js("window.scrollTo(0, 0)").await;
+    s.screenshot("narrow").await;
+    let errors = s.js("return window.dashboardErrors").await;
+    assert_eq!(errors, json!([]), "errors on the page");
+    eprintln!(
+        "figures (ms): {}",
+        s.js("return window.dashboardStats()").await
+    );
+    s.quit().await;
+    h.stop().await;
+    gw.stop().await;
+}
+
+/// Ten fake robots on one Zenoh session, publishing the node's wire types
+/// at the node's rates (state 50 Hz, wrench and contacts 100 Hz: every
+/// robot is being touched all the time, a worst case for the page).
+async fn fake_robots(
+    locators: Vec<String>,
+    n: usize,
+    stop: tokio::sync::watch::Receiver<bool>,
+) -> tokio::task::JoinHandle<()> {
+    let zenoh = haptic_node::runtime::zenoh_config::ZenohArgs {
+        connect: locators,
+        ..Default::default()
+    }
+    .to_config()
+    .unwrap();
+    let session = zenoh::open(zenoh).await.unwrap();
+    let mut robots = Vec::new();
+    for r in 0..n {
+        let id = format!("fake-{r:02}");
+        let token = session
+            .liveliness()
+            .declare_token(keys::robot_alive(&id))
+            .await
+            .unwrap();
+        let state = session.declare_publisher(keys::state(&id)).await.unwrap();
+        let wrench = session.declare_publisher(keys::wrench(&id)).await.unwrap();
+        let contact = session.declare_publisher(keys::contact(&id)).await.unwrap();
+        robots.push((id, token, state, wrench, contact));
+    }
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(Duration::from_millis(10));
+        let mut k: u64 = 0;
+        while !*stop.borrow() {
+            tick.tick().await;
+            k += 1;
+            let t = haptic_node::runtime::sensing::wall_clock_s();
+            for (i, (id, _token, state, wrench, contact)) in robots.iter().enumerate() {
+                let phase = (k as f64) * 0.01 * 2.0 + i as f64;
+                let p = [0.03 * phase.cos(), 0.03 * phase.sin(), 0.107];
+                let f = [0.0, 0.0, -(2.0 + 1.5 * (phase * 3.0).sin())];
+                let w = msg::WrenchEvent {
+                    header: Header::new(id, k, t),
+                    force_n: f,
+                    moment_nm: [0.0; 3],
+                };
+                wrench.put(msg::encode(&w)).await.unwrap();
+                let c = ContactEvent {
+                    header: Header::new(id, k, t),
+                    phase: if k == 1 {
+                        haptic_proto::ContactPhase::Start
+                    } else {
+                        haptic_proto::ContactPhase::Update
+                    },
+                    position_m: Some(p),
+                    sigma_m: Some([0.0005; 3]),
+                    force_n: f,
+                    magnitude_n: -f[2],
+                    face: Some("top".into()),
+                    flags: Vec::new(),
+                    follow_speed_mps: None,
+                };
+                contact.put(msg::encode(&c)).await.unwrap();
+                if k % 2 == 0 {
+                    let x = -0.3 + 0.6 * (i as f64) / (n as f64 - 1.0);
+                    let st = RobotState {
+                        header: Header::new(id, k / 2, t),
+                        pose: Pose {
+                            position_m: [x + 0.05 * phase.sin(), 0.4, 0.3],
+                            rpy_rad: [0.0; 3],
+                        },
+                        velocity_mps: [0.0; 3],
+                        acceleration_mps2: [0.0; 3],
+                        motion: MotionState::Following,
+                        goal: None,
+                        emergency: None,
+                        touched: true,
+                        tared: true,
+                        last_command: None,
+                        last_command_s: None,
+                        source: "fake".into(),
+                        loop_stats: LoopStats::default(),
+                    };
+                    state.put(msg::encode(&st)).await.unwrap();
+                }
+            }
+        }
+        let _ = session.close().await;
+    })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_keeps_up_with_ten_streaming_robots() {
+    let driver = Driver::start().await;
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let fakes = fake_robots(gw.running.locators.clone(), 10, stop_rx).await;
+
+    let s = driver.session(1400, 900).await;
+    s.goto(&crate::http::url(&gw, "/#robot=fake-03")).await;
+    s.until(
+        "ten robots online",
+        "document.querySelectorAll('#robots button.online').length === 10",
+    )
+    .await;
+    s.until(
+        "fake-03 selected and streaming",
+        "window.dashboard.selected() === 'fake-03' && window.dashboardStats().samples > 20",
+    )
+    .await;
+    // Switching robots switches the views.
+    s.click("#robots button[data-robot='fake-07']").await;
+    s.until(
+        "fake-07's shell",
+        "document.querySelector('#robot-name').textContent === 'fake-07' && document.querySelector('#contact-readout').textContent.includes('on top')",
+    )
+    .await;
+    // Measure over about five seconds of the selected robot's 50 Hz stream.
+    let before = s.js("return window.dashboardStats().samples").await;
+    let target = before.as_i64().unwrap() + 250;
+    s.until(
+        "five more seconds of samples",
+        &format!("window.dashboardStats().samples >= {target}"),
+    )
+    .await;
+    let stats = s.js("return window.dashboardStats()").await;
+    eprintln!("10 robots streaming, figures (ms): {stats}");
+    s.screenshot("ten-robots").await;
+    let errors = s.js("return window.dashboardErrors").await;
+    assert_eq!(errors, json!([]), "errors on the page");
+    assert_eq!(stats["robots"], 10);
+    s.quit().await;
+    let _ = stop_tx.send(true);
+    tokio::time::timeout(Duration::from_secs(10), fakes)
+        .await
+        .unwrap()
+        .unwrap();
+    gw.stop().await;
+}
