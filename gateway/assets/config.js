@@ -226,7 +226,10 @@ export class ConfigEditor {
       if (!(e instanceof ApiProblem)) throw e;
       if (e.status === 422) {
         const field = e.problem.field || (e.problem.detail || '').split(':')[0];
-        const placed = this.problemAt(field, e.problem.detail);
+        // The detail repeats the field ("field: field: message"): shown once.
+        let text = e.problem.detail || '';
+        while (field && text.startsWith(`${field}: `)) text = text.slice(field.length + 2);
+        const placed = this.problemAt(field, text);
         this.note(placed ? 'not saved: see the marked field' : `not saved: ${e.problem.detail}`, 'error');
       } else if (e.status === 412) {
         this.note('not saved: someone changed the configuration meanwhile; reload and edit again', 'error');

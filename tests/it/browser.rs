@@ -401,6 +401,31 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     )
     .await;
 
+    // An invalid threshold: the API's 422 shows beside the field.
+    let field = "#config-form input[data-path='node.recognition.emergency_force_n']";
+    let e = s.find(field).await;
+    s.post(&format!("/element/{e}/clear"), json!({})).await;
+    s.type_into(field, "-1").await;
+    s.click("#config-form button[type='submit']").await;
+    let problem = s
+        .until(
+            "the field's problem",
+            "document.querySelector(\".field[data-path='node.recognition.emergency_force_n'] .problem\").textContent",
+        )
+        .await;
+    assert!(!problem.as_str().unwrap().contains("node."), "{problem}");
+    let marked = s
+        .js(&format!(
+            "return document.querySelector(\"{field}\").classList.contains('invalid')"
+        ))
+        .await;
+    assert_eq!(marked, json!(true), "{problem}");
+    s.js("document.querySelector('.config-panel').scrollIntoView()")
+        .await;
+    s.screenshot("wide-config-problem").await;
+    s.click("#config-reload").await;
+    s.js("window.scrollTo(0, 0)").await;
+
     // A tablet-sized window: same page, one stroke back to territory 1.
     s.resize(800, 1100).await;
     s.until("the narrow window", "window.innerWidth <= 800")

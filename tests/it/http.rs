@@ -430,7 +430,8 @@ async fn the_openapi_document_is_served_and_matches_the_routes() {
     );
     assert!(doc["components"]["securitySchemes"]["bearer"].is_object());
     let paths = doc["paths"].as_object().unwrap();
-    assert!(paths.len() >= 11, "{:?}", paths.keys().collect::<Vec<_>>());
+    assert!(paths.len() >= 12, "{:?}", paths.keys().collect::<Vec<_>>());
+    assert!(paths.contains_key("/api/v1/robots/{id}/live"));
     // Every documented operation is served: nothing falls to the 404 of
     // unknown routes (a robot that does not exist is a different 404).
     for (path, ops) in paths {
@@ -459,5 +460,91 @@ async fn the_openapi_document_is_served_and_matches_the_routes() {
         .await
         .unwrap();
     assert_eq!(unknown["detail"], "no such route");
+    gw.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_live_stream_keeps_a_slaps_spike_and_the_dashboard_is_served() {
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let h = Harness::launch("http-live", |_| {}, None, gw.running.locators.clone()).await;
+    online(&gw, "http-live").await;
+    let states = h.subscribe(haptic_proto::keys::state(&h.robot)).await;
+    crate::node::state_until(&states, |s| s.tared).await;
+    drop(states);
+    let c = Client::new();
+    let missing = c
+        .get(url(&gw, "/api/v1/robots/nobody/live"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(missing.status(), StatusCode::NOT_FOUND);
+    let mut live = SseReader::new(
+        c.get(url(&gw, "/api/v1/robots/http-live/live"))
+            .send()
+            .await
+            .unwrap(),
+    );
+    let state = wait_sse(&mut live, |kind, _| kind == "state").await;
+    assert_eq!(state["robot"], "http-live");
+    assert_eq!(state["position_m"], json!([0.3, 0.4, 0.3]));
+    let slap = json!({ "touch": { "kind": "slap", "point_m": [0.0, 0.0, 0.107], "peak_n": 12.0 } });
+    let r = c
+        .post(url(&gw, "/api/v1/robots/http-live/touch"))
+        .bearer_auth(TOKEN)
+        .json(&slap)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    // The 12 ms slap is seen in the 50 Hz windows (the node's 100 Hz
+    // telemetry samples it at least once above 2 N), and its command carries
+    // the recognizer's own rate; either may come first.
+    let (mut spike, mut stop) = (None, None);
+    timeout(WAIT, async {
+        while spike.is_none() || stop.is_none() {
+            let e = live.next().await.expect("the live stream ended");
+            let d: Value = serde_json::from_str(&e.data).unwrap();
+            match e.event.as_deref() {
+                Some("sample") if d["peak_force_n"].as_f64().unwrap() > 2.0 => spike = Some(d),
+                Some("command") if d["command"] == "emergency_stop" => stop = Some(d),
+                _ => {}
+            }
+        }
+    })
+    .await
+    .expect("the slap on the live stream");
+    let spike = spike.unwrap();
+    assert!(
+        spike["peak_rate_n_per_s"].as_f64().unwrap() > 100.0,
+        "{spike}"
+    );
+    let stop = stop.unwrap();
+    assert!(
+        stop["force_rate_n_per_s"].as_f64().unwrap() > 400.0,
+        "{stop}"
+    );
+    // The page and its modules, with their types and revalidation.
+    let page = c.get(url(&gw, "/")).send().await.unwrap();
+    assert_eq!(page.status(), StatusCode::OK);
+    assert_eq!(page.headers()["content-type"], "text/html; charset=utf-8");
+    let etag = page.headers()["etag"].clone();
+    assert!(page.text().await.unwrap().contains("/assets/app.js"));
+    let again = c
+        .get(url(&gw, "/"))
+        .header("if-none-match", etag)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(again.status(), StatusCode::NOT_MODIFIED);
+    let js = c.get(url(&gw, "/assets/app.js")).send().await.unwrap();
+    assert_eq!(
+        js.headers()["content-type"],
+        "text/javascript; charset=utf-8"
+    );
+    let none = c.get(url(&gw, "/assets/nothing.js")).send().await.unwrap();
+    assert_eq!(none.status(), StatusCode::NOT_FOUND);
+    assert_eq!(none.headers()["content-type"], "application/problem+json");
+    h.stop().await;
     gw.stop().await;
 }
