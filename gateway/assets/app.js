@@ -367,6 +367,12 @@ window.dashboardStats = () => {
   return { frame_ms: q(s.frames), render_ms: q(s.renders), live_delay_ms: q(s.liveDelays), event_delay_ms: q(s.eventDelays), samples: s.samples, events: s.events, robots: app.robots.size };
 };
 
+/** Starts the figures afresh (to measure a steady state). */
+window.dashboardStatsReset = () => {
+  const s = app.stats;
+  for (const k of ['frames', 'renders', 'liveDelays', 'eventDelays']) s[k] = [];
+};
+
 window.dashboard = {
   screenOf: (view, p) => shell.screenOf(view, p),
   selected: () => app.selected,

@@ -570,7 +570,9 @@ async fn the_dashboard_keeps_up_with_ten_streaming_robots() {
         "document.querySelector('#robot-name').textContent === 'fake-07' && document.querySelector('#contact-readout').textContent.includes('on top')",
     )
     .await;
-    // Measure over about five seconds of the selected robot's 50 Hz stream.
+    // Measure over about five seconds of the selected robot's 50 Hz stream,
+    // once the start-up is over.
+    s.js("window.dashboardStatsReset()").await;
     let before = s.js("return window.dashboardStats().samples").await;
     let target = before.as_i64().unwrap() + 250;
     s.until(
