@@ -13,12 +13,17 @@
 //! - [`history`]: the event history in SQLite.
 //! - [`http`]: the HTTP API (axum) and its one error type.
 //! - [`store`]: the shared configuration, versioned and written atomically.
+//! - [`live`]: a robot's live view (force, contacts, commands, pose),
+//!   decimated for browsers. Pure.
+//! - [`dashboard`]: the workstation page, embedded, served at `/`.
 //! - [`demo`]: the whole system in one process, and the scripted tour.
 
 pub mod config;
+pub mod dashboard;
 pub mod demo;
 pub mod history;
 pub mod http;
+pub mod live;
 pub mod robots;
 pub mod runtime;
 pub mod store;
