@@ -349,7 +349,7 @@ impl RobotBook {
             &id,
             EventKind::Goal,
             t,
-            serde_json::json!({ "goal_id": st.goal_id, "state": st.state, "reason": st.reason }),
+            serde_json::json!({ "goal_id": st.goal_id, "state": st.state, "reason": st.reason, "seq": st.header.seq, "stamp_s": st.header.stamp_s }),
         )]
     }
 

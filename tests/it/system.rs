@@ -131,8 +131,10 @@ pub struct Seen {
     pub robot: String,
     pub kind: &'static str,
     pub what: String,
-    /// The node's sequence number on that key (commands, emergencies).
+    /// The node's sequence number on that key.
     pub seq: Option<u64>,
+    /// The node's stamp.
+    pub stamp_s: Option<f64>,
     pub at: Instant,
 }
 
@@ -216,13 +218,13 @@ impl ZenohWs {
                     Ok(v) => v,
                     Err(_) => return,
                 };
-                let seq = v["seq"].as_u64();
                 let text = |k: &str| v[k].as_str().unwrap_or("?").to_owned();
                 let seen = |kind, what| Seen {
                     robot: robot.clone(),
                     kind,
                     what,
-                    seq,
+                    seq: v["seq"].as_u64(),
+                    stamp_s: v["stamp_s"].as_f64(),
                     at: Instant::now(),
                 };
                 if key.ends_with("/command") {
@@ -230,10 +232,7 @@ impl ZenohWs {
                 } else if key.ends_with("/emergency") {
                     l.push(seen("emergency", text("state")));
                 } else if key.ends_with("/goal/status") {
-                    l.push(Seen {
-                        seq: None,
-                        ..seen("goal", text("state"))
-                    });
+                    l.push(seen("goal", text("state")));
                 }
             })
             .await
@@ -310,29 +309,22 @@ impl SseWs {
                 let robot = d["robot"].as_str().unwrap_or("?").to_owned();
                 let detail = &d["detail"];
                 let text = |k: &str| detail[k].as_str().unwrap_or("?").to_owned();
-                let seen = |kind, what, seq| Seen {
+                let seen = |kind, what| Seen {
                     robot: robot.clone(),
                     kind,
                     what,
-                    seq,
+                    seq: detail["seq"].as_u64(),
+                    stamp_s: detail["stamp_s"].as_f64(),
                     at: Instant::now(),
                 };
                 let s = match e.event.as_deref().unwrap_or("") {
-                    "command" => seen("command", text("command"), detail["seq"].as_u64()),
-                    "emergency" => seen("emergency", "raised".into(), detail["seq"].as_u64()),
-                    "reset" => seen("emergency", "cleared".into(), detail["seq"].as_u64()),
-                    "goal" if detail["state"] != "sent" => seen("goal", text("state"), None),
-                    "presence" => seen(
-                        "presence",
-                        if detail["online"] == true {
-                            "online"
-                        } else {
-                            "offline"
-                        }
-                        .into(),
-                        None,
-                    ),
-                    "place" => seen("place", text("territory"), None),
+                    "command" => seen("command", text("command")),
+                    "emergency" => seen("emergency", "raised".into()),
+                    "reset" => seen("emergency", "cleared".into()),
+                    "goal" if detail["state"] != "sent" => seen("goal", text("state")),
+                    "presence" if detail["online"] == true => seen("presence", "online".into()),
+                    "presence" => seen("presence", "offline".into()),
+                    "place" => seen("place", text("territory")),
                     _ => continue,
                 };
                 l.push(s);
@@ -349,12 +341,30 @@ impl Drop for SseWs {
 }
 
 /// The events both kinds of workstation carry (the gateway adds presence
-/// and place, which a Zenoh workstation learns from liveliness and state).
+/// and place, which a Zenoh workstation learns from liveliness and state),
+/// in the order they happened on the nodes. The arrival order must be that
+/// order too, except among events of one tick: an emergency and its
+/// `emergency_stop` command are published on two keys at two priorities,
+/// and no transport orders those two.
 fn shared_story(log: &Log) -> Vec<(String, &'static str, String, Option<u64>)> {
-    log.story()
+    let mut seen: Vec<Seen> = log
+        .all()
         .into_iter()
-        .filter(|(_, kind, _, _)| matches!(*kind, "command" | "emergency" | "goal"))
-        .collect()
+        .filter(|s| matches!(s.kind, "command" | "emergency" | "goal"))
+        .collect();
+    let stamps: Vec<f64> = seen.iter().map(|s| s.stamp_s.unwrap()).collect();
+    assert!(
+        stamps.windows(2).all(|w| w[0] <= w[1]),
+        "arrived out of order: {seen:#?}"
+    );
+    // Same-tick events in a fixed order.
+    seen.sort_by(|a, b| {
+        a.stamp_s
+            .partial_cmp(&b.stamp_s)
+            .unwrap()
+            .then_with(|| a.kind.cmp(b.kind))
+    });
+    seen.iter().map(Seen::key).collect()
 }
 
 async fn post(c: &Client, url: String, body: Value) -> (StatusCode, Value) {
