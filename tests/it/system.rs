@@ -180,11 +180,6 @@ impl Log {
     pub fn all(&self) -> Vec<Seen> {
         self.0.borrow().clone()
     }
-
-    /// The comparable part of everything seen.
-    pub fn story(&self) -> Vec<(String, &'static str, String, Option<u64>)> {
-        self.all().iter().map(Seen::key).collect()
-    }
 }
 
 /// A workstation on Zenoh: its own client session, subscribed to every
