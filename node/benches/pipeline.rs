@@ -194,13 +194,19 @@ fn replay_end_to_end(bencher: Bencher<'_, '_>, which: &str) {
         UNTOUCHED
     };
     let (ts, rs, channels) = samples(&setup, scenario);
+    // The scenario ten times over (a 50 s trace), so that setting up the
+    // pipeline is not part of the figure.
+    const REPEATS: usize = 10;
+    let span = ts.last().copied().unwrap_or(0.0) + 0.001;
     let mut writer = TraceWriter::new(Vec::new(), channels, false).unwrap();
-    for (t, r) in ts.iter().zip(rs.chunks_exact(channels)) {
-        writer.row(*t, r).unwrap();
+    for k in 0..REPEATS {
+        for (t, r) in ts.iter().zip(rs.chunks_exact(channels)) {
+            writer.row(*t + k as f64 * span, r).unwrap();
+        }
     }
     let csv = writer.finish().unwrap();
     bencher
-        .counter(ItemsCount::new(ts.len()))
+        .counter(ItemsCount::new(ts.len() * REPEATS))
         .with_inputs(|| setup.clone())
         .bench_local_values(|s| {
             haptic_node::replay::replay(s, csv.as_slice(), std::io::sink()).unwrap()

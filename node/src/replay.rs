@@ -119,6 +119,92 @@ pub fn lines<'a>(t: f64, out: &Output, pipeline: &'a Pipeline) -> impl Iterator<
     contact.into_iter().chain(command).chain(rejected)
 }
 
+/// Writes one line and its newline. Contact lines, one per touched sample,
+/// are written by hand (the same JSON serde would write, without its
+/// per-field machinery: the replay's largest cost after float parsing);
+/// the rare others through serde.
+pub fn write_line<W: Write>(out: &mut W, line: &Line<'_>) -> std::io::Result<()> {
+    let Line::Contact {
+        t,
+        phase,
+        position,
+        sigma_m,
+        force,
+        force_n,
+        face,
+        flags,
+        follow_speed_mps,
+    } = line
+    else {
+        serde_json::to_writer(&mut *out, line)?;
+        return out.write_all(b"\n");
+    };
+    let num = &mut zmij::Buffer::new();
+    out.write_all(b"{\"type\":\"contact\",\"t\":")?;
+    number(out, num, *t)?;
+    out.write_all(match phase {
+        ContactPhase::Start => b",\"phase\":\"start\",\"position\":",
+        ContactPhase::Update => b",\"phase\":\"update\",\"position\":",
+        ContactPhase::End => b",\"phase\":\"end\",\"position\":",
+    })?;
+    vec3(out, num, position.as_ref())?;
+    out.write_all(b",\"sigma_m\":")?;
+    vec3(out, num, sigma_m.as_ref())?;
+    out.write_all(b",\"force\":")?;
+    vec3(out, num, Some(force))?;
+    out.write_all(b",\"force_n\":")?;
+    number(out, num, *force_n)?;
+    out.write_all(b",\"face\":")?;
+    match face {
+        // Surface names come from the configuration: escaped by serde.
+        Some(name) => serde_json::to_writer(&mut *out, name)?,
+        None => out.write_all(b"null")?,
+    }
+    out.write_all(b",\"flags\":[")?;
+    for (i, flag) in flags.iter().enumerate() {
+        if i > 0 {
+            out.write_all(b",")?;
+        }
+        out.write_all(match flag {
+            ContactFlag::OffShell => b"\"off_shell\"".as_slice(),
+            ContactFlag::Weak => b"\"weak\"",
+            ContactFlag::MultiContact => b"\"multi_contact\"",
+            ContactFlag::Untouchable => b"\"untouchable\"",
+        })?;
+    }
+    out.write_all(b"]")?;
+    if let Some(v) = follow_speed_mps {
+        out.write_all(b",\"follow_speed_mps\":")?;
+        number(out, num, *v)?;
+    }
+    out.write_all(b"}\n")
+}
+
+fn number<W: Write>(out: &mut W, buf: &mut zmij::Buffer, v: f64) -> std::io::Result<()> {
+    if v.is_finite() {
+        out.write_all(buf.format_finite(v).as_bytes())
+    } else {
+        out.write_all(b"null")
+    }
+}
+
+fn vec3<W: Write>(
+    out: &mut W,
+    buf: &mut zmij::Buffer,
+    v: Option<&[f64; 3]>,
+) -> std::io::Result<()> {
+    let Some(v) = v else {
+        return out.write_all(b"null");
+    };
+    out.write_all(b"[")?;
+    number(out, buf, v[0])?;
+    out.write_all(b",")?;
+    number(out, buf, v[1])?;
+    out.write_all(b",")?;
+    number(out, buf, v[2])?;
+    out.write_all(b"]")
+}
+
 fn describe(r: Rejection) -> (&'static str, String) {
     match r {
         Rejection::TooLight { peak_n } => (
@@ -176,10 +262,67 @@ pub fn replay<R: BufRead, W: Write>(
             stats.commands += 1;
         }
         for line in lines(t, &out, &pipeline) {
-            serde_json::to_writer(&mut output, &line).map_err(|e| ReplayError::Output(e.into()))?;
-            output.write_all(b"\n").map_err(ReplayError::Output)?;
+            write_line(&mut output, &line).map_err(ReplayError::Output)?;
         }
     }
     output.flush().map_err(ReplayError::Output)?;
     Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The hand-written contact lines are the JSON serde writes.
+    #[test]
+    fn contact_lines_are_what_serde_would_write() {
+        let cases = [
+            (
+                ContactPhase::Start,
+                Some([0.1, -0.0076, 0.0467]),
+                Some("right"),
+                vec![],
+                None,
+            ),
+            (
+                ContactPhase::Update,
+                None,
+                None,
+                vec![ContactFlag::Weak],
+                Some(0.035),
+            ),
+            (
+                ContactPhase::End,
+                Some([1e-9, -0.0, 123456.789]),
+                Some("odd \"name\"\n"),
+                vec![
+                    ContactFlag::OffShell,
+                    ContactFlag::MultiContact,
+                    ContactFlag::Untouchable,
+                ],
+                Some(0.0),
+            ),
+        ];
+        for (phase, position, face, flags, follow_speed_mps) in cases {
+            let line = Line::Contact {
+                t: 12.345,
+                phase,
+                position,
+                sigma_m: position.map(|p| p.map(|v: f64| v.abs() / 7.0)),
+                force: [-0.791, 0.031, f64::NAN],
+                force_n: 0.792,
+                face,
+                flags,
+                follow_speed_mps,
+            };
+            let mut ours = Vec::new();
+            write_line(&mut ours, &line).unwrap();
+            let mut theirs = serde_json::to_vec(&line).unwrap();
+            theirs.push(b'\n');
+            assert_eq!(
+                String::from_utf8(ours).unwrap(),
+                String::from_utf8(theirs).unwrap()
+            );
+        }
+    }
 }

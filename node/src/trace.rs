@@ -37,11 +37,55 @@ pub fn header(channels: usize, six_axis: bool) -> String {
     h
 }
 
+/// A number of a trace. Rows are plain decimals (`-0.717590`): those with
+/// at most 15 digits are read exactly by one correctly rounded division of
+/// two exact doubles (Clinger's fast path), about three times faster than
+/// the general parser, which takes everything else (exponents, long
+/// mantissas). Float parsing is most of the cost of `replay` (issue 7).
+pub fn parse_f64(b: &[u8]) -> Option<f64> {
+    const POW10: [f64; 16] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+    ];
+    let (negative, digits) = match b.first() {
+        Some(b'-') => (true, &b[1..]),
+        Some(b'+') => (false, &b[1..]),
+        _ => (false, b),
+    };
+    let mut mantissa: u64 = 0;
+    let mut count = 0usize;
+    let mut decimals: Option<usize> = None;
+    let mut plain = digits.len() <= 17;
+    if plain {
+        for &c in digits {
+            match c {
+                b'0'..=b'9' => {
+                    mantissa = mantissa * 10 + u64::from(c - b'0');
+                    count += 1;
+                    if let Some(d) = decimals.as_mut() {
+                        *d += 1;
+                    }
+                }
+                b'.' if decimals.is_none() => decimals = Some(0),
+                _ => {
+                    plain = false;
+                    break;
+                }
+            }
+        }
+    }
+    if plain && (1..=15).contains(&count) {
+        let v = mantissa as f64 / POW10[decimals.unwrap_or(0)];
+        return Some(if negative { -v } else { v });
+    }
+    std::str::from_utf8(b).ok()?.parse().ok()
+}
+
 /// Streams samples out of a trace.
 #[derive(Debug)]
 pub struct TraceReader<R> {
     input: R,
-    line: String,
+    /// The current row, as bytes: rows are parsed without a UTF-8 pass.
+    line: Vec<u8>,
     line_no: usize,
     channels: usize,
     last_t: f64,
@@ -85,7 +129,7 @@ impl<R: BufRead> TraceReader<R> {
         }
         Ok(TraceReader {
             input,
-            line,
+            line: Vec::with_capacity(256),
             line_no,
             channels,
             last_t: f64::NEG_INFINITY,
@@ -108,32 +152,34 @@ impl<R: BufRead> TraceReader<R> {
         loop {
             self.line.clear();
             self.line_no += 1;
-            if self.input.read_line(&mut self.line)? == 0 {
+            if self.input.read_until(b'\n', &mut self.line)? == 0 {
                 return Ok(None);
             }
-            let text = self.line.trim();
+            let text = self.line.trim_ascii();
             if text.is_empty() {
                 continue;
             }
             let line = self.line_no;
             let bad = |message: String| TraceError::Malformed { line, message };
-            let mut fields = text.split(',');
+            let mut fields = text.split(|b| *b == b',');
             let mut parse = |name: &dyn Fn() -> String| -> Result<f64, TraceError> {
-                let raw = fields.next().ok_or_else(|| {
-                    bad(format!("too few columns: expected {}", self.channels + 1))
-                })?;
-                let v: f64 = raw.trim().parse().map_err(|_| {
+                let raw = fields
+                    .next()
+                    .ok_or_else(|| bad(format!("too few columns: expected {}", self.channels + 1)))?
+                    .trim_ascii();
+                let shown = || String::from_utf8_lossy(raw).into_owned();
+                let v = parse_f64(raw).ok_or_else(|| {
                     bad(format!(
                         "column `{}`: `{}` is not a number",
                         name(),
-                        raw.trim()
+                        shown()
                     ))
                 })?;
                 if !v.is_finite() {
                     return Err(bad(format!(
                         "column `{}`: {} is not finite",
                         name(),
-                        raw.trim()
+                        shown()
                     )));
                 }
                 Ok(v)
@@ -190,6 +236,36 @@ impl<W: Write> TraceWriter<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn numbers_parse_exactly_as_the_standard_parser_does() {
+        let mut rng = crate::rng::Rng::seed(7);
+        for _ in 0..200_000 {
+            let v = rng.uniform(-0.5, 0.5) * 10f64.powi(rng.uniform(0.0, 12.0) as i32 - 4);
+            let decimals = rng.uniform(0.0, 12.0) as usize;
+            for text in [
+                format!("{v:.decimals$}"),
+                format!("{v}"),
+                format!("{v:e}"),
+                format!("+{:.3}", v.abs()),
+            ] {
+                let want: f64 = text.parse().unwrap();
+                let got = parse_f64(text.as_bytes()).unwrap();
+                assert_eq!(got.to_bits(), want.to_bits(), "{text}");
+            }
+        }
+        for bad in ["", "-", ".", "1.2.3", "1,5", "abc", "--1", "1e", "0x10"] {
+            assert_eq!(parse_f64(bad.as_bytes()), None, "{bad:?}");
+        }
+        for odd in [".5", "5.", "-0.0", "inf", "NaN", "12345678901234567890"] {
+            let want: f64 = odd.parse().unwrap();
+            let got = parse_f64(odd.as_bytes()).unwrap();
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "{odd}"
+            );
+        }
+    }
 
     fn read_all(text: &str) -> Result<Vec<(f64, Vec<f64>)>, TraceError> {
         let mut r = TraceReader::new(text.as_bytes(), 9, false)?;

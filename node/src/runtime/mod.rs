@@ -4,7 +4,7 @@
 //! ```text
 //!  zenoh subscribers/queryables ──LoopInput──> sensing thread (Control::tick at 1 kHz)
 //!                                               │ safety events (unbounded) ──> RealTime publishers
-//!                                               │ telemetry (bounded, dropped when full) ──> Data publishers
+//!                                               │ telemetry (batched every 20 ms, bounded, dropped when full) ──> Data publishers
 //!                                               └ Shared { state, config } <── queryables
 //! ```
 //!
@@ -262,7 +262,7 @@ pub async fn run(
 
     let (input_tx, input_rx) = std_mpsc::channel::<LoopInput>();
     let (safety_tx, mut safety_rx) = mpsc::unbounded_channel::<Event>();
-    let (telemetry_tx, mut telemetry_rx) = mpsc::channel::<Event>(1024);
+    let (telemetry_tx, mut telemetry_rx) = mpsc::channel::<Vec<Event>>(64);
     let shared = Arc::new(Mutex::new(Shared {
         state: initial_state,
         config: config.clone(),
@@ -376,15 +376,17 @@ pub async fn run(
         }
     });
     let telemetry_task = tokio::spawn(async move {
-        while let Some(e) = telemetry_rx.recv().await {
-            let r = match &e {
-                Event::Contact(m) => contact_pub.put(msg::encode(m)).await,
-                Event::State(m) => state_pub.put(msg::encode(m)).await,
-                Event::Wrench(m) => wrench_pub.put(msg::encode(m)).await,
-                _ => Ok(()),
-            };
-            if let Err(e) = r {
-                tracing::debug!("telemetry: {e}");
+        while let Some(batch) = telemetry_rx.recv().await {
+            for e in batch {
+                let r = match &e {
+                    Event::Contact(m) => contact_pub.put(msg::encode(m)).await,
+                    Event::State(m) => state_pub.put(msg::encode(m)).await,
+                    Event::Wrench(m) => wrench_pub.put(msg::encode(m)).await,
+                    _ => Ok(()),
+                };
+                if let Err(e) = r {
+                    tracing::debug!("telemetry: {e}");
+                }
             }
         }
     });

@@ -142,12 +142,18 @@ pub struct LoopIo {
     pub inputs: Receiver<LoopInput>,
     /// Emergencies, commands, goal status: unbounded, never dropped.
     pub safety: mpsc::UnboundedSender<Event>,
-    /// Contacts, wrenches, states: bounded, dropped when full.
-    pub telemetry: mpsc::Sender<Event>,
+    /// Contacts, wrenches, states, in batches of [`TELEMETRY_BATCH_S`]:
+    /// bounded, dropped when full.
+    pub telemetry: mpsc::Sender<Vec<Event>>,
     pub shared: Arc<Mutex<Shared>>,
     pub stop: Arc<AtomicBool>,
     pub record: Option<TraceWriter<BufWriter<File>>>,
 }
+
+/// Telemetry leaves the loop in batches this long apart: one wake-up of the
+/// publishing task (and of Zenoh's) per batch instead of one per message
+/// cuts the node's idle CPU (issue 7). Safety events are not batched.
+pub const TELEMETRY_BATCH_S: f64 = 0.02;
 
 /// Wall-clock time, seconds since the Unix epoch: the stamp of events.
 pub fn wall_clock_s() -> f64 {
@@ -192,6 +198,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     let start = Instant::now();
     let mut deadline = start;
     let mut events = Vec::with_capacity(64);
+    let mut telemetry = Vec::with_capacity(64);
     let mut readings = Vec::with_capacity(16);
     let mut jitter = Jitter {
         window: Vec::with_capacity(rate as usize),
@@ -200,6 +207,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         overruns: 0,
     };
     let window = (rate as usize).max(1);
+    let batch_ticks = ((rate * TELEMETRY_BATCH_S).round() as u64).max(1);
     let catch_up_after_overrun = !matches!(source, Source::Zenoh { .. });
     let mut k: u64 = 0;
     while !io.stop.load(Ordering::Relaxed) {
@@ -255,13 +263,17 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
                 shared.state = s.clone();
             }
         }
-        // Hand out the events: safety ones always, telemetry if there is room.
+        // Hand out the events: safety ones at once, always; telemetry in
+        // batches, if there is room.
         for e in events.drain(..) {
             if e.is_telemetry() {
-                let _ = io.telemetry.try_send(e);
+                telemetry.push(e);
             } else {
                 let _ = io.safety.send(e);
             }
+        }
+        if k % batch_ticks == 0 && !telemetry.is_empty() {
+            let _ = io.telemetry.try_send(std::mem::take(&mut telemetry));
         }
         k += 1;
         deadline = start + period.mul_f64(k as f64);
