@@ -6,9 +6,11 @@
 //!   while being touched, from /proc;
 //! - its sensing loop's jitter (p50/p99/max), from its state queryable;
 //! - the delay from the tick that detects a slap to the emergency event
-//!   arriving at a subscriber in this process, next to a raw Zenoh
-//!   publish-to-subscribe of a payload of the same size from another process
-//!   (this binary, re-run as a publisher), measured in the same run;
+//!   arriving at a remote subscriber through a Zenoh router (node process ->
+//!   router -> subscriber, all clients of the router as deployed), next to
+//!   a raw Zenoh publish-to-subscribe of a payload of the same size from
+//!   another process (this binary, re-run as a publisher) over the same
+//!   router, measured in the same run;
 //! - the slap's detection delay in samples, from the pipeline.
 //!
 //! It prints a table; the figures are recorded in README.md. Linux only.
@@ -38,8 +40,11 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// A router listening on `port` (`connect` None), or a client of it.
 fn config(connect: Option<u16>, listen: Option<u16>) -> zenoh::Config {
     let mut c = zenoh::Config::default();
+    let mode = if connect.is_some() { "client" } else { "router" };
+    c.insert_json5("mode", &format!("\"{mode}\"")).unwrap();
     c.insert_json5("scouting/multicast/enabled", "false")
         .unwrap();
     let listen = listen.map_or_else(
@@ -112,6 +117,29 @@ async fn raw_publisher(port: u16, count: usize, size: usize) {
     session.close().await.unwrap();
 }
 
+/// Re-run of this binary as the platform's floor: a bare loop sleeping to
+/// 1 kHz deadlines, doing nothing else. Prints its lateness p50 and p99.
+fn bare_loop(seconds: u64) {
+    let period = Duration::from_millis(1);
+    let start = Instant::now();
+    let mut late = Vec::new();
+    let mut k = 1u32;
+    while start.elapsed() < Duration::from_secs(seconds) {
+        let next = start + period * k;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        }
+        late.push((Instant::now() - next).as_secs_f64());
+        k += 1;
+    }
+    println!(
+        "{} {}",
+        percentile(&mut late.clone(), 0.5),
+        percentile(&mut late, 0.99)
+    );
+}
+
 struct Node {
     child: Child,
 }
@@ -126,6 +154,10 @@ impl Drop for Node {
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     if let Ok(role) = std::env::var(ROLE) {
+        if role == "bare" {
+            bare_loop(10);
+            return;
+        }
         let mut parts = role.split(':');
         let (_, port, count, size) = (parts.next(), parts.next(), parts.next(), parts.next());
         raw_publisher(
@@ -141,6 +173,7 @@ async fn main() {
         return;
     }
     let port = free_port();
+    let router = zenoh::open(config(None, Some(port))).await.unwrap();
     let robot = "bench";
     let node = Node {
         child: Command::new(env!("CARGO_BIN_EXE_haptic-node"))
@@ -148,7 +181,9 @@ async fn main() {
                 "run",
                 "--robot-id",
                 robot,
-                "--listen",
+                "--mode",
+                "client",
+                "--connect",
                 &format!("tcp/127.0.0.1:{port}"),
             ])
             .env("RUST_LOG", "warn")
@@ -285,7 +320,27 @@ async fn main() {
     }
     let _ = raw_child.wait();
 
-    // 4. Detection delay in samples, from the pipeline on the same slap.
+    // 4. The platform's floor: a bare 1 kHz sleep loop, same machine, same run.
+    let bare = Command::new(std::env::current_exe().unwrap())
+        .env(ROLE, "bare")
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let bare_pid = bare.id();
+    let (bare_cpu0, _, _) = usage(bare_pid);
+    let t_bare = Instant::now();
+    let (bare_cpu1, _, _) = {
+        // Sample the CPU just before it exits.
+        tokio::time::sleep(Duration::from_millis(9_800)).await;
+        usage(bare_pid)
+    };
+    let bare_share = (bare_cpu1 - bare_cpu0) / t_bare.elapsed().as_secs_f64();
+    let out = bare.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut it = text.split_whitespace().map(|v| v.parse::<f64>().unwrap());
+    let (bare50, bare99) = (it.next().unwrap(), it.next().unwrap());
+
+    // 5. Detection delay in samples, from the pipeline on the same slap.
     let setup = haptic_node::config::NodeConfig::default()
         .validate()
         .unwrap();
@@ -320,6 +375,7 @@ async fn main() {
 
     session.close().await.unwrap();
     drop(node);
+    router.close().await.unwrap();
     let ms = |x: f64| x * 1e3;
     let (e50, e99) = (
         percentile(&mut delays.clone(), 0.5),
@@ -344,6 +400,12 @@ async fn main() {
         busy_share * 100.0
     );
     println!(
+        "| a bare 1 kHz sleep loop (the platform's floor): CPU share, lateness p50 / p99 | {:.1} %, {:.3} / {:.3} ms |",
+        bare_share * 100.0,
+        ms(bare50),
+        ms(bare99)
+    );
+    println!(
         "| resident memory idle / peak | {:.1} MB / {:.1} MB |",
         rss_idle as f64 / 1024.0,
         peak as f64 / 1024.0
@@ -362,12 +424,12 @@ async fn main() {
         busy_loop.overruns
     );
     println!(
-        "| emergency: detecting tick -> subscriber, p50 / p99 ({size} B) | {:.3} / {:.3} ms |",
+        "| emergency: detecting tick -> remote subscriber via a router, p50 / p99 ({size} B) | {:.3} / {:.3} ms |",
         ms(e50),
         ms(e99)
     );
     println!(
-        "| raw Zenoh put -> subscriber, same size, p50 / p99 | {:.3} / {:.3} ms |",
+        "| raw Zenoh put -> subscriber via the router, same size, p50 / p99 | {:.3} / {:.3} ms |",
         ms(r50),
         ms(r99)
     );
