@@ -1,24 +1,30 @@
 //! Gateway fan-out and REST throughput, measured end to end.
 //!
-//! `cargo bench -p haptic-gateway --bench fanout` runs the gateway
-//! in-process (real Zenoh on loopback, real HTTP on loopback), lets 10
-//! simulated robots publish command events at 20 Hz each for 5 s, and
-//! measures, for 100 Server-Sent-Events clients, the delay from each event's
-//! stamp at the robot to its arrival at the client (p50/p99/max). Then it
-//! measures REST state queries per second with 8 concurrent clients.
-//! Prints a table; the figures are recorded in README.md.
+//! `cargo bench -p haptic-gateway --bench fanout` runs, in this process, a
+//! Zenoh router on loopback (as deployed), the gateway as its client (real
+//! HTTP on loopback), simulated robots as clients (each with its liveliness
+//! token, streaming contact events at a fixed rate and a command event once
+//! a second), Server-Sent-Events clients on the gateway's event stream, and
+//! Zenoh workstation sessions subscribed to every robot's commands. For each
+//! configuration it measures the delay from a command's stamp at the robot
+//! to its arrival at every SSE client (through the gateway: decode, book,
+//! SQLite, broadcast) and at every Zenoh subscriber (through the router),
+//! p50/p99/max, and how many arrived; then REST state queries per second.
+//! The clients parse what they receive in this same process, so the figures
+//! include their cost on the same two cores. Prints one table.
+//!
+//! `FANOUT_ONLY=<robots>x<sse>x<zenoh>` runs one configuration.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
 use haptic_gateway::config::GatewayConfig;
 use haptic_gateway::runtime::{GatewayOptions, run};
-use haptic_proto::msg::{self, CommandEvent, Header};
-use haptic_proto::{Command, keys};
+use haptic_proto::msg::{self, CommandEvent, ContactEvent, Header};
+use haptic_proto::{Command, ContactPhase, keys};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-const ROBOTS: usize = 10;
-const CLIENTS: usize = 100;
-const RATE_HZ: u64 = 20;
+const CONTACT_HZ: u64 = 100;
 const SECONDS: u64 = 5;
 
 fn now_s() -> f64 {
@@ -29,30 +35,80 @@ fn now_s() -> f64 {
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
     v.sort_by(f64::total_cmp);
     v[((v.len() as f64 - 1.0) * q).round() as usize]
 }
 
-fn zenoh_config(connect: Option<&[String]>) -> zenoh::Config {
+fn zenoh_config(mode: &str, listen: Option<&str>, connect: Option<&str>) -> zenoh::Config {
     let mut c = zenoh::Config::default();
+    c.insert_json5("mode", &format!("\"{mode}\"")).unwrap();
     c.insert_json5("scouting/multicast/enabled", "false")
         .unwrap();
-    c.insert_json5("listen/endpoints", "[\"tcp/127.0.0.1:0\"]")
-        .unwrap();
+    if let Some(l) = listen {
+        c.insert_json5("listen/endpoints", &format!("[\"{l}\"]"))
+            .unwrap();
+    }
     if let Some(to) = connect {
-        c.insert_json5("connect/endpoints", &serde_json::json!(to).to_string())
+        c.insert_json5("connect/endpoints", &format!("[\"{to}\"]"))
             .unwrap();
     }
     c
 }
 
-#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
-async fn main() {
-    if std::env::args().any(|a| a == "--list") {
-        return;
+#[derive(Debug, Clone, Copy)]
+struct Setup {
+    robots: usize,
+    sse: usize,
+    zenoh: usize,
+}
+
+struct Figures {
+    sse: (usize, usize, f64, f64, f64),
+    zenoh: (usize, usize, f64, f64, f64),
+    rest_qps: f64,
+}
+
+fn summary(mut d: Vec<f64>, expected: usize) -> (usize, usize, f64, f64, f64) {
+    let n = d.len();
+    (
+        n,
+        expected,
+        percentile(&mut d, 0.5) * 1e3,
+        percentile(&mut d, 0.99) * 1e3,
+        percentile(&mut d, 1.0) * 1e3,
+    )
+}
+
+fn contact(robot: &str, seq: u64) -> ContactEvent {
+    ContactEvent {
+        header: Header::new(robot, seq, now_s()),
+        phase: ContactPhase::Update,
+        position_m: Some([0.1, -0.0076, 0.0467]),
+        sigma_m: Some([0.0, 0.0066, 0.0068]),
+        force_n: [-3.1, 0.03, 0.02],
+        magnitude_n: 3.1,
+        face: Some("right".into()),
+        flags: Vec::new(),
+        follow_speed_mps: Some(0.05),
     }
-    let dir = std::env::temp_dir().join(format!("haptic-fanout-{}", std::process::id()));
+}
+
+async fn measure(s: Setup) -> Figures {
+    let dir =
+        std::env::temp_dir().join(format!("haptic-fanout-{}-{}", std::process::id(), s.robots));
     std::fs::create_dir_all(&dir).unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let router = zenoh::open(zenoh_config("router", Some(&ep), None))
+        .await
+        .unwrap();
     let mut config = GatewayConfig::default();
     config.http.listen = "127.0.0.1:0".into();
     config.history.database = dir.join("history.sqlite").display().to_string();
@@ -62,7 +118,7 @@ async fn main() {
     let gw = tokio::spawn(run(
         GatewayOptions {
             config,
-            zenoh: zenoh_config(None),
+            zenoh: zenoh_config("client", None, Some(&ep)),
             token: Some("bench".into()),
         },
         Some(ready_tx),
@@ -73,14 +129,14 @@ async fn main() {
     let running = ready_rx.await.unwrap();
     let base = format!("http://{}", running.http_addr);
 
-    // The robots: one session, ten liveliness tokens and publishers.
-    let robots = zenoh::open(zenoh_config(Some(&running.locators)))
+    // The robots: one client session, a token and two publishers each.
+    let robots = zenoh::open(zenoh_config("client", None, Some(&ep)))
         .await
         .unwrap();
     let mut presence = running.events.subscribe();
     let mut tokens = Vec::new();
     let mut publishers = Vec::new();
-    for r in 0..ROBOTS {
+    for r in 0..s.robots {
         let id = format!("r{r}");
         tokens.push(
             robots
@@ -89,23 +145,52 @@ async fn main() {
                 .await
                 .unwrap(),
         );
-        publishers.push((
-            id.clone(),
-            robots.declare_publisher(keys::command(&id)).await.unwrap(),
-        ));
+        let contacts = robots
+            .declare_publisher(keys::contact(&id))
+            .congestion_control(zenoh::qos::CongestionControl::Drop)
+            .await
+            .unwrap();
+        let commands = robots
+            .declare_publisher(keys::command(&id))
+            .priority(zenoh::qos::Priority::InteractiveHigh)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .await
+            .unwrap();
+        publishers.push((id, contacts, commands));
     }
     let mut seen = 0;
-    while seen < ROBOTS {
+    while seen < s.robots {
         if presence.recv().await.unwrap().kind == "presence" {
             seen += 1;
         }
     }
+    let expected = s.robots * SECONDS as usize;
 
-    // The clients.
+    // Zenoh workstations: one client session each, subscribed to commands.
+    let zdelays = Arc::new(Mutex::new(Vec::with_capacity(expected * s.zenoh)));
+    let mut workstations = Vec::new();
+    for _ in 0..s.zenoh {
+        let ws = zenoh::open(zenoh_config("client", None, Some(&ep)))
+            .await
+            .unwrap();
+        let d = zdelays.clone();
+        let sub = ws
+            .declare_subscriber(keys::all_robots("command"))
+            .callback(move |sample| {
+                let received = now_s();
+                if let Ok(c) = msg::decode::<CommandEvent>(&sample.payload().to_bytes()) {
+                    d.lock().unwrap().push(received - c.header.stamp_s);
+                }
+            })
+            .await
+            .unwrap();
+        workstations.push((ws, sub));
+    }
+
+    // SSE clients.
     let http = reqwest::Client::new();
-    let expected = ROBOTS * (RATE_HZ * SECONDS) as usize;
     let mut clients = Vec::new();
-    for _ in 0..CLIENTS {
+    for _ in 0..s.sse {
         let mut resp = http
             .get(format!("{base}/api/v1/events/stream"))
             .send()
@@ -115,7 +200,7 @@ async fn main() {
             let mut delays = Vec::with_capacity(expected);
             let mut buf = String::new();
             while delays.len() < expected {
-                let chunk = match tokio::time::timeout(Duration::from_secs(20), resp.chunk()).await
+                let chunk = match tokio::time::timeout(Duration::from_secs(10), resp.chunk()).await
                 {
                     Ok(Ok(Some(c))) => c,
                     _ => break,
@@ -124,6 +209,9 @@ async fn main() {
                 buf.push_str(&String::from_utf8_lossy(&chunk));
                 while let Some(end) = buf.find("\n\n") {
                     let block: String = buf.drain(..end + 2).collect();
+                    if !block.contains("event: command") && !block.contains("event:command") {
+                        continue;
+                    }
                     if let Some(data) = block.lines().find_map(|l| l.strip_prefix("data:")) {
                         let v: serde_json::Value =
                             serde_json::from_str(data.trim()).unwrap_or_default();
@@ -136,47 +224,56 @@ async fn main() {
             delays
         }));
     }
-    // Every client's stream is open once the broadcast counts it.
     let t0 = Instant::now();
-    while running.events.receiver_count() < CLIENTS + 1 && t0.elapsed() < Duration::from_secs(20) {
+    while running.sse.receiver_count() < s.sse && t0.elapsed() < Duration::from_secs(30) {
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
+    // Let the subscriptions reach the router before publishing.
+    for (ws, _) in &workstations {
+        let _ = ws.info().zid().await;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    zdelays.lock().unwrap().clear();
 
-    // Publish: every robot at RATE_HZ.
-    let start = Instant::now();
-    let mut tick = tokio::time::interval(Duration::from_millis(1000 / RATE_HZ));
-    for k in 0..RATE_HZ * SECONDS {
+    // Publish: contacts at CONTACT_HZ from every robot; each robot's command
+    // once a second, the robots spread over the second.
+    let mut tick = tokio::time::interval(Duration::from_millis(1000 / CONTACT_HZ));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    for k in 0..CONTACT_HZ * SECONDS {
         tick.tick().await;
-        for (id, p) in &publishers {
-            let e = CommandEvent {
-                header: Header::new(id, k + 1, now_s()),
-                command: Command::FollowLeft,
-                cause: None,
-                force_n: 2.0,
-                force_rate_n_per_s: 10.0,
-                direction: Some([-1.0, 0.0, 0.0]),
-                speed_mps: Some(0.03),
-                start_m: None,
-                stroke_length_m: None,
-            };
-            p.put(msg::encode(&e)).await.unwrap();
+        for (r, (id, contacts, commands)) in publishers.iter().enumerate() {
+            contacts
+                .put(msg::encode(&contact(id, k + 1)))
+                .await
+                .unwrap();
+            if (k as usize + r * CONTACT_HZ as usize / s.robots) % CONTACT_HZ as usize == 0 {
+                let e = CommandEvent {
+                    header: Header::new(id, k / CONTACT_HZ + 1, now_s()),
+                    command: Command::MoveLeft,
+                    cause: None,
+                    force_n: 2.0,
+                    force_rate_n_per_s: 10.0,
+                    direction: None,
+                    speed_mps: None,
+                    start_m: None,
+                    stroke_length_m: Some(0.05),
+                };
+                commands.put(msg::encode(&e)).await.unwrap();
+            }
         }
     }
-    let mut all = Vec::with_capacity(expected * CLIENTS);
-    let mut short = 0;
+    let mut all = Vec::with_capacity(expected * s.sse);
     for c in clients {
-        let d = c.await.unwrap();
-        short += usize::from(d.len() < expected);
-        all.extend(d);
+        all.extend(c.await.unwrap());
     }
-    let publish_s = start.elapsed().as_secs_f64();
+    let zall = std::mem::take(&mut *zdelays.lock().unwrap());
 
-    // REST state queries per second, 8 concurrent clients for 3 s.
-    let until = Instant::now() + Duration::from_secs(3);
+    // REST state queries per second, 8 concurrent clients for 2 s.
+    let until = Instant::now() + Duration::from_secs(2);
     let mut workers = Vec::new();
     for w in 0..8 {
         let http = http.clone();
-        let url = format!("{base}/api/v1/robots/r{}", w % ROBOTS);
+        let url = format!("{base}/api/v1/robots/r{}", w % s.robots);
         workers.push(tokio::spawn(async move {
             let mut n = 0u64;
             while Instant::now() < until {
@@ -193,29 +290,88 @@ async fn main() {
         queries += w.await.unwrap();
     }
     drop(tokens);
+    for (ws, sub) in workstations {
+        drop(sub);
+        ws.close().await.unwrap();
+    }
+    robots.close().await.unwrap();
     let _ = stop_tx.send(());
     let _ = gw.await;
+    router.close().await.unwrap();
     let _ = std::fs::remove_dir_all(&dir);
+    Figures {
+        sse: summary(all, expected * s.sse),
+        zenoh: summary(zall, expected * s.zenoh),
+        rest_qps: queries as f64 / 2.0,
+    }
+}
 
-    let ms = |x: f64| x * 1e3;
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        return;
+    }
+    let mut setups = vec![
+        Setup {
+            robots: 10,
+            sse: 10,
+            zenoh: 10,
+        },
+        Setup {
+            robots: 100,
+            sse: 10,
+            zenoh: 10,
+        },
+        Setup {
+            robots: 10,
+            sse: 1000,
+            zenoh: 100,
+        },
+        Setup {
+            robots: 100,
+            sse: 100,
+            zenoh: 100,
+        },
+        Setup {
+            robots: 100,
+            sse: 1000,
+            zenoh: 100,
+        },
+    ];
+    if let Ok(only) = std::env::var("FANOUT_ONLY") {
+        let n: Vec<usize> = only.split('x').map(|v| v.parse().unwrap()).collect();
+        setups = vec![Setup {
+            robots: n[0],
+            sse: n[1],
+            zenoh: n[2],
+        }];
+    }
     println!(
-        "gateway fan-out: {ROBOTS} robots x {RATE_HZ} Hz for {SECONDS} s ({publish_s:.1} s), {CLIENTS} SSE clients"
-    );
-    println!("| what | figure |");
-    println!("|---|---|");
-    println!(
-        "| deliveries | {} of {} ({short} clients short) |",
-        all.len(),
-        expected * CLIENTS
+        "gateway fan-out: robots stream contacts at {CONTACT_HZ} Hz and a command each second for {SECONDS} s; {} cores",
+        std::thread::available_parallelism().map_or(0, |n| n.get())
     );
     println!(
-        "| robot event -> SSE client, p50 / p99 / max | {:.2} / {:.2} / {:.2} ms |",
-        ms(percentile(&mut all, 0.5)),
-        ms(percentile(&mut all, 0.99)),
-        ms(percentile(&mut all, 1.0))
+        "| robots | SSE clients | Zenoh subscribers | command -> SSE p50 / p99 / max (delivered) | command -> Zenoh p50 / p99 / max (delivered) | REST q/s |"
     );
-    println!(
-        "| REST state queries, 8 clients | {:.0} /s |",
-        queries as f64 / 3.0
-    );
+    println!("|---|---|---|---|---|---|");
+    for s in setups {
+        let f = measure(s).await;
+        println!(
+            "| {} | {} | {} | {:.2} / {:.2} / {:.2} ms ({} of {}) | {:.2} / {:.2} / {:.2} ms ({} of {}) | {:.0} |",
+            s.robots,
+            s.sse,
+            s.zenoh,
+            f.sse.2,
+            f.sse.3,
+            f.sse.4,
+            f.sse.0,
+            f.sse.1,
+            f.zenoh.2,
+            f.zenoh.3,
+            f.zenoh.4,
+            f.zenoh.0,
+            f.zenoh.1,
+            f.rest_qps
+        );
+    }
 }

@@ -63,10 +63,16 @@ impl History {
 
     /// Stores an event and returns it with its id.
     pub fn append(&self, e: &HistoryEvent) -> Result<StoredEvent, HistoryError> {
-        self.db.execute(
-            "INSERT INTO events (t_s, robot, kind, detail) VALUES (?1, ?2, ?3, ?4)",
-            params![e.t_s, e.robot, e.kind.as_str(), e.detail.to_string()],
-        )?;
+        self.db
+            .prepare_cached(
+                "INSERT INTO events (t_s, robot, kind, detail) VALUES (?1, ?2, ?3, ?4)",
+            )?
+            .execute(params![
+                e.t_s,
+                e.robot,
+                e.kind.as_str(),
+                e.detail.to_string()
+            ])?;
         Ok(StoredEvent {
             id: self.db.last_insert_rowid(),
             robot: e.robot.clone(),

@@ -82,6 +82,35 @@ pub struct AppState {
     pub store: Arc<Mutex<crate::store::ConfigStore>>,
     /// Every robot's live view, decimated; lagging clients skip.
     pub live: broadcast::Sender<crate::live::LiveMsg>,
+    /// The history events again, each serialized once for every stream
+    /// client (with a thousand clients, serializing per client was the
+    /// event stream's largest cost).
+    pub sse: broadcast::Sender<SseItem>,
+}
+
+/// A history event ready for the event stream.
+#[derive(Debug, Clone)]
+pub struct SseItem {
+    pub id: i64,
+    pub kind: Arc<str>,
+    pub json: Arc<str>,
+}
+
+impl SseItem {
+    pub fn new(e: &StoredEvent) -> SseItem {
+        SseItem {
+            id: e.id,
+            kind: e.kind.as_str().into(),
+            json: serde_json::to_string(e).unwrap_or_default().into(),
+        }
+    }
+
+    fn event(&self) -> Event {
+        Event::default()
+            .id(self.id.to_string())
+            .event(&*self.kind)
+            .data(&*self.json)
+    }
 }
 
 /// The one error type of the API, rendered as `application/problem+json`.
@@ -357,6 +386,7 @@ pub fn record(s: &AppState, e: &crate::robots::HistoryEvent) {
         .and_then(|h| h.append(e).map_err(|e| e.to_string()));
     match stored {
         Ok(stored) => {
+            let _ = s.sse.send(SseItem::new(&stored));
             let _ = s.events.send(stored);
         }
         Err(err) => tracing::error!("recording an event: {err}"),
@@ -488,17 +518,14 @@ async fn events(
 }
 
 fn sse_event(e: &StoredEvent) -> Event {
-    Event::default()
-        .id(e.id.to_string())
-        .event(e.kind.as_str())
-        .data(serde_json::to_string(e).unwrap_or_default())
+    SseItem::new(e).event()
 }
 
 #[utoipa::path(get, path = "/api/v1/events/stream", params(("Last-Event-ID" = Option<i64>, Header, description = "resume after this event id")), responses((status = 200, description = "text/event-stream of events; `id:` is the event id, `event:` its kind")))]
 async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Response, ApiError> {
     // Subscribe first, then read the backlog: nothing falls in between; the
     // live part skips what the backlog already gave.
-    let live = BroadcastStream::new(s.events.subscribe());
+    let live = BroadcastStream::new(s.sse.subscribe());
     let after = headers
         .get("last-event-id")
         .and_then(|v| v.to_str().ok())
@@ -523,7 +550,7 @@ async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Respons
             .map(|e| Some(Ok::<_, Infallible>(sse_event(&e)))),
     );
     let live = live.filter_map(move |r| match r {
-        Ok(e) if e.id > last => Some(Some(Ok(sse_event(&e)))),
+        Ok(e) if e.id > last => Some(Some(Ok(e.event()))),
         Ok(_) => None,
         // A client that fell behind by more than the buffer is told so.
         Err(_) => Some(Some(Ok(Event::default().event("lagged").data("{}")))),
@@ -572,7 +599,7 @@ async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
         "# HELP haptic_robots Robots known to the gateway.\n# TYPE haptic_robots gauge\nhaptic_robots {total}\n\
          # HELP haptic_robots_online Robots whose node is online.\n# TYPE haptic_robots_online gauge\nhaptic_robots_online {online}\n\
          # HELP haptic_event_stream_clients Live event stream clients.\n# TYPE haptic_event_stream_clients gauge\nhaptic_event_stream_clients {}\n",
-        s.events.receiver_count()
+        s.sse.receiver_count()
     );
     Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body).into_response())
 }

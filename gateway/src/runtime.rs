@@ -51,6 +51,9 @@ pub struct Running {
     pub book: Arc<Mutex<RobotBook>>,
     /// Every history event, as it is stored.
     pub events: broadcast::Sender<StoredEvent>,
+    /// The same, serialized, as the event stream's clients receive them
+    /// (its receiver count is the number of stream clients).
+    pub sse: broadcast::Sender<crate::http::SseItem>,
 }
 
 #[derive(Debug)]
@@ -76,6 +79,7 @@ pub async fn run(
         opts.config.goal_speed_mps,
     )));
     let (events, _) = broadcast::channel::<StoredEvent>(4096);
+    let (sse, _) = broadcast::channel::<crate::http::SseItem>(4096);
     // About 2 s of 10 robots' live views: a browser further behind skips.
     let (live, _) = broadcast::channel::<crate::live::LiveMsg>(1024);
     let history = History::open(std::path::Path::new(&opts.config.history.database))?;
@@ -114,6 +118,7 @@ pub async fn run(
         outbound: outbound_tx,
         token: token.map(Into::into),
         live: live.clone(),
+        sse: sse.clone(),
     };
     let bind_err = |source| GatewayError::Bind {
         addr: opts.config.http.listen.clone(),
@@ -267,6 +272,7 @@ pub async fn run(
             http_addr,
             book: book.clone(),
             events: events.clone(),
+            sse: sse.clone(),
         });
     }
 

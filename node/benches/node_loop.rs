@@ -43,7 +43,11 @@ fn free_port() -> u16 {
 /// A router listening on `port` (`connect` None), or a client of it.
 fn config(connect: Option<u16>, listen: Option<u16>) -> zenoh::Config {
     let mut c = zenoh::Config::default();
-    let mode = if connect.is_some() { "client" } else { "router" };
+    let mode = if connect.is_some() {
+        "client"
+    } else {
+        "router"
+    };
     c.insert_json5("mode", &format!("\"{mode}\"")).unwrap();
     c.insert_json5("scouting/multicast/enabled", "false")
         .unwrap();
