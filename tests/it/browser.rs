@@ -41,7 +41,7 @@ impl Driver {
             assert!(
                 std::path::Path::new(path).exists(),
                 "{path} ({what}) is missing: the browser test needs it; install with \
-                 `apt-get install chromium chromium-driver` (Debian; .ci/run does it)"
+                 `tests/setup.sh` (Debian: apt-get install chromium chromium-driver; the README test command runs it)"
             );
         }
         // A free loopback port for the driver.

@@ -103,12 +103,12 @@ pub fn bin(name: &str) -> PathBuf {
 }
 
 /// The Python with the official Zenoh client, made by
-/// `tests/python/setup.sh` (the test command in README.md runs it).
+/// `tests/setup.sh` (the test command in README.md runs it).
 pub fn python() -> PathBuf {
     let path = root().join("target/pyenv/bin/python");
     assert!(
         path.exists(),
-        "{} is missing: run tests/python/setup.sh first (README.md's test command does)",
+        "{} is missing: run tests/setup.sh first (README.md's test command does)",
         path.display()
     );
     path
