@@ -500,13 +500,22 @@ async fn the_live_stream_keeps_a_slaps_spike_and_the_dashboard_is_served() {
     // The 12 ms slap is seen in the 50 Hz windows (the node's 100 Hz
     // telemetry samples it at least once above 2 N), and its command carries
     // the recognizer's own rate; either may come first.
-    let (mut spike, mut stop) = (None, None);
+    // Contacts and wrenches reach the gateway on two subscriptions, so the
+    // peak force and the peak rate may land in neighbouring windows.
+    let (mut spike, mut steep, mut stop) = (None, None, None);
     timeout(WAIT, async {
-        while spike.is_none() || stop.is_none() {
+        while spike.is_none() || steep.is_none() || stop.is_none() {
             let e = live.next().await.expect("the live stream ended");
             let d: Value = serde_json::from_str(&e.data).unwrap();
             match e.event.as_deref() {
-                Some("sample") if d["peak_force_n"].as_f64().unwrap() > 2.0 => spike = Some(d),
+                Some("sample") => {
+                    if d["peak_force_n"].as_f64().unwrap() > 2.0 {
+                        spike = Some(d.clone());
+                    }
+                    if d["peak_rate_n_per_s"].as_f64().unwrap() > 100.0 {
+                        steep = Some(d);
+                    }
+                }
                 Some("command") if d["command"] == "emergency_stop" => stop = Some(d),
                 _ => {}
             }
@@ -514,11 +523,6 @@ async fn the_live_stream_keeps_a_slaps_spike_and_the_dashboard_is_served() {
     })
     .await
     .expect("the slap on the live stream");
-    let spike = spike.unwrap();
-    assert!(
-        spike["peak_rate_n_per_s"].as_f64().unwrap() > 100.0,
-        "{spike}"
-    );
     let stop = stop.unwrap();
     assert!(
         stop["force_rate_n_per_s"].as_f64().unwrap() > 400.0,

@@ -476,6 +476,20 @@ impl System {
         }
     }
 
+    /// Waits until the gateway's view of `robot` satisfies `pick` (it
+    /// follows the robot's published state).
+    async fn rest_until(&self, robot: &str, pick: impl Fn(&Value) -> bool) -> Value {
+        let deadline = Instant::now() + WAIT;
+        loop {
+            let v = self.robot(robot).await;
+            if pick(&v) {
+                return v;
+            }
+            assert!(Instant::now() < deadline, "{robot} at the gateway: {v}");
+            self.zws.state_until(robot, |_| true).await;
+        }
+    }
+
     async fn touch(&self, robot: &str, body: Value) {
         let (status, b) = post(
             &self.http,
@@ -553,8 +567,8 @@ async fn two_robots_two_workstations_one_story() {
         z.at - t0,
         h.at - t0
     );
-    let b = sys.robot("arm-b").await;
-    assert_eq!(b["state"]["motion"], "halted", "{b}");
+    sys.rest_until("arm-b", |r| r["state"]["motion"] == "halted")
+        .await;
     reset(&sys.http, &sys.gw, "arm-b").await;
     sys.both("B's emergency cleared", |s| {
         s.robot == "arm-b" && s.kind == "emergency" && s.what == "cleared"

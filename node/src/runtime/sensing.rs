@@ -264,15 +264,18 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
             }
         }
         // Hand out the events: safety ones at once, always; telemetry in
-        // batches, if there is room.
+        // batches, if there is room -- and at once too in a tick with a
+        // safety event, so that the state that goes with it is not late.
+        let mut urgent = false;
         for e in events.drain(..) {
             if e.is_telemetry() {
                 telemetry.push(e);
             } else {
+                urgent = true;
                 let _ = io.safety.send(e);
             }
         }
-        if k % batch_ticks == 0 && !telemetry.is_empty() {
+        if (urgent || k % batch_ticks == 0) && !telemetry.is_empty() {
             let _ = io.telemetry.try_send(std::mem::take(&mut telemetry));
         }
         k += 1;
