@@ -149,7 +149,11 @@ fn run(cli: Cli) -> Result<()> {
             let stdout = std::io::stdout().lock();
             let out = BufWriter::with_capacity(1 << 16, stdout);
             let stats = if trace == Path::new("-") {
-                haptic_node::replay::replay(setup, std::io::stdin().lock(), out)
+                haptic_node::replay::replay(
+                    setup,
+                    BufReader::with_capacity(1 << 16, std::io::stdin()),
+                    out,
+                )
             } else {
                 let file = File::open(&trace)
                     .with_context(|| format!("cannot open {}", trace.display()))?;

@@ -239,8 +239,17 @@ fn describe(r: Rejection) -> (&'static str, String) {
     }
 }
 
+/// Rows handed from the reading thread to the processing one at a time.
+const BATCH_ROWS: usize = 4096;
+
 /// Replays a trace: reads samples from `input`, writes JSON lines to `output`.
-pub fn replay<R: BufRead, W: Write>(
+///
+/// Two threads: one reads and parses the CSV (a quarter of the work), the
+/// caller's runs the pipeline and writes the lines, in batches of rows, so
+/// a two-core machine does both at once (issue 7). The output is the same
+/// as one thread would write; an error in the trace stops the replay after
+/// every line before it has been written, as it would then.
+pub fn replay<R: BufRead + Send, W: Write>(
     setup: NodeSetup,
     input: R,
     mut output: W,
@@ -249,29 +258,84 @@ pub fn replay<R: BufRead, W: Write>(
     let mut pipeline = Pipeline::new(setup);
     let channels = pipeline.channels();
     let mut reader = TraceReader::new(input, channels, six_axis)?;
-    let mut readings = vec![0.0; channels];
     let motion = Motion::at_rest();
     let mut stats = ReplayStats::default();
-    while let Some(t) = reader.next_sample(&mut readings)? {
-        let out = pipeline.process(t, &readings, &motion);
-        stats.samples += 1;
-        if out.step.phase.is_some() {
-            stats.contact_samples += 1;
+    let width = channels + 1;
+    // Batches of rows (t, readings...) one way, emptied buffers back.
+    let (rows_tx, rows_rx) = std::sync::mpsc::sync_channel::<Result<Vec<f64>, TraceError>>(4);
+    let (back_tx, back_rx) = std::sync::mpsc::channel::<Vec<f64>>();
+    std::thread::scope(|scope| {
+        scope.spawn(move || {
+            let mut readings = vec![0.0; channels];
+            loop {
+                let mut batch = back_rx
+                    .try_recv()
+                    .unwrap_or_else(|_| Vec::with_capacity(BATCH_ROWS * width));
+                batch.clear();
+                let mut end = false;
+                while batch.len() < BATCH_ROWS * width {
+                    match reader.next_sample(&mut readings) {
+                        Ok(Some(t)) => {
+                            batch.push(t);
+                            batch.extend_from_slice(&readings);
+                        }
+                        Ok(None) => {
+                            end = true;
+                            break;
+                        }
+                        Err(e) => {
+                            let _ = rows_tx.send(Ok(batch));
+                            let _ = rows_tx.send(Err(e));
+                            return;
+                        }
+                    }
+                }
+                if rows_tx.send(Ok(batch)).is_err() || end {
+                    return;
+                }
+            }
+        });
+        for batch in rows_rx {
+            let batch = batch?;
+            for row in batch.chunks_exact(width) {
+                let (t, readings) = (row[0], &row[1..]);
+                let out = pipeline.process(t, readings, &motion);
+                stats.samples += 1;
+                if out.step.phase.is_some() {
+                    stats.contact_samples += 1;
+                }
+                if out.step.command.is_some() {
+                    stats.commands += 1;
+                }
+                for line in lines(t, &out, &pipeline) {
+                    write_line(&mut output, &line).map_err(ReplayError::Output)?;
+                }
+            }
+            let _ = back_tx.send(batch);
         }
-        if out.step.command.is_some() {
-            stats.commands += 1;
-        }
-        for line in lines(t, &out, &pipeline) {
-            write_line(&mut output, &line).map_err(ReplayError::Output)?;
-        }
-    }
-    output.flush().map_err(ReplayError::Output)?;
-    Ok(stats)
+        output.flush().map_err(ReplayError::Output)?;
+        Ok(stats)
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Past the first batches of rows, an error still names its line.
+    #[test]
+    fn a_bad_row_far_into_a_trace_names_its_line() {
+        let setup = crate::config::NodeConfig::default().validate().unwrap();
+        let mut csv = crate::trace::header(9, false);
+        csv.push('\n');
+        for k in 0..3 * BATCH_ROWS {
+            csv.push_str(&format!("{:.3},0,0,-1,0,0,-1,0,0,-1\n", k as f64 * 0.001));
+        }
+        csv.push_str("99.0,0,0,oops,0,0,-1,0,0,-1\n");
+        let err = replay(setup, csv.as_bytes(), Vec::new()).unwrap_err();
+        let want = format!("line {}:", 3 * BATCH_ROWS + 2);
+        assert!(err.to_string().starts_with(&want), "{err}");
+    }
 
     /// The hand-written contact lines are the JSON serde writes.
     #[test]
