@@ -146,8 +146,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Replay { trace, config } => {
             let (_, setup) = load(&config)?;
-            let stdout = std::io::stdout().lock();
-            let out = BufWriter::with_capacity(1 << 16, stdout);
+            let out = BufWriter::with_capacity(1 << 16, std::io::stdout());
             let stats = if trace == Path::new("-") {
                 haptic_node::replay::replay(
                     setup,

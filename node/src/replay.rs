@@ -119,49 +119,75 @@ pub fn lines<'a>(t: f64, out: &Output, pipeline: &'a Pipeline) -> impl Iterator<
     contact.into_iter().chain(command).chain(rejected)
 }
 
-/// Writes one line and its newline. Contact lines, one per touched sample,
-/// are written by hand (the same JSON serde would write, without its
-/// per-field machinery: the replay's largest cost after float parsing);
-/// the rare others through serde.
-pub fn write_line<W: Write>(out: &mut W, line: &Line<'_>) -> std::io::Result<()> {
-    let Line::Contact {
-        t,
-        phase,
-        position,
-        sigma_m,
-        force,
-        force_n,
-        face,
-        flags,
-        follow_speed_mps,
-    } = line
-    else {
-        serde_json::to_writer(&mut *out, line)?;
-        return out.write_all(b"\n");
-    };
-    let num = &mut zmij::Buffer::new();
+/// A contact line with everything it needs owned, for the writing thread:
+/// the surface by index (names are the writer's), the flags as a bit set.
+#[derive(Debug, Clone, Copy)]
+pub struct ContactRec {
+    pub t: f64,
+    pub phase: ContactPhase,
+    pub position: Option<[f64; 3]>,
+    pub sigma_m: Option<[f64; 3]>,
+    pub force: [f64; 3],
+    pub force_n: f64,
+    pub face: Option<usize>,
+    pub flags: crate::contact::Flags,
+    pub follow_speed_mps: Option<f64>,
+}
+
+impl ContactRec {
+    fn of(t: f64, phase: ContactPhase, out: &Output) -> ContactRec {
+        let located = out.contact.located;
+        ContactRec {
+            t,
+            phase,
+            position: located.map(|l| l.position.into()),
+            sigma_m: located.map(|l| l.sigma.into()),
+            force: out.contact.force.into(),
+            force_n: out.contact.force.norm(),
+            face: located.map(|l| l.surface),
+            flags: out.contact.flags,
+            follow_speed_mps: out.step.follow_speed_mps,
+        }
+    }
+}
+
+/// What the writing thread writes: contact lines (one per touched sample)
+/// are formatted there, by hand; the rare others arrive as bytes.
+enum Rec {
+    Contact(ContactRec),
+    Bytes(Vec<u8>),
+}
+
+/// Writes a contact line and its newline: the same JSON serde writes for
+/// [`Line::Contact`] (a test checks it), without its per-field machinery.
+pub fn write_contact<W: Write>(
+    out: &mut W,
+    num: &mut zmij::Buffer,
+    c: &ContactRec,
+    faces: &[String],
+) -> std::io::Result<()> {
     out.write_all(b"{\"type\":\"contact\",\"t\":")?;
-    number(out, num, *t)?;
-    out.write_all(match phase {
+    number(out, num, c.t)?;
+    out.write_all(match c.phase {
         ContactPhase::Start => b",\"phase\":\"start\",\"position\":",
         ContactPhase::Update => b",\"phase\":\"update\",\"position\":",
         ContactPhase::End => b",\"phase\":\"end\",\"position\":",
     })?;
-    vec3(out, num, position.as_ref())?;
+    vec3(out, num, c.position.as_ref())?;
     out.write_all(b",\"sigma_m\":")?;
-    vec3(out, num, sigma_m.as_ref())?;
+    vec3(out, num, c.sigma_m.as_ref())?;
     out.write_all(b",\"force\":")?;
-    vec3(out, num, Some(force))?;
+    vec3(out, num, Some(&c.force))?;
     out.write_all(b",\"force_n\":")?;
-    number(out, num, *force_n)?;
+    number(out, num, c.force_n)?;
     out.write_all(b",\"face\":")?;
-    match face {
+    match c.face.and_then(|i| faces.get(i)) {
         // Surface names come from the configuration: escaped by serde.
         Some(name) => serde_json::to_writer(&mut *out, name)?,
         None => out.write_all(b"null")?,
     }
     out.write_all(b",\"flags\":[")?;
-    for (i, flag) in flags.iter().enumerate() {
+    for (i, flag) in c.flags.iter().enumerate() {
         if i > 0 {
             out.write_all(b",")?;
         }
@@ -173,9 +199,9 @@ pub fn write_line<W: Write>(out: &mut W, line: &Line<'_>) -> std::io::Result<()>
         })?;
     }
     out.write_all(b"]")?;
-    if let Some(v) = follow_speed_mps {
+    if let Some(v) = c.follow_speed_mps {
         out.write_all(b",\"follow_speed_mps\":")?;
-        number(out, num, *v)?;
+        number(out, num, v)?;
     }
     out.write_all(b"}\n")
 }
@@ -244,12 +270,13 @@ const BATCH_ROWS: usize = 4096;
 
 /// Replays a trace: reads samples from `input`, writes JSON lines to `output`.
 ///
-/// Two threads: one reads and parses the CSV (a quarter of the work), the
-/// caller's runs the pipeline and writes the lines, in batches of rows, so
-/// a two-core machine does both at once (issue 7). The output is the same
-/// as one thread would write; an error in the trace stops the replay after
-/// every line before it has been written, as it would then.
-pub fn replay<R: BufRead + Send, W: Write>(
+/// Three threads in a row, handing batches of 4096 rows on: one reads and
+/// parses the CSV, the caller's runs the pipeline, one formats and writes
+/// the lines -- each about a third of the work, so a two-core machine keeps
+/// both cores busy (issue 7). The output is what one thread would write; an
+/// error in the trace stops the replay once every line before it has been
+/// written.
+pub fn replay<R: BufRead + Send, W: Write + Send>(
     setup: NodeSetup,
     input: R,
     mut output: W,
@@ -257,21 +284,24 @@ pub fn replay<R: BufRead + Send, W: Write>(
     let six_axis = matches!(setup.solver.layout(), SensorLayout::SixAxis { .. });
     let mut pipeline = Pipeline::new(setup);
     let channels = pipeline.channels();
+    let faces: Vec<String> = pipeline
+        .estimator()
+        .shell()
+        .surfaces()
+        .iter()
+        .map(|s| s.name.clone())
+        .collect();
     let mut reader = TraceReader::new(input, channels, six_axis)?;
     let motion = Motion::at_rest();
     let mut stats = ReplayStats::default();
     let width = channels + 1;
-    // Batches of rows (t, readings...) one way, emptied buffers back.
     let (rows_tx, rows_rx) = std::sync::mpsc::sync_channel::<Result<Vec<f64>, TraceError>>(4);
-    let (back_tx, back_rx) = std::sync::mpsc::channel::<Vec<f64>>();
+    let (recs_tx, recs_rx) = std::sync::mpsc::sync_channel::<Vec<Rec>>(4);
     std::thread::scope(|scope| {
         scope.spawn(move || {
             let mut readings = vec![0.0; channels];
             loop {
-                let mut batch = back_rx
-                    .try_recv()
-                    .unwrap_or_else(|_| Vec::with_capacity(BATCH_ROWS * width));
-                batch.clear();
+                let mut batch = Vec::with_capacity(BATCH_ROWS * width);
                 let mut end = false;
                 while batch.len() < BATCH_ROWS * width {
                     match reader.next_sample(&mut readings) {
@@ -295,25 +325,57 @@ pub fn replay<R: BufRead + Send, W: Write>(
                 }
             }
         });
-        for batch in rows_rx {
-            let batch = batch?;
-            for row in batch.chunks_exact(width) {
-                let (t, readings) = (row[0], &row[1..]);
-                let out = pipeline.process(t, readings, &motion);
-                stats.samples += 1;
-                if out.step.phase.is_some() {
-                    stats.contact_samples += 1;
-                }
-                if out.step.command.is_some() {
-                    stats.commands += 1;
-                }
-                for line in lines(t, &out, &pipeline) {
-                    write_line(&mut output, &line).map_err(ReplayError::Output)?;
+        let writer = scope.spawn(move || -> std::io::Result<()> {
+            let num = &mut zmij::Buffer::new();
+            for batch in recs_rx {
+                for rec in &batch {
+                    match rec {
+                        Rec::Contact(c) => write_contact(&mut output, num, c, &faces)?,
+                        Rec::Bytes(b) => output.write_all(b)?,
+                    }
                 }
             }
-            let _ = back_tx.send(batch);
-        }
-        output.flush().map_err(ReplayError::Output)?;
+            output.flush()
+        });
+        let mut process = || -> Result<(), ReplayError> {
+            for batch in &rows_rx {
+                let batch = batch?;
+                let mut recs = Vec::with_capacity(BATCH_ROWS);
+                for row in batch.chunks_exact(width) {
+                    let (t, readings) = (row[0], &row[1..]);
+                    let out = pipeline.process(t, readings, &motion);
+                    stats.samples += 1;
+                    if let Some(phase) = out.step.phase {
+                        stats.contact_samples += 1;
+                        recs.push(Rec::Contact(ContactRec::of(t, phase, &out)));
+                    }
+                    if out.step.command.is_some() {
+                        stats.commands += 1;
+                    }
+                    // The contact line (first, if any) is the writer's.
+                    let skip = usize::from(out.step.phase.is_some());
+                    for line in lines(t, &out, &pipeline).skip(skip) {
+                        let mut bytes =
+                            serde_json::to_vec(&line).map_err(|e| ReplayError::Output(e.into()))?;
+                        bytes.push(b'\n');
+                        recs.push(Rec::Bytes(bytes));
+                    }
+                }
+                if recs_tx.send(recs).is_err() {
+                    // The writer stopped: its error is reported below.
+                    break;
+                }
+            }
+            Ok(())
+        };
+        let processed = process();
+        drop(recs_tx);
+        drop(rows_rx);
+        let written = writer
+            .join()
+            .unwrap_or_else(|_| Err(std::io::Error::other("the writing thread panicked")));
+        written.map_err(ReplayError::Output)?;
+        processed?;
         Ok(stats)
     })
 }
@@ -340,35 +402,36 @@ mod tests {
     /// The hand-written contact lines are the JSON serde writes.
     #[test]
     fn contact_lines_are_what_serde_would_write() {
+        let faces = vec!["right".to_owned(), "odd \"name\"\n".to_owned()];
+        let all = [
+            ContactFlag::OffShell,
+            ContactFlag::Weak,
+            ContactFlag::MultiContact,
+            ContactFlag::Untouchable,
+        ];
         let cases = [
             (
                 ContactPhase::Start,
                 Some([0.1, -0.0076, 0.0467]),
-                Some("right"),
-                vec![],
+                Some(0),
+                0..0,
                 None,
             ),
-            (
-                ContactPhase::Update,
-                None,
-                None,
-                vec![ContactFlag::Weak],
-                Some(0.035),
-            ),
+            (ContactPhase::Update, None, None, 1..2, Some(0.035)),
             (
                 ContactPhase::End,
                 Some([1e-9, -0.0, 123456.789]),
-                Some("odd \"name\"\n"),
-                vec![
-                    ContactFlag::OffShell,
-                    ContactFlag::MultiContact,
-                    ContactFlag::Untouchable,
-                ],
+                Some(1),
+                0..4,
                 Some(0.0),
             ),
         ];
-        for (phase, position, face, flags, follow_speed_mps) in cases {
-            let line = Line::Contact {
+        for (phase, position, face, flag_range, follow_speed_mps) in cases {
+            let mut flags = crate::contact::Flags::default();
+            for f in &all[flag_range] {
+                flags.set(*f);
+            }
+            let rec = ContactRec {
                 t: 12.345,
                 phase,
                 position,
@@ -379,8 +442,19 @@ mod tests {
                 flags,
                 follow_speed_mps,
             };
+            let line = Line::Contact {
+                t: rec.t,
+                phase,
+                position,
+                sigma_m: rec.sigma_m,
+                force: rec.force,
+                force_n: rec.force_n,
+                face: face.map(|i| faces[i].as_str()),
+                flags: flags.iter().collect(),
+                follow_speed_mps,
+            };
             let mut ours = Vec::new();
-            write_line(&mut ours, &line).unwrap();
+            write_contact(&mut ours, &mut zmij::Buffer::new(), &rec, &faces).unwrap();
             let mut theirs = serde_json::to_vec(&line).unwrap();
             theirs.push(b'\n');
             assert_eq!(
