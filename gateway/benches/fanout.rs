@@ -10,8 +10,9 @@
 //! to its arrival at every SSE client (through the gateway: decode, book,
 //! SQLite, broadcast) and at every Zenoh subscriber (through the router),
 //! p50/p99/max, and how many arrived; then REST state queries per second.
-//! The clients parse what they receive in this same process, so the figures
-//! include their cost on the same two cores. Prints one table.
+//! The SSE clients run in a second process (this binary, re-run) and parse
+//! what they receive there; the Zenoh workstations are sessions in this
+//! one; all share the same two cores. Prints one table.
 //!
 //! `FANOUT_ONLY=<robots>x<sse>x<zenoh>` runs one configuration.
 
@@ -189,41 +190,13 @@ async fn measure(s: Setup) -> Figures {
 
     // SSE clients.
     let http = reqwest::Client::new();
-    let mut clients = Vec::new();
-    for _ in 0..s.sse {
-        let mut resp = http
-            .get(format!("{base}/api/v1/events/stream"))
-            .send()
-            .await
-            .unwrap();
-        clients.push(tokio::spawn(async move {
-            let mut delays = Vec::with_capacity(expected);
-            let mut buf = String::new();
-            while delays.len() < expected {
-                let chunk = match tokio::time::timeout(Duration::from_secs(10), resp.chunk()).await
-                {
-                    Ok(Ok(Some(c))) => c,
-                    _ => break,
-                };
-                let received = now_s();
-                buf.push_str(&String::from_utf8_lossy(&chunk));
-                while let Some(end) = buf.find("\n\n") {
-                    let block: String = buf.drain(..end + 2).collect();
-                    if !block.contains("event: command") && !block.contains("event:command") {
-                        continue;
-                    }
-                    if let Some(data) = block.lines().find_map(|l| l.strip_prefix("data:")) {
-                        let v: serde_json::Value =
-                            serde_json::from_str(data.trim()).unwrap_or_default();
-                        if let Some(stamp) = v["detail"]["stamp_s"].as_f64() {
-                            delays.push(received - stamp);
-                        }
-                    }
-                }
-            }
-            delays
-        }));
-    }
+    // The SSE clients run in another process (this binary, re-run), so
+    // that their parsing is not the gateway's process's work.
+    let clients = std::process::Command::new(std::env::current_exe().unwrap())
+        .env(ROLE, format!("{base} {} {expected}", s.sse))
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
     let t0 = Instant::now();
     while running.sse.receiver_count() < s.sse && t0.elapsed() < Duration::from_secs(30) {
         tokio::time::sleep(Duration::from_millis(10)).await;
@@ -262,10 +235,13 @@ async fn measure(s: Setup) -> Figures {
             }
         }
     }
-    let mut all = Vec::with_capacity(expected * s.sse);
-    for c in clients {
-        all.extend(c.await.unwrap());
-    }
+    let out = tokio::task::spawn_blocking(move || clients.wait_with_output().unwrap())
+        .await
+        .unwrap();
+    let all: Vec<f64> = String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .filter_map(|v| v.parse().ok())
+        .collect();
     let zall = std::mem::take(&mut *zdelays.lock().unwrap());
 
     // REST state queries per second, 8 concurrent clients for 2 s.
@@ -306,9 +282,72 @@ async fn measure(s: Setup) -> Figures {
     }
 }
 
+/// `SSE clients` re-run: `<base> <clients> <events each>`; prints every
+/// delay, in seconds, one per line.
+const ROLE: &str = "HAPTIC_FANOUT_CLIENTS";
+
+/// `n` clients on the event stream, each until it has `expected` commands;
+/// every delay from a command's stamp to its arrival.
+async fn sse_clients(base: &str, n: usize, expected: usize) -> Vec<f64> {
+    let http = reqwest::Client::new();
+    let mut clients = Vec::new();
+    for _ in 0..n {
+        let mut resp = http
+            .get(format!("{base}/api/v1/events/stream"))
+            .send()
+            .await
+            .unwrap();
+        clients.push(tokio::spawn(async move {
+            let mut delays = Vec::with_capacity(expected);
+            let mut buf = String::new();
+            while delays.len() < expected {
+                let chunk = match tokio::time::timeout(Duration::from_secs(10), resp.chunk()).await
+                {
+                    Ok(Ok(Some(c))) => c,
+                    _ => break,
+                };
+                let received = now_s();
+                buf.push_str(&String::from_utf8_lossy(&chunk));
+                while let Some(end) = buf.find("\n\n") {
+                    let block: String = buf.drain(..end + 2).collect();
+                    if !block.contains("event: command") && !block.contains("event:command") {
+                        continue;
+                    }
+                    if let Some(data) = block.lines().find_map(|l| l.strip_prefix("data:")) {
+                        let v: serde_json::Value =
+                            serde_json::from_str(data.trim()).unwrap_or_default();
+                        if let Some(stamp) = v["detail"]["stamp_s"].as_f64() {
+                            delays.push(received - stamp);
+                        }
+                    }
+                }
+            }
+            delays
+        }));
+    }
+    let mut all = Vec::with_capacity(n * expected);
+    for c in clients {
+        all.extend(c.await.unwrap());
+    }
+    all
+}
+
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     if std::env::args().any(|a| a == "--list") {
+        return;
+    }
+    if let Ok(role) = std::env::var(ROLE) {
+        let mut it = role.split_whitespace();
+        let base = it.next().unwrap().to_owned();
+        let n: usize = it.next().unwrap().parse().unwrap();
+        let expected: usize = it.next().unwrap().parse().unwrap();
+        let delays = sse_clients(&base, n, expected).await;
+        let mut out = String::with_capacity(delays.len() * 12);
+        for d in delays {
+            out.push_str(&format!("{d}\n"));
+        }
+        std::io::Write::write_all(&mut std::io::stdout(), out.as_bytes()).unwrap();
         return;
     }
     let mut setups = vec![
