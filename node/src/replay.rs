@@ -41,7 +41,8 @@ pub enum ReplayError {
     Output(std::io::Error),
 }
 
-/// One output line.
+/// One output line, as serde writes it. Contact lines, one per touched
+/// sample, are written by [`write_contact`] (the same JSON, a test checks).
 #[derive(Debug, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Line<'a> {
@@ -80,27 +81,11 @@ pub enum Line<'a> {
     },
 }
 
-/// The lines for one sample's output, in the order they are written.
-pub fn lines<'a>(t: f64, out: &Output, pipeline: &'a Pipeline) -> impl Iterator<Item = Line<'a>> {
+/// The sample's command and rejection lines, in the order they are written
+/// (after its contact line, which [`write_contact`] writes from a
+/// [`ContactRec`]).
+fn event_lines(t: f64, out: &Output) -> impl Iterator<Item = Line<'static>> {
     let step = &out.step;
-    let contact = step.phase.map(|phase| {
-        let located = out.contact.located;
-        Line::Contact {
-            t,
-            phase,
-            position: located.map(|l| l.position.into()),
-            sigma_m: located.map(|l| l.sigma.into()),
-            force: out.contact.force.into(),
-            force_n: out.contact.force.norm(),
-            face: located.map(|l| {
-                pipeline.estimator().shell().surfaces()[l.surface]
-                    .name
-                    .as_str()
-            }),
-            flags: out.contact.flags.iter().collect(),
-            follow_speed_mps: step.follow_speed_mps,
-        }
-    });
     let command = step.command.map(|c| Line::Command {
         t,
         command: c.command,
@@ -116,7 +101,7 @@ pub fn lines<'a>(t: f64, out: &Output, pipeline: &'a Pipeline) -> impl Iterator<
         let (reason, detail) = describe(r);
         Line::Rejected { t, reason, detail }
     });
-    contact.into_iter().chain(command).chain(rejected)
+    command.into_iter().chain(rejected)
 }
 
 /// A contact line with everything it needs owned, for the writing thread:
@@ -352,9 +337,7 @@ pub fn replay<R: BufRead + Send, W: Write + Send>(
                     if out.step.command.is_some() {
                         stats.commands += 1;
                     }
-                    // The contact line (first, if any) is the writer's.
-                    let skip = usize::from(out.step.phase.is_some());
-                    for line in lines(t, &out, &pipeline).skip(skip) {
+                    for line in event_lines(t, &out) {
                         let mut bytes =
                             serde_json::to_vec(&line).map_err(|e| ReplayError::Output(e.into()))?;
                         bytes.push(b'\n');
