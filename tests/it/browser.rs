@@ -312,9 +312,7 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     let dir = tempfile::tempdir().unwrap();
     let gw = Gateway::start(dir.path()).await;
     let h = Harness::launch("arm-1", |_| {}, None, gw.running.locators.clone()).await;
-    let states = h.subscribe(keys::state(&h.robot)).await;
-    crate::node::state_until(&states, |s| s.tared).await;
-    drop(states);
+    h.tared().await;
 
     let s = driver.session(1400, 900).await;
     s.goto(&crate::http::url(&gw, "/")).await;

@@ -87,8 +87,7 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
     let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
     event(&mut events, |e| e.kind == "presence" && e.robot == "arm-a").await;
     let status = h.subscribe(keys::goal_status(&h.robot)).await;
-    let states = h.subscribe(keys::state(&h.robot)).await;
-    crate::node::state_until(&states, |s| s.tared).await;
+    h.tared().await;
     // A workstation watching the HTTP event stream.
     let http = reqwest::Client::new();
     let mut sse = crate::http::tokio_stream_lite::SseReader::new(

@@ -207,9 +207,7 @@ async fn rest_goals_slaps_and_resets_show_on_the_stream_and_survive_a_restart() 
     let gw = Gateway::start(dir.path()).await;
     let h = Harness::launch("http-b", |_| {}, None, gw.running.locators.clone()).await;
     online(&gw, "http-b").await;
-    let states = h.subscribe(haptic_proto::keys::state(&h.robot)).await;
-    crate::node::state_until(&states, |s| s.tared).await;
-    drop(states);
+    h.tared().await;
     let c = Client::new();
     let mut sse = SseReader::new(
         c.get(url(&gw, "/api/v1/events/stream"))
@@ -469,9 +467,7 @@ async fn the_live_stream_keeps_a_slaps_spike_and_the_dashboard_is_served() {
     let gw = Gateway::start(dir.path()).await;
     let h = Harness::launch("http-live", |_| {}, None, gw.running.locators.clone()).await;
     online(&gw, "http-live").await;
-    let states = h.subscribe(haptic_proto::keys::state(&h.robot)).await;
-    crate::node::state_until(&states, |s| s.tared).await;
-    drop(states);
+    h.tared().await;
     let c = Client::new();
     let missing = c
         .get(url(&gw, "/api/v1/robots/nobody/live"))

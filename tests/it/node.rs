@@ -94,6 +94,12 @@ impl Harness {
         self.ws.declare_subscriber(key).await.unwrap()
     }
 
+    /// Waits until the node's tare has learned the sensors' bias.
+    pub async fn tared(&self) {
+        let states = self.subscribe(keys::state(&self.robot)).await;
+        state_until(&states, |s| s.tared).await;
+    }
+
     pub async fn touch(&self, touch: VirtualTouch) {
         let req = TouchRequest {
             schema: SCHEMA_VERSION,

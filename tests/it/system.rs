@@ -84,6 +84,17 @@ pub fn node(robot: &str, router: &str, extra: &[&str]) -> Proc {
     Proc::spawn(robot, "haptic-node", &args)
 }
 
+/// `http://127.0.0.1:<port>` from the `HTTP API` line that `haptic-gateway`
+/// and `haptic-demo` print once they are ready.
+async fn http_base(proc: &mut Proc) -> String {
+    let line = proc.wait_line(WAIT, |l| l.contains("HTTP API")).await;
+    line.split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap()
+        .trim_end_matches("/api/v1/robots")
+        .to_owned()
+}
+
 /// A gateway process, a client of the router, its files in `dir`.
 pub struct GatewayProc {
     pub proc: Proc,
@@ -109,13 +120,7 @@ impl GatewayProc {
             router.into(),
         ];
         let mut proc = Proc::spawn("gateway", "haptic-gateway", &args);
-        let line = proc.wait_line(WAIT, |l| l.contains("HTTP API")).await;
-        let base = line
-            .split_whitespace()
-            .find(|w| w.starts_with("http://"))
-            .unwrap()
-            .trim_end_matches("/api/v1/robots")
-            .to_owned();
+        let base = http_base(&mut proc).await;
         GatewayProc { proc, base }
     }
 
@@ -460,24 +465,15 @@ impl System {
     async fn ready(&self, robot: &str) {
         self.zws.alive(keys::robot_alive(robot)).await;
         self.zws.state_until(robot, |s| s.tared).await;
-        let deadline = Instant::now() + WAIT;
-        loop {
-            let v = get(&self.http, self.gw.url(&format!("/api/v1/robots/{robot}"))).await;
-            if v["online"] == true && v["state"]["tared"] == true {
-                return;
-            }
-            assert!(
-                Instant::now() < deadline,
-                "{robot} not ready at the gateway: {v}"
-            );
-            // The gateway's copy of the state is refreshed as the node
-            // publishes it; wait for the next one.
-            self.zws.state_until(robot, |_| true).await;
-        }
+        self.rest_until(robot, |v| {
+            v["online"] == true && v["state"]["tared"] == true
+        })
+        .await;
     }
 
-    /// Waits until the gateway's view of `robot` satisfies `pick` (it
-    /// follows the robot's published state).
+    /// Waits until the gateway's view of `robot` satisfies `pick`: its copy
+    /// of the state is refreshed as the node publishes it, so each miss
+    /// waits for the next publication.
     async fn rest_until(&self, robot: &str, pick: impl Fn(&Value) -> bool) -> Value {
         let deadline = Instant::now() + WAIT;
         loop {
@@ -834,15 +830,10 @@ async fn a_killed_gateway_stops_its_goal_by_deadman_and_the_reflex_needs_no_netw
         "{events:#?}"
     );
     // And it learns the robot's latched emergency from its state.
-    let deadline = Instant::now() + WAIT;
-    loop {
-        let a = sys.robot("arm-a").await;
-        if a["online"] == true && !a["state"]["emergency"].is_null() {
-            break;
-        }
-        assert!(Instant::now() < deadline, "{a}");
-        sys.zws.state_until("arm-a", |_| true).await;
-    }
+    sys.rest_until("arm-a", |a| {
+        a["online"] == true && !a["state"]["emergency"].is_null()
+    })
+    .await;
 }
 
 /// `n` pushes on `robot`, each waited for as a command on both workstations.
@@ -1055,13 +1046,7 @@ async fn the_demo_runs_its_tour_and_stops_on_ctrl_c() {
     .map(|s| s.to_string())
     .collect();
     let mut demo = Proc::spawn("haptic-demo", "haptic-demo", &args);
-    let api = demo.wait_line(WAIT, |l| l.contains("HTTP API")).await;
-    let base = api
-        .split_whitespace()
-        .find(|w| w.starts_with("http://"))
-        .unwrap()
-        .trim_end_matches("/api/v1/robots")
-        .to_owned();
+    let base = http_base(&mut demo).await;
     let mut outcomes = Vec::new();
     loop {
         let l = demo
