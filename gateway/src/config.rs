@@ -134,6 +134,12 @@ pub struct LevelConfig {
 /// What is wrong with a gateway configuration.
 #[derive(Debug, thiserror::Error)]
 pub enum GatewayConfigError {
+    /// The cause follows in the error's source chain.
+    #[error("cannot read {path}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("{origin}: {message}")]
     Parse { origin: String, message: String },
     #[error("{field}: {message}")]
@@ -141,6 +147,19 @@ pub enum GatewayConfigError {
 }
 
 impl GatewayConfig {
+    /// The configuration in the TOML file at `path`, or the defaults (the
+    /// paper's two territories) without one. Not validated yet.
+    pub fn load(path: Option<&std::path::Path>) -> Result<GatewayConfig, GatewayConfigError> {
+        let Some(p) = path else {
+            return Ok(GatewayConfig::default());
+        };
+        let text = std::fs::read_to_string(p).map_err(|source| GatewayConfigError::Read {
+            path: p.display().to_string(),
+            source,
+        })?;
+        GatewayConfig::from_toml(&text, &p.display().to_string())
+    }
+
     pub fn from_toml(text: &str, origin: &str) -> Result<GatewayConfig, GatewayConfigError> {
         toml::from_str(text).map_err(|e| GatewayConfigError::Parse {
             origin: origin.to_owned(),

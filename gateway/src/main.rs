@@ -40,14 +40,7 @@ fn main() -> ExitCode {
 }
 
 fn start(mut cli: Cli) -> Result<()> {
-    let mut config = match &cli.config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
-            GatewayConfig::from_toml(&text, &p.display().to_string())?
-        }
-        None => GatewayConfig::default(),
-    };
+    let mut config = GatewayConfig::load(cli.config.as_deref())?;
     if let Some(addr) = &cli.http_listen {
         config.http.listen = addr.clone();
     }

@@ -433,7 +433,8 @@ impl fmt::Display for Problem {
 /// Why a configuration could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read {path}: {source}")]
+    /// The cause follows in the error's source chain.
+    #[error("cannot read {path}")]
     Read {
         path: String,
         source: std::io::Error,

@@ -56,14 +56,7 @@ fn main() -> ExitCode {
 }
 
 fn start(cli: Cli) -> Result<()> {
-    let mut gateway = match &cli.gateway_config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
-            GatewayConfig::from_toml(&text, &p.display().to_string())?
-        }
-        None => GatewayConfig::default(),
-    };
+    let mut gateway = GatewayConfig::load(cli.gateway_config.as_deref())?;
     gateway.http.listen = cli.http_listen.clone();
     gateway.validate()?;
     let node = NodeConfig::load(cli.node_config.as_deref(), &[])?;
