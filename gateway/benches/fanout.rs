@@ -66,13 +66,17 @@ struct Setup {
     zenoh: usize,
 }
 
+type Summary = (usize, usize, f64, f64, f64);
+
 struct Figures {
-    sse: (usize, usize, f64, f64, f64),
-    zenoh: (usize, usize, f64, f64, f64),
+    sse: Summary,
+    /// The same fan-out from a bare TCP server (see `floor`).
+    floor: Summary,
+    zenoh: Summary,
     rest_qps: f64,
 }
 
-fn summary(mut d: Vec<f64>, expected: usize) -> (usize, usize, f64, f64, f64) {
+fn summary(mut d: Vec<f64>, expected: usize) -> Summary {
     let n = d.len();
     (
         n,
@@ -94,6 +98,20 @@ fn contact(robot: &str, seq: u64) -> ContactEvent {
         face: Some("right".into()),
         flags: Vec::new(),
         follow_speed_mps: Some(0.05),
+    }
+}
+
+fn command(robot: &str, seq: u64) -> CommandEvent {
+    CommandEvent {
+        header: Header::new(robot, seq, now_s()),
+        command: Command::MoveLeft,
+        cause: None,
+        force_n: 2.0,
+        force_rate_n_per_s: 10.0,
+        direction: None,
+        speed_mps: None,
+        start_m: None,
+        stroke_length_m: Some(0.05),
     }
 }
 
@@ -188,15 +206,8 @@ async fn measure(s: Setup) -> Figures {
         workstations.push((ws, sub));
     }
 
-    // SSE clients.
     let http = reqwest::Client::new();
-    // The SSE clients run in another process (this binary, re-run), so
-    // that their parsing is not the gateway's process's work.
-    let clients = std::process::Command::new(std::env::current_exe().unwrap())
-        .env(ROLE, format!("{base} {} {expected}", s.sse))
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let clients = spawn_clients(running.http_addr, s.sse, expected);
     let t0 = Instant::now();
     while running.sse.receiver_count() < s.sse && t0.elapsed() < Duration::from_secs(30) {
         tokio::time::sleep(Duration::from_millis(10)).await;
@@ -219,29 +230,13 @@ async fn measure(s: Setup) -> Figures {
                 .put(msg::encode(&contact(id, k + 1)))
                 .await
                 .unwrap();
-            if (k as usize + r * CONTACT_HZ as usize / s.robots) % CONTACT_HZ as usize == 0 {
-                let e = CommandEvent {
-                    header: Header::new(id, k / CONTACT_HZ + 1, now_s()),
-                    command: Command::MoveLeft,
-                    cause: None,
-                    force_n: 2.0,
-                    force_rate_n_per_s: 10.0,
-                    direction: None,
-                    speed_mps: None,
-                    start_m: None,
-                    stroke_length_m: Some(0.05),
-                };
+            if turn(k, r, s.robots) {
+                let e = command(id, k / CONTACT_HZ + 1);
                 commands.put(msg::encode(&e)).await.unwrap();
             }
         }
     }
-    let out = tokio::task::spawn_blocking(move || clients.wait_with_output().unwrap())
-        .await
-        .unwrap();
-    let all: Vec<f64> = String::from_utf8_lossy(&out.stdout)
-        .split_whitespace()
-        .filter_map(|v| v.parse().ok())
-        .collect();
+    let all = delays(clients).await;
     let zall = std::mem::take(&mut *zdelays.lock().unwrap());
 
     // REST state queries per second, 8 concurrent clients for 2 s.
@@ -277,50 +272,160 @@ async fn measure(s: Setup) -> Figures {
     let _ = std::fs::remove_dir_all(&dir);
     Figures {
         sse: summary(all, expected * s.sse),
+        floor: floor(s).await,
         zenoh: summary(zall, expected * s.zenoh),
         rest_qps: queries as f64 / 2.0,
     }
 }
 
-/// `SSE clients` re-run: `<base> <clients> <events each>`; prints every
+/// Whether robot `r` of `robots` publishes its command at tick `k`: once a
+/// second each, the robots spread over the second.
+fn turn(k: u64, r: usize, robots: usize) -> bool {
+    (k as usize + r * CONTACT_HZ as usize / robots) % CONTACT_HZ as usize == 0
+}
+
+/// The SSE clients, in another process (this binary, re-run), so that
+/// their work is not the gateway's process's.
+fn spawn_clients(addr: std::net::SocketAddr, n: usize, expected: usize) -> std::process::Child {
+    std::process::Command::new(std::env::current_exe().unwrap())
+        .env(ROLE, format!("{addr} {n} {expected}"))
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Every delay the clients measured, when they are done.
+async fn delays(clients: std::process::Child) -> Vec<f64> {
+    let out = tokio::task::spawn_blocking(move || clients.wait_with_output().unwrap())
+        .await
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .filter_map(|v| v.parse().ok())
+        .collect()
+}
+
+/// The floor of the SSE fan-out on this machine, measured right after the
+/// gateway: the same number of commands a second, each as a frame of the
+/// gateway's size, to the same clients (the same child process), from a
+/// bare TCP server in this process -- one task per connection fed by a
+/// broadcast channel and one write per frame, as in the gateway, but no
+/// HTTP, no Zenoh, no SQLite, no robots streaming contacts.
+async fn floor(s: Setup) -> Summary {
+    use haptic_gateway::sse::Frame;
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (tx, _) = tokio::sync::broadcast::channel::<Frame>(4096);
+    let subscribed = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let server = tokio::spawn({
+        let tx = tx.clone();
+        let subscribed = subscribed.clone();
+        async move {
+            loop {
+                let (mut conn, _) = listener.accept().await.unwrap();
+                let mut rx = tx.subscribe();
+                subscribed.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                tokio::spawn(async move {
+                    let mut request = Vec::new();
+                    while !request.ends_with(b"\r\n\r\n") {
+                        if conn.read_buf(&mut request).await.unwrap_or(0) == 0 {
+                            return;
+                        }
+                    }
+                    let head = b"HTTP/1.1 200 OK\r\ncontent-type: text/event-stream\r\n\r\n";
+                    if conn.write_all(head).await.is_err() {
+                        return;
+                    }
+                    while let Ok(f) = rx.recv().await {
+                        if conn.write_all(&f.bytes).await.is_err() {
+                            return;
+                        }
+                    }
+                });
+            }
+        }
+    });
+    let expected = s.robots * SECONDS as usize;
+    let clients = spawn_clients(addr, s.sse, expected);
+    let t0 = Instant::now();
+    while subscribed.load(std::sync::atomic::Ordering::SeqCst) < s.sse
+        && t0.elapsed() < Duration::from_secs(30)
+    {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let mut tick = tokio::time::interval(Duration::from_millis(1000 / CONTACT_HZ));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    let mut id = 0;
+    for k in 0..CONTACT_HZ * SECONDS {
+        tick.tick().await;
+        for r in 0..s.robots {
+            if turn(k, r, s.robots) {
+                id += 1;
+                let robot = format!("r{r}");
+                let detail = command(&robot, k / CONTACT_HZ + 1);
+                let json = serde_json::json!({
+                    "id": id, "robot": robot, "kind": "command", "t_s": now_s(), "detail": detail,
+                });
+                let _ = tx.send(Frame::new(
+                    Some(id),
+                    Some(&robot),
+                    "command",
+                    &json.to_string(),
+                ));
+            }
+        }
+    }
+    let all = delays(clients).await;
+    server.abort();
+    summary(all, expected * s.sse)
+}
+
+/// `SSE clients` re-run: `<host:port> <clients> <events each>`; prints every
 /// delay, in seconds, one per line.
 const ROLE: &str = "HAPTIC_FANOUT_CLIENTS";
 
 /// `n` clients on the event stream, each until it has `expected` commands;
-/// every delay from a command's stamp to its arrival.
-async fn sse_clients(base: &str, n: usize, expected: usize) -> Vec<f64> {
-    let http = reqwest::Client::new();
+/// every delay from a command's stamp to its arrival. Each client is a bare
+/// HTTP/1.1 connection that looks only for the stamp of command events, so
+/// that the clients' own cost stays small beside the gateway's.
+async fn sse_clients(addr: &str, n: usize, expected: usize) -> Vec<f64> {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let mut clients = Vec::new();
     for _ in 0..n {
-        let mut resp = http
-            .get(format!("{base}/api/v1/events/stream"))
-            .send()
-            .await
-            .unwrap();
+        let mut conn = tokio::net::TcpStream::connect(addr).await.unwrap();
+        conn.write_all(
+            format!("GET /api/v1/events/stream HTTP/1.1\r\nHost: {addr}\r\nAccept: text/event-stream\r\n\r\n")
+                .as_bytes(),
+        )
+        .await
+        .unwrap();
         clients.push(tokio::spawn(async move {
             let mut delays = Vec::with_capacity(expected);
-            let mut buf = String::new();
+            let mut buf = Vec::with_capacity(1 << 16);
+            let mut from = 0;
             while delays.len() < expected {
-                let chunk = match tokio::time::timeout(Duration::from_secs(10), resp.chunk()).await
-                {
-                    Ok(Ok(Some(c))) => c,
+                let read = tokio::time::timeout(Duration::from_secs(10), conn.read_buf(&mut buf));
+                match read.await {
+                    Ok(Ok(got)) if got > 0 => {}
                     _ => break,
-                };
+                }
                 let received = now_s();
-                buf.push_str(&String::from_utf8_lossy(&chunk));
-                while let Some(end) = buf.find("\n\n") {
-                    let block: String = buf.drain(..end + 2).collect();
-                    if !block.contains("event: command") && !block.contains("event:command") {
+                // Whole messages only; a chunk-size line of the transfer
+                // encoding falls between two of them.
+                while let Some(end) = find(&buf[from..], b"\n\n") {
+                    let message = &buf[from..from + end];
+                    from += end + 2;
+                    if find(message, b"event: command\n").is_none() {
                         continue;
                     }
-                    if let Some(data) = block.lines().find_map(|l| l.strip_prefix("data:")) {
-                        let v: serde_json::Value =
-                            serde_json::from_str(data.trim()).unwrap_or_default();
-                        if let Some(stamp) = v["detail"]["stamp_s"].as_f64() {
-                            delays.push(received - stamp);
-                        }
+                    if let Some(stamp) = stamp(message) {
+                        delays.push(received - stamp);
                     }
                 }
+                buf.drain(..from);
+                from = 0;
             }
             delays
         }));
@@ -332,6 +437,22 @@ async fn sse_clients(base: &str, n: usize, expected: usize) -> Vec<f64> {
     all
 }
 
+fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
+    hay.windows(needle.len()).position(|w| w == needle)
+}
+
+/// The `"stamp_s":` number of a message.
+fn stamp(message: &[u8]) -> Option<f64> {
+    const KEY: &[u8] = b"\"stamp_s\":";
+    let at = find(message, KEY)? + KEY.len();
+    let rest = &message[at..];
+    let len = rest
+        .iter()
+        .position(|c| !(c.is_ascii_digit() || b".-+eE".contains(c)))
+        .unwrap_or(rest.len());
+    std::str::from_utf8(&rest[..len]).ok()?.parse().ok()
+}
+
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     if std::env::args().any(|a| a == "--list") {
@@ -339,10 +460,10 @@ async fn main() {
     }
     if let Ok(role) = std::env::var(ROLE) {
         let mut it = role.split_whitespace();
-        let base = it.next().unwrap().to_owned();
+        let addr = it.next().unwrap().to_owned();
         let n: usize = it.next().unwrap().parse().unwrap();
         let expected: usize = it.next().unwrap().parse().unwrap();
-        let delays = sse_clients(&base, n, expected).await;
+        let delays = sse_clients(&addr, n, expected).await;
         let mut out = String::with_capacity(delays.len() * 12);
         for d in delays {
             out.push_str(&format!("{d}\n"));
@@ -390,13 +511,13 @@ async fn main() {
         std::thread::available_parallelism().map_or(0, |n| n.get())
     );
     println!(
-        "| robots | SSE clients | Zenoh subscribers | command -> SSE p50 / p99 / max (delivered) | command -> Zenoh p50 / p99 / max (delivered) | REST q/s |"
+        "| robots | SSE clients | Zenoh subscribers | command -> SSE p50 / p99 / max (delivered) | bare TCP fan-out floor p50 / p99 / max | command -> Zenoh p50 / p99 / max (delivered) | REST q/s |"
     );
-    println!("|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|");
     for s in setups {
         let f = measure(s).await;
         println!(
-            "| {} | {} | {} | {:.2} / {:.2} / {:.2} ms ({} of {}) | {:.2} / {:.2} / {:.2} ms ({} of {}) | {:.0} |",
+            "| {} | {} | {} | {:.2} / {:.2} / {:.2} ms ({} of {}) | {:.2} / {:.2} / {:.2} ms | {:.2} / {:.2} / {:.2} ms ({} of {}) | {:.0} |",
             s.robots,
             s.sse,
             s.zenoh,
@@ -405,6 +526,9 @@ async fn main() {
             f.sse.4,
             f.sse.0,
             f.sse.1,
+            f.floor.2,
+            f.floor.3,
+            f.floor.4,
             f.zenoh.2,
             f.zenoh.3,
             f.zenoh.4,

@@ -23,10 +23,10 @@
 
 use crate::history::{Filter, History, StoredEvent};
 use crate::robots::RobotBook;
+use crate::sse::Frame;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{FromRequest, Path, Query, Request, State};
 use axum::http::{HeaderMap, StatusCode, header};
-use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
@@ -34,12 +34,9 @@ use haptic_node::runtime::sensing::wall_clock_s;
 use haptic_proto::msg::Reply;
 use haptic_proto::touch::VirtualTouch;
 use serde::{Deserialize, Serialize};
-use std::convert::Infallible;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{broadcast, mpsc, oneshot};
-use tokio_stream::StreamExt;
-use tokio_stream::wrappers::BroadcastStream;
 
 /// A request the HTTP layer hands to the Zenoh side.
 #[derive(Debug)]
@@ -80,37 +77,12 @@ pub struct AppState {
     /// Turns true when the gateway shuts down: live streams end then.
     pub closing: tokio::sync::watch::Receiver<bool>,
     pub store: Arc<Mutex<crate::store::ConfigStore>>,
-    /// Every robot's live view, decimated; lagging clients skip.
-    pub live: broadcast::Sender<crate::live::LiveMsg>,
-    /// The history events again, each serialized once for every stream
-    /// client (with a thousand clients, serializing per client was the
-    /// event stream's largest cost).
-    pub sse: broadcast::Sender<SseItem>,
-}
-
-/// A history event ready for the event stream.
-#[derive(Debug, Clone)]
-pub struct SseItem {
-    pub id: i64,
-    pub kind: Arc<str>,
-    pub json: Arc<str>,
-}
-
-impl SseItem {
-    pub fn new(e: &StoredEvent) -> SseItem {
-        SseItem {
-            id: e.id,
-            kind: e.kind.as_str().into(),
-            json: serde_json::to_string(e).unwrap_or_default().into(),
-        }
-    }
-
-    fn event(&self) -> Event {
-        Event::default()
-            .id(self.id.to_string())
-            .event(&*self.kind)
-            .data(&*self.json)
-    }
+    /// Every robot's live view, decimated, as event-stream frames; lagging
+    /// clients skip.
+    pub live: broadcast::Sender<Frame>,
+    /// The history events again, each formatted once for every stream
+    /// client (see `sse`).
+    pub sse: broadcast::Sender<Frame>,
 }
 
 /// The one error type of the API, rendered as `application/problem+json`.
@@ -386,7 +358,7 @@ pub fn record(s: &AppState, e: &crate::robots::HistoryEvent) {
         .and_then(|h| h.append(e).map_err(|e| e.to_string()));
     match stored {
         Ok(stored) => {
-            let _ = s.sse.send(SseItem::new(&stored));
+            let _ = s.sse.send(sse_frame(&stored));
             let _ = s.events.send(stored);
         }
         Err(err) => tracing::error!("recording an event: {err}"),
@@ -517,15 +489,17 @@ async fn events(
     Ok(Json(serde_json::json!({ "events": events, "next_after_id": next })).into_response())
 }
 
-fn sse_event(e: &StoredEvent) -> Event {
-    SseItem::new(e).event()
+/// A history event as an event-stream frame: `id:` its id, `event:` its kind.
+pub fn sse_frame(e: &StoredEvent) -> Frame {
+    let json = serde_json::to_string(e).unwrap_or_default();
+    Frame::new(Some(e.id), Some(&e.robot), e.kind.as_str(), &json)
 }
 
 #[utoipa::path(get, path = "/api/v1/events/stream", params(("Last-Event-ID" = Option<i64>, Header, description = "resume after this event id")), responses((status = 200, description = "text/event-stream of events; `id:` is the event id, `event:` its kind")))]
 async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Response, ApiError> {
     // Subscribe first, then read the backlog: nothing falls in between; the
     // live part skips what the backlog already gave.
-    let live = BroadcastStream::new(s.sse.subscribe());
+    let live = s.sse.subscribe();
     let after = headers
         .get("last-event-id")
         .and_then(|v| v.to_str().ok())
@@ -544,26 +518,11 @@ async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Respons
         None => Vec::new(),
     };
     let last = backlog.last().map(|e| e.id).or(after).unwrap_or(i64::MIN);
-    let backlog = tokio_stream::iter(
-        backlog
-            .into_iter()
-            .map(|e| Some(Ok::<_, Infallible>(sse_event(&e)))),
-    );
-    let live = live.filter_map(move |r| match r {
-        Ok(e) if e.id > last => Some(Some(Ok(e.event()))),
-        Ok(_) => None,
-        // A client that fell behind by more than the buffer is told so.
-        Err(_) => Some(Some(Ok(Event::default().event("lagged").data("{}")))),
+    let backlog = backlog.iter().map(|e| sse_frame(e).bytes).collect();
+    let frames = crate::sse::follow(backlog, live, s.closing.clone(), move |f| {
+        f.id.is_some_and(|id| id > last)
     });
-    // The stream ends when the gateway closes, so that shutting down does
-    // not wait on clients that would listen forever.
-    let closing = tokio_stream::wrappers::WatchStream::new(s.closing.clone())
-        .filter(|c| *c)
-        .map(|_| None);
-    let events = backlog.chain(live).merge(closing).map_while(|e| e);
-    Ok(Sse::new(events)
-        .keep_alive(KeepAlive::default())
-        .into_response())
+    Ok(crate::sse::response(frames))
 }
 
 #[utoipa::path(get, path = "/api/v1/robots/{id}/live", params(("id" = String, Path, description = "robot id")), responses((status = 200, description = "text/event-stream, not stored and not resumable: `sample` (at most 50 Hz: the last force, the peak |F| and |d|F|/dt| of the window, its last contact), `command` (each recognized command with the recognizer's force and rate), `state` (10 Hz: position, motion, goal position), `lagged` (this client fell behind and skipped some)", body = crate::live::LiveMsg), (status = 404, body = Problem)))]
@@ -571,22 +530,13 @@ async fn live(State(s): State<AppState>, Path(id): Path<String>) -> Result<Respo
     known(&s, &id)?;
     // A broadcast channel: a slow browser lags and skips, it never holds up
     // the gateway or the other clients.
-    let live = BroadcastStream::new(s.live.subscribe()).filter_map(move |r| match r {
-        Ok(m) if m.robot() == id => Some(Some(Ok::<_, Infallible>(
-            Event::default()
-                .event(m.kind())
-                .data(serde_json::to_string(&m).unwrap_or_default()),
-        ))),
-        Ok(_) => None,
-        Err(_) => Some(Some(Ok(Event::default().event("lagged").data("{}")))),
-    });
-    let closing = tokio_stream::wrappers::WatchStream::new(s.closing.clone())
-        .filter(|c| *c)
-        .map(|_| None);
-    let events = live.merge(closing).map_while(|e| e);
-    Ok(Sse::new(events)
-        .keep_alive(KeepAlive::default())
-        .into_response())
+    let frames = crate::sse::follow(
+        Vec::new(),
+        s.live.subscribe(),
+        s.closing.clone(),
+        move |f| f.robot.as_deref() == Some(id.as_str()),
+    );
+    Ok(crate::sse::response(frames))
 }
 
 #[utoipa::path(get, path = "/metrics", responses((status = 200, description = "Prometheus text format")))]

@@ -12,6 +12,8 @@
 //!
 //! - [`history`]: the event history in SQLite.
 //! - [`http`]: the HTTP API (axum) and its one error type.
+//! - [`sse`]: Server-Sent Events for many clients: frames formatted once,
+//!   a burst in one write, one keep-alive for all.
 //! - [`store`]: the shared configuration, versioned and written atomically.
 //! - [`live`]: a robot's live view (force, contacts, commands, pose),
 //!   decimated for browsers. Pure.
@@ -26,5 +28,6 @@ pub mod http;
 pub mod live;
 pub mod robots;
 pub mod runtime;
+pub mod sse;
 pub mod store;
 pub mod workspace;

@@ -53,7 +53,7 @@ pub struct Running {
     pub events: broadcast::Sender<StoredEvent>,
     /// The same, serialized, as the event stream's clients receive them
     /// (its receiver count is the number of stream clients).
-    pub sse: broadcast::Sender<crate::http::SseItem>,
+    pub sse: broadcast::Sender<crate::sse::Frame>,
 }
 
 #[derive(Debug)]
@@ -79,9 +79,9 @@ pub async fn run(
         opts.config.goal_speed_mps,
     )));
     let (events, _) = broadcast::channel::<StoredEvent>(4096);
-    let (sse, _) = broadcast::channel::<crate::http::SseItem>(4096);
+    let (sse, _) = broadcast::channel::<crate::sse::Frame>(4096);
     // About 2 s of 10 robots' live views: a browser further behind skips.
-    let (live, _) = broadcast::channel::<crate::live::LiveMsg>(1024);
+    let (live, _) = broadcast::channel::<crate::sse::Frame>(1024);
     let history = History::open(std::path::Path::new(&opts.config.history.database))?;
     let pruned = history.prune(wall_clock_s() - opts.config.history.retention_days * 86_400.0)?;
     if pruned > 0 {
@@ -182,6 +182,8 @@ pub async fn run(
             tracing::error!("HTTP server: {e}");
         }
     });
+
+    let keep_alive_task = tokio::spawn(crate::sse::keep_alive(vec![sse.clone(), live.clone()]));
 
     // Retention: old events go every hour, not only at start-up.
     let retention_s = opts.config.history.retention_days * 86_400.0;
@@ -298,9 +300,16 @@ pub async fn run(
     // Only this task touches the decimator; a send without any live client
     // is not an error.
     let mut decimator = crate::live::Decimator::new();
+    // Formatted only when a browser is watching.
     let forward = |m: Option<crate::live::LiveMsg>| {
-        if let Some(m) = m {
-            let _ = live.send(m);
+        if let Some(m) = m.filter(|_| live.receiver_count() > 0) {
+            let json = serde_json::to_string(&m).unwrap_or_default();
+            let _ = live.send(crate::sse::Frame::new(
+                None,
+                Some(m.robot()),
+                m.kind(),
+                &json,
+            ));
         }
     };
     let work = async {
@@ -373,6 +382,7 @@ pub async fn run(
     let _ = tokio::time::timeout(Duration::from_secs(5), http_task).await;
     outbound_task.abort();
     prune_task.abort();
+    keep_alive_task.abort();
     let _ = liveliness.undeclare().await;
     session.close().await.map_err(zerr)?;
     tracing::info!(gateway = %id, "gateway stopped");
