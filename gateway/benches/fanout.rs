@@ -10,9 +10,12 @@
 //! to its arrival at every SSE client (through the gateway: decode, book,
 //! SQLite, broadcast) and at every Zenoh subscriber (through the router),
 //! p50/p99/max, and how many arrived; then REST state queries per second.
-//! The SSE clients run in a second process (this binary, re-run) and parse
-//! what they receive there; the Zenoh workstations are sessions in this
-//! one; all share the same two cores. Prints one table.
+//! The SSE clients run in a second process (this binary, re-run), each a
+//! bare HTTP/1.1 connection that finds the stamp of command events; the
+//! Zenoh workstations are sessions in this one; all share the same two
+//! cores. Right after, the same clients measure a bare TCP server sending
+//! the same frames at the same rate (the fan-out's floor on this machine,
+//! see `floor`). Prints one table.
 //!
 //! `FANOUT_ONLY=<robots>x<sse>x<zenoh>` runs one configuration.
 

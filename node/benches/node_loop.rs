@@ -410,6 +410,18 @@ async fn main() {
         ms(bare99)
     );
     println!(
+        "| the loop's own work per tick (wake to sleep), idle: p50 / max, and p50 as a share of one core | {:.1} / {:.0} us, {:.2} % |",
+        idle_loop.work_p50_s * 1e6,
+        idle_loop.work_max_s * 1e6,
+        idle_loop.work_p50_s * idle_loop.rate_hz * 100.0
+    );
+    println!(
+        "| the same, slapped | {:.1} / {:.0} us, {:.2} % |",
+        busy_loop.work_p50_s * 1e6,
+        busy_loop.work_max_s * 1e6,
+        busy_loop.work_p50_s * busy_loop.rate_hz * 100.0
+    );
+    println!(
         "| resident memory idle / peak | {:.1} MB / {:.1} MB |",
         rss_idle as f64 / 1024.0,
         peak as f64 / 1024.0

@@ -132,8 +132,11 @@ fn run(cli: Cli) -> Result<()> {
                 zenoh: zenoh.to_config()?,
                 record,
             };
+            // One worker: the async side only publishes and answers (the
+            // loop has its own thread, Zenoh its own runtime), and a second
+            // worker doubled its wake-ups to steal work there is not (issue 7).
             let rt = tokio::runtime::Builder::new_multi_thread()
-                .worker_threads(2)
+                .worker_threads(1)
                 .enable_all()
                 .build()
                 .context("starting the async runtime")?;

@@ -229,6 +229,14 @@ pub struct LoopStats {
     pub jitter_p50_s: f64,
     pub jitter_p99_s: f64,
     pub jitter_max_s: f64,
+    /// The tick's own work, from waking to sleeping again, over the last
+    /// second: median and maximum. At 1 kHz a median of 10 us is 1 % of a
+    /// core; the rest of the node's CPU is the cost of waking up. (Absent,
+    /// 0, from nodes older than these fields.)
+    #[serde(default)]
+    pub work_p50_s: f64,
+    #[serde(default)]
+    pub work_max_s: f64,
 }
 
 /// A robot's state (published at 50 Hz, and answered by its queryable).

@@ -979,12 +979,15 @@ async fn a_workstation_that_stops_reading_slows_nobody() {
     // The node kept its pace (figures printed; timing is for benchmarks).
     let after = sys.zws.state("arm-a").await.loop_stats;
     assert!(after.ticks > before.ticks);
+    assert!(after.work_p50_s > 0.0 && after.work_p50_s <= after.work_max_s);
     eprintln!(
-        "node loop: {} ticks, {} more overruns, jitter p99 {:.2} ms, max {:.2} ms",
+        "node loop: {} ticks, {} more overruns, jitter p99 {:.2} ms, max {:.2} ms, work per tick p50 {:.1} us, max {:.1} us",
         after.ticks - before.ticks,
         after.overruns - before.overruns,
         after.jitter_p99_s * 1e3,
-        after.jitter_max_s * 1e3
+        after.jitter_max_s * 1e3,
+        after.work_p50_s * 1e6,
+        after.work_max_s * 1e6
     );
     drop(unread);
     stalled.kill9();

@@ -166,6 +166,8 @@ pub fn wall_clock_s() -> f64 {
 #[derive(Debug)]
 struct Jitter {
     window: Vec<f64>,
+    /// Each tick's work, in the same ring as `window`.
+    work: Vec<f64>,
     next: usize,
     ticks: u64,
     overruns: u64,
@@ -175,6 +177,8 @@ impl Jitter {
     fn stats(&self, rate_hz: f64) -> LoopStats {
         let mut w = self.window.clone();
         w.sort_by(f64::total_cmp);
+        let mut work = self.work.clone();
+        work.sort_by(f64::total_cmp);
         let pick = |q: f64| {
             w.get(((w.len() as f64 - 1.0) * q).round() as usize)
                 .copied()
@@ -187,6 +191,8 @@ impl Jitter {
             jitter_p50_s: pick(0.5),
             jitter_p99_s: pick(0.99),
             jitter_max_s: w.last().copied().unwrap_or(0.0),
+            work_p50_s: work.get(work.len() / 2).copied().unwrap_or(0.0),
+            work_max_s: work.last().copied().unwrap_or(0.0),
         }
     }
 }
@@ -202,6 +208,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     let mut readings = Vec::with_capacity(16);
     let mut jitter = Jitter {
         window: Vec::with_capacity(rate as usize),
+        work: Vec::with_capacity(rate as usize),
         next: 0,
         ticks: 0,
         overruns: 0,
@@ -219,12 +226,17 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         }
         let woke = Instant::now();
         let late = woke.saturating_duration_since(deadline).as_secs_f64();
-        if jitter.window.len() < window {
+        // This tick's slot in the rings (its work is filled in at the end).
+        let slot = if jitter.window.len() < window {
             jitter.window.push(late);
+            jitter.work.push(0.0);
+            jitter.window.len() - 1
         } else {
-            jitter.window[jitter.next] = late;
+            let slot = jitter.next;
+            jitter.window[slot] = late;
             jitter.next = (jitter.next + 1) % window;
-        }
+            slot
+        };
         jitter.ticks += 1;
         let t = k as f64 / rate;
         let stamp = wall_clock_s();
@@ -278,6 +290,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         if (urgent || k % batch_ticks == 0) && !telemetry.is_empty() {
             let _ = io.telemetry.try_send(std::mem::take(&mut telemetry));
         }
+        jitter.work[slot] = woke.elapsed().as_secs_f64();
         k += 1;
         deadline = start + period.mul_f64(k as f64);
         if Instant::now() > deadline + period {
