@@ -162,18 +162,19 @@ pub fn wall_clock_s() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-/// Lateness samples of the last second, for the loop statistics.
+/// Each tick's lateness and work over the last second, for the loop
+/// statistics.
 #[derive(Debug)]
-struct Jitter {
+struct Timing {
     window: Vec<f64>,
-    /// Each tick's work, in the same ring as `window`.
+    /// Each tick's work, in the same ring as `window` (its lateness).
     work: Vec<f64>,
     next: usize,
     ticks: u64,
     overruns: u64,
 }
 
-impl Jitter {
+impl Timing {
     fn stats(&self, rate_hz: f64) -> LoopStats {
         let mut w = self.window.clone();
         w.sort_by(f64::total_cmp);
@@ -206,7 +207,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     let mut events = Vec::with_capacity(64);
     let mut telemetry = Vec::with_capacity(64);
     let mut readings = Vec::with_capacity(16);
-    let mut jitter = Jitter {
+    let mut timing = Timing {
         window: Vec::with_capacity(rate as usize),
         work: Vec::with_capacity(rate as usize),
         next: 0,
@@ -227,17 +228,17 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         let woke = Instant::now();
         let late = woke.saturating_duration_since(deadline).as_secs_f64();
         // This tick's slot in the rings (its work is filled in at the end).
-        let slot = if jitter.window.len() < window {
-            jitter.window.push(late);
-            jitter.work.push(0.0);
-            jitter.window.len() - 1
+        let slot = if timing.window.len() < window {
+            timing.window.push(late);
+            timing.work.push(0.0);
+            timing.window.len() - 1
         } else {
-            let slot = jitter.next;
-            jitter.window[slot] = late;
-            jitter.next = (jitter.next + 1) % window;
+            let slot = timing.next;
+            timing.window[slot] = late;
+            timing.next = (timing.next + 1) % window;
             slot
         };
-        jitter.ticks += 1;
+        timing.ticks += 1;
         let t = k as f64 / rate;
         let stamp = wall_clock_s();
 
@@ -266,7 +267,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         }
         control.tick(t, stamp, got.then_some(readings.as_slice()), &mut events);
         if k % (window as u64 / 10).max(1) == 0 {
-            control.set_loop_stats(jitter.stats(rate));
+            control.set_loop_stats(timing.stats(rate));
         }
         // The queryable's state first, so that whoever receives this tick's
         // events and then asks for the state sees it already.
@@ -290,11 +291,11 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         if (urgent || k % batch_ticks == 0) && !telemetry.is_empty() {
             let _ = io.telemetry.try_send(std::mem::take(&mut telemetry));
         }
-        jitter.work[slot] = woke.elapsed().as_secs_f64();
+        timing.work[slot] = woke.elapsed().as_secs_f64();
         k += 1;
         deadline = start + period.mul_f64(k as f64);
         if Instant::now() > deadline + period {
-            jitter.overruns += 1;
+            timing.overruns += 1;
             // A live sensor's missed samples are gone: skip to now rather
             // than burst through ticks that would all find no data. A
             // simulated or replayed one can still give every sample: catch
