@@ -374,6 +374,37 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     )
     .await;
 
+    // A push on the front view, from inside the shell's outline towards
+    // the middle: a press on the face it enters, outside the gesture area,
+    // so the robot follows it.
+    let from = s.at("side", [0.05, 0.0, 0.05]).await;
+    let to = s.at("side", [0.0, 0.0, 0.05]).await;
+    s.drag(from, to).await;
+    let sent = s
+        .until(
+            "the push sent",
+            "document.querySelector('#touch-msg').textContent.startsWith('sent: push') && document.querySelector('#touch-msg').textContent",
+        )
+        .await;
+    assert!(sent.as_str().unwrap().contains(" N"), "{sent}");
+    s.until(
+        "the follow command in the log",
+        "document.querySelector('#log').textContent.includes('follow ')",
+    )
+    .await;
+    // The push lasts 1.2 s; the reset below is refused while the shell is
+    // still pressed.
+    s.until(
+        "the arm following",
+        "document.querySelector('#robot-motion').textContent === 'following'",
+    )
+    .await;
+    s.until(
+        "the arm at rest again",
+        "document.querySelector('#robot-motion').textContent === 'idle'",
+    )
+    .await;
+
     // A slap: the emergency banner with its cause; a reset clears it.
     let centre = s.at("top", [0.0, 0.0, 0.107]).await;
     s.shift_click(centre).await;
@@ -441,6 +472,33 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     .await;
     s.js("window.scrollTo(0, 0)").await;
     s.screenshot("narrow").await;
+
+    // The goal form: territory 2 and its first level, sent with the token.
+    s.js("const t = document.querySelector('#goal-territory'); t.value = 'territory-2'; t.dispatchEvent(new Event('change'));")
+        .await;
+    s.until(
+        "the levels of territory 2",
+        "document.querySelector('#goal-level').options.length > 0",
+    )
+    .await;
+    s.click("#goal-form button[type='submit']").await;
+    s.until(
+        "territory 2 by the goal form",
+        "document.querySelector('#place').textContent.includes('territory-2')",
+    )
+    .await;
+    let goal_msg = s.find("#goal-msg").await;
+    let shown = s
+        .call(
+            reqwest::Method::GET,
+            &format!("/element/{goal_msg}/text"),
+            None,
+        )
+        .await;
+    assert!(
+        shown.as_str().unwrap_or("").starts_with("sent ("),
+        "{shown}"
+    );
     let errors = s.js("return window.dashboardErrors").await;
     assert_eq!(errors, json!([]), "errors on the page");
     eprintln!(
