@@ -2,7 +2,7 @@
 //!
 //! Each message is formatted once into a [`Frame`] that every client's
 //! stream shares (a reference count, no copy); a client's stream hands
-//! every frame already waiting to the socket in one write ([`Coalesce`]);
+//! every frame already waiting to the socket in one write (`Coalesce`);
 //! and the keep-alive comment is one broadcast every [`KEEP_ALIVE`] for all
 //! clients, not a timer per client reset at every event. With a thousand
 //! clients these were the stream's largest costs.
