@@ -10,6 +10,7 @@ use crate::node::Harness;
 use haptic_proto::keys;
 use haptic_proto::msg::{self, ContactEvent, Header, LoopStats, MotionState, Pose, RobotState};
 use serde_json::{Value, json};
+use std::os::unix::process::CommandExt;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -30,6 +31,13 @@ struct Driver {
 
 impl Drop for Driver {
     fn drop(&mut self) {
+        // The whole process group: chromedriver and the chromium it started.
+        // A test that fails before it quits its session would otherwise
+        // leave chromium running, at a fifth of a core each, under every
+        // later test and benchmark.
+        let _ = Command::new("kill")
+            .args(["-KILL", "--", &format!("-{}", self.child.id())])
+            .status();
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
@@ -52,6 +60,9 @@ impl Driver {
             .port();
         let child = Command::new(CHROMEDRIVER)
             .arg(format!("--port={port}"))
+            // Its own process group, so that dropping the driver ends the
+            // browser too.
+            .process_group(0)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
