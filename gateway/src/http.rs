@@ -495,7 +495,7 @@ pub fn sse_frame(e: &StoredEvent) -> Frame {
     Frame::new(Some(e.id), Some(&e.robot), e.kind.as_str(), &json)
 }
 
-#[utoipa::path(get, path = "/api/v1/events/stream", params(("Last-Event-ID" = Option<i64>, Header, description = "resume after this event id")), responses((status = 200, description = "text/event-stream of events; `id:` is the event id, `event:` its kind")))]
+#[utoipa::path(get, path = "/api/v1/events/stream", params(("Last-Event-ID" = Option<i64>, Header, description = "resume after this event id")), responses((status = 200, description = "text/event-stream of events; `id:` is the event id, `event:` its kind, `data:` the event as in /api/v1/events; `lagged` if this client fell more than 4096 events behind (it may resume with Last-Event-ID); a `: keep-alive` comment every 15 s")))]
 async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Response, ApiError> {
     // Subscribe first, then read the backlog: nothing falls in between; the
     // live part skips what the backlog already gave.
@@ -525,7 +525,7 @@ async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Respons
     Ok(crate::sse::response(frames))
 }
 
-#[utoipa::path(get, path = "/api/v1/robots/{id}/live", params(("id" = String, Path, description = "robot id")), responses((status = 200, description = "text/event-stream, not stored and not resumable: `sample` (at most 50 Hz: the last force, the peak |F| and |d|F|/dt| of the window, its last contact), `command` (each recognized command with the recognizer's force and rate), `state` (10 Hz: position, motion, goal position), `lagged` (this client fell behind and skipped some)", body = crate::live::LiveMsg), (status = 404, body = Problem)))]
+#[utoipa::path(get, path = "/api/v1/robots/{id}/live", params(("id" = String, Path, description = "robot id")), responses((status = 200, description = "text/event-stream, not stored and not resumable: `sample` (at most 50 Hz: the last force, the peak |F| and |d|F|/dt| of the window, its last contact), `command` (each recognized command with the recognizer's force and rate), `state` (10 Hz: position, motion, goal position), `lagged` (this client fell behind and skipped some); a `: keep-alive` comment every 15 s", body = crate::live::LiveMsg), (status = 404, body = Problem)))]
 async fn live(State(s): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
     known(&s, &id)?;
     // A broadcast channel: a slow browser lags and skips, it never holds up

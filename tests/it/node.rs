@@ -492,17 +492,21 @@ async fn a_replayed_trace_plays_in_real_time_and_its_slap_stops_the_arm() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_external_driver_feeds_the_node_over_zenoh() {
-    // Silence is allowed 0.3 s here: the driver below is a test task that
+    // Silence is allowed 0.5 s here: the driver below is a test task that
     // may lag behind 1 kHz when the machine is loaded.
     let h = Harness::start("driven", |c| {
         c.node.source = haptic_node::config::SourceKind::Zenoh;
-        c.node.no_data_s = 0.3;
+        c.node.no_data_s = 0.5;
     })
     .await;
     let commands = h.subscribe(keys::command(&h.robot)).await;
     let emergencies = h.subscribe(keys::emergency(&h.robot)).await;
     // The driver: the simulated armor's loads, published at 1 kHz, with a
-    // push on the left face towards +x after 0.4 s.
+    // push on the left face towards +x after 0.4 s, ramped at 4 N/s. The
+    // node keeps only the latest sample, so a driver that stalls for a
+    // while hands it a step; ramped at 20 N/s, a 40 ms stall of this test
+    // task was a step of 0.8 N in one tick -- a force rate over 400 N/s,
+    // a rightful emergency stop (seen once in CI).
     let setup = NodeConfig::default().validate().unwrap();
     let mut armor = haptic_node::sim::SimArmor::new(
         setup.solver.layout().clone(),
@@ -521,7 +525,7 @@ async fn an_external_driver_feeds_the_node_over_zenoh() {
         tick.tick().await;
         let t = f64::from(k) * 1e-3;
         let force = if t > 0.4 {
-            (t - 0.4).min(0.2) / 0.2 * 4.0
+            (t - 0.4).min(1.0) * 4.0
         } else {
             0.0
         };
