@@ -166,8 +166,9 @@ pub fn wall_clock_s() -> f64 {
 /// statistics.
 #[derive(Debug)]
 struct Timing {
-    window: Vec<f64>,
-    /// Each tick's work, in the same ring as `window` (its lateness).
+    /// Each tick's lateness behind its deadline, a ring of the last second.
+    late: Vec<f64>,
+    /// Each tick's work, wake to sleep, in the same ring.
     work: Vec<f64>,
     next: usize,
     ticks: u64,
@@ -176,26 +177,33 @@ struct Timing {
 
 impl Timing {
     fn stats(&self, rate_hz: f64) -> LoopStats {
-        let mut w = self.window.clone();
-        w.sort_by(f64::total_cmp);
-        let mut work = self.work.clone();
-        work.sort_by(f64::total_cmp);
-        let pick = |q: f64| {
-            w.get(((w.len() as f64 - 1.0) * q).round() as usize)
-                .copied()
-                .unwrap_or(0.0)
-        };
+        let late = sorted(&self.late);
+        let work = sorted(&self.work);
         LoopStats {
             rate_hz,
             ticks: self.ticks,
             overruns: self.overruns,
-            jitter_p50_s: pick(0.5),
-            jitter_p99_s: pick(0.99),
-            jitter_max_s: w.last().copied().unwrap_or(0.0),
-            work_p50_s: work.get(work.len() / 2).copied().unwrap_or(0.0),
-            work_max_s: work.last().copied().unwrap_or(0.0),
+            jitter_p50_s: quantile(&late, 0.5),
+            jitter_p99_s: quantile(&late, 0.99),
+            jitter_max_s: quantile(&late, 1.0),
+            work_p50_s: quantile(&work, 0.5),
+            work_max_s: quantile(&work, 1.0),
         }
     }
+}
+
+fn sorted(v: &[f64]) -> Vec<f64> {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+/// The `q` quantile of sorted samples (nearest rank), 0 without any.
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted
+        .get(((sorted.len() as f64 - 1.0) * q).round() as usize)
+        .copied()
+        .unwrap_or(0.0)
 }
 
 /// Runs the loop until `io.stop` is set. Returns the control for inspection.
@@ -208,7 +216,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     let mut telemetry = Vec::with_capacity(64);
     let mut readings = Vec::with_capacity(16);
     let mut timing = Timing {
-        window: Vec::with_capacity(rate as usize),
+        late: Vec::with_capacity(rate as usize),
         work: Vec::with_capacity(rate as usize),
         next: 0,
         ticks: 0,
@@ -228,13 +236,13 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         let woke = Instant::now();
         let late = woke.saturating_duration_since(deadline).as_secs_f64();
         // This tick's slot in the rings (its work is filled in at the end).
-        let slot = if timing.window.len() < window {
-            timing.window.push(late);
+        let slot = if timing.late.len() < window {
+            timing.late.push(late);
             timing.work.push(0.0);
-            timing.window.len() - 1
+            timing.late.len() - 1
         } else {
             let slot = timing.next;
-            timing.window[slot] = late;
+            timing.late[slot] = late;
             timing.next = (timing.next + 1) % window;
             slot
         };
