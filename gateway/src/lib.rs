@@ -1,5 +1,5 @@
 //! The haptic gateway: maps gesture commands of every robot onto goals in the
-//! shared workspace and serves the HTTP API (issue 4).
+//! shared workspace and serves the HTTP API.
 //!
 //! # Layout
 //! - [`workspace`]: territories and approach levels, the paper's mapping of
@@ -18,11 +18,9 @@
 //! - [`live`]: a robot's live view (force, contacts, commands, pose),
 //!   decimated for browsers. Pure.
 //! - [`dashboard`]: the workstation page, embedded, served at `/`.
-//! - [`demo`]: the whole system in one process, and the scripted tour.
 
 pub mod config;
 pub mod dashboard;
-pub mod demo;
 pub mod history;
 pub mod http;
 pub mod live;

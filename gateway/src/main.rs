@@ -1,23 +1,28 @@
 //! `haptic-gateway`: the shared workspace brain.
 
 use anyhow::{Context, Result};
-use clap::Parser;
+use clap::{CommandFactory, FromArgMatches, Parser};
 use haptic_gateway::config::GatewayConfig;
-use haptic_gateway::runtime::{GatewayOptions, run};
-use haptic_node::runtime::zenoh_config::ZenohArgs;
+use haptic_gateway::runtime::{GatewayOptions, Running, run, where_to_look};
+use haptic_runtime::zenoh::ZenohArgs;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// The haptic gateway: watches every robot node on Zenoh and turns their
-/// gesture commands into goals in the shared workspace.
+/// The haptic gateway: watches every robot node on Zenoh, turns their
+/// gesture commands into goals in the shared workspace, keeps the event
+/// history and serves the HTTP API and the dashboard.
+///
+/// Without `--listen` or `--zenoh-config`, its Zenoh session listens on
+/// tcp/127.0.0.1:7447 (loopback, the Zenoh default port).
 #[derive(Debug, Parser)]
-#[command(version, about, long_about = None)]
+#[command(version, about, long_about)]
 struct Cli {
     /// Gateway configuration (TOML); the paper's two territories when omitted.
     #[arg(long, short = 'c', value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Where the HTTP API listens (overrides `http.listen`).
+    /// Where the HTTP API listens, an IP address and port such as
+    /// 127.0.0.1:8080 (overrides `http.listen`).
     #[arg(long, value_name = "ADDR")]
     http_listen: Option<String>,
     #[command(flatten)]
@@ -29,8 +34,17 @@ struct Cli {
 const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 
 fn main() -> ExitCode {
-    haptic_node::runtime::init_logging();
-    match start(Cli::parse()) {
+    haptic_runtime::init_logging("info");
+    let cmd = Cli::command().mut_arg("listen", |a| {
+        a.help(format!(
+            "Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable) [default: {DEFAULT_LISTEN}]"
+        ))
+    });
+    let cli = match Cli::from_arg_matches(&cmd.get_matches()) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
+    match start(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -39,18 +53,15 @@ fn main() -> ExitCode {
     }
 }
 
-fn start(mut cli: Cli) -> Result<()> {
+fn start(cli: Cli) -> Result<()> {
     let mut config = GatewayConfig::load(cli.config.as_deref())?;
     if let Some(addr) = &cli.http_listen {
         config.http.listen = addr.clone();
     }
     config.validate()?;
-    if cli.zenoh.listen.is_empty() && cli.zenoh.config_file.is_none() {
-        cli.zenoh.listen.push(DEFAULT_LISTEN.to_owned());
-    }
     let opts = GatewayOptions {
         config,
-        zenoh: cli.zenoh.to_config()?,
+        zenoh: cli.zenoh.to_config(DEFAULT_LISTEN)?,
         token: None,
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -58,22 +69,18 @@ fn start(mut cli: Cli) -> Result<()> {
         .enable_all()
         .build()
         .context("starting the async runtime")?;
-    let (ready_tx, ready_rx) = tokio::sync::oneshot::channel::<haptic_gateway::runtime::Running>();
+    let (ready_tx, ready_rx) = tokio::sync::oneshot::channel::<Running>();
     rt.spawn(async move {
         if let Ok(r) = ready_rx.await {
             // Where to look, on stdout (tests read the `HTTP API` line).
             let mut out = std::io::stdout().lock();
             let _ = writeln!(out, "haptic-gateway ready");
-            for line in haptic_gateway::demo::where_to_look(r.http_addr, &r.locators) {
+            for line in where_to_look(r.http_addr, &r.locators) {
                 let _ = writeln!(out, "{line}");
             }
             let _ = out.flush();
         }
     });
-    rt.block_on(run(
-        opts,
-        Some(ready_tx),
-        haptic_node::runtime::shutdown_signal(),
-    ))?;
+    rt.block_on(run(opts, Some(ready_tx), haptic_runtime::shutdown_signal()))?;
     Ok(())
 }

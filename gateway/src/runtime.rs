@@ -9,9 +9,9 @@ use crate::config::GatewayConfig;
 use crate::history::{History, StoredEvent};
 use crate::http::{AppState, Outbound, record};
 use crate::robots::{Action, RobotBook};
-use haptic_node::runtime::sensing::wall_clock_s;
 use haptic_proto::keys;
 use haptic_proto::msg::{self, CommandEvent, EmergencyEvent, GoalStatus, RobotState};
+use haptic_runtime::wall_clock_s;
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -101,7 +101,7 @@ pub async fn run(
         std::path::Path::new(&opts.config.config_store),
         crate::store::SharedConfig {
             workspace: opts.config.workspace.clone(),
-            node: haptic_node::config::NodeConfig::default(),
+            node: haptic_core::config::NodeConfig::default(),
         },
     )?;
     // A stored configuration (edited through the API) wins over the file's.
@@ -426,4 +426,21 @@ async fn ask(session: &zenoh::Session, key: &str, payload: Vec<u8>) -> msg::Repl
         },
         Err(_) => msg::Reply::refused("the robot did not answer"),
     }
+}
+
+/// Where the gateway's API and Zenoh session are, and how to watch them:
+/// what `haptic-gateway` (and the demo) print once ready.
+pub fn where_to_look(http_addr: std::net::SocketAddr, zenoh: &[String]) -> Vec<String> {
+    let http = format!("http://{http_addr}");
+    vec![
+        format!("  dashboard  {http}/"),
+        format!("  HTTP API   {http}/api/v1/robots   (OpenAPI: {http}/api/v1/openapi.json)"),
+        format!(
+            "  events     curl -N {http}/api/v1/events/stream   (history: {http}/api/v1/events)"
+        ),
+        format!(
+            "  zenoh      {}   (key expressions haptic/v1/**)",
+            zenoh.join(" ")
+        ),
+    ]
 }

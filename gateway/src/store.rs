@@ -4,7 +4,7 @@
 
 use crate::config::WorkspaceConfig;
 use crate::workspace::Workspace;
-use haptic_node::config::NodeConfig;
+use haptic_core::config::NodeConfig;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};

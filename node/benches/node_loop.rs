@@ -345,20 +345,20 @@ async fn main() {
     let (bare50, bare99) = (it.next().unwrap(), it.next().unwrap());
 
     // 5. Detection delay in samples, from the pipeline on the same slap.
-    let setup = haptic_node::config::NodeConfig::default()
+    let setup = haptic_core::config::NodeConfig::default()
         .validate()
         .unwrap();
-    let scenario = haptic_node::sim::scenario::Scenario::from_toml(
+    let scenario = haptic_core::sim::scenario::Scenario::from_toml(
         "[[batch]]\nkind = \"slap\"\ncount = 200\n[sensors]\nnoise_n = 0.02\n",
         "bench",
     )
     .unwrap();
     let sim = scenario.plan(&setup).unwrap();
-    let mut pipeline = haptic_node::pipeline::Pipeline::new(setup);
+    let mut pipeline = haptic_core::pipeline::Pipeline::new(setup);
     let mut stops = Vec::new();
     let truth = sim.run(|t, r| {
         if pipeline
-            .process(t, r, &haptic_node::pipeline::Motion::at_rest())
+            .process(t, r, &haptic_core::pipeline::Motion::at_rest())
             .step
             .command
             .is_some()

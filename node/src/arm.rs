@@ -8,7 +8,7 @@
 //! (braking so as to stop on its faces, never crossing them), and halts dead
 //! on an emergency. Pure: time comes in as `dt`.
 
-use crate::math::{STANDARD_GRAVITY, Vec3, rotation_from_rpy};
+use haptic_core::math::{STANDARD_GRAVITY, Vec3, rotation_from_rpy};
 use haptic_proto::msg::{MotionState, Pose};
 
 /// Limits of the arm.
@@ -45,9 +45,9 @@ impl ArmState {
 
     /// Gravity and the armor's acceleration in the armor frame, as the
     /// sensing pipeline needs them.
-    pub fn armor_motion(&self) -> crate::pipeline::Motion {
+    pub fn armor_motion(&self) -> haptic_core::pipeline::Motion {
         let r = rotation_from_rpy(self.rpy);
-        crate::pipeline::Motion {
+        haptic_core::pipeline::Motion {
             gravity: r.transpose() * Vec3::new(0.0, 0.0, -STANDARD_GRAVITY),
             acceleration: r.transpose() * self.acceleration,
         }

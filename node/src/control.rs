@@ -9,10 +9,10 @@
 //! detects it, before any event leaves, and nothing here waits on anything.
 
 use crate::arm::Arm;
-use crate::config::{NodeConfig, NodeSetup};
-use crate::faults::{Fault, FaultDetector, FaultParams};
-use crate::math::Vec3;
-use crate::pipeline::{Output, Pipeline};
+use haptic_core::config::{NodeConfig, NodeSetup};
+use haptic_core::faults::{Fault, FaultDetector, FaultParams};
+use haptic_core::math::Vec3;
+use haptic_core::pipeline::{Output, Pipeline};
 use haptic_proto::msg::{
     CommandEvent, ContactEvent, CurrentGoal, EmergencyEvent, EmergencyState, Goal, GoalState,
     GoalStatus, Header, LatchedEmergency, LoopStats, Reply, ResetRequest, RobotState, WrenchEvent,
@@ -509,16 +509,16 @@ impl Control {
 mod tests {
     use super::*;
     use crate::arm::{ArmLimits, SimArm};
-    use crate::rng::Rng;
-    use crate::sim::scenario::Touch;
-    use crate::sim::{SensorErrors, SimArmor};
+    use haptic_core::rng::Rng;
+    use haptic_core::sim::scenario::Touch;
+    use haptic_core::sim::{SensorErrors, SimArmor};
     use haptic_proto::msg::{MotionState, Pose};
     use haptic_proto::touch::VirtualTouch;
 
     struct Rig {
         control: Control,
         armor: SimArmor,
-        shell: crate::shell::Shell,
+        shell: haptic_core::shell::Shell,
         playing: Vec<(f64, Touch)>,
         k: u64,
     }

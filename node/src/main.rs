@@ -2,12 +2,12 @@
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use haptic_node::config::{NodeConfig, NodeSetup};
+use haptic_core::config::{NodeConfig, NodeSetup};
+use haptic_core::sensors::SensorLayout;
+use haptic_core::sim::scenario::Scenario;
+use haptic_core::trace::TraceWriter;
 use haptic_node::runtime::NodeOptions;
-use haptic_node::runtime::zenoh_config::ZenohArgs;
-use haptic_node::sensors::SensorLayout;
-use haptic_node::sim::scenario::Scenario;
-use haptic_node::trace::TraceWriter;
+use haptic_runtime::zenoh::ZenohArgs;
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -83,7 +83,7 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
-    haptic_node::runtime::init_logging();
+    haptic_runtime::init_logging("info");
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -129,7 +129,7 @@ fn run(cli: Cli) -> Result<()> {
             let (cfg, _) = load(&config)?;
             let opts = NodeOptions {
                 config: cfg,
-                zenoh: zenoh.to_config()?,
+                zenoh: zenoh.to_config("tcp/127.0.0.1:0")?,
                 record,
             };
             // One worker: the async side only publishes and answers (the
@@ -143,7 +143,7 @@ fn run(cli: Cli) -> Result<()> {
             rt.block_on(haptic_node::runtime::run(
                 opts,
                 None,
-                haptic_node::runtime::shutdown_signal(),
+                haptic_runtime::shutdown_signal(),
             ))?;
             Ok(())
         }

@@ -16,11 +16,11 @@
 //! in metres and forces in newtons, armor frame. In replay an emergency does
 //! not latch: after the shell is released, touches are recognised again.
 
-use crate::config::NodeSetup;
-use crate::pipeline::{Motion, Output, Pipeline};
-use crate::recognition::Rejection;
-use crate::sensors::SensorLayout;
-use crate::trace::{TraceError, TraceReader};
+use haptic_core::config::NodeSetup;
+use haptic_core::pipeline::{Motion, Output, Pipeline};
+use haptic_core::recognition::Rejection;
+use haptic_core::sensors::SensorLayout;
+use haptic_core::trace::{TraceError, TraceReader};
 use haptic_proto::{Command, ContactFlag, ContactPhase, EmergencyCause};
 use serde::Serialize;
 use std::io::{BufRead, Write};
@@ -115,7 +115,7 @@ pub struct ContactRec {
     pub force: [f64; 3],
     pub force_n: f64,
     pub face: Option<usize>,
-    pub flags: crate::contact::Flags,
+    pub flags: haptic_core::contact::Flags,
     pub follow_speed_mps: Option<f64>,
 }
 
@@ -370,8 +370,10 @@ mod tests {
     /// Past the first batches of rows, an error still names its line.
     #[test]
     fn a_bad_row_far_into_a_trace_names_its_line() {
-        let setup = crate::config::NodeConfig::default().validate().unwrap();
-        let mut csv = crate::trace::header(9, false);
+        let setup = haptic_core::config::NodeConfig::default()
+            .validate()
+            .unwrap();
+        let mut csv = haptic_core::trace::header(9, false);
         csv.push('\n');
         for k in 0..3 * BATCH_ROWS {
             csv.push_str(&format!("{:.3},0,0,-1,0,0,-1,0,0,-1\n", k as f64 * 0.001));
@@ -410,7 +412,7 @@ mod tests {
             ),
         ];
         for (phase, position, face, flag_range, follow_speed_mps) in cases {
-            let mut flags = crate::contact::Flags::default();
+            let mut flags = haptic_core::contact::Flags::default();
             for f in &all[flag_range] {
                 flags.set(*f);
             }

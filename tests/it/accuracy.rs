@@ -9,9 +9,9 @@
 //! coordinate about 68 % of the time.
 
 use crate::support::{default_setup, simulate_and_run};
-use haptic_node::math::Vec3;
-use haptic_node::sim::SensorErrors;
-use haptic_node::sim::scenario::{EpisodeSpec, Scenario, VirtualTouch};
+use haptic_core::math::Vec3;
+use haptic_core::sim::SensorErrors;
+use haptic_core::sim::scenario::{EpisodeSpec, Scenario, VirtualTouch};
 
 /// The 18 points: a 3x3 grid on the top face and one on the front face
 /// (towards the person), with the force pushing straight in.

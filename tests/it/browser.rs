@@ -529,11 +529,11 @@ async fn fake_robots(
     n: usize,
     stop: tokio::sync::watch::Receiver<bool>,
 ) -> tokio::task::JoinHandle<()> {
-    let zenoh = haptic_node::runtime::zenoh_config::ZenohArgs {
+    let zenoh = haptic_runtime::zenoh::ZenohArgs {
         connect: locators,
         ..Default::default()
     }
-    .to_config()
+    .to_config("tcp/127.0.0.1:0")
     .unwrap();
     let session = zenoh::open(zenoh).await.unwrap();
     let mut robots = Vec::new();
@@ -555,7 +555,7 @@ async fn fake_robots(
         while !*stop.borrow() {
             tick.tick().await;
             k += 1;
-            let t = haptic_node::runtime::sensing::wall_clock_s();
+            let t = haptic_runtime::wall_clock_s();
             for (i, (id, _token, state, wrench, contact)) in robots.iter().enumerate() {
                 let phase = (k as f64) * 0.01 * 2.0 + i as f64;
                 let p = [0.03 * phase.cos(), 0.03 * phase.sin(), 0.107];

@@ -2,8 +2,8 @@
 //! in, JSON lines and exit codes out.
 
 use crate::support::{Decided, bin, root, score};
-use haptic_node::config::NodeConfig;
-use haptic_node::sim::scenario::Truth;
+use haptic_core::config::NodeConfig;
+use haptic_core::sim::scenario::Truth;
 use haptic_proto::Command;
 use std::io::Write;
 use std::process::{Command as Process, Output, Stdio};

@@ -7,7 +7,7 @@
 //! onset; every slow overload stopped before the force reaches 35 N.
 
 use crate::support::{Decided, before_first, default_setup, root, score, simulate_and_run};
-use haptic_node::sim::scenario::Scenario;
+use haptic_core::sim::scenario::Scenario;
 use haptic_proto::Command;
 use std::collections::BTreeSet;
 

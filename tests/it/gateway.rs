@@ -4,10 +4,10 @@ use crate::node::{Harness, next};
 use haptic_gateway::config::GatewayConfig;
 use haptic_gateway::history::StoredEvent;
 use haptic_gateway::runtime::{GatewayOptions, Running, run};
-use haptic_node::runtime::zenoh_config::ZenohArgs;
 use haptic_proto::keys;
 use haptic_proto::msg::{GoalState, GoalStatus};
 use haptic_proto::touch::VirtualTouch;
+use haptic_runtime::zenoh::ZenohArgs;
 use std::time::Duration;
 use tokio::sync::{broadcast, oneshot};
 use tokio::time::timeout;
@@ -33,7 +33,7 @@ impl Gateway {
         config.config_store = dir.join("config.json").display().to_string();
         let opts = GatewayOptions {
             config,
-            zenoh: ZenohArgs::default().to_config().unwrap(),
+            zenoh: ZenohArgs::default().to_config("tcp/127.0.0.1:0").unwrap(),
             token: Some(TOKEN.into()),
         };
         let task = tokio::spawn(async move {

@@ -4,8 +4,7 @@
 //! Every wait is bounded; synchronisation is on liveliness and on events,
 //! never on sleeps.
 
-use haptic_node::config::NodeConfig;
-use haptic_node::runtime::zenoh_config::ZenohArgs;
+use haptic_core::config::NodeConfig;
 use haptic_node::runtime::{NodeOptions, run};
 use haptic_proto::msg::{
     self, CommandEvent, ConfigUpdate, EmergencyEvent, EmergencyState, Goal, GoalState, GoalStatus,
@@ -13,6 +12,7 @@ use haptic_proto::msg::{
 };
 use haptic_proto::touch::VirtualTouch;
 use haptic_proto::{Command, EmergencyCause, SCHEMA_VERSION, keys};
+use haptic_runtime::zenoh::ZenohArgs;
 use serde::de::DeserializeOwned;
 use std::time::Duration;
 use tokio::sync::oneshot;
@@ -52,7 +52,7 @@ impl Harness {
             connect,
             ..ZenohArgs::default()
         }
-        .to_config()
+        .to_config("tcp/127.0.0.1:0")
         .unwrap();
         let (ready_tx, ready_rx) = oneshot::channel();
         let (stop_tx, stop_rx) = oneshot::channel::<()>();
@@ -159,7 +159,9 @@ pub async fn open_client(locators: &[String]) -> Session {
         listen: vec!["tcp/127.0.0.1:0".into()],
         ..ZenohArgs::default()
     };
-    zenoh::open(args.to_config().unwrap()).await.unwrap()
+    zenoh::open(args.to_config("tcp/127.0.0.1:0").unwrap())
+        .await
+        .unwrap()
 }
 
 /// Waits for the first message on `sub` that `pick` accepts.
@@ -455,20 +457,20 @@ async fn a_replayed_trace_plays_in_real_time_and_its_slap_stops_the_arm() {
     // A trace made by the simulator: 1.5 s untouched (time for this test to
     // subscribe, even on a loaded machine), then a slap.
     let setup = NodeConfig::default().validate().unwrap();
-    let scenario = haptic_node::sim::scenario::Scenario::from_toml(
+    let scenario = haptic_core::sim::scenario::Scenario::from_toml(
         "lead_in_s = 1.5\n[[episode]]\nkind = \"slap\"\npoint_m = [0.0, 0.0, 0.107]\npeak_n = 10.0\n",
         "test",
     )
     .unwrap();
     let sim = scenario.plan(&setup).unwrap();
     let mut w =
-        haptic_node::trace::TraceWriter::new(std::fs::File::create(&trace).unwrap(), 9, false)
+        haptic_core::trace::TraceWriter::new(std::fs::File::create(&trace).unwrap(), 9, false)
             .unwrap();
     sim.run(|t, r| w.row(t, r).unwrap());
     w.finish().unwrap();
     let started = std::time::Instant::now();
     let h = Harness::start("replayed", |c| {
-        c.node.source = haptic_node::config::SourceKind::Replay;
+        c.node.source = haptic_core::config::SourceKind::Replay;
         c.node.replay_file = Some(trace.display().to_string());
     })
     .await;
@@ -495,7 +497,7 @@ async fn an_external_driver_feeds_the_node_over_zenoh() {
     // Silence is allowed 0.5 s here: the driver below is a test task that
     // may lag behind 1 kHz when the machine is loaded.
     let h = Harness::start("driven", |c| {
-        c.node.source = haptic_node::config::SourceKind::Zenoh;
+        c.node.source = haptic_core::config::SourceKind::Zenoh;
         c.node.no_data_s = 0.5;
     })
     .await;
@@ -508,10 +510,10 @@ async fn an_external_driver_feeds_the_node_over_zenoh() {
     // task was a step of 0.8 N in one tick -- a force rate over 400 N/s,
     // a rightful emergency stop (seen once in CI).
     let setup = NodeConfig::default().validate().unwrap();
-    let mut armor = haptic_node::sim::SimArmor::new(
+    let mut armor = haptic_core::sim::SimArmor::new(
         setup.solver.layout().clone(),
         setup.mass,
-        haptic_node::sim::SensorErrors::default(),
+        haptic_core::sim::SensorErrors::default(),
         9,
     );
     let publisher =
@@ -529,14 +531,14 @@ async fn an_external_driver_feeds_the_node_over_zenoh() {
         } else {
             0.0
         };
-        let contacts = [haptic_node::sim::PointForce {
-            point: haptic_node::math::Vec3::new(-0.1, 0.0, 0.05),
-            force: haptic_node::math::Vec3::new(force, 0.0, 0.0),
+        let contacts = [haptic_core::sim::PointForce {
+            point: haptic_core::math::Vec3::new(-0.1, 0.0, 0.05),
+            force: haptic_core::math::Vec3::new(force, 0.0, 0.0),
         }];
         armor.readings(
             t,
             &contacts,
-            &haptic_node::pipeline::Motion::at_rest(),
+            &haptic_core::pipeline::Motion::at_rest(),
             &mut readings,
         );
         let sample = msg::SensorSample {

@@ -2,14 +2,14 @@
 //! sensor loads by the simulator's load-sharing model and located again.
 
 use crate::support::default_setup;
-use haptic_node::config::NodeConfig;
-use haptic_node::contact::ContactEstimator;
-use haptic_node::math::Vec3;
-use haptic_node::pipeline::{Motion, Pipeline};
-use haptic_node::rng::Rng;
-use haptic_node::sensors::{Wrench, WrenchSolver};
-use haptic_node::shell::Shell;
-use haptic_node::sim::{PointForce, SensorErrors, SimArmor};
+use haptic_core::config::NodeConfig;
+use haptic_core::contact::ContactEstimator;
+use haptic_core::math::Vec3;
+use haptic_core::pipeline::{Motion, Pipeline};
+use haptic_core::rng::Rng;
+use haptic_core::sensors::{Wrench, WrenchSolver};
+use haptic_core::shell::Shell;
+use haptic_core::sim::{PointForce, SensorErrors, SimArmor};
 
 /// A random point on `surface` and a random force pushing into it at
 /// least 30 degrees from tangent.

@@ -1,8 +1,8 @@
 //! Shared helpers: simulate a scenario, run it through the pipeline, score it.
 
-use haptic_node::config::{NodeConfig, NodeSetup};
-use haptic_node::pipeline::{Motion, Output, Pipeline};
-use haptic_node::sim::scenario::{EpisodeTruth, Scenario, Truth};
+use haptic_core::config::{NodeConfig, NodeSetup};
+use haptic_core::pipeline::{Motion, Output, Pipeline};
+use haptic_core::sim::scenario::{EpisodeTruth, Scenario, Truth};
 use haptic_proto::Command;
 use std::path::PathBuf;
 

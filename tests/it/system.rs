@@ -198,12 +198,14 @@ pub struct ZenohWs {
 
 impl ZenohWs {
     pub async fn open(router: &str) -> ZenohWs {
-        let args = haptic_node::runtime::zenoh_config::ZenohArgs {
+        let args = haptic_runtime::zenoh::ZenohArgs {
             config_file: Some(config_file("client.json5").into()),
             connect: vec![router.to_owned()],
             ..Default::default()
         };
-        let session = zenoh::open(args.to_config().unwrap()).await.unwrap();
+        let session = zenoh::open(args.to_config("tcp/127.0.0.1:0").unwrap())
+            .await
+            .unwrap();
         let log = std::sync::Arc::new(Log::new());
         let l = log.clone();
         let sub = session
@@ -791,13 +793,13 @@ async fn a_killed_gateway_stops_its_goal_by_deadman_and_the_reflex_needs_no_netw
 
     // No network at all now; the scripted slap still stops the arm.
     sys.router.stop().await;
-    let down_s = haptic_node::runtime::sensing::wall_clock_s();
+    let down_s = haptic_runtime::wall_clock_s();
     let line = sys.nodes[0]
         .wait_line(Duration::from_secs(20), |l| l.contains("emergency stop"))
         .await;
     assert!(line.contains("ForceRate"), "{line}");
     sys.router.restart().await;
-    let up_s = haptic_node::runtime::sensing::wall_clock_s();
+    let up_s = haptic_runtime::wall_clock_s();
     sys.zws.alive(keys::robot_alive("arm-a")).await;
     let st = sys.zws.state("arm-a").await;
     let latched = st.emergency.expect("the emergency is latched");

@@ -13,17 +13,16 @@
 //! inside the tick, before its event is even queued.
 
 pub mod sensing;
-pub mod zenoh_config;
 
 use crate::arm::{ArmLimits, SimArm};
-use crate::config::{NodeConfig, SourceKind};
 use crate::control::{Control, Event};
-use crate::math::Vec3;
-use crate::rng::Rng;
-use crate::sensors::SensorLayout;
-use crate::sim::scenario::{Scenario, Touch};
-use crate::sim::{SensorErrors, SimArmor};
-use crate::trace::{TraceReader, TraceWriter};
+use haptic_core::config::{NodeConfig, SourceKind};
+use haptic_core::math::Vec3;
+use haptic_core::rng::Rng;
+use haptic_core::sensors::SensorLayout;
+use haptic_core::sim::scenario::{Scenario, Touch};
+use haptic_core::sim::{SensorErrors, SimArmor};
+use haptic_core::trace::{TraceReader, TraceWriter};
 use haptic_proto::msg::{self, NodeConfigDoc, Pose, Reply};
 use haptic_proto::{SCHEMA_VERSION, keys};
 use sensing::{LoopInput, LoopIo, Shared, Source};
@@ -41,7 +40,7 @@ use zenoh::sample::SampleKind;
 #[derive(Debug, thiserror::Error)]
 pub enum NodeError {
     #[error(transparent)]
-    Config(#[from] crate::config::ConfigError),
+    Config(#[from] haptic_core::config::ConfigError),
     #[error("zenoh: {0}")]
     Zenoh(String),
     #[error("{what}: {source}")]
@@ -73,49 +72,11 @@ pub struct Running {
     pub locators: Vec<String>,
 }
 
-/// Logs to stderr, filtered by `RUST_LOG` (default `info`): what the
-/// binaries install first.
-pub fn init_logging() {
-    init_logging_default("info");
-}
-
-/// Logs to stderr, filtered by `RUST_LOG`, else by `default`.
-pub fn init_logging_default(default: &str) {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default)),
-        )
-        .init();
-}
-
-/// Resolves on Ctrl-C or SIGTERM: what the binaries pass as `shutdown`.
-pub async fn shutdown_signal() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(_) => {
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
-    tracing::info!("stopping");
-}
-
 /// Builds the sensor source named in the configuration.
-fn make_source(config: &NodeConfig, setup: &crate::config::NodeSetup) -> Result<Source, NodeError> {
+fn make_source(
+    config: &NodeConfig,
+    setup: &haptic_core::config::NodeSetup,
+) -> Result<Source, NodeError> {
     Ok(match config.node.source {
         SourceKind::Sim => {
             let s = &config.sim;
@@ -420,7 +381,7 @@ pub async fn run(
                         None => {
                             let cfg = shared.lock().map(|s| s.config.clone()).ok();
                             cfg.map(|c| msg::encode(&NodeConfigDoc {
-                                header: msg::Header::new(&robot, 0, sensing::wall_clock_s()),
+                                header: msg::Header::new(&robot, 0, haptic_runtime::wall_clock_s()),
                                 config: serde_json::to_value(&c).unwrap_or_default(),
                             }))
                         }

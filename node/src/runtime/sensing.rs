@@ -3,12 +3,12 @@
 //! network tasks without ever waiting on them.
 
 use crate::control::{Control, Event};
-use crate::pipeline::Motion;
-use crate::rng::Rng;
-use crate::shell::Shell;
-use crate::sim::SimArmor;
-use crate::sim::scenario::Touch;
-use crate::trace::{TraceReader, TraceWriter};
+use haptic_core::pipeline::Motion;
+use haptic_core::rng::Rng;
+use haptic_core::shell::Shell;
+use haptic_core::sim::SimArmor;
+use haptic_core::sim::scenario::Touch;
+use haptic_core::trace::{TraceReader, TraceWriter};
 use haptic_proto::msg::{Goal, LoopStats, Reply, ResetRequest, RobotState};
 use haptic_proto::touch::VirtualTouch;
 use std::fs::File;
@@ -16,7 +16,7 @@ use std::io::{BufReader, BufWriter};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, oneshot};
 
 /// What the network sends into the loop.
@@ -25,7 +25,7 @@ pub enum LoopInput {
     Touch(VirtualTouch),
     Goal(Goal),
     Reset(ResetRequest, oneshot::Sender<Reply>),
-    Config(Box<crate::config::NodeConfig>, oneshot::Sender<Reply>),
+    Config(Box<haptic_core::config::NodeConfig>, oneshot::Sender<Reply>),
     Gateway { id: String, alive: bool },
     Sensors(Vec<f64>),
 }
@@ -133,7 +133,7 @@ impl Source {
 #[derive(Debug)]
 pub struct Shared {
     pub state: RobotState,
-    pub config: crate::config::NodeConfig,
+    pub config: haptic_core::config::NodeConfig,
 }
 
 /// The loop's channels and flags.
@@ -154,13 +154,6 @@ pub struct LoopIo {
 /// publishing task (and of Zenoh's) per batch instead of one per message
 /// cuts the node's idle CPU (issue 7). Safety events are not batched.
 pub const TELEMETRY_BATCH_S: f64 = 0.02;
-
-/// Wall-clock time, seconds since the Unix epoch: the stamp of events.
-pub fn wall_clock_s() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
 
 /// Each tick's lateness and work over the last second, for the loop
 /// statistics.
@@ -248,7 +241,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         };
         timing.ticks += 1;
         let t = k as f64 / rate;
-        let stamp = wall_clock_s();
+        let stamp = haptic_runtime::wall_clock_s();
 
         // Inputs, without blocking.
         while let Ok(input) = io.inputs.try_recv() {

@@ -11,14 +11,14 @@
 //! stops it, a reset, a stroke back — and waits for each outcome on the
 //! gateway's event stream.
 
-use crate::config::GatewayConfig;
-use crate::history::StoredEvent;
-use crate::robots::RobotBook;
-use crate::runtime::{self, GatewayError, GatewayOptions};
-use haptic_node::config::NodeConfig;
-use haptic_node::runtime::zenoh_config::ZenohArgs;
+use haptic_core::config::NodeConfig;
+use haptic_gateway::config::GatewayConfig;
+use haptic_gateway::history::StoredEvent;
+use haptic_gateway::robots::RobotBook;
+use haptic_gateway::runtime::{self, GatewayError, GatewayOptions, where_to_look};
 use haptic_node::runtime::{NodeError, NodeOptions};
 use haptic_proto::touch::VirtualTouch;
+use haptic_runtime::zenoh::ZenohArgs;
 use std::future::Future;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -108,7 +108,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         listen: vec![opts.zenoh_listen.clone()],
         ..ZenohArgs::default()
     }
-    .to_config()
+    .to_config("tcp/127.0.0.1:0")
     .map_err(|e| DemoError::Setup(e.to_string()))?;
     let (ready_tx, ready_rx) = oneshot::channel();
     let gateway = tokio::spawn(runtime::run(
@@ -142,7 +142,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
             connect: running.locators.clone(),
             ..ZenohArgs::default()
         }
-        .to_config()
+        .to_config("tcp/127.0.0.1:0")
         .map_err(|e| DemoError::Setup(e.to_string()))?;
         let task = tokio::spawn(haptic_node::runtime::run(
             NodeOptions {
@@ -250,20 +250,6 @@ pub async fn run(
     }
     shutdown.await;
     demo.stop().await
-}
-
-/// Where the gateway's API and Zenoh session are, and how to watch them:
-/// what both binaries print once ready.
-pub fn where_to_look(http_addr: std::net::SocketAddr, zenoh: &[String]) -> Vec<String> {
-    let http = format!("http://{http_addr}");
-    vec![
-        format!("  HTTP API   {http}/api/v1/robots   (OpenAPI: {http}/api/v1/openapi.json)"),
-        format!("  events     curl -N {http}/api/v1/events/stream"),
-        format!(
-            "  zenoh      {}   (key expressions haptic/v1/**)",
-            zenoh.join(" ")
-        ),
-    ]
 }
 
 /// The lines that tell a new user where to look.

@@ -1,6 +1,6 @@
-//! Per-sample cost of the sensing core and throughput of `replay`.
+//! Per-sample cost of the sensing core.
 //!
-//! `cargo bench -p haptic-node --bench pipeline`. Each benchmark counts
+//! `cargo bench -p haptic-core --bench pipeline`. Each benchmark counts
 //! samples, so divan reports the time per sample and samples per second.
 //! Figures and the machine they were measured on are in README.md.
 
@@ -8,10 +8,9 @@
 
 use divan::Bencher;
 use divan::counter::ItemsCount;
-use haptic_node::config::{NodeConfig, NodeSetup};
-use haptic_node::pipeline::{Motion, Pipeline};
-use haptic_node::sim::scenario::Scenario;
-use haptic_node::trace::TraceWriter;
+use haptic_core::config::{NodeConfig, NodeSetup};
+use haptic_core::pipeline::{Motion, Pipeline};
+use haptic_core::sim::scenario::Scenario;
 
 fn main() {
     divan::main();
@@ -182,33 +181,4 @@ fn sample_touched_surfaces(bencher: Bencher<'_, '_>, n: usize) {
         &config,
         &TOUCHED.replace("palm_fraction = 0.5", "palm_fraction = 0.0"),
     );
-}
-
-/// `replay` end to end: CSV parsed, pipeline run, JSON lines written.
-#[divan::bench(args = ["touched", "untouched"])]
-fn replay_end_to_end(bencher: Bencher<'_, '_>, which: &str) {
-    let setup = setup("");
-    let scenario = if which == "touched" {
-        TOUCHED
-    } else {
-        UNTOUCHED
-    };
-    let (ts, rs, channels) = samples(&setup, scenario);
-    // The scenario ten times over (a 50 s trace), so that setting up the
-    // pipeline is not part of the figure.
-    const REPEATS: usize = 10;
-    let span = ts.last().copied().unwrap_or(0.0) + 0.001;
-    let mut writer = TraceWriter::new(Vec::new(), channels, false).unwrap();
-    for k in 0..REPEATS {
-        for (t, r) in ts.iter().zip(rs.chunks_exact(channels)) {
-            writer.row(*t + k as f64 * span, r).unwrap();
-        }
-    }
-    let csv = writer.finish().unwrap();
-    bencher
-        .counter(ItemsCount::new(ts.len() * REPEATS))
-        .with_inputs(|| setup.clone())
-        .bench_local_values(|s| {
-            haptic_node::replay::replay(s, csv.as_slice(), std::io::sink()).unwrap()
-        });
 }

@@ -2,9 +2,9 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use haptic_core::config::NodeConfig;
+use haptic_demo::{DemoOptions, run};
 use haptic_gateway::config::GatewayConfig;
-use haptic_gateway::demo::{DemoOptions, run};
-use haptic_node::config::NodeConfig;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -45,7 +45,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    haptic_node::runtime::init_logging_default("warn");
+    haptic_runtime::init_logging("warn");
     match start(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -92,12 +92,7 @@ fn start(cli: Cli) -> Result<()> {
         let _ = writeln!(out, "{line}");
         let _ = out.flush();
     };
-    rt.block_on(run(
-        opts,
-        cli.tour,
-        say,
-        haptic_node::runtime::shutdown_signal(),
-    ))?;
+    rt.block_on(run(opts, cli.tour, say, haptic_runtime::shutdown_signal()))?;
     say("stopped".into());
     Ok(())
 }

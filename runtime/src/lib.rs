@@ -1,0 +1,54 @@
+//! What every haptic binary needs around its work, in one place: the Zenoh
+//! session's options from the command line ([`zenoh`]), logging
+//! ([`init_logging`]), the shutdown signal ([`shutdown_signal`]) and the
+//! wall clock ([`wall_clock_s`]). The node, the gateway and the demo use
+//! these; the pure crates (`haptic-proto`, `haptic-core`) never do.
+
+pub mod zenoh;
+
+use std::io::IsTerminal;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+/// Logs to stderr, filtered by `RUST_LOG`, else by `default` (`info`,
+/// `warn`, ...). Colours only when stderr is a terminal: a redirected log
+/// has no escape codes.
+pub fn init_logging(default: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_env_filter(filter)
+        .init();
+}
+
+/// Resolves on Ctrl-C or SIGTERM: what the binaries pass as `shutdown`.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+    tracing::info!("stopping");
+}
+
+/// Wall-clock time, seconds since the Unix epoch: the stamp of events.
+pub fn wall_clock_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}

@@ -1,0 +1,187 @@
+//! Standard Zenoh options for our binaries, turned into a `zenoh::Config`
+//! in one place: loopback only and multicast scouting off unless asked.
+//! Every option is checked here, so that a mistake is one clear line
+//! naming the option, not a dump of Zenoh's configuration internals.
+
+use std::path::PathBuf;
+
+/// A Zenoh option that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ZenohArgsError {
+    #[error("--{option} `{value}`: {why}")]
+    Option {
+        option: &'static str,
+        value: String,
+        why: String,
+    },
+    #[error("zenoh configuration {path}: {why}")]
+    File { path: String, why: String },
+}
+
+/// Zenoh command-line options.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// Zenoh mode: peer, client or router.
+    #[arg(long, value_name = "MODE")]
+    pub mode: Option<String>,
+    /// Endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable) [default:
+    /// loopback only, see the program's description].
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// A Zenoh configuration file (json5); the options above override it.
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    pub config_file: Option<PathBuf>,
+    /// Turn multicast scouting on (off by default).
+    #[arg(long)]
+    pub multicast_scouting: bool,
+}
+
+/// The transports this build of Zenoh has (the `transport_*` features).
+const TRANSPORTS: &[&str] = &["tcp"];
+
+/// Checks one endpoint: `tcp/<host>:<port>`, with an optional `#config`.
+fn check_endpoint(option: &'static str, value: &str) -> Result<(), ZenohArgsError> {
+    let bad = |why: String| ZenohArgsError::Option {
+        option,
+        value: value.to_owned(),
+        why,
+    };
+    let Some((proto, rest)) = value.split_once('/') else {
+        return Err(bad(format!(
+            "an endpoint is <transport>/<host>:<port>, e.g. tcp/{value}"
+        )));
+    };
+    if !TRANSPORTS.contains(&proto) {
+        return Err(bad(format!(
+            "transport `{proto}` is not built in (built in: {})",
+            TRANSPORTS.join(", ")
+        )));
+    }
+    let addr = rest.split(['#', '?']).next().unwrap_or("");
+    let port = addr.rsplit_once(':').map(|(_, p)| p);
+    if port.is_none_or(|p| p.parse::<u16>().is_err()) {
+        return Err(bad("the address needs a port: <host>:<port>".into()));
+    }
+    Ok(())
+}
+
+impl ZenohArgs {
+    /// The Zenoh configuration these options describe. Without `--listen`
+    /// and without a configuration file, the session listens on
+    /// `default_listen` (loopback).
+    pub fn to_config(&self, default_listen: &str) -> Result<zenoh::Config, ZenohArgsError> {
+        if let Some(mode) = &self.mode {
+            if !["peer", "client", "router"].contains(&mode.as_str()) {
+                return Err(ZenohArgsError::Option {
+                    option: "mode",
+                    value: mode.clone(),
+                    why: "must be peer, client or router".into(),
+                });
+            }
+        }
+        for e in &self.connect {
+            check_endpoint("connect", e)?;
+        }
+        for e in &self.listen {
+            check_endpoint("listen", e)?;
+        }
+        let mut c = match &self.config_file {
+            Some(p) => zenoh::Config::from_file(p).map_err(|e| ZenohArgsError::File {
+                path: p.display().to_string(),
+                why: first_line(&e.to_string()),
+            })?,
+            None => zenoh::Config::default(),
+        };
+        let mut set = |key: &'static str, value: serde_json::Value| {
+            c.insert_json5(key, &value.to_string())
+                .map_err(|e| ZenohArgsError::Option {
+                    option: key,
+                    value: value.to_string(),
+                    why: first_line(&e.to_string()),
+                })
+        };
+        if let Some(mode) = &self.mode {
+            set("mode", serde_json::json!(mode))?;
+        }
+        if !self.connect.is_empty() {
+            set("connect/endpoints", serde_json::json!(self.connect))?;
+        }
+        if !self.listen.is_empty() {
+            set("listen/endpoints", serde_json::json!(self.listen))?;
+        } else if self.config_file.is_none() {
+            set("listen/endpoints", serde_json::json!([default_listen]))?;
+        }
+        if self.multicast_scouting || self.config_file.is_none() {
+            set(
+                "scouting/multicast/enabled",
+                serde_json::json!(self.multicast_scouting),
+            )?;
+        }
+        Ok(c)
+    }
+}
+
+/// Zenoh's errors can span lines (and name its internals); one line of it.
+fn first_line(s: &str) -> String {
+    s.lines().next().unwrap_or("").trim().to_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(listen: &str) -> ZenohArgs {
+        ZenohArgs {
+            listen: vec![listen.into()],
+            ..ZenohArgs::default()
+        }
+    }
+
+    #[test]
+    fn endpoints_without_a_transport_or_port_are_one_clear_line() {
+        let err = args("127.0.0.1:28447")
+            .to_config("tcp/127.0.0.1:0")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            err,
+            "--listen `127.0.0.1:28447`: an endpoint is <transport>/<host>:<port>, e.g. tcp/127.0.0.1:28447"
+        );
+        let err = args("udp/127.0.0.1:1")
+            .to_config("tcp/127.0.0.1:0")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("transport `udp` is not built in"), "{err}");
+        let err = args("tcp/localhost")
+            .to_config("tcp/127.0.0.1:0")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("needs a port"), "{err}");
+        let bad_mode = ZenohArgs {
+            mode: Some("server".into()),
+            ..ZenohArgs::default()
+        };
+        assert!(
+            bad_mode
+                .to_config("tcp/127.0.0.1:0")
+                .unwrap_err()
+                .to_string()
+                .starts_with("--mode `server`")
+        );
+    }
+
+    #[test]
+    fn good_options_make_a_config_with_loopback_by_default() {
+        let c = ZenohArgs::default()
+            .to_config("tcp/127.0.0.1:7447")
+            .unwrap();
+        let listen = c.get_json("listen/endpoints").unwrap();
+        assert!(listen.contains("tcp/127.0.0.1:7447"), "{listen}");
+        assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
+        let c = args("tcp/127.0.0.1:0#iface=lo").to_config("x").unwrap();
+        assert!(c.get_json("listen/endpoints").unwrap().contains("iface=lo"));
+    }
+}
