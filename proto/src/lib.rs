@@ -10,12 +10,17 @@
 //! - [`keys`]: every Zenoh key expression, with its payload, publisher and
 //!   consumers; [`msg`]: the JSON payloads and their one encode/decode entry
 //!   point; [`touch`]: virtual touches for simulated armor.
+//! - [`config`]: the live sensing configuration a gateway shares with every
+//!   robot; [`schema`]: how configuration documents are declared, checked
+//!   against their documented ranges and described in JSON Schema.
 //!
 //! Everything here is plain serde data (JSON on the wire, snake_case names),
 //! with no I/O.
 
+pub mod config;
 pub mod keys;
 pub mod msg;
+pub mod schema;
 pub mod touch;
 
 use serde::{Deserialize, Serialize};
