@@ -25,6 +25,7 @@
 
 use crate::math::Vec3;
 use crate::sensors::Wrench;
+pub use haptic_proto::config::TareConfig;
 
 /// Mass properties of the shell.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,20 +41,6 @@ impl ShellMass {
     pub fn load(&self, gravity: &Vec3, acceleration: &Vec3) -> Wrench {
         Wrench::of_force_at((gravity - acceleration) * self.mass_kg, self.center_of_mass)
     }
-}
-
-/// Tare parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TareParams {
-    /// Length of one stillness window, s.
-    pub window_s: f64,
-    /// A window is still when the standard deviation of every force
-    /// component is at most this, N.
-    pub stillness_std_n: f64,
-    /// ... and of every moment component at most this, N m.
-    pub stillness_std_nm: f64,
-    /// Time constant of drift tracking once tared, s.
-    pub drift_time_constant_s: f64,
 }
 
 /// Running sums of one window.
@@ -103,14 +90,14 @@ impl Window {
 /// Learns and tracks the sensors' bias wrench.
 #[derive(Debug, Clone)]
 pub struct Tare {
-    params: TareParams,
+    params: TareConfig,
     bias: Option<Wrench>,
     window: Window,
     still_windows: u32,
 }
 
 impl Tare {
-    pub fn new(params: TareParams) -> Tare {
+    pub fn new(params: TareConfig) -> Tare {
         Tare {
             params,
             bias: None,
@@ -177,13 +164,8 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
-    fn params() -> TareParams {
-        TareParams {
-            window_s: 0.1,
-            stillness_std_n: 0.15,
-            stillness_std_nm: 0.015,
-            drift_time_constant_s: 5.0,
-        }
+    fn params() -> TareConfig {
+        TareConfig::default()
     }
 
     fn noisy(rng: &mut Rng, base: &Wrench, sd: f64) -> Wrench {

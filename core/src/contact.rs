@@ -24,21 +24,7 @@ use crate::math::{Mat3, Mat3x6, Mat6, Vec3, skew};
 use crate::sensors::Wrench;
 use crate::shell::Shell;
 use haptic_proto::ContactFlag;
-
-/// Parameters of the contact estimator.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ContactParams {
-    /// Below this |F| no point is located, N.
-    pub min_locate_force_n: f64,
-    /// A line missing the shell by more than this is not answered with a
-    /// point at all, m.
-    pub max_miss_m: f64,
-    /// The moment component along F counts as a multi-contact when it is
-    /// larger than this many standard deviations of its noise plus
-    /// `multi_contact_floor_nm`.
-    pub multi_contact_sigmas: f64,
-    pub multi_contact_floor_nm: f64,
-}
+pub use haptic_proto::config::ContactConfig;
 
 /// Flags of one estimate, as a small bit set.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -105,14 +91,14 @@ pub struct ContactEstimate {
 #[derive(Debug, Clone)]
 pub struct ContactEstimator {
     shell: Shell,
-    params: ContactParams,
+    params: ContactConfig,
     wrench_cov: Mat6,
 }
 
 impl ContactEstimator {
     /// `wrench_cov`: covariance of the external wrench `[F; M]` (from
     /// [`crate::sensors::WrenchSolver::noise_covariance`]).
-    pub fn new(shell: Shell, params: ContactParams, wrench_cov: Mat6) -> ContactEstimator {
+    pub fn new(shell: Shell, params: ContactConfig, wrench_cov: Mat6) -> ContactEstimator {
         ContactEstimator {
             shell,
             params,
@@ -219,12 +205,7 @@ mod tests {
         });
         let shell =
             Shell::cuboid(Vec3::new(-0.1, -0.0505, 0.0), Vec3::new(0.1, 0.0505, 0.107)).unwrap();
-        let params = ContactParams {
-            min_locate_force_n: 0.3,
-            max_miss_m: 0.02,
-            multi_contact_sigmas: 5.0,
-            multi_contact_floor_nm: 0.002,
-        };
+        let params = ContactConfig::default();
         (
             ContactEstimator::new(shell, params, *solver.noise_covariance()),
             solver,

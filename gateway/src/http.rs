@@ -58,7 +58,7 @@ pub enum Outbound {
     /// Push a node configuration to every online robot; the reply maps each
     /// robot to its answer.
     Config {
-        update: haptic_proto::msg::ConfigUpdate,
+        update: Box<haptic_proto::msg::ConfigUpdate>,
         robots: Vec<String>,
         reply: oneshot::Sender<std::collections::BTreeMap<String, Reply>>,
     },
@@ -647,12 +647,12 @@ async fn apply_config(
     let update = haptic_proto::msg::ConfigUpdate {
         schema: haptic_proto::SCHEMA_VERSION,
         by: by.clone(),
-        config: serde_json::to_value(&node).map_err(ApiError::internal)?,
+        config: node,
     };
     let (tx, rx) = oneshot::channel();
     s.outbound
         .send(Outbound::Config {
-            update,
+            update: Box::new(update),
             robots,
             reply: tx,
         })

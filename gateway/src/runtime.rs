@@ -101,7 +101,7 @@ pub async fn run(
         std::path::Path::new(&opts.config.config_store),
         crate::store::SharedConfig {
             workspace: opts.config.workspace.clone(),
-            node: haptic_core::config::NodeConfig::default(),
+            node: haptic_proto::config::SensingConfig::default(),
         },
     )?;
     // A stored configuration (edited through the API) wins over the file's.

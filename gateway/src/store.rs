@@ -4,7 +4,7 @@
 
 use crate::config::WorkspaceConfig;
 use crate::workspace::Workspace;
-use haptic_core::config::NodeConfig;
+use haptic_proto::config::SensingConfig;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 #[serde(deny_unknown_fields)]
 pub struct SharedConfig {
     pub workspace: WorkspaceConfig,
-    /// Sent to every robot; each keeps its own `node`, `arm` and `sim`.
-    pub node: NodeConfig,
+    /// The live sensing configuration, sent to every robot.
+    pub node: SensingConfig,
 }
 
 /// The file: the document and its version.
@@ -56,7 +56,7 @@ pub fn validate(c: &SharedConfig) -> Result<Workspace, StoreError> {
             message: other.to_string(),
         },
     })?;
-    c.node.validate().map_err(|e| {
+    haptic_core::config::validate_sensing(&c.node).map_err(|e| {
         let p = e.problems();
         match p.first() {
             Some(first) => StoreError::Invalid {
@@ -192,7 +192,7 @@ mod tests {
     fn initial() -> SharedConfig {
         SharedConfig {
             workspace: WorkspaceConfig::default(),
-            node: NodeConfig::default(),
+            node: SensingConfig::default(),
         }
     }
 

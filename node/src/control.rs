@@ -9,7 +9,7 @@
 //! detects it, before any event leaves, and nothing here waits on anything.
 
 use crate::arm::Arm;
-use haptic_core::config::{NodeConfig, NodeSetup};
+use haptic_core::config::{NodeConfig, NodeSetup, SensingConfig};
 use haptic_core::faults::{Fault, FaultDetector, FaultParams};
 use haptic_core::math::Vec3;
 use haptic_core::pipeline::{Output, Pipeline};
@@ -435,20 +435,12 @@ impl Control {
         Reply::accepted()
     }
 
-    /// Applies a new configuration: validated, only the live sections, and
-    /// never during a touch. The old one stays on any refusal.
-    ///
-    /// Only the live sections (armor, sensors, tare, contact, recognition)
-    /// are taken from `new`: the runtime sections (`node`, `arm`, `sim`) are
-    /// this node's own and need a restart to change, so the same update can
-    /// be sent to every robot.
-    pub fn configure(&mut self, new: NodeConfig) -> Reply {
-        let new = NodeConfig {
-            node: self.config.node.clone(),
-            arm: self.config.arm.clone(),
-            sim: self.config.sim.clone(),
-            ..new
-        };
+    /// Applies a new live sensing configuration: validated, and never
+    /// during a touch. The old one stays on any refusal. The node's own
+    /// sections (`node`, `arm`, `sim`) are not part of it and need a restart
+    /// to change, so the same update can be sent to every robot.
+    pub fn configure(&mut self, sensing: SensingConfig) -> Reply {
+        let new = self.config.with_sensing(sensing);
         if self.pipeline.recognizer().in_touch() {
             return Reply::refused("a touch is in progress: try again once the shell is released");
         }

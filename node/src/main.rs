@@ -213,7 +213,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Config { config } => {
             let (cfg, _) = load(&config)?;
             let mut stdout = std::io::stdout().lock();
-            stdout.write_all(cfg.to_toml().as_bytes())?;
+            stdout.write_all(cfg.to_toml()?.as_bytes())?;
             Ok(())
         }
     }

@@ -6,6 +6,7 @@
 //! point for both directions; [`decode`] refuses a payload of another schema
 //! version with a message saying so.
 
+use crate::config::SensingConfig;
 use crate::touch::VirtualTouch;
 use crate::{Command, ContactFlag, ContactPhase, EmergencyCause, SCHEMA_VERSION};
 use serde::de::DeserializeOwned;
@@ -279,23 +280,23 @@ pub struct ResetRequest {
     pub reason: String,
 }
 
-/// Replaces the node's live configuration (the keys of `config/node.toml`,
-/// as JSON; a missing key takes its default). Only the sections armor,
-/// sensors, tare, contact and recognition are applied: `node`, `arm` and
-/// `sim` are each node's own. Validated first; refused during a touch.
+/// Replaces the node's live sensing configuration (the sections armor,
+/// sensors, tare, contact and recognition of `config/node.toml`, as JSON; a
+/// missing key takes its default). `node`, `arm` and `sim` are each node's
+/// own and never sent. Validated first; refused during a touch.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ConfigUpdate {
     pub schema: u32,
     pub by: String,
-    pub config: serde_json::Value,
+    pub config: SensingConfig,
 }
 
-/// The node's active configuration.
+/// The node's active live sensing configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NodeConfigDoc {
     #[serde(flatten)]
     pub header: Header,
-    pub config: serde_json::Value,
+    pub config: SensingConfig,
 }
 
 /// The answer to a request.

@@ -396,7 +396,7 @@ async fn concurrent_config_edits_lose_nothing_and_reach_the_robots() {
     // The robot runs with Alice's value.
     let doc: haptic_proto::msg::NodeConfigDoc =
         h.query(haptic_proto::keys::config(&h.robot), None).await;
-    assert_eq!(doc.config["recognition"]["emergency_force_n"], 30.0);
+    assert_eq!(doc.config.recognition.emergency_force_n, 30.0);
     h.stop().await;
     gw.stop().await;
     // And after a restart, so does the gateway.

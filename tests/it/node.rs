@@ -4,7 +4,7 @@
 //! Every wait is bounded; synchronisation is on liveliness and on events,
 //! never on sleeps.
 
-use haptic_core::config::NodeConfig;
+use haptic_core::config::{NodeConfig, SensingConfig};
 use haptic_node::runtime::{NodeOptions, run};
 use haptic_proto::msg::{
     self, CommandEvent, ConfigUpdate, EmergencyEvent, EmergencyState, Goal, GoalState, GoalStatus,
@@ -326,13 +326,12 @@ async fn a_tilting_arm_makes_no_phantom_contact() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
     let h = Harness::start("config", |_| {}).await;
-    let mut cfg = NodeConfig::default();
-    cfg.node.robot_id = "config".into();
+    let mut cfg = SensingConfig::default();
     cfg.recognition.release_threshold_n = 5.0; // above the contact threshold
     let update = ConfigUpdate {
         schema: SCHEMA_VERSION,
         by: "test".into(),
-        config: serde_json::to_value(&cfg).unwrap(),
+        config: cfg.clone(),
     };
     let r: Reply = h
         .query(keys::config(&h.robot), Some(msg::encode(&update)))
@@ -344,23 +343,21 @@ async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
             .contains("recognition.release_threshold_n")
     );
     let doc: msg::NodeConfigDoc = h.query(keys::config(&h.robot), None).await;
-    let active: NodeConfig = serde_json::from_value(doc.config).unwrap();
-    assert_eq!(active.recognition.release_threshold_n, 0.3);
+    assert_eq!(doc.config.recognition.release_threshold_n, 0.3);
     // A valid one applies, without restart.
     cfg.recognition.release_threshold_n = 0.2;
     cfg.recognition.emergency_force_n = 30.0;
     let update = ConfigUpdate {
         schema: SCHEMA_VERSION,
         by: "test".into(),
-        config: serde_json::to_value(&cfg).unwrap(),
+        config: cfg.clone(),
     };
     let r: Reply = h
         .query(keys::config(&h.robot), Some(msg::encode(&update)))
         .await;
     assert!(r.accepted, "{r:?}");
     let doc: msg::NodeConfigDoc = h.query(keys::config(&h.robot), None).await;
-    let active: NodeConfig = serde_json::from_value(doc.config).unwrap();
-    assert_eq!(active.recognition.emergency_force_n, 30.0);
+    assert_eq!(doc.config.recognition.emergency_force_n, 30.0);
     h.stop().await;
 }
 

@@ -27,8 +27,9 @@ mod trend;
 
 use crate::contact::ContactEstimate;
 use crate::math::Vec3;
+pub use haptic_proto::config::{FollowingConfig, RecognitionConfig};
 use haptic_proto::{Command, ContactFlag, ContactPhase, EmergencyCause};
-pub use stroke::{Rejection, Stroke, StrokeParams, StrokeTemplate, TrackPoint};
+pub use stroke::{Rejection, Stroke, StrokeConfig, StrokeTemplate, TrackPoint};
 pub use trend::{Fit, Trend};
 
 /// The gesture ("definite") area: a disc on a face of the shell.
@@ -65,57 +66,29 @@ impl DefiniteArea {
     }
 }
 
-/// Force following parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FollowParams {
-    /// Speed per newton above the contact threshold, (m/s)/N.
-    pub gain_mps_per_n: f64,
-    /// Speed cap, m/s.
-    pub max_speed_mps: f64,
-    /// The dominant axis (x or z) must carry at least this share of |F|.
-    pub min_dominance: f64,
+/// Following speed for a force magnitude: the gain times the force above
+/// the contact threshold, capped.
+pub fn follow_speed(f: &FollowingConfig, force_n: f64, contact_threshold_n: f64) -> f64 {
+    (f.gain_mps_per_n * (force_n - contact_threshold_n)).clamp(0.0, f.max_speed_mps)
 }
 
-impl FollowParams {
-    /// Following speed for a force magnitude, given the contact threshold.
-    pub fn speed(&self, force_n: f64, contact_threshold_n: f64) -> f64 {
-        (self.gain_mps_per_n * (force_n - contact_threshold_n)).clamp(0.0, self.max_speed_mps)
-    }
-}
-
-/// All recognition parameters.
+/// The recognizer's parameters: its configuration (read as it is, see
+/// [`RecognitionConfig`]) and what validation built from it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecognitionParams {
-    /// |F| above which a touch starts, N.
-    pub contact_threshold_n: f64,
-    /// |F| below which a touch ends (hysteresis), N.
-    pub release_threshold_n: f64,
-    /// |F| must stay above the contact threshold this long, s.
-    pub contact_debounce_s: f64,
-    /// ... and below the release threshold this long, s.
-    pub release_hold_s: f64,
-    /// Time constant of the low-pass on F used for contact and speed, s.
-    pub force_filter_s: f64,
-    /// Emergency when |F| exceeds this, N.
-    pub emergency_force_n: f64,
-    /// Emergency when |F| grows faster than this, N/s (the rate of the
-    /// magnitude: an impact makes the force grow, friction turning the
-    /// force sideways as a stroke starts does not).
-    pub emergency_force_rate_n_per_s: f64,
-    /// Window of the line fit that gives |F| and its rate for the emergency test, s.
-    pub force_rate_window_s: f64,
-    /// Following and strokes need the filtered |F| to reach this, N: a
-    /// touch hovering at the contact threshold commands nothing.
-    pub command_force_n: f64,
-    /// How long the start of a touch is observed at least to place it, s.
-    pub onset_s: f64,
-    /// ... and longer, up to `onset_max_s`, until the start point's 1-sigma
-    /// is below `onset_sigma_m` (a light first touch is noisy).
-    pub onset_max_s: f64,
-    pub onset_sigma_m: f64,
-    pub definite_area: DefiniteArea,
-    pub following: FollowParams,
-    pub stroke: StrokeParams,
+    pub config: RecognitionConfig,
+    /// The gesture area, its axes normalised.
+    pub area: DefiniteArea,
+    /// The stroke templates, resampled.
+    pub templates: Vec<StrokeTemplate>,
+}
+
+impl std::ops::Deref for RecognitionParams {
+    type Target = RecognitionConfig;
+
+    fn deref(&self) -> &RecognitionConfig {
+        &self.config
+    }
 }
 
 /// A recognised command.
@@ -403,7 +376,7 @@ impl Recognizer {
                     || (age >= self.params.onset_max_s - 1e-9 && self.onset.n >= 1)
                 {
                     let start = self.onset.start();
-                    let inside = start.is_some_and(|s| self.params.definite_area.contains(&s));
+                    let inside = start.is_some_and(|s| self.params.area.contains(&s));
                     if inside {
                         self.set_mode(Mode::Gesture);
                     } else {
@@ -418,8 +391,11 @@ impl Recognizer {
             }
             Mode::Following(_) => {
                 let p = &self.params;
-                step.follow_speed_mps =
-                    Some(p.following.speed(self.lpf.norm(), p.contact_threshold_n));
+                step.follow_speed_mps = Some(follow_speed(
+                    &p.following,
+                    self.lpf.norm(),
+                    p.contact_threshold_n,
+                ));
             }
             Mode::Gesture => {
                 if let (Some(l), Some(w)) = (located, weight) {
@@ -439,7 +415,7 @@ impl Recognizer {
         if self.track.len() < MAX_TRACK {
             self.track.push(TrackPoint {
                 t,
-                uv: self.params.definite_area.uv(pos),
+                uv: self.params.area.uv(pos),
                 weight,
             });
         }
@@ -475,7 +451,7 @@ impl Recognizer {
         if axis_value.abs() < p.following.min_dominance * mag {
             return;
         }
-        let speed = p.following.speed(mag, p.contact_threshold_n);
+        let speed = follow_speed(&p.following, mag, p.contact_threshold_n);
         step.command = Some(CommandEvent {
             command,
             cause: None,
@@ -496,14 +472,13 @@ impl Recognizer {
             // A touch that ended before it was placed is judged as a stroke
             // only if it started inside the area.
             let start = self.onset.start();
-            let inside =
-                mode == Mode::Gesture || start.is_some_and(|s| p.definite_area.contains(&s));
+            let inside = mode == Mode::Gesture || start.is_some_and(|s| p.area.contains(&s));
             if inside && self.peak_n < p.command_force_n {
                 step.rejection = Some(Rejection::TooLight {
                     peak_n: self.peak_n,
                 });
             } else if inside {
-                match stroke::classify(&self.track, &p.stroke, &mut self.bins) {
+                match stroke::classify(&self.track, &p.stroke, &p.templates, &mut self.bins) {
                     Ok(s) => {
                         step.command = Some(CommandEvent {
                             command: s.command,

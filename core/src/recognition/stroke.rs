@@ -16,6 +16,7 @@
 //! normalisation.
 
 use haptic_proto::Command;
+pub use haptic_proto::config::StrokeConfig;
 
 /// Number of points both stroke and template are resampled to.
 const RESAMPLE: usize = 16;
@@ -40,24 +41,6 @@ impl StrokeTemplate {
             normalized,
         })
     }
-}
-
-/// Gates and thresholds of stroke recognition.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StrokeParams {
-    /// Width of a smoothing bin, s.
-    pub smoothing_s: f64,
-    /// Shortest accepted stroke (start to end), m.
-    pub min_length_m: f64,
-    /// Straightness gate: the RMS distance of the smoothed path from its
-    /// chord, as a fraction of the chord's length, must be at most this.
-    pub max_lateral_ratio: f64,
-    /// Largest accepted mean distance between the normalised stroke and the
-    /// best template (in chord lengths).
-    pub max_template_distance: f64,
-    /// The runner-up template must be at least this much further away.
-    pub min_template_margin: f64,
-    pub templates: Vec<StrokeTemplate>,
 }
 
 /// Why a stroke was not recognised.
@@ -112,7 +95,8 @@ pub struct TrackPoint {
 /// smoothed path's RMS distance from the line between those ends.
 pub fn classify(
     track: &[TrackPoint],
-    params: &StrokeParams,
+    params: &StrokeConfig,
+    templates: &[StrokeTemplate],
     bins: &mut Vec<[f64; 3]>,
 ) -> Result<Stroke, Rejection> {
     smooth(track, params.smoothing_s, bins);
@@ -169,7 +153,7 @@ pub fn classify(
     };
     let mut best: Option<(f64, Command)> = None;
     let mut runner_up: Option<(f64, Command)> = None;
-    for tpl in &params.templates {
+    for tpl in templates {
         let d = shape
             .iter()
             .zip(&tpl.normalized)
@@ -286,33 +270,22 @@ fn normalize(path: &[[f64; 2]]) -> Option<[[f64; 2]; RESAMPLE]> {
     normalize_between(path, *first, chord)
 }
 
-/// The paper's four strokes on the top face, with u = +x and v = +y.
-pub fn paper_templates() -> Vec<StrokeTemplate> {
-    [
-        (Command::MoveLeft, [-1.0, 0.0]),
-        (Command::MoveRight, [1.0, 0.0]),
-        (Command::GoForward, [0.0, -1.0]),
-        (Command::GoBackward, [0.0, 1.0]),
-    ]
-    .into_iter()
-    .filter_map(|(c, end)| StrokeTemplate::new(c, vec![[0.0, 0.0], end]))
-    .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::rng::Rng;
 
-    fn params() -> StrokeParams {
-        StrokeParams {
-            smoothing_s: 0.02,
-            min_length_m: 0.02,
-            max_lateral_ratio: 0.2,
-            max_template_distance: 0.3,
-            min_template_margin: 0.05,
-            templates: paper_templates(),
-        }
+    fn params() -> StrokeConfig {
+        StrokeConfig::default()
+    }
+
+    /// The default templates: the paper's four strokes on the top face.
+    fn templates() -> Vec<StrokeTemplate> {
+        StrokeConfig::default()
+            .templates
+            .into_iter()
+            .filter_map(|t| StrokeTemplate::new(t.command, t.path))
+            .collect()
     }
 
     fn line(from: [f64; 2], to: [f64; 2], noise: f64, rng: &mut Rng) -> Vec<TrackPoint> {
@@ -342,7 +315,7 @@ mod tests {
             ([-0.004, 0.035], Command::GoBackward),
         ] {
             let track = line([0.0, 0.0], to, 0.002, &mut rng);
-            let s = classify(&track, &params(), &mut bins).unwrap();
+            let s = classify(&track, &params(), &templates(), &mut bins).unwrap();
             assert_eq!(s.command, want);
         }
     }
@@ -353,12 +326,12 @@ mod tests {
         let mut bins = Vec::new();
         let short = line([0.0, 0.0], [0.01, 0.0], 0.0005, &mut rng);
         assert!(matches!(
-            classify(&short, &params(), &mut bins),
+            classify(&short, &params(), &templates(), &mut bins),
             Err(Rejection::TooShort { .. })
         ));
         let diagonal = line([0.0, 0.0], [0.03, 0.03], 0.0005, &mut rng);
         assert!(matches!(
-            classify(&diagonal, &params(), &mut bins),
+            classify(&diagonal, &params(), &templates(), &mut bins),
             Err(Rejection::NoTemplate { .. } | Rejection::Ambiguous { .. })
         ));
         // An L: out along +x, then back along +y.
@@ -369,7 +342,7 @@ mod tests {
         }
         l.extend(up);
         assert!(matches!(
-            classify(&l, &params(), &mut bins),
+            classify(&l, &params(), &templates(), &mut bins),
             Err(Rejection::NotStraight { .. })
         ));
     }
@@ -377,9 +350,10 @@ mod tests {
     #[test]
     fn a_new_template_is_only_data() {
         let mut p = params();
+        let mut tpls = templates();
         // A "hook": right then forward, recognised once it is a template.
         p.max_lateral_ratio = 1.0;
-        p.templates.push(
+        tpls.push(
             StrokeTemplate::new(
                 Command::GoForward,
                 vec![[0.0, 0.0], [1.0, 0.0], [1.0, -1.0]],
@@ -393,7 +367,7 @@ mod tests {
             q.t += 0.3;
         }
         track.extend(down);
-        let s = classify(&track, &p, &mut Vec::new()).unwrap();
+        let s = classify(&track, &p, &tpls, &mut Vec::new()).unwrap();
         assert_eq!(s.command, Command::GoForward);
         assert!(s.template_distance < 0.1, "{s:?}");
     }

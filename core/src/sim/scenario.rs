@@ -663,7 +663,7 @@ fn first_over(touch: &Touch, dt: f64) -> (Option<f64>, Option<f64>) {
 /// stop; a touch starting in the gesture area is a stroke (none if it does
 /// not move); outside, it is following along the push's dominant x or z axis.
 fn intent(touch: &Touch, setup: &NodeSetup) -> Vec<Command> {
-    let area = &setup.recognition.definite_area;
+    let area = &setup.recognition.area;
     let in_area = area.contains(&touch.start_point());
     let follow = |dir: &Vec3| {
         if dir.x.abs() >= dir.z.abs() {
@@ -1014,7 +1014,7 @@ fn range(r: Option<[f64; 2]>, default: [f64; 2], rng: &mut Rng) -> f64 {
 /// Draws the `k`-th random touch of a batch.
 fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng) -> Option<Touch> {
     let shell = &setup.shell;
-    let area = &setup.recognition.definite_area;
+    let area = &setup.recognition.area;
     let outside_area = |p: &Vec3| {
         let r = p - area.center;
         (r - area.normal * r.dot(&area.normal)).norm() > area.radius_m + 0.02

@@ -382,7 +382,7 @@ pub async fn run(
                             let cfg = shared.lock().map(|s| s.config.clone()).ok();
                             cfg.map(|c| msg::encode(&NodeConfigDoc {
                                 header: msg::Header::new(&robot, 0, haptic_runtime::wall_clock_s()),
-                                config: serde_json::to_value(&c).unwrap_or_default(),
+                                config: c.sensing(),
                             }))
                         }
                         Some(p) => Some(msg::encode(&apply_config(&p.to_bytes(), &input_tx).await)),
@@ -430,12 +430,8 @@ async fn apply_config(bytes: &[u8], input_tx: &std_mpsc::Sender<LoopInput>) -> R
         Ok(u) => u,
         Err(e) => return Reply::refused(e.to_string()),
     };
-    let cfg: NodeConfig = match serde_json::from_value(update.config) {
-        Ok(c) => c,
-        Err(e) => return Reply::refused(format!("invalid configuration: {e}")),
-    };
     let (tx, rx) = oneshot::channel();
-    let _ = input_tx.send(LoopInput::Config(Box::new(cfg), tx));
+    let _ = input_tx.send(LoopInput::Config(Box::new(update.config), tx));
     match tokio::time::timeout(Duration::from_secs(1), rx).await {
         Ok(Ok(r)) => {
             tracing::info!(by = %update.by, accepted = r.accepted, reason = ?r.reason, "configuration update");

@@ -25,8 +25,14 @@ pub enum LoopInput {
     Touch(VirtualTouch),
     Goal(Goal),
     Reset(ResetRequest, oneshot::Sender<Reply>),
-    Config(Box<haptic_core::config::NodeConfig>, oneshot::Sender<Reply>),
-    Gateway { id: String, alive: bool },
+    Config(
+        Box<haptic_core::config::SensingConfig>,
+        oneshot::Sender<Reply>,
+    ),
+    Gateway {
+        id: String,
+        alive: bool,
+    },
     Sensors(Vec<f64>),
 }
 

@@ -1,0 +1,317 @@
+//! The node's configuration, `config/node.toml`: the live sensing sections
+//! every robot shares ([`SensingConfig`], declared in `haptic-proto`
+//! because it travels on the wire) and the sections that are each node's
+//! own ([`RuntimeConfig`], [`ArmConfig`], [`SimConfig`]), declared here.
+//!
+//! Every key is declared once, with its default (the paper's armor, so an
+//! empty file is a valid configuration), its documented range and its
+//! meaning; unknown keys are refused (a typo must not silently fall back to
+//! a default). The concerns are split:
+//! - this module: the schema of the file, reading and writing it;
+//! - [`validate`]: every value checked, each bad one named by its dotted
+//!   path, and the objects the pipeline runs on built ([`NodeSetup`]);
+//! - [`overrides`]: `--set key=value` on the command line.
+
+pub mod overrides;
+pub mod validate;
+
+pub use haptic_proto::config::{
+    ArmorConfig, BoxSurface, ContactConfig, CylinderSurface, DefiniteAreaConfig, FollowingConfig,
+    PlaneSurface, RecognitionConfig, SensingConfig, SensorsConfig, SixAxisConfig, SphereSurface,
+    StrokeConfig, SurfaceConfig, TareConfig, TemplateConfig, ThreeAxisConfig,
+};
+pub use haptic_proto::schema::Problem;
+pub use validate::{NodeSetup, validate_sensing};
+
+use haptic_proto::schema::{Limit, above, any, chars, range};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Positions in the workspace frame are within 10 m of its origin.
+const WORKSPACE_M: Limit = range(-10.0, 10.0);
+
+haptic_proto::section! {
+    /// The whole node configuration file.
+    pub struct NodeConfig {
+        pub armor: ArmorConfig = ArmorConfig::default(); any(),
+        pub sensors: SensorsConfig = SensorsConfig::default(); any(),
+        pub tare: TareConfig = TareConfig::default(); any(),
+        pub contact: ContactConfig = ContactConfig::default(); any(),
+        pub recognition: RecognitionConfig = RecognitionConfig::default(); any(),
+        /// The live node (`haptic-node run`); ignored by replay and simulate.
+        pub node: RuntimeConfig = RuntimeConfig::default(); any(),
+        /// The arm; the simulated one uses all of it.
+        pub arm: ArmConfig = ArmConfig::default(); any(),
+        /// The simulated armor's sensors (source `sim`).
+        pub sim: SimConfig = SimConfig::default(); any(),
+    }
+}
+
+/// Where the live node's sensor readings come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SourceKind {
+    /// The simulated armor, touched over Zenoh.
+    Sim,
+    /// A recorded trace (`node.replay_file`), played in real time.
+    Replay,
+    /// Raw readings published by an external driver on `robot/<id>/sensors`.
+    Zenoh,
+}
+
+haptic_proto::unit_enum_value!(
+    SourceKind,
+    [SourceKind::Sim, SourceKind::Replay, SourceKind::Zenoh],
+    "Where the sensor readings come from: the simulated armor, a recorded trace, or an external driver on Zenoh."
+);
+
+haptic_proto::section! {
+    /// The live node (`haptic-node run`).
+    pub struct RuntimeConfig {
+        /// The robot's id, one key chunk: A-Z a-z 0-9 _ -.
+        pub robot_id: String = "robot-1".into(); chars(1, 64),
+        /// Sensing loop rate, Hz.
+        pub rate_hz: f64 = 1000.0; range(10.0, 10_000.0),
+        /// Where the readings come from: sim, replay or zenoh.
+        pub source: SourceKind = SourceKind::Sim; any(),
+        /// The trace for source `replay`.
+        pub replay_file: Option<String> = None; chars(1, 4096),
+        /// Contact updates are published at most this often (start and end
+        /// always), Hz.
+        pub contact_rate_hz: f64 = 100.0; above(0.0, 1000.0),
+        /// State publication rate, Hz.
+        pub state_rate_hz: f64 = 50.0; above(0.0, 1000.0),
+        /// Wrench publication rate, Hz.
+        pub wrench_rate_hz: f64 = 100.0; above(0.0, 1000.0),
+        /// A network goal stops when its gateway's liveliness is gone this long, s.
+        pub deadman_timeout_s: f64 = 0.5; above(0.0, 60.0),
+        /// Follow along the full 3-D force instead of its main axis.
+        pub follow_full_3d: bool = false; any(),
+        /// Sensor fault: saturated at this level, N.
+        pub saturation_n: f64 = 200.0; above(0.0, 100_000.0),
+        /// Sensor fault: values frozen this long, s.
+        pub stuck_s: f64 = 0.1; above(0.0, 60.0),
+        /// Sensor fault: silent this long, s.
+        pub no_data_s: f64 = 0.05; above(0.0, 60.0),
+    }
+}
+
+haptic_proto::section! {
+    /// The arm, workspace frame. The simulated arm is kinematic with these
+    /// limits.
+    pub struct ArmConfig {
+        /// The armor frame's position at start, workspace frame, m.
+        pub home_position_m: [f64; 3] = [0.3, 0.4, 0.3]; WORKSPACE_M,
+        /// ... and its orientation, roll-pitch-yaw, rad.
+        pub home_rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; range(-7.0, 7.0),
+        /// Speed limit, m/s.
+        pub max_speed_mps: f64 = 0.25; above(0.0, 0.25)
+            .because("0.25 m/s is the hand-guiding limit of ISO 10218-1"),
+        /// Acceleration limit, m/s^2.
+        pub max_accel_mps2: f64 = 1.0; above(0.0, 50.0),
+        /// Angular speed limit, rad/s.
+        pub max_angular_speed_rad_s: f64 = 1.0; above(0.0, 10.0),
+        /// The workspace box the arm stays in, lowest corner, m.
+        pub bounds_min_m: [f64; 3] = [-0.6, 0.1, 0.05]; WORKSPACE_M,
+        /// ... and highest corner, m.
+        pub bounds_max_m: [f64; 3] = [0.6, 0.8, 0.8]; WORKSPACE_M,
+    }
+}
+
+haptic_proto::section! {
+    /// The simulated armor's sensors (source `sim`).
+    pub struct SimConfig {
+        /// 1-sigma noise per channel, N.
+        pub noise_n: f64 = 0.02; range(0.0, 10.0),
+        /// Per-channel bias, up to this, N.
+        pub bias_n: f64 = 0.3; range(0.0, 100.0),
+        /// 1-sigma gain error per channel (0.03 is 3 %).
+        pub gain_error: f64 = 0.0; range(0.0, 1.0),
+        /// Seed of the noise.
+        pub seed: u64 = 1; any(),
+        /// A scenario played once at start-up.
+        pub startup_scenario: Option<String> = None; chars(1, 4096),
+    }
+}
+
+/// Why a configuration could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The cause follows in the error's source chain.
+    #[error("cannot read {path}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{origin}: {message}")]
+    Parse { origin: String, message: String },
+    #[error("--set `{item}`: {message}")]
+    Override { item: String, message: String },
+    #[error("invalid configuration:\n{}", .0.iter().map(|p| format!("  - {p}")).collect::<Vec<_>>().join("\n"))]
+    Invalid(Vec<Problem>),
+    #[error("writing the configuration as TOML: {0}")]
+    Write(String),
+}
+
+impl ConfigError {
+    /// The individual problems, for an invalid configuration.
+    pub fn problems(&self) -> &[Problem] {
+        match self {
+            ConfigError::Invalid(p) => p,
+            _ => &[],
+        }
+    }
+}
+
+impl NodeConfig {
+    /// Parses TOML text; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<NodeConfig, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_owned(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Reads a TOML file (the defaults without one), then applies
+    /// `key=value` overrides one by one, each named in its own error.
+    pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<NodeConfig, ConfigError> {
+        let (text, origin) = match path {
+            Some(p) => (
+                std::fs::read_to_string(p).map_err(|source| ConfigError::Read {
+                    path: p.display().to_string(),
+                    source,
+                })?,
+                p.display().to_string(),
+            ),
+            None => (String::new(), "defaults".to_owned()),
+        };
+        let parse = |e: toml::de::Error| ConfigError::Parse {
+            origin: origin.clone(),
+            message: e.to_string().trim_end().to_owned(),
+        };
+        let mut table: toml::Table = toml::from_str(&text).map_err(parse)?;
+        let mut config =
+            NodeConfig::deserialize(toml::Value::Table(table.clone())).map_err(parse)?;
+        for item in overrides {
+            overrides::apply(&mut table, item)?;
+            config = NodeConfig::deserialize(toml::Value::Table(table.clone())).map_err(|e| {
+                ConfigError::Override {
+                    item: item.clone(),
+                    message: e.to_string().trim_end().to_owned(),
+                }
+            })?;
+        }
+        Ok(config)
+    }
+
+    /// The configuration as TOML text.
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string_pretty(self).map_err(|e| ConfigError::Write(e.to_string()))
+    }
+
+    /// The live sensing sections, as shared over the network.
+    pub fn sensing(&self) -> SensingConfig {
+        SensingConfig {
+            armor: self.armor.clone(),
+            sensors: self.sensors.clone(),
+            tare: self.tare.clone(),
+            contact: self.contact.clone(),
+            recognition: self.recognition.clone(),
+        }
+    }
+
+    /// This node's configuration with `sensing` instead of its own live
+    /// sections (`node`, `arm` and `sim` stay this node's).
+    pub fn with_sensing(&self, sensing: SensingConfig) -> NodeConfig {
+        NodeConfig {
+            armor: sensing.armor,
+            sensors: sensing.sensors,
+            tare: sensing.tare,
+            contact: sensing.contact,
+            recognition: sensing.recognition,
+            ..self.clone()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_config_files_load_and_the_default_one_equals_the_defaults() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../config");
+        let path = Path::new(dir).join("node.toml");
+        let cfg = NodeConfig::load(Some(&path), &[]).unwrap();
+        assert_eq!(cfg, NodeConfig::default());
+        // Every node configuration shipped in config/ is valid as it is.
+        let mut checked = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            if path.extension().is_some_and(|e| e == "toml") && name != "gateway.toml" {
+                let cfg =
+                    NodeConfig::load(Some(&path), &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+                cfg.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
+                checked += 1;
+            }
+        }
+        assert!(checked >= 3, "node.toml, curved-shell.toml, six-axis.toml");
+    }
+
+    #[test]
+    fn unknown_keys_are_refused_with_their_name() {
+        let err = NodeConfig::from_toml("[recognition]\nemergency_force = 3.0\n", "test.toml")
+            .unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("emergency_force") && msg.contains("test.toml"),
+            "{msg}"
+        );
+        let err = NodeConfig::from_toml(
+            "[[armor.surfaces]]\nkind = \"sphere\"\nname = \"d\"\ncenter_m = [0,0,0]\nradius_m = 1.0\ncolour = 1\n",
+            "t",
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("colour"), "{err}");
+    }
+
+    #[test]
+    fn overrides_change_one_key_and_a_bad_one_is_named_on_one_line() {
+        let cfg = NodeConfig::load(
+            None,
+            &[
+                "recognition.emergency_force_n=30".into(),
+                "sensors.noise_n = 0.05".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(cfg.recognition.emergency_force_n, 30.0);
+        assert_eq!(cfg.sensors.noise_n, 0.05);
+        let err = NodeConfig::load(None, &["recognition.emergency_force_n".into()]).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "--set `recognition.emergency_force_n`: expected key=value"
+        );
+        let err =
+            NodeConfig::load(None, &["recognition.emergency_force_n=lots".into()]).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.starts_with("--set `recognition.emergency_force_n=lots`: ")
+                && !msg.contains("defaults"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn the_sensing_sections_come_and_go_as_one_document() {
+        let mut cfg = NodeConfig::default();
+        cfg.node.robot_id = "arm-7".into();
+        let mut sensing = cfg.sensing();
+        sensing.recognition.emergency_force_n = 30.0;
+        let new = cfg.with_sensing(sensing.clone());
+        assert_eq!(new.recognition.emergency_force_n, 30.0);
+        assert_eq!(new.node.robot_id, "arm-7");
+        assert_eq!(new.sensing(), sensing);
+    }
+}

@@ -1,0 +1,467 @@
+//! Validation: every value against its documented range (declared with the
+//! schema), then what only the whole document can tell (hysteresis, the
+//! gesture area on the shell, sensors not on one line, ...), each problem
+//! named by its dotted path; and the objects the pipeline runs on, built
+//! once.
+
+use super::{ConfigError, NodeConfig, SensingConfig, SourceKind, SurfaceConfig};
+use crate::math::{Vec3, rotation_from_rpy};
+use crate::recognition::{DefiniteArea, RecognitionParams, StrokeTemplate};
+use crate::sensors::{Mounting, SensorLayout, WrenchSolver};
+use crate::shell::{Shell, Surface, SurfaceShape, box_surfaces};
+use haptic_proto::config::{ContactConfig, TareConfig};
+use haptic_proto::schema::{Problem, check_doc};
+use haptic_proto::{CommandClass, keys};
+
+/// A validated configuration, as the pipeline's parts.
+#[derive(Debug, Clone)]
+pub struct NodeSetup {
+    pub shell: Shell,
+    pub solver: WrenchSolver,
+    pub mass: crate::compensation::ShellMass,
+    pub tare: TareConfig,
+    pub contact: ContactConfig,
+    pub recognition: RecognitionParams,
+}
+
+/// Checks the live sensing sections (what a gateway pushes) and builds what
+/// the pipeline runs on.
+pub fn validate_sensing(c: &SensingConfig) -> Result<NodeSetup, ConfigError> {
+    let mut v = Validator::default();
+    check_doc(c, "", &mut v.problems);
+    let setup = build(c, &mut v);
+    v.finish(setup)
+}
+
+impl NodeConfig {
+    /// Checks everything, the node's own sections too, and builds what the
+    /// pipeline runs on.
+    pub fn validate(&self) -> Result<NodeSetup, ConfigError> {
+        let mut v = Validator::default();
+        check_doc(self, "", &mut v.problems);
+        let setup = build(&self.sensing(), &mut v);
+        runtime_checks(self, &mut v);
+        v.finish(setup)
+    }
+}
+
+#[derive(Default)]
+struct Validator {
+    problems: Vec<Problem>,
+}
+
+impl Validator {
+    /// A problem, unless the field already has one (a value out of its
+    /// range is said once, not again by every rule it then breaks).
+    fn problem(&mut self, field: &str, message: String) {
+        if self
+            .problems
+            .iter()
+            .any(|p| p.field == field || field.starts_with(&format!("{}.", p.field)))
+        {
+            return;
+        }
+        self.problems.push(Problem {
+            field: field.to_owned(),
+            message,
+        });
+    }
+
+    fn finish(self, setup: Option<NodeSetup>) -> Result<NodeSetup, ConfigError> {
+        match setup {
+            Some(s) if self.problems.is_empty() => Ok(s),
+            _ => Err(ConfigError::Invalid(self.problems)),
+        }
+    }
+
+    /// A direction, normalised (its range, non-zero, is checked with the
+    /// schema).
+    fn direction(&mut self, field: &str, a: [f64; 3]) -> Option<Vec3> {
+        let v = Vec3::from(a);
+        let n = v.norm();
+        if !(n.is_finite() && n > 1e-9) {
+            self.problem(field, "must not be the zero vector".into());
+            return None;
+        }
+        Some(v / n)
+    }
+}
+
+fn build(c: &SensingConfig, v: &mut Validator) -> Option<NodeSetup> {
+    let a = &c.armor;
+    let com = Vec3::from(a.center_of_mass_m);
+    let surfaces = surfaces(c, v);
+    let shell = match surfaces {
+        Some(s) => match Shell::new(s, com) {
+            Ok(shell) => Some(shell),
+            Err(e) => {
+                v.problem(
+                    "armor.surfaces",
+                    format!("{e} (the centre of mass is used as the interior point)"),
+                );
+                None
+            }
+        },
+        None => None,
+    };
+    let solver = sensors(c, v);
+    if let Some(s) = &solver {
+        // A stillness band inside the noise would never tare.
+        let cov = s.noise_covariance();
+        let sd_f = (0..3).map(|i| cov[(i, i)].sqrt()).fold(0.0, f64::max);
+        if c.tare.stillness_std_n < 1.5 * sd_f {
+            v.problem(
+                "tare.stillness_std_n",
+                format!(
+                    "{} N is inside the sensor noise of the summed force ({sd_f:.3} N): raise it or lower sensors.noise_n",
+                    c.tare.stillness_std_n
+                ),
+            );
+        }
+    }
+    let recognition = recognition(c, v, shell.as_ref());
+    Some(NodeSetup {
+        shell: shell?,
+        solver: solver?,
+        mass: crate::compensation::ShellMass {
+            mass_kg: a.mass_kg,
+            center_of_mass: com,
+        },
+        tare: c.tare.clone(),
+        contact: c.contact.clone(),
+        recognition: recognition?,
+    })
+}
+
+fn runtime_checks(c: &NodeConfig, v: &mut Validator) {
+    let n = &c.node;
+    if let Err(e) = keys::check_id(&n.robot_id) {
+        v.problem("node.robot_id", e.to_string());
+    }
+    if n.source == SourceKind::Replay && n.replay_file.is_none() {
+        v.problem(
+            "node.replay_file",
+            "source `replay` needs a trace file".into(),
+        );
+    }
+    let a = &c.arm;
+    let (lo, hi, home) = (a.bounds_min_m, a.bounds_max_m, a.home_position_m);
+    if (0..3).any(|i| lo[i] >= hi[i]) {
+        v.problem(
+            "arm.bounds_max_m",
+            "must be larger than bounds_min_m on every axis".into(),
+        );
+    } else if (0..3).any(|i| home[i] < lo[i] || home[i] > hi[i]) {
+        v.problem("arm.home_position_m", "is outside the bounds".into());
+    }
+}
+
+fn surfaces(c: &SensingConfig, v: &mut Validator) -> Option<Vec<Surface>> {
+    let mut out = Vec::new();
+    let mut ok = true;
+    for (i, s) in c.armor.surfaces.iter().enumerate() {
+        let field = |k: &str| format!("armor.surfaces[{i}].{k}");
+        match s {
+            SurfaceConfig::Box(b) => {
+                let (lo, hi) = (Vec3::from(b.min_m), Vec3::from(b.max_m));
+                if (0..3).any(|k| lo[k] >= hi[k]) {
+                    v.problem(
+                        &field("max_m"),
+                        "must be larger than min_m on every axis".into(),
+                    );
+                    ok = false;
+                    continue;
+                }
+                let mut faces = box_surfaces(lo, hi);
+                for name in &b.untouchable {
+                    match faces.iter_mut().find(|f| &f.name == name) {
+                        Some(f) => f.touchable = false,
+                        None => {
+                            v.problem(
+                                &field("untouchable"),
+                                format!(
+                                    "no face `{name}` (faces: right, left, back, front, top, bottom)"
+                                ),
+                            );
+                            ok = false;
+                        }
+                    }
+                }
+                out.extend(faces);
+            }
+            SurfaceConfig::Plane(p) => match v.direction(&field("normal"), p.normal) {
+                Some(normal) => out.push(Surface {
+                    name: p.name.clone(),
+                    shape: SurfaceShape::Plane {
+                        normal,
+                        offset: p.offset_m,
+                    },
+                    touchable: p.touchable,
+                }),
+                None => ok = false,
+            },
+            SurfaceConfig::Sphere(s) => out.push(Surface {
+                name: s.name.clone(),
+                shape: SurfaceShape::Sphere {
+                    center: Vec3::from(s.center_m),
+                    radius: s.radius_m,
+                },
+                touchable: s.touchable,
+            }),
+            SurfaceConfig::Cylinder(cy) => match v.direction(&field("axis"), cy.axis) {
+                Some(axis) => out.push(Surface {
+                    name: cy.name.clone(),
+                    shape: SurfaceShape::Cylinder {
+                        point: Vec3::from(cy.point_m),
+                        axis,
+                        radius: cy.radius_m,
+                    },
+                    touchable: cy.touchable,
+                }),
+                None => ok = false,
+            },
+        }
+    }
+    let mut names: Vec<&str> = out.iter().map(|s| s.name.as_str()).collect();
+    names.sort_unstable();
+    if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+        v.problem(
+            "armor.surfaces",
+            format!("two surfaces are named `{}`", w[0]),
+        );
+        ok = false;
+    }
+    (ok && !out.is_empty()).then_some(out)
+}
+
+fn sensors(c: &SensingConfig, v: &mut Validator) -> Option<WrenchSolver> {
+    let s = &c.sensors;
+    let layout = match (&s.six_axis, s.three_axis.is_empty()) {
+        (Some(_), false) => {
+            v.problem(
+                "sensors",
+                "give either three_axis sensors or one six_axis sensor, not both".into(),
+            );
+            return None;
+        }
+        (None, true) => {
+            v.problem("sensors.three_axis", "no sensors configured".into());
+            return None;
+        }
+        (Some(six), true) => SensorLayout::SixAxis {
+            mounting: Mounting {
+                position: Vec3::from(six.position_m),
+                rotation: rotation_from_rpy(six.rotation_rpy_rad),
+            },
+            force_noise_n: s.noise_n,
+            torque_noise_nm: six.torque_noise_nm,
+        },
+        (None, false) => {
+            if s.three_axis.len() < 3 {
+                v.problem(
+                    "sensors.three_axis",
+                    format!(
+                        "{} sensors cannot resolve a moment: at least 3 are needed",
+                        s.three_axis.len()
+                    ),
+                );
+                return None;
+            }
+            let sensors: Vec<Mounting> = s
+                .three_axis
+                .iter()
+                .map(|t| Mounting {
+                    position: Vec3::from(t.position_m),
+                    rotation: rotation_from_rpy(t.rotation_rpy_rad),
+                })
+                .collect();
+            // Sensors on one line cannot tell a moment about that line.
+            let base = sensors[0].position;
+            let spread = sensors
+                .iter()
+                .flat_map(|a| {
+                    sensors
+                        .iter()
+                        .map(move |b| (a.position - base).cross(&(b.position - base)).norm())
+                })
+                .fold(0.0, f64::max);
+            if spread < 1e-6 {
+                v.problem(
+                    "sensors.three_axis",
+                    "the sensors lie on one line: the moment about it is unobservable".into(),
+                );
+                return None;
+            }
+            SensorLayout::ThreeAxis {
+                sensors,
+                noise_n: s.noise_n,
+            }
+        }
+    };
+    Some(WrenchSolver::new(layout))
+}
+
+fn recognition(
+    c: &SensingConfig,
+    v: &mut Validator,
+    shell: Option<&Shell>,
+) -> Option<RecognitionParams> {
+    let r = &c.recognition;
+    if r.release_threshold_n >= r.contact_threshold_n {
+        v.problem(
+            "recognition.release_threshold_n",
+            format!(
+                "must be below contact_threshold_n ({} N) for hysteresis",
+                r.contact_threshold_n
+            ),
+        );
+    }
+    if r.emergency_force_n <= r.contact_threshold_n {
+        v.problem(
+            "recognition.emergency_force_n",
+            format!(
+                "must be above contact_threshold_n ({} N)",
+                r.contact_threshold_n
+            ),
+        );
+    }
+    if r.command_force_n < r.contact_threshold_n {
+        v.problem(
+            "recognition.command_force_n",
+            format!(
+                "must be at least contact_threshold_n ({} N)",
+                r.contact_threshold_n
+            ),
+        );
+    }
+    if r.onset_max_s < r.onset_s {
+        v.problem(
+            "recognition.onset_max_s",
+            format!("must be at least onset_s ({} s)", r.onset_s),
+        );
+    }
+    let a = &r.definite_area;
+    let center = Vec3::from(a.center_m);
+    let normal = v.direction("recognition.definite_area.normal", a.normal);
+    let u = v.direction("recognition.definite_area.u_axis", a.u_axis);
+    if let (Some(n), Some(u)) = (normal, u) {
+        if n.dot(&u).abs() > 1e-6 {
+            v.problem(
+                "recognition.definite_area.u_axis",
+                "must be perpendicular to the normal".into(),
+            );
+        }
+    }
+    if let Some(shell) = shell {
+        let (d, _) = shell.signed_distance(&center);
+        if d.abs() > a.plane_tolerance_m {
+            v.problem(
+                "recognition.definite_area.center_m",
+                format!("is {:.1} mm off the shell's surface", d * 1000.0),
+            );
+        }
+    }
+    let mut templates = Vec::new();
+    for (i, t) in r.stroke.templates.iter().enumerate() {
+        let field = format!("recognition.stroke.templates[{i}]");
+        if t.command.class() != CommandClass::Gesture {
+            v.problem(
+                &format!("{field}.command"),
+                format!("`{}` is not a gesture command", t.command),
+            );
+            continue;
+        }
+        match StrokeTemplate::new(t.command, t.path.clone()) {
+            Some(tpl) => templates.push(tpl),
+            None => v.problem(
+                &format!("{field}.path"),
+                "needs at least two points with distinct ends".into(),
+            ),
+        }
+    }
+    Some(RecognitionParams {
+        config: r.clone(),
+        area: DefiniteArea {
+            center,
+            normal: normal?,
+            u_axis: u?,
+            radius_m: a.radius_m,
+            plane_tolerance_m: a.plane_tolerance_m,
+        },
+        templates,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{SixAxisConfig, SphereSurface};
+
+    #[test]
+    fn the_defaults_are_the_papers_armor_and_valid() {
+        let setup = NodeConfig::default().validate().unwrap();
+        assert_eq!(setup.shell.surfaces().len(), 6);
+        assert_eq!(setup.solver.channels(), 9);
+        assert_eq!(setup.recognition.emergency_force_n, 25.0);
+        assert_eq!(setup.recognition.templates.len(), 4);
+    }
+
+    #[test]
+    fn every_problem_is_reported_with_its_field_once() {
+        let mut cfg = NodeConfig::default();
+        cfg.recognition.release_threshold_n = 0.9;
+        cfg.recognition.following.max_speed_mps = 1.0;
+        cfg.recognition.emergency_force_n = 1e308;
+        cfg.sensors.three_axis.truncate(2);
+        cfg.recognition.definite_area.center_m = [0.0, 0.0, 0.2];
+        cfg.node.robot_id = "a/b".into();
+        let err = cfg.validate().unwrap_err();
+        let fields: Vec<&str> = err.problems().iter().map(|p| p.field.as_str()).collect();
+        for want in [
+            "recognition.release_threshold_n",
+            "recognition.following.max_speed_mps",
+            "recognition.emergency_force_n",
+            "sensors.three_axis",
+            "recognition.definite_area.center_m",
+            "node.robot_id",
+        ] {
+            assert_eq!(
+                fields.iter().filter(|f| **f == want).count(),
+                1,
+                "{want} in {fields:?}"
+            );
+        }
+        let text = err.to_string();
+        assert!(
+            text.contains("recognition.emergency_force_n: must be in (0, 150], got 1e308"),
+            "{text}"
+        );
+        assert!(text.contains("hand-guiding limit"), "{text}");
+    }
+
+    #[test]
+    fn a_curved_shell_and_a_six_axis_sensor_validate() {
+        let mut c = SensingConfig::default();
+        c.armor.center_of_mass_m = [0.0, 0.0, 0.04];
+        c.armor.surfaces = vec![SurfaceConfig::Sphere(SphereSurface {
+            name: "dome".into(),
+            center_m: [0.0, 0.0, 0.0],
+            radius_m: 0.06,
+            touchable: true,
+        })];
+        c.armor
+            .surfaces
+            .push(SurfaceConfig::Plane(crate::config::PlaneSurface {
+                name: "bottom".into(),
+                normal: [0.0, 0.0, -1.0],
+                offset_m: 0.0,
+                touchable: false,
+            }));
+        c.sensors.three_axis.clear();
+        c.sensors.six_axis = Some(SixAxisConfig::default());
+        c.recognition.definite_area.center_m = [0.0, 0.0, 0.06];
+        let setup = validate_sensing(&c).unwrap();
+        assert_eq!(setup.solver.channels(), 6);
+        assert_eq!(setup.shell.surfaces().len(), 2);
+    }
+}

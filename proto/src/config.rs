@@ -1,0 +1,395 @@
+//! The live sensing configuration: the sections of `config/node.toml` that
+//! the gateway shares with every robot (`armor`, `sensors`, `tare`,
+//! `contact`, `recognition`), as one document, [`SensingConfig`].
+//!
+//! It travels in [`ConfigUpdate`](crate::msg::ConfigUpdate) and
+//! [`NodeConfigDoc`](crate::msg::NodeConfigDoc), in the gateway's shared
+//! configuration (`/api/v1/config`), and is what the sensing core runs on:
+//! the core deserializes straight into these types and validates them
+//! (`haptic_core::config`). Each key is declared once below, with its
+//! default (the paper's armor), its documented range and its meaning;
+//! `config/node.toml` repeats them for people and a test keeps the two
+//! equal.
+
+use crate::Command;
+use crate::schema::{Limit, Problem, Value, above, any, chars, direction, range};
+use serde::{Deserialize, Serialize};
+use serde_json::{Value as Json, json};
+
+/// Positions in the armor frame are within 2 m of its origin.
+const ARMOR_M: Limit = range(-2.0, 2.0);
+/// Angles, rad.
+const ANGLE_RAD: Limit = range(-7.0, 7.0);
+
+crate::section! {
+    /// The live sensing configuration a gateway shares with every robot.
+    pub struct SensingConfig {
+        pub armor: ArmorConfig = ArmorConfig::default(); any(),
+        pub sensors: SensorsConfig = SensorsConfig::default(); any(),
+        pub tare: TareConfig = TareConfig::default(); any(),
+        pub contact: ContactConfig = ContactConfig::default(); any(),
+        pub recognition: RecognitionConfig = RecognitionConfig::default(); any(),
+    }
+}
+
+crate::section! {
+    /// The shell: its surfaces and mass.
+    pub struct ArmorConfig {
+        /// Mass of the shell, kg.
+        pub mass_kg: f64 = 0.313; range(0.0, 50.0),
+        /// Centre of mass, armor frame, m; also the shell's interior point.
+        pub center_of_mass_m: [f64; 3] = [0.0, 0.0, 0.0535]; ARMOR_M,
+        /// The convex regions whose intersection is the shell (paper eq. 6).
+        pub surfaces: Vec<SurfaceConfig> = vec![SurfaceConfig::Box(BoxSurface::default())]; any().items(1, 64),
+    }
+}
+
+/// One bounding region of the shell, tagged by `kind`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum SurfaceConfig {
+    /// An axis-aligned box: faces `right` (+x), `left`, `back` (+y),
+    /// `front`, `top` (+z), `bottom`.
+    Box(BoxSurface),
+    /// The half-space `normal . P <= offset_m`, normal pointing out.
+    Plane(PlaneSurface),
+    /// A ball: a dome.
+    Sphere(SphereSurface),
+    /// An infinite cylinder; close it with planes.
+    Cylinder(CylinderSurface),
+}
+
+impl Value for SurfaceConfig {
+    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<Problem>) {
+        match self {
+            SurfaceConfig::Box(s) => s.check(path, limit, problems),
+            SurfaceConfig::Plane(s) => s.check(path, limit, problems),
+            SurfaceConfig::Sphere(s) => s.check(path, limit, problems),
+            SurfaceConfig::Cylinder(s) => s.check(path, limit, problems),
+        }
+    }
+
+    fn schema(limit: &Limit) -> Json {
+        let tagged = |kind: &str, mut s: Json| {
+            s["properties"]["kind"] = json!({ "type": "string", "const": kind });
+            s["required"] = json!(["kind"]);
+            s
+        };
+        json!({
+            "description": "One bounding region of the shell, tagged by `kind`.",
+            "oneOf": [
+                tagged("box", BoxSurface::schema(limit)),
+                tagged("plane", PlaneSurface::schema(limit)),
+                tagged("sphere", SphereSurface::schema(limit)),
+                tagged("cylinder", CylinderSurface::schema(limit)),
+            ],
+        })
+    }
+}
+
+crate::section! {
+    /// An axis-aligned box.
+    pub struct BoxSurface {
+        /// Lowest corner, armor frame, m.
+        pub min_m: [f64; 3] = [-0.100, -0.0505, 0.0]; ARMOR_M,
+        /// Highest corner, armor frame, m.
+        pub max_m: [f64; 3] = [0.100, 0.0505, 0.107]; ARMOR_M,
+        /// Names of faces that cannot be touched.
+        pub untouchable: Vec<String> = Vec::new(); chars(1, 16).items(0, 6),
+    }
+}
+
+crate::section! {
+    /// The half-space `normal . P <= offset_m`.
+    pub struct PlaneSurface {
+        pub name: String = String::new(); chars(1, 64),
+        /// Outward normal (normalized when read).
+        pub normal: [f64; 3] = [0.0, 0.0, 0.0]; direction(),
+        /// Distance of the plane from the origin along the normal, m.
+        pub offset_m: f64 = 0.0; ARMOR_M,
+        pub touchable: bool = true; any(),
+    }
+}
+
+crate::section! {
+    /// A ball.
+    pub struct SphereSurface {
+        pub name: String = String::new(); chars(1, 64),
+        /// Centre, armor frame, m.
+        pub center_m: [f64; 3] = [0.0, 0.0, 0.0]; ARMOR_M,
+        pub radius_m: f64 = 0.0; above(0.0, 5.0),
+        pub touchable: bool = true; any(),
+    }
+}
+
+crate::section! {
+    /// An infinite cylinder.
+    pub struct CylinderSurface {
+        pub name: String = String::new(); chars(1, 64),
+        /// A point of its axis, armor frame, m.
+        pub point_m: [f64; 3] = [0.0, 0.0, 0.0]; ARMOR_M,
+        /// Direction of its axis.
+        pub axis: [f64; 3] = [0.0, 0.0, 0.0]; direction(),
+        pub radius_m: f64 = 0.0; above(0.0, 5.0),
+        pub touchable: bool = true; any(),
+    }
+}
+
+crate::section! {
+    /// The sensors: three-axis ones, or one six-axis force/torque sensor.
+    pub struct SensorsConfig {
+        /// 1-sigma noise per force axis, N; drives the reported uncertainty.
+        pub noise_n: f64 = 0.02; above(0.0, 10.0),
+        /// Three-axis sensors (at least three, not on one line); readings in
+        /// each sensor's frame.
+        pub three_axis: Vec<ThreeAxisConfig> = vec![
+            ThreeAxisConfig::at([0.080, 0.0, 0.0]),
+            ThreeAxisConfig::at([-0.080, 0.040, 0.0]),
+            ThreeAxisConfig::at([-0.080, -0.040, 0.0]),
+        ]; any().items(0, 64),
+        /// A six-axis sensor instead (then `three_axis` must be empty).
+        pub six_axis: Option<SixAxisConfig> = None; any(),
+    }
+}
+
+crate::section! {
+    /// A three-axis force sensor under the shell.
+    pub struct ThreeAxisConfig {
+        /// Position, armor frame, m.
+        pub position_m: [f64; 3] = [0.0, 0.0, 0.0]; ARMOR_M,
+        /// Sensor frame to armor frame, roll-pitch-yaw, rad.
+        pub rotation_rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; ANGLE_RAD,
+    }
+}
+
+impl ThreeAxisConfig {
+    /// A sensor at `position_m`, axes along the armor frame's.
+    pub fn at(position_m: [f64; 3]) -> ThreeAxisConfig {
+        ThreeAxisConfig {
+            position_m,
+            ..ThreeAxisConfig::default()
+        }
+    }
+}
+
+crate::section! {
+    /// A six-axis force/torque sensor: readings fx fy fz mx my mz in its
+    /// frame, the moment about its origin.
+    pub struct SixAxisConfig {
+        /// Position, armor frame, m.
+        pub position_m: [f64; 3] = [0.0, 0.0, -0.03]; ARMOR_M,
+        /// Sensor frame to armor frame, roll-pitch-yaw, rad.
+        pub rotation_rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; ANGLE_RAD,
+        /// 1-sigma torque noise per axis, N m.
+        pub torque_noise_nm: f64 = 0.002; above(0.0, 10.0),
+    }
+}
+
+crate::section! {
+    /// The tare: the sensors' bias learned on still, untouched windows.
+    pub struct TareConfig {
+        /// A stillness window, s; the first still one sets the bias.
+        pub window_s: f64 = 0.1; above(0.0, 10.0),
+        /// Still: every force component's standard deviation below this, N.
+        pub stillness_std_n: f64 = 0.15; above(0.0, 10.0),
+        /// ... and every moment component's, N m.
+        pub stillness_std_nm: f64 = 0.015; above(0.0, 1.0),
+        /// Slow drift tracking, only while untouched: time constant, s.
+        pub drift_time_constant_s: f64 = 5.0; above(0.0, 3600.0),
+    }
+}
+
+crate::section! {
+    /// Locating the contact point.
+    pub struct ContactConfig {
+        /// Below this |F| no point is located, N.
+        pub min_locate_force_n: f64 = 0.3; above(0.0, 100.0),
+        /// A line of action missing the shell by more is not located, m.
+        pub max_miss_m: f64 = 0.02; range(0.0, 0.5),
+        /// A moment along F beyond this many sigmas (plus the floor) is a
+        /// multi-contact (a palm, several fingers).
+        pub multi_contact_sigmas: f64 = 5.0; above(0.0, 100.0),
+        /// The floor of the multi-contact test, N m.
+        pub multi_contact_floor_nm: f64 = 0.002; range(0.0, 1.0),
+    }
+}
+
+crate::section! {
+    /// Touch-command recognition (the paper's Fig. 7).
+    pub struct RecognitionConfig {
+        /// F_contact: a touch starts above it, N.
+        pub contact_threshold_n: f64 = 0.5; above(0.0, 20.0),
+        /// A touch ends below this, N (hysteresis: below contact_threshold_n).
+        pub release_threshold_n: f64 = 0.3; above(0.0, 20.0),
+        /// |F| must stay above the contact threshold this long, s.
+        pub contact_debounce_s: f64 = 0.002; range(0.0, 1.0),
+        /// ... and below the release threshold this long, s.
+        pub release_hold_s: f64 = 0.015; range(0.0, 1.0),
+        /// Low-pass time constant for contact and following speed, s.
+        pub force_filter_s: f64 = 0.004; above(0.0, 1.0),
+        /// F_th: emergency stop when |F| exceeds this, N.
+        pub emergency_force_n: f64 = 25.0; above(0.0, 150.0),
+        /// dF_th: emergency stop when |F| grows faster than this, N/s (an
+        /// impact makes the force grow; friction turning it sideways as a
+        /// stroke starts does not).
+        pub emergency_force_rate_n_per_s: f64 = 400.0; above(0.0, 10_000.0),
+        /// Line fit giving |F| and its rate for the emergency test, s.
+        pub force_rate_window_s: f64 = 0.003; above(0.0, 0.05)
+            .because("longer than 50 ms would blur the slap an emergency must catch"),
+        /// Following and strokes need the filtered |F| to reach this, N.
+        pub command_force_n: f64 = 0.8; above(0.0, 50.0),
+        /// How long the start of a touch is watched at least to place it, s.
+        pub onset_s: f64 = 0.03; above(0.0, 1.0),
+        /// ... and at most, while the start point's 1-sigma is above
+        /// onset_sigma_m, s.
+        pub onset_max_s: f64 = 0.08; above(0.0, 2.0),
+        /// The start point's 1-sigma good enough to stop watching, m.
+        pub onset_sigma_m: f64 = 0.003; above(0.0, 0.1),
+        /// The gesture area: a touch starting inside is a stroke, outside it
+        /// is force following.
+        pub definite_area: DefiniteAreaConfig = DefiniteAreaConfig::default(); any(),
+        pub following: FollowingConfig = FollowingConfig::default(); any(),
+        pub stroke: StrokeConfig = StrokeConfig::default(); any(),
+    }
+}
+
+crate::section! {
+    /// The gesture ("definite") area: a disc on a face of the shell.
+    pub struct DefiniteAreaConfig {
+        /// Centre of the disc, armor frame, m (on the shell's surface).
+        pub center_m: [f64; 3] = [0.0, 0.0, 0.107]; ARMOR_M,
+        /// Outward normal of the face it lies on.
+        pub normal: [f64; 3] = [0.0, 0.0, 1.0]; direction(),
+        /// The area's u axis, in the face (v = normal x u).
+        pub u_axis: [f64; 3] = [1.0, 0.0, 0.0]; direction(),
+        /// Radius of the disc, m.
+        pub radius_m: f64 = 0.035; above(0.0, 1.0),
+        /// A start point further than this from the area's plane is not in it, m.
+        pub plane_tolerance_m: f64 = 0.01; above(0.0, 0.1),
+    }
+}
+
+crate::section! {
+    /// Force following: speed grows with force.
+    pub struct FollowingConfig {
+        /// Speed per newton above contact_threshold_n, (m/s)/N.
+        pub gain_mps_per_n: f64 = 0.02; range(0.0, 1.0),
+        /// Speed cap, m/s.
+        pub max_speed_mps: f64 = 0.25; above(0.0, 0.25)
+            .because("0.25 m/s is the hand-guiding limit of ISO 10218-1"),
+        /// The x or z component must carry this share of |F|.
+        pub min_dominance: f64 = 0.6; above(0.0, 1.0),
+    }
+}
+
+crate::section! {
+    /// Strokes in the gesture area, matched against templates.
+    pub struct StrokeConfig {
+        /// Width of a trajectory smoothing bin, s.
+        pub smoothing_s: f64 = 0.02; above(0.0, 1.0),
+        /// Shortest stroke, m.
+        pub min_length_m: f64 = 0.02; above(0.0, 1.0),
+        /// Straightness: RMS distance from the chord over chord length.
+        pub max_lateral_ratio: f64 = 0.2; above(0.0, 10.0),
+        /// Mean distance to the best template, in chord lengths.
+        pub max_template_distance: f64 = 0.3; above(0.0, 10.0),
+        /// The runner-up template must be this much further.
+        pub min_template_margin: f64 = 0.05; range(0.0, 10.0),
+        /// Templates: polylines in area coordinates (u, v); only the shape
+        /// matters.
+        pub templates: Vec<TemplateConfig> = vec![
+            TemplateConfig::line(Command::MoveLeft, [-1.0, 0.0]),
+            TemplateConfig::line(Command::MoveRight, [1.0, 0.0]),
+            TemplateConfig::line(Command::GoForward, [0.0, -1.0]),
+            TemplateConfig::line(Command::GoBackward, [0.0, 1.0]),
+        ]; any().items(0, 64),
+    }
+}
+
+crate::section! {
+    /// A stroke template.
+    pub struct TemplateConfig {
+        /// The gesture command it stands for.
+        pub command: Command = Command::MoveLeft; any(),
+        /// Polyline in definite-area coordinates (u, v).
+        pub path: Vec<[f64; 2]> = Vec::new(); range(-1000.0, 1000.0).items(2, 256),
+    }
+}
+
+impl TemplateConfig {
+    /// A straight template from the origin to `end`.
+    pub fn line(command: Command, end: [f64; 2]) -> TemplateConfig {
+        TemplateConfig {
+            command,
+            path: vec![[0.0, 0.0], end],
+        }
+    }
+}
+
+crate::unit_enum_value!(
+    Command,
+    [
+        Command::EmergencyStop,
+        Command::FollowLeft,
+        Command::FollowRight,
+        Command::FollowUp,
+        Command::FollowDown,
+        Command::MoveLeft,
+        Command::MoveRight,
+        Command::GoForward,
+        Command::GoBackward,
+    ],
+    "One of the nine touch commands."
+);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::schema::{check_doc, doc_schema};
+
+    #[test]
+    fn the_defaults_are_within_their_ranges() {
+        let mut p = Vec::new();
+        check_doc(&SensingConfig::default(), "", &mut p);
+        assert!(p.is_empty(), "{p:?}");
+    }
+
+    #[test]
+    fn every_number_in_the_schema_is_bounded() {
+        fn walk(path: &str, s: &Json, out: &mut Vec<String>) {
+            if s["type"] == "number" || s["type"] == "integer" {
+                let lo = s.get("minimum").or(s.get("exclusiveMinimum"));
+                if lo.is_none() || s.get("maximum").is_none() {
+                    out.push(path.to_owned());
+                }
+            }
+            if let Some(o) = s.as_object() {
+                for (k, v) in o {
+                    walk(&format!("{path}/{k}"), v, out);
+                }
+            }
+            if let Some(a) = s.as_array() {
+                for (i, v) in a.iter().enumerate() {
+                    walk(&format!("{path}/{i}"), v, out);
+                }
+            }
+        }
+        let mut unbounded = Vec::new();
+        walk("", &doc_schema::<SensingConfig>(), &mut unbounded);
+        assert!(unbounded.is_empty(), "unbounded numbers: {unbounded:?}");
+    }
+
+    #[test]
+    fn a_surface_reads_with_its_kind_and_refuses_unknown_keys() {
+        let s: SurfaceConfig =
+            serde_json::from_str(r#"{"kind":"sphere","name":"dome","radius_m":0.1}"#).unwrap();
+        assert!(matches!(&s, SurfaceConfig::Sphere(d) if d.radius_m == 0.1 && d.touchable));
+        let err = serde_json::from_str::<SurfaceConfig>(
+            r#"{"kind":"sphere","name":"dome","radius_m":0.1,"colour":1}"#,
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("colour"), "{err}");
+        let json = serde_json::to_value(&s).unwrap();
+        assert_eq!(json["kind"], "sphere");
+    }
+}
