@@ -4,11 +4,13 @@
 
 use crate::compensation::{ShellMass, Tare};
 use crate::config::NodeSetup;
-use crate::contact::{ContactEstimate, ContactEstimator, Located};
+use crate::contact::{ContactEstimate, ContactEstimator, Flags, Located};
 use crate::math::{STANDARD_GRAVITY, Vec3};
 use crate::recognition::{Recognizer, Step};
 use crate::sensors::{Wrench, WrenchSolver};
+use crate::shell::Shell;
 use haptic_proto::ContactPhase;
+use haptic_proto::msg::ContactInfo;
 
 /// What the arm tells the pipeline about the armor's motion, armor frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -44,6 +46,62 @@ pub struct Output {
     pub external: Wrench,
     pub contact: ContactEstimate,
     pub step: Step,
+}
+
+/// One sample of a touch as published (`ContactEvent`) and replayed
+/// (`contact` lines): [`ContactSample::info`] is the wire form. The surface
+/// is held by index so that making one allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactSample {
+    pub phase: ContactPhase,
+    /// Contact point, armor frame, m.
+    pub position_m: Option<[f64; 3]>,
+    /// Its 1-sigma per axis, m.
+    pub sigma_m: Option<[f64; 3]>,
+    /// External force, armor frame, N.
+    pub force_n: [f64; 3],
+    pub force_norm_n: f64,
+    /// Index of the shell surface touched.
+    pub surface: Option<usize>,
+    pub flags: Flags,
+    pub follow_speed_mps: Option<f64>,
+}
+
+impl Output {
+    /// The touch sample of this output, if the shell is touched.
+    pub fn contact_sample(&self) -> Option<ContactSample> {
+        let phase = self.step.phase?;
+        let located = self.contact.located;
+        Some(ContactSample {
+            phase,
+            position_m: located.map(|l| l.position.into()),
+            sigma_m: located.map(|l| l.sigma.into()),
+            force_n: self.contact.force.into(),
+            force_norm_n: self.contact.force.norm(),
+            surface: located.map(|l| l.surface),
+            flags: self.contact.flags,
+            follow_speed_mps: self.step.follow_speed_mps,
+        })
+    }
+}
+
+impl ContactSample {
+    /// The wire form, with the surface's name from `shell`.
+    pub fn info(&self, shell: &Shell) -> ContactInfo {
+        ContactInfo {
+            phase: self.phase,
+            position_m: self.position_m,
+            sigma_m: self.sigma_m,
+            force_n: self.force_n,
+            force_norm_n: self.force_norm_n,
+            face: self
+                .surface
+                .and_then(|i| shell.surfaces().get(i))
+                .map(|s| s.name.clone()),
+            flags: self.flags.iter().collect(),
+            follow_speed_mps: self.follow_speed_mps,
+        }
+    }
 }
 
 /// The sensing core for one armor.

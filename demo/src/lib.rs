@@ -13,10 +13,10 @@
 
 use haptic_core::config::NodeConfig;
 use haptic_gateway::config::GatewayConfig;
-use haptic_gateway::history::StoredEvent;
 use haptic_gateway::robots::RobotBook;
 use haptic_gateway::runtime::{self, GatewayError, GatewayOptions, where_to_look};
 use haptic_node::runtime::{NodeError, NodeOptions};
+use haptic_proto::events::{EventDetail, GoalPhase, StoredEvent};
 use haptic_proto::touch::VirtualTouch;
 use haptic_runtime::zenoh::ZenohArgs;
 use std::future::Future;
@@ -174,8 +174,12 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
     let deadline = tokio::time::Instant::now() + START_WAIT;
     while !waiting.is_empty() {
         match tokio::time::timeout_at(deadline, events.recv()).await {
-            Ok(Ok(e)) if e.kind == "presence" && e.detail["online"] == true => {
-                waiting.retain(|r| *r != e.robot);
+            Ok(Ok(StoredEvent {
+                robot,
+                event: EventDetail::Presence(p),
+                ..
+            })) if p.online => {
+                waiting.retain(|r| *r != robot);
             }
             Ok(Ok(_)) | Ok(Err(broadcast::error::RecvError::Lagged(_))) => {}
             _ => {
@@ -301,22 +305,35 @@ enum Expect {
 impl Expect {
     /// Feeds one of the robot's events; the outcome once the step is over.
     fn see(self, e: &StoredEvent, sent_to: &mut Option<String>) -> Option<String> {
-        let text = |k: &str| e.detail[k].as_str().unwrap_or("?").to_owned();
-        match (self, e.kind.as_str()) {
-            (Expect::Goal, "goal") if e.detail["state"] == "sent" => {
-                *sent_to = Some(format!("{} / {}", text("territory"), text("level")));
+        let name = |v: &dyn std::fmt::Debug| format!("{v:?}").to_lowercase();
+        match (self, &e.event) {
+            (Expect::Goal, EventDetail::Goal(g)) if g.state == GoalPhase::Sent => {
+                *sent_to = Some(format!(
+                    "{} / {}",
+                    g.territory.as_deref().unwrap_or("?"),
+                    g.level.as_deref().unwrap_or("?")
+                ));
                 None
             }
-            (Expect::Goal, "goal") if e.detail["state"] == "active" => None,
-            (Expect::Goal, "goal") => Some(format!(
+            (Expect::Goal, EventDetail::Goal(g)) if g.state == GoalPhase::Active => None,
+            (Expect::Goal, EventDetail::Goal(g)) => Some(format!(
                 "goal to {}: {}",
                 sent_to.as_deref().unwrap_or("?"),
-                text("state")
+                name(&g.state)
             )),
-            (Expect::Goal, "refusal") => Some(format!("refused: {}", e.detail)),
-            (Expect::Command, "command") => Some(format!("command {}", text("command"))),
-            (Expect::Emergency, "emergency") => Some(format!("emergency stop ({})", text("cause"))),
-            (Expect::Cleared, "reset") => Some(format!("emergency cleared by {}", text("by"))),
+            (Expect::Goal, EventDetail::Refusal(r)) => Some(format!("refused: {}", r.reason)),
+            (Expect::Command, EventDetail::Command(c)) => Some(format!("command {}", c.command)),
+            (Expect::Emergency, EventDetail::Emergency(m)) => Some(format!(
+                "emergency stop ({})",
+                serde_json::to_value(m.cause)
+                    .ok()
+                    .and_then(|v| v.as_str().map(str::to_owned))
+                    .unwrap_or_default()
+            )),
+            (Expect::Cleared, EventDetail::Reset(r)) => Some(format!(
+                "emergency cleared by {}",
+                r.by.as_deref().unwrap_or("?")
+            )),
             _ => None,
         }
     }

@@ -130,11 +130,11 @@ export class Plots {
     // |F|
     {
       const { g, w, h } = prepare(this.canvases.force);
-      const peak = Math.max(th.force_n * 1.15, ...this.samples.map((s) => s[1]), ...this.commands.map((c) => c.force_n));
+      const peak = Math.max(th.force_n * 1.15, ...this.samples.map((s) => s[1]), ...this.commands.map((c) => c.force_norm_n));
       const { sx, sy } = frame(g, w, h, 0, niceTop(peak));
       series(g, this.samples.map((s) => [rel(s[0]), s[1]]), sx, sy, COLORS.line);
       threshold(g, w, sy, th.force_n, `F_th ${th.force_n} N`);
-      this.marks(g, sx, sy, rel, (c) => c.force_n);
+      this.marks(g, sx, sy, rel, (c) => c.force_norm_n);
     }
     // |dF/dt|
     {

@@ -278,7 +278,7 @@ export class ShellViews {
     const p = c.position_m.map((v) => fmt(v)).join(', ');
     const s = (c.sigma_m || [0, 0, 0]).map((v) => fmt(v, 2)).join(' / ');
     const flags = (c.flags || []).length ? ` · ${c.flags.join(', ')}` : '';
-    this.readout.textContent = `${this.state.touching ? 'touch' : 'last touch'} on ${c.face || '?'} at (${p}) mm, 1σ ${s} mm, |F| ${c.magnitude_n.toFixed(2)} N${flags}`;
+    this.readout.textContent = `${this.state.touching ? 'touch' : 'last touch'} on ${c.face || '?'} at (${p}) mm, 1σ ${s} mm, |F| ${c.force_norm_n.toFixed(2)} N${flags}`;
   }
 
   screenOf(view, p) {

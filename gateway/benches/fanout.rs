@@ -23,7 +23,8 @@
 
 use haptic_gateway::config::GatewayConfig;
 use haptic_gateway::runtime::{GatewayOptions, run};
-use haptic_proto::msg::{self, CommandEvent, ContactEvent, Header};
+use haptic_proto::events::EventKind;
+use haptic_proto::msg::{self, CommandEvent, ContactEvent, ContactInfo, Header, Recognized};
 use haptic_proto::{Command, ContactPhase, keys};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -93,28 +94,32 @@ fn summary(mut d: Vec<f64>, expected: usize) -> Summary {
 fn contact(robot: &str, seq: u64) -> ContactEvent {
     ContactEvent {
         header: Header::new(robot, seq, now_s()),
-        phase: ContactPhase::Update,
-        position_m: Some([0.1, -0.0076, 0.0467]),
-        sigma_m: Some([0.0, 0.0066, 0.0068]),
-        force_n: [-3.1, 0.03, 0.02],
-        magnitude_n: 3.1,
-        face: Some("right".into()),
-        flags: Vec::new(),
-        follow_speed_mps: Some(0.05),
+        contact: ContactInfo {
+            phase: ContactPhase::Update,
+            position_m: Some([0.1, -0.0076, 0.0467]),
+            sigma_m: Some([0.0, 0.0066, 0.0068]),
+            force_n: [-3.1, 0.03, 0.02],
+            force_norm_n: 3.1,
+            face: Some("right".into()),
+            flags: Vec::new(),
+            follow_speed_mps: Some(0.05),
+        },
     }
 }
 
 fn command(robot: &str, seq: u64) -> CommandEvent {
     CommandEvent {
         header: Header::new(robot, seq, now_s()),
-        command: Command::MoveLeft,
-        cause: None,
-        force_n: 2.0,
-        force_rate_n_per_s: 10.0,
-        direction: None,
-        speed_mps: None,
-        start_m: None,
-        stroke_length_m: Some(0.05),
+        recognized: Recognized {
+            command: Command::MoveLeft,
+            cause: None,
+            force_norm_n: 2.0,
+            force_rate_n_per_s: 10.0,
+            direction: None,
+            speed_mps: None,
+            start_m: None,
+            stroke_length_m: Some(0.05),
+        },
     }
 }
 
@@ -182,7 +187,7 @@ async fn measure(s: Setup) -> Figures {
     }
     let mut seen = 0;
     while seen < s.robots {
-        if presence.recv().await.unwrap().kind == "presence" {
+        if presence.recv().await.unwrap().kind() == EventKind::Presence {
             seen += 1;
         }
     }
@@ -230,12 +235,12 @@ async fn measure(s: Setup) -> Figures {
         tick.tick().await;
         for (r, (id, contacts, commands)) in publishers.iter().enumerate() {
             contacts
-                .put(msg::encode(&contact(id, k + 1)))
+                .put(msg::encode(&contact(id, k + 1)).unwrap())
                 .await
                 .unwrap();
             if turn(k, r, s.robots) {
                 let e = command(id, k / CONTACT_HZ + 1);
-                commands.put(msg::encode(&e)).await.unwrap();
+                commands.put(msg::encode(&e).unwrap()).await.unwrap();
             }
         }
     }

@@ -1,134 +1,54 @@
-//! `config/gateway.toml`, typed and validated into the workspace.
+//! `config/gateway.toml`, declared once (type, default, range, meaning)
+//! and validated into the workspace.
 
-use crate::workspace::{Level, Territory, Workspace};
-use haptic_proto::msg::Pose;
-use serde::{Deserialize, Serialize};
+use crate::workspace::Workspace;
+use haptic_proto::config::WorkspaceConfig;
+use haptic_proto::schema::{Problem, above, any, chars, check_doc, range};
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct GatewayConfig {
-    /// One key chunk: letters, digits, `_` and `-`. Nodes watch this
-    /// gateway's liveliness as the deadman of the goals it sends.
-    pub gateway_id: String,
-    /// Cruise speed of the goals sent to robots, m/s.
-    pub goal_speed_mps: f64,
-    pub http: HttpConfig,
-    pub history: HistoryConfig,
-    /// Where the shared configuration (workspace and node settings) is kept
-    /// once changed through the API; it overrides `workspace` below.
-    pub config_store: String,
-    pub workspace: WorkspaceConfig,
-}
-
-impl Default for GatewayConfig {
-    fn default() -> Self {
-        GatewayConfig {
-            gateway_id: "gateway-1".into(),
-            goal_speed_mps: 0.2,
-            http: HttpConfig::default(),
-            history: HistoryConfig::default(),
-            config_store: "haptic-config.json".into(),
-            workspace: WorkspaceConfig::default(),
-        }
+haptic_proto::section! {
+    /// The gateway's configuration.
+    pub struct GatewayConfig {
+        /// One key chunk: A-Z a-z 0-9 _ -. Nodes watch this gateway's
+        /// liveliness as the deadman of the goals it sends.
+        pub gateway_id: String = "gateway-1".into(); chars(1, 64),
+        /// Cruise speed of the goals sent to robots, m/s.
+        pub goal_speed_mps: f64 = 0.2; above(0.0, 0.25)
+            .because("0.25 m/s is the hand-guiding limit of ISO 10218-1"),
+        pub http: HttpConfig = HttpConfig::default(); any(),
+        pub history: HistoryConfig = HistoryConfig::default(); any(),
+        /// Where the shared configuration (workspace and node settings) is
+        /// kept once changed through the API; it overrides `workspace` below.
+        pub config_store: String = "haptic-config.json".into(); chars(1, 4096),
+        pub workspace: WorkspaceConfig = WorkspaceConfig::default(); any(),
     }
 }
 
-/// The HTTP API.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct HttpConfig {
-    /// Address to bind; loopback by default.
-    pub listen: String,
-    /// The bearer token for write requests; when absent it is read from
-    /// the variable named by `token_env`. Never logged.
-    pub token: Option<String>,
-    /// Environment variable holding the bearer token for write requests.
-    pub token_env: String,
-    /// Largest accepted request body, bytes.
-    pub max_body_bytes: usize,
-    /// Longest a request may take, s.
-    pub request_timeout_s: f64,
-}
-
-impl Default for HttpConfig {
-    fn default() -> Self {
-        HttpConfig {
-            listen: "127.0.0.1:8080".into(),
-            token: None,
-            token_env: "HAPTIC_TOKEN".into(),
-            max_body_bytes: 64 * 1024,
-            request_timeout_s: 10.0,
-        }
+haptic_proto::section! {
+    /// The HTTP API.
+    pub struct HttpConfig {
+        /// The IP address and port to bind, e.g. 127.0.0.1:8080 (loopback by
+        /// default).
+        pub listen: String = "127.0.0.1:8080".into(); chars(1, 64),
+        /// The bearer token for write requests; when absent it is read from
+        /// the variable named by `token_env`. Never logged.
+        pub token: Option<String> = None; chars(1, 4096),
+        /// Environment variable holding the bearer token for write requests.
+        pub token_env: String = "HAPTIC_TOKEN".into(); chars(1, 256),
+        /// Largest accepted request body, bytes.
+        pub max_body_bytes: usize = 64 * 1024; range(1024.0, 16.0 * 1024.0 * 1024.0),
+        /// Longest a request may take, s.
+        pub request_timeout_s: f64 = 10.0; above(0.0, 300.0),
     }
 }
 
-/// The event history.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct HistoryConfig {
-    /// SQLite file; relative paths are relative to the working directory.
-    pub database: String,
-    /// Events older than this are deleted, days.
-    pub retention_days: f64,
-}
-
-impl Default for HistoryConfig {
-    fn default() -> Self {
-        HistoryConfig {
-            database: "haptic-history.sqlite".into(),
-            retention_days: 30.0,
-        }
+haptic_proto::section! {
+    /// The event history.
+    pub struct HistoryConfig {
+        /// SQLite file; relative paths are relative to the working directory.
+        pub database: String = "haptic-history.sqlite".into(); chars(1, 4096),
+        /// Events older than this are deleted, days.
+        pub retention_days: f64 = 30.0; above(0.0, 36_500.0),
     }
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WorkspaceConfig {
-    pub territories: Vec<TerritoryConfig>,
-}
-
-impl Default for WorkspaceConfig {
-    fn default() -> Self {
-        // The paper's two territories: territory 1 on the right, 2 on the left.
-        let territory = |name: &str, x: f64| TerritoryConfig {
-            name: name.into(),
-            entry_level: "home".into(),
-            levels: [("far", 0.6), ("home", 0.4), ("near", 0.25)]
-                .into_iter()
-                .map(|(n, y)| LevelConfig {
-                    name: n.into(),
-                    position_m: [x, y, 0.3],
-                    rpy_rad: [0.0; 3],
-                })
-                .collect(),
-        };
-        WorkspaceConfig {
-            territories: vec![
-                territory("territory-1", 0.3),
-                territory("territory-2", -0.3),
-            ],
-        }
-    }
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TerritoryConfig {
-    pub name: String,
-    /// The level a robot entering the territory goes to.
-    pub entry_level: String,
-    /// From the farthest from the person to the nearest.
-    pub levels: Vec<LevelConfig>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LevelConfig {
-    pub name: String,
-    /// The armor frame's pose there, workspace frame.
-    pub position_m: [f64; 3],
-    #[serde(default)]
-    pub rpy_rad: [f64; 3],
 }
 
 /// What is wrong with a gateway configuration.
@@ -142,8 +62,16 @@ pub enum GatewayConfigError {
     },
     #[error("{origin}: {message}")]
     Parse { origin: String, message: String },
-    #[error("{field}: {message}")]
-    Invalid { field: String, message: String },
+    #[error("{}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    Invalid(Vec<Problem>),
+}
+
+/// Checks an HTTP listening address: an IP address and a port (host names
+/// are not resolved, so that what is bound is what was written).
+pub fn check_listen(addr: &str) -> Result<std::net::SocketAddr, String> {
+    addr.parse().map_err(|_| {
+        format!("`{addr}` is not an IP address and port such as 127.0.0.1:8080 (host names are not resolved)")
+    })
 }
 
 impl GatewayConfig {
@@ -161,76 +89,32 @@ impl GatewayConfig {
     }
 
     pub fn from_toml(text: &str, origin: &str) -> Result<GatewayConfig, GatewayConfigError> {
-        toml::from_str(text).map_err(|e| GatewayConfigError::Parse {
+        toml::from_str(text).map_err(|e: toml::de::Error| GatewayConfigError::Parse {
             origin: origin.to_owned(),
-            message: e.to_string(),
+            message: e.to_string().trim_end().to_owned(),
         })
     }
 
     /// Checks everything and builds the workspace.
     pub fn validate(&self) -> Result<Workspace, GatewayConfigError> {
-        let invalid = |field: &str, message: String| GatewayConfigError::Invalid {
-            field: field.to_owned(),
-            message,
-        };
-        haptic_proto::keys::check_id(&self.gateway_id)
-            .map_err(|e| invalid("gateway_id", e.to_string()))?;
-        if self.http.listen.parse::<std::net::SocketAddr>().is_err() {
-            return Err(invalid(
-                "http.listen",
-                format!("`{}` is not an address:port", self.http.listen),
-            ));
-        }
-        if self.http.max_body_bytes == 0 {
-            return Err(invalid("http.max_body_bytes", "must be positive".into()));
-        }
-        if !(self.http.request_timeout_s.is_finite() && self.http.request_timeout_s > 0.0) {
-            return Err(invalid("http.request_timeout_s", "must be positive".into()));
-        }
-        if !(self.history.retention_days.is_finite() && self.history.retention_days > 0.0) {
-            return Err(invalid("history.retention_days", "must be positive".into()));
-        }
-        if !(self.goal_speed_mps.is_finite()
-            && self.goal_speed_mps > 0.0
-            && self.goal_speed_mps <= 0.25)
-        {
-            return Err(invalid(
-                "goal_speed_mps",
-                format!("must be in (0, 0.25] m/s, got {}", self.goal_speed_mps),
-            ));
-        }
-        let mut territories = Vec::new();
-        for (i, t) in self.workspace.territories.iter().enumerate() {
-            let entry = t
-                .levels
-                .iter()
-                .position(|l| l.name == t.entry_level)
-                .ok_or_else(|| {
-                    invalid(
-                        &format!("workspace.territories[{i}].entry_level"),
-                        format!(
-                            "no level named `{}` in territory `{}`",
-                            t.entry_level, t.name
-                        ),
-                    )
-                })?;
-            territories.push(Territory {
-                name: t.name.clone(),
-                entry_level: entry,
-                levels: t
-                    .levels
-                    .iter()
-                    .map(|l| Level {
-                        name: l.name.clone(),
-                        pose: Pose {
-                            position_m: l.position_m,
-                            rpy_rad: l.rpy_rad,
-                        },
-                    })
-                    .collect(),
+        let mut problems = Vec::new();
+        check_doc(self, "", &mut problems);
+        if let Err(e) = haptic_proto::keys::check_id(&self.gateway_id) {
+            problems.push(Problem {
+                field: "gateway_id".into(),
+                message: e.to_string(),
             });
         }
-        Workspace::new(territories).map_err(|e| invalid("workspace.territories", e.to_string()))
+        if let Err(m) = check_listen(&self.http.listen) {
+            problems.push(Problem {
+                field: "http.listen".into(),
+                message: m,
+            });
+        }
+        if !problems.is_empty() {
+            return Err(GatewayConfigError::Invalid(problems));
+        }
+        Workspace::from_config(&self.workspace).map_err(|p| GatewayConfigError::Invalid(vec![p]))
     }
 }
 
@@ -267,6 +151,13 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .starts_with("goal_speed_mps")
+        );
+        cfg = GatewayConfig::default();
+        cfg.http.listen = "localhost:8080".into();
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(
+            err.starts_with("http.listen: `localhost:8080` is not an IP address"),
+            "{err}"
         );
     }
 }

@@ -80,7 +80,7 @@ fn etag(body: &str) -> String {
 
 fn serve(name: &str, headers: &HeaderMap) -> Response {
     let Some(asset) = ASSETS.iter().find(|a| a.name == name) else {
-        return crate::http::ApiError::new(
+        return crate::http::error::ApiError::new(
             StatusCode::NOT_FOUND,
             "not found",
             format!("no dashboard file `{name}`"),

@@ -1,29 +1,39 @@
 //! The haptic gateway: maps gesture commands of every robot onto goals in the
-//! shared workspace and serves the HTTP API.
+//! shared workspace, keeps the event history and serves the HTTP API and
+//! the dashboard.
 //!
 //! # Layout
+//! Pure (time and data in, actions out):
 //! - [`workspace`]: territories and approach levels, the paper's mapping of
-//!   gestures onto goals, and arbitration. Pure.
-//! - [`robots`]: every robot's state machine (presence, place, goal) and the
-//!   actions each event calls for. Pure.
+//!   gestures onto goals, and arbitration.
+//! - [`robots`]: every robot's state machine (presence, place, goal):
+//!   [`robots::RobotBook::handle`] takes one decoded message and the time and
+//!   returns the actions it calls for.
+//! - [`live`]: a robot's live view (force, contacts, commands, pose),
+//!   decimated for browsers.
 //!
-//! - [`config`]: the typed `config/gateway.toml`.
-//! - [`runtime`]: the Zenoh side: presence, commands to goals, events.
-//!
-//! - [`history`]: the event history in SQLite.
-//! - [`http`]: the HTTP API (axum) and its one error type.
+//! The shell around them:
+//! - [`inbound`]: every robot's messages decoded once into typed messages,
+//!   identity from the key.
+//! - [`outbound`]: goals, touches, resets and configuration pushes, each
+//!   request on its own with its own deadline.
+//! - [`history`]: the event history in SQLite: one writer thread, reads off
+//!   the async workers, failures reported and survived.
+//! - [`store`]: the shared configuration, versioned and written atomically.
+//! - [`http`]: the HTTP API (axum), its one error type, its OpenAPI document.
 //! - [`sse`]: Server-Sent Events for many clients: frames formatted once,
 //!   a burst in one write, one keep-alive for all.
-//! - [`store`]: the shared configuration, versioned and written atomically.
-//! - [`live`]: a robot's live view (force, contacts, commands, pose),
-//!   decimated for browsers. Pure.
 //! - [`dashboard`]: the workstation page, embedded, served at `/`.
+//! - [`config`]: `config/gateway.toml`, declared and validated.
+//! - [`runtime`]: the wiring and the gateway's lifetime.
 
 pub mod config;
 pub mod dashboard;
 pub mod history;
 pub mod http;
+pub mod inbound;
 pub mod live;
+pub mod outbound;
 pub mod robots;
 pub mod runtime;
 pub mod sse;

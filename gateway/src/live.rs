@@ -10,6 +10,7 @@
 //! between two windows, plus the window's last contact. A touch's end is sent
 //! at once. States go out at [`STATE_PERIOD_S`]; commands all go out.
 
+use crate::inbound::Inbound;
 use haptic_proto::msg::{CommandEvent, ContactEvent, MotionState, RobotState, WrenchEvent};
 use haptic_proto::{Command, ContactPhase, EmergencyCause};
 use serde::Serialize;
@@ -81,7 +82,7 @@ pub struct LiveCommand {
     pub command: Command,
     #[schema(value_type = Option<String>)]
     pub cause: Option<EmergencyCause>,
-    pub force_n: f64,
+    pub force_norm_n: f64,
     pub force_rate_n_per_s: f64,
 }
 
@@ -165,12 +166,12 @@ impl Decimator {
         let t = c.header.stamp_s;
         let robot = c.header.robot.clone();
         let win = self.window(&robot);
-        win.peak_force_n = win.peak_force_n.max(c.magnitude_n);
-        win.force_n = c.force_n;
-        if c.phase == ContactPhase::Start {
+        win.peak_force_n = win.peak_force_n.max(c.contact.force_norm_n);
+        win.force_n = c.contact.force_n;
+        if c.contact.phase == ContactPhase::Start {
             win.touch_began = true;
         }
-        let end = c.phase == ContactPhase::End;
+        let end = c.contact.phase == ContactPhase::End;
         win.contact = Some(c.clone());
         win.pending = true;
         Self::due(&robot, win, t, end)
@@ -219,11 +220,22 @@ impl Decimator {
         LiveMsg::Command(LiveCommand {
             robot: c.header.robot.clone(),
             t_s: c.header.stamp_s,
-            command: c.command,
-            cause: c.cause,
-            force_n: c.force_n,
-            force_rate_n_per_s: c.force_rate_n_per_s,
+            command: c.recognized.command,
+            cause: c.recognized.cause,
+            force_norm_n: c.recognized.force_norm_n,
+            force_rate_n_per_s: c.recognized.force_rate_n_per_s,
         })
+    }
+
+    /// Any message from a robot: what goes out to its live view, if anything.
+    pub fn feed(&mut self, m: &Inbound) -> Option<LiveMsg> {
+        match m {
+            Inbound::Wrench(w) => self.wrench(w),
+            Inbound::Contact(c) => self.contact(c),
+            Inbound::State(s) => self.state(s),
+            Inbound::Command(c) => Some(Self::command(c)),
+            Inbound::Presence { .. } | Inbound::Emergency(_) | Inbound::GoalStatus(_) => None,
+        }
     }
 
     /// A robot that went offline: its windows are dropped.
@@ -249,14 +261,16 @@ mod tests {
     fn contact(t: f64, phase: ContactPhase, x: f64) -> ContactEvent {
         ContactEvent {
             header: Header::new("a", 0, t),
-            phase,
-            position_m: Some([x, 0.0, 0.107]),
-            sigma_m: Some([0.001; 3]),
-            force_n: [0.0, 0.0, -2.0],
-            magnitude_n: 2.0,
-            face: Some("top".into()),
-            flags: Vec::new(),
-            follow_speed_mps: None,
+            contact: haptic_proto::msg::ContactInfo {
+                phase,
+                position_m: Some([x, 0.0, 0.107]),
+                sigma_m: Some([0.001; 3]),
+                force_n: [0.0, 0.0, -2.0],
+                force_norm_n: 2.0,
+                face: Some("top".into()),
+                flags: Vec::new(),
+                follow_speed_mps: None,
+            },
         }
     }
 
@@ -312,9 +326,9 @@ mod tests {
         assert!(start.is_none(), "inside the window");
         let next = sample(d.contact(&contact(10.025, ContactPhase::Update, 0.01))).unwrap();
         assert!(next.touch_began);
-        assert_eq!(next.contact.unwrap().position_m.unwrap()[0], 0.01);
+        assert_eq!(next.contact.unwrap().contact.position_m.unwrap()[0], 0.01);
         let end = sample(d.contact(&contact(10.03, ContactPhase::End, 0.02))).unwrap();
         assert!(!end.touch_began);
-        assert_eq!(end.contact.unwrap().phase, ContactPhase::End);
+        assert_eq!(end.contact.unwrap().contact.phase, ContactPhase::End);
     }
 }

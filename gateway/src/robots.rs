@@ -1,90 +1,41 @@
 //! Every robot's state machine, as the gateway sees it: presence, the last
 //! state, where it is in the workspace, its goal, and what to do about each
-//! event. Pure: the runtime passes the time in and carries the actions out.
+//! message. Pure: the runtime passes each decoded message and the time in
+//! ([`RobotBook::handle`]) and carries the actions out.
+//!
+//! A robot exists for the gateway once its node's liveliness has been seen:
+//! messages about any other id create nothing (they are counted and
+//! dropped), so a forged or stray sample cannot make a phantom robot.
 
+use crate::inbound::Inbound;
 use crate::workspace::{Conditions, Denied, Place, Workspace, arbitrate_gesture, arbitrate_remote};
+use haptic_proto::api::{PendingGoal, RobotView};
+use haptic_proto::events::{
+    CommandRecord, EmergencyRecord, EventDetail, GoalPhase, GoalRecord, NodeStamp, PlaceChanged,
+    Presence, RefusalRecord, ResetRecord,
+};
 use haptic_proto::msg::{
     CommandEvent, ContactEvent, EmergencyEvent, EmergencyState, Goal, GoalState, GoalStatus,
-    RobotState,
+    Header, RobotState,
 };
 use haptic_proto::{Command, CommandClass, SCHEMA_VERSION};
-use serde::Serialize;
 use std::collections::BTreeMap;
 
-/// A goal the gateway sent and has not seen end.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PendingGoal {
-    pub goal_id: String,
-    pub territory: String,
-    pub level: String,
-    /// Who asked: a gesture on the robot, or a workstation user.
-    pub requested_by: String,
-    pub since_s: f64,
-}
-
-/// One robot, as the gateway knows it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct RobotView {
-    pub id: String,
-    pub online: bool,
-    /// When presence last changed.
-    pub presence_since_s: f64,
-    pub state: Option<RobotState>,
-    /// The territory and level it is at (or nearest to).
-    pub territory: Option<String>,
-    pub level: Option<String>,
-    pub goal: Option<PendingGoal>,
-    pub last_command: Option<Command>,
-    pub last_command_s: Option<f64>,
-    /// The last contact event (start, decimated update or end).
-    pub last_contact: Option<ContactEvent>,
-}
-
-/// What kind of history event.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum EventKind {
-    Presence,
-    /// The robot's territory or level changed.
-    Place,
-    Command,
-    Emergency,
-    Reset,
-    Goal,
-    Refusal,
-    /// The shared configuration changed.
-    Config,
-}
-
-impl EventKind {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            EventKind::Presence => "presence",
-            EventKind::Place => "place",
-            EventKind::Command => "command",
-            EventKind::Emergency => "emergency",
-            EventKind::Reset => "reset",
-            EventKind::Goal => "goal",
-            EventKind::Refusal => "refusal",
-            EventKind::Config => "config",
-        }
-    }
-}
-
 /// Something that happened, for the history and the event stream.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct HistoryEvent {
+#[derive(Debug, Clone, PartialEq)]
+pub struct Record {
+    /// The robot it is about; empty for the whole workspace.
     pub robot: String,
-    pub kind: EventKind,
+    /// When the gateway saw it, Unix seconds.
     pub t_s: f64,
-    pub detail: serde_json::Value,
+    pub event: EventDetail,
 }
 
 /// What the runtime must do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Action {
     SendGoal { robot: String, goal: Goal },
-    Record(HistoryEvent),
+    Record(Record),
 }
 
 /// All robots.
@@ -96,15 +47,23 @@ pub struct RobotBook {
     goal_seq: u64,
     /// Cruise speed of the goals sent, m/s.
     goal_speed_mps: f64,
+    /// Messages about robots whose liveliness was never seen.
+    strays: u64,
 }
 
-fn record(robot: &str, kind: EventKind, t_s: f64, detail: serde_json::Value) -> Action {
-    Action::Record(HistoryEvent {
+fn record(robot: &str, t_s: f64, event: EventDetail) -> Action {
+    Action::Record(Record {
         robot: robot.to_owned(),
-        kind,
         t_s,
-        detail,
+        event,
     })
+}
+
+fn stamp(h: &Header) -> NodeStamp {
+    NodeStamp {
+        seq: h.seq,
+        stamp_s: h.stamp_s,
+    }
 }
 
 impl RobotBook {
@@ -115,6 +74,7 @@ impl RobotBook {
             robots: BTreeMap::new(),
             goal_seq: 0,
             goal_speed_mps,
+            strays: 0,
         }
     }
 
@@ -136,8 +96,66 @@ impl RobotBook {
         self.robots.get(id)
     }
 
-    fn entry(&mut self, id: &str, t: f64) -> &mut RobotView {
-        self.robots
+    /// How many messages named a robot the gateway has never seen online.
+    pub fn strays(&self) -> u64 {
+        self.strays
+    }
+
+    /// One decoded message from the network: what to do about it.
+    pub fn handle(&mut self, msg: Inbound, now: f64) -> Vec<Action> {
+        match msg {
+            Inbound::Presence { robot, online } => self.presence(&robot, online, now),
+            Inbound::State(s) => self.state(s, now),
+            Inbound::Contact(c) => {
+                self.contact(c);
+                Vec::new()
+            }
+            // Wrenches only feed the live view.
+            Inbound::Wrench(_) => Vec::new(),
+            Inbound::Command(c) => self.command(&c, now),
+            Inbound::Emergency(e) => self.emergency(&e, now),
+            Inbound::GoalStatus(g) => self.goal_status(&g, now),
+        }
+    }
+
+    /// The robot a message is about, if its liveliness was ever seen.
+    fn known(&mut self, id: &str) -> Option<&mut RobotView> {
+        match self.robots.get_mut(id) {
+            Some(v) => Some(v),
+            None => {
+                self.strays += 1;
+                None
+            }
+        }
+    }
+
+    fn contact(&mut self, c: ContactEvent) {
+        let id = c.header.robot.clone();
+        if let Some(v) = self.known(&id) {
+            v.last_contact = Some(c);
+        }
+    }
+
+    fn conditions(v: &RobotView) -> Conditions {
+        let s = v.state.as_ref();
+        Conditions {
+            emergency: s.is_some_and(|s| s.emergency.is_some()),
+            touched: s.is_some_and(|s| s.touched),
+            online: v.online,
+        }
+    }
+
+    fn names(&self, p: Place) -> (String, String) {
+        let t = &self.workspace.territories()[p.territory];
+        (t.name.clone(), t.levels[p.level].name.clone())
+    }
+
+    /// A robot's liveliness appeared or vanished: the only source of
+    /// presence, and the only way a robot comes to exist here. Going
+    /// offline cancels its goal.
+    fn presence(&mut self, id: &str, online: bool, t: f64) -> Vec<Action> {
+        let v = self
+            .robots
             .entry(id.to_owned())
             .or_insert_with(|| RobotView {
                 id: id.to_owned(),
@@ -150,58 +168,27 @@ impl RobotBook {
                 last_command: None,
                 last_command_s: None,
                 last_contact: None,
-            })
-    }
-
-    /// A contact event: kept as the robot's last contact.
-    pub fn contact(&mut self, c: ContactEvent, t: f64) {
-        let id = c.header.robot.clone();
-        let v = self.entry(&id, t);
-        v.last_contact = Some(c);
-    }
-
-    fn conditions(v: &RobotView) -> Conditions {
-        let s = v.state.as_ref();
-        Conditions {
-            emergency: s.is_some_and(|s| s.emergency.is_some()),
-            touched: s.is_some_and(|s| s.touched),
-            online: v.online,
-        }
-    }
-
-    fn place_of(&self, v: &RobotView) -> Option<Place> {
-        let pos = v.state.as_ref()?.pose.position_m;
-        Some(self.workspace.locate(pos))
-    }
-
-    fn names(&self, p: Place) -> (String, String) {
-        let t = &self.workspace.territories()[p.territory];
-        (t.name.clone(), t.levels[p.level].name.clone())
-    }
-
-    /// A robot's liveliness appeared or vanished: the only source of
-    /// presence (a state or command that arrives first does not make a
-    /// robot online). Going offline cancels its goal.
-    pub fn presence(&mut self, id: &str, online: bool, t: f64) -> Vec<Action> {
-        let v = self.entry(id, t);
+            });
         if v.online == online {
             return Vec::new();
         }
         v.online = online;
         v.presence_since_s = t;
-        let mut out = vec![record(
-            id,
-            EventKind::Presence,
-            t,
-            serde_json::json!({ "online": online }),
-        )];
+        let mut out = vec![record(id, t, EventDetail::Presence(Presence { online }))];
         if !online {
             if let Some(g) = v.goal.take() {
                 out.push(record(
                     id,
-                    EventKind::Goal,
                     t,
-                    serde_json::json!({ "goal_id": g.goal_id, "state": "cancelled", "reason": "the robot went offline" }),
+                    EventDetail::Goal(GoalRecord {
+                        goal_id: g.goal_id,
+                        state: GoalPhase::Cancelled,
+                        territory: None,
+                        level: None,
+                        by: None,
+                        reason: Some("the robot went offline".into()),
+                        node: None,
+                    }),
                 ));
             }
         }
@@ -210,65 +197,71 @@ impl RobotBook {
 
     /// A state update: where the robot is now. Says so when its territory
     /// or level changed.
-    pub fn state(&mut self, state: RobotState, t: f64) -> Vec<Action> {
+    fn state(&mut self, state: RobotState, t: f64) -> Vec<Action> {
         let id = state.header.robot.clone();
         let place = self.workspace.locate(state.pose.position_m);
         let (territory, level) = self.names(place);
-        let v = self.entry(&id, t);
+        let Some(v) = self.known(&id) else {
+            return Vec::new();
+        };
         let moved = v.territory.as_deref() != Some(territory.as_str())
             || v.level.as_deref() != Some(level.as_str());
         v.state = Some(state);
         if !moved {
             return Vec::new();
         }
-        let detail = serde_json::json!({ "territory": territory, "level": level });
-        v.territory = Some(territory);
-        v.level = Some(level);
-        vec![record(&id, EventKind::Place, t, detail)]
+        v.territory = Some(territory.clone());
+        v.level = Some(level.clone());
+        vec![record(
+            &id,
+            t,
+            EventDetail::Place(PlaceChanged { territory, level }),
+        )]
     }
 
     /// A recognized command: gestures become goals (or refusals).
-    pub fn command(&mut self, cmd: &CommandEvent, t: f64) -> Vec<Action> {
+    fn command(&mut self, cmd: &CommandEvent, t: f64) -> Vec<Action> {
         let id = cmd.header.robot.clone();
-        let v = self.entry(&id, t);
-        v.last_command = Some(cmd.command);
+        let command = cmd.recognized.command;
+        let Some(v) = self.known(&id) else {
+            return Vec::new();
+        };
+        v.last_command = Some(command);
         v.last_command_s = Some(cmd.header.stamp_s);
         let mut out = vec![record(
             &id,
-            EventKind::Command,
             t,
-            serde_json::json!({ "command": cmd.command, "seq": cmd.header.seq, "stamp_s": cmd.header.stamp_s }),
+            EventDetail::Command(CommandRecord {
+                command,
+                cause: cmd.recognized.cause,
+                node: stamp(&cmd.header),
+            }),
         )];
-        if cmd.command.class() != CommandClass::Gesture {
+        if command.class() != CommandClass::Gesture {
             return out;
         }
         let v = &self.robots[&id];
         let conditions = Self::conditions(v);
-        let Some(at) = self.place_of(v) else {
-            out.push(record(&id, EventKind::Refusal, t, serde_json::json!({ "command": cmd.command, "reason": "the robot's position is not known yet" })));
+        let Some(pos) = v.state.as_ref().map(|s| s.pose.position_m) else {
+            out.push(refusal(
+                &id,
+                Some(command),
+                "the robot's position is not known yet".into(),
+                t,
+            ));
             return out;
         };
         // A gesture given while a goal is under way counts from its target.
         let at = v
             .goal
             .as_ref()
-            .and_then(|g| {
-                let ti = self.workspace.territory_index(&g.territory)?;
-                let li = self.workspace.territories()[ti]
-                    .levels
-                    .iter()
-                    .position(|l| l.name == g.level)?;
-                Some(Place {
-                    territory: ti,
-                    level: li,
-                })
-            })
-            .unwrap_or(at);
-        match arbitrate_gesture(&self.workspace, cmd.command, at, conditions) {
+            .and_then(|g| self.place_named(&g.territory, &g.level))
+            .unwrap_or_else(|| self.workspace.locate(pos));
+        match arbitrate_gesture(&self.workspace, command, at, conditions) {
             Ok(dest) => {
-                out.extend(self.send_goal(&id, dest.place, &format!("gesture {}", cmd.command), t))
+                out.extend(self.send_goal(&id, dest.place, &format!("gesture {command}"), t))
             }
-            Err(e) => out.push(refusal(&id, Some(cmd.command), &e, t)),
+            Err(e) => out.push(refusal(&id, Some(command), e.to_string(), t)),
         }
         out
     }
@@ -315,7 +308,9 @@ impl RobotBook {
             pose,
             max_speed_mps: Some(self.goal_speed_mps),
         };
-        let v = self.entry(id, t);
+        let Some(v) = self.robots.get_mut(id) else {
+            return Vec::new();
+        };
         v.goal = Some(PendingGoal {
             goal_id: goal_id.clone(),
             territory: territory.clone(),
@@ -330,55 +325,77 @@ impl RobotBook {
             },
             record(
                 id,
-                EventKind::Goal,
                 t,
-                serde_json::json!({ "goal_id": goal_id, "state": "sent", "territory": territory, "level": level, "by": by }),
+                EventDetail::Goal(GoalRecord {
+                    goal_id,
+                    state: GoalPhase::Sent,
+                    territory: Some(territory),
+                    level: Some(level),
+                    by: Some(by.to_owned()),
+                    reason: None,
+                    node: None,
+                }),
             ),
         ]
     }
 
     /// What the node did with a goal.
-    pub fn goal_status(&mut self, st: &GoalStatus, t: f64) -> Vec<Action> {
+    fn goal_status(&mut self, st: &GoalStatus, t: f64) -> Vec<Action> {
         let id = st.header.robot.clone();
-        let v = self.entry(&id, t);
+        let Some(v) = self.known(&id) else {
+            return Vec::new();
+        };
         let ours = v.goal.as_ref().is_some_and(|g| g.goal_id == st.goal_id);
         if ours && st.state != GoalState::Active {
             v.goal = None;
         }
         vec![record(
             &id,
-            EventKind::Goal,
             t,
-            serde_json::json!({ "goal_id": st.goal_id, "state": st.state, "reason": st.reason, "seq": st.header.seq, "stamp_s": st.header.stamp_s }),
+            EventDetail::Goal(GoalRecord {
+                goal_id: st.goal_id.clone(),
+                state: st.state.into(),
+                territory: None,
+                level: None,
+                by: None,
+                reason: st.reason.clone(),
+                node: Some(stamp(&st.header)),
+            }),
         )]
     }
 
     /// An emergency raised or cleared on a robot.
-    pub fn emergency(&mut self, e: &EmergencyEvent, t: f64) -> Vec<Action> {
+    fn emergency(&mut self, e: &EmergencyEvent, t: f64) -> Vec<Action> {
         let id = e.header.robot.clone();
-        let v = self.entry(&id, t);
-        if e.state == EmergencyState::Raised {
-            v.goal = None;
-        }
-        let kind = match e.state {
-            EmergencyState::Raised => EventKind::Emergency,
-            EmergencyState::Cleared => EventKind::Reset,
+        let Some(v) = self.known(&id) else {
+            return Vec::new();
         };
-        vec![record(
-            &id,
-            kind,
-            t,
-            serde_json::json!({ "state": e.state, "cause": e.cause, "detail": e.detail, "by": e.reset_by, "reason": e.reset_reason, "seq": e.header.seq, "stamp_s": e.header.stamp_s }),
-        )]
+        let event = match e.state {
+            EmergencyState::Raised => {
+                v.goal = None;
+                EventDetail::Emergency(EmergencyRecord {
+                    cause: e.cause,
+                    detail: e.detail.clone(),
+                    node: stamp(&e.header),
+                })
+            }
+            EmergencyState::Cleared => EventDetail::Reset(ResetRecord {
+                cause: e.cause,
+                detail: e.detail.clone(),
+                by: e.reset_by.clone(),
+                reason: e.reset_reason.clone(),
+                node: stamp(&e.header),
+            }),
+        };
+        vec![record(&id, t, event)]
     }
 }
 
-fn refusal(robot: &str, command: Option<Command>, e: &Denied, t: f64) -> Action {
+fn refusal(robot: &str, command: Option<Command>, reason: String, t: f64) -> Action {
     record(
         robot,
-        EventKind::Refusal,
         t,
-        serde_json::json!({ "command": command, "reason": e.to_string() }),
+        EventDetail::Refusal(RefusalRecord { command, reason }),
     )
 }
 
@@ -386,7 +403,8 @@ fn refusal(robot: &str, command: Option<Command>, e: &Denied, t: f64) -> Action 
 mod tests {
     use super::*;
     use crate::workspace::{Level, Territory};
-    use haptic_proto::msg::{Header, LoopStats, MotionState, Pose};
+    use haptic_proto::events::EventKind;
+    use haptic_proto::msg::{LoopStats, MotionState, Pose, Recognized};
 
     fn book() -> RobotBook {
         let territory = |name: &str, x: f64| Territory {
@@ -412,8 +430,8 @@ mod tests {
         RobotBook::new("gw", ws, 0.2)
     }
 
-    fn state(robot: &str, x: f64, y: f64, touched: bool, emergency: bool) -> RobotState {
-        RobotState {
+    fn state(robot: &str, x: f64, y: f64, touched: bool, emergency: bool) -> Inbound {
+        Inbound::State(RobotState {
             header: Header::new(robot, 1, 0.0),
             pose: Pose {
                 position_m: [x, y, 0.3],
@@ -434,20 +452,29 @@ mod tests {
             last_command_s: None,
             source: "sim".into(),
             loop_stats: LoopStats::default(),
-        }
+        })
     }
 
-    fn command(robot: &str, c: Command) -> CommandEvent {
-        CommandEvent {
+    fn command(robot: &str, c: Command) -> Inbound {
+        Inbound::Command(CommandEvent {
             header: Header::new(robot, 1, 0.0),
-            command: c,
-            cause: None,
-            force_n: 1.0,
-            force_rate_n_per_s: 0.0,
-            direction: None,
-            speed_mps: None,
-            start_m: None,
-            stroke_length_m: None,
+            recognized: Recognized {
+                command: c,
+                cause: None,
+                force_norm_n: 1.0,
+                force_rate_n_per_s: 0.0,
+                direction: None,
+                speed_mps: None,
+                start_m: None,
+                stroke_length_m: None,
+            },
+        })
+    }
+
+    fn online(robot: &str) -> Inbound {
+        Inbound::Presence {
+            robot: robot.into(),
+            online: true,
         }
     }
 
@@ -461,52 +488,63 @@ mod tests {
             .collect()
     }
 
+    fn kinds(actions: &[Action]) -> Vec<EventKind> {
+        actions
+            .iter()
+            .filter_map(|a| match a {
+                Action::Record(r) => Some(r.event.kind()),
+                _ => None,
+            })
+            .collect()
+    }
+
     #[test]
     fn a_stroke_sends_the_robot_to_the_other_territory() {
         let mut b = book();
-        b.presence("a", true, 0.0);
-        b.state(state("a", 0.3, 0.4, false, false), 0.1);
+        b.handle(online("a"), 0.0);
+        b.handle(state("a", 0.3, 0.4, false, false), 0.1);
         assert_eq!(
             b.robot("a").unwrap().territory.as_deref(),
             Some("territory-1")
         );
-        let actions = b.command(&command("a", Command::MoveLeft), 0.2);
+        let actions = b.handle(command("a", Command::MoveLeft), 0.2);
         let g = goals(&actions);
         assert_eq!(g.len(), 1);
         assert_eq!(g[0].pose.position_m, [-0.3, 0.4, 0.3]);
         assert_eq!(g[0].source, "gw");
+        assert_eq!(kinds(&actions), [EventKind::Command, EventKind::Goal]);
         // Moving right again from there is allowed, further left is not.
         let pending = b.robot("a").unwrap().goal.clone().unwrap();
         assert_eq!(pending.territory, "territory-2");
-        let more = b.command(&command("a", Command::MoveLeft), 0.3);
+        let more = b.handle(command("a", Command::MoveLeft), 0.3);
         assert!(goals(&more).is_empty());
-        assert!(
-            more.iter()
-                .any(|a| matches!(a, Action::Record(e) if e.kind == EventKind::Refusal))
-        );
+        assert_eq!(kinds(&more), [EventKind::Command, EventKind::Refusal]);
     }
 
     #[test]
     fn emergencies_and_touches_refuse_what_they_should_and_offline_cancels() {
         let mut b = book();
-        b.presence("a", true, 0.0);
-        b.state(state("a", 0.3, 0.4, false, true), 0.1);
-        let actions = b.command(&command("a", Command::GoForward), 0.2);
+        b.handle(online("a"), 0.0);
+        b.handle(state("a", 0.3, 0.4, false, true), 0.1);
+        let actions = b.handle(command("a", Command::GoForward), 0.2);
         assert!(goals(&actions).is_empty());
-        b.state(state("a", 0.3, 0.4, true, false), 0.3);
+        b.handle(state("a", 0.3, 0.4, true, false), 0.3);
         assert!(matches!(
             b.request("a", "territory-2", "home", "alice", 0.4),
             Err(Denied::Touched)
         ));
-        b.state(state("a", 0.3, 0.4, false, false), 0.5);
+        b.handle(state("a", 0.3, 0.4, false, false), 0.5);
         let sent = b.request("a", "territory-2", "near", "alice", 0.6).unwrap();
         assert_eq!(goals(&sent)[0].pose.position_m, [-0.3, 0.25, 0.3]);
-        let gone = b.presence("a", false, 0.7);
-        assert!(b.robot("a").unwrap().goal.is_none());
-        assert!(
-            gone.iter()
-                .any(|a| matches!(a, Action::Record(e) if e.kind == EventKind::Goal))
+        let gone = b.handle(
+            Inbound::Presence {
+                robot: "a".into(),
+                online: false,
+            },
+            0.7,
         );
+        assert!(b.robot("a").unwrap().goal.is_none());
+        assert_eq!(kinds(&gone), [EventKind::Presence, EventKind::Goal]);
         assert!(matches!(
             b.request("a", "territory-1", "home", "alice", 0.8),
             Err(Denied::Offline)
@@ -516,14 +554,30 @@ mod tests {
     #[test]
     fn after_following_the_place_is_rederived_from_the_pose() {
         let mut b = book();
-        b.presence("a", true, 0.0);
-        b.state(state("a", -0.25, 0.27, false, false), 0.1);
+        b.handle(online("a"), 0.0);
+        b.handle(state("a", -0.25, 0.27, false, false), 0.1);
         let v = b.robot("a").unwrap();
         assert_eq!(
             (v.territory.as_deref(), v.level.as_deref()),
             (Some("territory-2"), Some("near"))
         );
-        let actions = b.command(&command("a", Command::GoForward), 0.2);
+        let actions = b.handle(command("a", Command::GoForward), 0.2);
         assert!(goals(&actions).is_empty(), "already nearest");
+    }
+
+    #[test]
+    fn messages_about_a_robot_never_seen_online_create_nothing() {
+        let mut b = book();
+        assert!(
+            b.handle(state("ghost-1", 0.3, 0.4, false, false), 0.0)
+                .is_empty()
+        );
+        assert!(
+            b.handle(command("ghost-1", Command::MoveLeft), 0.1)
+                .is_empty()
+        );
+        assert!(b.robot("ghost-1").is_none());
+        assert_eq!(b.robots().count(), 0);
+        assert_eq!(b.strays(), 2);
     }
 }

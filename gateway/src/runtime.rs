@@ -1,24 +1,42 @@
-//! The gateway on Zenoh: watches every robot node, turns their gestures into
-//! goals through the [`RobotBook`], and publishes what happened.
+//! The gateway's wiring and lifetime: the Zenoh side (presence and every
+//! robot's messages in, goals and requests out), the history, the HTTP
+//! server, and the task that dispatches each decoded message through the
+//! pure [`RobotBook`].
+//!
+//! ```text
+//! zenoh subscribers (inbound::SUBSCRIBED) + robots' liveliness
+//!   -> inbound::decode (once, identity from the key)
+//!   -> dispatch task: RobotBook::handle (pure) -> actions
+//!        Record   -> History (writer thread: append, then announce in id order
+//!                    -> typed broadcast + SSE frames)
+//!        SendGoal -> Outbound (a put, at once)
+//!      live::Decimator -> live frames (only while a browser watches)
+//! HTTP handlers -> RobotBook / Outbound (each request on its own, with its
+//!   deadline) / History (reads on the blocking pool)
+//! ```
 //!
 //! Presence comes from the nodes' liveliness tokens (a node whose process
 //! dies loses its token as soon as its link closes); the gateway declares its
 //! own token, which the nodes watch as the deadman of the goals it sends.
 
 use crate::config::GatewayConfig;
-use crate::history::{History, StoredEvent};
-use crate::http::{AppState, Outbound, record};
-use crate::robots::{Action, RobotBook};
+use crate::history::History;
+use crate::http::AppState;
+use crate::inbound::{self, Inbound};
+use crate::outbound::Outbound;
+use crate::robots::RobotBook;
+use crate::sse::Frame;
+use haptic_proto::config::SharedConfig;
+use haptic_proto::events::StoredEvent;
 use haptic_proto::keys;
-use haptic_proto::msg::{self, CommandEvent, EmergencyEvent, GoalStatus, RobotState};
 use haptic_runtime::wall_clock_s;
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use tokio::sync::{broadcast, oneshot};
-use zenoh::bytes::Encoding;
-use zenoh::qos::{CongestionControl, Priority};
-use zenoh::sample::SampleKind;
+use tokio::sync::{broadcast, mpsc, oneshot};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::Subscriber;
+use zenoh::sample::{Sample, SampleKind};
 
 /// Why the gateway could not run.
 #[derive(Debug, thiserror::Error)]
@@ -49,11 +67,11 @@ pub struct Running {
     /// Where the HTTP API listens.
     pub http_addr: std::net::SocketAddr,
     pub book: Arc<Mutex<RobotBook>>,
-    /// Every history event, as it is stored.
+    /// Every history event, as it is stored (or streamed unstored).
     pub events: broadcast::Sender<StoredEvent>,
     /// The same, serialized, as the event stream's clients receive them
     /// (its receiver count is the number of stream clients).
-    pub sse: broadcast::Sender<crate::sse::Frame>,
+    pub sse: broadcast::Sender<Frame>,
 }
 
 #[derive(Debug)]
@@ -65,6 +83,27 @@ pub struct GatewayOptions {
     pub token: Option<String>,
 }
 
+/// How often old events are deleted.
+const PRUNE_EVERY: Duration = Duration::from_secs(3600);
+
+/// What the history announces: the typed event to in-process listeners,
+/// its frame to the stream clients, a line to the log.
+fn announcer(
+    events: broadcast::Sender<StoredEvent>,
+    sse: broadcast::Sender<Frame>,
+) -> crate::history::Announce {
+    Box::new(move |e: &StoredEvent| {
+        tracing::info!(robot = %e.robot, kind = e.kind().as_str(), id = ?e.id, "event");
+        match crate::http::sse_frame(e) {
+            Ok(f) => {
+                let _ = sse.send(f);
+            }
+            Err(err) => tracing::error!("formatting event {:?}: {err}", e.id),
+        }
+        let _ = events.send(e.clone());
+    })
+}
+
 /// Runs the gateway until `shutdown` resolves.
 pub async fn run(
     opts: GatewayOptions,
@@ -73,20 +112,16 @@ pub async fn run(
 ) -> Result<(), GatewayError> {
     let workspace = opts.config.validate()?;
     let id = opts.config.gateway_id.clone();
-    let book = Arc::new(Mutex::new(RobotBook::new(
-        &id,
-        workspace,
-        opts.config.goal_speed_mps,
-    )));
     let (events, _) = broadcast::channel::<StoredEvent>(4096);
-    let (sse, _) = broadcast::channel::<crate::sse::Frame>(4096);
+    let (sse, _) = broadcast::channel::<Frame>(4096);
     // About 2 s of 10 robots' live views: a browser further behind skips.
-    let (live, _) = broadcast::channel::<crate::sse::Frame>(1024);
-    let history = History::open(std::path::Path::new(&opts.config.history.database))?;
-    let pruned = history.prune(wall_clock_s() - opts.config.history.retention_days * 86_400.0)?;
-    if pruned > 0 {
-        tracing::info!(pruned, "old history events deleted");
-    }
+    let (live, _) = broadcast::channel::<Frame>(1024);
+    let history = Arc::new(History::open(
+        std::path::Path::new(&opts.config.history.database),
+        announcer(events.clone(), sse.clone()),
+    )?);
+    let retention_s = opts.config.history.retention_days * 86_400.0;
+    history.prune(wall_clock_s() - retention_s);
     let token = opts
         .token
         .or_else(|| opts.config.http.token.clone())
@@ -95,31 +130,23 @@ pub async fn run(
     if token.is_none() {
         tracing::warn!(var = %opts.config.http.token_env, "no API token: write requests will be refused");
     }
-    let (outbound_tx, mut outbound_rx) = tokio::sync::mpsc::channel::<Outbound>(256);
-    let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
     let store = crate::store::ConfigStore::open(
         std::path::Path::new(&opts.config.config_store),
-        crate::store::SharedConfig {
+        SharedConfig {
             workspace: opts.config.workspace.clone(),
-            node: haptic_proto::config::SensingConfig::default(),
+            ..SharedConfig::default()
         },
     )?;
     // A stored configuration (edited through the API) wins over the file's.
-    let workspace = crate::store::validate(store.config())?;
-    if let Ok(mut b) = book.lock() {
-        b.set_workspace(workspace);
-    }
-    let state = AppState {
-        store: Arc::new(Mutex::new(store)),
-        closing: closing_rx,
-        book: book.clone(),
-        history: Arc::new(Mutex::new(history)),
-        events: events.clone(),
-        outbound: outbound_tx,
-        token: token.map(Into::into),
-        live: live.clone(),
-        sse: sse.clone(),
+    let workspace = match crate::store::validate(store.config()) {
+        Ok(ws) => ws,
+        Err(_) => workspace,
     };
+    let book = Arc::new(Mutex::new(RobotBook::new(
+        &id,
+        workspace,
+        opts.config.goal_speed_mps,
+    )));
     let bind_err = |source| GatewayError::Bind {
         addr: opts.config.http.listen.clone(),
         source,
@@ -128,41 +155,55 @@ pub async fn run(
         .await
         .map_err(bind_err)?;
     let http_addr = listener.local_addr().map_err(bind_err)?;
+
+    let session = zenoh::open(opts.zenoh).await.map_err(zerr)?;
+    let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
+    let state = AppState {
+        store: Arc::new(Mutex::new(store)),
+        closing: closing_rx,
+        book: book.clone(),
+        history: history.clone(),
+        events: events.clone(),
+        outbound: Outbound::new(session.clone()),
+        token: token.map(Into::into),
+        live: live.clone(),
+        sse: sse.clone(),
+    };
     let router = crate::http::app(
         state.clone(),
         opts.config.http.max_body_bytes,
         Duration::from_secs_f64(opts.config.http.request_timeout_s),
     );
 
-    let session = zenoh::open(opts.zenoh).await.map_err(zerr)?;
-    let robots_alive = session
+    // Everything heard from the robots goes into two queues: events that
+    // must not be lost (unbounded) and telemetry (bounded; dropped, and
+    // counted, when the dispatcher falls behind).
+    let (urgent_tx, urgent_rx) = mpsc::unbounded_channel::<Inbound>();
+    let (telemetry_tx, telemetry_rx) = mpsc::channel::<Inbound>(4096);
+    let mut subscribers: Vec<Subscriber<()>> = Vec::new();
+    for leaf in inbound::SUBSCRIBED {
+        let (urgent, telemetry) = (urgent_tx.clone(), telemetry_tx.clone());
+        let sub = session
+            .declare_subscriber(leaf.of_all())
+            .callback(move |s: Sample| {
+                match inbound::decode(s.key_expr().as_str(), &s.payload().to_bytes()) {
+                    Ok(m) if m.is_telemetry() => {
+                        let _ = telemetry.try_send(m);
+                    }
+                    Ok(m) => {
+                        let _ = urgent.send(m);
+                    }
+                    Err(e) => tracing::warn!("ignored: {e}"),
+                }
+            })
+            .await
+            .map_err(zerr)?;
+        subscribers.push(sub);
+    }
+    let robots_alive: Subscriber<FifoChannelHandler<Sample>> = session
         .liveliness()
-        .declare_subscriber(keys::all_robots("alive"))
+        .declare_subscriber(inbound::presence_key())
         .history(true)
-        .await
-        .map_err(zerr)?;
-    let commands = session
-        .declare_subscriber(keys::all_robots("command"))
-        .await
-        .map_err(zerr)?;
-    let contacts = session
-        .declare_subscriber(keys::all_robots("contact"))
-        .await
-        .map_err(zerr)?;
-    let wrenches = session
-        .declare_subscriber(keys::all_robots("wrench"))
-        .await
-        .map_err(zerr)?;
-    let states = session
-        .declare_subscriber(keys::all_robots("state"))
-        .await
-        .map_err(zerr)?;
-    let emergencies = session
-        .declare_subscriber(keys::all_robots("emergency"))
-        .await
-        .map_err(zerr)?;
-    let statuses = session
-        .declare_subscriber(keys::all_robots("goal/status"))
         .await
         .map_err(zerr)?;
     let liveliness = session
@@ -182,83 +223,22 @@ pub async fn run(
             tracing::error!("HTTP server: {e}");
         }
     });
-
     let keep_alive_task = tokio::spawn(crate::sse::keep_alive(vec![sse.clone(), live.clone()]));
-
-    // Retention: old events go every hour, not only at start-up.
-    let retention_s = opts.config.history.retention_days * 86_400.0;
-    let prune_history = state.history.clone();
+    let prune_history = history.clone();
     let prune_task = tokio::spawn(async move {
-        let mut every = tokio::time::interval(Duration::from_secs(3600));
+        let mut every = tokio::time::interval(PRUNE_EVERY);
         every.tick().await;
         loop {
             every.tick().await;
-            let pruned = prune_history
-                .lock()
-                .map_err(|e| e.to_string())
-                .and_then(|h| {
-                    h.prune(wall_clock_s() - retention_s)
-                        .map_err(|e| e.to_string())
-                });
-            match pruned {
-                Ok(0) => {}
-                Ok(n) => tracing::info!(pruned = n, "old history events deleted"),
-                Err(e) => tracing::error!("pruning the history: {e}"),
-            }
+            prune_history.prune(wall_clock_s() - retention_s);
         }
     });
-
-    // Requests from the HTTP side, carried out on Zenoh.
-    let outbound_session = session.clone();
-    let outbound_task = tokio::spawn(async move {
-        while let Some(o) = outbound_rx.recv().await {
-            match o {
-                Outbound::Goal { robot, goal } => put_goal(&outbound_session, &robot, &goal).await,
-                Outbound::Touch { robot, touch } => {
-                    let req = msg::TouchRequest {
-                        schema: haptic_proto::SCHEMA_VERSION,
-                        touch,
-                    };
-                    if let Err(e) = outbound_session
-                        .put(keys::touch(&robot), msg::encode(&req))
-                        .await
-                    {
-                        tracing::warn!(robot, "sending a touch: {e}");
-                    }
-                }
-                Outbound::Reset {
-                    robot,
-                    by,
-                    reason,
-                    reply,
-                } => {
-                    let req = msg::ResetRequest {
-                        schema: haptic_proto::SCHEMA_VERSION,
-                        by,
-                        reason,
-                    };
-                    let _ = reply.send(ask_reset(&outbound_session, &robot, &req).await);
-                }
-                Outbound::Config {
-                    update,
-                    robots,
-                    reply,
-                } => {
-                    let mut acks = std::collections::BTreeMap::new();
-                    for robot in robots {
-                        let r = ask(
-                            &outbound_session,
-                            &keys::config(&robot),
-                            msg::encode(&update),
-                        )
-                        .await;
-                        acks.insert(robot, r);
-                    }
-                    let _ = reply.send(acks);
-                }
-            }
-        }
-    });
+    let dispatch_task = tokio::spawn(dispatch(
+        state.clone(),
+        robots_alive,
+        urgent_rx,
+        telemetry_rx,
+    ));
 
     let locators: Vec<String> = session
         .info()
@@ -278,153 +258,74 @@ pub async fn run(
         });
     }
 
-    let act = |actions: Vec<Action>| {
-        let session = session.clone();
-        let state = state.clone();
-        async move {
-            for a in actions {
-                match a {
-                    Action::SendGoal { robot, goal } => put_goal(&session, &robot, &goal).await,
-                    Action::Record(e) => {
-                        tracing::info!(robot = %e.robot, kind = e.kind.as_str(), detail = %e.detail, "event");
-                        record(&state, &e);
-                    }
-                }
-            }
-        }
-    };
-    let with_book = |f: &dyn Fn(&mut RobotBook) -> Vec<Action>| {
-        book.lock().map(|mut b| f(&mut b)).unwrap_or_default()
-    };
-
-    // Only this task touches the decimator; a send without any live client
-    // is not an error.
-    let mut decimator = crate::live::Decimator::new();
-    // Formatted only when a browser is watching.
-    let forward = |m: Option<crate::live::LiveMsg>| {
-        if let Some(m) = m.filter(|_| live.receiver_count() > 0) {
-            let json = serde_json::to_string(&m).unwrap_or_default();
-            let _ = live.send(crate::sse::Frame::new(
-                None,
-                Some(m.robot()),
-                m.kind(),
-                &json,
-            ));
-        }
-    };
-    let work = async {
-        loop {
-            tokio::select! {
-                Ok(s) = robots_alive.recv_async() => {
-                    if let Some(robot) = keys::robot_of(s.key_expr().as_str()) {
-                        let online = s.kind() == SampleKind::Put;
-                        if !online {
-                            decimator.forget(robot);
-                        }
-                        act(with_book(&|b| b.presence(robot, online, wall_clock_s()))).await;
-                    }
-                }
-                Ok(s) = states.recv_async() => {
-                    match msg::decode::<RobotState>(&s.payload().to_bytes()) {
-                        Ok(st) => {
-                            forward(decimator.state(&st));
-                            act(with_book(&|b| b.state(st.clone(), wall_clock_s()))).await;
-                        }
-                        Err(e) => tracing::warn!(key = %s.key_expr(), "state ignored: {e}"),
-                    }
-                }
-                Ok(s) = contacts.recv_async() => {
-                    match msg::decode::<msg::ContactEvent>(&s.payload().to_bytes()) {
-                        Ok(c) => {
-                            forward(decimator.contact(&c));
-                            let _ = with_book(&|b| { b.contact(c.clone(), wall_clock_s()); Vec::new() });
-                        }
-                        Err(e) => tracing::warn!(key = %s.key_expr(), "contact ignored: {e}"),
-                    }
-                }
-                Ok(s) = wrenches.recv_async() => {
-                    match msg::decode::<msg::WrenchEvent>(&s.payload().to_bytes()) {
-                        Ok(w) => forward(decimator.wrench(&w)),
-                        Err(e) => tracing::warn!(key = %s.key_expr(), "wrench ignored: {e}"),
-                    }
-                }
-                Ok(s) = commands.recv_async() => {
-                    match msg::decode::<CommandEvent>(&s.payload().to_bytes()) {
-                        Ok(c) => {
-                            forward(Some(crate::live::Decimator::command(&c)));
-                            act(with_book(&|b| b.command(&c, wall_clock_s()))).await;
-                        }
-                        Err(e) => tracing::warn!(key = %s.key_expr(), "command ignored: {e}"),
-                    }
-                }
-                Ok(s) = emergencies.recv_async() => {
-                    match msg::decode::<EmergencyEvent>(&s.payload().to_bytes()) {
-                        Ok(e) => act(with_book(&|b| b.emergency(&e, wall_clock_s()))).await,
-                        Err(e) => tracing::warn!(key = %s.key_expr(), "emergency ignored: {e}"),
-                    }
-                }
-                Ok(s) = statuses.recv_async() => {
-                    match msg::decode::<GoalStatus>(&s.payload().to_bytes()) {
-                        Ok(g) => act(with_book(&|b| b.goal_status(&g, wall_clock_s()))).await,
-                        Err(e) => tracing::warn!(key = %s.key_expr(), "goal status ignored: {e}"),
-                    }
-                }
-                else => break,
-            }
-        }
-    };
-    tokio::select! {
-        _ = shutdown => {}
-        _ = work => {}
-    }
+    shutdown.await;
     let _ = closing_tx.send(true);
     let _ = http_stop_tx.send(());
     let _ = tokio::time::timeout(Duration::from_secs(5), http_task).await;
-    outbound_task.abort();
+    dispatch_task.abort();
     prune_task.abort();
     keep_alive_task.abort();
+    drop(subscribers);
     let _ = liveliness.undeclare().await;
     session.close().await.map_err(zerr)?;
+    // Everything recorded is written before the gateway says it stopped.
+    let closing_history = history.clone();
+    let _ = tokio::task::spawn_blocking(move || closing_history.close()).await;
     tracing::info!(gateway = %id, "gateway stopped");
     Ok(())
 }
 
-async fn put_goal(session: &zenoh::Session, robot: &str, goal: &msg::Goal) {
-    let put = session
-        .put(keys::goal(robot), msg::encode(goal))
-        .encoding(Encoding::APPLICATION_JSON)
-        .priority(Priority::InteractiveHigh)
-        .congestion_control(CongestionControl::Block);
-    if let Err(e) = put.await {
-        tracing::warn!(robot, "sending a goal: {e}");
-    }
-}
-
-/// Asks a node to reset its emergency stop.
-async fn ask_reset(session: &zenoh::Session, robot: &str, req: &msg::ResetRequest) -> msg::Reply {
-    ask(session, &keys::reset(robot), msg::encode(req)).await
-}
-
-/// A query with a payload to a node; its first reply answers.
-async fn ask(session: &zenoh::Session, key: &str, payload: Vec<u8>) -> msg::Reply {
-    let get = session
-        .get(key)
-        .payload(payload)
-        .timeout(Duration::from_secs(2));
-    let replies = match get.await {
-        Ok(r) => r,
-        Err(e) => return msg::Reply::refused(format!("asking the robot: {e}")),
-    };
-    match replies.recv_async().await {
-        Ok(reply) => match reply.result() {
-            Ok(sample) => msg::decode::<msg::Reply>(&sample.payload().to_bytes())
-                .unwrap_or_else(|e| msg::Reply::refused(format!("the robot's answer: {e}"))),
-            Err(e) => msg::Reply::refused(format!(
-                "the robot answered an error: {:?}",
-                e.payload().try_to_string()
-            )),
-        },
-        Err(_) => msg::Reply::refused("the robot did not answer"),
+/// The one task that touches the book for the network's messages (and the
+/// live view's decimator): events before telemetry.
+async fn dispatch(
+    state: AppState,
+    alive: Subscriber<FifoChannelHandler<Sample>>,
+    mut urgent: mpsc::UnboundedReceiver<Inbound>,
+    mut telemetry: mpsc::Receiver<Inbound>,
+) {
+    let mut decimator = crate::live::Decimator::new();
+    loop {
+        let msg = tokio::select! {
+            biased;
+            Ok(s) = alive.recv_async() => {
+                match inbound::presence(s.key_expr().as_str(), s.kind() == SampleKind::Put) {
+                    Ok(m) => m,
+                    Err(e) => {
+                        tracing::warn!("ignored: {e}");
+                        continue;
+                    }
+                }
+            }
+            Some(m) = urgent.recv() => m,
+            Some(m) = telemetry.recv() => m,
+            else => break,
+        };
+        if let Inbound::Presence {
+            robot,
+            online: false,
+        } = &msg
+        {
+            decimator.forget(robot);
+        }
+        // The live view, formatted only when a browser is watching.
+        let watched = state.live.receiver_count() > 0;
+        if let Some(m) = decimator.feed(&msg).filter(|_| watched) {
+            match serde_json::to_string(&m) {
+                Ok(json) => {
+                    let _ = state
+                        .live
+                        .send(Frame::new(None, Some(m.robot()), m.kind(), &json));
+                }
+                Err(e) => tracing::error!("formatting a live message: {e}"),
+            }
+        }
+        let actions = match state.book.lock() {
+            Ok(mut b) => b.handle(msg, wall_clock_s()),
+            Err(_) => break,
+        };
+        if let Err(e) = state.carry_out(actions).await {
+            tracing::warn!("sending a goal: {e}");
+        }
     }
 }
 

@@ -1,22 +1,14 @@
-//! The shared configuration the gateway serves and pushes: the workspace's
-//! territories and the robots' live node configuration (thresholds, areas,
-//! gains). Versioned for optimistic concurrency, persisted atomically.
+//! The shared configuration the gateway serves and pushes
+//! ([`SharedConfig`]: the workspace's territories and the robots' live
+//! sensing configuration). Versioned for optimistic concurrency, validated
+//! before it is kept, persisted atomically.
 
-use crate::config::WorkspaceConfig;
 use crate::workspace::Workspace;
-use haptic_proto::config::SensingConfig;
+use haptic_proto::config::SharedConfig;
+use haptic_proto::schema::{Problem, check_doc};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-
-/// The configuration document of `/api/v1/config`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SharedConfig {
-    pub workspace: WorkspaceConfig,
-    /// The live sensing configuration, sent to every robot.
-    pub node: SensingConfig,
-}
 
 /// The file: the document and its version.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -28,7 +20,7 @@ struct Stored {
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    #[error("{path}: {source}")]
+    #[error("writing {path}: {source}")]
     Io {
         path: String,
         source: std::io::Error,
@@ -37,40 +29,53 @@ pub enum StoreError {
         "{path} is not a configuration this gateway wrote ({message}); it is left untouched: fix or remove it"
     )]
     Corrupt { path: String, message: String },
-    #[error("{field}: {message}")]
-    Invalid { field: String, message: String },
+    /// The problems of an invalid document, each with its dotted path.
+    #[error("{}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    Invalid(Vec<Problem>),
+    #[error("encoding the configuration: {0}")]
+    Encode(String),
 }
 
-/// Checks a document; returns its workspace.
-pub fn validate(c: &SharedConfig) -> Result<Workspace, StoreError> {
-    let ws = crate::config::GatewayConfig {
-        workspace: c.workspace.clone(),
-        ..crate::config::GatewayConfig::default()
-    };
-    let workspace = ws.validate().map_err(|e| match e {
-        crate::config::GatewayConfigError::Invalid { field, message } => {
-            StoreError::Invalid { field, message }
+impl StoreError {
+    /// Whether the write failed for lack of space (a full disk, a quota).
+    pub fn is_out_of_space(&self) -> bool {
+        match self {
+            StoreError::Io { source, .. } => matches!(
+                source.kind(),
+                std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded
+            ),
+            _ => false,
         }
-        other => StoreError::Invalid {
-            field: "workspace".into(),
-            message: other.to_string(),
-        },
-    })?;
+    }
+}
+
+/// Checks a document: every value in its documented range, the workspace
+/// sound, the sensing configuration valid (by the sensing core's rules).
+/// Returns the workspace.
+pub fn validate(c: &SharedConfig) -> Result<Workspace, StoreError> {
+    let mut problems = Vec::new();
+    check_doc(c, "", &mut problems);
+    if !problems.is_empty() {
+        return Err(StoreError::Invalid(problems));
+    }
+    let workspace =
+        Workspace::from_config(&c.workspace).map_err(|p| StoreError::Invalid(vec![p]))?;
     haptic_core::config::validate_sensing(&c.node).map_err(|e| {
-        let p = e.problems();
-        match p.first() {
-            Some(first) => StoreError::Invalid {
-                field: format!("node.{}", first.field),
-                message: p
-                    .iter()
-                    .map(|p| format!("node.{p}"))
-                    .collect::<Vec<_>>()
-                    .join("; "),
-            },
-            None => StoreError::Invalid {
+        let problems = e
+            .problems()
+            .iter()
+            .map(|p| Problem {
+                field: format!("node.{}", p.field),
+                message: p.message.clone(),
+            })
+            .collect::<Vec<_>>();
+        if problems.is_empty() {
+            StoreError::Invalid(vec![Problem {
                 field: "node".into(),
                 message: e.to_string(),
-            },
+            }])
+        } else {
+            StoreError::Invalid(problems)
         }
     })?;
     Ok(workspace)
@@ -134,25 +139,31 @@ impl ConfigStore {
 
     /// Replaces the configuration: validated, written to a temporary file,
     /// synced, then renamed over the old one (a crash leaves the old file
-    /// or the new one, never a torn one).
+    /// or the new one, never a torn one). On any error the old one stays,
+    /// in memory and on disk.
     pub fn replace(&mut self, new: SharedConfig) -> Result<Workspace, StoreError> {
         let workspace = validate(&new)?;
         let stored = Stored {
             version: self.version + 1,
             config: new,
         };
+        let bytes =
+            serde_json::to_vec_pretty(&stored).map_err(|e| StoreError::Encode(e.to_string()))?;
         let io = |source| StoreError::Io {
             path: self.path.display().to_string(),
             source,
         };
         let tmp = self.path.with_extension("json.tmp");
-        {
-            let mut f = std::fs::File::create(&tmp).map_err(io)?;
-            f.write_all(&serde_json::to_vec_pretty(&stored).unwrap_or_default())
-                .map_err(io)?;
-            f.sync_all().map_err(io)?;
+        let written = (|| {
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(&bytes)?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, &self.path)
+        })();
+        if let Err(e) = written {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(io(e));
         }
-        std::fs::rename(&tmp, &self.path).map_err(io)?;
         if let Some(dir) = self.path.parent().filter(|d| !d.as_os_str().is_empty()) {
             if let Ok(d) = std::fs::File::open(dir) {
                 let _ = d.sync_all();
@@ -189,20 +200,13 @@ pub fn merge_patch(target: &mut serde_json::Value, patch: &serde_json::Value) {
 mod tests {
     use super::*;
 
-    fn initial() -> SharedConfig {
-        SharedConfig {
-            workspace: WorkspaceConfig::default(),
-            node: SensingConfig::default(),
-        }
-    }
-
     #[test]
     fn changes_persist_with_their_version_and_bad_ones_change_nothing() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("config.json");
-        let mut store = ConfigStore::open(&path, initial()).unwrap();
+        let mut store = ConfigStore::open(&path, SharedConfig::default()).unwrap();
         assert_eq!(store.etag(), "\"1\"");
-        let mut c = initial();
+        let mut c = SharedConfig::default();
         c.node.recognition.emergency_force_n = 30.0;
         store.replace(c.clone()).unwrap();
         let mut bad = c.clone();
@@ -213,7 +217,15 @@ mod tests {
                 .starts_with("node.recognition.release_threshold_n"),
             "{err}"
         );
-        let reopened = ConfigStore::open(&path, initial()).unwrap();
+        let mut out_of_range = c.clone();
+        out_of_range.node.recognition.emergency_force_n = 1e308;
+        let err = store.replace(out_of_range).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("node.recognition.emergency_force_n: must be in (0, 150]"),
+            "{err}"
+        );
+        let reopened = ConfigStore::open(&path, SharedConfig::default()).unwrap();
         assert_eq!(reopened.version(), 2);
         assert_eq!(reopened.config(), &c);
     }
@@ -223,7 +235,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("config.json");
         std::fs::write(&path, "{ torn").unwrap();
-        let err = ConfigStore::open(&path, initial()).unwrap_err();
+        let err = ConfigStore::open(&path, SharedConfig::default()).unwrap_err();
         assert!(err.to_string().contains("left untouched"), "{err}");
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "{ torn");
     }

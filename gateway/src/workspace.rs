@@ -12,7 +12,9 @@
 //! that cannot apply is answered with the reason.
 
 use haptic_proto::Command;
+use haptic_proto::config::WorkspaceConfig;
 use haptic_proto::msg::Pose;
+use haptic_proto::schema::Problem;
 
 /// One approach level of a territory.
 #[derive(Debug, Clone, PartialEq)]
@@ -125,6 +127,44 @@ impl Workspace {
         };
         territories.sort_by(|a, b| mean_x(a).total_cmp(&mean_x(b)));
         Ok(Workspace { territories })
+    }
+
+    /// The workspace a configuration describes (its values already within
+    /// their documented ranges); a problem names its field.
+    pub fn from_config(c: &WorkspaceConfig) -> Result<Workspace, Problem> {
+        let mut territories = Vec::new();
+        for (i, t) in c.territories.iter().enumerate() {
+            let entry = t
+                .levels
+                .iter()
+                .position(|l| l.name == t.entry_level)
+                .ok_or_else(|| Problem {
+                    field: format!("workspace.territories[{i}].entry_level"),
+                    message: format!(
+                        "no level named `{}` in territory `{}`",
+                        t.entry_level, t.name
+                    ),
+                })?;
+            territories.push(Territory {
+                name: t.name.clone(),
+                entry_level: entry,
+                levels: t
+                    .levels
+                    .iter()
+                    .map(|l| Level {
+                        name: l.name.clone(),
+                        pose: Pose {
+                            position_m: l.position_m,
+                            rpy_rad: l.rpy_rad,
+                        },
+                    })
+                    .collect(),
+            });
+        }
+        Workspace::new(territories).map_err(|e| Problem {
+            field: "workspace.territories".into(),
+            message: e.to_string(),
+        })
     }
 
     /// Territories, left to right.

@@ -245,6 +245,7 @@ async fn main() {
             schema: SCHEMA_VERSION,
             touch: t,
         })
+        .unwrap()
     };
     let slap = VirtualTouch::Slap {
         point_m: [0.0, 0.0, 0.107],
@@ -256,7 +257,9 @@ async fn main() {
         schema: SCHEMA_VERSION,
         by: "bench".into(),
         reason: "next slap".into(),
-    });
+        deadline: None,
+    })
+    .unwrap();
     let (cpu_a, _, _) = usage(pid);
     let t_a = Instant::now();
     let mut delays = Vec::new();

@@ -8,6 +8,7 @@
 //! (braking so as to stop on its faces, never crossing them), and halts dead
 //! on an emergency. Pure: time comes in as `dt`.
 
+use haptic_core::config::ArmConfig;
 use haptic_core::math::{STANDARD_GRAVITY, Vec3, rotation_from_rpy};
 use haptic_proto::msg::{MotionState, Pose};
 
@@ -115,6 +116,23 @@ impl SimArm {
             mode: Mode::Idle,
             reached: false,
         }
+    }
+
+    /// The simulated arm of a node's `[arm]` section, at its home pose.
+    pub fn from_config(a: &ArmConfig) -> SimArm {
+        SimArm::new(
+            ArmLimits {
+                max_speed_mps: a.max_speed_mps,
+                max_accel_mps2: a.max_accel_mps2,
+                max_angular_speed_rad_s: a.max_angular_speed_rad_s,
+                bounds_min_m: Vec3::from(a.bounds_min_m),
+                bounds_max_m: Vec3::from(a.bounds_max_m),
+            },
+            Pose {
+                position_m: a.home_position_m,
+                rpy_rad: a.home_rpy_rad,
+            },
+        )
     }
 
     fn inside(&self, p: &Vec3) -> bool {

@@ -253,14 +253,7 @@ impl Control {
             self.last_command = Some((c.command, stamp));
             out.push(Event::Command(CommandEvent {
                 header: Self::header(&self.robot, &mut self.seq.command, stamp),
-                command: c.command,
-                cause: c.cause,
-                force_n: c.force_n,
-                force_rate_n_per_s: c.force_rate_n_per_s,
-                direction: c.direction.map(Into::into),
-                speed_mps: c.speed_mps,
-                start_m: c.start.map(Into::into),
-                stroke_length_m: c.stroke.map(|s| s.length_m),
+                recognized: (&c).into(),
             }));
             match c.command.class() {
                 CommandClass::Emergency => {
@@ -269,7 +262,7 @@ impl Control {
                         EmergencyCause::ForceRate => {
                             format!("|F| grew at {:.0} N/s", c.force_rate_n_per_s)
                         }
-                        _ => format!("|F| reached {:.1} N", c.force_n),
+                        _ => format!("|F| reached {:.1} N", c.force_norm_n),
                     };
                     self.emergency(stamp, cause, detail, out);
                 }
@@ -311,22 +304,14 @@ impl Control {
     }
 
     fn telemetry(&mut self, t: f64, stamp: f64, o: &Output, out: &mut Vec<Event>) {
-        if let Some(phase) = o.step.phase {
+        if let Some(sample) = o.contact_sample() {
             let due = t >= self.next_contact_t;
-            if phase != ContactPhase::Update || due {
+            if sample.phase != ContactPhase::Update || due {
                 self.next_contact_t = t + 1.0 / self.config.node.contact_rate_hz;
-                let located = o.contact.located;
                 let shell = self.pipeline.estimator().shell();
                 out.push(Event::Contact(ContactEvent {
                     header: Self::header(&self.robot, &mut self.seq.contact, stamp),
-                    phase,
-                    position_m: located.map(|l| l.position.into()),
-                    sigma_m: located.map(|l| l.sigma.into()),
-                    force_n: o.contact.force.into(),
-                    magnitude_n: o.contact.force.norm(),
-                    face: located.map(|l| shell.surfaces()[l.surface].name.clone()),
-                    flags: o.contact.flags.iter().collect(),
-                    follow_speed_mps: o.step.follow_speed_mps,
+                    contact: sample.info(shell),
                 }));
             }
         }
@@ -410,7 +395,17 @@ impl Control {
 
     /// Clears a latched emergency, unless the shell is still pressed or the
     /// sensor is still at fault.
-    pub fn reset(&mut self, t: f64, stamp: f64, req: &ResetRequest, out: &mut Vec<Event>) -> Reply {
+    pub fn reset(
+        &mut self,
+        t: f64,
+        stamp: f64,
+        req: &ResetRequest,
+        expires_s: Option<f64>,
+        out: &mut Vec<Event>,
+    ) -> Reply {
+        if let Some(refused) = expired(stamp, expires_s) {
+            return refused;
+        }
         let Some(latched) = self.latched.clone() else {
             return Reply::refused("no emergency stop is latched");
         };
@@ -439,7 +434,15 @@ impl Control {
     /// during a touch. The old one stays on any refusal. The node's own
     /// sections (`node`, `arm`, `sim`) are not part of it and need a restart
     /// to change, so the same update can be sent to every robot.
-    pub fn configure(&mut self, sensing: SensingConfig) -> Reply {
+    pub fn configure(
+        &mut self,
+        sensing: SensingConfig,
+        stamp: f64,
+        expires_s: Option<f64>,
+    ) -> Reply {
+        if let Some(refused) = expired(stamp, expires_s) {
+            return refused;
+        }
         let new = self.config.with_sensing(sensing);
         if self.pipeline.recognizer().in_touch() {
             return Reply::refused("a touch is in progress: try again once the shell is released");
@@ -497,14 +500,26 @@ impl Control {
     }
 }
 
+/// The refusal of a request whose sender has given up on it: past its
+/// deadline, applying it would contradict the answer the sender already
+/// gave (no answer).
+fn expired(stamp: f64, expires_s: Option<f64>) -> Option<Reply> {
+    let late = stamp - expires_s?;
+    (late > 0.0).then(|| {
+        Reply::refused(format!(
+            "the request expired {late:.3} s before it could be applied: its sender has given up on it"
+        ))
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::arm::{ArmLimits, SimArm};
+    use crate::arm::SimArm;
     use haptic_core::rng::Rng;
     use haptic_core::sim::scenario::Touch;
     use haptic_core::sim::{SensorErrors, SimArmor};
-    use haptic_proto::msg::{MotionState, Pose};
+    use haptic_proto::msg::MotionState;
     use haptic_proto::touch::VirtualTouch;
 
     struct Rig {
@@ -519,20 +534,7 @@ mod tests {
         fn new() -> Rig {
             let config = NodeConfig::default();
             let setup = config.validate().unwrap();
-            let a = &config.arm;
-            let arm = SimArm::new(
-                ArmLimits {
-                    max_speed_mps: a.max_speed_mps,
-                    max_accel_mps2: a.max_accel_mps2,
-                    max_angular_speed_rad_s: a.max_angular_speed_rad_s,
-                    bounds_min_m: a.bounds_min_m.into(),
-                    bounds_max_m: a.bounds_max_m.into(),
-                },
-                Pose {
-                    position_m: a.home_position_m,
-                    rpy_rad: a.home_rpy_rad,
-                },
-            );
+            let arm = SimArm::from_config(&config.arm);
             let armor = SimArmor::new(
                 setup.solver.layout().clone(),
                 setup.mass,
@@ -668,9 +670,47 @@ mod tests {
             schema: SCHEMA_VERSION,
             by: "t".into(),
             reason: "r".into(),
+            deadline: None,
         };
-        let r = rig.control.reset(rig.t() + 0.1, 0.0, &req, &mut out);
+        let r = rig.control.reset(rig.t() + 0.1, 0.0, &req, None, &mut out);
         assert!(!r.accepted && r.reason.unwrap().contains("silent"));
+    }
+
+    #[test]
+    fn a_reset_past_its_deadline_is_refused_and_the_stop_stays_latched() {
+        let mut rig = Rig::new();
+        rig.run(300);
+        rig.play(VirtualTouch::Slap {
+            point_m: [0.0, 0.0, 0.107],
+            direction: None,
+            peak_n: 10.0,
+            duration_s: 0.012,
+        });
+        rig.run(200);
+        assert!(rig.control.latched().is_some());
+        let req = ResetRequest {
+            schema: SCHEMA_VERSION,
+            by: "t".into(),
+            reason: "r".into(),
+            deadline: None,
+        };
+        let t = rig.t();
+        let mut out = Vec::new();
+        // The tick's wall clock is past the request's expiry: refused.
+        let r = rig.control.reset(t, 100.5, &req, Some(100.0), &mut out);
+        assert!(!r.accepted);
+        assert!(r.reason.unwrap().contains("expired"), "refused as expired");
+        assert!(rig.control.latched().is_some() && out.is_empty());
+        // In time, it clears.
+        let r = rig.control.reset(t, 99.5, &req, Some(100.0), &mut out);
+        assert!(r.accepted, "{r:?}");
+        assert!(rig.control.latched().is_none());
+        // A configuration past its deadline changes nothing either.
+        let mut sensing = rig.control.config().sensing();
+        sensing.recognition.emergency_force_n = 30.0;
+        let r = rig.control.configure(sensing, 100.5, Some(100.0));
+        assert!(!r.accepted);
+        assert_eq!(rig.control.config().recognition.emergency_force_n, 25.0);
     }
 
     #[test]
@@ -683,7 +723,7 @@ mod tests {
         // (deceleration at 1 m/s^2 from at most 0.1 m/s) it is still.
         let ended = events
             .iter()
-            .rposition(|e| matches!(e, Event::Contact(c) if c.phase == ContactPhase::End))
+            .rposition(|e| matches!(e, Event::Contact(c) if c.contact.phase == ContactPhase::End))
             .expect("the touch ended");
         let followed = events[..ended]
             .iter()

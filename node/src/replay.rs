@@ -1,13 +1,14 @@
 //! `haptic-node replay`: a recorded trace through the pipeline, one JSON
-//! object per line out.
+//! object per line out, with the field names and units of the wire
+//! (`ContactInfo` and `Recognized` in `haptic_proto::msg`):
 //!
 //! ```text
-//! {"t":1.234,"type":"contact","phase":"update","position":[x,y,z],"sigma_m":[sx,sy,sz],
-//!  "force":[fx,fy,fz],"force_n":3.0,"face":"top","flags":[],"follow_speed_mps":0.05}
-//! {"t":1.262,"type":"command","command":"follow_left","force_n":2.1,"force_rate_n_per_s":12.0,
-//!  "direction":[-1,0,0],"speed_mps":0.03,"start":[x,y,z]}
-//! {"t":2.001,"type":"command","command":"emergency_stop","cause":"force_rate",...}
-//! {"t":3.500,"type":"rejected","reason":"too_short","detail":"stroke 8.1 mm < 20.0 mm"}
+//! {"type":"contact","t":1.234,"phase":"update","position_m":[x,y,z],"sigma_m":[sx,sy,sz],
+//!  "force_n":[fx,fy,fz],"force_norm_n":3.0,"face":"top","flags":[],"follow_speed_mps":0.05}
+//! {"type":"command","t":1.262,"command":"follow_left","force_norm_n":2.1,"force_rate_n_per_s":12.0,
+//!  "direction":[-1,0,0],"speed_mps":0.03,"start_m":[x,y,z]}
+//! {"type":"command","t":2.001,"command":"emergency_stop","cause":"force_rate",...}
+//! {"type":"rejected","t":3.500,"reason":"too_short","detail":"stroke 8.1 mm is shorter than the minimum"}
 //! ```
 //!
 //! A `contact` line is written for every sample in a touch; a `command` line
@@ -17,11 +18,12 @@
 //! not latch: after the shell is released, touches are recognised again.
 
 use haptic_core::config::NodeSetup;
-use haptic_core::pipeline::{Motion, Output, Pipeline};
+use haptic_core::pipeline::{ContactSample, Motion, Output, Pipeline};
 use haptic_core::recognition::Rejection;
 use haptic_core::sensors::SensorLayout;
 use haptic_core::trace::{TraceError, TraceReader};
-use haptic_proto::{Command, ContactFlag, ContactPhase, EmergencyCause};
+use haptic_proto::msg::{ContactInfo, Recognized};
+use haptic_proto::{ContactFlag, ContactPhase};
 use serde::Serialize;
 use std::io::{BufRead, Write};
 
@@ -45,34 +47,16 @@ pub enum ReplayError {
 /// sample, are written by [`write_contact`] (the same JSON, a test checks).
 #[derive(Debug, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
-pub enum Line<'a> {
+pub enum Line {
     Contact {
         t: f64,
-        phase: ContactPhase,
-        position: Option<[f64; 3]>,
-        sigma_m: Option<[f64; 3]>,
-        force: [f64; 3],
-        force_n: f64,
-        face: Option<&'a str>,
-        flags: Vec<ContactFlag>,
-        #[serde(skip_serializing_if = "Option::is_none")]
-        follow_speed_mps: Option<f64>,
+        #[serde(flatten)]
+        contact: ContactInfo,
     },
     Command {
         t: f64,
-        command: Command,
-        #[serde(skip_serializing_if = "Option::is_none")]
-        cause: Option<EmergencyCause>,
-        force_n: f64,
-        force_rate_n_per_s: f64,
-        #[serde(skip_serializing_if = "Option::is_none")]
-        direction: Option<[f64; 3]>,
-        #[serde(skip_serializing_if = "Option::is_none")]
-        speed_mps: Option<f64>,
-        #[serde(skip_serializing_if = "Option::is_none")]
-        start: Option<[f64; 3]>,
-        #[serde(skip_serializing_if = "Option::is_none")]
-        stroke_length_m: Option<f64>,
+        #[serde(flatten)]
+        recognized: Recognized,
     },
     Rejected {
         t: f64,
@@ -82,20 +66,12 @@ pub enum Line<'a> {
 }
 
 /// The sample's command and rejection lines, in the order they are written
-/// (after its contact line, which [`write_contact`] writes from a
-/// [`ContactRec`]).
-fn event_lines(t: f64, out: &Output) -> impl Iterator<Item = Line<'static>> {
+/// (after its contact line, which [`write_contact`] writes).
+fn event_lines(t: f64, out: &Output) -> impl Iterator<Item = Line> {
     let step = &out.step;
     let command = step.command.map(|c| Line::Command {
         t,
-        command: c.command,
-        cause: c.cause,
-        force_n: c.force_n,
-        force_rate_n_per_s: c.force_rate_n_per_s,
-        direction: c.direction.map(Into::into),
-        speed_mps: c.speed_mps,
-        start: c.start.map(Into::into),
-        stroke_length_m: c.stroke.map(|s| s.length_m),
+        recognized: (&c).into(),
     });
     let rejected = step.rejection.map(|r| {
         let (reason, detail) = describe(r);
@@ -104,69 +80,39 @@ fn event_lines(t: f64, out: &Output) -> impl Iterator<Item = Line<'static>> {
     command.into_iter().chain(rejected)
 }
 
-/// A contact line with everything it needs owned, for the writing thread:
-/// the surface by index (names are the writer's), the flags as a bit set.
-#[derive(Debug, Clone, Copy)]
-pub struct ContactRec {
-    pub t: f64,
-    pub phase: ContactPhase,
-    pub position: Option<[f64; 3]>,
-    pub sigma_m: Option<[f64; 3]>,
-    pub force: [f64; 3],
-    pub force_n: f64,
-    pub face: Option<usize>,
-    pub flags: haptic_core::contact::Flags,
-    pub follow_speed_mps: Option<f64>,
-}
-
-impl ContactRec {
-    fn of(t: f64, phase: ContactPhase, out: &Output) -> ContactRec {
-        let located = out.contact.located;
-        ContactRec {
-            t,
-            phase,
-            position: located.map(|l| l.position.into()),
-            sigma_m: located.map(|l| l.sigma.into()),
-            force: out.contact.force.into(),
-            force_n: out.contact.force.norm(),
-            face: located.map(|l| l.surface),
-            flags: out.contact.flags,
-            follow_speed_mps: out.step.follow_speed_mps,
-        }
-    }
-}
-
 /// What the writing thread writes: contact lines (one per touched sample)
 /// are formatted there, by hand; the rare others arrive as bytes.
 enum Rec {
-    Contact(ContactRec),
+    Contact(f64, ContactSample),
     Bytes(Vec<u8>),
 }
 
 /// Writes a contact line and its newline: the same JSON serde writes for
-/// [`Line::Contact`] (a test checks it), without its per-field machinery.
+/// [`Line::Contact`] with [`ContactSample::info`] (a test checks it),
+/// without its per-field machinery and allocation.
 pub fn write_contact<W: Write>(
     out: &mut W,
     num: &mut zmij::Buffer,
-    c: &ContactRec,
+    t: f64,
+    c: &ContactSample,
     faces: &[String],
 ) -> std::io::Result<()> {
     out.write_all(b"{\"type\":\"contact\",\"t\":")?;
-    number(out, num, c.t)?;
+    number(out, num, t)?;
     out.write_all(match c.phase {
-        ContactPhase::Start => b",\"phase\":\"start\",\"position\":",
-        ContactPhase::Update => b",\"phase\":\"update\",\"position\":",
-        ContactPhase::End => b",\"phase\":\"end\",\"position\":",
+        ContactPhase::Start => b",\"phase\":\"start\",\"position_m\":",
+        ContactPhase::Update => b",\"phase\":\"update\",\"position_m\":",
+        ContactPhase::End => b",\"phase\":\"end\",\"position_m\":",
     })?;
-    vec3(out, num, c.position.as_ref())?;
+    vec3(out, num, c.position_m.as_ref())?;
     out.write_all(b",\"sigma_m\":")?;
     vec3(out, num, c.sigma_m.as_ref())?;
-    out.write_all(b",\"force\":")?;
-    vec3(out, num, Some(&c.force))?;
     out.write_all(b",\"force_n\":")?;
-    number(out, num, c.force_n)?;
+    vec3(out, num, Some(&c.force_n))?;
+    out.write_all(b",\"force_norm_n\":")?;
+    number(out, num, c.force_norm_n)?;
     out.write_all(b",\"face\":")?;
-    match c.face.and_then(|i| faces.get(i)) {
+    match c.surface.and_then(|i| faces.get(i)) {
         // Surface names come from the configuration: escaped by serde.
         Some(name) => serde_json::to_writer(&mut *out, name)?,
         None => out.write_all(b"null")?,
@@ -315,7 +261,7 @@ pub fn replay<R: BufRead + Send, W: Write + Send>(
             for batch in recs_rx {
                 for rec in &batch {
                     match rec {
-                        Rec::Contact(c) => write_contact(&mut output, num, c, &faces)?,
+                        Rec::Contact(t, c) => write_contact(&mut output, num, *t, c, &faces)?,
                         Rec::Bytes(b) => output.write_all(b)?,
                     }
                 }
@@ -330,9 +276,9 @@ pub fn replay<R: BufRead + Send, W: Write + Send>(
                     let (t, readings) = (row[0], &row[1..]);
                     let out = pipeline.process(t, readings, &motion);
                     stats.samples += 1;
-                    if let Some(phase) = out.step.phase {
+                    if let Some(sample) = out.contact_sample() {
                         stats.contact_samples += 1;
-                        recs.push(Rec::Contact(ContactRec::of(t, phase, &out)));
+                        recs.push(Rec::Contact(t, sample));
                     }
                     if out.step.command.is_some() {
                         stats.commands += 1;
@@ -387,7 +333,12 @@ mod tests {
     /// The hand-written contact lines are the JSON serde writes.
     #[test]
     fn contact_lines_are_what_serde_would_write() {
-        let faces = vec!["right".to_owned(), "odd \"name\"\n".to_owned()];
+        use haptic_core::math::Vec3;
+        use haptic_core::shell::{Shell, box_surfaces};
+        let mut surfaces = box_surfaces(Vec3::new(-0.1, -0.05, 0.0), Vec3::new(0.1, 0.05, 0.1));
+        surfaces[1].name = "odd \"name\"\n".into();
+        let shell = Shell::new(surfaces, Vec3::new(0.0, 0.0, 0.05)).unwrap();
+        let faces: Vec<String> = shell.surfaces().iter().map(|s| s.name.clone()).collect();
         let all = [
             ContactFlag::OffShell,
             ContactFlag::Weak,
@@ -411,35 +362,27 @@ mod tests {
                 Some(0.0),
             ),
         ];
-        for (phase, position, face, flag_range, follow_speed_mps) in cases {
+        for (phase, position_m, surface, flag_range, follow_speed_mps) in cases {
             let mut flags = haptic_core::contact::Flags::default();
             for f in &all[flag_range] {
                 flags.set(*f);
             }
-            let rec = ContactRec {
-                t: 12.345,
+            let sample = ContactSample {
                 phase,
-                position,
-                sigma_m: position.map(|p| p.map(|v: f64| v.abs() / 7.0)),
-                force: [-0.791, 0.031, f64::NAN],
-                force_n: 0.792,
-                face,
+                position_m,
+                sigma_m: position_m.map(|p| p.map(|v: f64| v.abs() / 7.0)),
+                force_n: [-0.791, 0.031, f64::NAN],
+                force_norm_n: 0.792,
+                surface,
                 flags,
                 follow_speed_mps,
             };
             let line = Line::Contact {
-                t: rec.t,
-                phase,
-                position,
-                sigma_m: rec.sigma_m,
-                force: rec.force,
-                force_n: rec.force_n,
-                face: face.map(|i| faces[i].as_str()),
-                flags: flags.iter().collect(),
-                follow_speed_mps,
+                t: 12.345,
+                contact: sample.info(&shell),
             };
             let mut ours = Vec::new();
-            write_contact(&mut ours, &mut zmij::Buffer::new(), &rec, &faces).unwrap();
+            write_contact(&mut ours, &mut zmij::Buffer::new(), 12.345, &sample, &faces).unwrap();
             let mut theirs = serde_json::to_vec(&line).unwrap();
             theirs.push(b'\n');
             assert_eq!(

@@ -71,7 +71,7 @@ impl Value for SurfaceConfig {
 
     fn schema(limit: &Limit) -> Json {
         let tagged = |kind: &str, mut s: Json| {
-            s["properties"]["kind"] = json!({ "type": "string", "const": kind });
+            s["properties"]["kind"] = json!({ "type": "string", "enum": [kind] });
             s["required"] = json!(["kind"]);
             s
         };
@@ -326,6 +326,76 @@ impl TemplateConfig {
     }
 }
 
+crate::section! {
+    /// The shared configuration a gateway serves (`/api/v1/config`) and
+    /// keeps: the workspace and the live sensing configuration it pushes to
+    /// every robot.
+    pub struct SharedConfig {
+        pub workspace: WorkspaceConfig = WorkspaceConfig::default(); any(),
+        /// The live sensing configuration, sent to every robot.
+        pub node: SensingConfig = SensingConfig::default(); any(),
+    }
+}
+
+/// Positions in the workspace frame are within 10 m of its origin.
+const WORKSPACE_M: Limit = range(-10.0, 10.0);
+/// A name of the workspace (territory, level).
+const NAME: Limit = chars(1, 64);
+
+crate::section! {
+    /// The territories along the left-right axis, in any order (they are
+    /// sorted by x): move_left goes to the next one on the left,
+    /// move_right to the next on the right.
+    pub struct WorkspaceConfig {
+        pub territories: Vec<TerritoryConfig> = vec![
+            TerritoryConfig::paper("territory-1", 0.3),
+            TerritoryConfig::paper("territory-2", -0.3),
+        ]; any().items(1, 32),
+    }
+}
+
+crate::section! {
+    /// A person's territory.
+    pub struct TerritoryConfig {
+        pub name: String = String::new(); NAME,
+        /// The level a robot entering the territory goes to.
+        pub entry_level: String = String::new(); NAME,
+        /// From the farthest from the person to the nearest: go_forward
+        /// takes the next nearer one, go_backward the next farther one.
+        pub levels: Vec<LevelConfig> = Vec::new(); any().items(1, 16),
+    }
+}
+
+impl TerritoryConfig {
+    /// One of the paper's territories at `x`: levels far, home (the entry)
+    /// and near.
+    pub fn paper(name: &str, x: f64) -> TerritoryConfig {
+        TerritoryConfig {
+            name: name.into(),
+            entry_level: "home".into(),
+            levels: [("far", 0.6), ("home", 0.4), ("near", 0.25)]
+                .into_iter()
+                .map(|(n, y)| LevelConfig {
+                    name: n.into(),
+                    position_m: [x, y, 0.3],
+                    rpy_rad: [0.0; 3],
+                })
+                .collect(),
+        }
+    }
+}
+
+crate::section! {
+    /// An approach level of a territory.
+    pub struct LevelConfig {
+        pub name: String = String::new(); NAME,
+        /// The armor frame's position there, workspace frame, m.
+        pub position_m: [f64; 3] = [0.0, 0.0, 0.0]; WORKSPACE_M,
+        /// ... and its orientation, roll-pitch-yaw, rad.
+        pub rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; ANGLE_RAD,
+    }
+}
+
 crate::unit_enum_value!(
     Command,
     [
@@ -377,6 +447,27 @@ mod tests {
         let mut unbounded = Vec::new();
         walk("", &doc_schema::<SensingConfig>(), &mut unbounded);
         assert!(unbounded.is_empty(), "unbounded numbers: {unbounded:?}");
+    }
+
+    #[test]
+    fn every_schema_converts_to_an_openapi_schema_and_back() {
+        let json = doc_schema::<SharedConfig>();
+        let schema = crate::schema::openapi(&json);
+        let back = serde_json::to_value(&schema).unwrap();
+        assert_eq!(
+            back["properties"]["node"]["properties"]["recognition"]["properties"]["emergency_force_n"]
+                ["maximum"],
+            150.0
+        );
+        let surfaces = &back["properties"]["node"]["properties"]["armor"]["properties"]["surfaces"];
+        assert_eq!(
+            surfaces["items"]["oneOf"][1]["properties"]["kind"]["enum"][0],
+            "plane"
+        );
+        assert_eq!(
+            back["properties"]["workspace"]["additionalProperties"],
+            false
+        );
     }
 
     #[test]

@@ -54,45 +54,147 @@ pub fn check_id(id: &str) -> Result<(), BadId> {
     }
 }
 
+/// How a key's messages travel: the Zenoh priority and congestion control
+/// of its publisher (`haptic-runtime` maps these onto Zenoh's settings).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Delivery {
+    /// Emergencies: real-time priority, blocking (never dropped), express
+    /// (never batched).
+    Safety,
+    /// Commands, goals and their status: interactive priority, blocking,
+    /// express.
+    Event,
+    /// Telemetry: data priority, dropped under congestion.
+    Telemetry,
+}
+
+/// The leaves of a robot's keys, `haptic/v1/robot/<id>/<leaf>`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Leaf {
+    Contact,
+    Command,
+    Emergency,
+    State,
+    Wrench,
+    Goal,
+    GoalStatus,
+    Touch,
+    Reset,
+    Config,
+    Sensors,
+    Alive,
+}
+
+impl Leaf {
+    /// The leaf as it appears in a key.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Leaf::Contact => "contact",
+            Leaf::Command => "command",
+            Leaf::Emergency => "emergency",
+            Leaf::State => "state",
+            Leaf::Wrench => "wrench",
+            Leaf::Goal => "goal",
+            Leaf::GoalStatus => "goal/status",
+            Leaf::Touch => "touch",
+            Leaf::Reset => "reset",
+            Leaf::Config => "config",
+            Leaf::Sensors => "sensors",
+            Leaf::Alive => "alive",
+        }
+    }
+
+    /// How its messages travel (see the table above).
+    pub fn delivery(self) -> Delivery {
+        match self {
+            Leaf::Emergency => Delivery::Safety,
+            Leaf::Command | Leaf::Goal | Leaf::GoalStatus | Leaf::Reset | Leaf::Config => {
+                Delivery::Event
+            }
+            Leaf::Contact
+            | Leaf::State
+            | Leaf::Wrench
+            | Leaf::Touch
+            | Leaf::Sensors
+            | Leaf::Alive => Delivery::Telemetry,
+        }
+    }
+
+    /// This leaf of robot `id`.
+    pub fn of(self, id: &str) -> String {
+        robot(id, self.as_str())
+    }
+
+    /// This leaf of every robot, e.g. `haptic/v1/robot/*/command`.
+    pub fn of_all(self) -> String {
+        robot("*", self.as_str())
+    }
+
+    /// The leaf of a robot key and the robot's id, if `key` is one (the id
+    /// checked with [`check_id`]).
+    pub fn parse(key: &str) -> Option<(&str, Leaf)> {
+        let rest = key.strip_prefix(PREFIX)?.strip_prefix("/robot/")?;
+        let (id, leaf) = rest.split_once('/')?;
+        check_id(id).ok()?;
+        let leaf = LEAVES.into_iter().find(|l| l.as_str() == leaf)?;
+        Some((id, leaf))
+    }
+}
+
+const LEAVES: [Leaf; 12] = [
+    Leaf::Contact,
+    Leaf::Command,
+    Leaf::Emergency,
+    Leaf::State,
+    Leaf::Wrench,
+    Leaf::Goal,
+    Leaf::GoalStatus,
+    Leaf::Touch,
+    Leaf::Reset,
+    Leaf::Config,
+    Leaf::Sensors,
+    Leaf::Alive,
+];
+
 fn robot(id: &str, leaf: &str) -> String {
     format!("{PREFIX}/robot/{id}/{leaf}")
 }
 
 pub fn contact(robot_id: &str) -> String {
-    robot(robot_id, "contact")
+    Leaf::Contact.of(robot_id)
 }
 pub fn command(robot_id: &str) -> String {
-    robot(robot_id, "command")
+    Leaf::Command.of(robot_id)
 }
 pub fn emergency(robot_id: &str) -> String {
-    robot(robot_id, "emergency")
+    Leaf::Emergency.of(robot_id)
 }
 pub fn state(robot_id: &str) -> String {
-    robot(robot_id, "state")
+    Leaf::State.of(robot_id)
 }
 pub fn wrench(robot_id: &str) -> String {
-    robot(robot_id, "wrench")
+    Leaf::Wrench.of(robot_id)
 }
 pub fn goal(robot_id: &str) -> String {
-    robot(robot_id, "goal")
+    Leaf::Goal.of(robot_id)
 }
 pub fn goal_status(robot_id: &str) -> String {
-    robot(robot_id, "goal/status")
+    Leaf::GoalStatus.of(robot_id)
 }
 pub fn touch(robot_id: &str) -> String {
-    robot(robot_id, "touch")
+    Leaf::Touch.of(robot_id)
 }
 pub fn reset(robot_id: &str) -> String {
-    robot(robot_id, "reset")
+    Leaf::Reset.of(robot_id)
 }
 pub fn config(robot_id: &str) -> String {
-    robot(robot_id, "config")
+    Leaf::Config.of(robot_id)
 }
 pub fn sensors(robot_id: &str) -> String {
-    robot(robot_id, "sensors")
+    Leaf::Sensors.of(robot_id)
 }
 pub fn robot_alive(robot_id: &str) -> String {
-    robot(robot_id, "alive")
+    Leaf::Alive.of(robot_id)
 }
 pub fn gateway_alive(gateway_id: &str) -> String {
     format!("{PREFIX}/gateway/{gateway_id}/alive")
@@ -134,6 +236,17 @@ mod tests {
         assert_eq!(robot_of("haptic/v1/gateway/g/alive"), None);
         assert_eq!(gateway_of(&gateway_alive("gw")), Some("gw"));
         assert_eq!(all_robots("state"), "haptic/v1/robot/*/state");
+    }
+
+    #[test]
+    fn a_key_parses_back_into_its_robot_and_leaf() {
+        for leaf in LEAVES {
+            assert_eq!(Leaf::parse(&leaf.of("arm-1")), Some(("arm-1", leaf)));
+        }
+        assert_eq!(Leaf::parse("haptic/v1/robot/a*b/state"), None);
+        assert_eq!(Leaf::parse("haptic/v1/robot/a/nonsense"), None);
+        assert_eq!(Leaf::parse("haptic/v2/robot/a/state"), None);
+        assert_eq!(Leaf::Command.of_all(), all_robots("command"));
     }
 
     #[test]

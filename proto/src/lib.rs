@@ -11,13 +11,18 @@
 //!   consumers; [`msg`]: the JSON payloads and their one encode/decode entry
 //!   point; [`touch`]: virtual touches for simulated armor.
 //! - [`config`]: the live sensing configuration a gateway shares with every
-//!   robot; [`schema`]: how configuration documents are declared, checked
-//!   against their documented ranges and described in JSON Schema.
+//!   robot, and the shared configuration document it serves; [`schema`]:
+//!   how such documents are declared, checked against their documented
+//!   ranges and described in JSON Schema.
+//! - [`events`]: the gateway's history and event stream, one typed event
+//!   per kind; [`api`]: the bodies of the gateway's HTTP API.
 //!
 //! Everything here is plain serde data (JSON on the wire, snake_case names),
 //! with no I/O.
 
+pub mod api;
 pub mod config;
+pub mod events;
 pub mod keys;
 pub mod msg;
 pub mod schema;
@@ -26,14 +31,29 @@ pub mod touch;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+#[doc(hidden)]
+pub use utoipa as __utoipa;
+
 /// Version of every JSON payload defined in this crate. Bumped on any change
 /// that a reader written against the previous version could misread.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// A command recognized from touches on the haptic armor, in the paper's
 /// priority order (emergency first, then force following, then strokes);
 /// the derived ordering is that order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    utoipa::ToSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Command {
     /// Stop now: force or force rate over its threshold.
@@ -124,7 +144,19 @@ impl fmt::Display for Command {
 }
 
 /// The three command classes, highest priority first.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    utoipa::ToSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum CommandClass {
     Emergency,
@@ -133,7 +165,7 @@ pub enum CommandClass {
 }
 
 /// Why an emergency stop was raised.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum EmergencyCause {
     /// |F| exceeded the force threshold.
@@ -145,7 +177,7 @@ pub enum EmergencyCause {
 }
 
 /// Phase of a contact within one touch.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ContactPhase {
     Start,
@@ -155,7 +187,7 @@ pub enum ContactPhase {
 
 /// Qualifies a contact estimate. An estimate without flags is a clean
 /// single-point contact whose line of action crosses a touchable surface.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ContactFlag {
     /// The line of action just missed the shell (noise, or a grazing push);

@@ -11,9 +11,10 @@ use crate::touch::VirtualTouch;
 use crate::{Command, ContactFlag, ContactPhase, EmergencyCause, SCHEMA_VERSION};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
 /// Common fields of every event a node publishes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Header {
     /// [`SCHEMA_VERSION`] of the payload.
     pub schema: u32,
@@ -64,49 +65,71 @@ macro_rules! versioned_by_field {
 }
 
 /// A touch on the shell: its start, updates (decimated) and end.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct ContactEvent {
     #[serde(flatten)]
     pub header: Header,
+    #[serde(flatten)]
+    pub contact: ContactInfo,
+}
+
+/// What one sample of a touch tells: where, how hard, on which surface.
+/// The same fields in `haptic-node replay`'s `contact` lines.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ContactInfo {
     pub phase: ContactPhase,
-    /// Contact point, armor frame; absent until the touch could be located.
+    /// Contact point, armor frame, m; absent until the touch could be located.
     pub position_m: Option<[f64; 3]>,
-    /// 1-sigma of each coordinate of the point.
+    /// 1-sigma of each coordinate of the point, m.
     pub sigma_m: Option<[f64; 3]>,
-    /// External force, armor frame.
+    /// External force, armor frame, N.
     pub force_n: [f64; 3],
-    pub magnitude_n: f64,
+    /// |F|, N.
+    pub force_norm_n: f64,
     /// The shell surface touched.
     pub face: Option<String>,
     pub flags: Vec<ContactFlag>,
-    /// While following: the speed commanded to the arm.
+    /// While following: the speed commanded to the arm, m/s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub follow_speed_mps: Option<f64>,
 }
 
 /// A recognized command.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct CommandEvent {
     #[serde(flatten)]
     pub header: Header,
+    #[serde(flatten)]
+    pub recognized: Recognized,
+}
+
+/// What the recognizer decided, with its own figures. The same fields in
+/// `haptic-node replay`'s `command` lines.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Recognized {
     pub command: Command,
+    /// For an emergency stop: what tripped it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cause: Option<EmergencyCause>,
-    pub force_n: f64,
+    /// |F| when decided (smoothed), N.
+    pub force_norm_n: f64,
+    /// d|F|/dt when decided, N/s.
     pub force_rate_n_per_s: f64,
     /// For following: unit direction of motion, armor frame.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub direction: Option<[f64; 3]>,
+    /// For following: the speed at the start, m/s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed_mps: Option<f64>,
-    /// Where the touch started.
+    /// Where the touch started, armor frame, m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start_m: Option<[f64; 3]>,
+    /// For a stroke: its length, m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stroke_length_m: Option<f64>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum EmergencyState {
     /// The arm was halted; the stop is latched until a reset.
@@ -116,7 +139,7 @@ pub enum EmergencyState {
 }
 
 /// An emergency stop raised by the node's own reflex, or cleared by a reset.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct EmergencyEvent {
     #[serde(flatten)]
     pub header: Header,
@@ -132,7 +155,7 @@ pub struct EmergencyEvent {
 }
 
 /// The external wrench at the standard point, armor frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct WrenchEvent {
     #[serde(flatten)]
     pub header: Header,
@@ -141,7 +164,7 @@ pub struct WrenchEvent {
 }
 
 /// A pose of the armor frame in the workspace frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Pose {
     pub position_m: [f64; 3],
     /// Roll, pitch, yaw about the fixed x, y, z axes (REP 103).
@@ -150,7 +173,7 @@ pub struct Pose {
 }
 
 /// What the arm is doing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MotionState {
     Idle,
@@ -165,7 +188,7 @@ pub enum MotionState {
 }
 
 /// A motion goal for a robot.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Goal {
     pub schema: u32,
     /// Chosen by the sender; echoed in [`GoalStatus`].
@@ -179,7 +202,7 @@ pub struct Goal {
     pub max_speed_mps: Option<f64>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum GoalState {
     Active,
@@ -191,7 +214,7 @@ pub enum GoalState {
 }
 
 /// What became of a goal.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct GoalStatus {
     #[serde(flatten)]
     pub header: Header,
@@ -203,7 +226,7 @@ pub struct GoalStatus {
 }
 
 /// A latched emergency stop, as the state reports it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct LatchedEmergency {
     pub cause: EmergencyCause,
     pub detail: String,
@@ -211,7 +234,7 @@ pub struct LatchedEmergency {
 }
 
 /// The current goal, as the state reports it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct CurrentGoal {
     pub goal_id: String,
     pub source: String,
@@ -219,7 +242,7 @@ pub struct CurrentGoal {
 }
 
 /// Timing of the node's sensing loop.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ToSchema)]
 pub struct LoopStats {
     pub rate_hz: f64,
     pub ticks: u64,
@@ -241,7 +264,7 @@ pub struct LoopStats {
 }
 
 /// A robot's state (published at 50 Hz, and answered by its queryable).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RobotState {
     #[serde(flatten)]
     pub header: Header,
@@ -265,42 +288,83 @@ pub struct RobotState {
 }
 
 /// A virtual touch for a simulated robot.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct TouchRequest {
     pub schema: u32,
     pub touch: VirtualTouch,
 }
 
 /// Clears a latched emergency stop (refused while the shell is pressed).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct ResetRequest {
     pub schema: u32,
-    /// Who asks, kept in the history.
+    /// Who asks, kept in the history (1 to 64 characters).
     pub by: String,
+    /// Why (1 to 500 characters).
     pub reason: String,
+    /// When the sender gives up on an answer: past it, the node refuses the
+    /// request instead of applying it late.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadline: Option<Deadline>,
+}
+
+/// When a request is void: `timeout_s` after `sent_s`, on the sender's wall
+/// clock. A node whose clock disagrees with `sent_s` by more than
+/// [`Deadline::MAX_SKEW_S`] counts the timeout from its own receipt
+/// instead (so a badly set clock can delay a request, never void them all).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Deadline {
+    /// Unix seconds, the sender's clock.
+    pub sent_s: f64,
+    /// In (0, 60] s.
+    pub timeout_s: f64,
+}
+
+impl Deadline {
+    /// Clocks further apart than this are not trusted with the deadline.
+    pub const MAX_SKEW_S: f64 = 30.0;
+    /// The longest timeout a request may carry.
+    pub const MAX_TIMEOUT_S: f64 = 60.0;
+
+    /// When the request expires, on the receiver's clock: `now_s` is the
+    /// receiver's wall clock when the request arrived.
+    pub fn expires_s(&self, now_s: f64) -> f64 {
+        let timeout = self.timeout_s.clamp(0.0, Deadline::MAX_TIMEOUT_S);
+        if (now_s - self.sent_s).abs() <= Deadline::MAX_SKEW_S {
+            self.sent_s + timeout
+        } else {
+            now_s + timeout
+        }
+    }
 }
 
 /// Replaces the node's live sensing configuration (the sections armor,
 /// sensors, tare, contact and recognition of `config/node.toml`, as JSON; a
 /// missing key takes its default). `node`, `arm` and `sim` are each node's
 /// own and never sent. Validated first; refused during a touch.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct ConfigUpdate {
     pub schema: u32,
+    /// Who changed it (1 to 64 characters).
     pub by: String,
+    #[schema(value_type = Object)]
     pub config: SensingConfig,
+    /// Past it, the node refuses the update instead of applying it late.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadline: Option<Deadline>,
 }
 
 /// The node's active live sensing configuration.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct NodeConfigDoc {
     #[serde(flatten)]
     pub header: Header,
+    #[schema(value_type = Object)]
     pub config: SensingConfig,
 }
 
 /// The answer to a request.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Reply {
     pub schema: u32,
     pub accepted: bool,
@@ -329,7 +393,7 @@ impl Reply {
 
 /// Raw readings from an external sensor driver, in the node's configured
 /// layout (three values per three-axis sensor, or fx fy fz mx my mz).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct SensorSample {
     pub schema: u32,
     pub readings: Vec<f64>,
@@ -365,21 +429,30 @@ impl std::fmt::Display for DecodeError {
 
 impl std::error::Error for DecodeError {}
 
+/// Why a payload could not be written.
+#[derive(Debug, thiserror::Error)]
+#[error("encoding a {what} payload: {source}")]
+pub struct EncodeError {
+    what: &'static str,
+    source: serde_json::Error,
+}
+
 /// The JSON bytes of a payload.
-pub fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
-    // Serialising these plain data types cannot fail: no maps with
-    // non-string keys, no custom serialisers.
-    serde_json::to_vec(msg).unwrap_or_default()
+pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, EncodeError> {
+    serde_json::to_vec(msg).map_err(|source| EncodeError {
+        what: short_name::<T>(),
+        source,
+    })
+}
+
+fn short_name<T>() -> &'static str {
+    std::any::type_name::<T>().rsplit("::").next().unwrap_or("")
 }
 
 /// Reads a payload, checking its schema version.
 pub fn decode<T: DeserializeOwned + Versioned>(bytes: &[u8]) -> Result<T, DecodeError> {
-    let msg: T = serde_json::from_slice(bytes).map_err(|e| {
-        DecodeError(format!(
-            "not a valid {} payload: {e}",
-            std::any::type_name::<T>().rsplit("::").next().unwrap_or("")
-        ))
-    })?;
+    let msg: T = serde_json::from_slice(bytes)
+        .map_err(|e| DecodeError(format!("not a valid {} payload: {e}", short_name::<T>())))?;
     if msg.schema() != SCHEMA_VERSION {
         return Err(DecodeError(format!(
             "schema version {} is not supported (this side speaks {SCHEMA_VERSION})",
@@ -403,9 +476,9 @@ mod tests {
             reset_by: None,
             reset_reason: None,
         };
-        let bytes = encode(&e);
+        let bytes = encode(&e).unwrap();
         let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
-        assert_eq!(v["schema"], 1);
+        assert_eq!(v["schema"], SCHEMA_VERSION);
         assert_eq!(v["robot"], "a");
         assert_eq!(v["seq"], 7);
         assert_eq!(v["cause"], "force_rate");
@@ -414,9 +487,9 @@ mod tests {
 
     #[test]
     fn requests_of_another_schema_or_shape_are_refused_with_a_reason() {
-        let err = decode::<ResetRequest>(br#"{"schema":2,"by":"x","reason":"y"}"#).unwrap_err();
-        assert!(err.0.contains("schema version 2"), "{err}");
-        let err = decode::<ResetRequest>(br#"{"schema":1,"by":"x"}"#).unwrap_err();
+        let err = decode::<ResetRequest>(br#"{"schema":1,"by":"x","reason":"y"}"#).unwrap_err();
+        assert!(err.0.contains("schema version 1"), "{err}");
+        let err = decode::<ResetRequest>(br#"{"schema":2,"by":"x"}"#).unwrap_err();
         assert!(
             err.0.contains("ResetRequest") && err.0.contains("reason"),
             "{err}"
@@ -428,7 +501,7 @@ mod tests {
     #[test]
     fn a_touch_request_reads_like_a_scenario_episode() {
         let t: TouchRequest = decode(
-            br#"{"schema":1,"touch":{"kind":"slap","point_m":[0.0,0.0,0.107],"peak_n":12.0}}"#,
+            br#"{"schema":2,"touch":{"kind":"slap","point_m":[0.0,0.0,0.107],"peak_n":12.0}}"#,
         )
         .unwrap();
         assert!(matches!(t.touch, VirtualTouch::Slap { peak_n, .. } if peak_n == 12.0));

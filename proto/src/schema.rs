@@ -386,6 +386,16 @@ pub fn object_schema(
     })
 }
 
+/// A JSON Schema as an OpenAPI schema object, for the gateway's document.
+pub fn openapi(schema: &Json) -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+    serde_json::from_value(schema.clone()).unwrap_or_else(|_| {
+        // Not reachable for the schemas built here (a test converts every
+        // one); an empty schema accepts anything rather than failing the
+        // whole document.
+        utoipa::openapi::RefOr::T(utoipa::openapi::schema::Schema::default())
+    })
+}
+
 /// Doc-comment lines as one description.
 pub fn doc_text(lines: &[&str]) -> String {
     lines
@@ -459,6 +469,14 @@ macro_rules! section {
                 )
             }
         }
+
+        impl $crate::__utoipa::PartialSchema for $name {
+            fn schema() -> $crate::__utoipa::openapi::RefOr<$crate::__utoipa::openapi::schema::Schema> {
+                $crate::schema::openapi(&$crate::schema::doc_schema::<$name>())
+            }
+        }
+
+        impl $crate::__utoipa::ToSchema for $name {}
     };
 }
 

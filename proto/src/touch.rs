@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 /// a workstation sends to a simulated robot (key [`crate::keys::touch`]).
 /// Points and directions in the armor frame; `direction` defaults to the
 /// inward normal at the point.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum VirtualTouch {
     /// A press or push at a point: raised-cosine ramp, hold, release.

@@ -3,7 +3,12 @@
 //! Every option is checked here, so that a mistake is one clear line
 //! naming the option, not a dump of Zenoh's configuration internals.
 
+use haptic_proto::keys::Delivery;
 use std::path::PathBuf;
+use zenoh::Session;
+use zenoh::bytes::Encoding;
+use zenoh::pubsub::Publisher;
+use zenoh::qos::{CongestionControl, Priority};
 
 /// A Zenoh option that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -122,6 +127,49 @@ impl ZenohArgs {
         }
         Ok(c)
     }
+}
+
+/// The Zenoh settings of a delivery class: priority, congestion control,
+/// express.
+pub fn qos(d: Delivery) -> (Priority, CongestionControl, bool) {
+    match d {
+        Delivery::Safety => (Priority::RealTime, CongestionControl::Block, true),
+        Delivery::Event => (Priority::InteractiveHigh, CongestionControl::Block, true),
+        Delivery::Telemetry => (Priority::Data, CongestionControl::Drop, false),
+    }
+}
+
+/// A publisher of JSON payloads on `key` with the settings of `delivery`.
+pub async fn publisher(
+    session: &Session,
+    key: String,
+    delivery: Delivery,
+) -> zenoh::Result<Publisher<'static>> {
+    let (priority, congestion, express) = qos(delivery);
+    session
+        .declare_publisher(key)
+        .encoding(Encoding::APPLICATION_JSON)
+        .priority(priority)
+        .congestion_control(congestion)
+        .express(express)
+        .await
+}
+
+/// One JSON put on `key` with the settings of `delivery`.
+pub async fn put(
+    session: &Session,
+    key: String,
+    payload: Vec<u8>,
+    delivery: Delivery,
+) -> zenoh::Result<()> {
+    let (priority, congestion, express) = qos(delivery);
+    session
+        .put(key, payload)
+        .encoding(Encoding::APPLICATION_JSON)
+        .priority(priority)
+        .congestion_control(congestion)
+        .express(express)
+        .await
 }
 
 /// Zenoh's errors can span lines (and name its internals); one line of it.

@@ -565,23 +565,25 @@ async fn fake_robots(
                     force_n: f,
                     moment_nm: [0.0; 3],
                 };
-                wrench.put(msg::encode(&w)).await.unwrap();
+                wrench.put(msg::encode(&w).unwrap()).await.unwrap();
                 let c = ContactEvent {
                     header: Header::new(id, k, t),
-                    phase: if k == 1 {
-                        haptic_proto::ContactPhase::Start
-                    } else {
-                        haptic_proto::ContactPhase::Update
+                    contact: haptic_proto::msg::ContactInfo {
+                        phase: if k == 1 {
+                            haptic_proto::ContactPhase::Start
+                        } else {
+                            haptic_proto::ContactPhase::Update
+                        },
+                        position_m: Some(p),
+                        sigma_m: Some([0.0005; 3]),
+                        force_n: f,
+                        force_norm_n: -f[2],
+                        face: Some("top".into()),
+                        flags: Vec::new(),
+                        follow_speed_mps: None,
                     },
-                    position_m: Some(p),
-                    sigma_m: Some([0.0005; 3]),
-                    force_n: f,
-                    magnitude_n: -f[2],
-                    face: Some("top".into()),
-                    flags: Vec::new(),
-                    follow_speed_mps: None,
                 };
-                contact.put(msg::encode(&c)).await.unwrap();
+                contact.put(msg::encode(&c).unwrap()).await.unwrap();
                 if k % 2 == 0 {
                     let x = -0.3 + 0.6 * (i as f64) / (n as f64 - 1.0);
                     let st = RobotState {
@@ -602,7 +604,7 @@ async fn fake_robots(
                         source: "fake".into(),
                         loop_stats: LoopStats::default(),
                     };
-                    state.put(msg::encode(&st)).await.unwrap();
+                    state.put(msg::encode(&st).unwrap()).await.unwrap();
                 }
             }
         }

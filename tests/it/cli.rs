@@ -46,8 +46,9 @@ fn simulate_then_replay_recognises_the_corpus_through_files() {
         match v["type"].as_str().expect("every line has a type") {
             "contact" => {
                 contacts += 1;
-                assert_eq!(v["force"].as_array().unwrap().len(), 3);
-                if let Some(p) = v["position"].as_array() {
+                assert_eq!(v["force_n"].as_array().unwrap().len(), 3);
+                assert!(v["force_norm_n"].as_f64().unwrap() >= 0.0);
+                if let Some(p) = v["position_m"].as_array() {
                     assert_eq!(p.len(), 3);
                     assert_eq!(v["sigma_m"].as_array().unwrap().len(), 3);
                     assert!(v["face"].is_string());
@@ -67,7 +68,7 @@ fn simulate_then_replay_recognises_the_corpus_through_files() {
                 decided.push(Decided {
                     t,
                     command,
-                    force_n: v["force_n"].as_f64().unwrap(),
+                    force_n: v["force_norm_n"].as_f64().unwrap(),
                 });
             }
             "rejected" => assert!(v["reason"].is_string()),
@@ -155,7 +156,7 @@ fn a_trace_on_stdin_replays_too() {
     let out = String::from_utf8(o.stdout).unwrap();
     let first: serde_json::Value = serde_json::from_str(out.lines().next().unwrap()).unwrap();
     assert_eq!(first["type"], "contact");
-    let p = first["position"].as_array().unwrap();
+    let p = first["position_m"].as_array().unwrap();
     // Sensor 1 (x = +0.08) carries twice what each of the others
     // (x = -0.08) does: no moment about y, so the press is at x = 0.
     assert!(p[0].as_f64().unwrap().abs() < 0.005, "{first}");

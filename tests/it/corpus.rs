@@ -42,7 +42,7 @@ fn the_corpus_is_recognised() {
                 decided.push(Decided {
                     t,
                     command: c.command,
-                    force_n: c.force_n,
+                    force_n: c.force_norm_n,
                 });
             }
         });

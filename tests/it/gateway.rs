@@ -2,8 +2,8 @@
 
 use crate::node::{Harness, next};
 use haptic_gateway::config::GatewayConfig;
-use haptic_gateway::history::StoredEvent;
 use haptic_gateway::runtime::{GatewayOptions, Running, run};
+use haptic_proto::events::{EventDetail, EventKind, GoalPhase, StoredEvent};
 use haptic_proto::keys;
 use haptic_proto::msg::{GoalState, GoalStatus};
 use haptic_proto::touch::VirtualTouch;
@@ -69,7 +69,7 @@ pub async fn event(
     timeout(WAIT, async {
         loop {
             let e = rx.recv().await.unwrap();
-            eprintln!("EV {} {:?} {}", e.robot, e.kind, e.detail);
+            eprintln!("EV {} {:?}", e.robot, e.event);
             if pick(&e) {
                 return e;
             }
@@ -85,7 +85,10 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
     let gw = Gateway::start(dir.path()).await;
     let mut events = gw.running.events.subscribe();
     let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
-    event(&mut events, |e| e.kind == "presence" && e.robot == "arm-a").await;
+    event(&mut events, |e| {
+        e.kind() == EventKind::Presence && e.robot == "arm-a"
+    })
+    .await;
     let status = h.subscribe(keys::goal_status(&h.robot)).await;
     h.tared().await;
     // A workstation watching the HTTP event stream.
@@ -119,23 +122,29 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
         presliding_m: 0.001,
     })
     .await;
-    let sent = event(&mut events, |e| {
-        e.kind == "goal" && e.detail["state"] == "sent"
-    })
+    let sent = event(
+        &mut events,
+        |e| matches!(&e.event, EventDetail::Goal(g) if g.state == GoalPhase::Sent),
+    )
     .await;
-    assert_eq!(sent.detail["territory"], "territory-2");
+    let EventDetail::Goal(sent) = sent.event else {
+        unreachable!()
+    };
+    assert_eq!(sent.territory.as_deref(), Some("territory-2"));
     // Nearer to territory 2 than to territory 1 half way there: the
     // gateway's place changes before the goal is reached.
-    let place = event(&mut events, |e| {
-        e.kind == "place" && e.detail["territory"] == "territory-2"
-    })
+    let place = event(
+        &mut events,
+        |e| matches!(&e.event, EventDetail::Place(p) if p.territory == "territory-2"),
+    )
     .await;
-    assert_eq!(place.detail["level"], "home");
+    assert!(matches!(&place.event, EventDetail::Place(p) if p.level == "home"));
     let reached: GoalStatus = next(&status, |g: &GoalStatus| g.state != GoalState::Active).await;
     assert_eq!(reached.state, GoalState::Reached, "{reached:?}");
-    let seen = event(&mut events, |e| {
-        e.kind == "goal" && e.detail["state"] == "reached"
-    })
+    let seen = event(
+        &mut events,
+        |e| matches!(&e.event, EventDetail::Goal(g) if g.state == GoalPhase::Reached),
+    )
     .await;
     assert_eq!(seen.robot, "arm-a");
     assert_eq!(
@@ -167,9 +176,10 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
     // A node that goes away is offline at once.
     let stopped = std::time::Instant::now();
     h.stop().await;
-    let off = event(&mut events, |e| {
-        e.kind == "presence" && e.detail["online"] == false
-    })
+    let off = event(
+        &mut events,
+        |e| matches!(&e.event, EventDetail::Presence(p) if !p.online),
+    )
     .await;
     assert_eq!(off.robot, "arm-a");
     assert!(
@@ -199,15 +209,18 @@ async fn a_killed_node_process_is_offline_within_a_second_and_recorded() {
         .spawn()
         .unwrap();
     event(&mut events, |e| {
-        e.kind == "presence" && e.robot == "doomed" && e.detail["online"] == true
+        e.robot == "doomed" && matches!(&e.event, EventDetail::Presence(p) if p.online)
     })
     .await;
     let killed = std::time::Instant::now();
     child.kill().unwrap(); // SIGKILL: no goodbye from the node
-    let off = event(&mut events, |e| e.kind == "presence" && e.robot == "doomed").await;
+    let off = event(&mut events, |e| {
+        e.kind() == EventKind::Presence && e.robot == "doomed"
+    })
+    .await;
     let took = killed.elapsed();
     let _ = child.wait();
-    assert_eq!(off.detail["online"], false);
+    assert!(matches!(&off.event, EventDetail::Presence(p) if !p.online));
     assert!(took < Duration::from_secs(1), "offline after {took:?}");
     // The history has both presence changes.
     let page: serde_json::Value = reqwest::Client::new()

@@ -95,7 +95,10 @@ async fn online(gw: &Gateway, robot: &str) {
     {
         return;
     }
-    crate::gateway::event(&mut events, |e| e.kind == "place" && e.robot == robot).await;
+    crate::gateway::event(&mut events, |e| {
+        e.kind() == haptic_proto::events::EventKind::Place && e.robot == robot
+    })
+    .await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -106,7 +106,7 @@ impl Harness {
             touch,
         };
         self.ws
-            .put(keys::touch(&self.robot), msg::encode(&req))
+            .put(keys::touch(&self.robot), msg::encode(&req).unwrap())
             .await
             .unwrap();
     }
@@ -135,8 +135,9 @@ impl Harness {
             schema: SCHEMA_VERSION,
             by: "test".into(),
             reason: "checking".into(),
+            deadline: None,
         };
-        self.query(keys::reset(&self.robot), Some(msg::encode(&req)))
+        self.query(keys::reset(&self.robot), Some(msg::encode(&req).unwrap()))
             .await
     }
 
@@ -264,7 +265,7 @@ async fn a_push_is_followed_faster_when_harder_and_stops_on_release() {
     for force in [3.0, 8.0] {
         h.touch(push(force, 0.8)).await;
         let c: CommandEvent = next(&commands, |_| true).await;
-        assert_eq!(c.command, Command::FollowLeft);
+        assert_eq!(c.recognized.command, Command::FollowLeft);
         let mut peak: f64 = 0.0;
         let x0 = h.state().await.pose.position_m[0];
         let end = state_until(&states, |s| {
@@ -308,7 +309,7 @@ async fn a_tilting_arm_makes_no_phantom_contact() {
         },
         max_speed_mps: None,
     };
-    h.ws.put(keys::goal(&h.robot), msg::encode(&goal))
+    h.ws.put(keys::goal(&h.robot), msg::encode(&goal).unwrap())
         .await
         .unwrap();
     let done: GoalStatus = next(&status, |g: &GoalStatus| g.state != GoalState::Active).await;
@@ -332,9 +333,10 @@ async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
         schema: SCHEMA_VERSION,
         by: "test".into(),
         config: cfg.clone(),
+        deadline: None,
     };
     let r: Reply = h
-        .query(keys::config(&h.robot), Some(msg::encode(&update)))
+        .query(keys::config(&h.robot), Some(msg::encode(&update).unwrap()))
         .await;
     assert!(!r.accepted);
     assert!(
@@ -351,9 +353,10 @@ async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
         schema: SCHEMA_VERSION,
         by: "test".into(),
         config: cfg.clone(),
+        deadline: None,
     };
     let r: Reply = h
-        .query(keys::config(&h.robot), Some(msg::encode(&update)))
+        .query(keys::config(&h.robot), Some(msg::encode(&update).unwrap()))
         .await;
     assert!(r.accepted, "{r:?}");
     let doc: msg::NodeConfigDoc = h.query(keys::config(&h.robot), None).await;
@@ -381,7 +384,7 @@ async fn losing_the_goal_source_stops_a_network_goal() {
         },
         max_speed_mps: Some(0.1),
     };
-    h.ws.put(keys::goal(&h.robot), msg::encode(&goal))
+    h.ws.put(keys::goal(&h.robot), msg::encode(&goal).unwrap())
         .await
         .unwrap();
     let _active: GoalStatus = next(&status, |g: &GoalStatus| g.state == GoalState::Active).await;
@@ -428,7 +431,7 @@ async fn a_recorded_session_replays_offline_to_the_same_commands() {
     };
     h.touch(stroke).await;
     let live: CommandEvent = next(&commands, |_| true).await;
-    assert_eq!(live.command, Command::MoveLeft);
+    assert_eq!(live.recognized.command, Command::MoveLeft);
     // Let the shell settle after the stroke, then stop (the file is flushed).
     next::<RobotState>(&states, |s| !s.touched).await;
     h.stop().await;
@@ -542,14 +545,14 @@ async fn an_external_driver_feeds_the_node_over_zenoh() {
             schema: SCHEMA_VERSION,
             readings: readings.clone(),
         };
-        publisher.put(msg::encode(&sample)).await.unwrap();
+        publisher.put(msg::encode(&sample).unwrap()).await.unwrap();
         if let Ok(Some(s)) = commands.try_recv() {
             got = Some(msg::decode::<CommandEvent>(&s.payload().to_bytes()).unwrap());
             break;
         }
     }
     let c = got.expect("a command from the driven node");
-    assert_eq!(c.command, Command::FollowRight);
+    assert_eq!(c.recognized.command, Command::FollowRight);
     assert!(
         emergencies.try_recv().unwrap().is_none(),
         "no sensor fault while the driver runs"
@@ -571,9 +574,9 @@ async fn a_start_up_scenario_is_played_on_the_simulated_armor() {
     let commands = h.subscribe(keys::command(&h.robot)).await;
     // The tour's fifth touch, 5.5 s in, is a stroke to the left.
     let c: CommandEvent = next(&commands, |c: &CommandEvent| {
-        c.command.class() == haptic_proto::CommandClass::Gesture
+        c.recognized.command.class() == haptic_proto::CommandClass::Gesture
     })
     .await;
-    assert_eq!(c.command, Command::MoveLeft);
+    assert_eq!(c.recognized.command, Command::MoveLeft);
     h.stop().await;
 }

@@ -51,7 +51,7 @@ with zenoh.open(conf) as session:
         sys.exit("no reply from the state queryable")
 
     touch = {
-        "schema": 1,
+        "schema": 2,
         "touch": {
             "kind": "press",
             "point_m": [0.1, 0.0, 0.05],

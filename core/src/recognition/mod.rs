@@ -28,6 +28,7 @@ mod trend;
 use crate::contact::ContactEstimate;
 use crate::math::Vec3;
 pub use haptic_proto::config::{FollowingConfig, RecognitionConfig};
+use haptic_proto::msg::Recognized;
 use haptic_proto::{Command, ContactFlag, ContactPhase, EmergencyCause};
 pub use stroke::{Rejection, Stroke, StrokeConfig, StrokeTemplate, TrackPoint};
 pub use trend::{Fit, Trend};
@@ -98,7 +99,7 @@ pub struct CommandEvent {
     /// For an emergency: what tripped it.
     pub cause: Option<EmergencyCause>,
     /// |F| when decided, N.
-    pub force_n: f64,
+    pub force_norm_n: f64,
     /// d|F|/dt when decided, N/s.
     pub force_rate_n_per_s: f64,
     /// For following: unit direction of motion, armor frame.
@@ -109,6 +110,24 @@ pub struct CommandEvent {
     pub start: Option<Vec3>,
     /// For a stroke: its summary.
     pub stroke: Option<Stroke>,
+}
+
+/// The wire form of a recognized command (what a node publishes and
+/// `haptic-node replay` prints): the one conversion from the recognizer's
+/// own.
+impl From<&CommandEvent> for Recognized {
+    fn from(c: &CommandEvent) -> Recognized {
+        Recognized {
+            command: c.command,
+            cause: c.cause,
+            force_norm_n: c.force_norm_n,
+            force_rate_n_per_s: c.force_rate_n_per_s,
+            direction: c.direction.map(Into::into),
+            speed_mps: c.speed_mps,
+            start_m: c.start.map(Into::into),
+            stroke_length_m: c.stroke.map(|s| s.length_m),
+        }
+    }
 }
 
 /// What the recognizer says about one sample.
@@ -295,7 +314,7 @@ impl Recognizer {
                 step.command = Some(CommandEvent {
                     command: Command::EmergencyStop,
                     cause: Some(cause),
-                    force_n,
+                    force_norm_n: force_n,
                     force_rate_n_per_s: rate,
                     direction: None,
                     speed_mps: None,
@@ -455,7 +474,7 @@ impl Recognizer {
         step.command = Some(CommandEvent {
             command,
             cause: None,
-            force_n: mag,
+            force_norm_n: mag,
             force_rate_n_per_s: step.force_rate_n_per_s,
             direction: command.follow_direction().map(Vec3::from),
             speed_mps: Some(speed),
@@ -483,7 +502,7 @@ impl Recognizer {
                         step.command = Some(CommandEvent {
                             command: s.command,
                             cause: None,
-                            force_n: step.force_n,
+                            force_norm_n: step.force_n,
                             force_rate_n_per_s: step.force_rate_n_per_s,
                             direction: None,
                             speed_mps: None,

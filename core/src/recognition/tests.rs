@@ -68,7 +68,7 @@ fn the_gentlest_slap_is_stopped_within_three_samples() {
         delay * 1e3
     );
     // The force was far below F_th: only the rate could catch it.
-    assert!(c.force_n < 5.0);
+    assert!(c.force_norm_n < 5.0);
 }
 
 #[test]
@@ -79,7 +79,11 @@ fn a_slow_overload_is_stopped_on_force_before_35_newtons() {
     let (t, c) = r.commands[0];
     assert_eq!(c.cause, Some(EmergencyCause::Force));
     assert!(t < r.truth.episodes[0].t_over_35_n.unwrap());
-    assert!(c.force_n > 25.0 && c.force_n < 27.0, "{}", c.force_n);
+    assert!(
+        c.force_norm_n > 25.0 && c.force_norm_n < 27.0,
+        "{}",
+        c.force_norm_n
+    );
 }
 
 #[test]

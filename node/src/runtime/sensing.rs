@@ -2,17 +2,15 @@
 //! the sensor source, running [`Control`], and handing events to the
 //! network tasks without ever waiting on them.
 
+use super::sources::Source;
 use crate::control::{Control, Event};
-use haptic_core::pipeline::Motion;
-use haptic_core::rng::Rng;
-use haptic_core::shell::Shell;
-use haptic_core::sim::SimArmor;
+use haptic_core::config::{NodeConfig, SensingConfig};
 use haptic_core::sim::scenario::Touch;
-use haptic_core::trace::{TraceReader, TraceWriter};
+use haptic_core::trace::TraceWriter;
 use haptic_proto::msg::{Goal, LoopStats, Reply, ResetRequest, RobotState};
 use haptic_proto::touch::VirtualTouch;
 use std::fs::File;
-use std::io::{BufReader, BufWriter};
+use std::io::BufWriter;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
@@ -24,11 +22,18 @@ use tokio::sync::{mpsc, oneshot};
 pub enum LoopInput {
     Touch(VirtualTouch),
     Goal(Goal),
-    Reset(ResetRequest, oneshot::Sender<Reply>),
-    Config(
-        Box<haptic_core::config::SensingConfig>,
-        oneshot::Sender<Reply>,
-    ),
+    /// A reset, void after `expires_s` (the node's wall clock).
+    Reset {
+        request: ResetRequest,
+        expires_s: Option<f64>,
+        reply: oneshot::Sender<Reply>,
+    },
+    /// A new live sensing configuration, void after `expires_s`.
+    Config {
+        sensing: Box<SensingConfig>,
+        expires_s: Option<f64>,
+        reply: oneshot::Sender<Reply>,
+    },
     Gateway {
         id: String,
         alive: bool,
@@ -36,110 +41,11 @@ pub enum LoopInput {
     Sensors(Vec<f64>),
 }
 
-/// Where readings come from.
-#[allow(clippy::large_enum_variant)] // one per node, never moved in a hot path
-pub enum Source {
-    /// The simulated armor and the touches being played on it.
-    Sim {
-        armor: SimArmor,
-        shell: Shell,
-        rng: Rng,
-        playing: Vec<(f64, Touch)>,
-    },
-    /// A trace played in real time.
-    Replay {
-        reader: TraceReader<BufReader<File>>,
-        /// Loop time minus trace time, set at the first row.
-        offset: Option<f64>,
-        pending: Option<(f64, Vec<f64>)>,
-        done: bool,
-    },
-    /// The latest readings an external driver published.
-    Zenoh { latest: Option<Vec<f64>> },
-}
-
-impl std::fmt::Debug for Source {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl Source {
-    pub fn name(&self) -> &'static str {
-        match self {
-            Source::Sim { .. } => "sim",
-            Source::Replay { .. } => "replay",
-            Source::Zenoh { .. } => "zenoh",
-        }
-    }
-
-    /// The readings of the tick at loop time `t`, or `None`.
-    fn read(&mut self, t: f64, motion: &Motion, out: &mut Vec<f64>) -> bool {
-        match self {
-            Source::Sim {
-                armor,
-                shell,
-                playing,
-                ..
-            } => {
-                playing.retain(|(t0, touch)| t - t0 <= touch.duration());
-                let mut contacts = Vec::new();
-                for (t0, touch) in playing.iter() {
-                    touch.contacts(t - t0, shell, &mut contacts);
-                }
-                out.resize(armor.channels(), 0.0);
-                armor.readings(t, &contacts, motion, out);
-                true
-            }
-            Source::Replay {
-                reader,
-                offset,
-                pending,
-                done,
-            } => {
-                // One row per tick, in order, once its time has come: when
-                // the loop runs late (a loaded machine) it catches up row by
-                // row instead of skipping any, so the recognizer sees every
-                // sample of a slap.
-                if pending.is_none() && !*done {
-                    let mut buf = vec![0.0; reader.channels()];
-                    match reader.next_sample(&mut buf) {
-                        Ok(Some(rt)) => *pending = Some((rt, buf)),
-                        Ok(None) => *done = true,
-                        Err(e) => {
-                            tracing::error!("replay stopped: {e}");
-                            *done = true;
-                        }
-                    }
-                }
-                let due = pending.as_ref().is_some_and(|(rt, _)| {
-                    let off = *offset.get_or_insert(t - rt);
-                    rt + off <= t + 1e-9
-                });
-                match pending.take_if(|_| due) {
-                    Some((_, r)) => {
-                        *out = r;
-                        true
-                    }
-                    None => false,
-                }
-            }
-            Source::Zenoh { latest } => match latest.take() {
-                Some(r) => {
-                    *out = r;
-                    true
-                }
-                None => false,
-            },
-        }
-    }
-}
-
 /// What the loop shares with the queryables.
 #[derive(Debug)]
 pub struct Shared {
     pub state: RobotState,
-    pub config: haptic_core::config::NodeConfig,
+    pub config: NodeConfig,
 }
 
 /// The loop's channels and flags.
@@ -348,12 +254,20 @@ fn handle_input(
             ),
         },
         LoopInput::Goal(g) => control.goal(stamp, g, events),
-        LoopInput::Reset(req, reply) => {
-            let r = control.reset(t, stamp, &req, events);
+        LoopInput::Reset {
+            request,
+            expires_s,
+            reply,
+        } => {
+            let r = control.reset(t, stamp, &request, expires_s, events);
             let _ = reply.send(r);
         }
-        LoopInput::Config(cfg, reply) => {
-            let r = control.configure(*cfg);
+        LoopInput::Config {
+            sensing,
+            expires_s,
+            reply,
+        } => {
+            let r = control.configure(*sensing, stamp, expires_s);
             if r.accepted {
                 if let Ok(mut s) = shared.lock() {
                     s.config = control.config().clone();

@@ -1,0 +1,184 @@
+//! The shared configuration: read it with its ETag, replace or merge-patch
+//! it with `If-Match`. A write is validated (422 names the field), stored
+//! atomically (507 when the disk is full), applied to the workspace and
+//! pushed to every online robot at once; the answer lists each robot's
+//! acknowledgement.
+
+use super::AppState;
+use super::error::{ApiError, ApiJson, authorize};
+use crate::robots::Record;
+use crate::store::StoreError;
+use axum::Json;
+use axum::extract::State;
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use haptic_proto::api::{self, ConfigWritten};
+use haptic_proto::config::SharedConfig;
+use haptic_proto::events::{ConfigRecord, EventDetail};
+use haptic_runtime::wall_clock_s;
+use std::time::Duration;
+
+/// How long a push waits for the robots' answers (all at once).
+pub const PUSH_WAIT: Duration = Duration::from_secs(3);
+
+#[utoipa::path(
+    get,
+    path = "/api/v1/config",
+    responses((status = 200, description = "the shared configuration", body = SharedConfig,
+        headers(("ETag" = String, description = "its version, for If-Match"))))
+)]
+pub async fn get_config(State(s): State<AppState>) -> Result<Response, ApiError> {
+    let store = s.store.lock().map_err(ApiError::internal)?;
+    let etag = HeaderValue::from_str(&store.etag()).map_err(ApiError::internal)?;
+    Ok(([(header::ETAG, etag)], Json(store.config().clone())).into_response())
+}
+
+/// Checks `If-Match` against the current version.
+fn precondition(headers: &HeaderMap, etag: &str) -> Result<(), ApiError> {
+    match headers.get(header::IF_MATCH).map(|v| v.to_str()) {
+        None => Err(ApiError::new(
+            StatusCode::PRECONDITION_REQUIRED,
+            "precondition required",
+            "send If-Match with the ETag of the configuration you edited",
+        )),
+        Some(Ok(given)) if given.trim() == etag || given.trim() == "*" => Ok(()),
+        Some(given) => Err(ApiError::new(
+            StatusCode::PRECONDITION_FAILED,
+            "stale configuration",
+            format!(
+                "the configuration changed since {} (now {etag}): reload it and apply your edit again",
+                given.unwrap_or("that version")
+            ),
+        )),
+    }
+}
+
+#[utoipa::path(
+    put,
+    path = "/api/v1/config",
+    request_body(content = SharedConfig, description = "the whole shared configuration: workspace and node"),
+    params(("If-Match" = String, Header, description = "the ETag read (or `*`)")),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "stored and pushed; the robots' acknowledgements", body = ConfigWritten,
+            headers(("ETag" = String, description = "the new version"))),
+        (status = 412, description = "If-Match is not the current version", body = api::Problem, content_type = "application/problem+json"),
+        (status = 428, description = "If-Match is missing", body = api::Problem, content_type = "application/problem+json"),
+        (status = 503, description = "the configuration could not be stored", body = api::Problem, content_type = "application/problem+json"),
+        (status = 507, description = "the disk is full: the configuration was not stored", body = api::Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn put_config(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    ApiJson(new): ApiJson<SharedConfig>,
+) -> Result<Response, ApiError> {
+    authorize(s.token(), &headers)?;
+    apply(&s, &headers, |_| Ok(new)).await
+}
+
+#[utoipa::path(
+    patch,
+    path = "/api/v1/config",
+    request_body(content = Object, description = "an RFC 7396 merge patch of the shared configuration", content_type = "application/merge-patch+json"),
+    params(("If-Match" = String, Header, description = "the ETag read (or `*`)")),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "stored and pushed; the robots' acknowledgements", body = ConfigWritten,
+            headers(("ETag" = String, description = "the new version"))),
+        (status = 412, description = "If-Match is not the current version", body = api::Problem, content_type = "application/problem+json"),
+        (status = 428, description = "If-Match is missing", body = api::Problem, content_type = "application/problem+json"),
+        (status = 503, description = "the configuration could not be stored", body = api::Problem, content_type = "application/problem+json"),
+        (status = 507, description = "the disk is full: the configuration was not stored", body = api::Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn patch_config(
+    State(s): State<AppState>,
+    headers: HeaderMap,
+    ApiJson(patch): ApiJson<serde_json::Value>,
+) -> Result<Response, ApiError> {
+    authorize(s.token(), &headers)?;
+    if !patch.is_object() {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid configuration",
+            "a merge patch of the configuration is a JSON object",
+        ));
+    }
+    apply(&s, &headers, |current| {
+        let mut doc = serde_json::to_value(current).map_err(ApiError::internal)?;
+        crate::store::merge_patch(&mut doc, &patch);
+        serde_json::from_value(doc).map_err(|e| {
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "invalid configuration",
+                e.to_string(),
+            )
+        })
+    })
+    .await
+}
+
+/// The common path of PUT and PATCH: precondition, validation,
+/// persistence, the new workspace, and the push to the robots.
+async fn apply(
+    s: &AppState,
+    headers: &HeaderMap,
+    make: impl FnOnce(&SharedConfig) -> Result<SharedConfig, ApiError>,
+) -> Result<Response, ApiError> {
+    let (etag, sensing, version) = {
+        let mut store = s.store.lock().map_err(ApiError::internal)?;
+        precondition(headers, &store.etag())?;
+        let new = make(store.config())?;
+        let workspace = store.replace(new).map_err(|e| match &e {
+            StoreError::Invalid(problems) => ApiError::invalid("invalid configuration", problems),
+            e if e.is_out_of_space() => ApiError::new(
+                StatusCode::INSUFFICIENT_STORAGE,
+                "disk full",
+                format!("{e}: nothing was changed"),
+            ),
+            e => {
+                tracing::error!("storing the configuration: {e}");
+                ApiError::new(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    "not stored",
+                    format!("{e}: nothing was changed"),
+                )
+            }
+        })?;
+        s.book
+            .lock()
+            .map_err(ApiError::internal)?
+            .set_workspace(workspace);
+        (store.etag(), store.config().node.clone(), store.version())
+    };
+    let robots: Vec<String> = {
+        let book = s.book.lock().map_err(ApiError::internal)?;
+        book.robots()
+            .filter(|r| r.online)
+            .map(|r| r.id.clone())
+            .collect()
+    };
+    let acknowledged = s
+        .outbound
+        .push_config(robots, &sensing, "http", PUSH_WAIT)
+        .await;
+    s.history.record(Record {
+        robot: String::new(),
+        t_s: wall_clock_s(),
+        event: EventDetail::Config(ConfigRecord {
+            version,
+            acknowledged: acknowledged.clone(),
+        }),
+    });
+    let tag = HeaderValue::from_str(&etag).map_err(ApiError::internal)?;
+    Ok((
+        [(header::ETAG, tag)],
+        Json(ConfigWritten {
+            version,
+            etag,
+            acknowledged,
+        }),
+    )
+        .into_response())
+}

@@ -1,0 +1,181 @@
+//! The HTTP API (axum): robots, their state and history, live event
+//! streams, write requests (goals, resets, virtual touches) behind a bearer
+//! token, and the shared configuration. Every error is a problem document
+//! (RFC 9457, `application/problem+json`), and the OpenAPI 3.1 document
+//! served at `/api/v1/openapi.json` is generated from these handlers: every
+//! response each one can give is in it, with its media type.
+//!
+//! ```text
+//! GET  /healthz, /readyz, /metrics
+//! GET  /api/v1/robots                      every robot, with presence
+//! GET  /api/v1/robots/{id}                 one robot's state, place, goal
+//! GET  /api/v1/events?robot&kind&since_s&until_s&after_id&limit
+//! GET  /api/v1/events/stream               Server-Sent Events, `id:` = event id,
+//!                                          resumes after `Last-Event-ID`
+//! GET  /api/v1/robots/{id}/live            Server-Sent Events, not stored: the
+//!                                          robot's force, contacts, commands, pose
+//! POST /api/v1/robots/{id}/goal            {"territory":..,"level":..,"by":..}   (token)
+//! POST /api/v1/robots/{id}/reset           {"by":..,"reason":..}                 (token)
+//! POST /api/v1/robots/{id}/touch           {"touch":{"kind":"slap",..}}          (token)
+//! GET  /api/v1/config                      the shared configuration, with its ETag
+//! PUT  /api/v1/config                      replace it (token, If-Match required)
+//! PATCH /api/v1/config                     merge-patch it (token, If-Match required)
+//! GET  /, /assets/{file}                   the dashboard (see `dashboard`)
+//! ```
+//!
+//! - [`error`]: the one error type and the extractors that reject with it;
+//! - `robots`, `events`, `config`, `health`: the handlers, by concern.
+
+mod config;
+pub mod error;
+mod events;
+pub use events::sse_frame;
+mod health;
+mod robots;
+
+use crate::history::History;
+use crate::outbound::Outbound;
+use crate::robots::{Action, RobotBook};
+use crate::sse::Frame;
+use crate::store::ConfigStore;
+use axum::http::StatusCode;
+use axum::routing::get;
+use axum::{Json, Router};
+use error::ApiError;
+use haptic_proto::events::StoredEvent;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::sync::{broadcast, watch};
+
+/// What the handlers share.
+#[derive(Debug, Clone)]
+pub struct AppState {
+    pub book: Arc<Mutex<RobotBook>>,
+    pub history: Arc<History>,
+    /// Every history event as it is stored (or streamed unstored).
+    pub events: broadcast::Sender<StoredEvent>,
+    /// The same, each formatted once for every stream client (see `sse`).
+    pub sse: broadcast::Sender<Frame>,
+    /// Every robot's live view, decimated, as event-stream frames; lagging
+    /// clients skip.
+    pub live: broadcast::Sender<Frame>,
+    pub outbound: Outbound,
+    /// Write requests need `Authorization: Bearer <token>`; `None` refuses
+    /// them all.
+    pub token: Option<Arc<str>>,
+    /// Turns true when the gateway shuts down: live streams end then.
+    pub closing: watch::Receiver<bool>,
+    pub store: Arc<Mutex<ConfigStore>>,
+}
+
+impl AppState {
+    /// Carries out the book's actions: events are recorded first, then
+    /// goals sent, so that a goal's `sent` precedes its node's answer in the
+    /// history.
+    pub async fn carry_out(&self, actions: Vec<Action>) -> Result<(), String> {
+        let mut goals = Vec::new();
+        for a in actions {
+            match a {
+                Action::Record(r) => self.history.record(r),
+                Action::SendGoal { robot, goal } => goals.push((robot, goal)),
+            }
+        }
+        for (robot, goal) in goals {
+            self.outbound.goal(&robot, &goal).await?;
+        }
+        Ok(())
+    }
+
+    fn token(&self) -> Option<&str> {
+        self.token.as_deref()
+    }
+
+    /// 404 unless the gateway knows the robot.
+    fn known(&self, id: &str) -> Result<(), ApiError> {
+        let book = self.book.lock().map_err(ApiError::internal)?;
+        match book.robot(id) {
+            Some(_) => Ok(()),
+            None => Err(ApiError::not_found(format!("no robot `{id}`"))),
+        }
+    }
+}
+
+/// The OpenAPI document's frame; the paths come from the handlers.
+#[derive(utoipa::OpenApi)]
+#[openapi(
+    info(
+        title = "haptic gateway",
+        version = "2",
+        description = "Robots, their events and the shared workspace configuration. Errors are RFC 9457 problem documents (application/problem+json)."
+    ),
+    components(schemas(haptic_proto::api::Problem, haptic_proto::events::EventDetail)),
+    modifiers(&BearerAuth)
+)]
+struct ApiDoc;
+
+/// Declares the bearer token scheme the write routes require.
+struct BearerAuth;
+
+impl utoipa::Modify for BearerAuth {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "bearer",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
+    }
+}
+
+/// The OpenAPI document and the router of its operations.
+fn api() -> (Router<AppState>, utoipa::openapi::OpenApi) {
+    use utoipa::OpenApi as _;
+    use utoipa_axum::router::OpenApiRouter;
+    use utoipa_axum::routes;
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .routes(routes!(health::healthz))
+        .routes(routes!(health::readyz))
+        .routes(routes!(health::metrics))
+        .routes(routes!(robots::robots))
+        .routes(routes!(robots::robot))
+        .routes(routes!(robots::goal))
+        .routes(routes!(robots::reset))
+        .routes(routes!(robots::touch))
+        .routes(routes!(robots::live))
+        .routes(routes!(
+            config::get_config,
+            config::put_config,
+            config::patch_config
+        ))
+        .routes(routes!(events::events))
+        .routes(routes!(events::stream))
+        .split_for_parts()
+}
+
+/// The OpenAPI 3.1 document of the API.
+pub fn openapi() -> utoipa::openapi::OpenApi {
+    api().1
+}
+
+/// The router, serving the OpenAPI document generated from the same
+/// handlers at `/api/v1/openapi.json`.
+pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router {
+    let (router, doc) = api();
+    let doc = Arc::new(doc);
+    router
+        .route(
+            "/api/v1/openapi.json",
+            get(move || {
+                let doc = doc.clone();
+                async move { Json(doc.as_ref().clone()) }
+            }),
+        )
+        .merge(crate::dashboard::routes())
+        .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "not found", "no such route") })
+        .layer(axum::extract::DefaultBodyLimit::max(max_body_bytes))
+        .layer(tower_http::timeout::TimeoutLayer::with_status_code(
+            StatusCode::REQUEST_TIMEOUT,
+            timeout,
+        ))
+        .with_state(state)
+}

@@ -1,0 +1,194 @@
+//! Robots: their views, goals, resets, virtual touches and live streams.
+
+use super::AppState;
+use super::error::{ApiError, ApiJson, authorize};
+use axum::Json;
+use axum::extract::{Path, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use haptic_proto::api::{
+    self, GoalAccepted, GoalRequest, ResetBody, RobotList, RobotView, TouchBody,
+};
+use haptic_proto::msg::Reply;
+use haptic_runtime::wall_clock_s;
+use std::time::Duration;
+
+/// How long a reset waits for the robot's answer.
+pub const RESET_WAIT: Duration = Duration::from_secs(3);
+
+#[utoipa::path(
+    get,
+    path = "/api/v1/robots",
+    responses((status = 200, description = "every robot the gateway has seen online, with presence, state, territory, level and goal", body = RobotList))
+)]
+pub async fn robots(State(s): State<AppState>) -> Result<Json<RobotList>, ApiError> {
+    let book = s.book.lock().map_err(ApiError::internal)?;
+    Ok(Json(RobotList {
+        robots: book.robots().cloned().collect(),
+    }))
+}
+
+#[utoipa::path(
+    get,
+    path = "/api/v1/robots/{id}",
+    params(("id" = String, Path, description = "robot id", pattern = "^[A-Za-z0-9_-]{1,64}$")),
+    responses(
+        (status = 200, description = "the robot", body = RobotView),
+        (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn robot(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<RobotView>, ApiError> {
+    let book = s.book.lock().map_err(ApiError::internal)?;
+    match book.robot(&id) {
+        Some(v) => Ok(Json(v.clone())),
+        None => Err(ApiError::not_found(format!("no robot `{id}`"))),
+    }
+}
+
+#[utoipa::path(
+    post,
+    path = "/api/v1/robots/{id}/goal",
+    params(("id" = String, Path, description = "robot id", pattern = "^[A-Za-z0-9_-]{1,64}$")),
+    request_body = GoalRequest,
+    security(("bearer" = [])),
+    responses(
+        (status = 202, description = "sent; its progress comes as goal events", body = GoalAccepted),
+        (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+        (status = 409, description = "refused: offline, emergency latched, touched, unknown place, or already there", body = api::Problem, content_type = "application/problem+json"),
+        (status = 502, description = "the goal could not be sent on Zenoh", body = api::Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn goal(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    ApiJson(req): ApiJson<GoalRequest>,
+) -> Result<Response, ApiError> {
+    authorize(s.token(), &headers)?;
+    api::check(&req).map_err(|p| ApiError::invalid("invalid goal request", &p))?;
+    s.known(&id)?;
+    let actions = {
+        let mut book = s.book.lock().map_err(ApiError::internal)?;
+        book.request(&id, &req.territory, &req.level, &req.by, wall_clock_s())
+            .map_err(|e| ApiError::new(StatusCode::CONFLICT, "goal refused", e.to_string()))?
+    };
+    let goal_id = actions.iter().find_map(|a| match a {
+        crate::robots::Action::SendGoal { goal, .. } => Some(goal.goal_id.clone()),
+        _ => None,
+    });
+    s.carry_out(actions)
+        .await
+        .map_err(|e| ApiError::new(StatusCode::BAD_GATEWAY, "not sent", e))?;
+    let goal_id = goal_id.ok_or_else(|| ApiError::internal("a goal request sent no goal"))?;
+    Ok((StatusCode::ACCEPTED, Json(GoalAccepted { goal_id })).into_response())
+}
+
+#[utoipa::path(
+    post,
+    path = "/api/v1/robots/{id}/reset",
+    params(("id" = String, Path, description = "robot id", pattern = "^[A-Za-z0-9_-]{1,64}$")),
+    request_body = ResetBody,
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "cleared", body = Reply),
+        (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+        (status = 409, description = "refused by the robot: no emergency latched, the shell is still pressed, the sensor still at fault", body = api::Problem, content_type = "application/problem+json"),
+        (status = 502, description = "the robot could not be asked, or its answer could not be read", body = api::Problem, content_type = "application/problem+json"),
+        (status = 504, description = "no answer within 3 s: the request expires unapplied", body = api::Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn reset(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    ApiJson(body): ApiJson<ResetBody>,
+) -> Result<Json<Reply>, ApiError> {
+    authorize(s.token(), &headers)?;
+    api::check(&body).map_err(|p| ApiError::invalid("invalid reset request", &p))?;
+    s.known(&id)?;
+    let reply = s
+        .outbound
+        .reset(&id, body.by, body.reason, RESET_WAIT)
+        .await
+        .map_err(|e| match e {
+            crate::outbound::AskError::Timeout { .. } => {
+                ApiError::new(StatusCode::GATEWAY_TIMEOUT, "no answer", e.to_string())
+            }
+            crate::outbound::AskError::Failed { .. } => {
+                ApiError::new(StatusCode::BAD_GATEWAY, "not asked", e.to_string())
+            }
+        })?;
+    if reply.accepted {
+        Ok(Json(reply))
+    } else {
+        Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "reset refused",
+            reply.reason.unwrap_or_else(|| "refused".into()),
+        ))
+    }
+}
+
+#[utoipa::path(
+    post,
+    path = "/api/v1/robots/{id}/touch",
+    params(("id" = String, Path, description = "robot id", pattern = "^[A-Za-z0-9_-]{1,64}$")),
+    request_body = TouchBody,
+    security(("bearer" = [])),
+    responses(
+        (status = 202, description = "sent to the simulated armor"),
+        (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+        (status = 502, description = "the touch could not be sent on Zenoh", body = api::Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn touch(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+    ApiJson(body): ApiJson<TouchBody>,
+) -> Result<StatusCode, ApiError> {
+    authorize(s.token(), &headers)?;
+    s.known(&id)?;
+    s.outbound
+        .touch(&id, body.touch)
+        .await
+        .map_err(|e| ApiError::new(StatusCode::BAD_GATEWAY, "not sent", e))?;
+    Ok(StatusCode::ACCEPTED)
+}
+
+/// One message of a Server-Sent-Events stream, as a client reads it.
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)] // documentation only: the streams write frames by hand
+pub struct SseMessage {
+    /// The message's kind (`event:`).
+    event: String,
+    /// Its JSON (`data:`), one line.
+    data: String,
+    /// The stored event's id (`id:`), on the history stream.
+    id: Option<String>,
+}
+
+#[utoipa::path(
+    get,
+    path = "/api/v1/robots/{id}/live",
+    params(("id" = String, Path, description = "robot id", pattern = "^[A-Za-z0-9_-]{1,64}$")),
+    responses(
+        (status = 200, description = "text/event-stream, not stored and not resumable: `sample` (at most 50 Hz: the last force, the peak |F| and |d|F|/dt| of the window, its last contact), `command` (each recognized command with the recognizer's force and rate), `state` (10 Hz: position, motion, goal position), `lagged` (this client fell behind and skipped some); a `: keep-alive` comment every 15 s. `data` is a LiveMsg.", body = SseMessage, content_type = "text/event-stream"),
+        (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn live(State(s): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    s.known(&id)?;
+    // A broadcast channel: a slow browser lags and skips, it never holds up
+    // the gateway or the other clients.
+    let frames = crate::sse::follow(
+        Vec::new(),
+        s.live.subscribe(),
+        s.closing.clone(),
+        move |f| f.robot.as_deref() == Some(id.as_str()),
+    );
+    Ok(crate::sse::response(frames))
+}

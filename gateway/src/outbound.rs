@@ -1,0 +1,186 @@
+//! What the gateway asks of the robots, each request on its own: goals and
+//! virtual touches are put at once, resets and configuration pushes are
+//! queries with their own deadline. Nothing waits behind anything else:
+//! there is no queue, so a reset is never held up by a slow robot's
+//! configuration push, and a request is only sent by the caller that is
+//! still waiting for it (a caller that gives up drops the request's future
+//! and, with it, everything not yet sent).
+//!
+//! A query carries its deadline ([`Deadline`]) to the node, which refuses
+//! to apply it once past: a request answered here with "no answer in time"
+//! is never applied later. The deadline sent is shorter than the time the
+//! gateway waits by [`REPLY_MARGIN`], the time allowed for the answer to
+//! come back.
+
+use haptic_proto::keys::Leaf;
+use haptic_proto::msg::{self, ConfigUpdate, Deadline, Goal, Reply, ResetRequest, TouchRequest};
+use haptic_proto::touch::VirtualTouch;
+use haptic_proto::{SCHEMA_VERSION, config::SensingConfig};
+use haptic_runtime::{wall_clock_s, zenoh::put};
+use std::collections::BTreeMap;
+use std::time::Duration;
+use zenoh::Session;
+
+/// Of a request's time, what is kept for its answer's way back.
+pub const REPLY_MARGIN: Duration = Duration::from_millis(500);
+
+/// Why a request got no answer.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum AskError {
+    #[error("robot `{robot}` did not answer within {waited:?}; the request expired unapplied")]
+    Timeout { robot: String, waited: Duration },
+    #[error("asking robot `{robot}`: {why}")]
+    Failed { robot: String, why: String },
+}
+
+/// Sends requests to the robots on the gateway's session.
+#[derive(Debug, Clone)]
+pub struct Outbound {
+    session: Session,
+}
+
+impl Outbound {
+    pub fn new(session: Session) -> Outbound {
+        Outbound { session }
+    }
+
+    /// Puts a goal (the node answers on its goal status).
+    pub async fn goal(&self, robot: &str, goal: &Goal) -> Result<(), String> {
+        let bytes = msg::encode(goal).map_err(|e| e.to_string())?;
+        put(
+            &self.session,
+            Leaf::Goal.of(robot),
+            bytes,
+            Leaf::Goal.delivery(),
+        )
+        .await
+        .map_err(|e| e.to_string())
+    }
+
+    /// Puts a virtual touch for a simulated robot.
+    pub async fn touch(&self, robot: &str, touch: VirtualTouch) -> Result<(), String> {
+        let bytes = msg::encode(&TouchRequest {
+            schema: SCHEMA_VERSION,
+            touch,
+        })
+        .map_err(|e| e.to_string())?;
+        put(
+            &self.session,
+            Leaf::Touch.of(robot),
+            bytes,
+            Leaf::Touch.delivery(),
+        )
+        .await
+        .map_err(|e| e.to_string())
+    }
+
+    /// Asks a robot to reset its emergency stop, waiting at most `wait`.
+    pub async fn reset(
+        &self,
+        robot: &str,
+        by: String,
+        reason: String,
+        wait: Duration,
+    ) -> Result<Reply, AskError> {
+        let req = ResetRequest {
+            schema: SCHEMA_VERSION,
+            by,
+            reason,
+            deadline: Some(deadline(wait)),
+        };
+        self.ask(robot, Leaf::Reset, msg::encode(&req), wait).await
+    }
+
+    /// Pushes a live sensing configuration to every robot in `robots` at
+    /// once; each answers (or not) within `wait`, on its own.
+    pub async fn push_config(
+        &self,
+        robots: Vec<String>,
+        config: &SensingConfig,
+        by: &str,
+        wait: Duration,
+    ) -> BTreeMap<String, Reply> {
+        let update = ConfigUpdate {
+            schema: SCHEMA_VERSION,
+            by: by.to_owned(),
+            config: config.clone(),
+            deadline: Some(deadline(wait)),
+        };
+        let mut asks = tokio::task::JoinSet::new();
+        for robot in robots {
+            let me = self.clone();
+            let bytes = msg::encode(&update);
+            asks.spawn(async move {
+                let r = me.ask(&robot, Leaf::Config, bytes, wait).await;
+                (robot, r)
+            });
+        }
+        let mut acks = BTreeMap::new();
+        while let Some(done) = asks.join_next().await {
+            if let Ok((robot, r)) = done {
+                let reply = r.unwrap_or_else(|e| Reply::refused(e.to_string()));
+                acks.insert(robot, reply);
+            }
+        }
+        acks
+    }
+
+    /// A query with a payload to one robot; its first reply answers.
+    async fn ask(
+        &self,
+        robot: &str,
+        leaf: Leaf,
+        payload: Result<Vec<u8>, msg::EncodeError>,
+        wait: Duration,
+    ) -> Result<Reply, AskError> {
+        let failed = |why: String| AskError::Failed {
+            robot: robot.to_owned(),
+            why,
+        };
+        let payload = payload.map_err(|e| failed(e.to_string()))?;
+        let answer = async {
+            let replies = self
+                .session
+                .get(leaf.of(robot))
+                .payload(payload)
+                .timeout(wait)
+                .await
+                .map_err(|e| failed(e.to_string()))?;
+            match replies.recv_async().await {
+                Ok(reply) => match reply.result() {
+                    Ok(sample) => msg::decode::<Reply>(&sample.payload().to_bytes())
+                        .map_err(|e| failed(format!("its answer: {e}"))),
+                    Err(e) => Err(failed(format!(
+                        "it answered an error: {}",
+                        e.payload().try_to_string().unwrap_or_default()
+                    ))),
+                },
+                // The query ended without a reply: nobody answered in time.
+                Err(_) => Err(AskError::Timeout {
+                    robot: robot.to_owned(),
+                    waited: wait,
+                }),
+            }
+        };
+        tokio::time::timeout(wait, answer)
+            .await
+            .unwrap_or_else(|_| {
+                Err(AskError::Timeout {
+                    robot: robot.to_owned(),
+                    waited: wait,
+                })
+            })
+    }
+}
+
+/// The deadline of a request the gateway waits `wait` for: the node must
+/// apply it early enough for its answer to make it back.
+fn deadline(wait: Duration) -> Deadline {
+    let budget = wait
+        .saturating_sub(REPLY_MARGIN)
+        .max(Duration::from_millis(100));
+    Deadline {
+        sent_s: wall_clock_s(),
+        timeout_s: budget.as_secs_f64(),
+    }
+}

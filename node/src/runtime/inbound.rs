@@ -1,0 +1,210 @@
+//! What the node receives: goals, virtual touches and external sensor
+//! samples (subscribers), its gateways' liveliness, and the state, reset
+//! and configuration queries. Each payload is decoded once here, into a
+//! [`LoopInput`] for the sensing loop or into the answer of a query; what
+//! cannot be decoded is refused with the reason (queries) or logged and
+//! dropped (puts), and never reaches the loop.
+
+use super::sensing::{LoopInput, Shared};
+use haptic_proto::keys::{self, Leaf};
+use haptic_proto::msg::{self, Deadline, NodeConfigDoc, Reply};
+use haptic_runtime::wall_clock_s;
+use std::sync::{Arc, Mutex, mpsc as std_mpsc};
+use std::time::Duration;
+use tokio::sync::oneshot;
+use zenoh::Session;
+use zenoh::bytes::Encoding;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::Subscriber;
+use zenoh::query::{Query, Queryable};
+use zenoh::sample::{Sample, SampleKind};
+
+/// How long a query waits for the sensing loop's answer (the loop answers
+/// within a tick; this bounds a stalled one).
+const LOOP_ANSWER: Duration = Duration::from_secs(1);
+
+/// The node's subscribers and queryables.
+#[derive(Debug)]
+pub struct Inputs {
+    goal: Subscriber<FifoChannelHandler<Sample>>,
+    touch: Subscriber<FifoChannelHandler<Sample>>,
+    sensors: Subscriber<FifoChannelHandler<Sample>>,
+    gateways: Subscriber<FifoChannelHandler<Sample>>,
+    state: Queryable<FifoChannelHandler<Query>>,
+    config: Queryable<FifoChannelHandler<Query>>,
+    reset: Queryable<FifoChannelHandler<Query>>,
+}
+
+impl Inputs {
+    /// Declares everything robot `robot` receives.
+    pub async fn declare(session: &Session, robot: &str) -> zenoh::Result<Inputs> {
+        Ok(Inputs {
+            goal: session.declare_subscriber(Leaf::Goal.of(robot)).await?,
+            touch: session.declare_subscriber(Leaf::Touch.of(robot)).await?,
+            sensors: session.declare_subscriber(Leaf::Sensors.of(robot)).await?,
+            gateways: session
+                .liveliness()
+                .declare_subscriber(keys::all_gateways_alive())
+                .history(true)
+                .await?,
+            state: session.declare_queryable(Leaf::State.of(robot)).await?,
+            config: session.declare_queryable(Leaf::Config.of(robot)).await?,
+            reset: session.declare_queryable(Leaf::Reset.of(robot)).await?,
+        })
+    }
+
+    /// Forwards inputs to the loop and answers queries, until the session
+    /// closes.
+    pub async fn serve(
+        self,
+        robot: String,
+        loop_tx: std_mpsc::Sender<LoopInput>,
+        shared: Arc<Mutex<Shared>>,
+    ) {
+        let forward = |input: Result<LoopInput, msg::DecodeError>, what: &str| match input {
+            Ok(i) => {
+                let _ = loop_tx.send(i);
+            }
+            Err(e) => tracing::warn!("{what} ignored: {e}"),
+        };
+        loop {
+            tokio::select! {
+                Ok(s) = self.goal.recv_async() => forward(
+                    msg::decode::<msg::Goal>(&s.payload().to_bytes()).map(LoopInput::Goal),
+                    "goal",
+                ),
+                Ok(s) = self.touch.recv_async() => forward(
+                    msg::decode::<msg::TouchRequest>(&s.payload().to_bytes()).map(|t| LoopInput::Touch(t.touch)),
+                    "virtual touch",
+                ),
+                Ok(s) = self.sensors.recv_async() => forward(
+                    msg::decode::<msg::SensorSample>(&s.payload().to_bytes()).map(|t| LoopInput::Sensors(t.readings)),
+                    "sensor sample",
+                ),
+                Ok(s) = self.gateways.recv_async() => {
+                    if let Some(id) = keys::gateway_of(s.key_expr().as_str()) {
+                        let alive = s.kind() == SampleKind::Put;
+                        tracing::info!(gateway = id, alive, "gateway presence");
+                        let _ = loop_tx.send(LoopInput::Gateway { id: id.to_owned(), alive });
+                    }
+                }
+                Ok(q) = self.state.recv_async() => {
+                    let state = shared.lock().map(|s| s.state.clone()).ok();
+                    if let Some(state) = state {
+                        reply(&q, msg::encode(&state)).await;
+                    }
+                }
+                Ok(q) = self.config.recv_async() => {
+                    match q.payload() {
+                        None => {
+                            let config = shared.lock().map(|s| s.config.sensing()).ok();
+                            if let Some(config) = config {
+                                let doc = NodeConfigDoc {
+                                    header: msg::Header::new(&robot, 0, wall_clock_s()),
+                                    config,
+                                };
+                                reply(&q, msg::encode(&doc)).await;
+                            }
+                        }
+                        Some(p) => {
+                            let r = configure(&p.to_bytes(), &loop_tx).await;
+                            reply(&q, msg::encode(&r)).await;
+                        }
+                    }
+                }
+                Ok(q) = self.reset.recv_async() => {
+                    let r = match q.payload() {
+                        None => Reply::refused("a reset needs a ResetRequest payload"),
+                        Some(p) => reset(&p.to_bytes(), &loop_tx).await,
+                    };
+                    reply(&q, msg::encode(&r)).await;
+                }
+                else => break,
+            }
+        }
+    }
+}
+
+async fn reply(q: &Query, bytes: Result<Vec<u8>, msg::EncodeError>) {
+    match bytes {
+        Ok(b) => {
+            if let Err(e) = q
+                .reply(q.key_expr().clone(), b)
+                .encoding(Encoding::APPLICATION_JSON)
+                .await
+            {
+                tracing::warn!("answering a query on {}: {e}", q.key_expr());
+            }
+        }
+        Err(e) => tracing::error!("{e}"),
+    }
+}
+
+/// When a request expires on this node's clock, checked: a timeout outside
+/// (0, 60] s is refused.
+fn expiry(deadline: Option<Deadline>) -> Result<Option<f64>, Reply> {
+    let Some(d) = deadline else {
+        return Ok(None);
+    };
+    if !(d.timeout_s > 0.0 && d.timeout_s <= Deadline::MAX_TIMEOUT_S && d.sent_s.is_finite()) {
+        return Err(Reply::refused(format!(
+            "deadline.timeout_s must be in (0, {}] s and deadline.sent_s finite",
+            Deadline::MAX_TIMEOUT_S
+        )));
+    }
+    Ok(Some(d.expires_s(wall_clock_s())))
+}
+
+/// Asks the loop and waits for its answer.
+async fn ask(
+    loop_tx: &std_mpsc::Sender<LoopInput>,
+    make: impl FnOnce(oneshot::Sender<Reply>) -> LoopInput,
+) -> Reply {
+    let (tx, rx) = oneshot::channel();
+    if loop_tx.send(make(tx)).is_err() {
+        return Reply::refused("the sensing loop has stopped");
+    }
+    match tokio::time::timeout(LOOP_ANSWER, rx).await {
+        Ok(Ok(r)) => r,
+        _ => Reply::refused("the sensing loop did not answer"),
+    }
+}
+
+/// A reset request, decoded and handed to the loop.
+async fn reset(bytes: &[u8], loop_tx: &std_mpsc::Sender<LoopInput>) -> Reply {
+    let request = match msg::decode::<msg::ResetRequest>(bytes) {
+        Ok(r) => r,
+        Err(e) => return Reply::refused(e.to_string()),
+    };
+    let expires_s = match expiry(request.deadline) {
+        Ok(e) => e,
+        Err(refused) => return refused,
+    };
+    ask(loop_tx, |reply| LoopInput::Reset {
+        request,
+        expires_s,
+        reply,
+    })
+    .await
+}
+
+/// A configuration update, decoded and handed to the loop.
+async fn configure(bytes: &[u8], loop_tx: &std_mpsc::Sender<LoopInput>) -> Reply {
+    let update = match msg::decode::<msg::ConfigUpdate>(bytes) {
+        Ok(u) => u,
+        Err(e) => return Reply::refused(e.to_string()),
+    };
+    let expires_s = match expiry(update.deadline) {
+        Ok(e) => e,
+        Err(refused) => return refused,
+    };
+    let by = update.by;
+    let r = ask(loop_tx, |reply| LoopInput::Config {
+        sensing: Box::new(update.config),
+        expires_s,
+        reply,
+    })
+    .await;
+    tracing::info!(by = %by, accepted = r.accepted, reason = ?r.reason, "configuration update");
+    r
+}

@@ -1,0 +1,73 @@
+//! The node's publishing tasks: safety events (emergencies, commands, goal
+//! status) as they come, telemetry (contacts, wrenches, states) in the
+//! loop's batches. Each event is encoded once, on its key's publisher.
+
+use crate::control::Event;
+use haptic_proto::keys::Leaf;
+use haptic_proto::msg::{self, EmergencyState, GoalState};
+use std::collections::HashMap;
+use std::sync::Arc;
+use tokio::sync::mpsc;
+use zenoh::pubsub::Publisher;
+
+/// The node's publishers, by key leaf.
+#[derive(Debug, Default)]
+pub struct Publishers(HashMap<Leaf, Publisher<'static>>);
+
+impl Publishers {
+    pub fn insert(&mut self, leaf: Leaf, p: Publisher<'static>) {
+        self.0.insert(leaf, p);
+    }
+
+    /// Encodes and publishes one event on its key.
+    async fn publish(&self, e: &Event) -> Result<(), String> {
+        let (leaf, bytes) = match e {
+            Event::Emergency(m) => (Leaf::Emergency, msg::encode(m)),
+            Event::Command(m) => (Leaf::Command, msg::encode(m)),
+            Event::GoalStatus(m) => (Leaf::GoalStatus, msg::encode(m)),
+            Event::Contact(m) => (Leaf::Contact, msg::encode(m)),
+            Event::State(m) => (Leaf::State, msg::encode(m)),
+            Event::Wrench(m) => (Leaf::Wrench, msg::encode(m)),
+        };
+        let bytes = bytes.map_err(|e| e.to_string())?;
+        let p = self
+            .0
+            .get(&leaf)
+            .ok_or_else(|| format!("no publisher for {}", leaf.as_str()))?;
+        p.put(bytes).await.map_err(|e| e.to_string())
+    }
+}
+
+/// Publishes the safety events, never dropping one.
+pub async fn safety(pubs: Arc<Publishers>, mut rx: mpsc::UnboundedReceiver<Event>) {
+    while let Some(e) = rx.recv().await {
+        // Logged after the fact: the arm was halted in the tick that
+        // detected it, before this event was even queued.
+        match &e {
+            Event::Emergency(m) if m.state == EmergencyState::Raised => tracing::warn!(
+                cause = ?m.cause,
+                stamp_s = m.header.stamp_s,
+                "emergency stop: arm halted"
+            ),
+            Event::Emergency(m) => tracing::info!(by = ?m.reset_by, "emergency cleared"),
+            Event::GoalStatus(g) if g.state != GoalState::Active => {
+                tracing::info!(goal = %g.goal_id, state = ?g.state, reason = ?g.reason, "goal finished")
+            }
+            _ => {}
+        }
+        if let Err(err) = pubs.publish(&e).await {
+            tracing::warn!("publishing: {err}");
+        }
+    }
+}
+
+/// Publishes the telemetry batches.
+pub async fn telemetry(pubs: Arc<Publishers>, mut rx: mpsc::Receiver<Vec<Event>>) {
+    while let Some(batch) = rx.recv().await {
+        for e in batch {
+            if let Err(err) = pubs.publish(&e).await {
+                tracing::debug!("telemetry: {err}");
+            }
+        }
+    }
+}

@@ -1,0 +1,165 @@
+//! The gateway's HTTP API bodies: what a workstation sends and receives at
+//! `/api/v1/...`, with their schemas (the gateway's OpenAPI document is
+//! generated from these types and the handlers). Errors are [`Problem`]
+//! documents (`application/problem+json`, RFC 9457).
+//!
+//! Strings and numbers have documented ranges, checked where they enter
+//! ([`GoalRequest::check`], ...): a request outside them is answered 422
+//! with the field named.
+
+use crate::msg::{ContactEvent, Pose, Reply, RobotState};
+use crate::schema::{Problem as FieldProblem, Value, chars, check_doc};
+use crate::touch::VirtualTouch;
+use crate::{Command, events::StoredEvent};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use utoipa::ToSchema;
+
+/// An RFC 9457 problem document: every error of the API.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Problem {
+    /// Always `about:blank`: `title` and `status` say it all.
+    #[serde(rename = "type")]
+    pub kind: String,
+    pub title: String,
+    /// The HTTP status code.
+    pub status: u16,
+    /// What was wrong, in words.
+    pub detail: String,
+    /// For an invalid request or configuration: the dotted path of the
+    /// field (an extension member).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field: Option<String>,
+}
+
+/// `{"status": "ok"}` and the like.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Status {
+    pub status: String,
+}
+
+/// Who asks for something, kept in the history.
+const BY: crate::schema::Limit = chars(1, 64);
+/// A name of the workspace (territory, level).
+const NAME: crate::schema::Limit = chars(1, 64);
+
+crate::section! {
+    /// A goal request: a territory and one of its levels.
+    pub struct GoalRequest {
+        /// The territory's name (1 to 64 characters).
+        pub territory: String = String::new(); NAME,
+        /// One of its levels (1 to 64 characters).
+        pub level: String = String::new(); NAME,
+        /// Who asks (1 to 64 characters), kept in the history.
+        pub by: String = String::new(); BY,
+    }
+}
+
+/// A goal was sent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct GoalAccepted {
+    /// Its id, in the history's goal events.
+    pub goal_id: String,
+}
+
+crate::section! {
+    /// Who resets a latched emergency stop, and why (kept in the history).
+    pub struct ResetBody {
+        /// Who (1 to 64 characters).
+        pub by: String = String::new(); BY,
+        /// Why (1 to 500 characters).
+        pub reason: String = String::new(); chars(1, 500),
+    }
+}
+
+/// A virtual touch for a simulated robot (kinds: press, slap, stroke,
+/// overload).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TouchBody {
+    pub touch: VirtualTouch,
+}
+
+/// Checks a request body against its documented ranges; the problems name
+/// each bad field.
+pub fn check<T: Value>(body: &T) -> Result<(), Vec<FieldProblem>> {
+    let mut problems = Vec::new();
+    check_doc(body, "", &mut problems);
+    if problems.is_empty() {
+        Ok(())
+    } else {
+        Err(problems)
+    }
+}
+
+/// A goal the gateway sent and has not seen end.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct PendingGoal {
+    pub goal_id: String,
+    pub territory: String,
+    pub level: String,
+    /// Who asked: a gesture on the robot, or a workstation user.
+    pub requested_by: String,
+    /// When it was sent, Unix seconds.
+    pub since_s: f64,
+}
+
+/// One robot, as the gateway knows it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct RobotView {
+    pub id: String,
+    /// Its node's liveliness is present.
+    pub online: bool,
+    /// When presence last changed, Unix seconds.
+    pub presence_since_s: f64,
+    /// Its last state, as its node published it.
+    pub state: Option<RobotState>,
+    /// The territory and level it is at (or nearest to).
+    pub territory: Option<String>,
+    pub level: Option<String>,
+    pub goal: Option<PendingGoal>,
+    pub last_command: Option<Command>,
+    /// The last command's stamp, Unix seconds (the node's clock).
+    pub last_command_s: Option<f64>,
+    /// The last contact event (start, decimated update or end).
+    pub last_contact: Option<ContactEvent>,
+}
+
+impl RobotView {
+    /// Where the robot is, if its state is known.
+    pub fn pose(&self) -> Option<Pose> {
+        self.state.as_ref().map(|s| s.pose)
+    }
+}
+
+/// `GET /api/v1/robots`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct RobotList {
+    pub robots: Vec<RobotView>,
+}
+
+/// `GET /api/v1/events`: a page of the history, oldest first.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct EventPage {
+    pub events: Vec<StoredEvent>,
+    /// Pass it as `after_id` for the next page; `null` when this page is
+    /// the last.
+    pub next_after_id: Option<i64>,
+}
+
+/// The answer to a configuration write.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ConfigWritten {
+    /// The new version (its ETag is `"<version>"`).
+    pub version: u64,
+    pub etag: String,
+    /// Each online robot's answer to the push.
+    pub acknowledged: BTreeMap<String, Reply>,
+}
+
+/// `GET /readyz`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Readiness {
+    /// `ready`.
+    pub status: String,
+}
