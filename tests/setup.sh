@@ -1,21 +1,34 @@
 #!/usr/bin/env bash
-# What the integration tests need besides Rust, installed when missing
-# (idempotent, quick when everything is there):
-# - Debian's chromium and chromium-driver, for the dashboard's browser test;
-# - target/pyenv, a Python with the official Zenoh client (`eclipse-zenoh`
-#   from PyPI), for the interop tests.
+# What the tests need besides Rust, installed when missing (idempotent,
+# quick when everything is there):
+# - cargo-nextest, the test runner of the README's test command (from
+#   crates.io, built from source: about 4 minutes on 2 cores, once);
+# - Debian's chromium and chromium-driver, for the dashboard's browser test
+#   (with sudo only when not root);
+# - target/pyenv, a Python with the official Zenoh client (`eclipse-zenoh`)
+#   and schemathesis, from PyPI (tests/python/requirements.txt), for the
+#   interoperability and API-conformance tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+if ! cargo nextest --version >/dev/null 2>&1; then
+  echo "installing cargo-nextest" >&2
+  cargo install cargo-nextest --locked
+fi
 if [ ! -x /usr/bin/chromedriver ] || [ ! -x /usr/bin/chromium ]; then
   sudo=""
-  [ "$(id -u)" -eq 0 ] || sudo=sudo
+  if [ "$(id -u)" -ne 0 ]; then
+    command -v sudo >/dev/null || { echo "installing chromium needs root or sudo" >&2; exit 1; }
+    sudo=sudo
+  fi
   export DEBIAN_FRONTEND=noninteractive
   $sudo apt-get update -q
   $sudo apt-get install -y -q --no-install-recommends chromium chromium-driver
 fi
 command -v python3 >/dev/null || { echo "python3 is needed for the interop tests" >&2; exit 1; }
 env=target/pyenv
-if ! "$env/bin/python" -c 'import zenoh' 2>/dev/null; then
+# Installed once per version of the requirements (a copy is kept beside).
+if ! cmp -s tests/python/requirements.txt "$env/requirements.txt"; then
   python3 -m venv "$env"
   "$env/bin/pip" install --quiet --disable-pip-version-check -r tests/python/requirements.txt
+  cp tests/python/requirements.txt "$env/requirements.txt"
 fi

@@ -14,6 +14,11 @@ haptic_proto::section! {
         /// Cruise speed of the goals sent to robots, m/s.
         pub goal_speed_mps: f64 = 0.2; above(0.0, 0.25)
             .because("0.25 m/s is the hand-guiding limit of ISO 10218-1"),
+        /// How long a request to a robot (a reset, a configuration push)
+        /// waits for its answer, s. The request expires on the robot half a
+        /// second earlier, so that one answered "no answer" is never applied
+        /// later.
+        pub robot_answer_s: f64 = 3.0; range(0.6, 30.0),
         pub http: HttpConfig = HttpConfig::default(); any(),
         pub history: HistoryConfig = HistoryConfig::default(); any(),
         /// Where the shared configuration (workspace and node settings) is

@@ -150,6 +150,14 @@ impl Outbound {
                 Ok(reply) => match reply.result() {
                     Ok(sample) => msg::decode::<Reply>(&sample.payload().to_bytes())
                         .map_err(|e| failed(format!("its answer: {e}"))),
+                    // Zenoh answers a query that timed out on its way with
+                    // an error reply saying so.
+                    Err(e) if e.payload().try_to_string().is_ok_and(|t| t == "Timeout") => {
+                        Err(AskError::Timeout {
+                            robot: robot.to_owned(),
+                            waited: wait,
+                        })
+                    }
                     Err(e) => Err(failed(format!(
                         "it answered an error: {}",
                         e.payload().try_to_string().unwrap_or_default()

@@ -187,7 +187,8 @@ impl RobotBook {
                         level: None,
                         by: None,
                         reason: Some("the robot went offline".into()),
-                        node: None,
+                        seq: None,
+                        stamp_s: None,
                     }),
                 ));
             }
@@ -333,7 +334,8 @@ impl RobotBook {
                     level: Some(level),
                     by: Some(by.to_owned()),
                     reason: None,
-                    node: None,
+                    seq: None,
+                    stamp_s: None,
                 }),
             ),
         ]
@@ -359,7 +361,8 @@ impl RobotBook {
                 level: None,
                 by: None,
                 reason: st.reason.clone(),
-                node: Some(stamp(&st.header)),
+                seq: Some(st.header.seq),
+                stamp_s: Some(st.header.stamp_s),
             }),
         )]
     }

@@ -168,6 +168,7 @@ pub async fn run(
         token: token.map(Into::into),
         live: live.clone(),
         sse: sse.clone(),
+        robot_answer: Duration::from_secs_f64(opts.config.robot_answer_s),
     };
     let router = crate::http::app(
         state.clone(),

@@ -137,12 +137,18 @@ impl ConfigStore {
         format!("\"{}\"", self.version)
     }
 
-    /// Replaces the configuration: validated, written to a temporary file,
-    /// synced, then renamed over the old one (a crash leaves the old file
-    /// or the new one, never a torn one). On any error the old one stays,
-    /// in memory and on disk.
+    /// Replaces the configuration: validated, then [`ConfigStore::commit`]ted.
     pub fn replace(&mut self, new: SharedConfig) -> Result<Workspace, StoreError> {
         let workspace = validate(&new)?;
+        self.commit(new)?;
+        Ok(workspace)
+    }
+
+    /// Stores a configuration already [`validate`]d: written to a temporary
+    /// file, synced, then renamed over the old one (a crash leaves the old
+    /// file or the new one, never a torn one). On any error the old one
+    /// stays, in memory and on disk.
+    pub fn commit(&mut self, new: SharedConfig) -> Result<(), StoreError> {
         let stored = Stored {
             version: self.version + 1,
             config: new,
@@ -171,7 +177,7 @@ impl ConfigStore {
         }
         self.version = stored.version;
         self.config = stored.config;
-        Ok(workspace)
+        Ok(())
     }
 }
 

@@ -44,6 +44,7 @@ const BY: crate::schema::Limit = chars(1, 64);
 const NAME: crate::schema::Limit = chars(1, 64);
 
 crate::section! {
+    required;
     /// A goal request: a territory and one of its levels.
     pub struct GoalRequest {
         /// The territory's name (1 to 64 characters).
@@ -63,6 +64,7 @@ pub struct GoalAccepted {
 }
 
 crate::section! {
+    required;
     /// Who resets a latched emergency stop, and why (kept in the history).
     pub struct ResetBody {
         /// Who (1 to 64 characters).
@@ -73,7 +75,7 @@ crate::section! {
 }
 
 /// A virtual touch for a simulated robot (kinds: press, slap, stroke,
-/// overload).
+/// overload), every field within its documented range.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TouchBody {
@@ -83,8 +85,13 @@ pub struct TouchBody {
 /// Checks a request body against its documented ranges; the problems name
 /// each bad field.
 pub fn check<T: Value>(body: &T) -> Result<(), Vec<FieldProblem>> {
+    check_at(body, "")
+}
+
+/// The same for a part of a body, named by `path`.
+pub fn check_at<T: Value>(part: &T, path: &str) -> Result<(), Vec<FieldProblem>> {
     let mut problems = Vec::new();
-    check_doc(body, "", &mut problems);
+    check_doc(part, path, &mut problems);
     if problems.is_empty() {
         Ok(())
     } else {

@@ -429,7 +429,8 @@ mod tests {
         fn walk(path: &str, s: &Json, out: &mut Vec<String>) {
             if s["type"] == "number" || s["type"] == "integer" {
                 let lo = s.get("minimum").or(s.get("exclusiveMinimum"));
-                if lo.is_none() || s.get("maximum").is_none() {
+                let hi = s.get("maximum").or(s.get("exclusiveMaximum"));
+                if lo.is_none() || hi.is_none() {
                     out.push(path.to_owned());
                 }
             }

@@ -236,9 +236,12 @@ pub struct GoalRecord {
     /// Why it ended, when the node or the gateway said.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
-    /// For the node's reports: their place in its stream.
-    #[serde(default, skip_serializing_if = "Option::is_none", flatten)]
-    pub node: Option<NodeStamp>,
+    /// For the node's reports: their place in its stream (see
+    /// [`NodeStamp`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seq: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stamp_s: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -284,10 +287,8 @@ mod tests {
                 level: None,
                 by: None,
                 reason: None,
-                node: Some(NodeStamp {
-                    seq: 3,
-                    stamp_s: 1.4,
-                }),
+                seq: Some(3),
+                stamp_s: Some(1.4),
             }),
         };
         let v = serde_json::to_value(&e).unwrap();

@@ -312,6 +312,11 @@ impl<const N: usize> Value for [f64; N] {
             "maxItems": N,
         });
         if limit.nonzero {
+            // Not every component within 1e-9 of zero: the check above.
+            s["not"] = json!({
+                "type": "array",
+                "items": { "type": "number", "exclusiveMinimum": -1e-9, "exclusiveMaximum": 1e-9 },
+            });
             s["description"] = json!("a direction: not the zero vector");
         }
         s
@@ -374,7 +379,11 @@ pub fn object_schema(
         if !doc.is_empty() {
             schema["description"] = json!(doc);
         }
-        schema["default"] = default;
+        // Objects have their defaults on their own fields; null is no
+        // default (a required field).
+        if !default.is_null() && !default.is_object() {
+            schema["default"] = default;
+        }
         properties.insert(field.to_owned(), schema);
     }
     json!({
@@ -411,8 +420,30 @@ pub fn doc_text(lines: &[&str]) -> String {
 /// every key optional with the declared default, unknown keys refused), its
 /// `Default`, and its [`Value`] implementation (the range check of every
 /// field, recursively, and the JSON Schema).
+///
+/// With `required;` before the struct, every key must be given (a request
+/// body, say): the schema lists them all as required, and the default is
+/// only a starting point for code.
 #[macro_export]
 macro_rules! section {
+    (
+        required;
+        $(#[doc = $sdoc:literal])*
+        $vis:vis struct $name:ident {
+            $(
+                $(#[doc = $doc:literal])*
+                $fvis:vis $field:ident : $ty:ty = $default:expr ; $limit:expr
+            ),* $(,)?
+        }
+    ) => {
+        $(#[doc = $sdoc])*
+        #[derive(Debug, Clone, PartialEq, ::serde::Serialize, ::serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        $vis struct $name {
+            $( $(#[doc = $doc])* $fvis $field: $ty, )*
+        }
+        $crate::section!(@impl true, [$($sdoc),*], $name, { $( [$($doc),*] $field : $ty = $default ; $limit ),* });
+    };
     (
         $(#[doc = $sdoc:literal])*
         $vis:vis struct $name:ident {
@@ -428,7 +459,9 @@ macro_rules! section {
         $vis struct $name {
             $( $(#[doc = $doc])* $fvis $field: $ty, )*
         }
-
+        $crate::section!(@impl false, [$($sdoc),*], $name, { $( [$($doc),*] $field : $ty = $default ; $limit ),* });
+    };
+    (@impl $required:expr, [$($sdoc:literal),*], $name:ident, { $( [$($doc:literal),*] $field:ident : $ty:ty = $default:expr ; $limit:expr ),* }) => {
         impl ::core::default::Default for $name {
             fn default() -> Self {
                 $name { $( $field: $default, )* }
@@ -454,7 +487,7 @@ macro_rules! section {
 
             fn schema(_limit: &$crate::schema::Limit) -> ::serde_json::Value {
                 let default = <$name as ::core::default::Default>::default();
-                $crate::schema::object_schema(
+                let mut s = $crate::schema::object_schema(
                     stringify!($name),
                     &$crate::schema::doc_text(&[$($sdoc),*]),
                     vec![$(
@@ -462,11 +495,19 @@ macro_rules! section {
                             stringify!($field),
                             $crate::schema::doc_text(&[$($doc),*]),
                             <$ty as $crate::schema::Value>::schema(&$limit),
-                            ::serde_json::to_value(&default.$field)
-                                .unwrap_or(::serde_json::Value::Null),
+                            if $required {
+                                ::serde_json::Value::Null
+                            } else {
+                                ::serde_json::to_value(&default.$field)
+                                    .unwrap_or(::serde_json::Value::Null)
+                            },
                         ),
                     )*],
-                )
+                );
+                if $required {
+                    s["required"] = ::serde_json::json!([$(stringify!($field)),*]);
+                }
+                s
             }
         }
 

@@ -8,7 +8,8 @@
 //! (1-sigma per channel). The per-sample 1-sigma must cover the true
 //! coordinate about 68 % of the time.
 
-use crate::support::{default_setup, simulate_and_run};
+use crate::support::default_setup;
+use crate::support::scoring::simulate_and_run;
 use haptic_core::math::Vec3;
 use haptic_core::sim::SensorErrors;
 use haptic_core::sim::scenario::{EpisodeSpec, Scenario, VirtualTouch};

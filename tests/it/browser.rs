@@ -5,8 +5,8 @@
 //! streaming at realistic rates, with the page's frame and delay figures
 //! printed (never asserted). Screenshots go to `target/artifacts/`.
 
-use crate::gateway::{Gateway, TOKEN};
-use crate::node::Harness;
+use crate::support::gateway::{Gateway, TOKEN};
+use crate::support::node::Harness;
 use haptic_proto::keys;
 use haptic_proto::msg::{self, ContactEvent, Header, LoopStats, MotionState, Pose, RobotState};
 use serde_json::{Value, json};
@@ -326,7 +326,7 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     h.tared().await;
 
     let s = driver.session(1400, 900).await;
-    s.goto(&crate::http::url(&gw, "/")).await;
+    s.goto(&crate::support::gateway::url(&gw, "/")).await;
     s.until(
         "the robot in territory 1",
         "document.body.dataset.ready === 'true' && document.querySelector('#place').textContent.includes('territory-1')",
@@ -621,7 +621,8 @@ async fn the_dashboard_keeps_up_with_ten_streaming_robots() {
     let fakes = fake_robots(gw.running.locators.clone(), 10, stop_rx).await;
 
     let s = driver.session(1400, 900).await;
-    s.goto(&crate::http::url(&gw, "/#robot=fake-03")).await;
+    s.goto(&crate::support::gateway::url(&gw, "/#robot=fake-03"))
+        .await;
     s.until(
         "ten robots online",
         "document.querySelectorAll('#robots button.online').length === 10",

@@ -1,7 +1,8 @@
 //! The `haptic-node` binary driven exactly as an outside tool would: files
 //! in, JSON lines and exit codes out.
 
-use crate::support::{Decided, bin, root, score};
+use crate::support::scoring::{Decided, score};
+use crate::support::{bin, root};
 use haptic_core::config::NodeConfig;
 use haptic_core::sim::scenario::Truth;
 use haptic_proto::Command;

@@ -6,7 +6,8 @@
 //! exactly; no false emergency stop; every slap stopped within 3 ms of its
 //! onset; every slow overload stopped before the force reaches 35 N.
 
-use crate::support::{Decided, before_first, default_setup, root, score, simulate_and_run};
+use crate::support::scoring::{Decided, before_first, score, simulate_and_run};
+use crate::support::{default_setup, root};
 use haptic_core::sim::scenario::Scenario;
 use haptic_proto::Command;
 use std::collections::BTreeSet;

@@ -1,84 +1,13 @@
 //! The gateway with a live node on real Zenoh sessions over loopback.
 
-use crate::node::{Harness, next};
-use haptic_gateway::config::GatewayConfig;
-use haptic_gateway::runtime::{GatewayOptions, Running, run};
-use haptic_proto::events::{EventDetail, EventKind, GoalPhase, StoredEvent};
+use crate::support::gateway::{Gateway, event, url};
+use crate::support::node::{Harness, next};
+use crate::support::sse::{SseReader, wait_sse};
+use haptic_proto::events::{EventDetail, EventKind, GoalPhase};
 use haptic_proto::keys;
 use haptic_proto::msg::{GoalState, GoalStatus};
 use haptic_proto::touch::VirtualTouch;
-use haptic_runtime::zenoh::ZenohArgs;
 use std::time::Duration;
-use tokio::sync::{broadcast, oneshot};
-use tokio::time::timeout;
-
-const WAIT: Duration = Duration::from_secs(10);
-
-pub const TOKEN: &str = "test-token";
-
-pub struct Gateway {
-    pub running: Running,
-    stop: Option<oneshot::Sender<()>>,
-    task: Option<tokio::task::JoinHandle<()>>,
-}
-
-impl Gateway {
-    /// A gateway with its history in `dir`, HTTP on a free loopback port.
-    pub async fn start(dir: &std::path::Path) -> Gateway {
-        let (ready_tx, ready_rx) = oneshot::channel();
-        let (stop_tx, stop_rx) = oneshot::channel::<()>();
-        let mut config = GatewayConfig::default();
-        config.http.listen = "127.0.0.1:0".into();
-        config.history.database = dir.join("history.sqlite").display().to_string();
-        config.config_store = dir.join("config.json").display().to_string();
-        let opts = GatewayOptions {
-            config,
-            zenoh: ZenohArgs::default().to_config("tcp/127.0.0.1:0").unwrap(),
-            token: Some(TOKEN.into()),
-        };
-        let task = tokio::spawn(async move {
-            run(opts, Some(ready_tx), async {
-                let _ = stop_rx.await;
-            })
-            .await
-            .unwrap();
-        });
-        let running = timeout(WAIT, ready_rx).await.unwrap().unwrap();
-        Gateway {
-            running,
-            stop: Some(stop_tx),
-            task: Some(task),
-        }
-    }
-
-    pub async fn stop(mut self) {
-        if let Some(s) = self.stop.take() {
-            let _ = s.send(());
-        }
-        if let Some(t) = self.task.take() {
-            timeout(WAIT, t).await.unwrap().unwrap();
-        }
-    }
-}
-
-/// The next history event `pick` accepts.
-pub async fn event(
-    rx: &mut broadcast::Receiver<StoredEvent>,
-    pick: impl Fn(&StoredEvent) -> bool,
-) -> StoredEvent {
-    timeout(WAIT, async {
-        loop {
-            let e = rx.recv().await.unwrap();
-            eprintln!("EV {} {:?}", e.robot, e.event);
-            if pick(&e) {
-                return e;
-            }
-        }
-    })
-    .await
-    .expect("the awaited gateway event did not come")
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
     let dir = tempfile::tempdir().unwrap();
@@ -93,8 +22,8 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
     h.tared().await;
     // A workstation watching the HTTP event stream.
     let http = reqwest::Client::new();
-    let mut sse = crate::http::tokio_stream_lite::SseReader::new(
-        http.get(crate::http::url(&gw, "/api/v1/events/stream"))
+    let mut sse = SseReader::new(
+        http.get(url(&gw, "/api/v1/events/stream"))
             .send()
             .await
             .unwrap(),
@@ -159,12 +88,12 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
         Some("territory-2")
     );
     // The workstation's stream and REST show it too.
-    crate::http::wait_sse(&mut sse, |kind, d| {
+    wait_sse(&mut sse, |kind, d| {
         kind == "place" && d["detail"]["territory"] == "territory-2"
     })
     .await;
     let robot: serde_json::Value = http
-        .get(crate::http::url(&gw, "/api/v1/robots/arm-a"))
+        .get(url(&gw, "/api/v1/robots/arm-a"))
         .send()
         .await
         .unwrap()
@@ -224,10 +153,7 @@ async fn a_killed_node_process_is_offline_within_a_second_and_recorded() {
     assert!(took < Duration::from_secs(1), "offline after {took:?}");
     // The history has both presence changes.
     let page: serde_json::Value = reqwest::Client::new()
-        .get(crate::http::url(
-            &gw,
-            "/api/v1/events?robot=doomed&kind=presence",
-        ))
+        .get(url(&gw, "/api/v1/events?robot=doomed&kind=presence"))
         .send()
         .await
         .unwrap()

@@ -5,6 +5,14 @@
 //! - `roundtrip`: random contacts to sensor loads and back.
 //! - `cli`: the `haptic-node` binary, exactly as an outside tool drives it.
 //! - `browser`: the dashboard in headless chromium over WebDriver.
+//! - `node`, `gateway`, `http`: the node and the gateway in-process on real
+//!   Zenoh sessions and real HTTP.
+//! - `system`: the deployed topology, processes and all.
+//! - `schemathesis`: the HTTP API against its OpenAPI document, by
+//!   schemathesis.
+//!
+//! What they share is in `support` (the test modules never import each
+//! other).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -15,7 +23,7 @@ mod corpus;
 mod gateway;
 mod http;
 mod node;
-mod procs;
 mod roundtrip;
+mod schemathesis;
 mod support;
 mod system;

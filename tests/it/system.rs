@@ -1,530 +1,18 @@
 //! The whole system as it is deployed, on loopback: a Zenoh router opened
 //! from `config/zenoh/router.json5`, robot nodes and the gateway as child
-//! processes of the built binaries (clients of the router, from
-//! `config/zenoh/client.json5`), and two workstations — a
-//! Zenoh client subscribed to the robots' events and an HTTP client on the
-//! gateway's event stream — each in its own session.
-//!
-//! Every wait is bounded and waits on something the system says (a line a
-//! process prints, liveliness, an event, a reply), never on a sleep.
+//! processes of the built binaries, a Zenoh and an HTTP workstation (see
+//! `support::system`). Every wait is bounded and waits on something the
+//! system says, never on a sleep.
 
-use crate::http::tokio_stream_lite::SseReader;
-use crate::procs::Proc;
+use crate::support::procs::Proc;
 use crate::support::root;
+use crate::support::system::*;
 use haptic_proto::keys;
-use haptic_proto::msg::{self, RobotState};
+use haptic_proto::msg::RobotState;
 use reqwest::{Client, StatusCode};
 use serde_json::{Value, json};
-use std::path::Path;
 use std::time::{Duration, Instant};
-use tokio::sync::watch;
 use tokio::time::timeout;
-use zenoh::Session;
-
-const WAIT: Duration = Duration::from_secs(15);
-const TOKEN: &str = "system-token";
-
-/// A Zenoh router session opened from the shipped configuration, listening
-/// on a loopback port; it can be closed and reopened on the same port.
-pub struct Router {
-    session: Option<Session>,
-    pub endpoint: String,
-}
-
-impl Router {
-    pub async fn start() -> Router {
-        Router::open("tcp/127.0.0.1:0").await
-    }
-
-    async fn open(listen: &str) -> Router {
-        let mut c = zenoh::Config::from_file(root().join("config/zenoh/router.json5")).unwrap();
-        c.insert_json5("listen/endpoints", &json!([listen]).to_string())
-            .unwrap();
-        let session = zenoh::open(c).await.unwrap();
-        let endpoint = session.info().locators().await[0].to_string();
-        Router {
-            session: Some(session),
-            endpoint,
-        }
-    }
-
-    pub async fn stop(&mut self) {
-        if let Some(s) = self.session.take() {
-            s.close().await.unwrap();
-        }
-    }
-
-    /// Opens the router again on the same port.
-    pub async fn restart(&mut self) {
-        self.stop().await;
-        let r = Router::open(&self.endpoint.clone()).await;
-        self.session = r.session;
-    }
-}
-
-fn config_file(name: &str) -> String {
-    root().join("config/zenoh").join(name).display().to_string()
-}
-
-/// A robot node process, a client of the router.
-pub fn node(robot: &str, router: &str, extra: &[&str]) -> Proc {
-    let mut args: Vec<String> = [
-        "run",
-        "--robot-id",
-        robot,
-        "--zenoh-config",
-        &config_file("client.json5"),
-        "--connect",
-        router,
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    args.extend(extra.iter().map(|s| s.to_string()));
-    Proc::spawn(robot, "haptic-node", &args)
-}
-
-/// `http://127.0.0.1:<port>` from the `HTTP API` line that `haptic-gateway`
-/// and `haptic-demo` print once they are ready.
-async fn http_base(proc: &mut Proc) -> String {
-    let line = proc.wait_line(WAIT, |l| l.contains("HTTP API")).await;
-    line.split_whitespace()
-        .find(|w| w.starts_with("http://"))
-        .unwrap()
-        .trim_end_matches("/api/v1/robots")
-        .to_owned()
-}
-
-/// A gateway process, a client of the router, its files in `dir`.
-pub struct GatewayProc {
-    pub proc: Proc,
-    /// `http://127.0.0.1:<port>`
-    pub base: String,
-}
-
-impl GatewayProc {
-    pub async fn start(dir: &Path, router: &str, goal_speed_mps: f64) -> GatewayProc {
-        let toml = format!(
-            "goal_speed_mps = {goal_speed_mps}\nconfig_store = {:?}\n\n[http]\nlisten = \"127.0.0.1:0\"\ntoken = {TOKEN:?}\n\n[history]\ndatabase = {:?}\n",
-            dir.join("config.json").display().to_string(),
-            dir.join("history.sqlite").display().to_string(),
-        );
-        let path = dir.join("gateway.toml");
-        std::fs::write(&path, toml).unwrap();
-        let args: Vec<String> = vec![
-            "--config".into(),
-            path.display().to_string(),
-            "--zenoh-config".into(),
-            config_file("client.json5"),
-            "--connect".into(),
-            router.into(),
-        ];
-        let mut proc = Proc::spawn("gateway", "haptic-gateway", &args);
-        let base = http_base(&mut proc).await;
-        GatewayProc { proc, base }
-    }
-
-    pub fn url(&self, path: &str) -> String {
-        format!("{}{path}", self.base)
-    }
-}
-
-/// One event as a workstation sees it, reduced to what both kinds of
-/// workstation can compare: the robot, the kind, and what happened.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Seen {
-    pub robot: String,
-    pub kind: &'static str,
-    pub what: String,
-    /// The node's sequence number on that key.
-    pub seq: Option<u64>,
-    /// The node's stamp.
-    pub stamp_s: Option<f64>,
-    pub at: Instant,
-}
-
-impl Seen {
-    fn key(&self) -> (String, &'static str, String, Option<u64>) {
-        (self.robot.clone(), self.kind, self.what.clone(), self.seq)
-    }
-}
-
-/// What a workstation has seen so far, to wait on.
-pub struct Log(watch::Sender<Vec<Seen>>);
-
-impl Log {
-    fn new() -> Log {
-        Log(watch::channel(Vec::new()).0)
-    }
-
-    fn push(&self, s: Seen) {
-        self.0.send_modify(|v| v.push(s));
-    }
-
-    /// Waits until an event `pick` accepts has been seen (at any time).
-    pub async fn wait(&self, what: &str, pick: impl Fn(&Seen) -> bool) -> Seen {
-        self.wait_since(0, what, pick).await
-    }
-
-    /// How many events have been seen so far (for [`Log::wait_since`]).
-    pub fn mark(&self) -> usize {
-        self.0.borrow().len()
-    }
-
-    /// Waits for an event `pick` accepts among those after the first `from`.
-    pub async fn wait_since(&self, from: usize, what: &str, pick: impl Fn(&Seen) -> bool) -> Seen {
-        let mut rx = self.0.subscribe();
-        let found = |v: &Vec<Seen>| v.iter().skip(from).any(&pick);
-        let r = timeout(WAIT, rx.wait_for(found)).await;
-        match r {
-            Ok(Ok(v)) => v.iter().skip(from).find(|s| pick(s)).unwrap().clone(),
-            _ => panic!("not seen within {WAIT:?}: {what}; seen: {:#?}", self.all()),
-        }
-    }
-
-    pub fn all(&self) -> Vec<Seen> {
-        self.0.borrow().clone()
-    }
-}
-
-/// A workstation on Zenoh: its own client session, subscribed to every
-/// robot's commands, emergencies and goal statuses with the documented
-/// keys, decoding the JSON payloads.
-pub struct ZenohWs {
-    pub session: Session,
-    pub log: std::sync::Arc<Log>,
-    _sub: zenoh::pubsub::Subscriber<()>,
-}
-
-impl ZenohWs {
-    pub async fn open(router: &str) -> ZenohWs {
-        let args = haptic_runtime::zenoh::ZenohArgs {
-            config_file: Some(config_file("client.json5").into()),
-            connect: vec![router.to_owned()],
-            ..Default::default()
-        };
-        let session = zenoh::open(args.to_config("tcp/127.0.0.1:0").unwrap())
-            .await
-            .unwrap();
-        let log = std::sync::Arc::new(Log::new());
-        let l = log.clone();
-        let sub = session
-            .declare_subscriber("haptic/v1/robot/**")
-            .callback(move |s| {
-                let key = s.key_expr().as_str();
-                let Some(robot) = keys::robot_of(key) else {
-                    return;
-                };
-                let robot = robot.to_owned();
-                let v: Value = match serde_json::from_slice(&s.payload().to_bytes()) {
-                    Ok(v) => v,
-                    Err(_) => return,
-                };
-                let text = |k: &str| v[k].as_str().unwrap_or("?").to_owned();
-                let seen = |kind, what| Seen {
-                    robot: robot.clone(),
-                    kind,
-                    what,
-                    seq: v["seq"].as_u64(),
-                    stamp_s: v["stamp_s"].as_f64(),
-                    at: Instant::now(),
-                };
-                if key.ends_with("/command") {
-                    l.push(seen("command", text("command")));
-                } else if key.ends_with("/emergency") {
-                    l.push(seen("emergency", text("state")));
-                } else if key.ends_with("/goal/status") {
-                    l.push(seen("goal", text("state")));
-                }
-            })
-            .await
-            .unwrap();
-        ZenohWs {
-            session,
-            log,
-            _sub: sub,
-        }
-    }
-
-    /// Waits until `robot`'s liveliness token is seen.
-    pub async fn alive(&self, key: String) {
-        let sub = self
-            .session
-            .liveliness()
-            .declare_subscriber(&key)
-            .history(true)
-            .await
-            .unwrap();
-        loop {
-            let s = timeout(WAIT, sub.recv_async())
-                .await
-                .unwrap_or_else(|_| panic!("{key} not alive within {WAIT:?}"))
-                .unwrap();
-            if s.kind() == zenoh::sample::SampleKind::Put {
-                return;
-            }
-        }
-    }
-
-    /// The robot's state from its queryable.
-    pub async fn state(&self, robot: &str) -> RobotState {
-        let replies = self
-            .session
-            .get(keys::state(robot))
-            .timeout(WAIT)
-            .await
-            .unwrap();
-        let reply = timeout(WAIT, replies.recv_async()).await.unwrap().unwrap();
-        msg::decode(&reply.result().unwrap().payload().to_bytes()).unwrap()
-    }
-
-    /// Waits for a published state of `robot` that `pick` accepts.
-    pub async fn state_until(&self, robot: &str, pick: impl Fn(&RobotState) -> bool) -> RobotState {
-        let sub = self
-            .session
-            .declare_subscriber(keys::state(robot))
-            .await
-            .unwrap();
-        crate::node::next(&sub, |s: &RobotState| pick(s)).await
-    }
-}
-
-/// A workstation on HTTP: the gateway's event stream, read in the
-/// background into a log.
-pub struct SseWs {
-    pub log: std::sync::Arc<Log>,
-    task: tokio::task::JoinHandle<()>,
-}
-
-impl SseWs {
-    pub async fn open(url: &str) -> SseWs {
-        let resp = Client::new().get(url).send().await.unwrap();
-        assert_eq!(resp.status(), StatusCode::OK);
-        let mut sse = SseReader::new(resp);
-        let log = std::sync::Arc::new(Log::new());
-        let l = log.clone();
-        let task = tokio::spawn(async move {
-            while let Some(e) = sse.next().await {
-                let Ok(d) = serde_json::from_str::<Value>(&e.data) else {
-                    continue;
-                };
-                let robot = d["robot"].as_str().unwrap_or("?").to_owned();
-                let detail = &d["detail"];
-                let text = |k: &str| detail[k].as_str().unwrap_or("?").to_owned();
-                let seen = |kind, what| Seen {
-                    robot: robot.clone(),
-                    kind,
-                    what,
-                    seq: detail["seq"].as_u64(),
-                    stamp_s: detail["stamp_s"].as_f64(),
-                    at: Instant::now(),
-                };
-                let s = match e.event.as_deref().unwrap_or("") {
-                    "command" => seen("command", text("command")),
-                    "emergency" => seen("emergency", "raised".into()),
-                    "reset" => seen("emergency", "cleared".into()),
-                    "goal" if detail["state"] != "sent" => seen("goal", text("state")),
-                    "presence" if detail["online"] == true => seen("presence", "online".into()),
-                    "presence" => seen("presence", "offline".into()),
-                    "place" => seen("place", text("territory")),
-                    _ => continue,
-                };
-                l.push(s);
-            }
-        });
-        SseWs { log, task }
-    }
-}
-
-impl Drop for SseWs {
-    fn drop(&mut self) {
-        self.task.abort();
-    }
-}
-
-/// The events both kinds of workstation carry (the gateway adds presence
-/// and place, which a Zenoh workstation learns from liveliness and state),
-/// in the order they happened on the nodes. The arrival order must be that
-/// order too, except among events of one tick: an emergency and its
-/// `emergency_stop` command are published on two keys at two priorities,
-/// and no transport orders those two.
-fn shared_story(log: &Log) -> Vec<(String, &'static str, String, Option<u64>)> {
-    let mut seen: Vec<Seen> = log
-        .all()
-        .into_iter()
-        .filter(|s| matches!(s.kind, "command" | "emergency" | "goal"))
-        .collect();
-    let stamps: Vec<f64> = seen.iter().map(|s| s.stamp_s.unwrap()).collect();
-    assert!(
-        stamps.windows(2).all(|w| w[0] <= w[1]),
-        "arrived out of order: {seen:#?}"
-    );
-    // Same-tick events in a fixed order.
-    seen.sort_by(|a, b| {
-        a.stamp_s
-            .partial_cmp(&b.stamp_s)
-            .unwrap()
-            .then_with(|| a.kind.cmp(b.kind))
-    });
-    seen.iter().map(Seen::key).collect()
-}
-
-async fn post(c: &Client, url: String, body: Value) -> (StatusCode, Value) {
-    let r = c
-        .post(url)
-        .bearer_auth(TOKEN)
-        .json(&body)
-        .timeout(WAIT)
-        .send()
-        .await
-        .unwrap();
-    let status = r.status();
-    (status, r.json().await.unwrap_or(Value::Null))
-}
-
-async fn get(c: &Client, url: String) -> Value {
-    c.get(url)
-        .timeout(WAIT)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap()
-}
-
-fn stroke(from_x: f64, to_x: f64) -> Value {
-    json!({ "touch": { "kind": "stroke", "from_m": [from_x, 0.0, 0.107], "to_m": [to_x, 0.0, 0.107] } })
-}
-
-fn push_left(force_n: f64) -> Value {
-    // On the right side, towards -x, ramped slowly (about 20 N/s: far below
-    // the force-rate threshold).
-    json!({ "touch": { "kind": "press", "point_m": [0.1, 0.0, 0.05], "direction": [-1.0, 0.0, 0.0],
-                       "force_n": force_n, "ramp_s": 0.45, "hold_s": 0.4 } })
-}
-
-fn slap() -> Value {
-    json!({ "touch": { "kind": "slap", "point_m": [0.1, 0.0, 0.05], "peak_n": 10.0 } })
-}
-
-/// Resets an emergency through REST; the node refuses while the shell is
-/// still pressed, so this asks again after each refusal (bounded).
-async fn reset(c: &Client, gw: &GatewayProc, robot: &str) {
-    let deadline = Instant::now() + WAIT;
-    loop {
-        let (status, body) = post(
-            c,
-            gw.url(&format!("/api/v1/robots/{robot}/reset")),
-            json!({ "by": "carol", "reason": "checked" }),
-        )
-        .await;
-        if status == StatusCode::OK {
-            return;
-        }
-        assert_eq!(status, StatusCode::CONFLICT, "{body}");
-        assert!(Instant::now() < deadline, "reset refused: {body}");
-        tokio::task::yield_now().await;
-    }
-}
-
-/// Starts router, gateway and robots; returns once every robot is online
-/// at the gateway and tared.
-struct System {
-    router: Router,
-    gw: GatewayProc,
-    nodes: Vec<Proc>,
-    zws: ZenohWs,
-    sse: SseWs,
-    http: Client,
-}
-
-impl System {
-    async fn start(dir: &Path, robots: &[&str], goal_speed_mps: f64) -> System {
-        let router = Router::start().await;
-        let zws = ZenohWs::open(&router.endpoint).await;
-        let gw = GatewayProc::start(dir, &router.endpoint, goal_speed_mps).await;
-        let sse = SseWs::open(&gw.url("/api/v1/events/stream")).await;
-        let nodes = robots
-            .iter()
-            .map(|r| node(r, &router.endpoint, &[]))
-            .collect();
-        let sys = System {
-            router,
-            gw,
-            nodes,
-            zws,
-            sse,
-            http: Client::new(),
-        };
-        for r in robots {
-            sys.ready(r).await;
-        }
-        sys
-    }
-
-    /// Waits until `robot` is online at the gateway and tared.
-    async fn ready(&self, robot: &str) {
-        self.zws.alive(keys::robot_alive(robot)).await;
-        self.zws.state_until(robot, |s| s.tared).await;
-        self.rest_until(robot, |v| {
-            v["online"] == true && v["state"]["tared"] == true
-        })
-        .await;
-    }
-
-    /// Waits until the gateway's view of `robot` satisfies `pick`: its copy
-    /// of the state is refreshed as the node publishes it, so each miss
-    /// waits for the next publication.
-    async fn rest_until(&self, robot: &str, pick: impl Fn(&Value) -> bool) -> Value {
-        let deadline = Instant::now() + WAIT;
-        loop {
-            let v = self.robot(robot).await;
-            if pick(&v) {
-                return v;
-            }
-            assert!(Instant::now() < deadline, "{robot} at the gateway: {v}");
-            self.zws.state_until(robot, |_| true).await;
-        }
-    }
-
-    async fn touch(&self, robot: &str, body: Value) {
-        let (status, b) = post(
-            &self.http,
-            self.gw.url(&format!("/api/v1/robots/{robot}/touch")),
-            body,
-        )
-        .await;
-        assert_eq!(status, StatusCode::ACCEPTED, "{b}");
-    }
-
-    async fn robot(&self, robot: &str) -> Value {
-        get(&self.http, self.gw.url(&format!("/api/v1/robots/{robot}"))).await
-    }
-
-    /// Both workstations have seen the event.
-    async fn both(&self, what: &str, pick: impl Fn(&Seen) -> bool + Copy) -> (Seen, Seen) {
-        self.both_since((0, 0), what, pick).await
-    }
-
-    /// Where both workstations' logs are now.
-    fn mark(&self) -> (usize, usize) {
-        (self.zws.log.mark(), self.sse.log.mark())
-    }
-
-    /// Both workstations have seen the event since `mark`.
-    async fn both_since(
-        &self,
-        mark: (usize, usize),
-        what: &str,
-        pick: impl Fn(&Seen) -> bool + Copy,
-    ) -> (Seen, Seen) {
-        let z = self.zws.log.wait_since(mark.0, what, pick).await;
-        let h = self.sse.log.wait_since(mark.1, what, pick).await;
-        (z, h)
-    }
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_robots_two_workstations_one_story() {
     let dir = tempfile::tempdir().unwrap();
@@ -1086,4 +574,149 @@ async fn the_demo_runs_its_tour_and_stops_on_ctrl_c() {
     let status = demo.interrupt(WAIT);
     assert!(status.success(), "{status:?}");
     demo.wait_line(WAIT, |l| l == "stopped").await;
+}
+
+/// A robot that does not answer in time: `arm-b`'s node process is
+/// stopped (SIGSTOP: what a robot computer stalled by its OS, swapping or
+/// overheating does). A configuration push to both robots waits for it on
+/// its own: `arm-a`'s reset, asked while the push still waits, is answered
+/// before the push is. A reset of the stalled robot is answered 504, and
+/// when its node runs again the request, past its deadline, is refused:
+/// the emergency stop stays latched, and the late configuration is not
+/// applied either. (The defect this guards against: a reset queued behind a
+/// slow push timed out at the HTTP layer and was sent afterwards, clearing
+/// a stop after the operator was told there was no answer.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_timed_out_reset_is_never_applied_and_a_slow_robot_delays_no_other() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sys = System::start_with(dir.path(), &["arm-a", "arm-b"], "robot_answer_s = 1.0").await;
+    for robot in ["arm-a", "arm-b"] {
+        sys.touch(robot, slap()).await;
+        sys.both(&format!("{robot}'s stop"), |s| {
+            s.robot == robot && s.kind == "emergency" && s.what == "raised"
+        })
+        .await;
+    }
+    // The shells are released before anything is reset.
+    for robot in ["arm-a", "arm-b"] {
+        sys.rest_until(robot, |v| v["state"]["touched"] == false)
+            .await;
+    }
+    let before: Value = get(&sys.http, sys.gw.url("/api/v1/config")).await;
+    assert_eq!(before["node"]["recognition"]["command_force_n"], 0.8);
+
+    // arm-b stalls.
+    sys.nodes[1].signal("STOP");
+    let http = sys.http.clone();
+    let patch_url = sys.gw.url("/api/v1/config");
+    let patch = tokio::spawn(async move {
+        let r = http
+            .patch(patch_url)
+            .bearer_auth(TOKEN)
+            .header("If-Match", "*")
+            .json(&json!({ "node": { "recognition": { "command_force_n": 0.9 } } }))
+            .timeout(WAIT)
+            .send()
+            .await
+            .unwrap();
+        let status = r.status();
+        let body: Value = r.json().await.unwrap();
+        (status, body, Instant::now())
+    });
+    // arm-a has taken the push; the push still waits for arm-b.
+    sys.nodes[0]
+        .wait_line(WAIT, |l| l.contains("configuration update"))
+        .await;
+    let (status, body) = post(
+        &sys.http,
+        sys.gw.url("/api/v1/robots/arm-a/reset"),
+        json!({ "by": "erin", "reason": "checked" }),
+    )
+    .await;
+    let reset_answered = Instant::now();
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let (status, body, patch_answered) = timeout(WAIT, patch).await.unwrap().unwrap();
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert!(
+        reset_answered < patch_answered,
+        "arm-a's reset waited for the push to the stalled arm-b"
+    );
+    assert_eq!(body["acknowledged"]["arm-a"]["accepted"], true, "{body}");
+    assert_eq!(body["acknowledged"]["arm-b"]["accepted"], false, "{body}");
+    assert!(
+        body["acknowledged"]["arm-b"]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("did not answer"),
+        "{body}"
+    );
+    sys.both("arm-a cleared", |s| {
+        s.robot == "arm-a" && s.kind == "emergency" && s.what == "cleared"
+    })
+    .await;
+
+    // The stalled robot's reset: no answer in time.
+    let (status, body) = post(
+        &sys.http,
+        sys.gw.url("/api/v1/robots/arm-b/reset"),
+        json!({ "by": "erin", "reason": "checked" }),
+    )
+    .await;
+    assert_eq!(status, StatusCode::GATEWAY_TIMEOUT, "{body}");
+    assert!(
+        body["detail"]
+            .as_str()
+            .unwrap()
+            .contains("expired unapplied"),
+        "{body}"
+    );
+    // It runs again: both late requests arrive, past their deadlines.
+    sys.nodes[1].signal("CONT");
+    let (mut reset_line, mut config_line) = (None, None);
+    while reset_line.is_none() || config_line.is_none() {
+        let l = sys.nodes[1]
+            .wait_line(WAIT, |l| {
+                l.contains("reset request") || l.contains("configuration update")
+            })
+            .await;
+        if l.contains("reset request") {
+            reset_line = Some(l);
+        } else {
+            config_line = Some(l);
+        }
+    }
+    for l in [reset_line, config_line].into_iter().flatten() {
+        assert!(
+            l.contains("accepted=false") && l.contains("expired"),
+            "applied late: {l}"
+        );
+    }
+    // Its stop is still latched, its configuration the old one, and the
+    // history has no reset of it.
+    let state = sys.zws.state("arm-b").await;
+    assert!(state.emergency.is_some(), "{state:?}");
+    let doc: Value = {
+        let replies = sys
+            .zws
+            .session
+            .get(keys::config("arm-b"))
+            .timeout(WAIT)
+            .await
+            .unwrap();
+        let reply = timeout(WAIT, replies.recv_async()).await.unwrap().unwrap();
+        serde_json::from_slice(&reply.result().unwrap().payload().to_bytes()).unwrap()
+    };
+    assert_eq!(
+        doc["config"]["recognition"]["command_force_n"], 0.8,
+        "{doc}"
+    );
+    let resets = history(&sys, "robot=arm-b&kind=reset").await;
+    assert!(resets.is_empty(), "{resets:?}");
+    // The operator resets it for real now.
+    reset(&sys.http, &sys.gw, "arm-b").await;
+    sys.both("arm-b cleared", |s| {
+        s.robot == "arm-b" && s.kind == "emergency" && s.what == "cleared"
+    })
+    .await;
+    sys.router.stop().await;
 }

@@ -16,10 +16,6 @@ use haptic_proto::api::{self, ConfigWritten};
 use haptic_proto::config::SharedConfig;
 use haptic_proto::events::{ConfigRecord, EventDetail};
 use haptic_runtime::wall_clock_s;
-use std::time::Duration;
-
-/// How long a push waits for the robots' answers (all at once).
-pub const PUSH_WAIT: Duration = Duration::from_secs(3);
 
 #[utoipa::path(
     get,
@@ -128,10 +124,15 @@ async fn apply(
 ) -> Result<Response, ApiError> {
     let (etag, sensing, version) = {
         let mut store = s.store.lock().map_err(ApiError::internal)?;
-        precondition(headers, &store.etag())?;
+        // An invalid document is refused whatever version it was made
+        // from (422); a valid one needs the current version (428, 412).
         let new = make(store.config())?;
-        let workspace = store.replace(new).map_err(|e| match &e {
+        let workspace = crate::store::validate(&new).map_err(|e| match &e {
             StoreError::Invalid(problems) => ApiError::invalid("invalid configuration", problems),
+            e => ApiError::internal(e),
+        })?;
+        precondition(headers, &store.etag())?;
+        store.commit(new).map_err(|e| match &e {
             e if e.is_out_of_space() => ApiError::new(
                 StatusCode::INSUFFICIENT_STORAGE,
                 "disk full",
@@ -161,7 +162,7 @@ async fn apply(
     };
     let acknowledged = s
         .outbound
-        .push_config(robots, &sensing, "http", PUSH_WAIT)
+        .push_config(robots, &sensing, "http", s.robot_answer)
         .await;
     s.history.record(Record {
         robot: String::new(),

@@ -31,6 +31,7 @@ pub mod error;
 mod events;
 pub use events::sse_frame;
 mod health;
+mod openapi;
 mod robots;
 
 use crate::history::History;
@@ -66,6 +67,8 @@ pub struct AppState {
     /// Turns true when the gateway shuts down: live streams end then.
     pub closing: watch::Receiver<bool>,
     pub store: Arc<Mutex<ConfigStore>>,
+    /// How long a request to a robot waits for its answer.
+    pub robot_answer: Duration,
 }
 
 impl AppState {
@@ -108,7 +111,11 @@ impl AppState {
         version = "2",
         description = "Robots, their events and the shared workspace configuration. Errors are RFC 9457 problem documents (application/problem+json)."
     ),
-    components(schemas(haptic_proto::api::Problem, haptic_proto::events::EventDetail)),
+    components(schemas(
+        haptic_proto::api::Problem,
+        haptic_proto::events::EventDetail,
+        haptic_proto::events::EventKind
+    )),
     modifiers(&BearerAuth)
 )]
 struct ApiDoc;
@@ -152,16 +159,16 @@ fn api() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .split_for_parts()
 }
 
-/// The OpenAPI 3.1 document of the API.
-pub fn openapi() -> utoipa::openapi::OpenApi {
-    api().1
+/// The OpenAPI 3.1 document of the API, as served.
+pub fn openapi() -> serde_json::Value {
+    openapi::finish(&api().1)
 }
 
 /// The router, serving the OpenAPI document generated from the same
 /// handlers at `/api/v1/openapi.json`.
 pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router {
     let (router, doc) = api();
-    let doc = Arc::new(doc);
+    let doc = Arc::new(openapi::finish(&doc));
     router
         .route(
             "/api/v1/openapi.json",
@@ -173,9 +180,27 @@ pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router 
         .merge(crate::dashboard::routes())
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "not found", "no such route") })
         .layer(axum::extract::DefaultBodyLimit::max(max_body_bytes))
-        .layer(tower_http::timeout::TimeoutLayer::with_status_code(
-            StatusCode::REQUEST_TIMEOUT,
-            timeout,
-        ))
+        .layer(axum::middleware::from_fn(move |req, next| {
+            time_limit(timeout, req, next)
+        }))
         .with_state(state)
+}
+
+/// Answers 408 (a problem document) when a handler takes longer than
+/// `limit` to answer; a stream, once answered, is not cut.
+async fn time_limit(
+    limit: Duration,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    match tokio::time::timeout(limit, next.run(req)).await {
+        Ok(r) => r,
+        Err(_) => ApiError::new(
+            StatusCode::REQUEST_TIMEOUT,
+            "too slow",
+            format!("the request took longer than {limit:?}"),
+        )
+        .into_response(),
+    }
 }

@@ -11,10 +11,6 @@ use haptic_proto::api::{
 };
 use haptic_proto::msg::Reply;
 use haptic_runtime::wall_clock_s;
-use std::time::Duration;
-
-/// How long a reset waits for the robot's answer.
-pub const RESET_WAIT: Duration = Duration::from_secs(3);
 
 #[utoipa::path(
     get,
@@ -97,7 +93,7 @@ pub async fn goal(
         (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
         (status = 409, description = "refused by the robot: no emergency latched, the shell is still pressed, the sensor still at fault", body = api::Problem, content_type = "application/problem+json"),
         (status = 502, description = "the robot could not be asked, or its answer could not be read", body = api::Problem, content_type = "application/problem+json"),
-        (status = 504, description = "no answer within 3 s: the request expires unapplied", body = api::Problem, content_type = "application/problem+json"),
+        (status = 504, description = "no answer within robot_answer_s (3 s by default): the request expires unapplied", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn reset(
@@ -111,7 +107,7 @@ pub async fn reset(
     s.known(&id)?;
     let reply = s
         .outbound
-        .reset(&id, body.by, body.reason, RESET_WAIT)
+        .reset(&id, body.by, body.reason, s.robot_answer)
         .await
         .map_err(|e| match e {
             crate::outbound::AskError::Timeout { .. } => {
@@ -151,6 +147,7 @@ pub async fn touch(
     ApiJson(body): ApiJson<TouchBody>,
 ) -> Result<StatusCode, ApiError> {
     authorize(s.token(), &headers)?;
+    api::check_at(&body.touch, "touch").map_err(|p| ApiError::invalid("invalid touch", &p))?;
     s.known(&id)?;
     s.outbound
         .touch(&id, body.touch)

@@ -74,7 +74,7 @@ impl Inputs {
                     "goal",
                 ),
                 Ok(s) = self.touch.recv_async() => forward(
-                    msg::decode::<msg::TouchRequest>(&s.payload().to_bytes()).map(|t| LoopInput::Touch(t.touch)),
+                    touch(&s.payload().to_bytes()),
                     "virtual touch",
                 ),
                 Ok(s) = self.sensors.recv_async() => forward(
@@ -123,6 +123,21 @@ impl Inputs {
             }
         }
     }
+}
+
+/// A virtual touch, decoded and checked against its documented ranges.
+fn touch(bytes: &[u8]) -> Result<LoopInput, msg::DecodeError> {
+    let t = msg::decode::<msg::TouchRequest>(bytes)?;
+    haptic_proto::api::check_at(&t.touch, "touch").map_err(|problems| {
+        msg::DecodeError(
+            problems
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join("; "),
+        )
+    })?;
+    Ok(LoopInput::Touch(t.touch))
 }
 
 async fn reply(q: &Query, bytes: Result<Vec<u8>, msg::EncodeError>) {
@@ -180,12 +195,15 @@ async fn reset(bytes: &[u8], loop_tx: &std_mpsc::Sender<LoopInput>) -> Reply {
         Ok(e) => e,
         Err(refused) => return refused,
     };
-    ask(loop_tx, |reply| LoopInput::Reset {
+    let by = request.by.clone();
+    let r = ask(loop_tx, |reply| LoopInput::Reset {
         request,
         expires_s,
         reply,
     })
-    .await
+    .await;
+    tracing::info!(by = %by, accepted = r.accepted, reason = ?r.reason, "reset request");
+    r
 }
 
 /// A configuration update, decoded and handed to the loop.

@@ -1,19 +1,9 @@
-//! Shared helpers: simulate a scenario, run it through the pipeline, score it.
+//! Scoring recognised commands against a scenario's ground truth.
 
-use haptic_core::config::{NodeConfig, NodeSetup};
+use haptic_core::config::NodeSetup;
 use haptic_core::pipeline::{Motion, Output, Pipeline};
 use haptic_core::sim::scenario::{EpisodeTruth, Scenario, Truth};
 use haptic_proto::Command;
-use std::path::PathBuf;
-
-/// The workspace root.
-pub fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-pub fn default_setup() -> NodeSetup {
-    NodeConfig::default().validate().unwrap()
-}
 
 /// A recognised command at a time, as the scorer sees it.
 #[derive(Debug, Clone, PartialEq)]
@@ -85,31 +75,4 @@ pub fn before_first(truth: &Truth, decided: &[Decided]) -> usize {
         .first()
         .map_or(f64::INFINITY, |e| e.t_start - 0.05);
     decided.iter().filter(|d| d.t < first).count()
-}
-
-/// Path of a workspace binary. The test command builds them first
-/// (`cargo build --workspace --bins`, see README.md).
-pub fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    // target/<profile>/deps/it-<hash> -> target/<profile>/<name>
-    let dir = exe.parent().and_then(|d| d.parent()).unwrap();
-    let path = dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
-    assert!(
-        path.exists(),
-        "{} is missing: build the binaries first with `cargo build --workspace --bins` (README.md)",
-        path.display()
-    );
-    path
-}
-
-/// The Python with the official Zenoh client, made by
-/// `tests/setup.sh` (the test command in README.md runs it).
-pub fn python() -> PathBuf {
-    let path = root().join("target/pyenv/bin/python");
-    assert!(
-        path.exists(),
-        "{} is missing: run tests/setup.sh first (README.md's test command does)",
-        path.display()
-    );
-    path
 }

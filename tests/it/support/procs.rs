@@ -17,7 +17,7 @@ impl Proc {
     /// Starts `bin` (a workspace binary) with `args`; `RUST_LOG` defaults to
     /// `info` so the tests can wait on log lines.
     pub fn spawn(name: &str, bin: &str, args: &[String]) -> Proc {
-        Proc::spawn_path(name, &crate::support::bin(bin), args)
+        Proc::spawn_path(name, &super::bin(bin), args)
     }
 
     /// Starts the program at `path`.
@@ -85,6 +85,15 @@ impl Proc {
     pub fn kill9(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+
+    /// Sends a signal by name (`STOP`, `CONT`, ...) with `kill`.
+    pub fn signal(&self, name: &str) {
+        let ok = Command::new("kill")
+            .args([&format!("-{name}"), &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(ok.success(), "kill -{name} {}", self.child.id());
     }
 
     /// SIGINT, as Ctrl-C, and the exit status within `within`.

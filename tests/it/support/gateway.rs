@@ -1,0 +1,82 @@
+//! A gateway in-process, HTTP on a free loopback port, and a wait on its
+//! events.
+
+use haptic_gateway::config::GatewayConfig;
+use haptic_gateway::runtime::{GatewayOptions, Running, run};
+use haptic_proto::events::StoredEvent;
+use haptic_runtime::zenoh::ZenohArgs;
+use std::time::Duration;
+use tokio::sync::{broadcast, oneshot};
+use tokio::time::timeout;
+
+pub const WAIT: Duration = Duration::from_secs(10);
+
+pub const TOKEN: &str = "test-token";
+
+pub struct Gateway {
+    pub running: Running,
+    stop: Option<oneshot::Sender<()>>,
+    task: Option<tokio::task::JoinHandle<()>>,
+}
+
+impl Gateway {
+    /// A gateway with its history in `dir`, HTTP on a free loopback port.
+    pub async fn start(dir: &std::path::Path) -> Gateway {
+        let (ready_tx, ready_rx) = oneshot::channel();
+        let (stop_tx, stop_rx) = oneshot::channel::<()>();
+        let mut config = GatewayConfig::default();
+        config.http.listen = "127.0.0.1:0".into();
+        config.history.database = dir.join("history.sqlite").display().to_string();
+        config.config_store = dir.join("config.json").display().to_string();
+        let opts = GatewayOptions {
+            config,
+            zenoh: ZenohArgs::default().to_config("tcp/127.0.0.1:0").unwrap(),
+            token: Some(TOKEN.into()),
+        };
+        let task = tokio::spawn(async move {
+            run(opts, Some(ready_tx), async {
+                let _ = stop_rx.await;
+            })
+            .await
+            .unwrap();
+        });
+        let running = timeout(WAIT, ready_rx).await.unwrap().unwrap();
+        Gateway {
+            running,
+            stop: Some(stop_tx),
+            task: Some(task),
+        }
+    }
+
+    pub async fn stop(mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.task.take() {
+            timeout(WAIT, t).await.unwrap().unwrap();
+        }
+    }
+}
+
+/// The next history event `pick` accepts.
+pub async fn event(
+    rx: &mut broadcast::Receiver<StoredEvent>,
+    pick: impl Fn(&StoredEvent) -> bool,
+) -> StoredEvent {
+    timeout(WAIT, async {
+        loop {
+            let e = rx.recv().await.unwrap();
+            eprintln!("EV {} {:?}", e.robot, e.event);
+            if pick(&e) {
+                return e;
+            }
+        }
+    })
+    .await
+    .expect("the awaited gateway event did not come")
+}
+
+/// The URL of `path` on the gateway's HTTP API.
+pub fn url(gw: &Gateway, path: &str) -> String {
+    format!("http://{}{path}", gw.running.http_addr)
+}

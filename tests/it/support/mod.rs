@@ -1,0 +1,66 @@
+//! What the test modules share (they never import each other):
+//! - [`scoring`]: simulate a scenario, run it through the pipeline, score it;
+//! - [`procs`]: child processes of the built binaries;
+//! - [`node`]: a node in-process and a workstation session on it;
+//! - [`gateway`]: a gateway in-process, waiting on its events;
+//! - [`sse`]: a Server-Sent-Events reader;
+//! - [`system`]: the deployed topology on loopback: a router, nodes and the
+//!   gateway as processes, a Zenoh and an HTTP workstation.
+
+pub mod gateway;
+pub mod node;
+pub mod procs;
+pub mod scoring;
+pub mod sse;
+pub mod system;
+
+use haptic_core::config::{NodeConfig, NodeSetup};
+use std::path::PathBuf;
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+pub fn default_setup() -> NodeSetup {
+    NodeConfig::default().validate().unwrap()
+}
+
+/// Path of a workspace binary. The test command builds them first
+/// (`cargo build --workspace --bins`, see README.md).
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    // target/<profile>/deps/it-<hash> -> target/<profile>/<name>
+    let dir = exe.parent().and_then(|d| d.parent()).unwrap();
+    let path = dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        path.exists(),
+        "{} is missing: build the binaries first with `cargo build --workspace --bins` (README.md)",
+        path.display()
+    );
+    path
+}
+
+/// schemathesis's command line, installed by `tests/setup.sh` in the same
+/// Python environment.
+pub fn schemathesis() -> PathBuf {
+    let path = root().join("target/pyenv/bin/st");
+    assert!(
+        path.exists(),
+        "{} is missing: run tests/setup.sh first (README.md's test command does)",
+        path.display()
+    );
+    path
+}
+
+/// The Python with the official Zenoh client, made by
+/// `tests/setup.sh` (the test command in README.md runs it).
+pub fn python() -> PathBuf {
+    let path = root().join("target/pyenv/bin/python");
+    assert!(
+        path.exists(),
+        "{} is missing: run tests/setup.sh first (README.md's test command does)",
+        path.display()
+    );
+    path
+}

@@ -1,0 +1,187 @@
+//! A node in-process (its sensing thread at 1 kHz, its simulated armor and
+//! arm) and a workstation session talking to it with the documented keys
+//! and JSON payloads. Every wait is bounded.
+
+use haptic_core::config::NodeConfig;
+use haptic_node::runtime::{NodeOptions, run};
+use haptic_proto::msg::{self, Reply, ResetRequest, RobotState, TouchRequest};
+use haptic_proto::touch::VirtualTouch;
+use haptic_proto::{SCHEMA_VERSION, keys};
+use haptic_runtime::zenoh::ZenohArgs;
+use serde::de::DeserializeOwned;
+use std::time::Duration;
+use tokio::sync::oneshot;
+use tokio::time::timeout;
+use zenoh::Session;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::Subscriber;
+use zenoh::sample::Sample;
+
+pub const WAIT: Duration = Duration::from_secs(10);
+
+/// A node under test and a workstation session connected to it.
+pub struct Harness {
+    pub robot: String,
+    pub ws: Session,
+    stop: Option<oneshot::Sender<()>>,
+    task: Option<tokio::task::JoinHandle<()>>,
+}
+
+impl Harness {
+    pub async fn start(robot: &str, tweak: impl FnOnce(&mut NodeConfig)) -> Harness {
+        Harness::launch(robot, tweak, None, Vec::new()).await
+    }
+
+    /// Starts the node, recording what it senses to `record` if given and
+    /// connecting to `connect` (a gateway, a router) if not empty.
+    pub async fn launch(
+        robot: &str,
+        tweak: impl FnOnce(&mut NodeConfig),
+        record: Option<std::path::PathBuf>,
+        connect: Vec<String>,
+    ) -> Harness {
+        let mut config = NodeConfig::default();
+        config.node.robot_id = robot.to_owned();
+        tweak(&mut config);
+        let zenoh = ZenohArgs {
+            connect,
+            ..ZenohArgs::default()
+        }
+        .to_config("tcp/127.0.0.1:0")
+        .unwrap();
+        let (ready_tx, ready_rx) = oneshot::channel();
+        let (stop_tx, stop_rx) = oneshot::channel::<()>();
+        let opts = NodeOptions {
+            config,
+            zenoh,
+            record,
+        };
+        let task = tokio::spawn(async move {
+            run(opts, Some(ready_tx), async {
+                let _ = stop_rx.await;
+            })
+            .await
+            .unwrap();
+        });
+        let running = timeout(WAIT, ready_rx).await.unwrap().unwrap();
+        let ws = open_client(&running.locators).await;
+        // The node declared everything before its liveliness token: once the
+        // token is seen, its subscribers and queryables are reachable.
+        let alive = ws
+            .liveliness()
+            .declare_subscriber(keys::robot_alive(robot))
+            .history(true)
+            .await
+            .unwrap();
+        timeout(WAIT, alive.recv_async())
+            .await
+            .expect("node liveliness")
+            .unwrap();
+        Harness {
+            robot: robot.to_owned(),
+            ws,
+            stop: Some(stop_tx),
+            task: Some(task),
+        }
+    }
+
+    pub async fn subscribe(&self, key: String) -> Subscriber<FifoChannelHandler<Sample>> {
+        self.ws.declare_subscriber(key).await.unwrap()
+    }
+
+    /// Waits until the node's tare has learned the sensors' bias.
+    pub async fn tared(&self) {
+        let states = self.subscribe(keys::state(&self.robot)).await;
+        state_until(&states, |s| s.tared).await;
+    }
+
+    pub async fn touch(&self, touch: VirtualTouch) {
+        let req = TouchRequest {
+            schema: SCHEMA_VERSION,
+            touch,
+        };
+        self.ws
+            .put(keys::touch(&self.robot), msg::encode(&req).unwrap())
+            .await
+            .unwrap();
+    }
+
+    pub async fn query<T: DeserializeOwned + msg::Versioned>(
+        &self,
+        key: String,
+        payload: Option<Vec<u8>>,
+    ) -> T {
+        let mut get = self.ws.get(key).timeout(WAIT);
+        if let Some(p) = payload {
+            get = get.payload(p);
+        }
+        let replies = get.await.unwrap();
+        let reply = timeout(WAIT, replies.recv_async()).await.unwrap().unwrap();
+        let sample = reply.result().expect("an ok reply");
+        msg::decode(&sample.payload().to_bytes()).unwrap()
+    }
+
+    pub async fn state(&self) -> RobotState {
+        self.query(keys::state(&self.robot), None).await
+    }
+
+    pub async fn reset(&self) -> Reply {
+        let req = ResetRequest {
+            schema: SCHEMA_VERSION,
+            by: "test".into(),
+            reason: "checking".into(),
+            deadline: None,
+        };
+        self.query(keys::reset(&self.robot), Some(msg::encode(&req).unwrap()))
+            .await
+    }
+
+    pub async fn stop(mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.task.take() {
+            timeout(WAIT, t).await.unwrap().unwrap();
+        }
+        self.ws.close().await.unwrap();
+    }
+}
+
+/// A client-side session connected to `locators`, no scouting, no listener.
+pub async fn open_client(locators: &[String]) -> Session {
+    let args = ZenohArgs {
+        mode: Some("peer".into()),
+        connect: locators.to_vec(),
+        listen: vec!["tcp/127.0.0.1:0".into()],
+        ..ZenohArgs::default()
+    };
+    zenoh::open(args.to_config("tcp/127.0.0.1:0").unwrap())
+        .await
+        .unwrap()
+}
+
+/// Waits for the first message on `sub` that `pick` accepts.
+pub async fn next<T: DeserializeOwned + msg::Versioned>(
+    sub: &Subscriber<FifoChannelHandler<Sample>>,
+    mut pick: impl FnMut(&T) -> bool,
+) -> T {
+    timeout(WAIT, async {
+        loop {
+            let s = sub.recv_async().await.unwrap();
+            let m: T = msg::decode(&s.payload().to_bytes()).unwrap();
+            if pick(&m) {
+                return m;
+            }
+        }
+    })
+    .await
+    .expect("the awaited message did not come")
+}
+
+/// Waits until the state satisfies `pick`, from the 50 Hz state stream.
+pub async fn state_until(
+    states: &Subscriber<FifoChannelHandler<Sample>>,
+    pick: impl FnMut(&RobotState) -> bool,
+) -> RobotState {
+    next(states, pick).await
+}
