@@ -41,7 +41,7 @@ pub fn header(channels: usize, six_axis: bool) -> String {
 /// at most 15 digits are read exactly by one correctly rounded division of
 /// two exact doubles (Clinger's fast path), about three times faster than
 /// the general parser, which takes everything else (exponents, long
-/// mantissas). Float parsing is most of the cost of `replay` (issue 7).
+/// mantissas). Float parsing is most of the cost of `replay`.
 pub fn parse_f64(b: &[u8]) -> Option<f64> {
     const POW10: [f64; 16] = [
         1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,

@@ -29,9 +29,9 @@ use tokio::task::JoinHandle;
 /// Why the demo stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum DemoError {
-    #[error("gateway: {0}")]
+    #[error(transparent)]
     Gateway(#[from] GatewayError),
-    #[error("robot node {robot}: {source}")]
+    #[error("robot node {robot}")]
     Node { robot: String, source: NodeError },
     #[error("{0}")]
     Setup(String),
@@ -268,12 +268,17 @@ pub fn banner(r: &DemoReady) -> Vec<String> {
     lines.extend(where_to_look(r.http_addr, &r.zenoh));
     lines.extend([
         format!(
+            "  token      {}   (for the dashboard's write actions and the API's POST/PUT/PATCH)",
+            r.token
+        ),
+        format!(
             "  touch      curl -H 'Authorization: Bearer {}' -H 'Content-Type: application/json' \\",
             r.token
         ),
         format!(
             "               -d '{{\"touch\":{{\"kind\":\"slap\",\"point_m\":[0.1,0,0.05]}}}}' {http}/api/v1/robots/{first}/touch"
         ),
+        format!("  history    curl {http}/api/v1/events   (every event so far, after the tour too)"),
         "  stop       Ctrl-C".into(),
     ]);
     lines

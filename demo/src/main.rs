@@ -13,7 +13,10 @@ use std::process::ExitCode;
 /// simulated robot nodes (simulated armor and arm), joined by Zenoh over
 /// loopback. Runs until Ctrl-C.
 #[derive(Debug, Parser)]
-#[command(version, about, long_about = None)]
+#[command(
+    version,
+    after_help = "Examples:\n  haptic-demo --tour                       the tour, then keeps running (Ctrl-C stops it)\n  haptic-demo --robots 4 --data-dir demo   four robots, the history kept in ./demo\n  HAPTIC_TOKEN=secret haptic-demo          the API token from the environment"
+)]
 struct Cli {
     /// Play a scripted tour: a stroke that sends robot-1 to the other
     /// territory, a push it follows, a slap that stops it, a reset, and a
@@ -56,6 +59,8 @@ fn main() -> ExitCode {
 }
 
 fn start(cli: Cli) -> Result<()> {
+    haptic_gateway::config::check_listen(&cli.http_listen)
+        .map_err(|m| anyhow::anyhow!("--http-listen: {m}"))?;
     let mut gateway = GatewayConfig::load(cli.gateway_config.as_deref())?;
     gateway.http.listen = cli.http_listen.clone();
     gateway.validate()?;

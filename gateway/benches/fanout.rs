@@ -289,7 +289,7 @@ async fn measure(s: Setup) -> Figures {
 /// Whether robot `r` of `robots` publishes its command at tick `k`: once a
 /// second each, the robots spread over the second.
 fn turn(k: u64, r: usize, robots: usize) -> bool {
-    (k as usize + r * CONTACT_HZ as usize / robots) % CONTACT_HZ as usize == 0
+    (k as usize + r * CONTACT_HZ as usize / robots).is_multiple_of(CONTACT_HZ as usize)
 }
 
 /// The SSE clients, in another process (this binary, re-run), so that

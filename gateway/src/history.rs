@@ -49,7 +49,7 @@ pub struct Filter {
 
 #[derive(Debug, thiserror::Error)]
 pub enum HistoryError {
-    #[error("history database {path}: {source}")]
+    #[error("history database {path}")]
     Sqlite {
         path: String,
         source: rusqlite::Error,

@@ -16,7 +16,10 @@ use std::process::ExitCode;
 /// Without `--listen` or `--zenoh-config`, its Zenoh session listens on
 /// tcp/127.0.0.1:7447 (loopback, the Zenoh default port).
 #[derive(Debug, Parser)]
-#[command(version, about, long_about)]
+#[command(
+    version,
+    after_help = "Examples:\n  haptic-gateway                                   loopback only: HTTP on 127.0.0.1:8080, Zenoh on tcp/127.0.0.1:7447\n  HAPTIC_TOKEN=secret haptic-gateway --config config/gateway.toml \\\n      --zenoh-config config/zenoh/client.json5 --connect tcp/router:7447 --http-listen 0.0.0.0:8080"
+)]
 struct Cli {
     /// Gateway configuration (TOML); the paper's two territories when omitted.
     #[arg(long, short = 'c', value_name = "FILE")]
@@ -35,11 +38,7 @@ const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 
 fn main() -> ExitCode {
     haptic_runtime::init_logging("info");
-    let cmd = Cli::command().mut_arg("listen", |a| {
-        a.help(format!(
-            "Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable) [default: {DEFAULT_LISTEN}]"
-        ))
-    });
+    let cmd = haptic_runtime::zenoh::default_listen_help(Cli::command(), DEFAULT_LISTEN);
     let cli = match Cli::from_arg_matches(&cmd.get_matches()) {
         Ok(cli) => cli,
         Err(e) => e.exit(),
@@ -56,6 +55,8 @@ fn main() -> ExitCode {
 fn start(cli: Cli) -> Result<()> {
     let mut config = GatewayConfig::load(cli.config.as_deref())?;
     if let Some(addr) = &cli.http_listen {
+        haptic_gateway::config::check_listen(addr)
+            .map_err(|m| anyhow::anyhow!("--http-listen: {m}"))?;
         config.http.listen = addr.clone();
     }
     config.validate()?;

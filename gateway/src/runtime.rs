@@ -49,7 +49,7 @@ pub enum GatewayError {
     History(#[from] crate::history::HistoryError),
     #[error(transparent)]
     Store(#[from] crate::store::StoreError),
-    #[error("binding the HTTP API on {addr}: {source}")]
+    #[error("binding the HTTP API on {addr}")]
     Bind {
         addr: String,
         source: std::io::Error,
@@ -57,7 +57,7 @@ pub enum GatewayError {
 }
 
 fn zerr(e: impl std::fmt::Display) -> GatewayError {
-    GatewayError::Zenoh(e.to_string())
+    GatewayError::Zenoh(haptic_runtime::zenoh::tidy(&e))
 }
 
 /// What a running gateway shares with its callers (tests, the demo).

@@ -1,4 +1,4 @@
-//! Server-Sent Events for many clients at once (issue 7).
+//! Server-Sent Events for many clients at once.
 //!
 //! Each message is formatted once into a [`Frame`] that every client's
 //! stream shares (a reference count, no copy); a client's stream hands

@@ -20,7 +20,7 @@ struct Stored {
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    #[error("writing {path}: {source}")]
+    #[error("writing {path}")]
     Io {
         path: String,
         source: std::io::Error,

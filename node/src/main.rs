@@ -1,7 +1,7 @@
 //! `haptic-node`: the haptic armor's command-line front end.
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use haptic_core::config::{NodeConfig, NodeSetup};
 use haptic_core::sensors::SensorLayout;
 use haptic_core::sim::scenario::Scenario;
@@ -15,7 +15,10 @@ use std::process::ExitCode;
 
 /// Haptic armor: touch sensing and command recognition for a robot arm.
 #[derive(Debug, Parser)]
-#[command(version, about, long_about = None)]
+#[command(
+    version,
+    after_help = "Examples:\n  haptic-node run --robot-id robot-1                     the simulated armor and arm, Zenoh on loopback\n  haptic-node run --config config/six-axis.toml --source zenoh --connect tcp/router:7447\n  haptic-node simulate scenarios/tour.toml -o tour.csv   a scripted tour into a trace and its truth\n  haptic-node replay tour.csv                            the trace through the recognizer, JSON lines out\n  haptic-node config --set recognition.emergency_force_n=30"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
@@ -84,7 +87,13 @@ enum Cmd {
 
 fn main() -> ExitCode {
     haptic_runtime::init_logging("info");
-    let cli = Cli::parse();
+    let cmd = Cli::command().mut_subcommand("run", |c| {
+        haptic_runtime::zenoh::default_listen_help(c, "tcp/127.0.0.1:0")
+    });
+    let cli = match Cli::from_arg_matches(&cmd.get_matches()) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -116,10 +125,14 @@ fn run(cli: Cli) -> Result<()> {
             zenoh,
         } => {
             if let Some(id) = robot_id {
-                config.overrides.push(format!("node.robot_id=\"{id}\""));
+                config
+                    .overrides
+                    .push(format!("node.robot_id={}", toml_string(&id)));
             }
             if let Some(src) = source {
-                config.overrides.push(format!("node.source=\"{src}\""));
+                config
+                    .overrides
+                    .push(format!("node.source={}", toml_string(&src)));
             }
             if let Some(f) = replay_file {
                 config
@@ -134,7 +147,7 @@ fn run(cli: Cli) -> Result<()> {
             };
             // One worker: the async side only publishes and answers (the
             // loop has its own thread, Zenoh its own runtime), and a second
-            // worker doubled its wake-ups to steal work there is not (issue 7).
+            // worker doubled its wake-ups to steal work there is not.
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(1)
                 .enable_all()

@@ -204,7 +204,7 @@ const BATCH_ROWS: usize = 4096;
 /// Three threads in a row, handing batches of 4096 rows on: one reads and
 /// parses the CSV, the caller's runs the pipeline, one formats and writes
 /// the lines -- each about a third of the work, so a two-core machine keeps
-/// both cores busy (issue 7). The output is what one thread would write; an
+/// both cores busy. The output is what one thread would write; an
 /// error in the trace stops the replay once every line before it has been
 /// written.
 pub fn replay<R: BufRead + Send, W: Write + Send>(

@@ -431,7 +431,7 @@ impl std::error::Error for DecodeError {}
 
 /// Why a payload could not be written.
 #[derive(Debug, thiserror::Error)]
-#[error("encoding a {what} payload: {source}")]
+#[error("encoding a {what} payload")]
 pub struct EncodeError {
     what: &'static str,
     source: serde_json::Error,

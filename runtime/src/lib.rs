@@ -15,6 +15,14 @@ use std::time::{SystemTime, UNIX_EPOCH};
 pub fn init_logging(default: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    // Zenoh's own notes (session ids, each retried link) are for debugging
+    // Zenoh: its errors are ours to report, once, in our words.
+    let filter = match std::env::var("RUST_LOG") {
+        Ok(_) => filter,
+        Err(_) => filter.add_directive("zenoh=error".parse().unwrap_or_else(|_| {
+            tracing_subscriber::filter::Directive::from(tracing::Level::ERROR)
+        })),
+    };
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
@@ -44,6 +52,22 @@ pub async fn shutdown_signal() {
         let _ = tokio::signal::ctrl_c().await;
     }
     tracing::info!("stopping");
+}
+
+/// An error and its causes on one line: `writing x: No space left on
+/// device`. (Each error says only what it adds: its cause is its source.)
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let more = c.to_string();
+        if !text.ends_with(&more) {
+            text.push_str(": ");
+            text.push_str(&more);
+        }
+        cause = c.source();
+    }
+    text
 }
 
 /// Wall-clock time, seconds since the Unix epoch: the stamp of events.

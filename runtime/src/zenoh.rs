@@ -44,6 +44,15 @@ pub struct ZenohArgs {
     pub multicast_scouting: bool,
 }
 
+/// `cmd` with the `--listen` help saying its default, `endpoint`.
+pub fn default_listen_help(cmd: clap::Command, endpoint: &str) -> clap::Command {
+    cmd.mut_arg("listen", |a| {
+        a.help(format!(
+            "Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable) [default: {endpoint}]"
+        ))
+    })
+}
+
 /// The transports this build of Zenoh has (the `transport_*` features).
 const TRANSPORTS: &[&str] = &["tcp"];
 
@@ -172,6 +181,36 @@ pub async fn put(
         .await
 }
 
+/// A Zenoh error in words: without the source locations of Zenoh's own
+/// code it carries (` at /…/zenoh-link-tcp-1.10.2/src/unicast.rs:338.`),
+/// and on one line.
+pub fn tidy(e: &dyn std::fmt::Display) -> String {
+    let text = first_line(&e.to_string());
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text.as_str();
+    while let Some(i) = rest.find(" at /") {
+        out.push_str(&rest[..i]);
+        let after = &rest[i + 4..];
+        rest = match after.find(".rs:") {
+            Some(j) => {
+                let digits = after[j + 4..]
+                    .find(|c: char| !c.is_ascii_digit())
+                    .map_or(after.len(), |k| j + 4 + k);
+                after[digits..]
+                    .strip_prefix('.')
+                    .unwrap_or(&after[digits..])
+            }
+            None => "",
+        };
+    }
+    out.push_str(rest);
+    out.replace(": [", ": ")
+        .replace(" [", ": ")
+        .replace(']', "")
+        .trim()
+        .to_owned()
+}
+
 /// Zenoh's errors can span lines (and name its internals); one line of it.
 fn first_line(s: &str) -> String {
     s.lines().next().unwrap_or("").trim().to_owned()
@@ -218,6 +257,15 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .starts_with("--mode `server`")
+        );
+    }
+
+    #[test]
+    fn zenoh_errors_lose_their_source_locations() {
+        let raw = "Can not create a new TCP listener bound to tcp/127.0.0.1:17490: [127.0.0.1:17490: Address already in use (os error 98) at /root/.cargo/registry/src/index.crates.io-1949cf8c6b5b557f/zenoh-link-commons-1.10.2/src/tcp.rs:61.] at /root/.cargo/registry/src/index.crates.io-1949cf8c6b5b557f/zenoh-link-tcp-1.10.2/src/unicast.rs:338.";
+        assert_eq!(
+            tidy(&raw),
+            "Can not create a new TCP listener bound to tcp/127.0.0.1:17490: 127.0.0.1:17490: Address already in use (os error 98)"
         );
     }
 

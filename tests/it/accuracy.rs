@@ -3,7 +3,7 @@
 //!
 //! Each press is held; its estimate is the inverse-variance weighted mean of
 //! the located points during the hold, as a person reading Fig. 8 would take
-//! it. Targets (issue 2): at 3 N, mean error per axis at most 0.5 mm with
+//! it. Targets: at 3 N, mean error per axis at most 0.5 mm with
 //! 0.02 N noise and no calibration error, at most 2 mm with 3 % gain error
 //! (1-sigma per channel). The per-sample 1-sigma must cover the true
 //! coordinate about 68 % of the time.

@@ -584,7 +584,7 @@ async fn fake_robots(
                     },
                 };
                 contact.put(msg::encode(&c).unwrap()).await.unwrap();
-                if k % 2 == 0 {
+                if k.is_multiple_of(2) {
                     let x = -0.3 + 0.6 * (i as f64) / (n as f64 - 1.0);
                     let st = RobotState {
                         header: Header::new(id, k / 2, t),

@@ -1,7 +1,7 @@
 //! The labelled corpus: every scenario in `tests/corpus/`, simulated and
 //! recognised, scored against its ground truth.
 //!
-//! Targets (issue 2): at least 300 episodes covering all nine commands,
+//! Targets: at least 300 episodes covering all nine commands,
 //! finger and palm pushes and three noise levels; at least 99 % recognised
 //! exactly; no false emergency stop; every slap stopped within 3 ms of its
 //! onset; every slow overload stopped before the force reaches 35 N.

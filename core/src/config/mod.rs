@@ -197,7 +197,7 @@ impl NodeConfig {
             config = NodeConfig::deserialize(toml::Value::Table(table.clone())).map_err(|e| {
                 ConfigError::Override {
                     item: item.clone(),
-                    message: e.to_string().trim_end().to_owned(),
+                    message: e.to_string().trim_end().replace('\n', " "),
                 }
             })?;
         }

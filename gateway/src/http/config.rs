@@ -15,7 +15,7 @@ use axum::response::{IntoResponse, Response};
 use haptic_proto::api::{self, ConfigWritten};
 use haptic_proto::config::SharedConfig;
 use haptic_proto::events::{ConfigRecord, EventDetail};
-use haptic_runtime::wall_clock_s;
+use haptic_runtime::{error_chain, wall_clock_s};
 
 #[utoipa::path(
     get,
@@ -136,14 +136,15 @@ async fn apply(
             e if e.is_out_of_space() => ApiError::new(
                 StatusCode::INSUFFICIENT_STORAGE,
                 "disk full",
-                format!("{e}: nothing was changed"),
+                format!("{}: nothing was changed", error_chain(e)),
             ),
             e => {
-                tracing::error!("storing the configuration: {e}");
+                let why = error_chain(e);
+                tracing::error!("storing the configuration: {why}");
                 ApiError::new(
                     StatusCode::SERVICE_UNAVAILABLE,
                     "not stored",
-                    format!("{e}: nothing was changed"),
+                    format!("{why}: nothing was changed"),
                 )
             }
         })?;

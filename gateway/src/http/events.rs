@@ -105,7 +105,7 @@ pub async fn events(
 }
 
 fn unreadable(e: crate::history::HistoryError) -> ApiError {
-    tracing::error!("reading the history: {e}");
+    tracing::error!("reading the history: {}", haptic_runtime::error_chain(&e));
     ApiError::new(
         axum::http::StatusCode::SERVICE_UNAVAILABLE,
         "history unavailable",

@@ -52,7 +52,12 @@ pub async fn readyz(State(s): State<AppState>) -> Result<Json<Readiness>, ApiErr
             ..Filter::default()
         })
         .await
-        .map_err(|e| unready(format!("the history cannot be read: {e}")))?;
+        .map_err(|e| {
+            unready(format!(
+                "the history cannot be read: {}",
+                haptic_runtime::error_chain(&e)
+            ))
+        })?;
     Ok(Json(Readiness {
         status: "ready".into(),
     }))

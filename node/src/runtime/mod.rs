@@ -12,7 +12,7 @@
 //!   `haptic_proto::keys`) and the node's lifetime;
 //! - [`sources`]: the sensor sources; [`sensing`]: the loop thread;
 //! - [`inbound`]: subscribers and queryables, each payload decoded once
-//!   into a [`LoopInput`](sensing::LoopInput) or answered;
+//!   into a [`sensing::LoopInput`] or answered;
 //! - [`outbound`]: the publishing tasks.
 //!
 //! The loop never waits on the network: it polls its inputs, and its
@@ -46,7 +46,7 @@ pub enum NodeError {
     Config(#[from] haptic_core::config::ConfigError),
     #[error("zenoh: {0}")]
     Zenoh(String),
-    #[error("{what}: {source}")]
+    #[error("{what}")]
     Io {
         what: String,
         source: std::io::Error,
@@ -56,7 +56,7 @@ pub enum NodeError {
 }
 
 fn zerr(e: impl std::fmt::Display) -> NodeError {
-    NodeError::Zenoh(e.to_string())
+    NodeError::Zenoh(haptic_runtime::zenoh::tidy(&e))
 }
 
 /// Everything `run` needs.

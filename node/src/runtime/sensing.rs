@@ -64,7 +64,7 @@ pub struct LoopIo {
 
 /// Telemetry leaves the loop in batches this long apart: one wake-up of the
 /// publishing task (and of Zenoh's) per batch instead of one per message
-/// cuts the node's idle CPU (issue 7). Safety events are not batched.
+/// cuts the node's idle CPU. Safety events are not batched.
 pub const TELEMETRY_BATCH_S: f64 = 0.02;
 
 /// Each tick's lateness and work over the last second, for the loop
@@ -179,7 +179,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
             }
         }
         control.tick(t, stamp, got.then_some(readings.as_slice()), &mut events);
-        if k % (window as u64 / 10).max(1) == 0 {
+        if k.is_multiple_of((window as u64 / 10).max(1)) {
             control.set_loop_stats(timing.stats(rate));
         }
         // The queryable's state first, so that whoever receives this tick's
@@ -201,7 +201,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
                 let _ = io.safety.send(e);
             }
         }
-        if (urgent || k % batch_ticks == 0) && !telemetry.is_empty() {
+        if (urgent || k.is_multiple_of(batch_ticks)) && !telemetry.is_empty() {
             let _ = io.telemetry.try_send(std::mem::take(&mut telemetry));
         }
         timing.work[slot] = woke.elapsed().as_secs_f64();
