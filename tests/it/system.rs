@@ -720,3 +720,92 @@ async fn a_timed_out_reset_is_never_applied_and_a_slow_robot_delays_no_other() {
     .await;
     sys.router.stop().await;
 }
+
+/// The disk under the gateway's history fills up (a 2 MiB volume of its
+/// own): the gateway keeps serving, says it is not ready and why, answers a
+/// configuration write 507 (nothing changed), and still streams the
+/// emergency and its reset to the workstations, marked as not stored (no
+/// id). Once space returns, the next event is stored after a `gap` event
+/// that counts what was missed, and the gateway is ready again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_disk_loses_no_safety_event_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut router = Router::start().await;
+    let mut gw = GatewayProc::start_on_small_disk(dir.path(), &router.endpoint).await;
+    let mut node = node("arm-a", &router.endpoint, &[]);
+    let zws = ZenohWs::open(&router.endpoint).await;
+    let http = Client::new();
+    let mut sse = crate::support::sse::SseReader::new(
+        http.get(gw.url("/api/v1/events/stream"))
+            .send()
+            .await
+            .unwrap(),
+    );
+    // Online at the gateway, and tared.
+    loop {
+        let e = timeout(WAIT, sse.next()).await.unwrap().unwrap();
+        if e.event.as_deref() == Some("place") {
+            break;
+        }
+    }
+    zws.state_until("arm-a", |s| s.tared).await;
+    let ready = http.get(gw.url("/readyz")).send().await.unwrap();
+    assert_eq!(ready.status(), StatusCode::OK);
+
+    gw.proc.send_line("fill");
+    gw.proc.wait_line(WAIT, |l| l == "filled").await;
+    // A slap: the emergency is streamed though it cannot be stored.
+    let (status, b) = post(&http, gw.url("/api/v1/robots/arm-a/touch"), slap()).await;
+    assert_eq!(status, StatusCode::ACCEPTED, "{b}");
+    let emergency = loop {
+        let e = timeout(WAIT, sse.next()).await.unwrap().unwrap();
+        if e.event.as_deref() == Some("emergency") {
+            break e;
+        }
+    };
+    let v: Value = serde_json::from_str(&emergency.data).unwrap();
+    assert_eq!(v["id"], Value::Null, "stored on a full disk? {v}");
+    assert_eq!(emergency.id, None, "an unstored event has no SSE id");
+    assert_eq!(v["detail"]["cause"], "force_rate", "{v}");
+    let not_ready = http.get(gw.url("/readyz")).send().await.unwrap();
+    assert_eq!(not_ready.status(), StatusCode::SERVICE_UNAVAILABLE);
+    let why: Value = not_ready.json().await.unwrap();
+    assert!(why["detail"].as_str().unwrap().contains("full"), "{why}");
+    // A configuration write: 507, and nothing changed.
+    let r = http
+        .patch(gw.url("/api/v1/config"))
+        .bearer_auth(TOKEN)
+        .header("If-Match", "*")
+        .json(&json!({ "node": { "recognition": { "command_force_n": 0.9 } } }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::INSUFFICIENT_STORAGE);
+    assert_eq!(r.headers()["content-type"], "application/problem+json");
+    let config = get(&http, gw.url("/api/v1/config")).await;
+    assert_eq!(config["node"]["recognition"]["command_force_n"], 0.8);
+
+    // Space returns: the reset is stored after the gap.
+    gw.proc.send_line("free");
+    gw.proc.wait_line(WAIT, |l| l == "freed").await;
+    reset(&http, &gw, "arm-a").await;
+    let mut gap = None;
+    let reset_event = loop {
+        let e = timeout(WAIT, sse.next()).await.unwrap().unwrap();
+        match e.event.as_deref() {
+            Some("gap") => gap = Some(e),
+            Some("reset") => break e,
+            _ => {}
+        }
+    };
+    let gap = gap.expect("a gap event before the reset");
+    let g: Value = serde_json::from_str(&gap.data).unwrap();
+    assert!(g["detail"]["missed"].as_u64().unwrap() >= 1, "{g}");
+    assert!(gap.id.is_some() && reset_event.id.is_some());
+    let ready = http.get(gw.url("/readyz")).send().await.unwrap();
+    assert_eq!(ready.status(), StatusCode::OK);
+    let page = get(&http, gw.url("/api/v1/events?kind=gap")).await;
+    assert_eq!(page["events"].as_array().unwrap().len(), 1, "{page}");
+    node.kill9();
+    router.stop().await;
+}

@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 pub struct Proc {
     pub name: String,
     child: Child,
+    /// The child's standard input, when it reads commands.
+    stdin: Option<std::process::ChildStdin>,
     lines: tokio::sync::mpsc::UnboundedReceiver<String>,
     log: Arc<Mutex<Vec<String>>>,
 }
@@ -22,17 +24,23 @@ impl Proc {
 
     /// Starts the program at `path`.
     pub fn spawn_path(name: &str, path: &std::path::Path, args: &[String]) -> Proc {
-        let mut child = Command::new(path)
-            .args(args)
+        Proc::spawn_command(name, Command::new(path).args(args), false)
+    }
+
+    /// Starts `command`, its standard input a pipe when `stdin` (see
+    /// [`Proc::send_line`]).
+    pub fn spawn_command(name: &str, command: &mut Command, stdin: bool) -> Proc {
+        let mut child = command
             .env(
                 "RUST_LOG",
                 std::env::var("HAPTIC_TEST_LOG").unwrap_or_else(|_| "info".into()),
             )
-            .stdin(Stdio::null())
+            .stdin(if stdin { Stdio::piped() } else { Stdio::null() })
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .unwrap_or_else(|e| panic!("starting {}: {e}", path.display()));
+            .unwrap_or_else(|e| panic!("starting {name}: {e}"));
+        let stdin = child.stdin.take();
         let (tx, lines) = tokio::sync::mpsc::unbounded_channel();
         let log = Arc::new(Mutex::new(Vec::new()));
         let out = child.stdout.take().unwrap();
@@ -53,9 +61,18 @@ impl Proc {
         Proc {
             name: name.to_owned(),
             child,
+            stdin,
             lines,
             log,
         }
+    }
+
+    /// Writes a line to the child's standard input.
+    pub fn send_line(&mut self, line: &str) {
+        use std::io::Write;
+        let stdin = self.stdin.as_mut().expect("started with stdin");
+        writeln!(stdin, "{line}").unwrap();
+        stdin.flush().unwrap();
     }
 
     /// The next output line `pick` accepts, within `within`.

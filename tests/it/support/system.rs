@@ -110,22 +110,65 @@ impl GatewayProc {
     /// The same, with `extra` (top-level keys of gateway.toml) in its
     /// configuration.
     pub async fn start_with(dir: &Path, router: &str, extra: &str) -> GatewayProc {
+        let args = GatewayProc::args(dir, dir, router, extra);
+        let mut proc = Proc::spawn("gateway", "haptic-gateway", &args);
+        let base = http_base(&mut proc).await;
+        GatewayProc { proc, base }
+    }
+
+    /// Its command line: its configuration written in `dir`, its history
+    /// and shared configuration in `data`.
+    fn args(dir: &Path, data: &Path, router: &str, extra: &str) -> Vec<String> {
         let toml = format!(
             "{extra}\nconfig_store = {:?}\n\n[http]\nlisten = \"127.0.0.1:0\"\ntoken = {TOKEN:?}\n\n[history]\ndatabase = {:?}\n",
-            dir.join("config.json").display().to_string(),
-            dir.join("history.sqlite").display().to_string(),
+            data.join("config.json").display().to_string(),
+            data.join("history.sqlite").display().to_string(),
         );
         let path = dir.join("gateway.toml");
         std::fs::write(&path, toml).unwrap();
-        let args: Vec<String> = vec![
+        vec![
             "--config".into(),
             path.display().to_string(),
             "--zenoh-config".into(),
             config_file("client.json5"),
             "--connect".into(),
             router.into(),
-        ];
-        let mut proc = Proc::spawn("gateway", "haptic-gateway", &args);
+        ]
+    }
+
+    /// A gateway whose history and shared configuration live on a volume
+    /// of their own, a 2 MiB tmpfs mounted in a private mount namespace
+    /// (`unshare`: no root needed where user namespaces are allowed). Its
+    /// standard input takes `fill` (a ballast file takes every free byte)
+    /// and `free` (the ballast is removed), answered `filled` and `freed`.
+    pub async fn start_on_small_disk(dir: &Path, router: &str) -> GatewayProc {
+        let disk = dir.join("disk");
+        std::fs::create_dir_all(&disk).unwrap();
+        let script = r#"set -e
+disk=$1; shift
+mount -t tmpfs -o size=2m tmpfs "$disk"
+# A background job of a script reads /dev/null unless told otherwise.
+exec 3<&0
+( while read -r cmd <&3; do
+    case "$cmd" in
+      fill) dd if=/dev/zero of="$disk/ballast" bs=4k 2>/dev/null || true; echo filled ;;
+      free) rm -f "$disk/ballast"; echo freed ;;
+    esac
+  done ) &
+exec "$@" 3<&-"#;
+        let mut cmd = std::process::Command::new("unshare");
+        cmd.args([
+            "--user",
+            "--map-root-user",
+            "--mount",
+            "--propagation",
+            "private",
+        ])
+        .args(["sh", "-c", script, "sh"])
+        .arg(&disk)
+        .arg(super::bin("haptic-gateway"))
+        .args(GatewayProc::args(dir, &disk, router, ""));
+        let mut proc = Proc::spawn_command("gateway", &mut cmd, true);
         let base = http_base(&mut proc).await;
         GatewayProc { proc, base }
     }
