@@ -16,25 +16,8 @@ fn main() {
     divan::main();
 }
 
-/// A scenario where the shell is touched most of the time: pushes (finger
-/// and palm), strokes and a slap, with little untouched time between them.
-const TOUCHED: &str = r#"
-seed = 5
-lead_in_s = 0.3
-gap_s = 0.05
-[sensors]
-noise_n = 0.02
-[[batch]]
-kind = "follow"
-count = 6
-palm_fraction = 0.5
-[[batch]]
-kind = "stroke"
-count = 6
-[[batch]]
-kind = "slap"
-count = 1
-"#;
+/// A scenario where the shell is touched most of the time.
+const TOUCHED: &str = include_str!("../../scenarios/bench-touched.toml");
 
 /// An untouched shell: the sensing loop's common case.
 const UNTOUCHED: &str = "lead_in_s = 5.0\n";

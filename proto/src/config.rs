@@ -396,21 +396,7 @@ crate::section! {
     }
 }
 
-crate::unit_enum_value!(
-    Command,
-    [
-        Command::EmergencyStop,
-        Command::FollowLeft,
-        Command::FollowRight,
-        Command::FollowUp,
-        Command::FollowDown,
-        Command::MoveLeft,
-        Command::MoveRight,
-        Command::GoForward,
-        Command::GoBackward,
-    ],
-    "One of the nine touch commands."
-);
+crate::unit_enum_value!(Command, Command::ALL, "One of the nine touch commands.");
 
 #[cfg(test)]
 mod tests {

@@ -525,7 +525,7 @@ macro_rules! section {
 /// schema lists their wire names.
 #[macro_export]
 macro_rules! unit_enum_value {
-    ($t:ty, [$($v:expr),* $(,)?], $description:literal) => {
+    ($t:ty, $variants:expr, $description:literal) => {
         impl $crate::schema::Value for $t {
             fn check(
                 &self,
@@ -535,7 +535,7 @@ macro_rules! unit_enum_value {
             ) {
             }
             fn schema(_: &$crate::schema::Limit) -> ::serde_json::Value {
-                $crate::schema::enum_schema(&[$($v),*], $description)
+                $crate::schema::enum_schema(&$variants, $description)
             }
         }
     };
