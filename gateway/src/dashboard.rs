@@ -1,6 +1,9 @@
 //! The workstation dashboard: plain HTML, CSS and JavaScript modules in
 //! `gateway/assets/`, embedded in the binary (no build step, no external
-//! resource: the page works offline) and served at `/` and `/assets/{file}`.
+//! resource: the page works offline) and served at `/` and `/assets/{file}`;
+//! the icon is also served at `/favicon.ico`, where browsers look for it
+//! without being told (it is an SVG: every browser the page supports reads
+//! one there).
 //!
 //! Every file is sent with `Cache-Control: no-cache` and a strong `ETag`
 //! (its content hash), so a browser revalidates and gets `304 Not Modified`
@@ -66,7 +69,15 @@ const ASSETS: &[Asset] = &[
         content_type: "text/javascript; charset=utf-8",
         body: include_str!("../assets/config.js"),
     },
+    Asset {
+        name: FAVICON,
+        content_type: "image/svg+xml",
+        body: include_str!("../assets/favicon.svg"),
+    },
 ];
+
+/// The page's icon, also answered at `/favicon.ico`.
+const FAVICON: &str = "favicon.svg";
 
 /// FNV-1a, 64 bits: stable across builds and platforms.
 fn etag(body: &str) -> String {
@@ -124,10 +135,14 @@ fn serve(name: &str, headers: &HeaderMap) -> Response {
         .into_response()
 }
 
-/// `/` and `/assets/{file}`.
+/// `/`, `/favicon.ico` and `/assets/{file}`.
 pub fn routes<S: Clone + Send + Sync + 'static>() -> Router<S> {
     Router::new()
         .route("/", get(|headers: HeaderMap| async move { serve("index.html", &headers) }))
+        .route(
+            "/favicon.ico",
+            get(|headers: HeaderMap| async move { serve(FAVICON, &headers) }),
+        )
         .route(
             "/assets/{file}",
             get(|Path(file): Path<String>, headers: HeaderMap| async move { serve(&file, &headers) }),
@@ -151,6 +166,13 @@ mod tests {
                     .any(|a| a.body.contains(&format!("./{}", asset.name)));
             assert!(named, "{} is embedded but nothing loads it", asset.name);
         }
+        for name in index.split("/assets/").skip(1) {
+            let name = name.split(['"', '\'']).next().unwrap_or_default();
+            assert!(
+                ASSETS.iter().any(|a| a.name == name),
+                "index.html loads /assets/{name}, which is not embedded"
+            );
+        }
         for asset in ASSETS.iter().filter(|a| a.name.ends_with(".js")) {
             for line in asset
                 .body
@@ -167,6 +189,8 @@ mod tests {
                     asset.name
                 );
             }
+        }
+        for asset in ASSETS {
             // The SVG namespace is a name, not a resource.
             let body = asset.body.replace("http://www.w3.org/2000/svg", "");
             assert!(
@@ -175,6 +199,24 @@ mod tests {
                 asset.name
             );
         }
+    }
+
+    #[test]
+    fn the_icon_is_served_like_every_other_file() {
+        let r = serve(FAVICON, &HeaderMap::new());
+        assert_eq!(r.status(), StatusCode::OK);
+        assert_eq!(r.headers()[header::CONTENT_TYPE], "image/svg+xml");
+        assert_eq!(r.headers()[header::CACHE_CONTROL], "no-cache");
+        let tag = r.headers()[header::ETAG].clone();
+        let mut again = HeaderMap::new();
+        again.insert(header::IF_NONE_MATCH, tag);
+        assert_eq!(serve(FAVICON, &again).status(), StatusCode::NOT_MODIFIED);
+        assert!(
+            ASSETS[0]
+                .body
+                .contains(&format!("rel=\"icon\" href=\"/assets/{FAVICON}\"")),
+            "index.html links the icon"
+        );
     }
 
     #[test]
