@@ -335,6 +335,22 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     s.until("the live stream", "window.dashboardStats().samples > 5")
         .await;
     fits(&s).await;
+    // The icon: at /favicon.ico, where browsers look for it, and where the
+    // page links it.
+    let icon = reqwest::get(crate::http::url(&gw, "/favicon.ico"))
+        .await
+        .unwrap();
+    assert_eq!(icon.status(), 200);
+    let kind = icon.headers()["content-type"].to_str().unwrap().to_owned();
+    assert!(kind.starts_with("image/"), "/favicon.ico is {kind}");
+    s.js("window.__icon = null; fetch(document.querySelector('link[rel=icon]').href).then((r) => { window.__icon = [r.status, r.headers.get('content-type')]; });")
+        .await;
+    let linked = s.until("the linked icon", "window.__icon").await;
+    assert_eq!(linked[0], 200, "{linked}");
+    assert!(
+        linked[1].as_str().unwrap_or("").starts_with("image/"),
+        "{linked}"
+    );
 
     // Sign in once; the token stays in the tab's session storage.
     s.click("#token-button").await;
