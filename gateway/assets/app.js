@@ -63,8 +63,8 @@ async function loadConfig(force = false) {
   shell.geometry(new Shell(body.node.armor), body.node.recognition.definite_area);
   plots.setThresholds(body.node.recognition);
   workspace.setWorkspace(body.workspace);
-  editor.load(body, etag, force);
   fillTerritories();
+  await editor.load(body, etag, force);
 }
 
 function fillTerritories() {
@@ -189,39 +189,127 @@ function openLive(id) {
 
 // ---- history events: presence, places, commands, emergencies, goals
 
+// Only the documented fields of each kind are read (proto/src/events.rs):
+// presence {online}, place {territory, level}, command {command, cause?,
+// seq, stamp_s}, emergency {cause, detail, seq, stamp_s}, reset {cause,
+// detail, by, reason, seq, stamp_s}, goal {goal_id, state, territory?,
+// level?, by?, reason?, seq?, stamp_s?}, refusal {command?, reason},
+// config {version, acknowledged}, gap {missed, since_s, until_s, cause}.
+const KINDS = ['presence', 'place', 'command', 'emergency', 'reset', 'goal', 'refusal', 'config', 'gap'];
+
+const spoken = (name) => String(name).replaceAll('_', ' ');
+const clock = (t_s) => new Date(t_s * 1000).toLocaleTimeString([], { hour12: false });
+
+/** An event in words, and the class of its line. */
 function logLine(e) {
   const d = e.detail || {};
   switch (e.kind) {
-    case 'command': return [`${d.command.replaceAll('_', ' ')}`, d.command === 'emergency_stop' ? 'emergency' : ''];
-    case 'emergency': return [`EMERGENCY STOP: ${d.cause} (${d.detail})`, 'emergency'];
-    case 'reset': return [`emergency reset by ${d.by ?? '?'}: ${d.reason ?? ''}`, ''];
+    case 'command':
+      if (d.command === 'emergency_stop') {
+        return [`EMERGENCY STOP${d.cause ? `: ${spoken(d.cause)}` : ''}`, 'emergency'];
+      }
+      return [spoken(d.command), ''];
+    case 'emergency': return [`EMERGENCY STOP: ${spoken(d.cause)}, ${d.detail}`, 'emergency'];
+    case 'reset': return [`emergency reset by ${d.by ?? 'someone'}${d.reason ? `: ${d.reason}` : ''} (it was ${spoken(d.cause)})`, ''];
     case 'goal': return [`goal ${d.state}${d.territory ? ` → ${d.territory} · ${d.level}` : ''}${d.by ? ` by ${d.by}` : ''}${d.reason ? `: ${d.reason}` : ''}`, ''];
-    case 'refusal': return [`refused ${d.command ?? ''}: ${d.reason}`, 'refusal'];
+    case 'refusal': return [`refused ${d.command ? spoken(d.command) : 'a request'}: ${d.reason}`, 'refusal'];
     case 'place': return [`now at ${d.territory} · ${d.level}`, ''];
     case 'presence': return [d.online ? 'online' : 'offline', ''];
-    case 'config': return [`configuration version ${d.version}`, ''];
-    default: return [e.kind, ''];
+    case 'config': {
+      const acks = Object.entries(d.acknowledged || {});
+      const refused = acks.filter(([, r]) => !r.accepted);
+      const applied = acks.length ? `${acks.length - refused.length} of ${acks.length} robots applied it` : 'no robot online';
+      return [`configuration version ${d.version}: ${applied}${refused.map(([id, r]) => `; ${id} refused: ${r.reason ?? 'no reason given'}`).join('')}`, refused.length ? 'refusal' : ''];
+    }
+    case 'gap':
+      return [`${d.missed} event${d.missed === 1 ? '' : 's'} between ${clock(d.since_s)} and ${clock(d.until_s)} could not be stored (${d.cause}): the history misses them`, 'gap'];
+    default: return [`${spoken(e.kind)} (an event this page does not know)`, ''];
+  }
+}
+
+// An emergency stop is two events: the emergency_stop command the node
+// recognized and the emergency it raised, with the same node stamp; they
+// share one line, whichever comes first. (A sensor fault raises an emergency
+// with no command; a slap while latched is a command with no emergency.)
+const stopLines = new Map(); // `${robot} ${stamp_s}` -> its line
+const stopKey = (e) => ((e.kind === 'emergency' || (e.kind === 'command' && e.detail.command === 'emergency_stop'))
+  && e.detail.stamp_s !== undefined ? `${e.robot} ${e.detail.stamp_s}` : null);
+
+/** A line's words for an event: its kind, its text, which events it tells. */
+function tell(li, e, text, cls) {
+  li.dataset.kind = e.kind;
+  li.dataset.text = `${e.robot ? `${e.robot}: ` : ''}${text}`;
+  li.dataset.cls = cls;
+}
+
+function remember(li, e) {
+  if (e.id === null) li.dataset.unstored = 'true';
+  else li.dataset.ids = `${li.dataset.ids || ''} ${e.id}`.trim();
+}
+
+function draw(li) {
+  const what = li.querySelector('.what');
+  what.className = `what ${li.dataset.cls}`;
+  what.textContent = li.dataset.text;
+  if (li.dataset.unstored) {
+    // Streamed live, but the history could not store it (see /readyz).
+    const tag = document.createElement('span');
+    tag.className = 'unstored';
+    tag.title = 'the history could not store this event: it will not be in the history';
+    tag.textContent = 'not stored';
+    what.append(' ', tag);
   }
 }
 
 function log(e) {
   const [text, cls] = logLine(e);
+  const key = stopKey(e);
+  const same = key && stopLines.get(key);
+  if (same) {
+    // One line for both; the emergency's words say more than its command's.
+    if (e.kind === 'emergency') tell(same, e, text, cls);
+    remember(same, e);
+    draw(same);
+    return;
+  }
   const li = document.createElement('li');
-  li.dataset.kind = e.kind;
   const time = document.createElement('time');
-  const t = new Date(e.t_s * 1000);
-  time.dateTime = t.toISOString();
-  time.textContent = t.toLocaleTimeString([], { hour12: false });
+  time.dateTime = new Date(e.t_s * 1000).toISOString();
+  time.textContent = clock(e.t_s);
   const what = document.createElement('span');
-  what.className = cls;
-  what.textContent = `${e.robot ? `${e.robot}: ` : ''}${text}`;
   li.append(time, what);
+  what.className = 'what';
+  tell(li, e, text, cls);
+  remember(li, e);
+  draw(li);
+  if (key) {
+    li.dataset.stop = key;
+    stopLines.set(key, li);
+  }
   const list = $('log');
   list.prepend(li);
-  while (list.children.length > LOG_MAX) list.lastChild.remove();
+  while (list.children.length > LOG_MAX) {
+    const old = list.lastChild;
+    if (old.dataset.stop) stopLines.delete(old.dataset.stop);
+    old.remove();
+  }
 }
 
+// Events are shown once each: the stream opens before the history is read,
+// and what it brings meanwhile waits, then goes in after what was read.
+const seen = new Set(); // ids of the events in the log
+let waiting = []; // events streamed while the history loads; null once loaded
+
 function onEvent(e) {
+  if (waiting) {
+    waiting.push(e);
+    return;
+  }
+  if (e.id !== null) {
+    if (seen.has(e.id)) return;
+    seen.add(e.id);
+    if (seen.size > 4 * LOG_MAX) seen.delete(seen.values().next().value);
+  }
   app.stats.events += 1;
   const r = app.robots.get(e.robot);
   const d = e.detail || {};
@@ -239,7 +327,7 @@ function onEvent(e) {
     app.emergencies.delete(e.robot);
   } else if (e.kind === 'goal' && r) {
     if (d.state === 'sent') r.goal = { goal_id: d.goal_id, territory: d.territory, level: d.level, requested_by: d.by };
-    else if (r.goal && r.goal.goal_id === d.goal_id) r.goal = null;
+    else if (d.state !== 'active' && r.goal && r.goal.goal_id === d.goal_id) r.goal = null;
   } else if (e.kind === 'config') {
     loadConfig();
   }
@@ -251,8 +339,7 @@ function onEvent(e) {
 
 function openEvents() {
   const es = new EventSource('/api/v1/events/stream');
-  const kinds = ['presence', 'place', 'command', 'emergency', 'reset', 'goal', 'refusal', 'config'];
-  for (const k of kinds) es.addEventListener(k, (m) => onEvent(JSON.parse(m.data)));
+  for (const k of KINDS) es.addEventListener(k, (m) => onEvent(JSON.parse(m.data)));
   es.addEventListener('lagged', () => loadRobots());
   es.onopen = () => { $('link').textContent = 'live'; $('link').classList.remove('down'); loadRobots(); };
   es.onerror = () => { $('link').textContent = 'reconnecting…'; $('link').classList.add('down'); };
@@ -262,12 +349,22 @@ async function loadLog() {
   // The last ten minutes, newest shown first.
   let after = null;
   const since = Date.now() / 1000 - 600;
-  for (let page = 0; page < 5; page++) {
-    const q = `/api/v1/events?since_s=${since}&limit=1000${after !== null ? `&after_id=${after}` : ''}`;
-    const { body } = await api.getJSON(q);
-    for (const e of body.events) log(e);
-    if (body.next_after_id === null) break;
-    after = body.next_after_id;
+  try {
+    for (let page = 0; page < 5; page++) {
+      const q = `/api/v1/events?since_s=${since}&limit=1000${after !== null ? `&after_id=${after}` : ''}`;
+      const { body } = await api.getJSON(q);
+      for (const e of body.events) {
+        if (e.id !== null) seen.add(e.id);
+        log(e);
+      }
+      if (body.next_after_id === null) break;
+      after = body.next_after_id;
+    }
+  } finally {
+    // Unread or not, the stream goes on.
+    const streamed = waiting;
+    waiting = null;
+    for (const e of streamed) onEvent(e);
   }
 }
 
@@ -385,8 +482,8 @@ requestAnimationFrame(frame);
 (async () => {
   await loadConfig();
   await loadRobots();
-  await loadLog();
   openEvents();
+  await loadLog();
   document.body.dataset.ready = 'true';
 })().catch((e) => {
   window.dashboardErrors.push(String(e));

@@ -7,6 +7,7 @@
 
 use crate::gateway::{Gateway, TOKEN};
 use crate::node::Harness;
+use haptic_proto::events::{EventDetail, GapRecord, RefusalRecord, StoredEvent};
 use haptic_proto::keys;
 use haptic_proto::msg::{self, ContactEvent, Header, LoopStats, MotionState, Pose, RobotState};
 use serde_json::{Value, json};
@@ -443,6 +444,50 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         .await;
     assert!(banner.as_str().unwrap().contains("arm-1"), "{banner}");
     assert!(banner.as_str().unwrap().contains("force rate"), "{banner}");
+    // One emergency, one line in the log: the emergency_stop command and
+    // the emergency it raised are two events of the history, told together
+    // once the page has both.
+    let mut ids = Vec::new();
+    for kind in ["command", "emergency"] {
+        let page: Value = reqwest::get(crate::http::url(
+            &gw,
+            &format!("/api/v1/events?robot=arm-1&kind={kind}&limit=1000"),
+        ))
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+        let id = page["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .rev()
+            .find(|e| kind == "emergency" || e["detail"]["command"] == "emergency_stop")
+            .and_then(|e| e["id"].as_i64())
+            .unwrap_or_else(|| panic!("no {kind} event of the slap in the history: {page}"));
+        ids.push(id);
+    }
+    s.until(
+        "the emergency and its command in the log",
+        &format!(
+            "{ids:?}.every((id) => [...document.querySelectorAll('#log li')].some((li) => (li.dataset.ids || '').split(' ').includes(String(id))))"
+        ),
+    )
+    .await;
+    let lines = s
+        .js("return [...document.querySelectorAll('#log li')].filter((li) => /emergency stop/i.test(li.textContent)).map((li) => li.textContent)")
+        .await;
+    assert_eq!(
+        lines.as_array().map(Vec::len),
+        Some(1),
+        "one emergency, one line: {lines}"
+    );
+    let line = lines[0].as_str().unwrap();
+    assert!(
+        line.contains("force rate") && line.contains("N/s"),
+        "{line}"
+    );
     s.screenshot("wide-emergency").await;
     s.click("#banner-list li[data-robot='arm-1'] button.reset")
         .await;
@@ -526,6 +571,51 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         shown.as_str().unwrap_or("").starts_with("sent ("),
         "{shown}"
     );
+
+    // Events the history could not store are streamed without an id, and a
+    // gap event says how many were missed once it works again: the log
+    // shows both (sent here as the gateway does, the disk being full).
+    let now = haptic_runtime::wall_clock_s();
+    let unstored = StoredEvent {
+        id: None,
+        robot: "arm-1".into(),
+        t_s: now,
+        event: EventDetail::Refusal(RefusalRecord {
+            command: Some(haptic_proto::Command::GoForward),
+            reason: "already at the nearest level".into(),
+        }),
+    };
+    let gap = StoredEvent {
+        // Stored, past any id of this test's history.
+        id: Some(1 << 40),
+        robot: String::new(),
+        t_s: now,
+        event: EventDetail::Gap(GapRecord {
+            missed: 3,
+            since_s: now - 2.0,
+            until_s: now - 1.0,
+            cause: "database or disk is full".into(),
+        }),
+    };
+    for e in [&unstored, &gap] {
+        gw.running
+            .sse
+            .send(haptic_gateway::http::sse_frame(e).unwrap())
+            .unwrap();
+    }
+    let told = s
+        .until(
+            "the unstored event and the gap in the log",
+            "(() => { const lines = [...document.querySelectorAll('#log li')]; const gap = lines.find((li) => li.dataset.kind === 'gap'); const refusal = lines.find((li) => li.textContent.includes('already at the nearest level')); return gap && refusal && [refusal.textContent, gap.textContent]; })()",
+        )
+        .await;
+    let (refusal, gap) = (told[0].as_str().unwrap(), told[1].as_str().unwrap());
+    assert!(refusal.contains("not stored"), "{refusal}");
+    assert!(
+        gap.contains("3 events") && gap.contains("disk is full") && !gap.contains("not stored"),
+        "{gap}"
+    );
+
     let errors = s.js("return window.dashboardErrors").await;
     assert_eq!(errors, json!([]), "errors on the page");
     eprintln!(
