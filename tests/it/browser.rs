@@ -502,7 +502,36 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     )
     .await;
 
-    // An invalid threshold: the API's 422 shows beside the field.
+    // The configuration editor is built from the served schema: its label
+    // is the schema's description and its range the schema's bounds.
+    let schema: Value = reqwest::get(crate::http::url(&gw, "/api/v1/openapi.json"))
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let recognition = &schema["components"]["schemas"]["SharedConfig"]["properties"]["node"]["properties"]
+        ["recognition"]["properties"];
+    let force = &recognition["emergency_force_n"];
+    let shown = s
+        .js("const f = document.querySelector(\".field[data-path='node.recognition.emergency_force_n']\"); return [f.querySelector('.label').textContent, f.querySelector('.range').textContent]")
+        .await;
+    assert_eq!(shown[0], force["description"], "{shown}");
+    assert_eq!(
+        shown[1].as_str().unwrap(),
+        format!(
+            "({}, {}]",
+            force["exclusiveMinimum"].as_f64().unwrap(),
+            force["maximum"].as_f64().unwrap()
+        ),
+        "{shown}"
+    );
+    let version = s
+        .js("return document.querySelector('#config-version').textContent")
+        .await;
+
+    // A value out of its range is refused in the browser, which says which
+    // bound it breaks; nothing is sent.
     let field = "#config-form input[data-path='node.recognition.emergency_force_n']";
     let e = s.find(field).await;
     s.post(&format!("/element/{e}/clear"), json!({})).await;
@@ -515,15 +544,69 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         )
         .await;
     assert!(!problem.as_str().unwrap().contains("node."), "{problem}");
+    assert!(
+        problem.as_str().unwrap().contains("above 0"),
+        "the broken bound named: {problem}"
+    );
     let marked = s
         .js(&format!(
             "return document.querySelector(\"{field}\").classList.contains('invalid')"
         ))
         .await;
     assert_eq!(marked, json!(true), "{problem}");
+    let message = s
+        .js("return document.querySelector('#config-msg').textContent")
+        .await;
+    assert!(
+        message.as_str().unwrap().starts_with("not saved"),
+        "{message}"
+    );
     s.js("document.querySelector('.config-panel').scrollIntoView()")
         .await;
     s.screenshot("wide-config-problem").await;
+    s.click("#config-reload").await;
+
+    // A value within its range that the API refuses (a rule between two
+    // fields): the API's 422 shows beside the field it names.
+    let field = "#config-form input[data-path='node.recognition.release_threshold_n']";
+    s.until(
+        "the reloaded form",
+        &format!("document.querySelector(\"{field}\") && !document.querySelector('#config-form .invalid')"),
+    )
+    .await;
+    let e = s.find(field).await;
+    s.post(&format!("/element/{e}/clear"), json!({})).await;
+    s.type_into(field, "0.9").await;
+    s.click("#config-form button[type='submit']").await;
+    let problem = s
+        .until(
+            "the API's problem beside the field",
+            "document.querySelector(\".field[data-path='node.recognition.release_threshold_n'] .problem\").textContent",
+        )
+        .await;
+    assert!(
+        problem.as_str().unwrap().contains("contact_threshold_n"),
+        "{problem}"
+    );
+    assert!(!problem.as_str().unwrap().contains("node."), "{problem}");
+    let marked = s
+        .js(&format!(
+            "return document.querySelector(\"{field}\").classList.contains('invalid')"
+        ))
+        .await;
+    assert_eq!(marked, json!(true), "{problem}");
+    s.until(
+        "the refusal said",
+        "document.querySelector('#config-msg').textContent.startsWith('not saved')",
+    )
+    .await;
+    assert_eq!(
+        s.js("return document.querySelector('#config-version').textContent")
+            .await,
+        version,
+        "nothing was stored"
+    );
+    s.screenshot("wide-config-refused").await;
     s.click("#config-reload").await;
     s.js("window.scrollTo(0, 0)").await;
 
