@@ -1,9 +1,13 @@
 //! The dashboard in a real headless browser (Debian's chromium and
 //! chromium-driver), driven over the W3C WebDriver protocol from the test:
 //! a gateway and a live simulated node, strokes and a slap with the mouse on
-//! the shell views, in a wide and a narrow window; and ten fake robots
-//! streaming at realistic rates, with the page's frame and delay figures
-//! printed (never asserted). Screenshots go to `target/artifacts/`.
+//! the shell views, the configuration editor, the log, in a wide window, a
+//! tablet's and a phone's, with the layout checked in the page at each size
+//! (no workspace labels overlapping, territory names inside their boxes, no
+//! horizontal overflow); and ten fake robots streaming at realistic rates,
+//! with the page's frame and delay figures printed (never asserted).
+//! Screenshots, of the viewport and of the whole page, go to
+//! `target/artifacts/`.
 
 use crate::gateway::{Gateway, TOKEN};
 use crate::node::Harness;
@@ -257,6 +261,36 @@ impl Session<'_> {
             .await;
     }
 
+    /// Sizes the window so that the page's viewport is `width` x `height`
+    /// CSS pixels (the window is larger by whatever the browser keeps).
+    async fn viewport(&self, width: u32, height: u32) {
+        self.resize(width, height).await;
+        let v = self
+            .js("return [window.innerWidth, window.innerHeight]")
+            .await;
+        let extra = |got: &Value, want: u32| i64::from(want) - got.as_i64().unwrap_or(0);
+        let (w, h) = (
+            i64::from(width) + extra(&v[0], width),
+            i64::from(height) + extra(&v[1], height),
+        );
+        self.post("/window/rect", json!({ "width": w, "height": h }))
+            .await;
+        self.until(
+            &format!("a {width}x{height} viewport"),
+            &format!("window.innerWidth === {width} && window.innerHeight === {height}"),
+        )
+        .await;
+        self.settle().await;
+    }
+
+    /// Waits until the page has drawn two more frames (so that a resize or
+    /// a new state is laid out and rendered).
+    async fn settle(&self) {
+        self.js("window.__frames = 0; const f = () => { if (++window.__frames < 2) requestAnimationFrame(f); }; requestAnimationFrame(f);")
+            .await;
+        self.until("two frames drawn", "window.__frames >= 2").await;
+    }
+
     /// Saves a PNG screenshot under `target/artifacts/`.
     async fn screenshot(&self, name: &str) -> std::path::PathBuf {
         let v = self.call(reqwest::Method::GET, "/screenshot", None).await;
@@ -264,6 +298,30 @@ impl Session<'_> {
         let dir = crate::support::root().join("target").join("artifacts");
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join(format!("dashboard-{name}.png"));
+        std::fs::write(&path, png).unwrap();
+        eprintln!("screenshot: {}", path.display());
+        path
+    }
+
+    /// Saves a PNG of the whole page, beyond the viewport, under
+    /// `target/artifacts/` (Chrome's DevTools screenshot through the driver).
+    async fn full_screenshot(&self, name: &str) -> std::path::PathBuf {
+        let size = self
+            .js("return [document.documentElement.scrollWidth, document.documentElement.scrollHeight]")
+            .await;
+        let v = self
+            .post(
+                "/goog/cdp/execute",
+                json!({ "cmd": "Page.captureScreenshot", "params": {
+                    "captureBeyondViewport": true,
+                    "clip": { "x": 0, "y": 0, "width": size[0], "height": size[1], "scale": 1 },
+                } }),
+            )
+            .await;
+        let png = base64_decode(v["data"].as_str().unwrap());
+        let dir = crate::support::root().join("target").join("artifacts");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(format!("dashboard-{name}-full.png"));
         std::fs::write(&path, png).unwrap();
         eprintln!("screenshot: {}", path.display());
         path
@@ -318,6 +376,69 @@ async fn fits(s: &Session<'_>) {
     );
 }
 
+/// What is wrong with the page's layout, in words (an empty list when
+/// nothing is): boxes are the browser's own (`getBoundingClientRect`, the
+/// text cell of SVG text), compared with half a pixel of rounding allowed.
+const LAYOUT_PROBLEMS: &str = r#"
+const problems = [];
+const box = (e) => e.getBoundingClientRect();
+const shown = (e) => { const b = box(e); return b.width > 0 && b.height > 0; };
+const at = (b) => `(${Math.round(b.left)}, ${Math.round(b.top)}) ${Math.round(b.width)}x${Math.round(b.height)}`;
+const overlap = (a, b) => Math.min(a.right, b.right) - Math.max(a.left, b.left) > 0.5
+  && Math.min(a.bottom, b.bottom) - Math.max(a.top, b.top) > 0.5;
+const within = (a, b) => a.left >= b.left - 0.5 && a.right <= b.right + 0.5
+  && a.top >= b.top - 0.5 && a.bottom <= b.bottom + 0.5;
+const said = (e) => JSON.stringify(e.textContent.trim());
+
+// The workspace view: no two of its labels intersect, none is cut off.
+const view = document.getElementById('workspace-view');
+const labels = [...view.querySelectorAll('text')].filter((t) => t.textContent.trim() && shown(t));
+if (labels.length === 0) problems.push('the workspace view has no labels');
+labels.forEach((a, i) => {
+  if (!within(box(a), box(view))) problems.push(`workspace label ${said(a)} ${at(box(a))} is cut off by the view ${at(box(view))}`);
+  for (const b of labels.slice(i + 1)) {
+    if (overlap(box(a), box(b))) problems.push(`workspace labels ${said(a)} ${at(box(a))} and ${said(b)} ${at(box(b))} overlap`);
+  }
+});
+// Every territory's name inside its box (the n-th name belongs to the n-th box).
+const territories = [...view.querySelectorAll('rect.territory')];
+const names = [...view.querySelectorAll('text.tname')];
+if (territories.length === 0 || territories.length !== names.length) {
+  problems.push(`${territories.length} territory boxes but ${names.length} territory names`);
+}
+names.forEach((n, i) => {
+  const t = territories[i];
+  if (t && !within(box(n), box(t))) problems.push(`territory name ${said(n)} ${at(box(n))} spills out of its box ${at(box(t))}`);
+});
+// Every robot drawn is named.
+const robots = view.querySelectorAll('rect.robot').length;
+const robotNames = view.querySelectorAll('text.rname').length;
+if (robots === 0 || robotNames !== robots) problems.push(`${robots} robots drawn, ${robotNames} robot names`);
+
+// No horizontal overflow.
+const wide = document.documentElement.scrollWidth;
+if (wide > window.innerWidth) problems.push(`the page is ${wide} px wide in a ${window.innerWidth} px window`);
+return problems;
+"#;
+
+/// Checks the layout at the current size (see [`LAYOUT_PROBLEMS`]) and
+/// saves a screenshot of the viewport and one of the whole page.
+async fn check_layout(s: &Session<'_>, name: &str) {
+    s.settle().await;
+    let problems = s.js(LAYOUT_PROBLEMS).await;
+    let size = s
+        .js("return `${window.innerWidth}x${window.innerHeight}`")
+        .await;
+    let shot = s.screenshot(name).await;
+    s.full_screenshot(name).await;
+    assert_eq!(
+        problems,
+        json!([]),
+        "the layout at {size} has problems (screenshot {})",
+        shot.display()
+    );
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     let driver = Driver::start().await;
@@ -326,7 +447,8 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     let h = Harness::launch("arm-1", |_| {}, None, gw.running.locators.clone()).await;
     h.tared().await;
 
-    let s = driver.session(1400, 900).await;
+    let s = driver.session(1400, 1000).await;
+    s.viewport(1400, 1000).await;
     s.goto(&crate::http::url(&gw, "/")).await;
     s.until(
         "the robot in territory 1",
@@ -336,6 +458,15 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     s.until("the live stream", "window.dashboardStats().samples > 5")
         .await;
     fits(&s).await;
+    // The robot sits on its level: its name and the level's are both shown,
+    // apart.
+    s.until(
+        "the robot in the workspace view",
+        "document.querySelectorAll('#workspace-view rect.robot').length === 1",
+    )
+    .await;
+    check_layout(&s, "wide").await;
+
     // The icon: at /favicon.ico, where browsers look for it, and where the
     // page links it.
     let icon = reqwest::get(crate::http::url(&gw, "/favicon.ico"))
@@ -627,6 +758,7 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     .await;
     s.js("window.scrollTo(0, 0)").await;
     s.screenshot("narrow").await;
+    check_layout(&s, "tablet").await;
 
     // The goal form: territory 2 and its first level, sent with the token.
     s.js("const t = document.querySelector('#goal-territory'); t.value = 'territory-2'; t.dispatchEvent(new Event('change'));")
@@ -698,6 +830,41 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         gap.contains("3 events") && gap.contains("disk is full") && !gap.contains("not stored"),
         "{gap}"
     );
+
+    // A phone.
+    s.viewport(390, 844).await;
+    fits(&s).await;
+    check_layout(&s, "phone").await;
+
+    // A territory named at length (the schema allows 64 characters) still
+    // has its name inside its box, smaller or shortened.
+    let long = "the territory of the person by the window, on the right";
+    let config: Value = reqwest::get(crate::http::url(&gw, "/api/v1/config"))
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let mut territories = config["workspace"]["territories"].clone();
+    territories[0]["name"] = json!(long);
+    let r = reqwest::Client::new()
+        .patch(crate::http::url(&gw, "/api/v1/config"))
+        .bearer_auth(TOKEN)
+        .header("if-match", "*")
+        .header("content-type", "application/merge-patch+json")
+        .body(json!({ "workspace": { "territories": territories } }).to_string())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200, "{}", r.text().await.unwrap());
+    s.until(
+        "the long name in the workspace view",
+        &format!(
+            "[...document.querySelectorAll('#workspace-view text.tname')].some((t) => t.dataset.territory === {long:?})"
+        ),
+    )
+    .await;
+    check_layout(&s, "phone-long-name").await;
 
     let errors = s.js("return window.dashboardErrors").await;
     assert_eq!(errors, json!([]), "errors on the page");
@@ -809,7 +976,8 @@ async fn the_dashboard_keeps_up_with_ten_streaming_robots() {
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let fakes = fake_robots(gw.running.locators.clone(), 10, stop_rx).await;
 
-    let s = driver.session(1400, 900).await;
+    let s = driver.session(1400, 1000).await;
+    s.viewport(1400, 1000).await;
     s.goto(&crate::http::url(&gw, "/#robot=fake-03")).await;
     s.until(
         "ten robots online",
@@ -840,7 +1008,7 @@ async fn the_dashboard_keeps_up_with_ten_streaming_robots() {
     .await;
     let stats = s.js("return window.dashboardStats()").await;
     eprintln!("10 robots streaming, figures (ms): {stats}");
-    s.screenshot("ten-robots").await;
+    check_layout(&s, "ten-robots").await;
     let errors = s.js("return window.dashboardErrors").await;
     assert_eq!(errors, json!([]), "errors on the page");
     assert_eq!(stats["robots"], 10);
