@@ -10,6 +10,8 @@ const MM = 1000; // SVG user units are millimetres, y drawn up (negated)
 const CLICK_PX = 6; // a shorter drag is a click
 const FORCE_MM_PER_N = 4; // arrow length
 const MAX_ARROW_MM = 70;
+/** Width over height of the views (their CSS aspect-ratio). */
+const ASPECT = 16 / 9;
 
 function el(name, attrs = {}, parent = null) {
   const e = document.createElementNS(SVG, name);
@@ -60,10 +62,10 @@ class View {
     const as = outline.map((q) => q[0]);
     const bs = outline.map((q) => q[1]);
     const [a0, a1, b0, b1] = [Math.min(...as), Math.max(...as), Math.min(...bs), Math.max(...bs)];
-    // Room around the shell for the force arrows; a 4:3 box.
+    // Room around the shell for the force arrows, in a box of the views' shape.
     let w = (a1 - a0) * MM * 1.7 + 40;
     let h = (b1 - b0) * MM * 1.7 + 40;
-    if (w / h > 4 / 3) h = (w * 3) / 4; else w = (h * 4) / 3;
+    if (w / h > ASPECT) h = w / ASPECT; else w = h * ASPECT;
     const ca = ((a0 + a1) / 2) * MM;
     const cb = (-(b0 + b1) / 2) * MM;
     this.svg.setAttribute('viewBox', `${(ca - w / 2).toFixed(1)} ${(cb - h / 2).toFixed(1)} ${w.toFixed(1)} ${h.toFixed(1)}`);

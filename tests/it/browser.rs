@@ -4,10 +4,10 @@
 //! the shell views, the configuration editor, the log, in a wide window, a
 //! tablet's and a phone's, with the layout checked in the page at each size
 //! (no workspace labels overlapping, territory names inside their boxes, no
-//! horizontal overflow); and ten fake robots streaming at realistic rates,
-//! with the page's frame and delay figures printed (never asserted).
-//! Screenshots, of the viewport and of the whole page, go to
-//! `target/artifacts/`.
+//! panels overlapping or stretched empty, no horizontal overflow); and ten
+//! fake robots streaming at realistic rates, with the page's frame and delay
+//! figures printed (never asserted). Screenshots, of the viewport and of the
+//! whole page, go to `target/artifacts/`.
 
 use crate::gateway::{Gateway, TOKEN};
 use crate::node::Harness;
@@ -415,6 +415,23 @@ const robots = view.querySelectorAll('rect.robot').length;
 const robotNames = view.querySelectorAll('text.rname').length;
 if (robots === 0 || robotNames !== robots) problems.push(`${robots} robots drawn, ${robotNames} robot names`);
 
+// The page's panels: none overlaps another; none holds content wider than
+// itself; none is stretched with a large empty area at its bottom (more
+// than 40 px: two lines of text).
+const panels = [document.querySelector('header.top'), document.getElementById('banner'), ...document.querySelectorAll('main > .panel')].filter(shown);
+const what = (p) => p.className.split(' ').pop() || p.id;
+panels.forEach((a, i) => {
+  for (const b of panels.slice(i + 1)) {
+    if (overlap(box(a), box(b))) problems.push(`${what(a)} ${at(box(a))} and ${what(b)} ${at(box(b))} overlap`);
+  }
+});
+for (const p of document.querySelectorAll('main > .panel')) {
+  if (p.scrollWidth > p.clientWidth + 1) problems.push(`${what(p)} holds content ${p.scrollWidth} px wide in ${p.clientWidth} px`);
+  const style = getComputedStyle(p);
+  const inner = box(p).bottom - parseFloat(style.borderBottomWidth) - parseFloat(style.paddingBottom);
+  const content = Math.max(...[...p.children].filter(shown).map((c) => box(c).bottom));
+  if (inner - content > 40) problems.push(`${what(p)} ${at(box(p))} is ${Math.round(inner - content)} px taller than its content`);
+}
 // No horizontal overflow.
 const wide = document.documentElement.scrollWidth;
 if (wide > window.innerWidth) problems.push(`the page is ${wide} px wide in a ${window.innerWidth} px window`);
