@@ -6,10 +6,15 @@ export const WINDOW_S = 6;
 
 const COLORS = { line: '#1d232b', threshold: '#c92a2a', grid: '#e9ecef', text: '#6b7480', x: '#d9480f', y: '#1971c2', z: '#2b8a3e', command: '#7048e8' };
 
+/** Each canvas's size in CSS pixels, kept by a ResizeObserver: reading it
+ * while drawing would lay the page out every frame. */
+const sizes = new WeakMap();
+
 function prepare(canvas) {
   const ratio = window.devicePixelRatio || 1;
-  const w = Math.max(50, Math.round(canvas.clientWidth));
-  const h = Math.max(50, Math.round(canvas.clientHeight));
+  const [cw, ch] = sizes.get(canvas) || [canvas.clientWidth, canvas.clientHeight];
+  const w = Math.max(50, Math.round(cw));
+  const h = Math.max(50, Math.round(ch));
   if (canvas.width !== Math.round(w * ratio) || canvas.height !== Math.round(h * ratio)) {
     canvas.width = Math.round(w * ratio);
     canvas.height = Math.round(h * ratio);
@@ -78,6 +83,11 @@ function threshold(g, w, sy, v, label) {
 export class Plots {
   constructor({ force, rate, contact }) {
     this.canvases = { force, rate, contact };
+    const watch = new ResizeObserver((entries) => {
+      for (const e of entries) sizes.set(e.target, [e.contentRect.width, e.contentRect.height]);
+      this.dirty = true;
+    });
+    for (const c of [force, rate, contact]) watch.observe(c);
     this.thresholds = { force_n: 25, rate_n_per_s: 400 };
     this.clear();
   }

@@ -45,8 +45,13 @@ export class WorkspaceView {
     this.dirty = true;
     this.sizes = new Map(); // text measurements, by class, size and text
     this.spots = new Map(); // robot -> the place its name had last time
-    // Labels are sized in pixels: a new size is a new layout.
-    new ResizeObserver(() => { this.dirty = true; }).observe(svg);
+    // Labels are sized in pixels: a new size is a new layout. (The width
+    // is kept from here: reading it while drawing would lay the page out.)
+    this.width = 0;
+    new ResizeObserver(([entry]) => {
+      this.width = entry.contentRect.width;
+      this.dirty = true;
+    }).observe(svg);
   }
 
   setWorkspace(ws) {
@@ -116,7 +121,7 @@ export class WorkspaceView {
 
   render() {
     if (!this.dirty || !this.box) return;
-    const width = this.svg.clientWidth;
+    const width = this.width;
     if (!width) return; // not laid out yet
     this.dirty = false;
     const [bx, by, bw, bh] = this.box;
