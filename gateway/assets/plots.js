@@ -3,6 +3,8 @@
 // canvases redrawn at most once per animation frame.
 
 export const WINDOW_S = 6;
+/** Rows at the top of a plot for the names of commands. */
+const LABEL_ROWS = 3;
 
 const COLORS = { line: '#1d232b', threshold: '#c92a2a', grid: '#e9ecef', text: '#6b7480', x: '#d9480f', y: '#1971c2', z: '#2b8a3e', command: '#7048e8' };
 
@@ -68,6 +70,14 @@ function series(g, pts, sx, sy, color) {
   g.stroke();
 }
 
+/** Where a text drawn at (x, y) lies, with a pixel around it. */
+function textBox(g, text, x, y) {
+  return { x0: x - 1, x1: x + g.measureText(text).width + 1, y0: y - 10, y1: y + 3 };
+}
+
+const apart = (a, b) => a.x1 <= b.x0 || b.x1 <= a.x0 || a.y1 <= b.y0 || b.y1 <= a.y0;
+
+/** The threshold's dashed line and label; returns where the label is. */
 function threshold(g, w, sy, v, label) {
   g.strokeStyle = COLORS.threshold;
   g.fillStyle = COLORS.threshold;
@@ -78,6 +88,7 @@ function threshold(g, w, sy, v, label) {
   g.stroke();
   g.setLineDash([]);
   g.fillText(label, 44, sy(v) - 3);
+  return textBox(g, label, 44, sy(v) - 3);
 }
 
 export class Plots {
@@ -143,8 +154,8 @@ export class Plots {
       const peak = Math.max(th.force_n * 1.15, ...this.samples.map((s) => s[1]), ...this.commands.map((c) => c.force_norm_n));
       const { sx, sy } = frame(g, w, h, 0, niceTop(peak));
       series(g, this.samples.map((s) => [rel(s[0]), s[1]]), sx, sy, COLORS.line);
-      threshold(g, w, sy, th.force_n, `F_th ${th.force_n} N`);
-      this.marks(g, sx, sy, rel, (c) => c.force_norm_n);
+      const taken = threshold(g, w, sy, th.force_n, `F_th ${th.force_n} N`);
+      this.marks(g, sx, sy, rel, (c) => c.force_norm_n, [taken]);
     }
     // |dF/dt|
     {
@@ -152,8 +163,8 @@ export class Plots {
       const peak = Math.max(th.rate_n_per_s * 1.15, ...this.samples.map((s) => s[2]), ...this.commands.map((c) => c.force_rate_n_per_s));
       const { sx, sy } = frame(g, w, h, 0, niceTop(peak));
       series(g, this.samples.map((s) => [rel(s[0]), s[2]]), sx, sy, COLORS.line);
-      threshold(g, w, sy, th.rate_n_per_s, `dF_th ${th.rate_n_per_s} N/s`);
-      this.marks(g, sx, sy, rel, (c) => c.force_rate_n_per_s);
+      const taken = threshold(g, w, sy, th.rate_n_per_s, `dF_th ${th.rate_n_per_s} N/s`);
+      this.marks(g, sx, sy, rel, (c) => c.force_rate_n_per_s, [taken]);
     }
     // Contact point, mm
     {
@@ -168,8 +179,12 @@ export class Plots {
     }
   }
 
-  /** Each command at its time, at the recognizer's own figure. */
-  marks(g, sx, sy, rel, value) {
+  /**
+   * Each command at its time, at the recognizer's own figure, named in the
+   * first row at the top where the name overlaps no other label (the
+   * oldest keep their rows; with no row free, a name is left out).
+   */
+  marks(g, sx, sy, rel, value, taken) {
     for (const c of this.commands) {
       const x = sx(rel(c.t_s));
       const emergency = c.command === 'emergency_stop';
@@ -186,7 +201,16 @@ export class Plots {
       g.fill();
       const label = c.command.replace('_', ' ');
       const w = g.measureText(label).width;
-      g.fillText(label, x + 4 + w > sx(0) ? x - 4 - w : x + 4, 16);
+      const lx = x + 4 + w > sx(0) ? x - 4 - w : x + 4;
+      for (let row = 0; row < LABEL_ROWS; row++) {
+        const y = 16 + row * 13;
+        const box = textBox(g, label, lx, y);
+        if (taken.every((b) => apart(b, box))) {
+          g.fillText(label, lx, y);
+          taken.push(box);
+          break;
+        }
+      }
     }
   }
 }
