@@ -71,7 +71,11 @@ impl Value for SurfaceConfig {
 
     fn schema(limit: &Limit) -> Json {
         let tagged = |kind: &str, mut s: Json| {
-            s["properties"]["kind"] = json!({ "type": "string", "enum": [kind] });
+            s["properties"]["kind"] = json!({
+                "type": "string",
+                "enum": [kind],
+                "description": "The kind of region: box, plane, sphere or cylinder.",
+            });
             s["required"] = json!(["kind"]);
             s
         };
@@ -102,11 +106,14 @@ crate::section! {
 crate::section! {
     /// The half-space `normal . P <= offset_m`.
     pub struct PlaneSurface {
+        /// The surface's name (1 to 64 characters), as contacts report it.
         pub name: String = String::new(); chars(1, 64),
         /// Outward normal (normalized when read).
         pub normal: [f64; 3] = [0.0, 0.0, 0.0]; direction(),
         /// Distance of the plane from the origin along the normal, m.
         pub offset_m: f64 = 0.0; ARMOR_M,
+        /// Whether a person may touch it (false: a contact located on it is
+        /// flagged untouchable).
         pub touchable: bool = true; any(),
     }
 }
@@ -114,10 +121,14 @@ crate::section! {
 crate::section! {
     /// A ball.
     pub struct SphereSurface {
+        /// The surface's name (1 to 64 characters), as contacts report it.
         pub name: String = String::new(); chars(1, 64),
         /// Centre, armor frame, m.
         pub center_m: [f64; 3] = [0.0, 0.0, 0.0]; ARMOR_M,
+        /// Radius, m.
         pub radius_m: f64 = 0.0; above(0.0, 5.0),
+        /// Whether a person may touch it (false: a contact located on it is
+        /// flagged untouchable).
         pub touchable: bool = true; any(),
     }
 }
@@ -125,12 +136,16 @@ crate::section! {
 crate::section! {
     /// An infinite cylinder.
     pub struct CylinderSurface {
+        /// The surface's name (1 to 64 characters), as contacts report it.
         pub name: String = String::new(); chars(1, 64),
         /// A point of its axis, armor frame, m.
         pub point_m: [f64; 3] = [0.0, 0.0, 0.0]; ARMOR_M,
         /// Direction of its axis.
         pub axis: [f64; 3] = [0.0, 0.0, 0.0]; direction(),
+        /// Radius, m.
         pub radius_m: f64 = 0.0; above(0.0, 5.0),
+        /// Whether a person may touch it (false: a contact located on it is
+        /// flagged untouchable).
         pub touchable: bool = true; any(),
     }
 }
@@ -192,7 +207,7 @@ crate::section! {
         pub window_s: f64 = 0.1; above(0.0, 10.0),
         /// Still: every force component's standard deviation below this, N.
         pub stillness_std_n: f64 = 0.15; above(0.0, 10.0),
-        /// ... and every moment component's, N m.
+        /// Still: every moment component's standard deviation below this, N m.
         pub stillness_std_nm: f64 = 0.015; above(0.0, 1.0),
         /// Slow drift tracking, only while untouched: time constant, s.
         pub drift_time_constant_s: f64 = 5.0; above(0.0, 3600.0),
@@ -221,9 +236,10 @@ crate::section! {
         pub contact_threshold_n: f64 = 0.5; above(0.0, 20.0),
         /// A touch ends below this, N (hysteresis: below contact_threshold_n).
         pub release_threshold_n: f64 = 0.3; above(0.0, 20.0),
-        /// |F| must stay above the contact threshold this long, s.
+        /// |F| must stay above the contact threshold this long to start a
+        /// touch, s.
         pub contact_debounce_s: f64 = 0.002; range(0.0, 1.0),
-        /// ... and below the release threshold this long, s.
+        /// |F| must stay below the release threshold this long to end a touch, s.
         pub release_hold_s: f64 = 0.015; range(0.0, 1.0),
         /// Low-pass time constant for contact and following speed, s.
         pub force_filter_s: f64 = 0.004; above(0.0, 1.0),
@@ -240,8 +256,8 @@ crate::section! {
         pub command_force_n: f64 = 0.8; above(0.0, 50.0),
         /// How long the start of a touch is watched at least to place it, s.
         pub onset_s: f64 = 0.03; above(0.0, 1.0),
-        /// ... and at most, while the start point's 1-sigma is above
-        /// onset_sigma_m, s.
+        /// How long the start of a touch is watched at most, while the start
+        /// point's 1-sigma is above onset_sigma_m, s.
         pub onset_max_s: f64 = 0.08; above(0.0, 2.0),
         /// The start point's 1-sigma good enough to stop watching, m.
         pub onset_sigma_m: f64 = 0.003; above(0.0, 0.1),
@@ -347,6 +363,7 @@ crate::section! {
     /// sorted by x): move_left goes to the next one on the left,
     /// move_right to the next on the right.
     pub struct WorkspaceConfig {
+        /// The territories (1 to 32), each with its approach levels.
         pub territories: Vec<TerritoryConfig> = vec![
             TerritoryConfig::paper("territory-1", 0.3),
             TerritoryConfig::paper("territory-2", -0.3),
@@ -357,6 +374,7 @@ crate::section! {
 crate::section! {
     /// A person's territory.
     pub struct TerritoryConfig {
+        /// The territory's name (1 to 64 characters), as in goal requests.
         pub name: String = String::new(); NAME,
         /// The level a robot entering the territory goes to.
         pub entry_level: String = String::new(); NAME,
@@ -388,10 +406,11 @@ impl TerritoryConfig {
 crate::section! {
     /// An approach level of a territory.
     pub struct LevelConfig {
+        /// The level's name (1 to 64 characters), as in goal requests.
         pub name: String = String::new(); NAME,
         /// The armor frame's position there, workspace frame, m.
         pub position_m: [f64; 3] = [0.0, 0.0, 0.0]; WORKSPACE_M,
-        /// ... and its orientation, roll-pitch-yaw, rad.
+        /// The armor frame's orientation there, roll-pitch-yaw, rad.
         pub rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; ANGLE_RAD,
     }
 }
@@ -434,6 +453,31 @@ mod tests {
         let mut unbounded = Vec::new();
         walk("", &doc_schema::<SensingConfig>(), &mut unbounded);
         assert!(unbounded.is_empty(), "unbounded numbers: {unbounded:?}");
+    }
+
+    #[test]
+    fn every_field_of_the_schema_says_what_it_is() {
+        fn walk(path: &str, s: &Json, out: &mut Vec<String>) {
+            if let Some(props) = s["properties"].as_object() {
+                for (k, p) in props {
+                    let documented = p["description"].as_str().is_some_and(|d| !d.is_empty());
+                    if !documented {
+                        out.push(format!("{path}.{k}"));
+                    }
+                    walk(&format!("{path}.{k}"), p, out);
+                }
+            }
+            for key in ["items", "anyOf", "oneOf"] {
+                match &s[key] {
+                    Json::Array(a) => a.iter().for_each(|v| walk(path, v, out)),
+                    v @ Json::Object(_) => walk(path, v, out),
+                    _ => {}
+                }
+            }
+        }
+        let mut missing = Vec::new();
+        walk("", &doc_schema::<SharedConfig>(), &mut missing);
+        assert!(missing.is_empty(), "no description: {missing:?}");
     }
 
     #[test]

@@ -182,6 +182,9 @@ impl Limit {
         if self.bounded_above() {
             s["maximum"] = json!(self.max);
         }
+        if let Some(why) = self.why {
+            s["description"] = json!(why);
+        }
         s
     }
 }
@@ -376,8 +379,17 @@ pub fn object_schema(
 ) -> Json {
     let mut properties = serde_json::Map::new();
     for (field, doc, mut schema, default) in fields {
-        if !doc.is_empty() {
-            schema["description"] = json!(doc);
+        // The field's meaning first, then what its type adds (a direction
+        // is not the zero vector, why a bound is where it is).
+        let what = schema["description"].as_str().map(str::to_owned);
+        let text = match (doc.is_empty(), what) {
+            (false, Some(w)) => format!("{doc} ({w})"),
+            (false, None) => doc,
+            (true, Some(w)) => w,
+            (true, None) => String::new(),
+        };
+        if !text.is_empty() {
+            schema["description"] = json!(text);
         }
         // Objects have their defaults on their own fields; null is no
         // default (a required field).
@@ -608,7 +620,7 @@ mod tests {
         assert_eq!(rate["exclusiveMinimum"], 0.0);
         assert_eq!(rate["maximum"], 1000.0);
         assert_eq!(rate["default"], 100.0);
-        assert_eq!(rate["description"], "A rate, Hz.");
+        assert_eq!(rate["description"], "A rate, Hz. (faster is pointless)");
         let dirs = &s["properties"]["dirs"];
         assert_eq!(dirs["maxItems"], 2);
         assert_eq!(dirs["items"]["minItems"], 3);

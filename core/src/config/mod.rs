@@ -102,7 +102,7 @@ haptic_proto::section! {
     pub struct ArmConfig {
         /// The armor frame's position at start, workspace frame, m.
         pub home_position_m: [f64; 3] = [0.3, 0.4, 0.3]; WORKSPACE_M,
-        /// ... and its orientation, roll-pitch-yaw, rad.
+        /// The armor frame's orientation at start, roll-pitch-yaw, rad.
         pub home_rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; range(-7.0, 7.0),
         /// Speed limit, m/s.
         pub max_speed_mps: f64 = 0.25; above(0.0, 0.25)
@@ -113,7 +113,7 @@ haptic_proto::section! {
         pub max_angular_speed_rad_s: f64 = 1.0; above(0.0, 10.0),
         /// The workspace box the arm stays in, lowest corner, m.
         pub bounds_min_m: [f64; 3] = [-0.6, 0.1, 0.05]; WORKSPACE_M,
-        /// ... and highest corner, m.
+        /// The workspace box's highest corner, m.
         pub bounds_max_m: [f64; 3] = [0.6, 0.8, 0.8]; WORKSPACE_M,
     }
 }
