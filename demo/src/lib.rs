@@ -310,7 +310,6 @@ enum Expect {
 impl Expect {
     /// Feeds one of the robot's events; the outcome once the step is over.
     fn see(self, e: &StoredEvent, sent_to: &mut Option<String>) -> Option<String> {
-        let name = |v: &dyn std::fmt::Debug| format!("{v:?}").to_lowercase();
         match (self, &e.event) {
             (Expect::Goal, EventDetail::Goal(g)) if g.state == GoalPhase::Sent => {
                 *sent_to = Some(format!(
@@ -324,17 +323,13 @@ impl Expect {
             (Expect::Goal, EventDetail::Goal(g)) => Some(format!(
                 "goal to {}: {}",
                 sent_to.as_deref().unwrap_or("?"),
-                name(&g.state)
+                wire_name(g.state)
             )),
             (Expect::Goal, EventDetail::Refusal(r)) => Some(format!("refused: {}", r.reason)),
             (Expect::Command, EventDetail::Command(c)) => Some(format!("command {}", c.command)),
-            (Expect::Emergency, EventDetail::Emergency(m)) => Some(format!(
-                "emergency stop ({})",
-                serde_json::to_value(m.cause)
-                    .ok()
-                    .and_then(|v| v.as_str().map(str::to_owned))
-                    .unwrap_or_default()
-            )),
+            (Expect::Emergency, EventDetail::Emergency(m)) => {
+                Some(format!("emergency stop ({})", wire_name(m.cause)))
+            }
             (Expect::Cleared, EventDetail::Reset(r)) => Some(format!(
                 "emergency cleared by {}",
                 r.by.as_deref().unwrap_or("?")
@@ -342,6 +337,14 @@ impl Expect {
             _ => None,
         }
     }
+}
+
+/// A value's name on the wire (`reached`, `force_rate`).
+fn wire_name(v: impl serde::Serialize) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_default()
 }
 
 const TOP_Z_M: f64 = 0.107;

@@ -56,45 +56,38 @@ pub enum InboundError {
     Spoofed { key: String, claimed: String },
 }
 
-fn checked<T>(key: &str, id: &str, header: &Header, msg: T) -> Result<T, InboundError> {
-    if header.robot == id {
-        Ok(msg)
-    } else {
-        Err(InboundError::Spoofed {
+/// Reads a `T` from `payload`, refused unless its header names the robot
+/// of its key.
+fn read<T: serde::de::DeserializeOwned + msg::Versioned>(
+    key: &str,
+    id: &str,
+    payload: &[u8],
+    header: fn(&T) -> &Header,
+) -> Result<T, InboundError> {
+    let m: T = msg::decode(payload).map_err(|e| InboundError::Payload(e.to_string()))?;
+    let claimed = &header(&m).robot;
+    if claimed != id {
+        return Err(InboundError::Spoofed {
             key: key.to_owned(),
-            claimed: header.robot.clone(),
-        })
+            claimed: claimed.clone(),
+        });
     }
+    Ok(m)
 }
 
 /// Decodes a sample put on `key`.
 pub fn decode(key: &str, payload: &[u8]) -> Result<Inbound, InboundError> {
     let (id, leaf) = Leaf::parse(key).ok_or_else(|| InboundError::Key(key.to_owned()))?;
-    let bad = |e: msg::DecodeError| InboundError::Payload(e.to_string());
     Ok(match leaf {
-        Leaf::State => {
-            let m: RobotState = msg::decode(payload).map_err(bad)?;
-            Inbound::State(checked(key, id, &m.header.clone(), m)?)
-        }
-        Leaf::Contact => {
-            let m: ContactEvent = msg::decode(payload).map_err(bad)?;
-            Inbound::Contact(checked(key, id, &m.header.clone(), m)?)
-        }
-        Leaf::Wrench => {
-            let m: WrenchEvent = msg::decode(payload).map_err(bad)?;
-            Inbound::Wrench(checked(key, id, &m.header.clone(), m)?)
-        }
-        Leaf::Command => {
-            let m: CommandEvent = msg::decode(payload).map_err(bad)?;
-            Inbound::Command(checked(key, id, &m.header.clone(), m)?)
-        }
+        Leaf::State => Inbound::State(read(key, id, payload, |m: &RobotState| &m.header)?),
+        Leaf::Contact => Inbound::Contact(read(key, id, payload, |m: &ContactEvent| &m.header)?),
+        Leaf::Wrench => Inbound::Wrench(read(key, id, payload, |m: &WrenchEvent| &m.header)?),
+        Leaf::Command => Inbound::Command(read(key, id, payload, |m: &CommandEvent| &m.header)?),
         Leaf::Emergency => {
-            let m: EmergencyEvent = msg::decode(payload).map_err(bad)?;
-            Inbound::Emergency(checked(key, id, &m.header.clone(), m)?)
+            Inbound::Emergency(read(key, id, payload, |m: &EmergencyEvent| &m.header)?)
         }
         Leaf::GoalStatus => {
-            let m: GoalStatus = msg::decode(payload).map_err(bad)?;
-            Inbound::GoalStatus(checked(key, id, &m.header.clone(), m)?)
+            Inbound::GoalStatus(read(key, id, payload, |m: &GoalStatus| &m.header)?)
         }
         _ => return Err(InboundError::Key(key.to_owned())),
     })

@@ -110,7 +110,9 @@ pub async fn run(
     ready: Option<oneshot::Sender<Running>>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), GatewayError> {
-    let workspace = opts.config.validate()?;
+    // The gateway's own configuration, checked whole (its workspace is the
+    // store's starting point below).
+    opts.config.validate()?;
     let id = opts.config.gateway_id.clone();
     let (events, _) = broadcast::channel::<StoredEvent>(4096);
     let (sse, _) = broadcast::channel::<Frame>(4096);
@@ -137,11 +139,9 @@ pub async fn run(
             ..SharedConfig::default()
         },
     )?;
-    // A stored configuration (edited through the API) wins over the file's.
-    let workspace = match crate::store::validate(store.config()) {
-        Ok(ws) => ws,
-        Err(_) => workspace,
-    };
+    // A stored configuration (edited through the API) wins over the file's
+    // (without one, the store starts from the file's workspace).
+    let workspace = crate::store::validate(store.config())?;
     let book = Arc::new(Mutex::new(RobotBook::new(
         &id,
         workspace,

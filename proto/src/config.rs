@@ -19,7 +19,7 @@ use serde_json::{Value as Json, json};
 /// Positions in the armor frame are within 2 m of its origin.
 const ARMOR_M: Limit = range(-2.0, 2.0);
 /// Angles, rad.
-const ANGLE_RAD: Limit = range(-7.0, 7.0);
+pub const ANGLE_RAD: Limit = range(-7.0, 7.0);
 
 crate::section! {
     /// The live sensing configuration a gateway shares with every robot.
@@ -354,7 +354,7 @@ crate::section! {
 }
 
 /// Positions in the workspace frame are within 10 m of its origin.
-const WORKSPACE_M: Limit = range(-10.0, 10.0);
+pub const WORKSPACE_M: Limit = range(-10.0, 10.0);
 /// A name of the workspace (territory, level).
 const NAME: Limit = chars(1, 64);
 

@@ -21,14 +21,13 @@ pub use haptic_proto::config::{
     StrokeConfig, SurfaceConfig, TareConfig, TemplateConfig, ThreeAxisConfig,
 };
 pub use haptic_proto::schema::Problem;
+
+use haptic_proto::config::{ANGLE_RAD, WORKSPACE_M};
 pub use validate::{NodeSetup, validate_sensing};
 
-use haptic_proto::schema::{Limit, above, any, chars, range};
+use haptic_proto::schema::{above, any, chars, range};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-
-/// Positions in the workspace frame are within 10 m of its origin.
-const WORKSPACE_M: Limit = range(-10.0, 10.0);
 
 haptic_proto::section! {
     /// The whole node configuration file.
@@ -103,7 +102,7 @@ haptic_proto::section! {
         /// The armor frame's position at start, workspace frame, m.
         pub home_position_m: [f64; 3] = [0.3, 0.4, 0.3]; WORKSPACE_M,
         /// The armor frame's orientation at start, roll-pitch-yaw, rad.
-        pub home_rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; range(-7.0, 7.0),
+        pub home_rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; ANGLE_RAD,
         /// Speed limit, m/s.
         pub max_speed_mps: f64 = 0.25; above(0.0, 0.25)
             .because("0.25 m/s is the hand-guiding limit of ISO 10218-1"),
