@@ -46,6 +46,8 @@ pub struct FaultDetector {
     changed_t: Option<f64>,
     /// When a sample last came.
     seen_t: Option<f64>,
+    /// What the last sample (or the last missing one) showed.
+    current: Option<Fault>,
 }
 
 impl FaultDetector {
@@ -55,11 +57,22 @@ impl FaultDetector {
             last: vec![f64::NAN; channels],
             changed_t: None,
             seen_t: None,
+            current: None,
         }
+    }
+
+    /// The fault the latest tick showed, if it persists.
+    pub fn current(&self) -> Option<&Fault> {
+        self.current.as_ref()
     }
 
     /// A sample arrived at `t`.
     pub fn sample(&mut self, t: f64, readings: &[f64]) -> Option<Fault> {
+        self.current = self.judge(t, readings);
+        self.current.clone()
+    }
+
+    fn judge(&mut self, t: f64, readings: &[f64]) -> Option<Fault> {
         self.seen_t = Some(t);
         for (channel, &value) in readings.iter().enumerate() {
             if !value.is_finite() {
@@ -84,7 +97,8 @@ impl FaultDetector {
     pub fn missing(&mut self, t: f64) -> Option<Fault> {
         let since = *self.seen_t.get_or_insert(t);
         let for_s = t - since;
-        (for_s >= self.params.no_data_s).then_some(Fault::NoData { for_s })
+        self.current = (for_s >= self.params.no_data_s).then_some(Fault::NoData { for_s });
+        self.current.clone()
     }
 }
 

@@ -58,7 +58,7 @@ pub enum InboundError {
 
 /// Reads a `T` from `payload`, refused unless its header names the robot
 /// of its key.
-fn read<T: serde::de::DeserializeOwned + msg::Versioned>(
+fn read<T: serde::de::DeserializeOwned + msg::Versioned + msg::Checked>(
     key: &str,
     id: &str,
     payload: &[u8],

@@ -97,13 +97,15 @@ impl Outbound {
         &self,
         robots: Vec<String>,
         config: &SensingConfig,
+        version: u64,
         by: &str,
         wait: Duration,
-    ) -> BTreeMap<String, Reply> {
+    ) -> BTreeMap<String, Result<Reply, AskError>> {
         let update = ConfigUpdate {
             schema: SCHEMA_VERSION,
             by: by.to_owned(),
             config: config.clone(),
+            version: Some(version),
             deadline: Some(deadline(wait)),
         };
         let mut asks = tokio::task::JoinSet::new();
@@ -118,8 +120,7 @@ impl Outbound {
         let mut acks = BTreeMap::new();
         while let Some(done) = asks.join_next().await {
             if let Ok((robot, r)) = done {
-                let reply = r.unwrap_or_else(|e| Reply::refused(e.to_string()));
-                acks.insert(robot, reply);
+                acks.insert(robot, r);
             }
         }
         acks

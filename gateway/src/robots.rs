@@ -9,14 +9,14 @@
 
 use crate::inbound::Inbound;
 use crate::workspace::{Conditions, Denied, Place, Workspace, arbitrate_gesture, arbitrate_remote};
-use haptic_proto::api::{PendingGoal, RobotView};
+use haptic_proto::api::{ConfigSync, PendingGoal, RobotView};
 use haptic_proto::events::{
     CommandRecord, EmergencyRecord, EventDetail, GoalPhase, GoalRecord, NodeStamp, PlaceChanged,
     Presence, RefusalRecord, ResetRecord,
 };
 use haptic_proto::msg::{
     CommandEvent, ContactEvent, EmergencyEvent, EmergencyState, Goal, GoalState, GoalStatus,
-    Header, RobotState,
+    Header, Reply, RobotState,
 };
 use haptic_proto::{Command, CommandClass, SCHEMA_VERSION};
 use std::collections::BTreeMap;
@@ -34,14 +34,28 @@ pub struct Record {
 /// What the runtime must do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Action {
-    SendGoal { robot: String, goal: Goal },
+    SendGoal {
+        robot: String,
+        goal: Goal,
+    },
     Record(Record),
+    /// Send the robot the current shared configuration, and tell the book
+    /// its answer ([`RobotBook::config_answer`]).
+    PushConfig {
+        robot: String,
+    },
 }
+
+/// A push not answered is sent again after this long, s.
+const CONFIG_RETRY_S: f64 = 2.0;
 
 /// All robots.
 #[derive(Debug, Clone)]
 pub struct RobotBook {
     gateway_id: String,
+    /// Starts every goal id: the gateway id and this process's nonce, so
+    /// that ids never repeat across restarts.
+    goal_prefix: String,
     workspace: Workspace,
     robots: BTreeMap<String, RobotView>,
     goal_seq: u64,
@@ -49,6 +63,10 @@ pub struct RobotBook {
     goal_speed_mps: f64,
     /// Messages about robots whose liveliness was never seen.
     strays: u64,
+    /// The shared configuration's current version.
+    config_version: u64,
+    /// When each robot was last sent it.
+    config_pushed_s: BTreeMap<String, f64>,
 }
 
 fn record(robot: &str, t_s: f64, event: EventDetail) -> Action {
@@ -67,14 +85,78 @@ fn stamp(h: &Header) -> NodeStamp {
 }
 
 impl RobotBook {
-    pub fn new(gateway_id: &str, workspace: Workspace, goal_speed_mps: f64) -> RobotBook {
+    /// `nonce` tells this gateway process from its earlier runs (the
+    /// runtime uses its start time): goal ids are `<gateway>-<nonce>-<n>`.
+    pub fn new(
+        gateway_id: &str,
+        nonce: u64,
+        workspace: Workspace,
+        goal_speed_mps: f64,
+    ) -> RobotBook {
         RobotBook {
             gateway_id: gateway_id.to_owned(),
+            goal_prefix: format!("{gateway_id}-{nonce:x}"),
             workspace,
             robots: BTreeMap::new(),
             goal_seq: 0,
             goal_speed_mps,
             strays: 0,
+            config_version: 1,
+            config_pushed_s: BTreeMap::new(),
+        }
+    }
+
+    /// The shared configuration changed to `version` (or, at start, is at
+    /// it), and is being pushed to every online robot: goals wait for
+    /// their answers.
+    pub fn set_config_version(&mut self, version: u64) {
+        self.config_version = version;
+        for v in self.robots.values_mut() {
+            v.config.current = version;
+            v.config.pending = v.online;
+            v.config.refused = None;
+        }
+    }
+
+    /// The online robots, for a push to all.
+    pub fn online(&self) -> Vec<String> {
+        self.robots
+            .values()
+            .filter(|v| v.online)
+            .map(|v| v.id.clone())
+            .collect()
+    }
+
+    /// A robot's answer to a push of `version`: `None` when it did not
+    /// answer (sent again after [`CONFIG_RETRY_S`]).
+    pub fn config_answer(&mut self, robot: &str, version: u64, reply: Option<&Reply>, t: f64) {
+        let current = self.config_version;
+        let Some(v) = self.robots.get_mut(robot) else {
+            return;
+        };
+        if version != current || !v.online {
+            return;
+        }
+        match reply {
+            Some(r) if r.accepted => {
+                v.config.pending = false;
+                v.config.refused = None;
+                v.config.version = Some(version);
+            }
+            Some(r) => {
+                v.config.pending = false;
+                v.config.refused = Some(r.reason.clone().unwrap_or_default());
+            }
+            None => {
+                self.config_pushed_s.insert(robot.to_owned(), t);
+            }
+        }
+    }
+
+    fn push_config(&mut self, robot: &str, t: f64) -> Action {
+        self.config_pushed_s.insert(robot.to_owned(), t);
+        Action::PushConfig {
+            robot: robot.to_owned(),
         }
     }
 
@@ -142,6 +224,7 @@ impl RobotBook {
             emergency: s.is_some_and(|s| s.emergency.is_some()),
             touched: s.is_some_and(|s| s.touched),
             online: v.online,
+            config_pending: v.config.pending,
         }
     }
 
@@ -154,6 +237,7 @@ impl RobotBook {
     /// presence, and the only way a robot comes to exist here. Going
     /// offline cancels its goal.
     fn presence(&mut self, id: &str, online: bool, t: f64) -> Vec<Action> {
+        let current = self.config_version;
         let v = self
             .robots
             .entry(id.to_owned())
@@ -168,14 +252,30 @@ impl RobotBook {
                 last_command: None,
                 last_command_s: None,
                 last_contact: None,
+                config: ConfigSync {
+                    version: None,
+                    current,
+                    pending: false,
+                    refused: None,
+                },
             });
         if v.online == online {
             return Vec::new();
         }
         v.online = online;
         v.presence_since_s = t;
+        // A node coming online may run anything (its file's configuration
+        // after a restart): it is sent the current one before any goal.
+        v.config = ConfigSync {
+            version: None,
+            current,
+            pending: online,
+            refused: None,
+        };
         let mut out = vec![record(id, t, EventDetail::Presence(Presence { online }))];
-        if !online {
+        if online {
+            out.push(self.push_config(id, t));
+        } else {
             if let Some(g) = v.goal.take() {
                 out.push(record(
                     id,
@@ -202,22 +302,37 @@ impl RobotBook {
         let id = state.header.robot.clone();
         let place = self.workspace.locate(state.pose.position_m);
         let (territory, level) = self.names(place);
+        let current = self.config_version;
         let Some(v) = self.known(&id) else {
             return Vec::new();
         };
         let moved = v.territory.as_deref() != Some(territory.as_str())
             || v.level.as_deref() != Some(level.as_str());
+        v.config.version = state.config_version;
+        // Not on the current version, and not known to refuse it: send it
+        // (again, when the last push went unanswered).
+        let stale = state.config_version != Some(current) && v.config.refused.is_none();
         v.state = Some(state);
-        if !moved {
-            return Vec::new();
+        let mut out = Vec::new();
+        if moved {
+            v.territory = Some(territory.clone());
+            v.level = Some(level.clone());
+            out.push(record(
+                &id,
+                t,
+                EventDetail::Place(PlaceChanged { territory, level }),
+            ));
         }
-        v.territory = Some(territory.clone());
-        v.level = Some(level.clone());
-        vec![record(
-            &id,
-            t,
-            EventDetail::Place(PlaceChanged { territory, level }),
-        )]
+        if stale {
+            let last = self.config_pushed_s.get(&id).copied();
+            if last.is_none_or(|last| t - last >= CONFIG_RETRY_S) {
+                if let Some(v) = self.robots.get_mut(&id) {
+                    v.config.pending = true;
+                }
+                out.push(self.push_config(&id, t));
+            }
+        }
+        out
     }
 
     /// A recognized command: gestures become goals (or refusals).
@@ -299,7 +414,7 @@ impl RobotBook {
 
     fn send_goal(&mut self, id: &str, place: Place, by: &str, t: f64) -> Vec<Action> {
         self.goal_seq += 1;
-        let goal_id = format!("{}-{}", self.gateway_id, self.goal_seq);
+        let goal_id = format!("{}-{}", self.goal_prefix, self.goal_seq);
         let (territory, level) = self.names(place);
         let pose = self.workspace.territories()[place.territory].levels[place.level].pose;
         let goal = Goal {
@@ -430,7 +545,7 @@ mod tests {
             territory("territory-2", -0.3),
         ])
         .unwrap();
-        RobotBook::new("gw", ws, 0.2)
+        RobotBook::new("gw", 1, ws, 0.2)
     }
 
     fn state(robot: &str, x: f64, y: f64, touched: bool, emergency: bool) -> Inbound {
@@ -454,6 +569,7 @@ mod tests {
             last_command: None,
             last_command_s: None,
             source: "sim".into(),
+            config_version: Some(1),
             loop_stats: LoopStats::default(),
         })
     }
@@ -481,6 +597,12 @@ mod tests {
         }
     }
 
+    /// Online, and running the current configuration.
+    fn join(b: &mut RobotBook, robot: &str, t: f64) {
+        b.handle(online(robot), t);
+        b.config_answer(robot, 1, Some(&Reply::accepted()), t);
+    }
+
     fn goals(actions: &[Action]) -> Vec<&Goal> {
         actions
             .iter()
@@ -504,7 +626,7 @@ mod tests {
     #[test]
     fn a_stroke_sends_the_robot_to_the_other_territory() {
         let mut b = book();
-        b.handle(online("a"), 0.0);
+        join(&mut b, "a", 0.0);
         b.handle(state("a", 0.3, 0.4, false, false), 0.1);
         assert_eq!(
             b.robot("a").unwrap().territory.as_deref(),
@@ -527,7 +649,7 @@ mod tests {
     #[test]
     fn emergencies_and_touches_refuse_what_they_should_and_offline_cancels() {
         let mut b = book();
-        b.handle(online("a"), 0.0);
+        join(&mut b, "a", 0.0);
         b.handle(state("a", 0.3, 0.4, false, true), 0.1);
         let actions = b.handle(command("a", Command::GoForward), 0.2);
         assert!(goals(&actions).is_empty());
@@ -557,7 +679,7 @@ mod tests {
     #[test]
     fn after_following_the_place_is_rederived_from_the_pose() {
         let mut b = book();
-        b.handle(online("a"), 0.0);
+        join(&mut b, "a", 0.0);
         b.handle(state("a", -0.25, 0.27, false, false), 0.1);
         let v = b.robot("a").unwrap();
         assert_eq!(
@@ -582,5 +704,55 @@ mod tests {
         assert!(b.robot("ghost-1").is_none());
         assert_eq!(b.robots().count(), 0);
         assert_eq!(b.strays(), 2);
+    }
+
+    #[test]
+    fn a_robot_coming_online_is_sent_the_configuration_before_any_goal() {
+        let mut b = book();
+        b.set_config_version(3);
+        let actions = b.handle(online("a"), 0.0);
+        assert!(actions.contains(&Action::PushConfig { robot: "a".into() }));
+        b.handle(state_on("a", None), 0.1);
+        assert!(b.robot("a").unwrap().config.pending);
+        assert!(matches!(
+            b.request("a", "territory-2", "home", "alice", 0.2),
+            Err(Denied::ConfigPending)
+        ));
+        let gesture = b.handle(command("a", Command::MoveLeft), 0.2);
+        assert!(goals(&gesture).is_empty());
+        assert_eq!(kinds(&gesture), [EventKind::Command, EventKind::Refusal]);
+        // No answer: sent again, not before the retry time.
+        b.config_answer("a", 3, None, 0.5);
+        assert!(b.handle(state_on("a", None), 1.0).is_empty());
+        let again = b.handle(state_on("a", None), 2.6);
+        assert_eq!(again, [Action::PushConfig { robot: "a".into() }]);
+        // An answer about an older version changes nothing.
+        b.config_answer("a", 2, Some(&Reply::accepted()), 2.7);
+        assert!(b.robot("a").unwrap().config.pending);
+        b.config_answer("a", 3, Some(&Reply::accepted()), 2.8);
+        let v = b.robot("a").unwrap();
+        assert!(!v.config.pending);
+        assert_eq!((v.config.version, v.config.current), (Some(3), 3));
+        assert!(b.request("a", "territory-2", "home", "alice", 2.9).is_ok());
+        // A new version: pending again until answered; a refusal is shown
+        // and does not hold the robot (it runs its own file's).
+        b.set_config_version(4);
+        assert!(b.robot("a").unwrap().config.pending);
+        b.config_answer("a", 4, Some(&Reply::refused("outside the envelope")), 3.0);
+        let v = b.robot("a").unwrap();
+        assert!(!v.config.pending);
+        assert_eq!(v.config.refused.as_deref(), Some("outside the envelope"));
+        assert!(
+            b.handle(state_on("a", Some(3)), 5.0).is_empty(),
+            "no push loop"
+        );
+    }
+
+    fn state_on(robot: &str, version: Option<u64>) -> Inbound {
+        let Inbound::State(mut s) = state(robot, 0.3, 0.4, false, false) else {
+            unreachable!()
+        };
+        s.config_version = version;
+        Inbound::State(s)
     }
 }

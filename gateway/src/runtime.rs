@@ -142,11 +142,12 @@ pub async fn run(
     // A stored configuration (edited through the API) wins over the file's
     // (without one, the store starts from the file's workspace).
     let workspace = crate::store::validate(store.config())?;
-    let book = Arc::new(Mutex::new(RobotBook::new(
-        &id,
-        workspace,
-        opts.config.goal_speed_mps,
-    )));
+    // Microseconds since the epoch: a restarted gateway never reuses a goal
+    // id that a node may still hold from its previous run.
+    let nonce = (wall_clock_s() * 1e6) as u64;
+    let mut book = RobotBook::new(&id, nonce, workspace, opts.config.goal_speed_mps);
+    book.set_config_version(store.version());
+    let book = Arc::new(Mutex::new(book));
     let bind_err = |source| GatewayError::Bind {
         addr: opts.config.http.listen.clone(),
         source,

@@ -275,6 +275,9 @@ pub struct Conditions {
     pub touched: bool,
     /// The robot's node is online.
     pub online: bool,
+    /// The robot has not answered the push of the current shared
+    /// configuration yet.
+    pub config_pending: bool,
 }
 
 /// Why a request is refused by arbitration.
@@ -286,6 +289,8 @@ pub enum Denied {
     Emergency,
     #[error("a person is touching the robot")]
     Touched,
+    #[error("the robot is being sent the current shared configuration: try again in a moment")]
+    ConfigPending,
     #[error("no territory and level `{0}` in the workspace")]
     UnknownPlace(String),
     #[error(transparent)]
@@ -307,6 +312,9 @@ pub fn arbitrate_gesture(
     if c.emergency {
         return Err(Denied::Emergency);
     }
+    if c.config_pending {
+        return Err(Denied::ConfigPending);
+    }
     Ok(ws.map(command, at)?)
 }
 
@@ -321,6 +329,9 @@ pub fn arbitrate_remote(ws: &Workspace, to: Place, c: Conditions) -> Result<Dest
     }
     if c.touched {
         return Err(Denied::Touched);
+    }
+    if c.config_pending {
+        return Err(Denied::ConfigPending);
     }
     let pose = ws.pose(to).ok_or(Denied::Mapping(Refusal::NoSuchPlace {
         territory: to.territory,

@@ -83,6 +83,8 @@ pub struct Control {
     last_command: Option<(Command, f64)>,
     loop_stats: LoopStats,
     period_s: f64,
+    /// The gateway's version of the configuration running (None: the file's).
+    config_version: Option<u64>,
 }
 
 impl std::fmt::Debug for Control {
@@ -128,6 +130,7 @@ impl Control {
             next_state_t: 0.0,
             last_output: None,
             last_command: None,
+            config_version: None,
             loop_stats: LoopStats::default(),
             config,
         }
@@ -397,7 +400,6 @@ impl Control {
     /// sensor is still at fault.
     pub fn reset(
         &mut self,
-        t: f64,
         stamp: f64,
         req: &ResetRequest,
         expires_s: Option<f64>,
@@ -412,8 +414,8 @@ impl Control {
         if self.pipeline.recognizer().in_touch() {
             return Reply::refused("the shell is still being pressed: release it first");
         }
-        if latched.cause == EmergencyCause::SensorFault && self.faults.missing(t).is_some() {
-            return Reply::refused("the sensor is still silent");
+        if let Some(fault) = self.faults.current() {
+            return Reply::refused(format!("the sensor fault persists: {fault}"));
         }
         self.latched = None;
         self.arm.release();
@@ -437,6 +439,7 @@ impl Control {
     pub fn configure(
         &mut self,
         sensing: SensingConfig,
+        version: Option<u64>,
         stamp: f64,
         expires_s: Option<f64>,
     ) -> Reply {
@@ -468,6 +471,7 @@ impl Control {
         }
         self.pipeline = pipeline;
         self.config = new;
+        self.config_version = version;
         Reply {
             schema: SCHEMA_VERSION,
             accepted: true,
@@ -495,6 +499,7 @@ impl Control {
             last_command: self.last_command.map(|c| c.0),
             last_command_s: self.last_command.map(|c| c.1),
             source: self.source_name.clone(),
+            config_version: self.config_version,
             loop_stats: self.loop_stats,
         }
     }
@@ -672,8 +677,24 @@ mod tests {
             reason: "r".into(),
             deadline: None,
         };
-        let r = rig.control.reset(rig.t() + 0.1, 0.0, &req, None, &mut out);
-        assert!(!r.accepted && r.reason.unwrap().contains("silent"));
+        let r = rig.control.reset(0.0, &req, None, &mut out);
+        let why = r.reason.unwrap();
+        assert!(
+            !r.accepted && why.contains("fault persists: no sensor data"),
+            "{why}"
+        );
+        // So is a frozen sensor, whose samples keep coming.
+        let t0 = rig.t() + 0.2;
+        let mut frozen = vec![0.0; 9];
+        let motion = rig.control.arm().state().armor_motion();
+        rig.armor.readings(t0, &[], &motion, &mut frozen);
+        for k in 0..300 {
+            rig.control
+                .tick(t0 + k as f64 * 1e-3, 0.0, Some(&frozen), &mut out);
+        }
+        let r = rig.control.reset(0.0, &req, None, &mut out);
+        let why = r.reason.unwrap();
+        assert!(!r.accepted && why.contains("frozen"), "{why}");
     }
 
     #[test]
@@ -694,21 +715,20 @@ mod tests {
             reason: "r".into(),
             deadline: None,
         };
-        let t = rig.t();
         let mut out = Vec::new();
         // The tick's wall clock is past the request's expiry: refused.
-        let r = rig.control.reset(t, 100.5, &req, Some(100.0), &mut out);
+        let r = rig.control.reset(100.5, &req, Some(100.0), &mut out);
         assert!(!r.accepted);
         assert!(r.reason.unwrap().contains("expired"), "refused as expired");
         assert!(rig.control.latched().is_some() && out.is_empty());
         // In time, it clears.
-        let r = rig.control.reset(t, 99.5, &req, Some(100.0), &mut out);
+        let r = rig.control.reset(99.5, &req, Some(100.0), &mut out);
         assert!(r.accepted, "{r:?}");
         assert!(rig.control.latched().is_none());
         // A configuration past its deadline changes nothing either.
         let mut sensing = rig.control.config().sensing();
         sensing.recognition.emergency_force_n = 30.0;
-        let r = rig.control.configure(sensing, 100.5, Some(100.0));
+        let r = rig.control.configure(sensing, None, 100.5, Some(100.0));
         assert!(!r.accepted);
         assert_eq!(rig.control.config().recognition.emergency_force_n, 25.0);
     }

@@ -130,6 +130,25 @@ pub struct RobotView {
     pub last_command_s: Option<f64>,
     /// The last contact event (start, decimated update or end).
     pub last_contact: Option<ContactEvent>,
+    /// Whether it runs the gateway's shared configuration.
+    pub config: ConfigSync,
+}
+
+/// Whether a robot runs the gateway's current shared configuration. A robot
+/// coming online is sent it at once, and goals for it wait until it
+/// answered: it never moves on a stale configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ConfigSync {
+    /// The version it runs, from its state; null: its own file's.
+    pub version: Option<u64>,
+    /// The gateway's current version.
+    pub current: u64,
+    /// Sent and not answered yet: goals for the robot are refused (409)
+    /// until it answers.
+    pub pending: bool,
+    /// Why the robot refused the current version (it then runs its own
+    /// file's, within its safety envelope, and takes goals).
+    pub refused: Option<String>,
 }
 
 impl RobotView {

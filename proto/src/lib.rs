@@ -24,6 +24,7 @@ pub mod api;
 pub mod config;
 pub mod events;
 pub mod keys;
+pub mod limits;
 pub mod msg;
 pub mod schema;
 pub mod touch;

@@ -7,6 +7,7 @@
 //! version with a message saying so.
 
 use crate::config::SensingConfig;
+pub use crate::limits::{Checked, MAX_PAYLOAD_BYTES};
 use crate::touch::VirtualTouch;
 use crate::{Command, ContactFlag, ContactPhase, EmergencyCause, SCHEMA_VERSION};
 use serde::de::DeserializeOwned;
@@ -283,6 +284,10 @@ pub struct RobotState {
     pub last_command_s: Option<f64>,
     /// The sensor source: `sim`, `replay` or `zenoh`.
     pub source: String,
+    /// The version of the gateway's shared configuration the node runs;
+    /// absent while it runs its own file's (before any gateway pushed one).
+    #[serde(default)]
+    pub config_version: Option<u64>,
     #[serde(rename = "loop")]
     pub loop_stats: LoopStats,
 }
@@ -349,6 +354,10 @@ pub struct ConfigUpdate {
     pub by: String,
     #[schema(value_type = Object)]
     pub config: SensingConfig,
+    /// The version of the gateway's shared configuration this is (absent
+    /// when sent by hand); the node reports it in its state.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub version: Option<u64>,
     /// Past it, the node refuses the update instead of applying it late.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deadline: Option<Deadline>,
@@ -431,17 +440,46 @@ impl std::error::Error for DecodeError {}
 
 /// Why a payload could not be written.
 #[derive(Debug, thiserror::Error)]
-#[error("encoding a {what} payload")]
-pub struct EncodeError {
-    what: &'static str,
-    source: serde_json::Error,
+pub enum EncodeError {
+    #[error("encoding a {what} payload")]
+    Json {
+        what: &'static str,
+        source: serde_json::Error,
+    },
+    /// A field out of its documented range (a non-finite number, say):
+    /// never put on the wire.
+    #[error("a {what} payload with {problems}")]
+    OutOfRange {
+        what: &'static str,
+        problems: String,
+    },
 }
 
-/// The JSON bytes of a payload.
-pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, EncodeError> {
-    serde_json::to_vec(msg).map_err(|source| EncodeError {
+/// The JSON bytes of a payload, every field checked against its
+/// documented range first ([`crate::limits`]).
+pub fn encode<T: Serialize + Checked>(msg: &T) -> Result<Vec<u8>, EncodeError> {
+    if let Some(problems) = problems_of(msg) {
+        return Err(EncodeError::OutOfRange {
+            what: short_name::<T>(),
+            problems,
+        });
+    }
+    serde_json::to_vec(msg).map_err(|source| EncodeError::Json {
         what: short_name::<T>(),
         source,
+    })
+}
+
+/// The problems of a payload, joined, if it has any.
+fn problems_of<T: Checked>(msg: &T) -> Option<String> {
+    let mut problems = Vec::new();
+    msg.check_fields(&mut problems);
+    (!problems.is_empty()).then(|| {
+        problems
+            .iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>()
+            .join("; ")
     })
 }
 
@@ -449,14 +487,28 @@ fn short_name<T>() -> &'static str {
     std::any::type_name::<T>().rsplit("::").next().unwrap_or("")
 }
 
-/// Reads a payload, checking its schema version.
-pub fn decode<T: DeserializeOwned + Versioned>(bytes: &[u8]) -> Result<T, DecodeError> {
+/// Reads a payload: its size, its shape, its schema version, then every
+/// field against its documented range ([`crate::limits`]).
+pub fn decode<T: DeserializeOwned + Versioned + Checked>(bytes: &[u8]) -> Result<T, DecodeError> {
+    if bytes.len() > MAX_PAYLOAD_BYTES {
+        return Err(DecodeError(format!(
+            "a {} payload of {} bytes is larger than the {MAX_PAYLOAD_BYTES} bytes allowed",
+            short_name::<T>(),
+            bytes.len()
+        )));
+    }
     let msg: T = serde_json::from_slice(bytes)
         .map_err(|e| DecodeError(format!("not a valid {} payload: {e}", short_name::<T>())))?;
     if msg.schema() != SCHEMA_VERSION {
         return Err(DecodeError(format!(
             "schema version {} is not supported (this side speaks {SCHEMA_VERSION})",
             msg.schema()
+        )));
+    }
+    if let Some(problems) = problems_of(&msg) {
+        return Err(DecodeError(format!(
+            "a {} payload with {problems}",
+            short_name::<T>()
         )));
     }
     Ok(msg)

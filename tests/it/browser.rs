@@ -975,6 +975,7 @@ async fn fake_robots(
                         last_command: None,
                         last_command_s: None,
                         source: "fake".into(),
+                        config_version: None,
                         loop_stats: LoopStats::default(),
                     };
                     state.put(msg::encode(&st).unwrap()).await.unwrap();

@@ -152,6 +152,7 @@ async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
     let mut cfg = SensingConfig::default();
     cfg.recognition.release_threshold_n = 5.0; // above the contact threshold
     let update = ConfigUpdate {
+        version: None,
         schema: SCHEMA_VERSION,
         by: "test".into(),
         config: cfg.clone(),
@@ -172,6 +173,7 @@ async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
     cfg.recognition.release_threshold_n = 0.2;
     cfg.recognition.emergency_force_n = 30.0;
     let update = ConfigUpdate {
+        version: None,
         schema: SCHEMA_VERSION,
         by: "test".into(),
         config: cfg.clone(),

@@ -41,6 +41,7 @@ impl NodeConfig {
         check_doc(self, "", &mut v.problems);
         let setup = build(&self.sensing(), &mut v);
         runtime_checks(self, &mut v);
+        envelope_checks(self, &mut v);
         v.finish(setup)
     }
 }
@@ -153,6 +154,81 @@ fn runtime_checks(c: &NodeConfig, v: &mut Validator) {
         );
     } else if (0..3).any(|i| home[i] < lo[i] || home[i] > hi[i]) {
         v.problem("arm.home_position_m", "is outside the bounds".into());
+    }
+}
+
+/// The sensing sections within the node's safety envelope, and the
+/// envelope's own bounds in order.
+fn envelope_checks(c: &NodeConfig, v: &mut Validator) {
+    let e = &c.envelope;
+    let r = &c.recognition;
+    let bounds = [
+        (
+            "recognition.emergency_force_n",
+            r.emergency_force_n,
+            "min_emergency_force_n",
+            e.min_emergency_force_n,
+            "max_emergency_force_n",
+            e.max_emergency_force_n,
+        ),
+        (
+            "recognition.emergency_force_rate_n_per_s",
+            r.emergency_force_rate_n_per_s,
+            "min_emergency_force_rate_n_per_s",
+            e.min_emergency_force_rate_n_per_s,
+            "max_emergency_force_rate_n_per_s",
+            e.max_emergency_force_rate_n_per_s,
+        ),
+        (
+            "recognition.contact_threshold_n",
+            r.contact_threshold_n,
+            "min_contact_threshold_n",
+            e.min_contact_threshold_n,
+            "max_contact_threshold_n",
+            e.max_contact_threshold_n,
+        ),
+        (
+            "recognition.force_rate_window_s",
+            r.force_rate_window_s,
+            "",
+            0.0,
+            "max_force_rate_window_s",
+            e.max_force_rate_window_s,
+        ),
+        (
+            "recognition.following.max_speed_mps",
+            r.following.max_speed_mps,
+            "",
+            0.0,
+            "max_follow_speed_mps",
+            e.max_follow_speed_mps,
+        ),
+        (
+            "recognition.following.gain_mps_per_n",
+            r.following.gain_mps_per_n,
+            "",
+            0.0,
+            "max_follow_gain_mps_per_n",
+            e.max_follow_gain_mps_per_n,
+        ),
+    ];
+    for (field, value, lo_name, lo, hi_name, hi) in bounds {
+        if !lo_name.is_empty() && lo > hi {
+            v.problem(
+                &format!("envelope.{lo_name}"),
+                format!("must not be above envelope.{hi_name} ({hi})"),
+            );
+        } else if value > hi {
+            v.problem(
+                field,
+                format!("{value} is above this node's safety envelope (envelope.{hi_name} = {hi})"),
+            );
+        } else if !lo_name.is_empty() && value < lo {
+            v.problem(
+                field,
+                format!("{value} is below this node's safety envelope (envelope.{lo_name} = {lo})"),
+            );
+        }
     }
 }
 
@@ -404,6 +480,42 @@ mod tests {
         assert_eq!(setup.solver.channels(), 9);
         assert_eq!(setup.recognition.emergency_force_n, 25.0);
         assert_eq!(setup.recognition.templates.len(), 4);
+    }
+
+    #[test]
+    fn the_safety_envelope_bounds_what_may_be_pushed_and_the_file_itself() {
+        let base = NodeConfig::default();
+        let mut sensing = base.sensing();
+        sensing.recognition.emergency_force_n = 100.0;
+        sensing.recognition.following.gain_mps_per_n = 0.5;
+        let err = base.with_sensing(sensing).validate().unwrap_err();
+        let text: Vec<String> = err.problems().iter().map(ToString::to_string).collect();
+        assert_eq!(
+            text,
+            [
+                "recognition.emergency_force_n: 100 is above this node's safety envelope (envelope.max_emergency_force_n = 50)",
+                "recognition.following.gain_mps_per_n: 0.5 is above this node's safety envelope (envelope.max_follow_gain_mps_per_n = 0.05)",
+            ]
+        );
+        let mut sensing = base.sensing();
+        sensing.recognition.contact_threshold_n = 0.05;
+        sensing.recognition.release_threshold_n = 0.03;
+        let err = base.with_sensing(sensing).validate().unwrap_err();
+        assert!(
+            err.to_string().contains(
+                "recognition.contact_threshold_n: 0.05 is below this node's safety envelope (envelope.min_contact_threshold_n = 0.2)"
+            ),
+            "{err}"
+        );
+        // The envelope's own bounds must be in order.
+        let mut c = NodeConfig::default();
+        c.envelope.min_emergency_force_n = 60.0;
+        let err = c.validate().unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("envelope.min_emergency_force_n: must not be above envelope.max_emergency_force_n (50)"),
+            "{err}"
+        );
     }
 
     #[test]

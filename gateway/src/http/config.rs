@@ -6,7 +6,6 @@
 
 use super::AppState;
 use super::error::{ApiError, ApiJson, authorize};
-use crate::robots::Record;
 use crate::store::StoreError;
 use axum::Json;
 use axum::extract::State;
@@ -14,8 +13,7 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use haptic_proto::api::{self, ConfigWritten};
 use haptic_proto::config::SharedConfig;
-use haptic_proto::events::{ConfigRecord, EventDetail};
-use haptic_runtime::{error_chain, wall_clock_s};
+use haptic_runtime::error_chain;
 
 #[utoipa::path(
     get,
@@ -122,7 +120,7 @@ async fn apply(
     headers: &HeaderMap,
     make: impl FnOnce(&SharedConfig) -> Result<SharedConfig, ApiError>,
 ) -> Result<Response, ApiError> {
-    let (etag, sensing, version) = {
+    let (etag, version, robots) = {
         let mut store = s.store.lock().map_err(ApiError::internal)?;
         // An invalid document is refused whatever version it was made
         // from (422); a valid one needs the current version (428, 412).
@@ -148,31 +146,12 @@ async fn apply(
                 )
             }
         })?;
-        s.book
-            .lock()
-            .map_err(ApiError::internal)?
-            .set_workspace(workspace);
-        (store.etag(), store.config().node.clone(), store.version())
+        let mut book = s.book.lock().map_err(ApiError::internal)?;
+        book.set_workspace(workspace);
+        book.set_config_version(store.version());
+        (store.etag(), store.version(), book.online())
     };
-    let robots: Vec<String> = {
-        let book = s.book.lock().map_err(ApiError::internal)?;
-        book.robots()
-            .filter(|r| r.online)
-            .map(|r| r.id.clone())
-            .collect()
-    };
-    let acknowledged = s
-        .outbound
-        .push_config(robots, &sensing, "http", s.robot_answer)
-        .await;
-    s.history.record(Record {
-        robot: String::new(),
-        t_s: wall_clock_s(),
-        event: EventDetail::Config(ConfigRecord {
-            version,
-            acknowledged: acknowledged.clone(),
-        }),
-    });
+    let acknowledged = s.sync_config(robots, "http").await;
     let tag = HeaderValue::from_str(&etag).map_err(ApiError::internal)?;
     Ok((
         [(header::ETAG, tag)],

@@ -36,14 +36,16 @@ mod robots;
 
 use crate::history::History;
 use crate::outbound::Outbound;
-use crate::robots::{Action, RobotBook};
+use crate::robots::{Action, Record, RobotBook};
 use crate::sse::Frame;
 use crate::store::ConfigStore;
 use axum::http::StatusCode;
 use axum::routing::get;
 use axum::{Json, Router};
 use error::ApiError;
-use haptic_proto::events::StoredEvent;
+use haptic_proto::events::{ConfigRecord, EventDetail, StoredEvent};
+use haptic_proto::msg::Reply;
+use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{broadcast, watch};
@@ -81,12 +83,53 @@ impl AppState {
             match a {
                 Action::Record(r) => self.history.record(r),
                 Action::SendGoal { robot, goal } => goals.push((robot, goal)),
+                Action::PushConfig { robot } => {
+                    // Not awaited: the dispatcher goes on while the robot
+                    // answers (goals for it wait for that answer).
+                    let me = self.clone();
+                    tokio::spawn(async move { me.sync_config(vec![robot], "gateway").await });
+                }
             }
         }
         for (robot, goal) in goals {
             self.outbound.goal(&robot, &goal).await?;
         }
         Ok(())
+    }
+
+    /// Sends the current shared configuration to `robots`, tells the book
+    /// each answer, and records them in the history: what each robot said,
+    /// by robot.
+    pub async fn sync_config(&self, robots: Vec<String>, by: &str) -> BTreeMap<String, Reply> {
+        let Ok((sensing, version)) = self
+            .store
+            .lock()
+            .map(|s| (s.config().node.clone(), s.version()))
+        else {
+            return BTreeMap::new();
+        };
+        let answers = self
+            .outbound
+            .push_config(robots, &sensing, version, by, self.robot_answer)
+            .await;
+        let now = haptic_runtime::wall_clock_s();
+        let mut acknowledged = BTreeMap::new();
+        if let Ok(mut book) = self.book.lock() {
+            for (robot, answer) in answers {
+                book.config_answer(&robot, version, answer.as_ref().ok(), now);
+                let reply = answer.unwrap_or_else(|e| Reply::refused(e.to_string()));
+                acknowledged.insert(robot, reply);
+            }
+        }
+        self.history.record(Record {
+            robot: String::new(),
+            t_s: now,
+            event: EventDetail::Config(ConfigRecord {
+                version,
+                acknowledged: acknowledged.clone(),
+            }),
+        });
+        acknowledged
     }
 
     fn token(&self) -> Option<&str> {

@@ -219,6 +219,7 @@ async fn configure(bytes: &[u8], loop_tx: &std_mpsc::Sender<LoopInput>) -> Reply
     let by = update.by;
     let r = ask(loop_tx, |reply| LoopInput::Config {
         sensing: Box::new(update.config),
+        version: update.version,
         expires_s,
         reply,
     })

@@ -31,6 +31,7 @@ pub enum LoopInput {
     /// A new live sensing configuration, void after `expires_s`.
     Config {
         sensing: Box<SensingConfig>,
+        version: Option<u64>,
         expires_s: Option<f64>,
         reply: oneshot::Sender<Reply>,
     },
@@ -259,15 +260,16 @@ fn handle_input(
             expires_s,
             reply,
         } => {
-            let r = control.reset(t, stamp, &request, expires_s, events);
+            let r = control.reset(stamp, &request, expires_s, events);
             let _ = reply.send(r);
         }
         LoopInput::Config {
             sensing,
+            version,
             expires_s,
             reply,
         } => {
-            let r = control.configure(*sensing, stamp, expires_s);
+            let r = control.configure(*sensing, version, stamp, expires_s);
             if r.accepted {
                 if let Ok(mut s) = shared.lock() {
                     s.config = control.config().clone();

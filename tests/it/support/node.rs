@@ -106,7 +106,7 @@ impl Harness {
             .unwrap();
     }
 
-    pub async fn query<T: DeserializeOwned + msg::Versioned>(
+    pub async fn query<T: DeserializeOwned + msg::Versioned + msg::Checked>(
         &self,
         key: String,
         payload: Option<Vec<u8>>,
@@ -161,7 +161,7 @@ pub async fn open_client(locators: &[String]) -> Session {
 }
 
 /// Waits for the first message on `sub` that `pick` accepts.
-pub async fn next<T: DeserializeOwned + msg::Versioned>(
+pub async fn next<T: DeserializeOwned + msg::Versioned + msg::Checked>(
     sub: &Subscriber<FifoChannelHandler<Sample>>,
     mut pick: impl FnMut(&T) -> bool,
 ) -> T {

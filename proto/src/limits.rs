@@ -1,0 +1,297 @@
+//! The documented range of every field of every Zenoh payload, checked by
+//! [`decode`](crate::msg::decode) on the way in and by
+//! [`encode`](crate::msg::encode) on the way out: a string too long, a list
+//! too long, a number out of range or not finite is refused with the dotted
+//! path of the field, at every entry point (a node's subscribers and
+//! queryables, the gateway's subscribers), before it reaches a loop, a
+//! history or another message. A payload larger than
+//! [`MAX_PAYLOAD_BYTES`] is refused before it is parsed.
+//!
+//! | what | limit |
+//! |---|---|
+//! | robot, gateway and goal source ids | [`ID`]: 1 to 64 characters (and [`check_id`](crate::keys::check_id)'s alphabet where they become keys) |
+//! | goal ids | [`GOAL_ID`]: 1 to 128 characters |
+//! | `by` (who asks) | [`BY`]: 1 to 64 characters |
+//! | a reset's reason | [`REASON`]: 1 to 500 characters |
+//! | details and refusal reasons a node writes | [`DETAIL`]: 0 to 1000 characters |
+//! | stamps, Unix seconds | [`STAMP_S`]: 0 to 1e11 |
+//! | positions in the workspace, m | [`WORKSPACE_M`](crate::config::WORKSPACE_M): ±10 |
+//! | contact points and their sigma, armor frame, m | [`ARMOR_M`]: ±10 |
+//! | forces, N, and moments, N m | [`FORCE_N`]: ±1e5 |
+//! | raw sensor readings | [`READING`]: ±1e5 each, 1 to 192 of them (64 three-axis sensors) |
+//! | speeds, m/s | [`SPEED_MPS`]: 0 to 10 (the arm caps them at its own limit) |
+//! | a deadline's timeout, s | (0, 60] |
+
+use crate::config::{ANGLE_RAD, WORKSPACE_M};
+use crate::msg::*;
+use crate::schema::{Limit, Problem, Value, above, any, chars, range};
+use crate::touch::VirtualTouch;
+
+/// The largest payload any key accepts, bytes (a full sensing configuration
+/// with templates is under 64 KiB).
+pub const MAX_PAYLOAD_BYTES: usize = 256 * 1024;
+/// Robot and gateway ids, a goal's source.
+pub const ID: Limit = chars(1, 64);
+/// A goal id: a gateway's id, its process nonce and a counter.
+pub const GOAL_ID: Limit = chars(1, 128);
+/// Who asks for something.
+pub const BY: Limit = chars(1, 64);
+/// Why a reset is asked.
+pub const REASON: Limit = chars(1, 500);
+/// What a node says: an emergency's detail, a refusal's reason.
+pub const DETAIL: Limit = chars(0, 1000);
+/// A wall-clock stamp, Unix seconds.
+pub const STAMP_S: Limit = range(0.0, 1e11);
+/// A point of the armor frame, m.
+pub const ARMOR_M: Limit = range(-10.0, 10.0);
+/// A force (N) or a moment (N m).
+pub const FORCE_N: Limit = range(-1e5, 1e5);
+/// A rate of force, N/s.
+pub const FORCE_RATE: Limit = range(-1e9, 1e9);
+/// One raw reading of a sensor driver (counts converted to N or N m).
+pub const READING: Limit = range(-1e5, 1e5).items(1, 192);
+/// A speed, m/s.
+pub const SPEED_MPS: Limit = range(0.0, 10.0);
+/// A goal's cruise speed, m/s.
+pub const CRUISE_MPS: Limit = above(0.0, 10.0);
+/// Durations a node reports about its loop, s.
+pub const LOOP_S: Limit = range(0.0, 1e6);
+
+/// A payload whose every field is within its documented range.
+pub trait Checked {
+    /// Adds a problem naming the field for each value out of its range.
+    fn check_fields(&self, p: &mut Vec<Problem>);
+}
+
+fn at<T: Value>(p: &mut Vec<Problem>, path: &str, v: &T, limit: Limit) {
+    v.check(path, &limit, p);
+}
+
+fn header(p: &mut Vec<Problem>, h: &Header) {
+    at(p, "robot", &h.robot, ID);
+    at(p, "stamp_s", &h.stamp_s, STAMP_S);
+}
+
+fn pose(p: &mut Vec<Problem>, path: &str, pose: &Pose) {
+    at(
+        p,
+        &format!("{path}.position_m"),
+        &pose.position_m,
+        WORKSPACE_M,
+    );
+    at(p, &format!("{path}.rpy_rad"), &pose.rpy_rad, ANGLE_RAD);
+}
+
+fn deadline(p: &mut Vec<Problem>, d: &Option<Deadline>) {
+    if let Some(d) = d {
+        at(p, "deadline.sent_s", &d.sent_s, STAMP_S);
+        at(
+            p,
+            "deadline.timeout_s",
+            &d.timeout_s,
+            above(0.0, Deadline::MAX_TIMEOUT_S),
+        );
+    }
+}
+
+fn contact(p: &mut Vec<Problem>, c: &ContactInfo) {
+    at(p, "position_m", &c.position_m, ARMOR_M);
+    at(p, "sigma_m", &c.sigma_m, ARMOR_M);
+    at(p, "force_n", &c.force_n, FORCE_N);
+    at(p, "force_norm_n", &c.force_norm_n, FORCE_N);
+    at(p, "face", &c.face, chars(0, 64));
+    if c.flags.len() > 16 {
+        p.push(Problem {
+            field: "flags".into(),
+            message: format!("must have 0 to 16 items, has {}", c.flags.len()),
+        });
+    }
+    at(p, "follow_speed_mps", &c.follow_speed_mps, SPEED_MPS);
+}
+
+fn recognized(p: &mut Vec<Problem>, r: &Recognized) {
+    at(p, "force_norm_n", &r.force_norm_n, FORCE_N);
+    at(p, "force_rate_n_per_s", &r.force_rate_n_per_s, FORCE_RATE);
+    at(p, "direction", &r.direction, range(-1.0, 1.0));
+    at(p, "speed_mps", &r.speed_mps, SPEED_MPS);
+    at(p, "start_m", &r.start_m, ARMOR_M);
+    at(p, "stroke_length_m", &r.stroke_length_m, range(0.0, 10.0));
+}
+
+impl Checked for ContactEvent {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        header(p, &self.header);
+        contact(p, &self.contact);
+    }
+}
+
+impl Checked for CommandEvent {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        header(p, &self.header);
+        recognized(p, &self.recognized);
+    }
+}
+
+impl Checked for EmergencyEvent {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        header(p, &self.header);
+        at(p, "detail", &self.detail, DETAIL);
+        at(p, "reset_by", &self.reset_by, BY);
+        at(p, "reset_reason", &self.reset_reason, REASON);
+    }
+}
+
+impl Checked for WrenchEvent {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        header(p, &self.header);
+        at(p, "force_n", &self.force_n, FORCE_N);
+        at(p, "moment_nm", &self.moment_nm, FORCE_N);
+    }
+}
+
+impl Checked for Goal {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        at(p, "goal_id", &self.goal_id, GOAL_ID);
+        at(p, "source", &self.source, ID);
+        pose(p, "pose", &self.pose);
+        at(p, "max_speed_mps", &self.max_speed_mps, CRUISE_MPS);
+    }
+}
+
+impl Checked for GoalStatus {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        header(p, &self.header);
+        at(p, "goal_id", &self.goal_id, GOAL_ID);
+        at(p, "source", &self.source, ID);
+        at(p, "reason", &self.reason, DETAIL);
+    }
+}
+
+impl Checked for RobotState {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        header(p, &self.header);
+        pose(p, "pose", &self.pose);
+        at(p, "velocity_mps", &self.velocity_mps, range(-100.0, 100.0));
+        at(
+            p,
+            "acceleration_mps2",
+            &self.acceleration_mps2,
+            range(-1e4, 1e4),
+        );
+        if let Some(g) = &self.goal {
+            at(p, "goal.goal_id", &g.goal_id, GOAL_ID);
+            at(p, "goal.source", &g.source, ID);
+            pose(p, "goal.pose", &g.pose);
+        }
+        if let Some(e) = &self.emergency {
+            at(p, "emergency.detail", &e.detail, DETAIL);
+            at(p, "emergency.since_s", &e.since_s, STAMP_S);
+        }
+        at(p, "last_command_s", &self.last_command_s, STAMP_S);
+        at(p, "source", &self.source, chars(1, 16));
+        let l = &self.loop_stats;
+        at(p, "loop.rate_hz", &l.rate_hz, range(0.0, 1e5));
+        for (name, v) in [
+            ("loop.jitter_p50_s", l.jitter_p50_s),
+            ("loop.jitter_p99_s", l.jitter_p99_s),
+            ("loop.jitter_max_s", l.jitter_max_s),
+            ("loop.work_p50_s", l.work_p50_s),
+            ("loop.work_max_s", l.work_max_s),
+        ] {
+            at(p, name, &v, LOOP_S);
+        }
+    }
+}
+
+impl Checked for TouchRequest {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        crate::schema::check_doc::<VirtualTouch>(&self.touch, "touch", p);
+    }
+}
+
+impl Checked for ResetRequest {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        at(p, "by", &self.by, BY);
+        at(p, "reason", &self.reason, REASON);
+        deadline(p, &self.deadline);
+    }
+}
+
+impl Checked for ConfigUpdate {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        at(p, "by", &self.by, BY);
+        crate::schema::check_doc(&self.config, "config", p);
+        at(p, "version", &self.version, any());
+        deadline(p, &self.deadline);
+    }
+}
+
+impl Checked for NodeConfigDoc {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        header(p, &self.header);
+        crate::schema::check_doc(&self.config, "config", p);
+    }
+}
+
+impl Checked for Reply {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        at(p, "reason", &self.reason, DETAIL);
+    }
+}
+
+impl Checked for SensorSample {
+    fn check_fields(&self, p: &mut Vec<Problem>) {
+        at(p, "readings", &self.readings, READING);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::msg::{self, Goal, ResetRequest, SensorSample};
+
+    #[test]
+    fn an_oversized_string_is_refused_naming_its_field() {
+        let goal_id = "g".repeat(5_000_000);
+        let json = format!(
+            r#"{{"schema":2,"goal_id":"{goal_id}","source":"gw","pose":{{"position_m":[0,0,0]}}}}"#
+        );
+        let err = msg::decode::<Goal>(json.as_bytes()).unwrap_err();
+        assert!(err.0.contains("larger than"), "{err}");
+        let json = format!(
+            r#"{{"schema":2,"goal_id":"{}","source":"gw","pose":{{"position_m":[0,0,0]}}}}"#,
+            "g".repeat(129)
+        );
+        let err = msg::decode::<Goal>(json.as_bytes()).unwrap_err();
+        assert!(
+            err.0
+                .contains("goal_id: must have 1 to 128 characters, has 129"),
+            "{err}"
+        );
+        let by = "b".repeat(65);
+        let json = format!(r#"{{"schema":2,"by":"{by}","reason":"r"}}"#);
+        let err = msg::decode::<ResetRequest>(json.as_bytes()).unwrap_err();
+        assert!(err.0.contains("by: must have 1 to 64"), "{err}");
+    }
+
+    #[test]
+    fn numbers_out_of_range_or_not_finite_are_refused() {
+        let err = msg::decode::<Goal>(
+            br#"{"schema":2,"goal_id":"g","source":"gw","pose":{"position_m":[0,0,1e308]}}"#,
+        )
+        .unwrap_err();
+        assert!(err.0.contains("pose.position_m"), "{err}");
+        let err =
+            msg::decode::<SensorSample>(br#"{"schema":2,"readings":[1e300,0,0]}"#).unwrap_err();
+        assert!(err.0.contains("readings[0]"), "{err}");
+        let err = msg::decode::<SensorSample>(br#"{"schema":2,"readings":[]}"#).unwrap_err();
+        assert!(err.0.contains("readings: must have 1 to 192"), "{err}");
+        // A non-finite value never reaches the wire.
+        let e = msg::WrenchEvent {
+            header: msg::Header::new("a", 1, 1.0),
+            force_n: [f64::NAN, 0.0, 0.0],
+            moment_nm: [0.0; 3],
+        };
+        let err = msg::encode(&e).unwrap_err().to_string();
+        assert!(err.contains("force_n"), "{err}");
+    }
+}
