@@ -85,6 +85,8 @@ pub struct Control {
     period_s: f64,
     /// The gateway's version of the configuration running (None: the file's).
     config_version: Option<u64>,
+    /// The last external sensor sample refused, and why (loop time).
+    refused_sample: Option<(f64, String)>,
 }
 
 impl std::fmt::Debug for Control {
@@ -131,6 +133,7 @@ impl Control {
             last_output: None,
             last_command: None,
             config_version: None,
+            refused_sample: None,
             loop_stats: LoopStats::default(),
             config,
         }
@@ -228,7 +231,14 @@ impl Control {
             None => self.faults.missing(t),
         };
         if let Some(f) = &fault {
-            self.emergency(stamp, EmergencyCause::SensorFault, f.to_string(), out);
+            let detail = match (f, &self.refused_sample) {
+                // Silent, but samples came and were refused: say why.
+                (Fault::NoData { for_s }, Some((at, why))) if t - at <= *for_s + 0.1 => {
+                    format!("{f}: the samples that arrived were refused ({why})")
+                }
+                _ => f.to_string(),
+            };
+            self.emergency(stamp, EmergencyCause::SensorFault, detail, out);
         }
         // 2. Sensing and recognition, when there is a usable sample.
         let usable = readings.filter(|_| !matches!(fault, Some(Fault::NotFinite { .. })));
@@ -389,6 +399,12 @@ impl Control {
             goal,
             missing_since: None,
         });
+    }
+
+    /// An external sensor sample arrived at `t` and was refused: if the
+    /// sensor then counts as silent, the stop says why.
+    pub fn sample_refused(&mut self, t: f64, why: String) {
+        self.refused_sample = Some((t, why));
     }
 
     /// A gateway's liveliness appeared or vanished.

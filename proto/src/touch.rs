@@ -528,3 +528,42 @@ mod tests {
         assert_eq!(s["oneOf"][2]["required"], json!(["kind", "from_m", "to_m"]));
     }
 }
+
+/// Virtual touches a robot takes per second at most, at the gateway (429)
+/// and at the node (refused): a flood of touches cannot fill the loop.
+pub const MAX_TOUCHES_PER_S: usize = 20;
+
+/// Counts touches over the last second, per robot.
+#[derive(Debug, Clone, Default)]
+pub struct TouchRate {
+    times_s: std::collections::VecDeque<f64>,
+}
+
+impl TouchRate {
+    /// Whether one more touch at `now_s` is within [`MAX_TOUCHES_PER_S`]
+    /// (counted when it is).
+    pub fn admit(&mut self, now_s: f64) -> bool {
+        while self.times_s.front().is_some_and(|&t| now_s - t >= 1.0) {
+            self.times_s.pop_front();
+        }
+        if self.times_s.len() >= MAX_TOUCHES_PER_S {
+            return false;
+        }
+        self.times_s.push_back(now_s);
+        true
+    }
+}
+
+#[cfg(test)]
+mod rate_tests {
+    use super::*;
+
+    #[test]
+    fn touches_beyond_the_rate_are_refused_for_a_second() {
+        let mut r = TouchRate::default();
+        let admitted = (0..100).filter(|k| r.admit(*k as f64 * 1e-3)).count();
+        assert_eq!(admitted, MAX_TOUCHES_PER_S);
+        assert!(!r.admit(0.5));
+        assert!(r.admit(1.0));
+    }
+}

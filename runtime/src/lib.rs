@@ -4,7 +4,10 @@
 //! wall clock ([`wall_clock_s`]). The node, the gateway and the demo use
 //! these; the pure crates (`haptic-proto`, `haptic-core`) never do.
 
+pub mod throttle;
 pub mod zenoh;
+
+pub use throttle::Throttle;
 
 use std::io::IsTerminal;
 use std::time::{SystemTime, UNIX_EPOCH};

@@ -61,8 +61,8 @@ async fn two_robots_two_workstations_one_story() {
     })
     .await;
 
-    // Before the change, a steady 9 N push is followed.
-    sys.touch("arm-a", push_left(9.0)).await;
+    // Before the change, a steady 15 N push is followed.
+    sys.touch("arm-a", push_left(15.0)).await;
     sys.both("A follows", |s| {
         s.robot == "arm-a" && s.kind == "command" && s.what == "follow_left"
     })
@@ -70,7 +70,7 @@ async fn two_robots_two_workstations_one_story() {
     sys.zws.state_until("arm-a", |s| !s.touched).await;
 
     // A configuration change through REST reaches both nodes: the
-    // emergency force threshold drops to 6 N, and the same push now stops
+    // emergency force threshold drops to 12 N, and the same push now stops
     // either robot.
     let r = sys
         .http
@@ -84,7 +84,7 @@ async fn two_robots_two_workstations_one_story() {
         .patch(sys.gw.url("/api/v1/config"))
         .bearer_auth(TOKEN)
         .header("If-Match", &etag)
-        .json(&json!({ "node": { "recognition": { "emergency_force_n": 6.0 } } }))
+        .json(&json!({ "node": { "recognition": { "emergency_force_n": 12.0 } } }))
         .send()
         .await
         .unwrap();
@@ -96,7 +96,7 @@ async fn two_robots_two_workstations_one_story() {
     for robot in ["arm-a", "arm-b"] {
         sys.zws.state_until(robot, |s| !s.touched).await;
         let mark = sys.mark();
-        sys.touch(robot, push_left(9.0)).await;
+        sys.touch(robot, push_left(15.0)).await;
         sys.both_since(mark, "an emergency on force after the change", |s| {
             s.robot == robot && s.kind == "emergency" && s.what == "raised"
         })

@@ -8,7 +8,8 @@
 use super::sensing::{LoopInput, Shared};
 use haptic_proto::keys::{self, Leaf};
 use haptic_proto::msg::{self, Deadline, NodeConfigDoc, Reply};
-use haptic_runtime::wall_clock_s;
+use haptic_proto::touch::{MAX_TOUCHES_PER_S, TouchRate};
+use haptic_runtime::{Throttle, wall_clock_s, warn_throttled};
 use std::sync::{Arc, Mutex, mpsc as std_mpsc};
 use std::time::Duration;
 use tokio::sync::oneshot;
@@ -18,6 +19,10 @@ use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
 use zenoh::query::{Query, Queryable};
 use zenoh::sample::{Sample, SampleKind};
+
+/// The sensing loop's input queue: inputs beyond it are refused (a flood
+/// of touches or samples cannot delay a tick).
+pub const INPUT_QUEUE: usize = 256;
 
 /// How long a query waits for the sensing loop's answer (the loop answers
 /// within a tick; this bounds a stalled one).
@@ -58,33 +63,57 @@ impl Inputs {
     pub async fn serve(
         self,
         robot: String,
-        loop_tx: std_mpsc::Sender<LoopInput>,
+        loop_tx: std_mpsc::SyncSender<LoopInput>,
         shared: Arc<Mutex<Shared>>,
     ) {
-        let forward = |input: Result<LoopInput, msg::DecodeError>, what: &str| match input {
-            Ok(i) => {
-                let _ = loop_tx.send(i);
-            }
-            Err(e) => tracing::warn!("{what} ignored: {e}"),
-        };
+        // One throttled warning line per kind of input refused.
+        let refused: [Throttle; 4] = Default::default();
+        let forward =
+            |input: Result<LoopInput, msg::DecodeError>, kind: usize, what: &str| match input {
+                Ok(i) => match loop_tx.try_send(i) {
+                    Ok(()) | Err(std_mpsc::TrySendError::Disconnected(_)) => {}
+                    Err(std_mpsc::TrySendError::Full(_)) => warn_throttled!(
+                        refused[kind],
+                        "{what} refused: the sensing loop's input queue is full ({INPUT_QUEUE})"
+                    ),
+                },
+                Err(e) => warn_throttled!(refused[kind], "{what} refused: {e}"),
+            };
+        let mut touches = TouchRate::default();
         loop {
             tokio::select! {
                 Ok(s) = self.goal.recv_async() => forward(
                     msg::decode::<msg::Goal>(&s.payload().to_bytes()).map(LoopInput::Goal),
+                    0,
                     "goal",
                 ),
-                Ok(s) = self.touch.recv_async() => forward(
-                    touch(&s.payload().to_bytes()),
-                    "virtual touch",
-                ),
-                Ok(s) = self.sensors.recv_async() => forward(
-                    msg::decode::<msg::SensorSample>(&s.payload().to_bytes()).map(|t| LoopInput::Sensors(t.readings)),
-                    "sensor sample",
-                ),
+                Ok(s) = self.touch.recv_async() => {
+                    let t = if touches.admit(wall_clock_s()) {
+                        touch(&s.payload().to_bytes())
+                    } else {
+                        Err(msg::DecodeError(format!(
+                            "more than {MAX_TOUCHES_PER_S} touches in the last second"
+                        )))
+                    };
+                    forward(t, 1, "virtual touch");
+                }
+                Ok(s) = self.sensors.recv_async() => {
+                    match msg::decode::<msg::SensorSample>(&s.payload().to_bytes()) {
+                        Ok(t) => forward(Ok(LoopInput::Sensors(t.readings)), 2, "sensor sample"),
+                        Err(e) => {
+                            // The loop hears of it too: if the sensor then
+                            // counts as silent, its stop names this cause.
+                            let _ = loop_tx.try_send(LoopInput::SensorsRefused(e.0.clone()));
+                            forward(Err(e), 3, "sensor sample");
+                        }
+                    }
+                }
                 Ok(s) = self.gateways.recv_async() => {
                     if let Some(id) = keys::gateway_of(s.key_expr().as_str()) {
                         let alive = s.kind() == SampleKind::Put;
                         tracing::info!(gateway = id, alive, "gateway presence");
+                        // Presence must not be lost: waits for room (the
+                        // loop drains the queue every tick).
                         let _ = loop_tx.send(LoopInput::Gateway { id: id.to_owned(), alive });
                     }
                 }
@@ -127,17 +156,9 @@ impl Inputs {
 
 /// A virtual touch, decoded and checked against its documented ranges.
 fn touch(bytes: &[u8]) -> Result<LoopInput, msg::DecodeError> {
-    let t = msg::decode::<msg::TouchRequest>(bytes)?;
-    haptic_proto::api::check_at(&t.touch, "touch").map_err(|problems| {
-        msg::DecodeError(
-            problems
-                .iter()
-                .map(ToString::to_string)
-                .collect::<Vec<_>>()
-                .join("; "),
-        )
-    })?;
-    Ok(LoopInput::Touch(t.touch))
+    Ok(LoopInput::Touch(
+        msg::decode::<msg::TouchRequest>(bytes)?.touch,
+    ))
 }
 
 async fn reply(q: &Query, bytes: Result<Vec<u8>, msg::EncodeError>) {
@@ -172,12 +193,20 @@ fn expiry(deadline: Option<Deadline>) -> Result<Option<f64>, Reply> {
 
 /// Asks the loop and waits for its answer.
 async fn ask(
-    loop_tx: &std_mpsc::Sender<LoopInput>,
+    loop_tx: &std_mpsc::SyncSender<LoopInput>,
     make: impl FnOnce(oneshot::Sender<Reply>) -> LoopInput,
 ) -> Reply {
     let (tx, rx) = oneshot::channel();
-    if loop_tx.send(make(tx)).is_err() {
-        return Reply::refused("the sensing loop has stopped");
+    match loop_tx.try_send(make(tx)) {
+        Ok(()) => {}
+        Err(std_mpsc::TrySendError::Full(_)) => {
+            return Reply::refused(format!(
+                "the node is busy: the sensing loop's input queue is full ({INPUT_QUEUE}); try again"
+            ));
+        }
+        Err(std_mpsc::TrySendError::Disconnected(_)) => {
+            return Reply::refused("the sensing loop has stopped");
+        }
     }
     match tokio::time::timeout(LOOP_ANSWER, rx).await {
         Ok(Ok(r)) => r,
@@ -186,7 +215,7 @@ async fn ask(
 }
 
 /// A reset request, decoded and handed to the loop.
-async fn reset(bytes: &[u8], loop_tx: &std_mpsc::Sender<LoopInput>) -> Reply {
+async fn reset(bytes: &[u8], loop_tx: &std_mpsc::SyncSender<LoopInput>) -> Reply {
     let request = match msg::decode::<msg::ResetRequest>(bytes) {
         Ok(r) => r,
         Err(e) => return Reply::refused(e.to_string()),
@@ -207,7 +236,7 @@ async fn reset(bytes: &[u8], loop_tx: &std_mpsc::Sender<LoopInput>) -> Reply {
 }
 
 /// A configuration update, decoded and handed to the loop.
-async fn configure(bytes: &[u8], loop_tx: &std_mpsc::Sender<LoopInput>) -> Reply {
+async fn configure(bytes: &[u8], loop_tx: &std_mpsc::SyncSender<LoopInput>) -> Reply {
     let update = match msg::decode::<msg::ConfigUpdate>(bytes) {
         Ok(u) => u,
         Err(e) => return Reply::refused(e.to_string()),

@@ -144,7 +144,7 @@ pub async fn run(
         .await
         .map_err(zerr)?;
 
-    let (input_tx, input_rx) = std_mpsc::channel::<LoopInput>();
+    let (input_tx, input_rx) = std_mpsc::sync_channel::<LoopInput>(inbound::INPUT_QUEUE);
     let (safety_tx, safety_rx) = mpsc::unbounded_channel::<Event>();
     let (telemetry_tx, telemetry_rx) = mpsc::channel::<Vec<Event>>(64);
     let shared = Arc::new(Mutex::new(Shared {

@@ -5,10 +5,11 @@
 use super::sources::Source;
 use crate::control::{Control, Event};
 use haptic_core::config::{NodeConfig, SensingConfig};
-use haptic_core::sim::scenario::Touch;
+use haptic_core::sim::scenario::{Touch, admit};
 use haptic_core::trace::TraceWriter;
 use haptic_proto::msg::{Goal, LoopStats, Reply, ResetRequest, RobotState};
 use haptic_proto::touch::VirtualTouch;
+use haptic_runtime::{Throttle, warn_throttled};
 use std::fs::File;
 use std::io::BufWriter;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -40,6 +41,8 @@ pub enum LoopInput {
         alive: bool,
     },
     Sensors(Vec<f64>),
+    /// An external sensor sample that could not be used, and why.
+    SensorsRefused(String),
 }
 
 /// What the loop shares with the queryables.
@@ -131,6 +134,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     let window = (rate as usize).max(1);
     let batch_ticks = ((rate * TELEMETRY_BATCH_S).round() as u64).max(1);
     let catch_up_after_overrun = !matches!(source, Source::Zenoh { .. });
+    let mut notes = Notes::default();
     let mut k: u64 = 0;
     while !io.stop.load(Ordering::Relaxed) {
         // Sleep to the tick's deadline. No spinning: the loop must stay a
@@ -161,6 +165,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
             handle_input(
                 &mut control,
                 &mut source,
+                &mut notes,
                 &io.shared,
                 t,
                 stamp,
@@ -229,9 +234,20 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     control
 }
 
+/// What the loop has already said, so that it says it once (or once a
+/// second).
+#[derive(Debug, Default)]
+struct Notes {
+    touch_refused: Throttle,
+    sample_refused: Throttle,
+    said_not_zenoh: bool,
+}
+
+#[allow(clippy::too_many_arguments)]
 fn handle_input(
     control: &mut Control,
     source: &mut Source,
+    notes: &mut Notes,
     shared: &Mutex<Shared>,
     t: f64,
     stamp: f64,
@@ -245,11 +261,15 @@ fn handle_input(
                 rng,
                 playing,
                 ..
-            } => match Touch::resolve(&vt, shell, rng) {
+            } => match Touch::resolve(&vt, shell, rng)
+                .map_err(|e| e.to_string())
+                .and_then(|touch| admit(playing.iter().map(|p| &p.1), &touch).map(|()| touch))
+            {
                 Ok(touch) => playing.push((t, touch)),
-                Err(e) => tracing::warn!("virtual touch refused: {e}"),
+                Err(e) => warn_throttled!(notes.touch_refused, "virtual touch refused: {e}"),
             },
-            _ => tracing::warn!(
+            _ => warn_throttled!(
+                notes.touch_refused,
                 "virtual touch ignored: the sensor source is {}",
                 source.name()
             ),
@@ -278,17 +298,32 @@ fn handle_input(
             let _ = reply.send(r);
         }
         LoopInput::Gateway { id, alive } => control.gateway(&id, alive),
-        LoopInput::Sensors(r) => {
-            if let Source::Zenoh { latest } = source {
-                if r.len() == control.pipeline().channels() {
+        LoopInput::Sensors(r) => match source {
+            Source::Zenoh { latest } => {
+                let channels = control.pipeline().channels();
+                if r.len() == channels {
                     *latest = Some(r);
                 } else {
-                    tracing::warn!(
-                        "sensor sample with {} readings ignored: the layout has {}",
-                        r.len(),
-                        control.pipeline().channels()
+                    let why = format!(
+                        "a sample of {} readings, the layout has {channels}",
+                        r.len()
                     );
+                    warn_throttled!(notes.sample_refused, "sensor sample refused: {why}");
+                    control.sample_refused(t, why);
                 }
+            }
+            _ if !notes.said_not_zenoh => {
+                notes.said_not_zenoh = true;
+                tracing::warn!(
+                    "sensor samples on the network are ignored: this node's source is `{}` (said once)",
+                    source.name()
+                );
+            }
+            _ => {}
+        },
+        LoopInput::SensorsRefused(why) => {
+            if matches!(source, Source::Zenoh { .. }) {
+                control.sample_refused(t, why);
             }
         }
     }

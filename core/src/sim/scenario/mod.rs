@@ -39,7 +39,7 @@ use touch::resolve;
 use truth::{first_over, intent};
 
 pub use batch::{BatchKind, BatchSpec};
-pub use touch::{PalmPoint, Touch};
+pub use touch::{MAX_HELD, MAX_LOAD_N, PalmPoint, Touch, admit};
 pub use truth::{EpisodeTruth, Truth};
 
 use super::{SensorErrors, SimArmor};

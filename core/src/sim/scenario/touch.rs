@@ -10,6 +10,33 @@ use haptic_proto::Command;
 use haptic_proto::touch::VirtualTouch;
 use std::f64::consts::PI;
 
+/// Touches the simulated armor holds at once at most.
+pub const MAX_HELD: usize = 8;
+/// The total of their peak forces at most, N: two touches at the largest
+/// force a virtual touch may have.
+pub const MAX_LOAD_N: f64 = 300.0;
+
+/// Whether the armor, holding `held`, can take `new` too: within
+/// [`MAX_HELD`] touches and [`MAX_LOAD_N`] of load.
+pub fn admit<'a>(held: impl Iterator<Item = &'a Touch>, new: &Touch) -> Result<(), String> {
+    let (mut n, mut load) = (0, new.peak_force_n());
+    for t in held {
+        n += 1;
+        load += t.peak_force_n();
+    }
+    if n >= MAX_HELD {
+        return Err(format!(
+            "the simulated armor already holds {n} touches (at most {MAX_HELD})"
+        ));
+    }
+    if load > MAX_LOAD_N {
+        return Err(format!(
+            "the simulated armor would hold {load:.0} N of virtual load (at most {MAX_LOAD_N} N)"
+        ));
+    }
+    Ok(())
+}
+
 /// A touch with everything resolved: what the simulated armor plays.
 #[derive(Debug, Clone)]
 pub enum Touch {
@@ -85,6 +112,20 @@ impl Touch {
             expect: None,
         };
         resolve(&spec, shell, rng, "touch").map(|(t, _)| t)
+    }
+
+    /// The largest force it applies, N (a stroke's normal force with its
+    /// friction).
+    pub fn peak_force_n(&self) -> f64 {
+        match self {
+            Touch::Press { force, .. } => *force,
+            Touch::Slap { peak, .. } | Touch::Overload { peak, .. } => *peak,
+            Touch::Stroke {
+                normal_force,
+                friction,
+                ..
+            } => normal_force * (1.0 + friction.abs()),
+        }
     }
 
     /// How long the touch lasts, s.
