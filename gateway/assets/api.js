@@ -4,6 +4,7 @@
 
 const TOKEN_KEY = 'haptic.token';
 const NAME_KEY = 'haptic.name';
+const ROLE_KEY = 'haptic.role';
 
 /** An error answer of the API: its status and RFC 9457 problem document. */
 export class ApiProblem extends Error {
@@ -23,7 +24,10 @@ async function problemOf(response) {
 }
 
 export async function getJSON(path) {
-  const response = await fetch(path, { headers: { accept: 'application/json' } });
+  const headers = { accept: 'application/json' };
+  const t = sessionStorage.getItem(TOKEN_KEY);
+  if (t !== null) headers.authorization = `Bearer ${t}`;
+  const response = await fetch(path, { headers });
   if (!response.ok) throw new ApiProblem(response.status, await problemOf(response));
   return { body: await response.json(), etag: response.headers.get('etag') };
 }
@@ -32,26 +36,38 @@ export function signedIn() {
   return sessionStorage.getItem(TOKEN_KEY) !== null;
 }
 
+/** The signed-in person's name, as the gateway knows their token. */
 export function operator() {
   return sessionStorage.getItem(NAME_KEY) || 'dashboard';
 }
 
+/** Their role: viewer, operator or admin. */
+export function role() {
+  return sessionStorage.getItem(ROLE_KEY) || '';
+}
+
 export function signOut() {
   sessionStorage.removeItem(TOKEN_KEY);
+  sessionStorage.removeItem(NAME_KEY);
+  sessionStorage.removeItem(ROLE_KEY);
   document.dispatchEvent(new Event('haptic-auth'));
 }
 
 let pending = null;
 
-/** Asks for the operator's name and the token in a dialog. */
+/**
+ * Asks for the token in a dialog and checks it with the gateway
+ * (GET /api/v1/whoami): the name and role shown are the token's, as the
+ * gateway records them.
+ */
 export function askToken() {
   if (pending) return pending;
   const dialog = document.getElementById('token-dialog');
   const form = document.getElementById('token-form');
-  const name = document.getElementById('token-name');
   const input = document.getElementById('token-input');
-  name.value = sessionStorage.getItem(NAME_KEY) || '';
+  const error = document.getElementById('token-error');
   input.value = '';
+  error.textContent = '';
   pending = new Promise((resolve) => {
     const done = (token) => {
       form.removeEventListener('submit', submit);
@@ -61,11 +77,20 @@ export function askToken() {
       document.dispatchEvent(new Event('haptic-auth'));
       resolve(token);
     };
-    const submit = (e) => {
+    const submit = async (e) => {
       e.preventDefault();
       if (!input.value) return;
+      const response = await fetch('/api/v1/whoami', {
+        headers: { accept: 'application/json', authorization: `Bearer ${input.value}` },
+      });
+      if (!response.ok) {
+        error.textContent = (await problemOf(response)).detail || `HTTP ${response.status}`;
+        return;
+      }
+      const who = await response.json();
       sessionStorage.setItem(TOKEN_KEY, input.value);
-      sessionStorage.setItem(NAME_KEY, name.value || 'dashboard');
+      sessionStorage.setItem(NAME_KEY, who.name);
+      sessionStorage.setItem(ROLE_KEY, who.role);
       done(input.value);
     };
     const cancel = document.getElementById('token-cancel');
@@ -73,7 +98,7 @@ export function askToken() {
     form.addEventListener('submit', submit);
     cancel.addEventListener('click', abort);
     dialog.showModal();
-    (name.value ? input : name).focus();
+    input.focus();
   });
   return pending;
 }

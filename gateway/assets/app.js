@@ -423,7 +423,9 @@ $('goal-form').addEventListener('submit', async (e) => {
 });
 
 function authChanged() {
-  $('token-button').textContent = api.signedIn() ? `${api.operator()} · sign out` : 'sign in';
+  $('token-button').textContent = api.signedIn()
+    ? `${api.operator()} (${api.role()}) · sign out`
+    : 'sign in';
 }
 $('token-button').addEventListener('click', () => {
   if (api.signedIn()) api.signOut(); else api.askToken();

@@ -39,10 +39,25 @@ haptic_proto::section! {
         pub token: Option<String> = None; chars(1, 4096),
         /// Environment variable holding the bearer token for write requests.
         pub token_env: String = "HAPTIC_TOKEN".into(); chars(1, 256),
+        /// People's own tokens, hashed, with their roles (viewer, operator,
+        /// admin): `haptic-gateway token add NAME --role ROLE`. The single
+        /// token above, when set, is an admin's named `admin`.
+        pub tokens_file: Option<String> = None; chars(1, 4096),
+        /// Requests without a token may read (the viewer role); false: every
+        /// request but /healthz, /readyz, /metrics and the dashboard's files
+        /// needs a token.
+        pub anonymous_reads: bool = true; any(),
         /// Largest accepted request body, bytes.
         pub max_body_bytes: usize = 64 * 1024; range(1024.0, 16.0 * 1024.0 * 1024.0),
         /// Longest a request may take, s.
         pub request_timeout_s: f64 = 10.0; above(0.0, 300.0),
+        /// A client must send its request's headers within this, s: also
+        /// a kept-alive connection idle between requests is closed after it.
+        pub header_read_timeout_s: f64 = 10.0; range(0.1, 300.0),
+        /// HTTP connections open at once at most; one more is answered 503
+        /// and closed (idle sockets cannot use up the file descriptors the
+        /// Zenoh session needs).
+        pub max_connections: usize = 512; range(1.0, 65_536.0),
     }
 }
 

@@ -20,6 +20,7 @@
 //! - [`history`]: the event history in SQLite: one writer thread, reads off
 //!   the async workers, failures reported and survived.
 //! - [`store`]: the shared configuration, versioned and written atomically.
+//! - [`people`]: people's tokens (hashed) and roles, for the HTTP API.
 //! - [`http`]: the HTTP API (axum), its one error type, its OpenAPI document.
 //! - [`sse`]: Server-Sent Events for many clients: frames formatted once,
 //!   a burst in one write, one keep-alive for all.
@@ -34,6 +35,7 @@ pub mod http;
 pub mod inbound;
 pub mod live;
 pub mod outbound;
+pub mod people;
 pub mod robots;
 pub mod runtime;
 pub mod sse;

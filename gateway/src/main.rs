@@ -4,6 +4,7 @@ use anyhow::{Context, Result};
 use clap::{CommandFactory, FromArgMatches, Parser};
 use haptic_gateway::config::GatewayConfig;
 use haptic_gateway::runtime::{GatewayOptions, Running, run, where_to_look};
+use haptic_proto::api::Role;
 use haptic_runtime::zenoh::ZenohArgs;
 use std::io::Write;
 use std::path::PathBuf;
@@ -30,6 +31,81 @@ struct Cli {
     http_listen: Option<String>,
     #[command(flatten)]
     zenoh: ZenohArgs,
+    #[command(subcommand)]
+    command: Option<Cmd>,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum Cmd {
+    /// People's API tokens (`http.tokens_file`): stored as SHA-256 hashes;
+    /// a new token is printed once, on stdout.
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  haptic-gateway token add alice --role operator --file /etc/haptic/tokens.toml\n  haptic-gateway token list --file /etc/haptic/tokens.toml\n  haptic-gateway token remove alice --file /etc/haptic/tokens.toml"
+    )]
+    Token(TokenCmd),
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum TokenCmd {
+    /// Gives NAME a new token with ROLE (replacing any token NAME had).
+    Add {
+        /// 1 to 64 characters among A-Z a-z 0-9 _ - . @
+        name: String,
+        /// viewer (reads), operator (goals, resets, touches) or admin (also
+        /// the configuration).
+        #[arg(long, value_parser = parse_role)]
+        role: Role,
+        /// The tokens file (created if missing, mode 0600).
+        #[arg(long, value_name = "FILE")]
+        file: PathBuf,
+    },
+    /// Takes NAME's token away.
+    Remove {
+        name: String,
+        #[arg(long, value_name = "FILE")]
+        file: PathBuf,
+    },
+    /// The names and roles in the file (never the tokens).
+    List {
+        #[arg(long, value_name = "FILE")]
+        file: PathBuf,
+    },
+}
+
+fn parse_role(s: &str) -> Result<Role, String> {
+    match s {
+        "viewer" => Ok(Role::Viewer),
+        "operator" => Ok(Role::Operator),
+        "admin" => Ok(Role::Admin),
+        _ => Err(format!("`{s}` is not a role: viewer, operator or admin")),
+    }
+}
+
+fn token(cmd: TokenCmd) -> Result<()> {
+    use haptic_gateway::people;
+    match cmd {
+        TokenCmd::Add { name, role, file } => {
+            let token = people::add(&file, &name, role)?;
+            eprintln!(
+                "{name} ({role}) added to {}; their token (shown only now):",
+                file.display()
+            );
+            writeln!(std::io::stdout(), "{token}")?;
+        }
+        TokenCmd::Remove { name, file } => {
+            if !people::remove(&file, &name)? {
+                anyhow::bail!("no `{name}` in {}", file.display());
+            }
+            eprintln!("{name} removed from {}", file.display());
+        }
+        TokenCmd::List { file } => {
+            for (name, role) in people::list(&file)? {
+                writeln!(std::io::stdout(), "{name}\t{role}")?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Where the gateway listens when neither `--listen` nor a Zenoh
@@ -53,6 +129,9 @@ fn main() -> ExitCode {
 }
 
 fn start(cli: Cli) -> Result<()> {
+    if let Some(Cmd::Token(cmd)) = cli.command {
+        return token(cmd);
+    }
     let mut config = GatewayConfig::load(cli.config.as_deref())?;
     if let Some(addr) = &cli.http_listen {
         haptic_gateway::config::check_listen(addr)

@@ -24,8 +24,10 @@ use crate::history::History;
 use crate::http::AppState;
 use crate::inbound::{self, Inbound};
 use crate::outbound::Outbound;
+use crate::people::People;
 use crate::robots::RobotBook;
 use crate::sse::Frame;
+use haptic_proto::api::Role;
 use haptic_proto::config::SharedConfig;
 use haptic_proto::events::StoredEvent;
 use haptic_proto::keys;
@@ -49,6 +51,8 @@ pub enum GatewayError {
     History(#[from] crate::history::HistoryError),
     #[error(transparent)]
     Store(#[from] crate::store::StoreError),
+    #[error(transparent)]
+    People(#[from] crate::people::PeopleError),
     #[error("binding the HTTP API on {addr}")]
     Bind {
         addr: String,
@@ -129,8 +133,17 @@ pub async fn run(
         .or_else(|| opts.config.http.token.clone())
         .or_else(|| std::env::var(&opts.config.http.token_env).ok())
         .filter(|t| !t.is_empty());
-    if token.is_none() {
-        tracing::warn!(var = %opts.config.http.token_env, "no API token: write requests will be refused");
+    let mut people = match &opts.config.http.tokens_file {
+        Some(path) => People::load(std::path::Path::new(path))?,
+        None => People::none(),
+    };
+    if let Some(t) = &token {
+        people = people.with_token(t, "admin", Role::Admin);
+    }
+    if people.is_empty() {
+        tracing::warn!(var = %opts.config.http.token_env, "no API token and no tokens file: write requests will be refused");
+    } else {
+        tracing::info!(people = people.len(), "API tokens loaded");
     }
     let store = crate::store::ConfigStore::open(
         std::path::Path::new(&opts.config.config_store),
@@ -166,7 +179,9 @@ pub async fn run(
         history: history.clone(),
         events: events.clone(),
         outbound: Outbound::new(session.clone()),
-        token: token.map(Into::into),
+        people: Arc::new(people),
+        anonymous_reads: opts.config.http.anonymous_reads,
+        touch_rates: Arc::default(),
         live: live.clone(),
         sse: sse.clone(),
         robot_answer: Duration::from_secs_f64(opts.config.robot_answer_s),
@@ -215,16 +230,13 @@ pub async fn run(
         .map_err(zerr)?;
 
     let (http_stop_tx, http_stop_rx) = oneshot::channel::<()>();
-    let http_task = tokio::spawn(async move {
-        let served = axum::serve(listener, router)
-            .with_graceful_shutdown(async {
-                let _ = http_stop_rx.await;
-            })
-            .await;
-        if let Err(e) = served {
-            tracing::error!("HTTP server: {e}");
-        }
-    });
+    let limits = crate::http::serve::Limits {
+        header_read_timeout: Duration::from_secs_f64(opts.config.http.header_read_timeout_s),
+        max_connections: opts.config.http.max_connections,
+    };
+    let http_task = tokio::spawn(crate::http::serve::serve(listener, router, limits, async {
+        let _ = http_stop_rx.await;
+    }));
     let keep_alive_task = tokio::spawn(crate::sse::keep_alive(vec![sse.clone(), live.clone()]));
     let prune_history = history.clone();
     let prune_task = tokio::spawn(async move {

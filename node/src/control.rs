@@ -372,9 +372,36 @@ impl Control {
         }
     }
 
+    /// Why a goal from `source` is not to be obeyed: not a gateway this
+    /// node trusts, not online (its liveliness unseen, so no deadman could
+    /// watch it), or not the leader among the trusted ones.
+    fn untrusted(&self, source: &str) -> Option<String> {
+        let alive = |g: &str| self.gateways_alive.get(g).copied().unwrap_or(false);
+        let trusted = &self.config.node.gateways;
+        if !trusted.is_empty() && !trusted.iter().any(|g| g == source) {
+            return Some(format!(
+                "`{source}` is not one of this node's gateways ({})",
+                trusted.join(", ")
+            ));
+        }
+        if !alive(source) {
+            return Some(format!(
+                "gateway `{source}` is not online here (its liveliness is not seen)"
+            ));
+        }
+        match trusted.iter().find(|g| alive(g)) {
+            Some(leader) if leader != source => {
+                Some(format!("gateway `{source}` is a standby: `{leader}` leads"))
+            }
+            _ => None,
+        }
+    }
+
     /// A goal from the network.
     pub fn goal(&mut self, stamp: f64, goal: Goal, out: &mut Vec<Event>) {
-        let refuse = if self.latched.is_some() {
+        let refuse = if let Some(why) = self.untrusted(&goal.source) {
+            Some(why)
+        } else if self.latched.is_some() {
             Some("an emergency stop is latched".to_owned())
         } else if self.pipeline.recognizer().in_touch() {
             Some("the robot is being touched".to_owned())
@@ -650,6 +677,7 @@ mod tests {
         );
         // A goal is refused while latched.
         let mut out = Vec::new();
+        rig.control.gateway("x", true);
         rig.control.goal(
             0.0,
             Goal {
@@ -662,6 +690,51 @@ mod tests {
             &mut out,
         );
         assert!(matches!(&out[0], Event::GoalStatus(g) if g.state == GoalState::Refused));
+    }
+
+    #[test]
+    fn goals_are_obeyed_only_from_the_leading_trusted_gateway() {
+        let mut rig = Rig::new();
+        rig.run(300);
+        let goal = |source: &str| Goal {
+            schema: SCHEMA_VERSION,
+            goal_id: format!("{source}-1"),
+            source: source.into(),
+            pose: haptic_proto::msg::Pose {
+                position_m: [0.2, 0.4, 0.3],
+                rpy_rad: [0.0; 3],
+            },
+            max_speed_mps: None,
+        };
+        let answer = |rig: &mut Rig, source: &str| {
+            let mut out = Vec::new();
+            rig.control.goal(0.0, goal(source), &mut out);
+            out.iter()
+                .find_map(|e| match e {
+                    Event::GoalStatus(g) if g.source == source => {
+                        Some((g.state, g.reason.clone().unwrap_or_default()))
+                    }
+                    _ => None,
+                })
+                .unwrap_or_else(|| panic!("{out:?}"))
+        };
+        // Any gateway, but only one whose liveliness is seen.
+        let (state, why) = answer(&mut rig, "gw-a");
+        assert_eq!(state, GoalState::Refused);
+        assert!(why.contains("not online"), "{why}");
+        rig.control.gateway("gw-a", true);
+        assert_eq!(answer(&mut rig, "gw-a").0, GoalState::Active);
+        // With a list: the first one online leads, the others wait.
+        rig.control.config.node.gateways = vec!["gw-a".into(), "gw-b".into()];
+        rig.control.gateway("gw-b", true);
+        let (state, why) = answer(&mut rig, "gw-b");
+        assert_eq!(state, GoalState::Refused);
+        assert!(why.contains("standby: `gw-a` leads"), "{why}");
+        let (state, why) = answer(&mut rig, "intruder");
+        assert_eq!(state, GoalState::Refused);
+        assert!(why.contains("not one of this node's gateways"), "{why}");
+        rig.control.gateway("gw-a", false);
+        assert_eq!(answer(&mut rig, "gw-b").0, GoalState::Active);
     }
 
     #[test]

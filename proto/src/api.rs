@@ -32,6 +32,36 @@ pub struct Problem {
     pub field: Option<String>,
 }
 
+/// What a person may do over HTTP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Reads and streams.
+    Viewer,
+    /// Also goals, resets and virtual touches.
+    Operator,
+    /// Also the shared configuration.
+    Admin,
+}
+
+impl std::fmt::Display for Role {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Role::Viewer => "viewer",
+            Role::Operator => "operator",
+            Role::Admin => "admin",
+        })
+    }
+}
+
+/// Who the gateway takes the request's token for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct WhoAmI {
+    /// The token's holder; `anonymous` without a token.
+    pub name: String,
+    pub role: Role,
+}
+
 /// `{"status": "ok"}` and the like.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Status {

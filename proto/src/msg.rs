@@ -194,8 +194,10 @@ pub struct Goal {
     pub schema: u32,
     /// Chosen by the sender; echoed in [`GoalStatus`].
     pub goal_id: String,
-    /// Who sent it: a gateway id whose liveliness the node watches (the
-    /// deadman), or any other name for goals that need no watching.
+    /// Who sent it: the id of a gateway whose liveliness the node sees
+    /// (the deadman watches it) and, when the node lists its gateways
+    /// (`node.gateways`), the first of them online; any other goal is
+    /// refused at once.
     pub source: String,
     pub pose: Pose,
     /// Cruise speed, capped by the arm's own limit.

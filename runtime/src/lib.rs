@@ -4,6 +4,7 @@
 //! wall clock ([`wall_clock_s`]). The node, the gateway and the demo use
 //! these; the pure crates (`haptic-proto`, `haptic-core`) never do.
 
+pub mod acl;
 pub mod throttle;
 pub mod zenoh;
 

@@ -508,7 +508,18 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         "document.querySelector('#token-dialog').open",
     )
     .await;
-    s.type_into("#token-name", "tester").await;
+    // A wrong token is refused in the dialog, with the gateway's reason.
+    s.type_into("#token-input", "not-the-token").await;
+    s.click("#token-ok").await;
+    let why = s
+        .until(
+            "the refusal",
+            "document.querySelector('#token-error').textContent || null",
+        )
+        .await;
+    assert!(why.as_str().unwrap().contains("not valid"), "{why}");
+    s.js("document.querySelector('#token-input').value = ''")
+        .await;
     s.type_into("#token-input", TOKEN).await;
     s.click("#token-ok").await;
     s.until(
@@ -516,6 +527,14 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         "sessionStorage.getItem('haptic.token') !== null && !document.querySelector('#token-dialog').open",
     )
     .await;
+    // The button shows the name and role the gateway gave the token.
+    let shown = s
+        .until(
+            "the role shown",
+            "document.querySelector('#token-button').textContent",
+        )
+        .await;
+    assert_eq!(shown, "admin (admin) · sign out", "{shown}");
 
     // A stroke to the left on the top face: move_left, territory 2.
     let from = s.at("top", [0.01, 0.0, 0.107]).await;
@@ -646,7 +665,7 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     .await;
     s.until(
         "the reset in the log",
-        "document.querySelector('#log').textContent.includes('emergency reset by tester')",
+        "document.querySelector('#log').textContent.includes('emergency reset by admin')",
     )
     .await;
 

@@ -64,6 +64,85 @@ async fn bad_requests_get_clear_4xx_problems() {
         .await
         .unwrap();
     assert_eq!(r.status(), StatusCode::UNAUTHORIZED);
+    // Who asks is known before any body is read: no token and a malformed
+    // or oversized body is still a 401, not the parser's word.
+    let r = c
+        .post(&goal)
+        .header("content-type", "application/json")
+        .body("{\"territory\": ")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::UNAUTHORIZED);
+    let r = c
+        .post(&goal)
+        .json(&json!({ "territory": "x".repeat(100_000) }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::UNAUTHORIZED);
+    // Roles: a viewer may not send goals, an operator may not configure.
+    let r = c
+        .post(&goal)
+        .bearer_auth(&gw.vic)
+        .json(&body)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::FORBIDDEN);
+    let p: Value = r.json().await.unwrap();
+    assert!(
+        p["detail"].as_str().unwrap().contains("vic is a viewer"),
+        "{p}"
+    );
+    let r = c
+        .patch(url(&gw, "/api/v1/config"))
+        .bearer_auth(&gw.alice)
+        .header("If-Match", "*")
+        .json(&json!({}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::FORBIDDEN);
+    let me: Value = c
+        .get(url(&gw, "/api/v1/whoami"))
+        .bearer_auth(&gw.alice)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(me, json!({ "name": "alice", "role": "operator" }));
+    // Touches are rate-limited per robot: a burst gets 429s, naming the limit.
+    let touch = url(&gw, "/api/v1/robots/http-a/touch");
+    let light = json!({ "touch": { "kind": "slap", "point_m": [0.1, 0.0, 0.05], "peak_n": 1.0 } });
+    let started = std::time::Instant::now();
+    let (mut accepted, mut limited) = (0, 0);
+    for _ in 0..60 {
+        let r = c
+            .post(&touch)
+            .bearer_auth(&gw.alice)
+            .json(&light)
+            .send()
+            .await
+            .unwrap();
+        match r.status() {
+            StatusCode::ACCEPTED => accepted += 1,
+            StatusCode::TOO_MANY_REQUESTS => {
+                let p: Value = r.json().await.unwrap();
+                assert!(p["detail"].as_str().unwrap().contains("at most 20"), "{p}");
+                limited += 1;
+            }
+            other => panic!("touch: {other}"),
+        }
+    }
+    let seconds = started.elapsed().as_secs_f64().ceil() as usize + 1;
+    assert!(limited > 0, "no touch was limited");
+    assert!(
+        accepted <= 20 * seconds,
+        "{accepted} touches in {seconds} s"
+    );
     let r = c
         .post(&goal)
         .bearer_auth(TOKEN)
@@ -183,12 +262,13 @@ async fn rest_goals_slaps_and_resets_show_on_the_stream_and_survive_a_restart() 
     assert_eq!(r.status(), StatusCode::ACCEPTED);
     let stop = wait_sse(&mut sse, |kind, _| kind == "emergency").await;
     assert_eq!(stop["detail"]["cause"], "force_rate");
-    let reset = json!({ "by": "alice", "reason": "checked the arm" });
+    // The history names the token's holder, whatever the body claims.
+    let reset = json!({ "by": "mallory", "reason": "checked the arm" });
     let mut accepted = false;
     for _ in 0..50 {
         let r = c
             .post(url(&gw, "/api/v1/robots/http-b/reset"))
-            .bearer_auth(TOKEN)
+            .bearer_auth(&gw.alice)
             .json(&reset)
             .send()
             .await

@@ -557,7 +557,7 @@ async fn the_demo_runs_its_tour_and_stops_on_ctrl_c() {
         "goal to territory-2 / home: reached",
         "command follow_right",
         "emergency stop (force_rate)",
-        "emergency cleared by demo tour",
+        "emergency cleared by admin",
         "goal to territory-1 / home: reached",
     ];
     assert_eq!(outcomes.len(), expect.len(), "{outcomes:#?}");

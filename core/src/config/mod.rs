@@ -116,6 +116,12 @@ haptic_proto::section! {
         pub wrench_rate_hz: f64 = 100.0; above(0.0, 1000.0),
         /// A network goal stops when its gateway's liveliness is gone this long, s.
         pub deadman_timeout_s: f64 = 0.5; above(0.0, 60.0),
+        /// The gateways whose goals this node obeys, in order of precedence:
+        /// the first one online leads, goals from the others are refused (a
+        /// hot standby waits its turn). Empty: any gateway online. Either
+        /// way a goal's source must be a gateway whose liveliness the node
+        /// sees (the deadman watches it).
+        pub gateways: Vec<String> = Vec::new(); chars(1, 64).items(0, 8),
         /// Follow along the full 3-D force instead of its main axis.
         pub follow_full_3d: bool = false; any(),
         /// Sensor fault: saturated at this level, N.

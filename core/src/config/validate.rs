@@ -139,6 +139,11 @@ fn runtime_checks(c: &NodeConfig, v: &mut Validator) {
     if let Err(e) = keys::check_id(&n.robot_id) {
         v.problem("node.robot_id", e.to_string());
     }
+    for (i, g) in n.gateways.iter().enumerate() {
+        if let Err(e) = keys::check_id(g) {
+            v.problem(&format!("node.gateways[{i}]"), e.to_string());
+        }
+    }
     if n.source == SourceKind::Replay && n.replay_file.is_none() {
         v.problem(
             "node.replay_file",

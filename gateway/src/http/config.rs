@@ -5,10 +5,11 @@
 //! acknowledgement.
 
 use super::AppState;
-use super::error::{ApiError, ApiJson, authorize};
+use super::error::{ApiError, ApiJson};
+use crate::people::Person;
 use crate::store::StoreError;
 use axum::Json;
-use axum::extract::State;
+use axum::extract::{Extension, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use haptic_proto::api::{self, ConfigWritten};
@@ -65,10 +66,10 @@ fn precondition(headers: &HeaderMap, etag: &str) -> Result<(), ApiError> {
 pub async fn put_config(
     State(s): State<AppState>,
     headers: HeaderMap,
+    Extension(person): Extension<Person>,
     ApiJson(new): ApiJson<SharedConfig>,
 ) -> Result<Response, ApiError> {
-    authorize(s.token(), &headers)?;
-    apply(&s, &headers, |_| Ok(new)).await
+    apply(&s, &headers, &person, |_| Ok(new)).await
 }
 
 #[utoipa::path(
@@ -89,9 +90,9 @@ pub async fn put_config(
 pub async fn patch_config(
     State(s): State<AppState>,
     headers: HeaderMap,
+    Extension(person): Extension<Person>,
     ApiJson(patch): ApiJson<serde_json::Value>,
 ) -> Result<Response, ApiError> {
-    authorize(s.token(), &headers)?;
     if !patch.is_object() {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -99,7 +100,7 @@ pub async fn patch_config(
             "a merge patch of the configuration is a JSON object",
         ));
     }
-    apply(&s, &headers, |current| {
+    apply(&s, &headers, &person, |current| {
         let mut doc = serde_json::to_value(current).map_err(ApiError::internal)?;
         crate::store::merge_patch(&mut doc, &patch);
         serde_json::from_value(doc).map_err(|e| {
@@ -118,6 +119,7 @@ pub async fn patch_config(
 async fn apply(
     s: &AppState,
     headers: &HeaderMap,
+    person: &Person,
     make: impl FnOnce(&SharedConfig) -> Result<SharedConfig, ApiError>,
 ) -> Result<Response, ApiError> {
     let (etag, version, robots) = {
@@ -151,7 +153,8 @@ async fn apply(
         book.set_config_version(store.version());
         (store.etag(), store.version(), book.online())
     };
-    let acknowledged = s.sync_config(robots, "http").await;
+    tracing::info!(person = %person.name, version, "shared configuration changed");
+    let acknowledged = s.sync_config(robots, &person.name).await;
     let tag = HeaderValue::from_str(&etag).map_err(ApiError::internal)?;
     Ok((
         [(header::ETAG, tag)],

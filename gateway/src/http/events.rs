@@ -13,9 +13,11 @@ use haptic_proto::events::{EventKind, StoredEvent};
 use serde::Deserialize;
 
 /// The largest page of the history, and the largest backlog a resumed
-/// stream sends before going live.
+/// stream sends before going live (a client further behind reads the rest
+/// with /api/v1/events): many clients reconnecting at once cannot hold the
+/// gateway's workers.
 pub const MAX_PAGE: usize = 1000;
-pub const MAX_BACKLOG: usize = 10_000;
+pub const MAX_BACKLOG: usize = 1000;
 
 /// History filters and paging.
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
@@ -146,7 +148,7 @@ fn last_event_id(headers: &HeaderMap) -> Result<Option<i64>, ApiError> {
 #[utoipa::path(
     get,
     path = "/api/v1/events/stream",
-    params(("Last-Event-ID" = Option<i64>, Header, description = "resume after this event id (an integer from 0): the stored events after it come first, up to 10 000, then the live ones", minimum = 0, maximum = 9_223_372_036_854_775_807_i64)),
+    params(("Last-Event-ID" = Option<i64>, Header, description = "resume after this event id (an integer from 0): the stored events after it come first, up to 1000 (read the rest from /api/v1/events), then the live ones", minimum = 0, maximum = 9_223_372_036_854_775_807_i64)),
     responses(
         (status = 200, description = "text/event-stream of history events: `id:` is the event id (absent for an event the history could not store), `event:` its kind, `data:` the event (a StoredEvent) as in /api/v1/events; `lagged` if this client fell more than 4096 events behind (it may resume with Last-Event-ID); a `: keep-alive` comment every 15 s", body = SseMessage, content_type = "text/event-stream"),
         (status = 400, description = "Last-Event-ID is not an event id", body = api::Problem, content_type = "application/problem+json"),
@@ -175,10 +177,16 @@ pub async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Res
         .and_then(|e| e.id)
         .or(after)
         .unwrap_or(i64::MIN);
-    let mut frames = Vec::with_capacity(backlog.len());
-    for e in &backlog {
-        frames.push(sse_frame(e).map_err(ApiError::internal)?.bytes);
-    }
+    // Formatted off the async workers, as it was read.
+    let frames = tokio::task::spawn_blocking(move || {
+        backlog
+            .iter()
+            .map(|e| sse_frame(e).map(|f| f.bytes))
+            .collect::<Result<Vec<_>, _>>()
+    })
+    .await
+    .map_err(ApiError::internal)?
+    .map_err(ApiError::internal)?;
     // Live frames: those after the backlog, and those the history could not
     // store (no id), which only the live stream carries.
     let stream = crate::sse::follow(frames, live, s.closing.clone(), move |f| {

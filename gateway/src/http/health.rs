@@ -87,3 +87,19 @@ pub async fn metrics(State(s): State<AppState>) -> Result<impl IntoResponse, Api
     );
     Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body))
 }
+
+/// Who the gateway takes the caller for: the dashboard signs in with this.
+#[utoipa::path(
+    get,
+    path = "/api/v1/whoami",
+    security((), ("bearer" = [])),
+    responses((status = 200, description = "the token's holder and role (`anonymous`, viewer, without a token)", body = api::WhoAmI))
+)]
+pub async fn whoami(
+    axum::extract::Extension(person): axum::extract::Extension<crate::people::Person>,
+) -> Json<api::WhoAmI> {
+    Json(api::WhoAmI {
+        name: person.name,
+        role: person.role,
+    })
+}

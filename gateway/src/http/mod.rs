@@ -7,6 +7,7 @@
 //!
 //! ```text
 //! GET  /healthz, /readyz, /metrics
+//! GET  /api/v1/whoami                      the token's holder and role
 //! GET  /api/v1/robots                      every robot, with presence
 //! GET  /api/v1/robots/{id}                 one robot's state, place, goal
 //! GET  /api/v1/events?robot&kind&since_s&until_s&after_id&limit
@@ -14,18 +15,27 @@
 //!                                          resumes after `Last-Event-ID`
 //! GET  /api/v1/robots/{id}/live            Server-Sent Events, not stored: the
 //!                                          robot's force, contacts, commands, pose
-//! POST /api/v1/robots/{id}/goal            {"territory":..,"level":..,"by":..}   (token)
-//! POST /api/v1/robots/{id}/reset           {"by":..,"reason":..}                 (token)
-//! POST /api/v1/robots/{id}/touch           {"touch":{"kind":"slap",..}}          (token)
+//! POST /api/v1/robots/{id}/goal            {"territory":..,"level":..,"by":..}   (operator)
+//! POST /api/v1/robots/{id}/reset           {"by":..,"reason":..}                 (operator)
+//! POST /api/v1/robots/{id}/touch           {"touch":{"kind":"slap",..}}          (operator)
 //! GET  /api/v1/config                      the shared configuration, with its ETag
-//! PUT  /api/v1/config                      replace it (token, If-Match required)
-//! PATCH /api/v1/config                     merge-patch it (token, If-Match required)
+//! PUT  /api/v1/config                      replace it (admin, If-Match required)
+//! PATCH /api/v1/config                     merge-patch it (admin, If-Match required)
+//! ```
+//!
+//! Roles (see [`auth`]): every `/api/` read needs a viewer (anyone without
+//! a token, unless `http.anonymous_reads = false`), goals, resets and
+//! touches an operator, the configuration an admin; `by` in a body is a
+//! comment, the history records the token's holder.
+//!
+//! ```text
 //! GET  /, /assets/{file}                   the dashboard (see `dashboard`)
 //! ```
 //!
 //! - [`error`]: the one error type and the extractors that reject with it;
 //! - `robots`, `events`, `config`, `health`: the handlers, by concern.
 
+pub mod auth;
 mod config;
 pub mod error;
 mod events;
@@ -33,9 +43,11 @@ pub use events::sse_frame;
 mod health;
 mod openapi;
 mod robots;
+pub mod serve;
 
 use crate::history::History;
 use crate::outbound::Outbound;
+use crate::people::People;
 use crate::robots::{Action, Record, RobotBook};
 use crate::sse::Frame;
 use crate::store::ConfigStore;
@@ -45,7 +57,9 @@ use axum::{Json, Router};
 use error::ApiError;
 use haptic_proto::events::{ConfigRecord, EventDetail, StoredEvent};
 use haptic_proto::msg::Reply;
+use haptic_proto::touch::TouchRate;
 use std::collections::BTreeMap;
+use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{broadcast, watch};
@@ -63,9 +77,12 @@ pub struct AppState {
     /// clients skip.
     pub live: broadcast::Sender<Frame>,
     pub outbound: Outbound,
-    /// Write requests need `Authorization: Bearer <token>`; `None` refuses
-    /// them all.
-    pub token: Option<Arc<str>>,
+    /// Whose bearer token is which (see `auth`).
+    pub people: Arc<People>,
+    /// Requests without a token may read.
+    pub anonymous_reads: bool,
+    /// Virtual touches of the last second, per robot.
+    pub touch_rates: Arc<Mutex<HashMap<String, TouchRate>>>,
     /// Turns true when the gateway shuts down: live streams end then.
     pub closing: watch::Receiver<bool>,
     pub store: Arc<Mutex<ConfigStore>>,
@@ -132,10 +149,6 @@ impl AppState {
         acknowledged
     }
 
-    fn token(&self) -> Option<&str> {
-        self.token.as_deref()
-    }
-
     /// 404 unless the gateway knows the robot.
     fn known(&self, id: &str) -> Result<(), ApiError> {
         let book = self.book.lock().map_err(ApiError::internal)?;
@@ -186,6 +199,7 @@ fn api() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(health::healthz))
         .routes(routes!(health::readyz))
         .routes(routes!(health::metrics))
+        .routes(routes!(health::whoami))
         .routes(routes!(robots::robots))
         .routes(routes!(robots::robot))
         .routes(routes!(robots::goal))
@@ -223,6 +237,11 @@ pub fn app(state: AppState, max_body_bytes: usize, timeout: Duration) -> Router 
         .merge(crate::dashboard::routes())
         .fallback(|| async { ApiError::new(StatusCode::NOT_FOUND, "not found", "no such route") })
         .layer(axum::extract::DefaultBodyLimit::max(max_body_bytes))
+        // Who is asking, before any body is read.
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            auth::authenticate,
+        ))
         .layer(axum::middleware::from_fn(move |req, next| {
             time_limit(timeout, req, next)
         }))

@@ -6,7 +6,9 @@
 //!   a request takes longer than the configured limit; for a request with a
 //!   body, 400 (malformed JSON), 413 (too large), 415 (not JSON) and 422
 //!   (not the expected document, or a value out of its documented range);
-//!   for a write, 401 without the bearer token. All problem documents.
+//!   for a write, 401 without a valid bearer token and 403 without the role;
+//!   for any /api/ read, 401 for a token that is not valid. All problem
+//!   documents.
 //! - an optional header or query parameter is absent or a value, never
 //!   `null` (utoipa marks `Option` headers nullable).
 //! - the schemas declared with `haptic_proto::section!` (and virtual
@@ -104,7 +106,31 @@ fn common_responses(v: &mut Value) {
             );
         }
         if secured {
-            add("401", "a valid bearer token is required");
+            add(
+                "401",
+                "a valid bearer token is required (the token given is not valid, or none was given)",
+            );
+            add(
+                "403",
+                "the token's holder does not have the role this needs",
+            );
+        }
+    }
+    // Every /api/ read needs a viewer: anyone without a token unless
+    // `http.anonymous_reads = false`, and a token given must be valid.
+    if let Some(paths) = v["paths"].as_object_mut() {
+        for (path, item) in paths.iter_mut() {
+            if !path.starts_with("/api/") || path == "/api/v1/openapi.json" {
+                continue;
+            }
+            if let Some(r) = item
+                .get_mut("get")
+                .and_then(|op| op["responses"].as_object_mut())
+            {
+                r.entry("401").or_insert_with(|| {
+                    problem("the bearer token given is not valid (or none was given where reads need one)")
+                });
+            }
         }
     }
 }
@@ -205,7 +231,9 @@ mod tests {
             );
         }
         let robots = &v["paths"]["/api/v1/robots"]["get"]["responses"];
-        assert!(robots.get("401").is_none() && robots.get("415").is_none());
+        assert!(robots.get("403").is_none() && robots.get("415").is_none());
+        assert!(robots["401"].is_object());
+        assert!(reset["403"].is_object());
         let last = &v["paths"]["/api/v1/events/stream"]["get"]["parameters"][0];
         assert_eq!(last["name"], "Last-Event-ID");
         assert_eq!(last["schema"]["type"], "integer", "{last}");

@@ -1,10 +1,11 @@
 //! Robots: their views, goals, resets, virtual touches and live streams.
 
 use super::AppState;
-use super::error::{ApiError, ApiJson, authorize};
+use super::error::{ApiError, ApiJson};
+use crate::people::Person;
 use axum::Json;
-use axum::extract::{Path, State};
-use axum::http::{HeaderMap, StatusCode};
+use axum::extract::{Extension, Path, State};
+use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use haptic_proto::api::{
     self, GoalAccepted, GoalRequest, ResetBody, RobotList, RobotView, TouchBody,
@@ -60,16 +61,23 @@ pub async fn robot(
 pub async fn goal(
     State(s): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
+    Extension(person): Extension<Person>,
     ApiJson(req): ApiJson<GoalRequest>,
 ) -> Result<Response, ApiError> {
-    authorize(s.token(), &headers)?;
     api::check(&req).map_err(|p| ApiError::invalid("invalid goal request", &p))?;
     s.known(&id)?;
+    // The authenticated name is who asked; `by` is the request's comment.
+    tracing::info!(robot = %id, person = %person.name, comment = %req.by, "goal requested");
     let actions = {
         let mut book = s.book.lock().map_err(ApiError::internal)?;
-        book.request(&id, &req.territory, &req.level, &req.by, wall_clock_s())
-            .map_err(|e| ApiError::new(StatusCode::CONFLICT, "goal refused", e.to_string()))?
+        book.request(
+            &id,
+            &req.territory,
+            &req.level,
+            &person.name,
+            wall_clock_s(),
+        )
+        .map_err(|e| ApiError::new(StatusCode::CONFLICT, "goal refused", e.to_string()))?
     };
     let goal_id = actions.iter().find_map(|a| match a {
         crate::robots::Action::SendGoal { goal, .. } => Some(goal.goal_id.clone()),
@@ -99,15 +107,15 @@ pub async fn goal(
 pub async fn reset(
     State(s): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
+    Extension(person): Extension<Person>,
     ApiJson(body): ApiJson<ResetBody>,
 ) -> Result<Json<Reply>, ApiError> {
-    authorize(s.token(), &headers)?;
     api::check(&body).map_err(|p| ApiError::invalid("invalid reset request", &p))?;
     s.known(&id)?;
+    tracing::info!(robot = %id, person = %person.name, comment = %body.by, "reset requested");
     let reply = s
         .outbound
-        .reset(&id, body.by, body.reason, s.robot_answer)
+        .reset(&id, person.name, body.reason, s.robot_answer)
         .await
         .map_err(|e| match e {
             crate::outbound::AskError::Timeout { .. } => {
@@ -137,18 +145,36 @@ pub async fn reset(
     responses(
         (status = 202, description = "sent to the simulated armor"),
         (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+        (status = 429, description = "more than 20 virtual touches in the last second for this robot", body = api::Problem, content_type = "application/problem+json"),
         (status = 502, description = "the touch could not be sent on Zenoh", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn touch(
     State(s): State<AppState>,
     Path(id): Path<String>,
-    headers: HeaderMap,
+    Extension(person): Extension<Person>,
     ApiJson(body): ApiJson<TouchBody>,
 ) -> Result<StatusCode, ApiError> {
-    authorize(s.token(), &headers)?;
     api::check_at(&body.touch, "touch").map_err(|p| ApiError::invalid("invalid touch", &p))?;
     s.known(&id)?;
+    let admitted = s
+        .touch_rates
+        .lock()
+        .map_err(ApiError::internal)?
+        .entry(id.clone())
+        .or_default()
+        .admit(wall_clock_s());
+    if !admitted {
+        return Err(ApiError::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            "too many touches",
+            format!(
+                "robot `{id}` takes at most {} virtual touches a second",
+                haptic_proto::touch::MAX_TOUCHES_PER_S
+            ),
+        ));
+    }
+    tracing::debug!(robot = %id, person = %person.name, kind = body.touch.kind(), "virtual touch");
     s.outbound
         .touch(&id, body.touch)
         .await

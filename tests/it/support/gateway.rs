@@ -2,7 +2,9 @@
 //! events.
 
 use haptic_gateway::config::GatewayConfig;
+use haptic_gateway::people;
 use haptic_gateway::runtime::{GatewayOptions, Running, run};
+use haptic_proto::api::Role;
 use haptic_proto::events::StoredEvent;
 use haptic_runtime::zenoh::ZenohArgs;
 use std::time::Duration;
@@ -15,6 +17,9 @@ pub const TOKEN: &str = "test-token";
 
 pub struct Gateway {
     pub running: Running,
+    /// Tokens of the people in its tokens file: an operator, a viewer.
+    pub alice: String,
+    pub vic: String,
     stop: Option<oneshot::Sender<()>>,
     task: Option<tokio::task::JoinHandle<()>>,
 }
@@ -28,6 +33,10 @@ impl Gateway {
         config.http.listen = "127.0.0.1:0".into();
         config.history.database = dir.join("history.sqlite").display().to_string();
         config.config_store = dir.join("config.json").display().to_string();
+        let tokens = dir.join("tokens.toml");
+        let alice = people::add(&tokens, "alice", Role::Operator).unwrap();
+        let vic = people::add(&tokens, "vic", Role::Viewer).unwrap();
+        config.http.tokens_file = Some(tokens.display().to_string());
         let opts = GatewayOptions {
             config,
             zenoh: ZenohArgs::default().to_config("tcp/127.0.0.1:0").unwrap(),
@@ -43,6 +52,8 @@ impl Gateway {
         let running = timeout(WAIT, ready_rx).await.unwrap().unwrap();
         Gateway {
             running,
+            alice,
+            vic,
             stop: Some(stop_tx),
             task: Some(task),
         }

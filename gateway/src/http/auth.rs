@@ -1,0 +1,116 @@
+//! Authentication before anything else: every request's bearer token is
+//! looked up (its SHA-256, see [`crate::people`]) before its body is read,
+//! and the role its route needs is checked here, in one table
+//! ([`required`]). A handler receives the [`Person`] as an extension and
+//! records that name, never one the request claims.
+
+use super::AppState;
+use super::error::ApiError;
+use crate::people::Person;
+use axum::extract::{Request, State};
+use axum::http::{Method, StatusCode, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use haptic_proto::api::Role;
+
+/// The role a route needs; `None`: open to all (health, metrics, the
+/// dashboard's files and the OpenAPI document).
+pub fn required(method: &Method, path: &str) -> Option<Role> {
+    let read = method == Method::GET || method == Method::HEAD;
+    match path {
+        "/healthz" | "/readyz" | "/metrics" | "/api/v1/openapi.json" => None,
+        p if read && !p.starts_with("/api/") => None,
+        _ if read => Some(Role::Viewer),
+        p if method == Method::POST && p.starts_with("/api/v1/robots/") => Some(Role::Operator),
+        _ => Some(Role::Admin),
+    }
+}
+
+/// The middleware: 401 without a valid token where one is needed, 403
+/// when the token's role is not enough.
+pub async fn authenticate(State(s): State<AppState>, mut req: Request, next: Next) -> Response {
+    let need = required(req.method(), req.uri().path());
+    let given = req
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "));
+    let person = match given {
+        Some(token) => match s.people.who(token) {
+            Some(p) => p.clone(),
+            None => {
+                return ApiError::new(
+                    StatusCode::UNAUTHORIZED,
+                    "unauthorized",
+                    "this bearer token is not valid",
+                )
+                .into_response();
+            }
+        },
+        None if s.anonymous_reads => Person {
+            name: "anonymous".into(),
+            role: Role::Viewer,
+        },
+        None => {
+            if need.is_none() {
+                return next.run(req).await;
+            }
+            return ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "unauthorized",
+                "a bearer token is required",
+            )
+            .into_response();
+        }
+    };
+    if let Some(need) = need {
+        if person.role < need {
+            let (status, title) = if person.name == "anonymous" {
+                (StatusCode::UNAUTHORIZED, "unauthorized")
+            } else {
+                (StatusCode::FORBIDDEN, "forbidden")
+            };
+            let detail = if s.people.is_empty() {
+                "no API token is configured: write requests are disabled".to_owned()
+            } else if person.name == "anonymous" {
+                format!("a bearer token with the {need} role is required")
+            } else {
+                format!(
+                    "{} is a {}: this needs the {need} role",
+                    person.name, person.role
+                )
+            };
+            return ApiError::new(status, title, detail).into_response();
+        }
+    }
+    req.extensions_mut().insert(person);
+    next.run(req).await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_route_needs_the_role_it_should() {
+        let get = Method::GET;
+        assert_eq!(required(&get, "/healthz"), None);
+        assert_eq!(required(&get, "/"), None);
+        assert_eq!(required(&get, "/assets/app.js"), None);
+        assert_eq!(required(&get, "/api/v1/robots"), Some(Role::Viewer));
+        assert_eq!(required(&get, "/api/v1/events/stream"), Some(Role::Viewer));
+        for p in ["goal", "reset", "touch"] {
+            let path = format!("/api/v1/robots/r/{p}");
+            assert_eq!(required(&Method::POST, &path), Some(Role::Operator));
+        }
+        assert_eq!(required(&Method::PUT, "/api/v1/config"), Some(Role::Admin));
+        assert_eq!(
+            required(&Method::PATCH, "/api/v1/config"),
+            Some(Role::Admin)
+        );
+        assert_eq!(
+            required(&Method::DELETE, "/api/v1/robots/r"),
+            Some(Role::Admin)
+        );
+    }
+}

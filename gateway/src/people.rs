@@ -1,0 +1,296 @@
+//! Who may do what over HTTP: each person has their own bearer token and a
+//! role. Tokens are kept only as SHA-256 hashes, in a TOML file written by
+//! `haptic-gateway token add` (which prints the new token once); no
+//! plaintext token is ever stored or logged. The audit trail records the
+//! name a token belongs to, never a name a request claims.
+//!
+//! ```toml
+//! [[person]]
+//! name = "alice"
+//! role = "operator"      # viewer | operator | admin
+//! sha256 = "9f86d081884c7d659a2feaa0c55ad015a3bf4f1b2b0b822cd15d6c15b0f00a08"
+//! ```
+//!
+//! - viewer: reads and streams (anyone, without a token, unless
+//!   `http.anonymous_reads = false`);
+//! - operator: also goals, resets and virtual touches;
+//! - admin: also the shared configuration.
+
+use haptic_proto::api::Role;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Someone a token belongs to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Person {
+    pub name: String,
+    pub role: Role,
+}
+
+/// A tokens file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum PeopleError {
+    #[error("reading {path}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("writing {path}")]
+    Write {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {why}")]
+    Invalid { path: String, why: String },
+    #[error("no randomness for a new token: {0}")]
+    Random(String),
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    #[serde(default)]
+    person: Vec<Entry>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Entry {
+    name: String,
+    role: Role,
+    sha256: String,
+}
+
+/// The people who may use the API, by the hash of their token.
+#[derive(Debug, Clone, Default)]
+pub struct People {
+    by_hash: BTreeMap<[u8; 32], Person>,
+}
+
+fn hash(token: &str) -> [u8; 32] {
+    Sha256::digest(token.as_bytes()).into()
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn unhex(s: &str) -> Option<[u8; 32]> {
+    if s.len() != 64 || !s.is_ascii() {
+        return None;
+    }
+    let mut out = [0u8; 32];
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = u8::from_str_radix(&s[2 * i..2 * i + 2], 16).ok()?;
+    }
+    Some(out)
+}
+
+impl People {
+    /// Nobody.
+    pub fn none() -> People {
+        People::default()
+    }
+
+    /// Adds the holder of `token` (a token given in full, such as the
+    /// single `HAPTIC_TOKEN` of a small cell).
+    pub fn with_token(mut self, token: &str, name: &str, role: Role) -> People {
+        self.by_hash.insert(
+            hash(token),
+            Person {
+                name: name.to_owned(),
+                role,
+            },
+        );
+        self
+    }
+
+    /// Reads a tokens file: each entry's name (1 to 64 characters among
+    /// A-Z a-z 0-9 _ - . @), role and 64-hex-digit hash checked.
+    pub fn load(path: &Path) -> Result<People, PeopleError> {
+        let file = read(path)?;
+        let mut people = People::none();
+        for (i, e) in file.person.into_iter().enumerate() {
+            let bad = |why: String| PeopleError::Invalid {
+                path: path.display().to_string(),
+                why: format!("person[{i}] ({}): {why}", e.name),
+            };
+            check_name(&e.name).map_err(bad)?;
+            let h = unhex(&e.sha256)
+                .ok_or_else(|| bad("sha256 must be 64 hexadecimal digits".into()))?;
+            if people.by_hash.values().any(|p| p.name == e.name) {
+                return Err(bad("this name is already in the file".into()));
+            }
+            people.by_hash.insert(
+                h,
+                Person {
+                    name: e.name,
+                    role: e.role,
+                },
+            );
+        }
+        Ok(people)
+    }
+
+    /// Whose token this is.
+    pub fn who(&self, token: &str) -> Option<&Person> {
+        self.by_hash.get(&hash(token))
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.by_hash.is_empty()
+    }
+
+    pub fn len(&self) -> usize {
+        self.by_hash.len()
+    }
+}
+
+/// A person's name: 1 to 64 characters among A-Z a-z 0-9 _ - . @.
+pub fn check_name(name: &str) -> Result<(), String> {
+    let ok = !name.is_empty()
+        && name.len() <= 64
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"_-.@".contains(&b));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "`{name}` is not a valid name: use 1 to 64 characters among A-Z a-z 0-9 _ - . @"
+        ))
+    }
+}
+
+fn read(path: &Path) -> Result<File, PeopleError> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(File::default()),
+        Err(source) => {
+            return Err(PeopleError::Read {
+                path: path.display().to_string(),
+                source,
+            });
+        }
+    };
+    toml::from_str(&text).map_err(|e| PeopleError::Invalid {
+        path: path.display().to_string(),
+        why: e.to_string().trim().to_owned(),
+    })
+}
+
+/// Adds `name` with `role` to the tokens file at `path` (created if need
+/// be, written whole to a temporary file and renamed, so that a crash
+/// leaves the old file or the new one), replacing a person of that name.
+/// Returns the new token: the only time it is shown.
+pub fn add(path: &Path, name: &str, role: Role) -> Result<String, PeopleError> {
+    check_name(name).map_err(|why| PeopleError::Invalid {
+        path: path.display().to_string(),
+        why,
+    })?;
+    let mut file = read(path)?;
+    let mut raw = [0u8; 24];
+    getrandom::fill(&mut raw).map_err(|e| PeopleError::Random(e.to_string()))?;
+    let token = format!("hpt_{}", hex(&raw));
+    file.person.retain(|p| p.name != name);
+    file.person.push(Entry {
+        name: name.to_owned(),
+        role,
+        sha256: hex(&hash(&token)),
+    });
+    write(path, &file)?;
+    Ok(token)
+}
+
+/// Removes `name` from the tokens file; whether it was there.
+pub fn remove(path: &Path, name: &str) -> Result<bool, PeopleError> {
+    let mut file = read(path)?;
+    let before = file.person.len();
+    file.person.retain(|p| p.name != name);
+    let removed = file.person.len() != before;
+    if removed {
+        write(path, &file)?;
+    }
+    Ok(removed)
+}
+
+/// The names and roles in the tokens file.
+pub fn list(path: &Path) -> Result<Vec<(String, Role)>, PeopleError> {
+    Ok(read(path)?
+        .person
+        .into_iter()
+        .map(|p| (p.name, p.role))
+        .collect())
+}
+
+fn write(path: &Path, file: &File) -> Result<(), PeopleError> {
+    let werr = |source| PeopleError::Write {
+        path: path.display().to_string(),
+        source,
+    };
+    let text = toml::to_string(file).map_err(|e| PeopleError::Invalid {
+        path: path.display().to_string(),
+        why: e.to_string(),
+    })?;
+    let text = format!(
+        "# haptic gateway tokens: SHA-256 hashes only (haptic-gateway token add/remove/list).\n{text}"
+    );
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text).map_err(werr)?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o600)).map_err(werr)?;
+    }
+    std::fs::rename(&tmp, path).map_err(werr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tokens_are_stored_hashed_and_name_their_holder() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("tokens.toml");
+        let alice = add(&path, "alice", Role::Operator).unwrap();
+        let bob = add(&path, "bob", Role::Admin).unwrap();
+        assert_ne!(alice, bob);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(!text.contains(&alice) && !text.contains(&bob), "{text}");
+        let people = People::load(&path).unwrap();
+        assert_eq!(people.who(&alice).unwrap().name, "alice");
+        assert_eq!(people.who(&bob).unwrap().role, Role::Admin);
+        assert!(people.who("hpt_guess").is_none());
+        // A new token for alice replaces the old one.
+        let again = add(&path, "alice", Role::Viewer).unwrap();
+        let people = People::load(&path).unwrap();
+        assert!(people.who(&alice).is_none());
+        assert_eq!(people.who(&again).unwrap().role, Role::Viewer);
+        assert!(remove(&path, "bob").unwrap());
+        assert_eq!(list(&path).unwrap(), [("alice".into(), Role::Viewer)]);
+    }
+
+    #[test]
+    fn a_bad_tokens_file_is_refused_naming_the_entry() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("tokens.toml");
+        std::fs::write(
+            &path,
+            "[[person]]\nname = \"eve\"\nrole = \"operator\"\nsha256 = \"abc\"\n",
+        )
+        .unwrap();
+        let err = People::load(&path).unwrap_err().to_string();
+        assert!(err.contains("person[0] (eve): sha256 must be 64"), "{err}");
+        std::fs::write(
+            &path,
+            "[[person]]\nname = \"eve\"\nrole = \"root\"\nsha256 = \"\"\n",
+        )
+        .unwrap();
+        let err = People::load(&path).unwrap_err().to_string();
+        assert!(err.contains("root"), "{err}");
+        assert!(add(&path, "a b", Role::Viewer).is_err());
+    }
+}
