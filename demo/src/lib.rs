@@ -69,6 +69,9 @@ pub struct DemoReady {
     pub zenoh: Vec<String>,
     pub robots: Vec<String>,
     pub token: String,
+    /// A read-only Zenoh workstation's client configuration (its
+    /// credentials), for any Zenoh client to watch the robots with.
+    pub workstation: PathBuf,
 }
 
 /// A running demo.
@@ -103,9 +106,29 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
     let mut gw = opts.gateway.clone();
     gw.history.database = opts.data_dir.join("history.sqlite").display().to_string();
     gw.config_store = opts.data_dir.join("config.json").display().to_string();
+    // The cell's Zenoh credentials and access control, fresh for each run:
+    // the gateway is the router and enforces them; each robot logs in as
+    // itself; a read-only workstation's file is printed for the user.
+    let robot_ids: Vec<String> = (1..=opts.robots).map(|i| format!("robot-{i}")).collect();
+    let credentials = opts.data_dir.join("zenoh");
+    let cell = haptic_runtime::acl::Cell {
+        gateways: vec![gw.gateway_id.clone()],
+        robots: robot_ids.clone(),
+        workstations: vec!["workstation".into()],
+        sensor_drivers: Vec::new(),
+    };
+    let provisioned = haptic_runtime::acl::provision(
+        &credentials,
+        &cell,
+        std::slice::from_ref(&opts.zenoh_listen),
+        std::slice::from_ref(&opts.zenoh_listen),
+    )
+    .map_err(|e| DemoError::Setup(haptic_runtime::error_chain(&e)))?;
+    let client_file = |user: &str| credentials.join(format!("{user}.json5"));
     let zenoh = ZenohArgs {
         mode: Some("router".into()),
         listen: vec![opts.zenoh_listen.clone()],
+        config_file: Some(provisioned.router.clone()),
         ..ZenohArgs::default()
     }
     .to_config("tcp/127.0.0.1:0")
@@ -133,13 +156,13 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
     let mut events = running.events.subscribe();
     let mut nodes = Vec::new();
     let mut robots = Vec::new();
-    for i in 1..=opts.robots {
-        let robot = format!("robot-{i}");
+    for (i, robot) in robot_ids.into_iter().enumerate() {
         let mut config = opts.node.clone();
         config.node.robot_id = robot.clone();
-        config.sim.seed = config.sim.seed.wrapping_add(i as u64);
+        config.sim.seed = config.sim.seed.wrapping_add(i as u64 + 1);
         let zenoh = ZenohArgs {
             connect: running.locators.clone(),
+            config_file: Some(client_file(&robot)),
             ..ZenohArgs::default()
         }
         .to_config("tcp/127.0.0.1:0")
@@ -162,6 +185,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
             zenoh: running.locators.clone(),
             robots: robots.clone(),
             token: opts.token.clone(),
+            workstation: client_file("workstation"),
         },
         book: running.book.clone(),
         events: running.events.clone(),
@@ -279,6 +303,10 @@ pub fn banner(r: &DemoReady) -> Vec<String> {
             "               -d '{{\"touch\":{{\"kind\":\"slap\",\"point_m\":[0.1,0,0.05]}}}}' {http}/api/v1/robots/{first}/touch"
         ),
         format!("  history    curl {http}/api/v1/events   (every event so far, after the tour too)"),
+        format!(
+            "  workstation  {}   (a read-only Zenoh client's configuration: the router admits only the cell's users)",
+            r.workstation.display()
+        ),
         "  stop       Ctrl-C".into(),
     ]);
     lines

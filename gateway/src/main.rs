@@ -44,6 +44,40 @@ enum Cmd {
         after_help = "Examples:\n  haptic-gateway token add alice --role operator --file /etc/haptic/tokens.toml\n  haptic-gateway token list --file /etc/haptic/tokens.toml\n  haptic-gateway token remove alice --file /etc/haptic/tokens.toml"
     )]
     Token(TokenCmd),
+    /// Writes a cell's Zenoh files: the router's configuration with
+    /// user/password authentication and a default-deny access control list
+    /// (only gateways command robots, each robot speaks only for itself,
+    /// workstations only read), the password dictionary, and one client
+    /// configuration per user, with a random password (files mode 0600).
+    /// Run it again to add a robot or a workstation (every password is
+    /// then new: hand out the files again).
+    #[command(
+        after_help = "Examples:\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 \\\n      --robot robot-1 --robot robot-2 --workstation ws-1 \\\n      --listen tcp/0.0.0.0:7447 --connect tcp/router.local:7447\n  zenohd -c /etc/haptic/zenoh/router.json5        (or haptic-gateway --zenoh-config .../router.json5)\n  haptic-node run --robot-id robot-1 --zenoh-config /etc/haptic/zenoh/robot-1.json5"
+    )]
+    Provision {
+        /// The directory to write into (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// A gateway id (repeatable; at least one).
+        #[arg(long = "gateway", value_name = "ID", required = true)]
+        gateways: Vec<String>,
+        /// A robot id (repeatable; at least one).
+        #[arg(long = "robot", value_name = "ID", required = true)]
+        robots: Vec<String>,
+        /// A workstation name: a read-only user (repeatable).
+        #[arg(long = "workstation", value_name = "NAME")]
+        workstations: Vec<String>,
+        /// A robot whose sensors an external driver publishes, as user
+        /// `sensor-<robot>` (repeatable).
+        #[arg(long = "sensor-driver", value_name = "ROBOT")]
+        sensor_drivers: Vec<String>,
+        /// Where the router listens (repeatable).
+        #[arg(long, value_name = "ENDPOINT", default_value = "tcp/0.0.0.0:7447")]
+        listen: Vec<String>,
+        /// Where the clients find the router (repeatable).
+        #[arg(long, value_name = "ENDPOINT", default_value = "tcp/127.0.0.1:7447")]
+        connect: Vec<String>,
+    },
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -129,8 +163,32 @@ fn main() -> ExitCode {
 }
 
 fn start(cli: Cli) -> Result<()> {
-    if let Some(Cmd::Token(cmd)) = cli.command {
-        return token(cmd);
+    match cli.command {
+        Some(Cmd::Token(cmd)) => return token(cmd),
+        Some(Cmd::Provision {
+            out,
+            gateways,
+            robots,
+            workstations,
+            sensor_drivers,
+            listen,
+            connect,
+        }) => {
+            let cell = haptic_runtime::acl::Cell {
+                gateways,
+                robots,
+                workstations,
+                sensor_drivers,
+            };
+            let done = haptic_runtime::acl::provision(&out, &cell, &listen, &connect)?;
+            let mut o = std::io::stdout().lock();
+            writeln!(o, "router  {}", done.router.display())?;
+            for (user, path) in done.clients {
+                writeln!(o, "{user:<7} {}", path.display())?;
+            }
+            return Ok(());
+        }
+        None => {}
     }
     let mut config = GatewayConfig::load(cli.config.as_deref())?;
     if let Some(addr) = &cli.http_listen {

@@ -583,7 +583,7 @@ async fn the_demo_runs_its_tour_and_stops_on_ctrl_c() {
 /// before the push is. A reset of the stalled robot is answered 504, and
 /// when its node runs again the request, past its deadline, is refused:
 /// the emergency stop stays latched, and the late configuration is not
-/// applied either. (The defect this guards against: a reset queued behind a
+/// applied either (the gateway then sends the current one afresh). (The defect this guards against: a reset queued behind a
 /// slow push timed out at the HTTP layer and was sent afterwards, clearing
 /// a stop after the operator was told there was no answer.)
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -674,9 +674,12 @@ async fn a_timed_out_reset_is_never_applied_and_a_slow_robot_delays_no_other() {
     sys.nodes[1].signal("CONT");
     let (mut reset_line, mut config_line) = (None, None);
     while reset_line.is_none() || config_line.is_none() {
+        // (The late push is the admin's; the gateway's own push that brings
+        // the robot up to date once it runs again comes after.)
         let l = sys.nodes[1]
             .wait_line(WAIT, |l| {
-                l.contains("reset request") || l.contains("configuration update")
+                l.contains("reset request")
+                    || (l.contains("configuration update") && l.contains("by=admin"))
             })
             .await;
         if l.contains("reset request") {
@@ -691,10 +694,18 @@ async fn a_timed_out_reset_is_never_applied_and_a_slow_robot_delays_no_other() {
             "applied late: {l}"
         );
     }
-    // Its stop is still latched, its configuration the old one, and the
-    // history has no reset of it.
+    // Its stop is still latched and the history has no reset of it. The
+    // late push was refused; the gateway sees the robot run an old
+    // version and sends it the current one afresh, so it does not stay
+    // stale either.
     let state = sys.zws.state("arm-b").await;
     assert!(state.emergency.is_some(), "{state:?}");
+    let view = sys
+        .rest_until("arm-b", |v| {
+            v["config"]["pending"] == false && v["config"]["version"] == v["config"]["current"]
+        })
+        .await;
+    assert_eq!(view["config"]["current"], 2, "{view}");
     let doc: Value = {
         let replies = sys
             .zws
@@ -707,7 +718,7 @@ async fn a_timed_out_reset_is_never_applied_and_a_slow_robot_delays_no_other() {
         serde_json::from_slice(&reply.result().unwrap().payload().to_bytes()).unwrap()
     };
     assert_eq!(
-        doc["config"]["recognition"]["command_force_n"], 0.8,
+        doc["config"]["recognition"]["command_force_n"], 0.9,
         "{doc}"
     );
     let resets = history(&sys, "robot=arm-b&kind=reset").await;
@@ -808,4 +819,100 @@ async fn a_full_disk_loses_no_safety_event_and_says_so() {
     assert_eq!(page["events"].as_array().unwrap().len(), 1, "{page}");
     node.kill9();
     router.stop().await;
+}
+
+/// The deployed topology with authentication and access control (a cell
+/// provisioned by `haptic-gateway provision`): an independent client, the
+/// official Python one, tries what a workstation or another robot must not
+/// be able to do, and the robots show none of it took effect, while the
+/// gateway's own commands still work.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_router_lets_only_the_gateway_command_and_each_robot_speak_for_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let sys = System::start_secured(dir.path(), &["acl-a", "acl-b"]).await;
+    // Robot b's emergency is latched: nobody but the gateway may clear it.
+    let mark = sys.mark();
+    sys.touch("acl-b", slap()).await;
+    sys.both_since(mark, "b's emergency", |s| {
+        s.robot == "acl-b" && s.kind == "emergency" && s.what == "raised"
+    })
+    .await;
+    sys.zws.state_until("acl-b", |s| !s.touched).await;
+
+    let script = root().join("tests/python/acl_attack.py");
+    let mut py = Proc::spawn_path(
+        "python attacker",
+        &crate::support::python(),
+        &[
+            script.display().to_string(),
+            sys.router.endpoint.clone(),
+            dir.path().join("zenoh").display().to_string(),
+            "acl-a".into(),
+            "acl-b".into(),
+        ],
+    );
+    let mut checks = Vec::new();
+    loop {
+        let line = py
+            .wait_line(Duration::from_secs(60), |l| l.starts_with('{'))
+            .await;
+        let v: Value = serde_json::from_str(&line).unwrap();
+        eprintln!("python: {v}");
+        if v["check"] == "done" {
+            break;
+        }
+        checks.push(v);
+    }
+    assert_eq!(checks.len(), 7, "{checks:#?}");
+    for c in &checks {
+        assert_eq!(c["ok"], true, "{c}");
+    }
+
+    // The gateway still commands: a goal for robot a is accepted and
+    // started. Everything the attacker sent reached the router before it,
+    // so had the forged goal or slap got through, the node would have
+    // answered them first (the slap would even have latched a stop and
+    // refused this goal).
+    let (status, body) = post(
+        &sys.http,
+        sys.gw.url("/api/v1/robots/acl-a/goal"),
+        json!({ "territory": "territory-2", "level": "home", "by": "test" }),
+    )
+    .await;
+    assert_eq!(status, StatusCode::ACCEPTED, "{body}");
+    let goal_id = body["goal_id"].as_str().unwrap().to_owned();
+    sys.both("a's goal active", |s| {
+        s.robot == "acl-a" && s.kind == "goal" && s.what == "active"
+    })
+    .await;
+    let history = get(
+        &sys.http,
+        sys.gw.url("/api/v1/events?robot=acl-a&limit=1000"),
+    )
+    .await;
+    let events = history["events"].as_array().unwrap();
+    assert!(
+        events.iter().all(|e| e["kind"] != "emergency"),
+        "a forged emergency or slap reached robot a: {history}"
+    );
+    let goals: Vec<&str> = events
+        .iter()
+        .filter(|e| e["kind"] == "goal")
+        .filter_map(|e| e["detail"]["goal_id"].as_str())
+        .collect();
+    assert!(goals.iter().all(|g| *g == goal_id), "{goals:?}");
+    // No robot was made up from a forged liveliness token.
+    let robots = get(&sys.http, sys.gw.url("/api/v1/robots")).await;
+    let ids: Vec<&str> = robots["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|r| r["id"].as_str())
+        .collect();
+    assert_eq!(ids, ["acl-a", "acl-b"], "{robots}");
+    // Robot b's stop stayed latched through the forged resets; the
+    // gateway's reset clears it.
+    let b = sys.robot("acl-b").await;
+    assert!(b["state"]["emergency"].is_object(), "{b}");
+    reset(&sys.http, &sys.gw, "acl-b").await;
 }

@@ -36,6 +36,20 @@ impl Router {
         Router::open("tcp/127.0.0.1:0").await
     }
 
+    /// A router from `file` (a provisioned cell's, with authentication and
+    /// access control), listening on a free loopback port.
+    pub async fn start_from(file: &Path) -> Router {
+        let mut c = zenoh::Config::from_file(file).unwrap();
+        c.insert_json5("listen/endpoints", &json!(["tcp/127.0.0.1:0"]).to_string())
+            .unwrap();
+        let session = zenoh::open(c).await.unwrap();
+        let endpoint = session.info().locators().await[0].to_string();
+        Router {
+            session: Some(session),
+            endpoint,
+        }
+    }
+
     async fn open(listen: &str) -> Router {
         let mut c = zenoh::Config::from_file(root().join("config/zenoh/router.json5")).unwrap();
         c.insert_json5("listen/endpoints", &json!([listen]).to_string())
@@ -68,12 +82,17 @@ pub fn config_file(name: &str) -> String {
 
 /// A robot node process, a client of the router.
 pub fn node(robot: &str, router: &str, extra: &[&str]) -> Proc {
+    node_as(robot, router, &config_file("client.json5"), extra)
+}
+
+/// The same, with its own Zenoh client configuration (its credentials).
+pub fn node_as(robot: &str, router: &str, zenoh: &str, extra: &[&str]) -> Proc {
     let mut args: Vec<String> = [
         "run",
         "--robot-id",
         robot,
         "--zenoh-config",
-        &config_file("client.json5"),
+        zenoh,
         "--connect",
         router,
     ]
@@ -110,7 +129,13 @@ impl GatewayProc {
     /// The same, with `extra` (top-level keys of gateway.toml) in its
     /// configuration.
     pub async fn start_with(dir: &Path, router: &str, extra: &str) -> GatewayProc {
-        let args = GatewayProc::args(dir, dir, router, extra);
+        GatewayProc::start_as(dir, router, &config_file("client.json5"), extra).await
+    }
+
+    /// The same, with its own Zenoh client configuration (its credentials).
+    pub async fn start_as(dir: &Path, router: &str, zenoh: &str, extra: &str) -> GatewayProc {
+        let mut args = GatewayProc::args(dir, dir, router, extra);
+        args[3] = zenoh.to_owned();
         let mut proc = Proc::spawn("gateway", "haptic-gateway", &args);
         let base = http_base(&mut proc).await;
         GatewayProc { proc, base }
@@ -247,8 +272,13 @@ pub struct ZenohWs {
 
 impl ZenohWs {
     pub async fn open(router: &str) -> ZenohWs {
+        ZenohWs::open_as(router, &config_file("client.json5")).await
+    }
+
+    /// The same, with its own Zenoh client configuration (its credentials).
+    pub async fn open_as(router: &str, zenoh: &str) -> ZenohWs {
         let args = haptic_runtime::zenoh::ZenohArgs {
-            config_file: Some(config_file("client.json5").into()),
+            config_file: Some(zenoh.into()),
             connect: vec![router.to_owned()],
             ..Default::default()
         };
@@ -503,6 +533,54 @@ impl System {
             .iter()
             .map(|r| node(r, &router.endpoint, &[]))
             .collect();
+        System::ready_all(router, gw, nodes, zws, sse, robots).await
+    }
+
+    /// The deployed topology of a provisioned cell (`haptic-gateway
+    /// provision`, files in `dir/zenoh`): the router with authentication
+    /// and access control, gateway `gateway-1`, each robot and the
+    /// workstation `ws` logged in as themselves.
+    pub async fn start_secured(dir: &Path, robots: &[&str]) -> System {
+        let zdir = dir.join("zenoh");
+        let cell = haptic_runtime::acl::Cell {
+            gateways: vec!["gateway-1".into()],
+            robots: robots.iter().map(|r| r.to_string()).collect(),
+            workstations: vec!["ws".into()],
+            sensor_drivers: Vec::new(),
+        };
+        let p = haptic_runtime::acl::provision(
+            &zdir,
+            &cell,
+            &["tcp/127.0.0.1:0".into()],
+            &["tcp/127.0.0.1:7447".into()],
+        )
+        .unwrap();
+        let file = |user: &str| zdir.join(format!("{user}.json5")).display().to_string();
+        let router = Router::start_from(&p.router).await;
+        let zws = ZenohWs::open_as(&router.endpoint, &file("ws")).await;
+        let gw = GatewayProc::start_as(
+            dir,
+            &router.endpoint,
+            &file("gateway-1"),
+            "goal_speed_mps = 0.2",
+        )
+        .await;
+        let sse = SseWs::open(&gw.url("/api/v1/events/stream")).await;
+        let nodes = robots
+            .iter()
+            .map(|r| node_as(r, &router.endpoint, &file(r), &[]))
+            .collect();
+        System::ready_all(router, gw, nodes, zws, sse, robots).await
+    }
+
+    async fn ready_all(
+        router: Router,
+        gw: GatewayProc,
+        nodes: Vec<Proc>,
+        zws: ZenohWs,
+        sse: SseWs,
+        robots: &[&str],
+    ) -> System {
         let sys = System {
             router,
             gw,
