@@ -182,9 +182,10 @@ fn start(cli: Cli) -> Result<()> {
             };
             let done = haptic_runtime::acl::provision(&out, &cell, &listen, &connect)?;
             let mut o = std::io::stdout().lock();
-            writeln!(o, "router  {}", done.router.display())?;
+            let w = done.clients.iter().map(|(u, _)| u.len()).max().unwrap_or(0).max(6);
+            writeln!(o, "{:<w$}  {}", "router", done.router.display())?;
             for (user, path) in done.clients {
-                writeln!(o, "{user:<7} {}", path.display())?;
+                writeln!(o, "{user:<w$}  {}", path.display())?;
             }
             return Ok(());
         }

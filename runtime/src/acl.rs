@@ -481,6 +481,26 @@ mod tests {
     }
 
     #[test]
+    fn the_shipped_example_is_what_the_generator_writes() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/zenoh/router-acl.json5");
+        let text = std::fs::read_to_string(path).unwrap();
+        let json: String = text
+            .lines()
+            .filter(|l| !l.trim_start().starts_with("//"))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let shipped: Value = serde_json::from_str(&json).unwrap();
+        let example = Cell {
+            gateways: vec!["gateway-1".into()],
+            robots: vec!["robot-1".into(), "robot-2".into()],
+            workstations: vec!["workstation".into()],
+            sensor_drivers: vec!["robot-2".into()],
+        };
+        assert_eq!(shipped["access_control"], access_control(&example).unwrap());
+        zenoh::Config::from_file(path).unwrap();
+    }
+
+    #[test]
     fn a_bad_cell_is_refused_naming_the_user() {
         let mut c = cell();
         c.robots.push("a/b".into());
