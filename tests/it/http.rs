@@ -114,8 +114,65 @@ async fn bad_requests_get_clear_4xx_problems() {
         .await
         .unwrap();
     assert_eq!(me, json!({ "name": "alice", "role": "operator" }));
-    // Touches are rate-limited per robot: a burst gets 429s, naming the limit.
+    // A configuration patch with a value of the wrong type, or an unknown
+    // key, is a 422 naming the field's path, once.
+    for (patch, field) in [
+        (
+            json!({ "node": { "recognition": { "emergency_force_n": "high" } } }),
+            "node.recognition.emergency_force_n",
+        ),
+        (json!({ "node": { "recognitoin": {} } }), "node.recognitoin"),
+        (
+            json!({ "node": { "recognition": { "emergency_force_n": 1e308 } } }),
+            "node.recognition.emergency_force_n",
+        ),
+    ] {
+        let r = c
+            .patch(url(&gw, "/api/v1/config"))
+            .bearer_auth(TOKEN)
+            .header("If-Match", "*")
+            .json(&patch)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
+        let p: Value = r.json().await.unwrap();
+        assert_eq!(p["field"], field, "{p}");
+        let detail = p["detail"].as_str().unwrap();
+        assert_eq!(detail.matches(field).count(), 1, "{p}");
+    }
+    // A touch goes out on Zenoh as JSON, like every payload.
+    let zenoh = {
+        let mut c = zenoh::Config::default();
+        c.insert_json5("mode", "\"client\"").unwrap();
+        c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+        c.insert_json5(
+            "connect/endpoints",
+            &serde_json::to_string(&gw.running.locators).unwrap(),
+        )
+        .unwrap();
+        zenoh::open(c).await.unwrap()
+    };
+    let touches = zenoh
+        .declare_subscriber(haptic_proto::keys::Leaf::Touch.of("http-a"))
+        .await
+        .unwrap();
     let touch = url(&gw, "/api/v1/robots/http-a/touch");
+    let light = json!({ "touch": { "kind": "slap", "point_m": [0.1, 0.0, 0.05], "peak_n": 1.0 } });
+    let r = c.post(&touch).bearer_auth(&gw.alice).json(&light).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::ACCEPTED);
+    let sample = tokio::time::timeout(WAIT, touches.recv_async())
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(
+        sample.encoding().to_string().starts_with("application/json"),
+        "{}",
+        sample.encoding()
+    );
+    drop(touches);
+    zenoh.close().await.unwrap();
+    // Touches are rate-limited per robot: a burst gets 429s, naming the limit.
     let light = json!({ "touch": { "kind": "slap", "point_m": [0.1, 0.0, 0.05], "peak_n": 1.0 } });
     let started = std::time::Instant::now();
     let (mut accepted, mut limited) = (0, 0);
@@ -556,5 +613,57 @@ async fn the_live_stream_keeps_a_slaps_spike_and_the_dashboard_is_served() {
     assert_eq!(none.status(), StatusCode::NOT_FOUND);
     assert_eq!(none.headers()["content-type"], "application/problem+json");
     h.stop().await;
+    gw.stop().await;
+}
+
+/// The listener's limits: a connection that sends no request headers in
+/// time is closed, also a kept-alive one idle between requests, and one
+/// more than the cap is answered 503 at once; the API serves on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idle_and_excess_connections_are_closed_and_the_api_serves_on() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    use tokio::net::TcpStream;
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start_with(dir.path(), |c| {
+        c.http.max_connections = 4;
+        c.http.header_read_timeout_s = 2.0;
+    })
+    .await;
+    let addr = gw.running.http_addr;
+    let mut idle = Vec::new();
+    for _ in 0..3 {
+        idle.push(TcpStream::connect(addr).await.unwrap());
+    }
+    // The fourth asks once and then stays open, idle.
+    let mut kept = TcpStream::connect(addr).await.unwrap();
+    kept.write_all(b"GET /healthz HTTP/1.1\r\nhost: x\r\n\r\n")
+        .await
+        .unwrap();
+    let mut buf = vec![0u8; 4096];
+    let n = timeout(WAIT, kept.read(&mut buf)).await.unwrap().unwrap();
+    assert!(String::from_utf8_lossy(&buf[..n]).starts_with("HTTP/1.1 200"));
+    // One more than the cap: 503, a problem document, closed.
+    let mut extra = TcpStream::connect(addr).await.unwrap();
+    let mut answer = Vec::new();
+    timeout(WAIT, extra.read_to_end(&mut answer))
+        .await
+        .unwrap()
+        .unwrap();
+    let answer = String::from_utf8_lossy(&answer);
+    assert!(answer.starts_with("HTTP/1.1 503"), "{answer}");
+    assert!(answer.contains("too many connections"), "{answer}");
+    // The idle ones, and the kept-alive one, are closed by the gateway.
+    for s in idle.iter_mut().chain(std::iter::once(&mut kept)) {
+        let closed = timeout(WAIT, s.read(&mut buf)).await.unwrap();
+        assert!(matches!(closed, Ok(0) | Err(_)), "{closed:?}");
+    }
+    // Room again: the API answers.
+    let r = Client::new()
+        .get(url(&gw, "/healthz"))
+        .timeout(WAIT)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::OK);
     gw.stop().await;
 }

@@ -67,8 +67,9 @@ pub async fn put_config(
     State(s): State<AppState>,
     headers: HeaderMap,
     Extension(person): Extension<Person>,
-    ApiJson(new): ApiJson<SharedConfig>,
+    ApiJson(new): ApiJson<serde_json::Value>,
 ) -> Result<Response, ApiError> {
+    let new = typed(new)?;
     apply(&s, &headers, &person, |_| Ok(new)).await
 }
 
@@ -103,15 +104,22 @@ pub async fn patch_config(
     apply(&s, &headers, &person, |current| {
         let mut doc = serde_json::to_value(current).map_err(ApiError::internal)?;
         crate::store::merge_patch(&mut doc, &patch);
-        serde_json::from_value(doc).map_err(|e| {
-            ApiError::new(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "invalid configuration",
-                e.to_string(),
-            )
-        })
+        typed(doc)
     })
     .await
+}
+
+/// A configuration document read from JSON: a value of the wrong type or
+/// an unknown key is a 422 naming its dotted path (`field`), said once.
+fn typed(doc: serde_json::Value) -> Result<SharedConfig, ApiError> {
+    serde_path_to_error::deserialize(doc).map_err(|e| {
+        let path = e.path().to_string();
+        let problem = haptic_proto::schema::Problem {
+            field: if path == "." { String::new() } else { path },
+            message: e.into_inner().to_string(),
+        };
+        ApiError::invalid("invalid configuration", &[problem])
+    })
 }
 
 /// The common path of PUT and PATCH: precondition, validation,

@@ -27,6 +27,14 @@ pub struct Gateway {
 impl Gateway {
     /// A gateway with its history in `dir`, HTTP on a free loopback port.
     pub async fn start(dir: &std::path::Path) -> Gateway {
+        Gateway::start_with(dir, |_| {}).await
+    }
+
+    /// The same, its configuration changed by `edit` first.
+    pub async fn start_with(
+        dir: &std::path::Path,
+        edit: impl FnOnce(&mut GatewayConfig),
+    ) -> Gateway {
         let (ready_tx, ready_rx) = oneshot::channel();
         let (stop_tx, stop_rx) = oneshot::channel::<()>();
         let mut config = GatewayConfig::default();
@@ -37,6 +45,7 @@ impl Gateway {
         let alice = people::add(&tokens, "alice", Role::Operator).unwrap();
         let vic = people::add(&tokens, "vic", Role::Viewer).unwrap();
         config.http.tokens_file = Some(tokens.display().to_string());
+        edit(&mut config);
         let opts = GatewayOptions {
             config,
             zenoh: ZenohArgs::default().to_config("tcp/127.0.0.1:0").unwrap(),
