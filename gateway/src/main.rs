@@ -182,7 +182,13 @@ fn start(cli: Cli) -> Result<()> {
             };
             let done = haptic_runtime::acl::provision(&out, &cell, &listen, &connect)?;
             let mut o = std::io::stdout().lock();
-            let w = done.clients.iter().map(|(u, _)| u.len()).max().unwrap_or(0).max(6);
+            let w = done
+                .clients
+                .iter()
+                .map(|(u, _)| u.len())
+                .max()
+                .unwrap_or(0)
+                .max(6);
             writeln!(o, "{:<w$}  {}", "router", done.router.display())?;
             for (user, path) in done.clients {
                 writeln!(o, "{user:<w$}  {}", path.display())?;

@@ -548,6 +548,12 @@ mod tests {
         RobotBook::new("gw", 1, ws, 0.2)
     }
 
+    /// The same book, with another process nonce.
+    fn book_of(nonce: u64) -> RobotBook {
+        let b = book();
+        RobotBook::new("gw", nonce, b.workspace().clone(), 0.2)
+    }
+
     fn state(robot: &str, x: f64, y: f64, touched: bool, emergency: bool) -> Inbound {
         Inbound::State(RobotState {
             header: Header::new(robot, 1, 0.0),
@@ -754,5 +760,20 @@ mod tests {
         };
         s.config_version = version;
         Inbound::State(s)
+    }
+
+    #[test]
+    fn goal_ids_never_repeat_across_gateway_restarts() {
+        let first = |nonce: u64| {
+            let mut b = book_of(nonce);
+            join(&mut b, "a", 0.0);
+            b.handle(state("a", 0.3, 0.4, false, false), 0.1);
+            let sent = b.request("a", "territory-2", "home", "alice", 0.2).unwrap();
+            goals(&sent)[0].goal_id.clone()
+        };
+        // Each process has its own nonce (its start time): the first goal
+        // of a restarted gateway is not the first goal of the old one.
+        assert_ne!(first(1), first(2));
+        assert!(first(0x1a).starts_with("gw-1a-"), "{}", first(0x1a));
     }
 }

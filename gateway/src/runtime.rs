@@ -200,6 +200,8 @@ pub async fn run(
     let mut subscribers: Vec<Subscriber<()>> = Vec::new();
     for leaf in inbound::SUBSCRIBED {
         let (urgent, telemetry) = (urgent_tx.clone(), telemetry_tx.clone());
+        // A peer sending bad samples at 1 kHz gets one line a second.
+        let refused = haptic_runtime::Throttle::default();
         let sub = session
             .declare_subscriber(leaf.of_all())
             .callback(move |s: Sample| {
@@ -210,7 +212,7 @@ pub async fn run(
                     Ok(m) => {
                         let _ = urgent.send(m);
                     }
-                    Err(e) => tracing::warn!("ignored: {e}"),
+                    Err(e) => haptic_runtime::warn_throttled!(refused, "ignored: {e}"),
                 }
             })
             .await

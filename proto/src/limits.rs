@@ -17,7 +17,7 @@
 //! | stamps, Unix seconds | [`STAMP_S`]: 0 to 1e11 |
 //! | positions in the workspace, m | [`WORKSPACE_M`](crate::config::WORKSPACE_M): ±10 |
 //! | contact points and their sigma, armor frame, m | [`ARMOR_M`]: ±10 |
-//! | forces, N, and moments, N m | [`FORCE_N`]: ±1e5 |
+//! | forces, N, and moments, N m | [`FORCE_N`]: ±1e9 (rates ±1e12 N/s) |
 //! | raw sensor readings | [`READING`]: ±1e5 each, 1 to 192 of them (64 three-axis sensors) |
 //! | speeds, m/s | [`SPEED_MPS`]: 0 to 10 (the arm caps them at its own limit) |
 //! | a deadline's timeout, s | (0, 60] |
@@ -44,10 +44,12 @@ pub const DETAIL: Limit = chars(0, 1000);
 pub const STAMP_S: Limit = range(0.0, 1e11);
 /// A point of the armor frame, m.
 pub const ARMOR_M: Limit = range(-10.0, 10.0);
-/// A force (N) or a moment (N m).
-pub const FORCE_N: Limit = range(-1e5, 1e5);
+/// A force (N) or a moment (N m): far beyond what the readings' own limit
+/// ([`READING`], 192 of them) can sum to, so that a real stop's figures are
+/// never refused; the bound is what keeps them finite.
+pub const FORCE_N: Limit = range(-1e9, 1e9);
 /// A rate of force, N/s.
-pub const FORCE_RATE: Limit = range(-1e9, 1e9);
+pub const FORCE_RATE: Limit = range(-1e12, 1e12);
 /// One raw reading of a sensor driver (counts converted to N or N m).
 pub const READING: Limit = range(-1e5, 1e5).items(1, 192);
 /// A speed, m/s.

@@ -482,7 +482,10 @@ mod tests {
 
     #[test]
     fn the_shipped_example_is_what_the_generator_writes() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/zenoh/router-acl.json5");
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/zenoh/router-acl.json5"
+        );
         let text = std::fs::read_to_string(path).unwrap();
         let json: String = text
             .lines()

@@ -145,7 +145,8 @@ async fn bad_requests_get_clear_4xx_problems() {
     let zenoh = {
         let mut c = zenoh::Config::default();
         c.insert_json5("mode", "\"client\"").unwrap();
-        c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+        c.insert_json5("scouting/multicast/enabled", "false")
+            .unwrap();
         c.insert_json5(
             "connect/endpoints",
             &serde_json::to_string(&gw.running.locators).unwrap(),
@@ -159,14 +160,23 @@ async fn bad_requests_get_clear_4xx_problems() {
         .unwrap();
     let touch = url(&gw, "/api/v1/robots/http-a/touch");
     let light = json!({ "touch": { "kind": "slap", "point_m": [0.1, 0.0, 0.05], "peak_n": 1.0 } });
-    let r = c.post(&touch).bearer_auth(&gw.alice).json(&light).send().await.unwrap();
+    let r = c
+        .post(&touch)
+        .bearer_auth(&gw.alice)
+        .json(&light)
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), StatusCode::ACCEPTED);
     let sample = tokio::time::timeout(WAIT, touches.recv_async())
         .await
         .unwrap()
         .unwrap();
     assert!(
-        sample.encoding().to_string().starts_with("application/json"),
+        sample
+            .encoding()
+            .to_string()
+            .starts_with("application/json"),
         "{}",
         sample.encoding()
     );

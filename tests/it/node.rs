@@ -185,6 +185,34 @@ async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
     assert!(r.accepted, "{r:?}");
     let doc: msg::NodeConfigDoc = h.query(keys::config(&h.robot), None).await;
     assert_eq!(doc.config.recognition.emergency_force_n, 30.0);
+    // The node's safety envelope: an overload stop set beyond it (or out of
+    // any range: 1e308, sent as raw JSON) is refused with the bound, and
+    // the stop stays armed where it was.
+    cfg.recognition.emergency_force_n = 100.0;
+    let update = ConfigUpdate {
+        version: None,
+        schema: SCHEMA_VERSION,
+        by: "test".into(),
+        config: cfg.clone(),
+        deadline: None,
+    };
+    let r: Reply = h
+        .query(keys::config(&h.robot), Some(msg::encode(&update).unwrap()))
+        .await;
+    let why = r.reason.unwrap_or_default();
+    assert!(
+        !r.accepted && why.contains("envelope.max_emergency_force_n = 50"),
+        "{why}"
+    );
+    let raw = br#"{"schema":2,"by":"test","config":{"recognition":{"emergency_force_n":1e308}}}"#;
+    let r: Reply = h.query(keys::config(&h.robot), Some(raw.to_vec())).await;
+    let why = r.reason.unwrap_or_default();
+    assert!(
+        !r.accepted && why.contains("config.recognition.emergency_force_n: must be in (0, 150]"),
+        "{why}"
+    );
+    let doc: msg::NodeConfigDoc = h.query(keys::config(&h.robot), None).await;
+    assert_eq!(doc.config.recognition.emergency_force_n, 30.0);
     h.stop().await;
 }
 

@@ -63,10 +63,13 @@ pub async fn safety(pubs: Arc<Publishers>, mut rx: mpsc::UnboundedReceiver<Event
 
 /// Publishes the telemetry batches.
 pub async fn telemetry(pubs: Arc<Publishers>, mut rx: mpsc::Receiver<Vec<Event>>) {
+    // A value out of its range (a non-finite number) is never put on the
+    // wire: said once a second, with a count.
+    let refused = haptic_runtime::Throttle::default();
     while let Some(batch) = rx.recv().await {
         for e in batch {
             if let Err(err) = pubs.publish(&e).await {
-                tracing::debug!("telemetry: {err}");
+                haptic_runtime::warn_throttled!(refused, "telemetry not published: {err}");
             }
         }
     }
