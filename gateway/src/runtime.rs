@@ -230,6 +230,7 @@ pub async fn run(
         .declare_token(keys::gateway_alive(&id))
         .await
         .map_err(zerr)?;
+    let heartbeat = heartbeat(&session, &id).await?;
 
     let (http_stop_tx, http_stop_rx) = oneshot::channel::<()>();
     let limits = crate::http::serve::Limits {
@@ -282,6 +283,7 @@ pub async fn run(
     prune_task.abort();
     keep_alive_task.abort();
     drop(subscribers);
+    heartbeat.stop();
     let _ = liveliness.undeclare().await;
     session.close().await.map_err(zerr)?;
     // Everything recorded is written before the gateway says it stopped.
@@ -289,6 +291,59 @@ pub async fn run(
     let _ = tokio::task::spawn_blocking(move || closing_history.close()).await;
     tracing::info!(gateway = %id, "gateway stopped");
     Ok(())
+}
+
+/// The gateway's heartbeat: a thread of its own (not a task of the async
+/// runtime, which a busy API could hold up) puts one every
+/// [`keys::HEARTBEAT_S`]. A hung process stops it; nodes then stop its
+/// goals at their deadman time, long before its liveliness times out.
+struct Beating {
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Beating {
+    fn stop(mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+async fn heartbeat(session: &zenoh::Session, id: &str) -> Result<Beating, GatewayError> {
+    use zenoh::Wait;
+    let publisher = haptic_runtime::zenoh::publisher(
+        session,
+        keys::gateway_heartbeat(id),
+        haptic_proto::keys::Delivery::Safety,
+    )
+    .await
+    .map_err(zerr)?;
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stopping = stop.clone();
+    let every = Duration::from_secs_f64(keys::HEARTBEAT_S);
+    let thread = std::thread::Builder::new()
+        .name("heartbeat".into())
+        .spawn(move || {
+            let mut seq = 0;
+            while !stopping.load(std::sync::atomic::Ordering::Relaxed) {
+                seq += 1;
+                let beat = haptic_proto::msg::Heartbeat {
+                    schema: haptic_proto::SCHEMA_VERSION,
+                    seq,
+                };
+                if let Ok(bytes) = haptic_proto::msg::encode(&beat) {
+                    let _ = publisher.put(bytes).wait();
+                }
+                std::thread::sleep(every);
+            }
+        })
+        .map_err(|e| GatewayError::Zenoh(format!("starting the heartbeat thread: {e}")))?;
+    Ok(Beating {
+        stop,
+        thread: Some(thread),
+    })
 }
 
 /// The one task that touches the book for the network's messages (and the

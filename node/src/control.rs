@@ -75,6 +75,10 @@ pub struct Control {
     goal: Option<ActiveGoal>,
     /// Gateways whose liveliness token is present.
     gateways_alive: HashMap<String, bool>,
+    /// Each gateway's last heartbeat, loop time.
+    heartbeats: HashMap<String, f64>,
+    /// The loop time of the last tick.
+    now_t: f64,
     seq: Seqs,
     next_contact_t: f64,
     next_wrench_t: f64,
@@ -126,6 +130,8 @@ impl Control {
             following: None,
             goal: None,
             gateways_alive: HashMap::new(),
+            heartbeats: HashMap::new(),
+            now_t: 0.0,
             seq: Seqs::default(),
             next_contact_t: 0.0,
             next_wrench_t: 0.0,
@@ -224,6 +230,7 @@ impl Control {
     /// One tick of the sensing loop. `readings` is `None` when the sensor
     /// gave nothing this tick.
     pub fn tick(&mut self, t: f64, stamp: f64, readings: Option<&[f64]>, out: &mut Vec<Event>) {
+        self.now_t = t;
         let dt = self.period_s;
         // 1. Sensor health: a fault is an emergency.
         let fault = match readings {
@@ -348,35 +355,35 @@ impl Control {
             self.goal_status(stamp, &g, GoalState::Reached, None, out);
             return;
         }
-        let alive = self
-            .gateways_alive
-            .get(&active.goal.source)
-            .copied()
-            .unwrap_or(false);
-        if alive {
+        let deadman = self.config.node.deadman_timeout_s;
+        let source = &active.goal.source;
+        let alive = self.gateways_alive.get(source).copied().unwrap_or(false);
+        // Gone: its liveliness missing for the deadman time. Hung: its
+        // heartbeats (once it sent some) silent for that long.
+        let lost = if alive {
             active.missing_since = None;
-            return;
-        }
-        let since = *active.missing_since.get_or_insert(t);
-        if t - since >= self.config.node.deadman_timeout_s {
+            self.heartbeats
+                .get(source)
+                .map(|last| t - last)
+                .filter(|silent| *silent >= deadman)
+                .map(|silent| format!("lost the goal's source: no heartbeat for {silent:.2} s"))
+        } else {
+            let since = *active.missing_since.get_or_insert(t);
+            (t - since >= deadman).then(|| "lost the goal's source".to_owned())
+        };
+        if let Some(reason) = lost {
             let g = active.goal.clone();
             self.goal = None;
             self.arm.stop();
-            self.goal_status(
-                stamp,
-                &g,
-                GoalState::Aborted,
-                Some("lost the goal's source"),
-                out,
-            );
+            self.goal_status(stamp, &g, GoalState::Aborted, Some(&reason), out);
         }
     }
 
     /// Why a goal from `source` is not to be obeyed: not a gateway this
     /// node trusts, not online (its liveliness unseen, so no deadman could
     /// watch it), or not the leader among the trusted ones.
-    fn untrusted(&self, source: &str) -> Option<String> {
-        let alive = |g: &str| self.gateways_alive.get(g).copied().unwrap_or(false);
+    fn untrusted(&self, source: &str, t: f64) -> Option<String> {
+        let alive = |g: &str| self.gateway_there(g, t);
         let trusted = &self.config.node.gateways;
         if !trusted.is_empty() && !trusted.iter().any(|g| g == source) {
             return Some(format!(
@@ -399,7 +406,7 @@ impl Control {
 
     /// A goal from the network.
     pub fn goal(&mut self, stamp: f64, goal: Goal, out: &mut Vec<Event>) {
-        let refuse = if let Some(why) = self.untrusted(&goal.source) {
+        let refuse = if let Some(why) = self.untrusted(&goal.source, self.now_t) {
             Some(why)
         } else if self.latched.is_some() {
             Some("an emergency stop is latched".to_owned())
@@ -437,6 +444,26 @@ impl Control {
     /// A gateway's liveliness appeared or vanished.
     pub fn gateway(&mut self, id: &str, alive: bool) {
         self.gateways_alive.insert(id.to_owned(), alive);
+        if !alive {
+            self.heartbeats.remove(id);
+        }
+    }
+
+    /// A gateway's heartbeat at loop time `t`.
+    pub fn heartbeat(&mut self, id: &str, t: f64) {
+        self.heartbeats.insert(id.to_owned(), t);
+    }
+
+    /// A gateway counts as there while its liveliness is present and, once
+    /// it has sent heartbeats, while they keep coming (a hung gateway keeps
+    /// its liveliness until its link's lease ends).
+    fn gateway_there(&self, id: &str, t: f64) -> bool {
+        let alive = self.gateways_alive.get(id).copied().unwrap_or(false);
+        let beating = self
+            .heartbeats
+            .get(id)
+            .is_none_or(|last| t - last < self.config.node.deadman_timeout_s);
+        alive && beating
     }
 
     /// Clears a latched emergency, unless the shell is still pressed or the

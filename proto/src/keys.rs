@@ -20,6 +20,7 @@
 //! | `robot/<id>/sensors` | put | [`SensorSample`](crate::msg::SensorSample), raw readings or a wrench | an external sensor driver | node (source `zenoh`) |
 //! | `robot/<id>/alive` | liveliness token | — | node | gateway, workstations |
 //! | `gateway/<id>/alive` | liveliness token | — | gateway | nodes (deadman of network goals) |
+//! | `gateway/<id>/heartbeat` | put every [`HEARTBEAT_S`], real-time priority, express | [`Heartbeat`](crate::msg::Heartbeat) | gateway | nodes (the deadman of a hung gateway, whose liveliness stays until its lease ends) |
 
 /// The version prefix of every key.
 pub const PREFIX: &str = "haptic/v1";
@@ -210,6 +211,25 @@ pub fn all_gateways_alive() -> String {
     format!("{PREFIX}/gateway/*/alive")
 }
 
+/// How often a gateway says it is alive and running, s.
+pub const HEARTBEAT_S: f64 = 0.05;
+
+pub fn gateway_heartbeat(gateway_id: &str) -> String {
+    format!("{PREFIX}/gateway/{gateway_id}/heartbeat")
+}
+
+/// Every gateway's heartbeat.
+pub fn all_gateway_heartbeats() -> String {
+    format!("{PREFIX}/gateway/*/heartbeat")
+}
+
+/// The gateway id in a gateway heartbeat key, if it is one.
+pub fn gateway_of_heartbeat(key: &str) -> Option<&str> {
+    let rest = key.strip_prefix(PREFIX)?.strip_prefix("/gateway/")?;
+    let id = rest.strip_suffix("/heartbeat")?;
+    check_id(id).ok().map(|_| id)
+}
+
 /// The robot id in a robot key, if it is one.
 pub fn robot_of(key: &str) -> Option<&str> {
     let rest = key.strip_prefix(PREFIX)?.strip_prefix("/robot/")?;
@@ -235,6 +255,8 @@ mod tests {
         assert_eq!(robot_of(&goal_status("arm_2")), Some("arm_2"));
         assert_eq!(robot_of("haptic/v1/gateway/g/alive"), None);
         assert_eq!(gateway_of(&gateway_alive("gw")), Some("gw"));
+        assert_eq!(gateway_of_heartbeat(&gateway_heartbeat("gw")), Some("gw"));
+        assert_eq!(gateway_of_heartbeat("haptic/v1/gateway/*/heartbeat"), None);
         assert_eq!(all_robots("state"), "haptic/v1/robot/*/state");
     }
 

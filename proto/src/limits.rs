@@ -241,6 +241,10 @@ impl Checked for Reply {
     }
 }
 
+impl Checked for Heartbeat {
+    fn check_fields(&self, _: &mut Vec<Problem>) {}
+}
+
 impl Checked for SensorSample {
     fn check_fields(&self, p: &mut Vec<Problem>) {
         at(p, "readings", &self.readings, READING);

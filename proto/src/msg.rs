@@ -402,6 +402,16 @@ impl Reply {
     }
 }
 
+/// A gateway's heartbeat (`gateway/<id>/heartbeat`): it runs. A node whose
+/// goal's gateway has sent heartbeats and then falls silent for the
+/// deadman time stops the goal, hung as well as dead.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Heartbeat {
+    pub schema: u32,
+    /// +1 for every heartbeat.
+    pub seq: u64,
+}
+
 /// Raw readings from an external sensor driver, in the node's configured
 /// layout (three values per three-axis sensor, or fx fy fz mx my mz).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -425,7 +435,8 @@ versioned_by_field!(
     ResetRequest,
     ConfigUpdate,
     Reply,
-    SensorSample
+    SensorSample,
+    Heartbeat
 );
 
 /// Why a payload could not be read.

@@ -142,6 +142,7 @@ pub fn access_control(cell: &Cell) -> Result<Value, AclError> {
     cell.users()?;
     let all = format!("{PREFIX}/**");
     let gateway_alive = format!("{PREFIX}/gateway/*/alive");
+    let gateway_heartbeats = format!("{PREFIX}/gateway/*/heartbeat");
     let mut rules = vec![
         // Gateways.
         rule(
@@ -167,12 +168,6 @@ pub fn access_control(cell: &Cell) -> Result<Value, AclError> {
             "ingress",
             &["query"],
             any_robot(NODE_QUERYABLES),
-        ),
-        rule(
-            "gateway_in_token",
-            "ingress",
-            &["liveliness_token"],
-            vec![gateway_alive.clone()],
         ),
         rule(
             "gateway_out_data",
@@ -217,6 +212,18 @@ pub fn access_control(cell: &Cell) -> Result<Value, AclError> {
             vec![gateway_alive],
         ),
         rule(
+            "robot_in_heartbeats",
+            "ingress",
+            &["declare_subscriber"],
+            vec![gateway_heartbeats.clone()],
+        ),
+        rule(
+            "robot_out_heartbeats",
+            "egress",
+            &["put"],
+            vec![gateway_heartbeats],
+        ),
+        rule(
             "robot_out_queries",
             "egress",
             &["query"],
@@ -259,15 +266,35 @@ pub fn access_control(cell: &Cell) -> Result<Value, AclError> {
     let mut policies = vec![
         json!({ "id": "gateways", "subjects": ["gateways"], "rules": [
             "gateway_in_subscribe", "gateway_in_presence", "gateway_in_command", "gateway_in_ask",
-            "gateway_in_token", "gateway_out_data", "gateway_out_answers", "gateway_out_presence",
+            "gateway_out_data", "gateway_out_answers", "gateway_out_presence",
             "publisher_out_subscribers"] }),
         json!({ "id": "robots", "subjects": ["robots"], "rules": [
-            "robot_in_gateways", "robot_out_gateways", "robot_out_queries", "publisher_out_subscribers"] }),
+            "robot_in_gateways", "robot_out_gateways", "robot_in_heartbeats", "robot_out_heartbeats",
+            "robot_out_queries", "publisher_out_subscribers"] }),
     ];
     if !cell.workstations.is_empty() {
         subjects.push(json!({ "id": "workstations", "usernames": cell.workstations }));
         policies.push(json!({ "id": "workstations", "subjects": ["workstations"], "rules": [
             "workstation_in_read", "workstation_in_state", "workstation_out_read", "workstation_out_state"] }));
+    }
+    // Each gateway declares its token and its heartbeat under its own id.
+    for g in &cell.gateways {
+        let id = format!("gateway_{g}");
+        rules.push(rule(
+            &format!("{id}_in_token"),
+            "ingress",
+            &["liveliness_token"],
+            vec![format!("{PREFIX}/gateway/{g}/alive")],
+        ));
+        rules.push(rule(
+            &format!("{id}_in_heartbeat"),
+            "ingress",
+            &["put"],
+            vec![format!("{PREFIX}/gateway/{g}/heartbeat")],
+        ));
+        subjects.push(json!({ "id": id, "usernames": [g] }));
+        policies.push(json!({ "id": id, "subjects": [id], "rules": [
+            format!("{id}_in_token"), format!("{id}_in_heartbeat")] }));
     }
     for r in &cell.robots {
         let own = |suffix: &str| format!("robot_{r}_{suffix}");

@@ -916,3 +916,67 @@ async fn the_router_lets_only_the_gateway_command_and_each_robot_speak_for_itsel
     assert!(b["state"]["emergency"].is_object(), "{b}");
     reset(&sys.http, &sys.gw, "acl-b").await;
 }
+
+/// A hung gateway (SIGSTOP: its process frozen, its links open, so its
+/// liveliness stays until the lease ends, seconds later): its heartbeats
+/// stop, and the node stops the gateway's goal at its deadman time and
+/// brings the arm to rest, while the gateway's liveliness is still there.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_hung_gateway_stops_its_goal_by_its_silent_heartbeat() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sys = System::start(dir.path(), &["arm-h"], 0.2).await;
+    send_goal(&sys, "arm-h", "territory-2").await;
+    sys.zws
+        .log
+        .wait("the goal active", |s| {
+            s.kind == "goal" && s.what == "active"
+        })
+        .await;
+    sys.zws
+        .state_until("arm-h", |s| {
+            s.motion == haptic_proto::msg::MotionState::ToGoal
+        })
+        .await;
+    let hung = Instant::now();
+    sys.gw.proc.signal("STOP");
+    let aborted = sys
+        .zws
+        .log
+        .wait("the goal aborted", |s| {
+            s.kind == "goal" && s.what == "aborted"
+        })
+        .await;
+    // Its liveliness is still there: the heartbeat, not the lease, told.
+    let alive = sys
+        .zws
+        .session
+        .liveliness()
+        .get(keys::gateway_alive("gateway-1"))
+        .timeout(WAIT)
+        .await
+        .unwrap();
+    let token = timeout(WAIT, alive.recv_async()).await.unwrap();
+    assert!(
+        token.is_ok_and(|r| r.result().is_ok()),
+        "the hung gateway's liveliness was already gone: its lease, not its heartbeat, stopped the goal"
+    );
+    let rest = sys
+        .zws
+        .state_until("arm-h", |s| {
+            s.goal.is_none() && s.velocity_mps.iter().all(|v| v.abs() < 1e-9)
+        })
+        .await;
+    assert_ne!(rest.motion, haptic_proto::msg::MotionState::ToGoal);
+    let why = sys.nodes[0]
+        .wait_line(WAIT, |l| l.contains("goal finished"))
+        .await;
+    assert!(why.contains("no heartbeat"), "{why}");
+    let status = get(&sys.http, sys.gw.url("/healthz"));
+    eprintln!(
+        "gateway hung -> goal aborted after {:?}, arm at rest by {:?} (the state that showed it)",
+        aborted.at - hung,
+        hung.elapsed()
+    );
+    sys.gw.proc.signal("CONT");
+    let _ = status.await;
+}

@@ -114,8 +114,11 @@ haptic_proto::section! {
         pub state_rate_hz: f64 = 50.0; above(0.0, 1000.0),
         /// Wrench publication rate, Hz.
         pub wrench_rate_hz: f64 = 100.0; above(0.0, 1000.0),
-        /// A network goal stops when its gateway's liveliness is gone this long, s.
-        pub deadman_timeout_s: f64 = 0.5; above(0.0, 60.0),
+        /// A network goal stops when its gateway's liveliness is gone this
+        /// long, or its heartbeats (every 50 ms) are silent this long, s.
+        /// With the arm's braking from its cruise speed, the arm is at rest
+        /// within 0.5 s of losing its goal's gateway, dead or hung.
+        pub deadman_timeout_s: f64 = 0.25; above(0.0, 60.0),
         /// The gateways whose goals this node obeys, in order of precedence:
         /// the first one online leads, goals from the others are refused (a
         /// hot standby waits its turn). Empty: any gateway online. Either

@@ -35,6 +35,7 @@ pub struct Inputs {
     touch: Subscriber<FifoChannelHandler<Sample>>,
     sensors: Subscriber<FifoChannelHandler<Sample>>,
     gateways: Subscriber<FifoChannelHandler<Sample>>,
+    heartbeats: Subscriber<FifoChannelHandler<Sample>>,
     state: Queryable<FifoChannelHandler<Query>>,
     config: Queryable<FifoChannelHandler<Query>>,
     reset: Queryable<FifoChannelHandler<Query>>,
@@ -51,6 +52,9 @@ impl Inputs {
                 .liveliness()
                 .declare_subscriber(keys::all_gateways_alive())
                 .history(true)
+                .await?,
+            heartbeats: session
+                .declare_subscriber(keys::all_gateway_heartbeats())
                 .await?,
             state: session.declare_queryable(Leaf::State.of(robot)).await?,
             config: session.declare_queryable(Leaf::Config.of(robot)).await?,
@@ -115,6 +119,16 @@ impl Inputs {
                         // Presence must not be lost: waits for room (the
                         // loop drains the queue every tick).
                         let _ = loop_tx.send(LoopInput::Gateway { id: id.to_owned(), alive });
+                    }
+                }
+                Ok(s) = self.heartbeats.recv_async() => {
+                    let key = s.key_expr().as_str();
+                    if let Some(id) = keys::gateway_of_heartbeat(key) {
+                        if msg::decode::<msg::Heartbeat>(&s.payload().to_bytes()).is_ok() {
+                            // Dropped when the queue is full: the next one
+                            // comes 50 ms later, well within the deadman.
+                            let _ = loop_tx.try_send(LoopInput::Heartbeat { id: id.to_owned() });
+                        }
                     }
                 }
                 Ok(q) = self.state.recv_async() => {

@@ -40,6 +40,10 @@ pub enum LoopInput {
         id: String,
         alive: bool,
     },
+    /// A gateway's heartbeat.
+    Heartbeat {
+        id: String,
+    },
     Sensors(Vec<f64>),
     /// An external sensor sample that could not be used, and why.
     SensorsRefused(String),
@@ -298,6 +302,7 @@ fn handle_input(
             let _ = reply.send(r);
         }
         LoopInput::Gateway { id, alive } => control.gateway(&id, alive),
+        LoopInput::Heartbeat { id } => control.heartbeat(&id, t),
         LoopInput::Sensors(r) => match source {
             Source::Zenoh { latest } => {
                 let channels = control.pipeline().channels();
