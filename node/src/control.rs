@@ -271,10 +271,16 @@ impl Control {
     fn act(&mut self, stamp: f64, o: &Output, out: &mut Vec<Event>) {
         if let Some(c) = o.step.command {
             self.last_command = Some((c.command, stamp));
-            out.push(Event::Command(CommandEvent {
+            let mut command = Some(Event::Command(CommandEvent {
                 header: Self::header(&self.robot, &mut self.seq.command, stamp),
                 recognized: (&c).into(),
             }));
+            // A stop's emergency event goes out before the emergency_stop
+            // command that tripped it, on every path (it is also sent at a
+            // higher priority, so Zenoh keeps that order).
+            if c.command.class() != CommandClass::Emergency {
+                out.extend(command.take());
+            }
             match c.command.class() {
                 CommandClass::Emergency => {
                     let cause = c.cause.unwrap_or(EmergencyCause::Force);
@@ -285,6 +291,7 @@ impl Control {
                         _ => format!("|F| reached {:.1} N", c.force_norm_n),
                     };
                     self.emergency(stamp, cause, detail, out);
+                    out.extend(command.take());
                 }
                 CommandClass::ForceFollowing if self.latched.is_none() => {
                     if let Some(g) = self.goal.take() {

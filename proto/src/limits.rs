@@ -301,3 +301,198 @@ mod tests {
         assert!(err.contains("force_n"), "{err}");
     }
 }
+
+/// Hostile payloads for every decoder of a network input: random bytes,
+/// and valid payloads with one value replaced by anything (huge numbers,
+/// long strings, wrong types, nested junk). Nothing panics; every refusal
+/// names its payload type and what is wrong.
+#[cfg(test)]
+mod hostile {
+    use crate::api::{self, GoalRequest, ResetBody, TouchBody};
+    use crate::config::SharedConfig;
+    use crate::msg::*;
+    use crate::touch::VirtualTouch;
+    use proptest::prelude::*;
+    use serde_json::{Value, json};
+
+    fn junk() -> impl Strategy<Value = Value> {
+        let leaf = prop_oneof![
+            Just(Value::Null),
+            any::<bool>().prop_map(Value::from),
+            any::<i64>().prop_map(Value::from),
+            any::<f64>().prop_map(|x| json!(x)),
+            prop_oneof![Just(1e308), Just(-1e308), Just(5e-324), Just(0.0)].prop_map(|x| json!(x)),
+            "[ -~]{0,40}".prop_map(Value::from),
+            (0usize..200_000).prop_map(|n| Value::from("x".repeat(n))),
+        ];
+        leaf.prop_recursive(3, 24, 6, |inner| {
+            prop_oneof![
+                prop::collection::vec(inner.clone(), 0..6).prop_map(Value::from),
+                prop::collection::btree_map("[a-z_]{1,12}", inner, 0..4)
+                    .prop_map(|m| Value::Object(m.into_iter().collect())),
+            ]
+        })
+    }
+
+    /// Every place in a document where a value sits.
+    fn slots(v: &Value, at: &mut Vec<Vec<Value>>, path: Vec<Value>) {
+        at.push(path.clone());
+        match v {
+            Value::Object(m) => {
+                for (k, x) in m {
+                    let mut p = path.clone();
+                    p.push(Value::from(k.clone()));
+                    slots(x, at, p);
+                }
+            }
+            Value::Array(a) => {
+                for (i, x) in a.iter().enumerate() {
+                    let mut p = path.clone();
+                    p.push(Value::from(i));
+                    slots(x, at, p);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn replace(v: &mut Value, path: &[Value], with: Value) {
+        match path.split_first() {
+            None => *v = with,
+            Some((k, rest)) => {
+                let next = match k {
+                    Value::String(k) => v.get_mut(k.as_str()),
+                    Value::Number(i) => v.get_mut(i.as_u64().unwrap_or(0) as usize),
+                    _ => None,
+                };
+                if let Some(n) = next {
+                    replace(n, rest, with);
+                }
+            }
+        }
+    }
+
+    /// A valid payload of each network input, as JSON.
+    fn samples() -> Vec<(&'static str, Value)> {
+        let touch = json!({ "kind": "press", "point_m": [0.1, 0.0, 0.05], "force_n": 3.0 });
+        vec![
+            (
+                "goal",
+                json!({ "schema": 2, "goal_id": "g-1", "source": "gw", "pose": { "position_m": [0.1, 0.4, 0.3], "rpy_rad": [0.0, 0.0, 0.0] }, "max_speed_mps": 0.1 }),
+            ),
+            ("touch", json!({ "schema": 2, "touch": touch })),
+            (
+                "reset",
+                json!({ "schema": 2, "by": "a", "reason": "r", "deadline": { "sent_s": 1.0e9, "timeout_s": 3.0 } }),
+            ),
+            (
+                "config",
+                json!({ "schema": 2, "by": "a", "config": { "recognition": { "emergency_force_n": 20.0 } }, "version": 3 }),
+            ),
+            (
+                "sensors",
+                json!({ "schema": 2, "readings": [0.1, 0.2, -1.0] }),
+            ),
+            ("heartbeat", json!({ "schema": 2, "seq": 1 })),
+            (
+                "contact",
+                json!({ "schema": 2, "robot": "a", "seq": 1, "stamp_s": 1.0e9, "phase": "start", "position_m": [0.0, 0.0, 0.1], "sigma_m": [0.001, 0.001, 0.001], "force_n": [0.0, 0.0, -1.0], "force_norm_n": 1.0, "face": "top", "flags": [] }),
+            ),
+            (
+                "emergency",
+                json!({ "schema": 2, "robot": "a", "seq": 1, "stamp_s": 1.0e9, "state": "raised", "cause": "force", "detail": "26 N" }),
+            ),
+            (
+                "goal_status",
+                json!({ "schema": 2, "robot": "a", "seq": 1, "stamp_s": 1.0e9, "goal_id": "g", "source": "gw", "state": "active" }),
+            ),
+            (
+                "http_goal",
+                json!({ "territory": "t", "level": "home", "by": "a" }),
+            ),
+            ("http_reset", json!({ "by": "a", "reason": "r" })),
+            ("http_touch", json!({ "touch": touch })),
+            (
+                "http_config",
+                serde_json::to_value(SharedConfig::default()).unwrap(),
+            ),
+        ]
+    }
+
+    /// Decodes `bytes` as the input `kind`; a refusal's text.
+    fn decode_as(kind: &str, bytes: &[u8]) -> Result<(), String> {
+        fn zenoh<T: serde::de::DeserializeOwned + Versioned + Checked>(
+            b: &[u8],
+        ) -> Result<(), String> {
+            decode::<T>(b).map(|_| ()).map_err(|e| e.0)
+        }
+        fn http<T: serde::de::DeserializeOwned + crate::schema::Value>(
+            b: &[u8],
+        ) -> Result<(), String> {
+            let t: T = serde_json::from_slice(b).map_err(|e| format!("body: {e}"))?;
+            api::check(&t).map_err(|p| {
+                p.iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            })
+        }
+        match kind {
+            "goal" => zenoh::<Goal>(bytes),
+            "touch" => zenoh::<TouchRequest>(bytes),
+            "reset" => zenoh::<ResetRequest>(bytes),
+            "config" => zenoh::<ConfigUpdate>(bytes),
+            "sensors" => zenoh::<SensorSample>(bytes),
+            "heartbeat" => zenoh::<Heartbeat>(bytes),
+            "contact" => zenoh::<ContactEvent>(bytes),
+            "emergency" => zenoh::<EmergencyEvent>(bytes),
+            "goal_status" => zenoh::<GoalStatus>(bytes),
+            "http_goal" => http::<GoalRequest>(bytes),
+            "http_reset" => http::<ResetBody>(bytes),
+            "http_touch" => {
+                let t: TouchBody =
+                    serde_json::from_slice(bytes).map_err(|e| format!("body: {e}"))?;
+                api::check_at::<VirtualTouch>(&t.touch, "touch").map_err(|p| {
+                    p.iter()
+                        .map(ToString::to_string)
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                })
+            }
+            "http_config" => http::<SharedConfig>(bytes),
+            other => panic!("{other}"),
+        }
+    }
+
+    /// A refusal says what is wrong: a field and its range, the payload
+    /// type and serde's reason, or the size or schema version.
+    fn names_the_problem(why: &str) -> bool {
+        !why.is_empty()
+            && (why.contains(':') || why.contains("larger than") || why.contains("schema version"))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 400, rng_seed: proptest::test_runner::RngSeed::Fixed(20261217), ..ProptestConfig::default() })]
+
+        #[test]
+        fn random_bytes_are_refused_with_a_reason(kind in 0usize..13, bytes in prop::collection::vec(any::<u8>(), 0..600)) {
+            let (name, _) = samples()[kind].clone();
+            if let Err(why) = decode_as(name, &bytes) {
+                prop_assert!(names_the_problem(&why), "{name}: {why}");
+            }
+        }
+
+        #[test]
+        fn a_valid_payload_with_any_value_replaced_never_panics(kind in 0usize..13, pick in any::<prop::sample::Index>(), with in junk()) {
+            let (name, mut doc) = samples()[kind].clone();
+            prop_assert!(decode_as(name, doc.to_string().as_bytes()).is_ok(), "{name}: the sample itself");
+            let mut at = Vec::new();
+            slots(&doc, &mut at, Vec::new());
+            let path = at[pick.index(at.len())].clone();
+            replace(&mut doc, &path, with);
+            if let Err(why) = decode_as(name, doc.to_string().as_bytes()) {
+                prop_assert!(names_the_problem(&why), "{name}: {why}");
+            }
+        }
+    }
+}

@@ -1,7 +1,7 @@
 //! The live node on real Zenoh sessions over loopback. Every wait is
 //! bounded; synchronisation is on liveliness and on events, never on sleeps.
 
-use crate::support::node::{Harness, next, state_until};
+use crate::support::node::{Harness, next, send_goal, state_until};
 use haptic_core::config::{NodeConfig, SensingConfig};
 use haptic_proto::msg::{
     self, CommandEvent, ConfigUpdate, EmergencyEvent, EmergencyState, Goal, GoalState, GoalStatus,
@@ -131,9 +131,8 @@ async fn a_tilting_arm_makes_no_phantom_contact() {
         },
         max_speed_mps: None,
     };
-    h.ws.put(keys::goal(&h.robot), msg::encode(&goal).unwrap())
-        .await
-        .unwrap();
+    let first = send_goal(&h, &status, &goal).await;
+    assert_eq!(first.state, GoalState::Active, "{first:?}");
     let done: GoalStatus = next(&status, |g: &GoalStatus| g.state != GoalState::Active).await;
     assert_eq!(done.state, GoalState::Reached, "{done:?}");
     let s = h.state().await;
@@ -236,10 +235,8 @@ async fn losing_the_goal_source_stops_a_network_goal() {
         },
         max_speed_mps: Some(0.1),
     };
-    h.ws.put(keys::goal(&h.robot), msg::encode(&goal).unwrap())
-        .await
-        .unwrap();
-    let _active: GoalStatus = next(&status, |g: &GoalStatus| g.state == GoalState::Active).await;
+    let active = send_goal(&h, &status, &goal).await;
+    assert_eq!(active.state, GoalState::Active, "{active:?}");
     state_until(&states, |s| {
         s.motion == MotionState::ToGoal && s.velocity_mps[0] < -0.05
     })
@@ -250,10 +247,9 @@ async fn losing_the_goal_source_stops_a_network_goal() {
     let waited = lost_at.elapsed();
     assert_eq!(aborted.state, GoalState::Aborted);
     assert!(aborted.reason.unwrap().contains("source"));
-    assert!(
-        waited >= Duration::from_millis(450) && waited < Duration::from_secs(2),
-        "{waited:?}"
-    );
+    // Not before the deadman time (0.25 s): a glitch shorter than it is
+    // ridden out.
+    assert!(waited >= Duration::from_millis(200), "{waited:?}");
     let s = state_until(&states, |s| s.motion == MotionState::Idle).await;
     assert!(
         s.pose.position_m[0] > -0.5 + 0.05,

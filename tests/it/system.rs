@@ -53,6 +53,23 @@ async fn two_robots_two_workstations_one_story() {
         z.at - t0,
         h.at - t0
     );
+    // On both paths the stop's emergency comes before the emergency_stop
+    // command of the same tick.
+    sys.both("B's emergency_stop command", |s| {
+        s.robot == "arm-b" && s.kind == "command" && s.what == "emergency_stop"
+    })
+    .await;
+    for log in [sys.zws.log.all(), sys.sse.log.all()] {
+        let at = |kind: &str, what: &str| {
+            log.iter()
+                .position(|s| s.robot == "arm-b" && s.kind == kind && s.what == what)
+                .unwrap()
+        };
+        assert!(
+            at("emergency", "raised") < at("command", "emergency_stop"),
+            "{log:#?}"
+        );
+    }
     sys.rest_until("arm-b", |r| r["state"]["motion"] == "halted")
         .await;
     reset(&sys.http, &sys.gw, "arm-b").await;

@@ -185,3 +185,32 @@ pub async fn state_until(
 ) -> RobotState {
     next(states, pick).await
 }
+
+/// Puts `goal` until the node has seen its gateway (a goal from a gateway
+/// whose liveliness the node does not see yet is refused at once, and a
+/// token just declared takes a moment to reach it): the first status of
+/// it that is not that refusal (bounded).
+pub async fn send_goal(
+    h: &Harness,
+    status: &Subscriber<FifoChannelHandler<Sample>>,
+    goal: &msg::Goal,
+) -> msg::GoalStatus {
+    for _ in 0..100 {
+        h.ws.put(
+            haptic_proto::keys::goal(&h.robot),
+            msg::encode(goal).unwrap(),
+        )
+        .await
+        .unwrap();
+        let s: msg::GoalStatus =
+            next(status, |g: &msg::GoalStatus| g.goal_id == goal.goal_id).await;
+        let unseen = s.state == msg::GoalState::Refused
+            && s.reason
+                .as_deref()
+                .is_some_and(|r| r.contains("not online"));
+        if !unseen {
+            return s;
+        }
+    }
+    panic!("the node never saw gateway {}", goal.source);
+}
