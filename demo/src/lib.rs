@@ -289,7 +289,7 @@ pub fn banner(r: &DemoReady) -> Vec<String> {
         r.robots.len(),
         r.robots.join(", ")
     )];
-    lines.extend(where_to_look(r.http_addr, &r.zenoh));
+    lines.extend(where_to_look(&format!("http://{}", r.http_addr), &r.zenoh));
     lines.extend([
         format!(
             "  token      {}   (for the dashboard's write actions and the API's POST/PUT/PATCH)",

@@ -58,6 +58,12 @@ haptic_proto::section! {
         /// and closed (idle sockets cannot use up the file descriptors the
         /// Zenoh session needs).
         pub max_connections: usize = 512; range(1.0, 65_536.0),
+        /// HTTPS: the certificate chain (PEM) the listener presents; with
+        /// `tls_private_key`, the API is served over TLS only (for a
+        /// listener that is not on loopback).
+        pub tls_certificate: Option<String> = None; chars(1, 4096),
+        /// HTTPS: its private key (PEM, PKCS#8, PKCS#1 or SEC1).
+        pub tls_private_key: Option<String> = None; chars(1, 4096),
     }
 }
 
@@ -123,6 +129,12 @@ impl GatewayConfig {
             problems.push(Problem {
                 field: "gateway_id".into(),
                 message: e.to_string(),
+            });
+        }
+        if self.http.tls_certificate.is_some() != self.http.tls_private_key.is_some() {
+            problems.push(Problem {
+                field: "http.tls_private_key".into(),
+                message: "HTTPS needs both tls_certificate and tls_private_key".into(),
             });
         }
         if let Err(m) = check_listen(&self.http.listen) {

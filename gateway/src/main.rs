@@ -220,7 +220,7 @@ fn start(cli: Cli) -> Result<()> {
             // Where to look, on stdout (tests read the `HTTP API` line).
             let mut out = std::io::stdout().lock();
             let _ = writeln!(out, "haptic-gateway ready");
-            for line in where_to_look(r.http_addr, &r.locators) {
+            for line in where_to_look(&r.http_base, &r.locators) {
                 let _ = writeln!(out, "{line}");
             }
             let _ = out.flush();

@@ -53,6 +53,8 @@ pub enum GatewayError {
     Store(#[from] crate::store::StoreError),
     #[error(transparent)]
     People(#[from] crate::people::PeopleError),
+    #[error(transparent)]
+    Tls(#[from] crate::http::serve::TlsError),
     #[error("binding the HTTP API on {addr}")]
     Bind {
         addr: String,
@@ -70,6 +72,8 @@ pub struct Running {
     pub locators: Vec<String>,
     /// Where the HTTP API listens.
     pub http_addr: std::net::SocketAddr,
+    /// `http://<addr>`, or `https://<addr>` when it serves TLS.
+    pub http_base: String,
     pub book: Arc<Mutex<RobotBook>>,
     /// Every history event, as it is stored (or streamed unstored).
     pub events: broadcast::Sender<StoredEvent>,
@@ -233,9 +237,21 @@ pub async fn run(
     let heartbeat = heartbeat(&session, &id).await?;
 
     let (http_stop_tx, http_stop_rx) = oneshot::channel::<()>();
+    let tls = match (
+        &opts.config.http.tls_certificate,
+        &opts.config.http.tls_private_key,
+    ) {
+        (Some(c), Some(k)) => Some(crate::http::serve::tls_config(c, k)?),
+        _ => None,
+    };
+    let http_base = format!(
+        "{}://{http_addr}",
+        if tls.is_some() { "https" } else { "http" }
+    );
     let limits = crate::http::serve::Limits {
         header_read_timeout: Duration::from_secs_f64(opts.config.http.header_read_timeout_s),
         max_connections: opts.config.http.max_connections,
+        tls,
     };
     let http_task = tokio::spawn(crate::http::serve::serve(listener, router, limits, async {
         let _ = http_stop_rx.await;
@@ -269,6 +285,7 @@ pub async fn run(
         let _ = ready.send(Running {
             locators,
             http_addr,
+            http_base,
             book: book.clone(),
             events: events.clone(),
             sse: sse.clone(),
@@ -402,8 +419,7 @@ async fn dispatch(
 
 /// Where the gateway's API and Zenoh session are, and how to watch them:
 /// what `haptic-gateway` (and the demo) print once ready.
-pub fn where_to_look(http_addr: std::net::SocketAddr, zenoh: &[String]) -> Vec<String> {
-    let http = format!("http://{http_addr}");
+pub fn where_to_look(http: &str, zenoh: &[String]) -> Vec<String> {
     vec![
         format!("  dashboard  {http}/"),
         format!("  HTTP API   {http}/api/v1/robots   (OpenAPI: {http}/api/v1/openapi.json)"),

@@ -22,11 +22,52 @@ use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
 
 /// The listener's limits (`http.header_read_timeout_s`,
-/// `http.max_connections`).
-#[derive(Debug, Clone, Copy)]
+/// `http.max_connections`) and, for HTTPS, its TLS configuration.
+#[derive(Debug, Clone)]
 pub struct Limits {
     pub header_read_timeout: Duration,
     pub max_connections: usize,
+    pub tls: Option<Arc<rustls::ServerConfig>>,
+}
+
+/// Why the HTTPS certificate or key cannot be used.
+#[derive(Debug, thiserror::Error)]
+#[error("HTTPS: {path}: {why}")]
+pub struct TlsError {
+    path: String,
+    why: String,
+}
+
+/// The TLS configuration of a listener presenting the PEM certificate
+/// chain at `certificate` with the private key at `key` (TLS 1.2 and 1.3,
+/// the ring provider's safe defaults, no client certificates).
+pub fn tls_config(certificate: &str, key: &str) -> Result<Arc<rustls::ServerConfig>, TlsError> {
+    use rustls::pki_types::pem::PemObject;
+    use rustls::pki_types::{CertificateDer, PrivateKeyDer};
+    let bad = |path: &str, why: String| TlsError {
+        path: path.to_owned(),
+        why,
+    };
+    let chain: Vec<CertificateDer<'static>> = CertificateDer::pem_file_iter(certificate)
+        .map_err(|e| bad(certificate, e.to_string()))?
+        .collect::<Result<_, _>>()
+        .map_err(|e| bad(certificate, e.to_string()))?;
+    if chain.is_empty() {
+        return Err(bad(certificate, "no certificate in it".into()));
+    }
+    let key = PrivateKeyDer::from_pem_file(key).map_err(|e| bad(key, e.to_string()))?;
+    // ring, not aws-lc: no C toolchain beyond the one ring needs, and no
+    // post-quantum key exchange, which an API on a cell's network can do
+    // without.
+    #[allow(deprecated)]
+    let provider = rustls::crypto::ring::default_provider();
+    let config = rustls::ServerConfig::builder_with_provider(Arc::new(provider))
+        .with_safe_default_protocol_versions()
+        .map_err(|e| bad(certificate, e.to_string()))?
+        .with_no_client_auth()
+        .with_single_cert(chain, key)
+        .map_err(|e| bad(certificate, e.to_string()))?;
+    Ok(Arc::new(config))
 }
 
 /// How long the connections still open get to finish at shutdown.
@@ -70,19 +111,38 @@ pub async fn serve(
                 "HTTP: {} connections open, the most allowed: {peer} answered 503",
                 limits.max_connections
             );
-            tokio::spawn(too_many(stream, limits.max_connections));
+            if limits.tls.is_none() {
+                tokio::spawn(too_many(stream, limits.max_connections));
+            }
             continue;
         };
-        let conn = http.serve_connection(
-            TokioIo::new(stream),
-            TowerToHyperService::new(router.clone()),
-        );
-        let conn = graceful.watch(conn);
-        tokio::spawn(async move {
-            // A timed-out or reset connection is the client's business.
-            let _ = conn.await;
-            drop(permit);
-        });
+        let service = TowerToHyperService::new(router.clone());
+        match &limits.tls {
+            None => {
+                let conn = graceful.watch(http.serve_connection(TokioIo::new(stream), service));
+                tokio::spawn(async move {
+                    // A timed-out or reset connection is the client's business.
+                    let _ = conn.await;
+                    drop(permit);
+                });
+            }
+            Some(tls) => {
+                let acceptor = tokio_rustls::TlsAcceptor::from(tls.clone());
+                let http = http.clone();
+                let watcher = graceful.watcher();
+                let handshake = limits.header_read_timeout;
+                tokio::spawn(async move {
+                    // The handshake within the header timeout too.
+                    if let Ok(Ok(tls)) =
+                        tokio::time::timeout(handshake, acceptor.accept(stream)).await
+                    {
+                        let conn = watcher.watch(http.serve_connection(TokioIo::new(tls), service));
+                        let _ = conn.await;
+                    }
+                    drop(permit);
+                });
+            }
+        }
     }
     let _ = tokio::time::timeout(DRAIN, graceful.shutdown()).await;
 }
@@ -110,4 +170,97 @@ async fn too_many(mut stream: tokio::net::TcpStream, max: usize) {
         stream.shutdown().await
     };
     let _ = tokio::time::timeout(Duration::from_secs(1), write).await;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use axum::routing::get;
+    use tokio::io::AsyncReadExt;
+
+    fn files(dir: &std::path::Path) -> (String, String) {
+        let cert = rcgen::generate_simple_self_signed(vec!["localhost".into()]).unwrap();
+        let (c, k) = (dir.join("cert.pem"), dir.join("key.pem"));
+        std::fs::write(&c, cert.cert.pem()).unwrap();
+        std::fs::write(&k, cert.signing_key.serialize_pem()).unwrap();
+        (c.display().to_string(), k.display().to_string())
+    }
+
+    #[tokio::test]
+    async fn https_serves_over_tls_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let (cert, key) = files(dir.path());
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let limits = Limits {
+            header_read_timeout: Duration::from_secs(5),
+            max_connections: 8,
+            tls: Some(tls_config(&cert, &key).unwrap()),
+        };
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(serve(
+            listener,
+            Router::new().route("/healthz", get(|| async { "ok" })),
+            limits,
+            async {
+                let _ = stopped.await;
+            },
+        ));
+        let wait = Duration::from_secs(10);
+        // A client that trusts the certificate.
+        let mut roots = rustls::RootCertStore::empty();
+        use rustls::pki_types::pem::PemObject;
+        for c in rustls::pki_types::CertificateDer::pem_file_iter(&cert).unwrap() {
+            roots.add(c.unwrap()).unwrap();
+        }
+        #[allow(deprecated)]
+        let provider = rustls::crypto::ring::default_provider();
+        let client = rustls::ClientConfig::builder_with_provider(Arc::new(provider))
+            .with_safe_default_protocol_versions()
+            .unwrap()
+            .with_root_certificates(roots)
+            .with_no_client_auth();
+        let connector = tokio_rustls::TlsConnector::from(Arc::new(client));
+        let tcp = tokio::net::TcpStream::connect(addr).await.unwrap();
+        let name = rustls::pki_types::ServerName::try_from("localhost").unwrap();
+        let mut tls = tokio::time::timeout(wait, connector.connect(name, tcp))
+            .await
+            .unwrap()
+            .unwrap();
+        tls.write_all(b"GET /healthz HTTP/1.1\r\nhost: localhost\r\nconnection: close\r\n\r\n")
+            .await
+            .unwrap();
+        let mut answer = Vec::new();
+        let _ = tokio::time::timeout(wait, tls.read_to_end(&mut answer))
+            .await
+            .unwrap();
+        let answer = String::from_utf8_lossy(&answer);
+        assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
+        assert!(answer.ends_with("ok"), "{answer}");
+        // Plain HTTP gets no answer: the handshake fails and the link closes.
+        let mut plain = tokio::net::TcpStream::connect(addr).await.unwrap();
+        plain
+            .write_all(b"GET /healthz HTTP/1.1\r\nhost: x\r\n\r\n")
+            .await
+            .unwrap();
+        let mut got = Vec::new();
+        let _ = tokio::time::timeout(wait, plain.read_to_end(&mut got))
+            .await
+            .unwrap();
+        assert!(!String::from_utf8_lossy(&got).contains("200"), "{got:?}");
+        let _ = stop.send(());
+        tokio::time::timeout(wait, server).await.unwrap().unwrap();
+    }
+
+    #[test]
+    fn a_missing_or_bad_certificate_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let (cert, key) = files(dir.path());
+        let missing = dir.path().join("nope.pem").display().to_string();
+        let err = tls_config(&missing, &key).unwrap_err().to_string();
+        assert!(err.contains("nope.pem"), "{err}");
+        std::fs::write(&key, "not a key").unwrap();
+        let err = tls_config(&cert, &key).unwrap_err().to_string();
+        assert!(err.contains("key.pem"), "{err}");
+    }
 }
