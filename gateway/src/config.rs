@@ -88,7 +88,7 @@ pub enum GatewayConfigError {
     },
     #[error("{origin}: {message}")]
     Parse { origin: String, message: String },
-    #[error("{}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    #[error("{}", haptic_proto::schema::joined(.0))]
     Invalid(Vec<Problem>),
 }
 

@@ -88,7 +88,7 @@ enum TokenCmd {
         name: String,
         /// viewer (reads), operator (goals, resets, touches) or admin (also
         /// the configuration).
-        #[arg(long, value_parser = parse_role)]
+        #[arg(long)]
         role: Role,
         /// The tokens file (created if missing, mode 0600).
         #[arg(long, value_name = "FILE")]
@@ -105,15 +105,6 @@ enum TokenCmd {
         #[arg(long, value_name = "FILE")]
         file: PathBuf,
     },
-}
-
-fn parse_role(s: &str) -> Result<Role, String> {
-    match s {
-        "viewer" => Ok(Role::Viewer),
-        "operator" => Ok(Role::Operator),
-        "admin" => Ok(Role::Admin),
-        _ => Err(format!("`{s}` is not a role: viewer, operator or admin")),
-    }
 }
 
 fn token(cmd: TokenCmd) -> Result<()> {

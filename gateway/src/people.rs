@@ -148,8 +148,16 @@ impl People {
     }
 }
 
-/// A person's name: 1 to 64 characters among A-Z a-z 0-9 _ - . @.
+/// Names the gateway gives itself: nobody in a tokens file may have them.
+pub const RESERVED: [&str; 2] = ["anonymous", "admin"];
+
+/// A person's name: 1 to 64 characters among A-Z a-z 0-9 _ - . @, not one
+/// of the [`RESERVED`] names (`anonymous` for requests without a token,
+/// `admin` for the holder of the single `HAPTIC_TOKEN`).
 pub fn check_name(name: &str) -> Result<(), String> {
+    if RESERVED.contains(&name) {
+        return Err(format!("`{name}` is reserved: choose another name"));
+    }
     let ok = !name.is_empty()
         && name.len() <= 64
         && name
@@ -292,5 +300,9 @@ mod tests {
         let err = People::load(&path).unwrap_err().to_string();
         assert!(err.contains("root"), "{err}");
         assert!(add(&path, "a b", Role::Viewer).is_err());
+        let err = add(&path, "anonymous", Role::Admin)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("reserved"), "{err}");
     }
 }

@@ -15,8 +15,8 @@ use haptic_proto::events::{
     Presence, RefusalRecord, ResetRecord,
 };
 use haptic_proto::msg::{
-    CommandEvent, ContactEvent, EmergencyEvent, EmergencyState, Goal, GoalState, GoalStatus,
-    Header, Reply, RobotState,
+    CommandEvent, ContactEvent, Deadline, EmergencyEvent, EmergencyState, Goal, GoalState,
+    GoalStatus, Header, Reply, RobotState,
 };
 use haptic_proto::{Command, CommandClass, SCHEMA_VERSION};
 use std::collections::BTreeMap;
@@ -46,8 +46,13 @@ pub enum Action {
     },
 }
 
-/// A push not answered is sent again after this long, s.
-const CONFIG_RETRY_S: f64 = 2.0;
+/// A goal not started within this long of being sent is refused by the
+/// node, s.
+pub const GOAL_TIMEOUT_S: f64 = 2.0;
+
+/// A push not answered, or refused, is sent again this long after its
+/// answer (longer than a robot is waited for, so pushes never overlap), s.
+const CONFIG_RETRY_S: f64 = 5.0;
 
 /// All robots.
 #[derive(Debug, Clone)]
@@ -128,7 +133,7 @@ impl RobotBook {
     }
 
     /// A robot's answer to a push of `version`: `None` when it did not
-    /// answer (sent again after [`CONFIG_RETRY_S`]).
+    /// answer (sent again 5 s later).
     pub fn config_answer(&mut self, robot: &str, version: u64, reply: Option<&Reply>, t: f64) {
         let current = self.config_version;
         let Some(v) = self.robots.get_mut(robot) else {
@@ -137,24 +142,30 @@ impl RobotBook {
         if version != current || !v.online {
             return;
         }
+        // The next try (if it is still needed) counts from this answer.
+        self.config_pushed_s.insert(robot.to_owned(), t);
         match reply {
             Some(r) if r.accepted => {
                 v.config.pending = false;
                 v.config.refused = None;
                 v.config.version = Some(version);
             }
+            // Refused (outside its envelope, or busy: "try again"): it runs
+            // its own file's configuration, within its envelope, and takes
+            // goals; it is asked again later.
             Some(r) => {
                 v.config.pending = false;
                 v.config.refused = Some(r.reason.clone().unwrap_or_default());
             }
-            None => {
-                self.config_pushed_s.insert(robot.to_owned(), t);
-            }
+            None => {}
         }
     }
 
     fn push_config(&mut self, robot: &str, t: f64) -> Action {
         self.config_pushed_s.insert(robot.to_owned(), t);
+        if let Some(v) = self.robots.get_mut(robot) {
+            v.config.pending = v.config.refused.is_none();
+        }
         Action::PushConfig {
             robot: robot.to_owned(),
         }
@@ -309,9 +320,13 @@ impl RobotBook {
         let moved = v.territory.as_deref() != Some(territory.as_str())
             || v.level.as_deref() != Some(level.as_str());
         v.config.version = state.config_version;
-        // Not on the current version, and not known to refuse it: send it
-        // (again, when the last push went unanswered).
-        let stale = state.config_version != Some(current) && v.config.refused.is_none();
+        // On the current version: nothing pending, whatever became of the
+        // answers. Otherwise send it again, some time after the last try.
+        let stale = state.config_version != Some(current);
+        if !stale {
+            v.config.pending = false;
+            v.config.refused = None;
+        }
         v.state = Some(state);
         let mut out = Vec::new();
         if moved {
@@ -326,9 +341,6 @@ impl RobotBook {
         if stale {
             let last = self.config_pushed_s.get(&id).copied();
             if last.is_none_or(|last| t - last >= CONFIG_RETRY_S) {
-                if let Some(v) = self.robots.get_mut(&id) {
-                    v.config.pending = true;
-                }
                 out.push(self.push_config(&id, t));
             }
         }
@@ -423,6 +435,10 @@ impl RobotBook {
             source: self.gateway_id.clone(),
             pose,
             max_speed_mps: Some(self.goal_speed_mps),
+            deadline: Some(Deadline {
+                sent_s: t,
+                timeout_s: GOAL_TIMEOUT_S,
+            }),
         };
         let Some(v) = self.robots.get_mut(id) else {
             return Vec::new();
@@ -727,19 +743,19 @@ mod tests {
         let gesture = b.handle(command("a", Command::MoveLeft), 0.2);
         assert!(goals(&gesture).is_empty());
         assert_eq!(kinds(&gesture), [EventKind::Command, EventKind::Refusal]);
-        // No answer: sent again, not before the retry time.
+        // No answer: sent again, not before the retry time after it.
         b.config_answer("a", 3, None, 0.5);
-        assert!(b.handle(state_on("a", None), 1.0).is_empty());
-        let again = b.handle(state_on("a", None), 2.6);
+        assert!(b.handle(state_on("a", None), 5.0).is_empty());
+        let again = b.handle(state_on("a", None), 5.6);
         assert_eq!(again, [Action::PushConfig { robot: "a".into() }]);
         // An answer about an older version changes nothing.
-        b.config_answer("a", 2, Some(&Reply::accepted()), 2.7);
+        b.config_answer("a", 2, Some(&Reply::accepted()), 5.7);
         assert!(b.robot("a").unwrap().config.pending);
-        b.config_answer("a", 3, Some(&Reply::accepted()), 2.8);
+        b.config_answer("a", 3, Some(&Reply::accepted()), 5.8);
         let v = b.robot("a").unwrap();
         assert!(!v.config.pending);
         assert_eq!((v.config.version, v.config.current), (Some(3), 3));
-        assert!(b.request("a", "territory-2", "home", "alice", 2.9).is_ok());
+        assert!(b.request("a", "territory-2", "home", "alice", 5.9).is_ok());
         // A new version: pending again until answered; a refusal is shown
         // and does not hold the robot (it runs its own file's).
         b.set_config_version(4);

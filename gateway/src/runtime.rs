@@ -174,6 +174,15 @@ pub async fn run(
         .map_err(bind_err)?;
     let http_addr = listener.local_addr().map_err(bind_err)?;
 
+    // Everything that can be wrong with the files first, before any
+    // session or thread is started.
+    let tls = match (
+        &opts.config.http.tls_certificate,
+        &opts.config.http.tls_private_key,
+    ) {
+        (Some(c), Some(k)) => Some(crate::http::serve::tls_config(c, k)?),
+        _ => None,
+    };
     let session = zenoh::open(opts.zenoh).await.map_err(zerr)?;
     let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
     let state = AppState {
@@ -237,13 +246,6 @@ pub async fn run(
     let heartbeat = heartbeat(&session, &id).await?;
 
     let (http_stop_tx, http_stop_rx) = oneshot::channel::<()>();
-    let tls = match (
-        &opts.config.http.tls_certificate,
-        &opts.config.http.tls_private_key,
-    ) {
-        (Some(c), Some(k)) => Some(crate::http::serve::tls_config(c, k)?),
-        _ => None,
-    };
     let http_base = format!(
         "{}://{http_addr}",
         if tls.is_some() { "https" } else { "http" }
@@ -312,15 +314,25 @@ pub async fn run(
 
 /// The gateway's heartbeat: a thread of its own (not a task of the async
 /// runtime, which a busy API could hold up) puts one every
-/// [`keys::HEARTBEAT_S`]. A hung process stops it; nodes then stop its
-/// goals at their deadman time, long before its liveliness times out.
+/// [`keys::HEARTBEAT_S`]. It is the process's pulse: a hung process (frozen,
+/// stopped, swapped out) stops it, and nodes then stop its goals at their
+/// deadman time, long before its liveliness times out. (A deadlock inside
+/// a running gateway is not what it detects.)
 struct Beating {
     stop: Arc<std::sync::atomic::AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Beating {
-    fn stop(mut self) {
+    fn stop(self) {
+        drop(self);
+    }
+}
+
+/// However the gateway ends (an error on the way out too), its heartbeat
+/// stops with it.
+impl Drop for Beating {
+    fn drop(&mut self) {
         self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
             let _ = t.join();

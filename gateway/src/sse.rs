@@ -114,6 +114,23 @@ pub fn follow(
     }
 }
 
+/// For a client further behind than one backlog: `first`, then `lagged`,
+/// and the end (it resumes with `Last-Event-ID` from the last id it got),
+/// so that nothing between the backlog and the live stream is skipped.
+pub fn behind(first: Vec<Bytes>) -> impl Stream<Item = Bytes> + Send + Unpin + 'static {
+    let frames = tokio_stream::iter(
+        first
+            .into_iter()
+            .chain(std::iter::once(Bytes::from_static(LAGGED)))
+            .map(Some),
+    )
+    .map_while(|f| f);
+    Coalesce {
+        inner: Box::pin(frames),
+        ended: false,
+    }
+}
+
 /// The `text/event-stream` response of a stream of messages.
 pub fn response(frames: impl Stream<Item = Bytes> + Send + 'static) -> Response {
     (

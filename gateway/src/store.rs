@@ -30,7 +30,7 @@ pub enum StoreError {
     )]
     Corrupt { path: String, message: String },
     /// The problems of an invalid document, each with its dotted path.
-    #[error("{}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    #[error("{}", haptic_proto::schema::joined(.0))]
     Invalid(Vec<Problem>),
     #[error("encoding the configuration: {0}")]
     Encode(String),

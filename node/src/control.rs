@@ -60,6 +60,10 @@ struct Seqs {
     goal_status: u64,
 }
 
+/// A refused sample this recent (beyond the silence itself) names the
+/// cause of a no-data stop, s.
+const REFUSED_RECENT_S: f64 = 0.1;
+
 /// The node's state machine.
 pub struct Control {
     config: NodeConfig,
@@ -77,8 +81,6 @@ pub struct Control {
     gateways_alive: HashMap<String, bool>,
     /// Each gateway's last heartbeat, loop time.
     heartbeats: HashMap<String, f64>,
-    /// The loop time of the last tick.
-    now_t: f64,
     seq: Seqs,
     next_contact_t: f64,
     next_wrench_t: f64,
@@ -131,7 +133,6 @@ impl Control {
             goal: None,
             gateways_alive: HashMap::new(),
             heartbeats: HashMap::new(),
-            now_t: 0.0,
             seq: Seqs::default(),
             next_contact_t: 0.0,
             next_wrench_t: 0.0,
@@ -178,6 +179,8 @@ impl Control {
         detail: String,
         out: &mut Vec<Event>,
     ) {
+        // Within its documented length, so that the stop is always published.
+        let detail = haptic_proto::schema::clip(detail, haptic_proto::limits::DETAIL.chars.1);
         self.arm.halt();
         self.following = None;
         if let Some(g) = self.goal.take() {
@@ -230,7 +233,6 @@ impl Control {
     /// One tick of the sensing loop. `readings` is `None` when the sensor
     /// gave nothing this tick.
     pub fn tick(&mut self, t: f64, stamp: f64, readings: Option<&[f64]>, out: &mut Vec<Event>) {
-        self.now_t = t;
         let dt = self.period_s;
         // 1. Sensor health: a fault is an emergency.
         let fault = match readings {
@@ -240,7 +242,9 @@ impl Control {
         if let Some(f) = &fault {
             let detail = match (f, &self.refused_sample) {
                 // Silent, but samples came and were refused: say why.
-                (Fault::NoData { for_s }, Some((at, why))) if t - at <= *for_s + 0.1 => {
+                (Fault::NoData { for_s }, Some((at, why)))
+                    if t - at <= *for_s + REFUSED_RECENT_S =>
+                {
                     format!("{f}: the samples that arrived were refused ({why})")
                 }
                 _ => f.to_string(),
@@ -371,7 +375,7 @@ impl Control {
             active.missing_since = None;
             self.heartbeats
                 .get(source)
-                .map(|last| t - last)
+                .map(|last| stamp - last)
                 .filter(|silent| *silent >= deadman)
                 .map(|silent| format!("lost the goal's source: no heartbeat for {silent:.2} s"))
         } else {
@@ -389,8 +393,8 @@ impl Control {
     /// Why a goal from `source` is not to be obeyed: not a gateway this
     /// node trusts, not online (its liveliness unseen, so no deadman could
     /// watch it), or not the leader among the trusted ones.
-    fn untrusted(&self, source: &str, t: f64) -> Option<String> {
-        let alive = |g: &str| self.gateway_there(g, t);
+    fn untrusted(&self, source: &str, stamp: f64) -> Option<String> {
+        let alive = |g: &str| self.gateway_there(g, stamp);
         let trusted = &self.config.node.gateways;
         if !trusted.is_empty() && !trusted.iter().any(|g| g == source) {
             return Some(format!(
@@ -412,8 +416,10 @@ impl Control {
     }
 
     /// A goal from the network.
-    pub fn goal(&mut self, stamp: f64, goal: Goal, out: &mut Vec<Event>) {
-        let refuse = if let Some(why) = self.untrusted(&goal.source, self.now_t) {
+    pub fn goal(&mut self, stamp: f64, goal: Goal, expires_s: Option<f64>, out: &mut Vec<Event>) {
+        let refuse = if let Some(late) = expired(stamp, expires_s) {
+            late.reason
+        } else if let Some(why) = self.untrusted(&goal.source, stamp) {
             Some(why)
         } else if self.latched.is_some() {
             Some("an emergency stop is latched".to_owned())
@@ -445,7 +451,7 @@ impl Control {
     /// An external sensor sample arrived at `t` and was refused: if the
     /// sensor then counts as silent, the stop says why.
     pub fn sample_refused(&mut self, t: f64, why: String) {
-        self.refused_sample = Some((t, why));
+        self.refused_sample = Some((t, haptic_proto::schema::clip(why, 200)));
     }
 
     /// A gateway's liveliness appeared or vanished.
@@ -456,20 +462,22 @@ impl Control {
         }
     }
 
-    /// A gateway's heartbeat at loop time `t`.
-    pub fn heartbeat(&mut self, id: &str, t: f64) {
-        self.heartbeats.insert(id.to_owned(), t);
+    /// A gateway's heartbeat, received at wall-clock `stamp` (not loop
+    /// time: a simulated source catching up after an overrun runs its loop
+    /// time ahead of the heartbeats).
+    pub fn heartbeat(&mut self, id: &str, stamp: f64) {
+        self.heartbeats.insert(id.to_owned(), stamp);
     }
 
     /// A gateway counts as there while its liveliness is present and, once
     /// it has sent heartbeats, while they keep coming (a hung gateway keeps
     /// its liveliness until its link's lease ends).
-    fn gateway_there(&self, id: &str, t: f64) -> bool {
+    fn gateway_there(&self, id: &str, stamp: f64) -> bool {
         let alive = self.gateways_alive.get(id).copied().unwrap_or(false);
         let beating = self
             .heartbeats
             .get(id)
-            .is_none_or(|last| t - last < self.config.node.deadman_timeout_s);
+            .is_none_or(|last| stamp - last < self.config.node.deadman_timeout_s);
         alive && beating
     }
 
@@ -522,6 +530,13 @@ impl Control {
     ) -> Reply {
         if let Some(refused) = expired(stamp, expires_s) {
             return refused;
+        }
+        if !self.config.envelope.armor_and_sensors_from_network
+            && (sensing.armor != self.config.armor || sensing.sensors != self.config.sensors)
+        {
+            return Reply::refused(
+                "armor and sensors are set by this node's own file only (envelope.armor_and_sensors_from_network = false)",
+            );
         }
         let new = self.config.with_sensing(sensing);
         if self.pipeline.recognizer().in_touch() {
@@ -720,7 +735,9 @@ mod tests {
                 source: "x".into(),
                 pose: rig.control.arm().state().pose(),
                 max_speed_mps: None,
+                deadline: None,
             },
+            None,
             &mut out,
         );
         assert!(matches!(&out[0], Event::GoalStatus(g) if g.state == GoalState::Refused));
@@ -739,10 +756,11 @@ mod tests {
                 rpy_rad: [0.0; 3],
             },
             max_speed_mps: None,
+            deadline: None,
         };
-        let answer = |rig: &mut Rig, source: &str| {
+        let answer = |rig: &mut Rig, source: &str, expires_s: Option<f64>| {
             let mut out = Vec::new();
-            rig.control.goal(0.0, goal(source), &mut out);
+            rig.control.goal(100.0, goal(source), expires_s, &mut out);
             out.iter()
                 .find_map(|e| match e {
                     Event::GoalStatus(g) if g.source == source => {
@@ -753,22 +771,67 @@ mod tests {
                 .unwrap_or_else(|| panic!("{out:?}"))
         };
         // Any gateway, but only one whose liveliness is seen.
-        let (state, why) = answer(&mut rig, "gw-a");
+        let (state, why) = answer(&mut rig, "gw-a", None);
         assert_eq!(state, GoalState::Refused);
         assert!(why.contains("not online"), "{why}");
         rig.control.gateway("gw-a", true);
-        assert_eq!(answer(&mut rig, "gw-a").0, GoalState::Active);
+        assert_eq!(answer(&mut rig, "gw-a", None).0, GoalState::Active);
         // With a list: the first one online leads, the others wait.
         rig.control.config.node.gateways = vec!["gw-a".into(), "gw-b".into()];
         rig.control.gateway("gw-b", true);
-        let (state, why) = answer(&mut rig, "gw-b");
+        let (state, why) = answer(&mut rig, "gw-b", None);
         assert_eq!(state, GoalState::Refused);
         assert!(why.contains("standby: `gw-a` leads"), "{why}");
-        let (state, why) = answer(&mut rig, "intruder");
+        let (state, why) = answer(&mut rig, "intruder", None);
         assert_eq!(state, GoalState::Refused);
         assert!(why.contains("not one of this node's gateways"), "{why}");
         rig.control.gateway("gw-a", false);
-        assert_eq!(answer(&mut rig, "gw-b").0, GoalState::Active);
+        assert_eq!(answer(&mut rig, "gw-b", None).0, GoalState::Active);
+        // A goal arriving past its deadline is refused, not started late.
+        let (state, why) = answer(&mut rig, "gw-b", Some(99.0));
+        assert_eq!(state, GoalState::Refused);
+        assert!(why.contains("expired"), "{why}");
+    }
+
+    #[test]
+    fn the_armor_and_sensors_are_the_files_own_unless_the_envelope_says_otherwise() {
+        let mut rig = Rig::new();
+        rig.run(50);
+        let mut sensing = rig.control.config().sensing();
+        sensing.sensors.three_axis[0].rotation_rpy_rad = [0.0, 0.0, std::f64::consts::PI];
+        let r = rig.control.configure(sensing.clone(), None, 0.0, None);
+        let why = r.reason.unwrap_or_default();
+        assert!(
+            !r.accepted && why.contains("armor_and_sensors_from_network"),
+            "{why}"
+        );
+        rig.control.config.envelope.armor_and_sensors_from_network = true;
+        let r = rig.control.configure(sensing, None, 0.0, None);
+        assert!(r.accepted, "{r:?}");
+    }
+
+    #[test]
+    fn a_silent_sensor_whose_samples_were_refused_says_why_it_stops() {
+        let mut rig = Rig::new();
+        rig.run(200);
+        let t = rig.t();
+        rig.control
+            .sample_refused(t, "a sample of 3 readings, the layout has 9".into());
+        let mut out = Vec::new();
+        for k in 0..100 {
+            rig.control.tick(t + k as f64 * 1e-3, 0.0, None, &mut out);
+        }
+        let detail = out
+            .iter()
+            .find_map(|e| match e {
+                Event::Emergency(e) => Some(e.detail.clone()),
+                _ => None,
+            })
+            .expect("a stop");
+        assert!(
+            detail.contains("no sensor data") && detail.contains("were refused (a sample of 3"),
+            "{detail}"
+        );
     }
 
     #[test]

@@ -225,9 +225,7 @@ pub fn all_gateway_heartbeats() -> String {
 
 /// The gateway id in a gateway heartbeat key, if it is one.
 pub fn gateway_of_heartbeat(key: &str) -> Option<&str> {
-    let rest = key.strip_prefix(PREFIX)?.strip_prefix("/gateway/")?;
-    let id = rest.strip_suffix("/heartbeat")?;
-    check_id(id).ok().map(|_| id)
+    gateway_in(key, "/heartbeat")
 }
 
 /// The robot id in a robot key, if it is one.
@@ -239,8 +237,13 @@ pub fn robot_of(key: &str) -> Option<&str> {
 
 /// The gateway id in a gateway liveliness key, if it is one.
 pub fn gateway_of(key: &str) -> Option<&str> {
+    gateway_in(key, "/alive")
+}
+
+/// The gateway id of `haptic/v1/gateway/<id><leaf>`, if `key` is that.
+fn gateway_in<'k>(key: &'k str, leaf: &str) -> Option<&'k str> {
     let rest = key.strip_prefix(PREFIX)?.strip_prefix("/gateway/")?;
-    let id = rest.strip_suffix("/alive")?;
+    let id = rest.strip_suffix(leaf)?;
     check_id(id).ok().map(|_| id)
 }
 

@@ -1,6 +1,6 @@
 //! The documented range of every field of every Zenoh payload, checked by
-//! [`decode`](crate::msg::decode) on the way in and by
-//! [`encode`](crate::msg::encode) on the way out: a string too long, a list
+//! [`decode`] on the way in and by
+//! [`encode`] on the way out: a string too long, a list
 //! too long, a number out of range or not finite is refused with the dotted
 //! path of the field, at every entry point (a node's subscribers and
 //! queryables, the gateway's subscribers), before it reaches a loop, a
@@ -15,7 +15,7 @@
 //! | a reset's reason | [`REASON`]: 1 to 500 characters |
 //! | details and refusal reasons a node writes | [`DETAIL`]: 0 to 1000 characters |
 //! | stamps, Unix seconds | [`STAMP_S`]: 0 to 1e11 |
-//! | positions in the workspace, m | [`WORKSPACE_M`](crate::config::WORKSPACE_M): ±10 |
+//! | positions in the workspace, m | [`WORKSPACE_M`]: ±10 |
 //! | contact points and their sigma, armor frame, m | [`ARMOR_M`]: ±10 |
 //! | forces, N, and moments, N m | [`FORCE_N`]: ±1e9 (rates ±1e12 N/s) |
 //! | raw sensor readings | [`READING`]: ±1e5 each, 1 to 192 of them (64 three-axis sensors) |
@@ -24,6 +24,8 @@
 
 use crate::config::{ANGLE_RAD, WORKSPACE_M};
 use crate::msg::*;
+#[cfg(doc)]
+use crate::msg::{decode, encode};
 use crate::schema::{Limit, Problem, Value, above, any, chars, range};
 use crate::touch::VirtualTouch;
 
@@ -114,7 +116,8 @@ fn contact(p: &mut Vec<Problem>, c: &ContactInfo) {
 fn recognized(p: &mut Vec<Problem>, r: &Recognized) {
     at(p, "force_norm_n", &r.force_norm_n, FORCE_N);
     at(p, "force_rate_n_per_s", &r.force_rate_n_per_s, FORCE_RATE);
-    at(p, "direction", &r.direction, range(-1.0, 1.0));
+    // A unit vector; rounding may put a component a hair past 1.
+    at(p, "direction", &r.direction, range(-1.001, 1.001));
     at(p, "speed_mps", &r.speed_mps, SPEED_MPS);
     at(p, "start_m", &r.start_m, ARMOR_M);
     at(p, "stroke_length_m", &r.stroke_length_m, range(0.0, 10.0));
@@ -157,6 +160,7 @@ impl Checked for Goal {
         at(p, "source", &self.source, ID);
         pose(p, "pose", &self.pose);
         at(p, "max_speed_mps", &self.max_speed_mps, CRUISE_MPS);
+        deadline(p, &self.deadline);
     }
 }
 

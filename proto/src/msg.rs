@@ -203,6 +203,10 @@ pub struct Goal {
     /// Cruise speed, capped by the arm's own limit.
     #[serde(default)]
     pub max_speed_mps: Option<f64>,
+    /// Past it, the node refuses the goal instead of starting it late (a
+    /// goal held up in the network must not move the arm seconds later).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadline: Option<Deadline>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
@@ -393,11 +397,16 @@ impl Reply {
         }
     }
 
+    /// A refusal; its reason cut to [`limits::DETAIL`](crate::limits::DETAIL)
+    /// (a long list of problems still fits the reply).
     pub fn refused(reason: impl Into<String>) -> Reply {
         Reply {
             schema: SCHEMA_VERSION,
             accepted: false,
-            reason: Some(reason.into()),
+            reason: Some(crate::schema::clip(
+                reason.into(),
+                crate::limits::DETAIL.chars.1,
+            )),
         }
     }
 }
@@ -487,13 +496,7 @@ pub fn encode<T: Serialize + Checked>(msg: &T) -> Result<Vec<u8>, EncodeError> {
 fn problems_of<T: Checked>(msg: &T) -> Option<String> {
     let mut problems = Vec::new();
     msg.check_fields(&mut problems);
-    (!problems.is_empty()).then(|| {
-        problems
-            .iter()
-            .map(ToString::to_string)
-            .collect::<Vec<_>>()
-            .join("; ")
-    })
+    (!problems.is_empty()).then(|| crate::schema::joined(&problems))
 }
 
 fn short_name<T>() -> &'static str {

@@ -39,6 +39,26 @@ impl fmt::Display for Problem {
     }
 }
 
+/// Problems on one line: `a.b: why; c: why`.
+pub fn joined(problems: &[Problem]) -> String {
+    problems
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// `text` cut to at most `max` characters (with `…` when cut): what a node
+/// writes into a bounded field always fits it.
+pub fn clip(text: String, max: usize) -> String {
+    if text.chars().count() <= max {
+        return text;
+    }
+    let mut cut: String = text.chars().take(max.saturating_sub(1)).collect();
+    cut.push('…');
+    cut
+}
+
 /// The documented range of a value: numbers (each component of a vector),
 /// the length of a list, the length of a string.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -130,6 +130,7 @@ async fn a_tilting_arm_makes_no_phantom_contact() {
             rpy_rad: [0.6, -0.5, 0.3],
         },
         max_speed_mps: None,
+        deadline: None,
     };
     let first = send_goal(&h, &status, &goal).await;
     assert_eq!(first.state, GoalState::Active, "{first:?}");
@@ -234,6 +235,7 @@ async fn losing_the_goal_source_stops_a_network_goal() {
             rpy_rad: [0.0; 3],
         },
         max_speed_mps: Some(0.1),
+        deadline: None,
     };
     let active = send_goal(&h, &status, &goal).await;
     assert_eq!(active.state, GoalState::Active, "{active:?}");

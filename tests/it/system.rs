@@ -988,12 +988,10 @@ async fn a_hung_gateway_stops_its_goal_by_its_silent_heartbeat() {
         .wait_line(WAIT, |l| l.contains("goal finished"))
         .await;
     assert!(why.contains("no heartbeat"), "{why}");
-    let status = get(&sys.http, sys.gw.url("/healthz"));
     eprintln!(
         "gateway hung -> goal aborted after {:?}, arm at rest by {:?} (the state that showed it)",
         aborted.at - hung,
         hung.elapsed()
     );
     sys.gw.proc.signal("CONT");
-    let _ = status.await;
 }

@@ -75,6 +75,11 @@ haptic_proto::section! {
         pub min_contact_threshold_n: f64 = 0.2; above(0.0, 20.0),
         /// Highest recognition.contact_threshold_n allowed, N.
         pub max_contact_threshold_n: f64 = 5.0; above(0.0, 20.0),
+        /// A pushed configuration may change the armor and sensors sections.
+        /// Off by default: their geometry and calibration scale every force
+        /// the node measures (a sensor turned round would halve the
+        /// overload stop's reach), so only this file sets them.
+        pub armor_and_sensors_from_network: bool = false; any(),
     }
 }
 
@@ -116,8 +121,9 @@ haptic_proto::section! {
         pub wrench_rate_hz: f64 = 100.0; above(0.0, 1000.0),
         /// A network goal stops when its gateway's liveliness is gone this
         /// long, or its heartbeats (every 50 ms) are silent this long, s.
-        /// With the arm's braking from its cruise speed, the arm is at rest
-        /// within 0.5 s of losing its goal's gateway, dead or hung.
+        /// With the default 0.25 s, cruise speed (0.2 m/s) and braking
+        /// (1 m/s^2), the arm is at rest within 0.5 s of losing its goal's
+        /// gateway, dead or hung.
         pub deadman_timeout_s: f64 = 0.25; above(0.0, 60.0),
         /// The gateways whose goals this node obeys, in order of precedence:
         /// the first one online leads, goals from the others are refused (a

@@ -167,72 +167,67 @@ fn runtime_checks(c: &NodeConfig, v: &mut Validator) {
 fn envelope_checks(c: &NodeConfig, v: &mut Validator) {
     let e = &c.envelope;
     let r = &c.recognition;
+    // (field, its value, its lower bound if it has one, its upper bound),
+    // each bound with its name in the envelope.
     let bounds = [
         (
             "recognition.emergency_force_n",
             r.emergency_force_n,
-            "min_emergency_force_n",
-            e.min_emergency_force_n,
-            "max_emergency_force_n",
-            e.max_emergency_force_n,
+            Some(("min_emergency_force_n", e.min_emergency_force_n)),
+            ("max_emergency_force_n", e.max_emergency_force_n),
         ),
         (
             "recognition.emergency_force_rate_n_per_s",
             r.emergency_force_rate_n_per_s,
-            "min_emergency_force_rate_n_per_s",
-            e.min_emergency_force_rate_n_per_s,
-            "max_emergency_force_rate_n_per_s",
-            e.max_emergency_force_rate_n_per_s,
+            Some((
+                "min_emergency_force_rate_n_per_s",
+                e.min_emergency_force_rate_n_per_s,
+            )),
+            (
+                "max_emergency_force_rate_n_per_s",
+                e.max_emergency_force_rate_n_per_s,
+            ),
         ),
         (
             "recognition.contact_threshold_n",
             r.contact_threshold_n,
-            "min_contact_threshold_n",
-            e.min_contact_threshold_n,
-            "max_contact_threshold_n",
-            e.max_contact_threshold_n,
+            Some(("min_contact_threshold_n", e.min_contact_threshold_n)),
+            ("max_contact_threshold_n", e.max_contact_threshold_n),
         ),
         (
             "recognition.force_rate_window_s",
             r.force_rate_window_s,
-            "",
-            0.0,
-            "max_force_rate_window_s",
-            e.max_force_rate_window_s,
+            None,
+            ("max_force_rate_window_s", e.max_force_rate_window_s),
         ),
         (
             "recognition.following.max_speed_mps",
             r.following.max_speed_mps,
-            "",
-            0.0,
-            "max_follow_speed_mps",
-            e.max_follow_speed_mps,
+            None,
+            ("max_follow_speed_mps", e.max_follow_speed_mps),
         ),
         (
             "recognition.following.gain_mps_per_n",
             r.following.gain_mps_per_n,
-            "",
-            0.0,
-            "max_follow_gain_mps_per_n",
-            e.max_follow_gain_mps_per_n,
+            None,
+            ("max_follow_gain_mps_per_n", e.max_follow_gain_mps_per_n),
         ),
     ];
-    for (field, value, lo_name, lo, hi_name, hi) in bounds {
-        if !lo_name.is_empty() && lo > hi {
-            v.problem(
+    for (field, value, lo, (hi_name, hi)) in bounds {
+        match lo {
+            Some((lo_name, lo)) if lo > hi => v.problem(
                 &format!("envelope.{lo_name}"),
                 format!("must not be above envelope.{hi_name} ({hi})"),
-            );
-        } else if value > hi {
-            v.problem(
+            ),
+            _ if value > hi => v.problem(
                 field,
                 format!("{value} is above this node's safety envelope (envelope.{hi_name} = {hi})"),
-            );
-        } else if !lo_name.is_empty() && value < lo {
-            v.problem(
+            ),
+            Some((lo_name, lo)) if value < lo => v.problem(
                 field,
                 format!("{value} is below this node's safety envelope (envelope.{lo_name} = {lo})"),
-            );
+            ),
+            _ => {}
         }
     }
 }

@@ -50,11 +50,7 @@ impl ApiError {
 
     /// 422 naming the first bad field, all of them in the detail.
     pub fn invalid(title: &'static str, problems: &[FieldProblem]) -> ApiError {
-        let detail = problems
-            .iter()
-            .map(ToString::to_string)
-            .collect::<Vec<_>>()
-            .join("; ");
+        let detail = haptic_proto::schema::joined(problems);
         let e = ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, title, detail);
         match problems.first() {
             Some(p) => e.with_field(p.field.clone()),

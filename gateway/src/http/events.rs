@@ -148,7 +148,7 @@ fn last_event_id(headers: &HeaderMap) -> Result<Option<i64>, ApiError> {
 #[utoipa::path(
     get,
     path = "/api/v1/events/stream",
-    params(("Last-Event-ID" = Option<i64>, Header, description = "resume after this event id (an integer from 0): the stored events after it come first, up to 1000 (read the rest from /api/v1/events), then the live ones", minimum = 0, maximum = 9_223_372_036_854_775_807_i64)),
+    params(("Last-Event-ID" = Option<i64>, Header, description = "resume after this event id (an integer from 0): the stored events after it come first, then the live ones; more than 1000 behind, the next 1000, then `lagged` and the end of the stream (resume again from the last id)", minimum = 0, maximum = 9_223_372_036_854_775_807_i64)),
     responses(
         (status = 200, description = "text/event-stream of history events: `id:` is the event id (absent for an event the history could not store), `event:` its kind, `data:` the event (a StoredEvent) as in /api/v1/events; `lagged` if this client fell more than 4096 events behind (it may resume with Last-Event-ID); a `: keep-alive` comment every 15 s", body = SseMessage, content_type = "text/event-stream"),
         (status = 400, description = "Last-Event-ID is not an event id", body = api::Problem, content_type = "application/problem+json"),
@@ -187,6 +187,9 @@ pub async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Res
     .await
     .map_err(ApiError::internal)?
     .map_err(ApiError::internal)?;
+    if frames.len() == MAX_BACKLOG {
+        return Ok(crate::sse::response(crate::sse::behind(frames)));
+    }
     // Live frames: those after the backlog, and those the history could not
     // store (no id), which only the live stream carries.
     let stream = crate::sse::follow(frames, live, s.closing.clone(), move |f| {

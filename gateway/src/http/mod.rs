@@ -64,6 +64,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{broadcast, watch};
 
+/// Who sends the configuration when the gateway pushes it by itself.
+const GATEWAY_PUSH: &str = "gateway";
+
 /// What the handlers share.
 #[derive(Debug, Clone)]
 pub struct AppState {
@@ -104,7 +107,7 @@ impl AppState {
                     // Not awaited: the dispatcher goes on while the robot
                     // answers (goals for it wait for that answer).
                     let me = self.clone();
-                    tokio::spawn(async move { me.sync_config(vec![robot], "gateway").await });
+                    tokio::spawn(async move { me.sync_config(vec![robot], GATEWAY_PUSH).await });
                 }
             }
         }
@@ -138,14 +141,19 @@ impl AppState {
                 acknowledged.insert(robot, reply);
             }
         }
-        self.history.record(Record {
-            robot: String::new(),
-            t_s: now,
-            event: EventDetail::Config(ConfigRecord {
-                version,
-                acknowledged: acknowledged.clone(),
-            }),
-        });
+        // A write is always recorded; the gateway's own pushes (to robots
+        // coming online, or retried) only when they were taken, so that a
+        // robot refusing every retry does not fill the history.
+        if by != GATEWAY_PUSH || acknowledged.values().any(|r| r.accepted) {
+            self.history.record(Record {
+                robot: String::new(),
+                t_s: now,
+                event: EventDetail::Config(ConfigRecord {
+                    version,
+                    acknowledged: acknowledged.clone(),
+                }),
+            });
+        }
         acknowledged
     }
 

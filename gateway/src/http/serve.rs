@@ -2,7 +2,8 @@
 //! must send its request headers within `header_read_timeout` (also while
 //! a kept-alive connection sits idle between requests: hyper restarts the
 //! timer after each response), and at most `max_connections` are open at
-//! once; one more is answered 503 (a problem document) and closed at once.
+//! once; one more is answered 503 (a problem document; over TLS, no
+//! answer) and closed at once.
 //! So idle or slow sockets cannot use up the process's file descriptors,
 //! which the gateway's Zenoh session (its router, in the demo) needs too.
 
@@ -74,7 +75,7 @@ pub fn tls_config(certificate: &str, key: &str) -> Result<Arc<rustls::ServerConf
 const DRAIN: Duration = Duration::from_secs(5);
 
 /// Serves `router` on `listener` until `shutdown`, then lets the open
-/// connections finish (at most [`DRAIN`]).
+/// connections finish (at most 5 s).
 pub async fn serve(
     listener: TcpListener,
     router: Router,

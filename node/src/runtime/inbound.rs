@@ -87,7 +87,7 @@ impl Inputs {
         loop {
             tokio::select! {
                 Ok(s) = self.goal.recv_async() => forward(
-                    msg::decode::<msg::Goal>(&s.payload().to_bytes()).map(LoopInput::Goal),
+                    goal(&s.payload().to_bytes()),
                     0,
                     "goal",
                 ),
@@ -117,8 +117,13 @@ impl Inputs {
                         let alive = s.kind() == SampleKind::Put;
                         tracing::info!(gateway = id, alive, "gateway presence");
                         // Presence must not be lost: waits for room (the
-                        // loop drains the queue every tick).
-                        let _ = loop_tx.send(LoopInput::Gateway { id: id.to_owned(), alive });
+                        // loop drains the queue every tick) without blocking
+                        // the async worker.
+                        let mut input = LoopInput::Gateway { id: id.to_owned(), alive };
+                        while let Err(std_mpsc::TrySendError::Full(back)) = loop_tx.try_send(input) {
+                            input = back;
+                            tokio::time::sleep(Duration::from_millis(1)).await;
+                        }
                     }
                 }
                 Ok(s) = self.heartbeats.recv_async() => {
@@ -166,6 +171,13 @@ impl Inputs {
             }
         }
     }
+}
+
+/// A goal, decoded, with its expiry on this node's clock.
+fn goal(bytes: &[u8]) -> Result<LoopInput, msg::DecodeError> {
+    let goal = msg::decode::<msg::Goal>(bytes)?;
+    let expires_s = goal.deadline.map(|d| d.expires_s(wall_clock_s()));
+    Ok(LoopInput::Goal { goal, expires_s })
 }
 
 /// A virtual touch, decoded and checked against its documented ranges.

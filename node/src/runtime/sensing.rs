@@ -22,7 +22,11 @@ use tokio::sync::{mpsc, oneshot};
 #[derive(Debug)]
 pub enum LoopInput {
     Touch(VirtualTouch),
-    Goal(Goal),
+    /// A goal, void after `expires_s` (the node's wall clock).
+    Goal {
+        goal: Goal,
+        expires_s: Option<f64>,
+    },
     /// A reset, void after `expires_s` (the node's wall clock).
     Reset {
         request: ResetRequest,
@@ -278,7 +282,7 @@ fn handle_input(
                 source.name()
             ),
         },
-        LoopInput::Goal(g) => control.goal(stamp, g, events),
+        LoopInput::Goal { goal, expires_s } => control.goal(stamp, goal, expires_s, events),
         LoopInput::Reset {
             request,
             expires_s,
@@ -302,7 +306,7 @@ fn handle_input(
             let _ = reply.send(r);
         }
         LoopInput::Gateway { id, alive } => control.gateway(&id, alive),
-        LoopInput::Heartbeat { id } => control.heartbeat(&id, t),
+        LoopInput::Heartbeat { id } => control.heartbeat(&id, stamp),
         LoopInput::Sensors(r) => match source {
             Source::Zenoh { latest } => {
                 let channels = control.pipeline().channels();

@@ -567,3 +567,29 @@ pub(super) fn make_palm(
     }
     out
 }
+
+#[cfg(test)]
+mod load_tests {
+    use super::*;
+
+    fn slap(peak: f64) -> Touch {
+        Touch::Slap {
+            point: Vec3::new(0.0, 0.0, 0.107),
+            dir: Vec3::new(0.0, 0.0, -1.0),
+            peak,
+            duration: 0.01,
+        }
+    }
+
+    #[test]
+    fn the_armor_bounds_the_touches_it_holds_and_their_load() {
+        let held: Vec<Touch> = (0..MAX_HELD - 1).map(|_| slap(10.0)).collect();
+        assert!(admit(held.iter(), &slap(10.0)).is_ok());
+        let full: Vec<Touch> = (0..MAX_HELD).map(|_| slap(10.0)).collect();
+        let err = admit(full.iter(), &slap(1.0)).unwrap_err();
+        assert!(err.contains("at most 8"), "{err}");
+        let heavy = [slap(150.0), slap(140.0)];
+        let err = admit(heavy.iter(), &slap(20.0)).unwrap_err();
+        assert!(err.contains("310 N") && err.contains("300 N"), "{err}");
+    }
+}
