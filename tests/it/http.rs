@@ -160,18 +160,25 @@ async fn bad_requests_get_clear_4xx_problems() {
         .unwrap();
     let touch = url(&gw, "/api/v1/robots/http-a/touch");
     let light = json!({ "touch": { "kind": "slap", "point_m": [0.1, 0.0, 0.05], "peak_n": 1.0 } });
-    let r = c
-        .post(&touch)
-        .bearer_auth(&gw.alice)
-        .json(&light)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), StatusCode::ACCEPTED);
-    let sample = tokio::time::timeout(WAIT, touches.recv_async())
-        .await
-        .unwrap()
-        .unwrap();
+    // (The subscription reaches the gateway's session a moment after it is
+    // declared: a touch put before that is not routed to it. Touch again
+    // until one arrives, bounded.)
+    let mut sample = None;
+    for _ in 0..40 {
+        let r = c
+            .post(&touch)
+            .bearer_auth(&gw.alice)
+            .json(&light)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), StatusCode::ACCEPTED);
+        if let Ok(s) = timeout(Duration::from_millis(250), touches.recv_async()).await {
+            sample = Some(s.unwrap());
+            break;
+        }
+    }
+    let sample = sample.expect("no touch reached the Zenoh subscriber");
     assert!(
         sample
             .encoding()

@@ -146,11 +146,8 @@ async fn a_tilting_arm_makes_no_phantom_contact() {
     h.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
-    let h = Harness::start("config", |_| {}).await;
-    let mut cfg = SensingConfig::default();
-    cfg.recognition.release_threshold_n = 5.0; // above the contact threshold
+/// Pushes `cfg` to the node as a gateway would; its answer.
+async fn push_config(h: &Harness, cfg: &SensingConfig) -> Reply {
     let update = ConfigUpdate {
         version: None,
         schema: SCHEMA_VERSION,
@@ -158,9 +155,16 @@ async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
         config: cfg.clone(),
         deadline: None,
     };
-    let r: Reply = h
-        .query(keys::config(&h.robot), Some(msg::encode(&update).unwrap()))
-        .await;
+    h.query(keys::config(&h.robot), Some(msg::encode(&update).unwrap()))
+        .await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
+    let h = Harness::start("config", |_| {}).await;
+    let mut cfg = SensingConfig::default();
+    cfg.recognition.release_threshold_n = 5.0; // above the contact threshold
+    let r = push_config(&h, &cfg).await;
     assert!(!r.accepted);
     assert!(
         r.reason
@@ -172,16 +176,7 @@ async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
     // A valid one applies, without restart.
     cfg.recognition.release_threshold_n = 0.2;
     cfg.recognition.emergency_force_n = 30.0;
-    let update = ConfigUpdate {
-        version: None,
-        schema: SCHEMA_VERSION,
-        by: "test".into(),
-        config: cfg.clone(),
-        deadline: None,
-    };
-    let r: Reply = h
-        .query(keys::config(&h.robot), Some(msg::encode(&update).unwrap()))
-        .await;
+    let r = push_config(&h, &cfg).await;
     assert!(r.accepted, "{r:?}");
     let doc: msg::NodeConfigDoc = h.query(keys::config(&h.robot), None).await;
     assert_eq!(doc.config.recognition.emergency_force_n, 30.0);
@@ -189,16 +184,7 @@ async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
     // any range: 1e308, sent as raw JSON) is refused with the bound, and
     // the stop stays armed where it was.
     cfg.recognition.emergency_force_n = 100.0;
-    let update = ConfigUpdate {
-        version: None,
-        schema: SCHEMA_VERSION,
-        by: "test".into(),
-        config: cfg.clone(),
-        deadline: None,
-    };
-    let r: Reply = h
-        .query(keys::config(&h.robot), Some(msg::encode(&update).unwrap()))
-        .await;
+    let r = push_config(&h, &cfg).await;
     let why = r.reason.unwrap_or_default();
     assert!(
         !r.accepted && why.contains("envelope.max_emergency_force_n = 50"),

@@ -29,29 +29,23 @@ pub const TOKEN: &str = "system-token";
 pub struct Router {
     session: Option<Session>,
     pub endpoint: String,
+    /// Its configuration file (kept for a restart).
+    file: std::path::PathBuf,
 }
 
 impl Router {
     pub async fn start() -> Router {
-        Router::open("tcp/127.0.0.1:0").await
+        Router::open(&root().join("config/zenoh/router.json5"), "tcp/127.0.0.1:0").await
     }
 
     /// A router from `file` (a provisioned cell's, with authentication and
     /// access control), listening on a free loopback port.
     pub async fn start_from(file: &Path) -> Router {
-        let mut c = zenoh::Config::from_file(file).unwrap();
-        c.insert_json5("listen/endpoints", &json!(["tcp/127.0.0.1:0"]).to_string())
-            .unwrap();
-        let session = zenoh::open(c).await.unwrap();
-        let endpoint = session.info().locators().await[0].to_string();
-        Router {
-            session: Some(session),
-            endpoint,
-        }
+        Router::open(file, "tcp/127.0.0.1:0").await
     }
 
-    async fn open(listen: &str) -> Router {
-        let mut c = zenoh::Config::from_file(root().join("config/zenoh/router.json5")).unwrap();
+    async fn open(file: &Path, listen: &str) -> Router {
+        let mut c = zenoh::Config::from_file(file).unwrap();
         c.insert_json5("listen/endpoints", &json!([listen]).to_string())
             .unwrap();
         let session = zenoh::open(c).await.unwrap();
@@ -59,6 +53,7 @@ impl Router {
         Router {
             session: Some(session),
             endpoint,
+            file: file.to_path_buf(),
         }
     }
 
@@ -71,7 +66,7 @@ impl Router {
     /// Opens the router again on the same port.
     pub async fn restart(&mut self) {
         self.stop().await;
-        let r = Router::open(&self.endpoint.clone()).await;
+        let r = Router::open(&self.file.clone(), &self.endpoint.clone()).await;
         self.session = r.session;
     }
 }
