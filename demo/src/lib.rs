@@ -124,7 +124,12 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         std::slice::from_ref(&opts.zenoh_listen),
     )
     .map_err(|e| DemoError::Setup(haptic_runtime::error_chain(&e)))?;
-    let client_file = |user: &str| credentials.join(format!("{user}.json5"));
+    let client_file = |user: &str| {
+        provisioned
+            .client(user)
+            .map(PathBuf::from)
+            .ok_or_else(|| DemoError::Setup(format!("no Zenoh credentials for {user}")))
+    };
     let zenoh = ZenohArgs {
         mode: Some("router".into()),
         listen: vec![opts.zenoh_listen.clone()],
@@ -162,7 +167,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         config.sim.seed = config.sim.seed.wrapping_add(i as u64 + 1);
         let zenoh = ZenohArgs {
             connect: running.locators.clone(),
-            config_file: Some(client_file(&robot)),
+            config_file: Some(client_file(&robot)?),
             ..ZenohArgs::default()
         }
         .to_config("tcp/127.0.0.1:0")
@@ -185,7 +190,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
             zenoh: running.locators.clone(),
             robots: robots.clone(),
             token: opts.token.clone(),
-            workstation: client_file("workstation"),
+            workstation: client_file("workstation")?,
         },
         book: running.book.clone(),
         events: running.events.clone(),

@@ -148,8 +148,12 @@ impl People {
     }
 }
 
+/// Who a request without a token is.
+pub const ANONYMOUS: &str = "anonymous";
+/// Who holds the single `HAPTIC_TOKEN`.
+pub const ADMIN: &str = "admin";
 /// Names the gateway gives itself: nobody in a tokens file may have them.
-pub const RESERVED: [&str; 2] = ["anonymous", "admin"];
+pub const RESERVED: [&str; 2] = [ANONYMOUS, ADMIN];
 
 /// A person's name: 1 to 64 characters among A-Z a-z 0-9 _ - . @, not one
 /// of the [`RESERVED`] names (`anonymous` for requests without a token,

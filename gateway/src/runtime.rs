@@ -142,7 +142,7 @@ pub async fn run(
         None => People::none(),
     };
     if let Some(t) = &token {
-        people = people.with_token(t, "admin", Role::Admin);
+        people = people.with_token(t, crate::people::ADMIN, Role::Admin);
     }
     if people.is_empty() {
         tracing::warn!(var = %opts.config.http.token_env, "no API token and no tokens file: write requests will be refused");
@@ -302,7 +302,7 @@ pub async fn run(
     prune_task.abort();
     keep_alive_task.abort();
     drop(subscribers);
-    heartbeat.stop();
+    drop(heartbeat);
     let _ = liveliness.undeclare().await;
     session.close().await.map_err(zerr)?;
     // Everything recorded is written before the gateway says it stopped.
@@ -321,12 +321,6 @@ pub async fn run(
 struct Beating {
     stop: Arc<std::sync::atomic::AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
-}
-
-impl Beating {
-    fn stop(self) {
-        drop(self);
-    }
 }
 
 /// However the gateway ends (an error on the way out too), its heartbeat

@@ -362,6 +362,16 @@ pub struct Provisioned {
     pub clients: Vec<(String, PathBuf)>,
 }
 
+impl Provisioned {
+    /// The client configuration of `user`.
+    pub fn client(&self, user: &str) -> Option<&Path> {
+        self.clients
+            .iter()
+            .find(|(u, _)| u == user)
+            .map(|(_, p)| p.as_path())
+    }
+}
+
 /// Writes a cell's Zenoh files into `dir`: `router.json5` (listening on
 /// `listen`, authentication and the ACL), `users.txt` (one `user:password`
 /// per line, read only by the router) and one `<user>.json5` per user (a

@@ -6,7 +6,7 @@
 
 use super::AppState;
 use super::error::ApiError;
-use crate::people::Person;
+use crate::people::{ANONYMOUS, Person};
 use axum::extract::{Request, State};
 use axum::http::{Method, StatusCode, header};
 use axum::middleware::Next;
@@ -48,7 +48,7 @@ pub async fn authenticate(State(s): State<AppState>, mut req: Request, next: Nex
             }
         },
         None if s.anonymous_reads => Person {
-            name: "anonymous".into(),
+            name: ANONYMOUS.into(),
             role: Role::Viewer,
         },
         None => {
@@ -65,14 +65,15 @@ pub async fn authenticate(State(s): State<AppState>, mut req: Request, next: Nex
     };
     if let Some(need) = need {
         if person.role < need {
-            let (status, title) = if person.name == "anonymous" {
+            let anonymous = person.name == ANONYMOUS;
+            let (status, title) = if anonymous {
                 (StatusCode::UNAUTHORIZED, "unauthorized")
             } else {
                 (StatusCode::FORBIDDEN, "forbidden")
             };
             let detail = if s.people.is_empty() {
                 "no API token is configured: write requests are disabled".to_owned()
-            } else if person.name == "anonymous" {
+            } else if anonymous {
                 format!("a bearer token with the {need} role is required")
             } else {
                 format!(

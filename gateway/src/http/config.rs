@@ -162,7 +162,9 @@ async fn apply(
         (store.etag(), store.version(), book.online())
     };
     tracing::info!(person = %person.name, version, "shared configuration changed");
-    let acknowledged = s.sync_config(robots, &person.name).await;
+    let acknowledged = s
+        .sync_config(robots, &person.name, super::Push::Write)
+        .await;
     let tag = HeaderValue::from_str(&etag).map_err(ApiError::internal)?;
     Ok((
         [(header::ETAG, tag)],

@@ -67,6 +67,16 @@ use tokio::sync::{broadcast, watch};
 /// Who sends the configuration when the gateway pushes it by itself.
 const GATEWAY_PUSH: &str = "gateway";
 
+/// Why the configuration is pushed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Push {
+    /// A person wrote it through the API: always recorded.
+    Write,
+    /// The gateway brings a robot up to date by itself: recorded only when
+    /// taken.
+    Own,
+}
+
 /// What the handlers share.
 #[derive(Debug, Clone)]
 pub struct AppState {
@@ -107,7 +117,9 @@ impl AppState {
                     // Not awaited: the dispatcher goes on while the robot
                     // answers (goals for it wait for that answer).
                     let me = self.clone();
-                    tokio::spawn(async move { me.sync_config(vec![robot], GATEWAY_PUSH).await });
+                    tokio::spawn(async move {
+                        me.sync_config(vec![robot], GATEWAY_PUSH, Push::Own).await
+                    });
                 }
             }
         }
@@ -120,7 +132,12 @@ impl AppState {
     /// Sends the current shared configuration to `robots`, tells the book
     /// each answer, and records them in the history: what each robot said,
     /// by robot.
-    pub async fn sync_config(&self, robots: Vec<String>, by: &str) -> BTreeMap<String, Reply> {
+    pub async fn sync_config(
+        &self,
+        robots: Vec<String>,
+        by: &str,
+        push: Push,
+    ) -> BTreeMap<String, Reply> {
         let Ok((sensing, version)) = self
             .store
             .lock()
@@ -144,7 +161,7 @@ impl AppState {
         // A write is always recorded; the gateway's own pushes (to robots
         // coming online, or retried) only when they were taken, so that a
         // robot refusing every retry does not fill the history.
-        if by != GATEWAY_PUSH || acknowledged.values().any(|r| r.accepted) {
+        if push == Push::Write || acknowledged.values().any(|r| r.accepted) {
             self.history.record(Record {
                 robot: String::new(),
                 t_s: now,

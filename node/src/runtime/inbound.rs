@@ -176,7 +176,7 @@ impl Inputs {
 /// A goal, decoded, with its expiry on this node's clock.
 fn goal(bytes: &[u8]) -> Result<LoopInput, msg::DecodeError> {
     let goal = msg::decode::<msg::Goal>(bytes)?;
-    let expires_s = goal.deadline.map(|d| d.expires_s(wall_clock_s()));
+    let expires_s = expiry(goal.deadline);
     Ok(LoopInput::Goal { goal, expires_s })
 }
 
@@ -202,19 +202,10 @@ async fn reply(q: &Query, bytes: Result<Vec<u8>, msg::EncodeError>) {
     }
 }
 
-/// When a request expires on this node's clock, checked: a timeout outside
-/// (0, 60] s is refused.
-fn expiry(deadline: Option<Deadline>) -> Result<Option<f64>, Reply> {
-    let Some(d) = deadline else {
-        return Ok(None);
-    };
-    if !(d.timeout_s > 0.0 && d.timeout_s <= Deadline::MAX_TIMEOUT_S && d.sent_s.is_finite()) {
-        return Err(Reply::refused(format!(
-            "deadline.timeout_s must be in (0, {}] s and deadline.sent_s finite",
-            Deadline::MAX_TIMEOUT_S
-        )));
-    }
-    Ok(Some(d.expires_s(wall_clock_s())))
+/// When a request expires on this node's clock (its deadline's range was
+/// checked by `decode`).
+fn expiry(deadline: Option<Deadline>) -> Option<f64> {
+    deadline.map(|d| d.expires_s(wall_clock_s()))
 }
 
 /// Asks the loop and waits for its answer.
@@ -246,10 +237,7 @@ async fn reset(bytes: &[u8], loop_tx: &std_mpsc::SyncSender<LoopInput>) -> Reply
         Ok(r) => r,
         Err(e) => return Reply::refused(e.to_string()),
     };
-    let expires_s = match expiry(request.deadline) {
-        Ok(e) => e,
-        Err(refused) => return refused,
-    };
+    let expires_s = expiry(request.deadline);
     let by = request.by.clone();
     let r = ask(loop_tx, |reply| LoopInput::Reset {
         request,
@@ -267,10 +255,7 @@ async fn configure(bytes: &[u8], loop_tx: &std_mpsc::SyncSender<LoopInput>) -> R
         Ok(u) => u,
         Err(e) => return Reply::refused(e.to_string()),
     };
-    let expires_s = match expiry(update.deadline) {
-        Ok(e) => e,
-        Err(refused) => return refused,
-    };
+    let expires_s = expiry(update.deadline);
     let by = update.by;
     let r = ask(loop_tx, |reply| LoopInput::Config {
         sensing: Box::new(update.config),

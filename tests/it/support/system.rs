@@ -550,7 +550,7 @@ impl System {
             &["tcp/127.0.0.1:7447".into()],
         )
         .unwrap();
-        let file = |user: &str| zdir.join(format!("{user}.json5")).display().to_string();
+        let file = |user: &str| p.client(user).unwrap().display().to_string();
         let router = Router::start_from(&p.router).await;
         let zws = ZenohWs::open_as(&router.endpoint, &file("ws")).await;
         let gw = GatewayProc::start_as(
