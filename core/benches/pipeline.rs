@@ -95,7 +95,7 @@ fn sample_touched_six_axis(bencher: Bencher<'_, '_>) {
 /// stroke on the flat top.
 const CURVED_TOUCHED: &str = r#"
 seed = 6
-lead_in_s = 0.3
+lead_in_s = 0.4
 gap_s = 0.05
 [[episode]]
 kind = "press"

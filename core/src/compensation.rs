@@ -17,11 +17,28 @@
 //! equations), so only the biases' resultant can be told from the weight,
 //! and only the resultant matters downstream.
 //!
-//! The tare learns the bias while nothing touches the shell: it waits for a
-//! window of samples that is still (the force's spread within the noise
-//! band), takes its mean, and afterwards follows slow drift with a long time
-//! constant, only in windows where the recognizer says the shell is
-//! untouched and still.
+//! The tare learns the bias while nothing touches the shell. It judges
+//! windows of `window_s`: a window is *quiet* when every component's spread
+//! is within `quiet_noise_ratio` of what the sensors' noise alone gives. A
+//! person's hand is never that quiet (physiological tremor), so:
+//!
+//! - **start-up**: `startup_s` of consecutive quiet windows sets the bias.
+//!   A shell touched at start-up is not quiet: recognition waits
+//!   ([`TareStatus::Touched`], "shell touched during tare") until the hand
+//!   has gone.
+//! - **a load nobody holds at start-up** (a steady lean, an object) is
+//!   quiet and is learned; its release then reads as a touch of the
+//!   opposite force that never ends. So until one touch has come and gone
+//!   after the start-up tare, the bias is *provisional*: a touch quiet for
+//!   `phantom_s` is that error, and the bias is learned again from it.
+//! - **re-zero**: after every touch, the first quiet window sets the bias
+//!   (strain gauges drift; F/T users re-zero before each interaction),
+//!   unless that moves it by more than `rezero_max_n` / `rezero_max_nm`
+//!   (a load left resting is not drift).
+//! - **drift** in between: windows that are still (the absolute stillness
+//!   bounds) while untouched pull the bias with `drift_time_constant_s`.
+//!
+//! Every test is in seconds, never in samples: any sample rate tares alike.
 
 use crate::math::Vec3;
 use crate::sensors::Wrench;
@@ -47,16 +64,32 @@ impl ShellMass {
 #[derive(Debug, Clone, Copy, Default)]
 struct Window {
     start_t: f64,
+    end_t: f64,
     n: u32,
     sum: [f64; 6],
     sum_sq: [f64; 6],
+    /// Sums of the tremor band's squares, per force component, and the
+    /// number of samples they hold.
+    band_sq: [f64; 3],
+    band_n: u32,
 }
 
 impl Window {
     fn push(&mut self, t: f64, w: &Wrench) {
+        self.push_band(t, w, None);
+    }
+
+    fn push_band(&mut self, t: f64, w: &Wrench, band: Option<Vec3>) {
+        if let Some(band) = band {
+            for (sq, b) in self.band_sq.iter_mut().zip(band.iter()) {
+                *sq += b * b;
+            }
+            self.band_n += 1;
+        }
         if self.n == 0 {
             self.start_t = t;
         }
+        self.end_t = t;
         self.n += 1;
         let v = [
             w.force.x, w.force.y, w.force.z, w.moment.x, w.moment.y, w.moment.z,
@@ -67,41 +100,234 @@ impl Window {
         }
     }
 
+    /// Appends a later window.
+    fn merge(&mut self, other: &Window) {
+        if other.n == 0 {
+            return;
+        }
+        if self.n == 0 {
+            *self = *other;
+            return;
+        }
+        self.end_t = other.end_t;
+        self.n += other.n;
+        for i in 0..6 {
+            self.sum[i] += other.sum[i];
+            self.sum_sq[i] += other.sum_sq[i];
+        }
+        for i in 0..3 {
+            self.band_sq[i] += other.band_sq[i];
+        }
+        self.band_n += other.band_n;
+    }
+
+    /// The RMS of the tremor band, per force component.
+    fn band_rms(&self) -> [f64; 3] {
+        let n = f64::from(self.band_n.max(1));
+        self.band_sq.map(|s| (s / n).sqrt())
+    }
+
+    /// The mean sample interval, s.
+    fn mean_dt(&self) -> f64 {
+        if self.n < 2 {
+            0.0
+        } else {
+            self.span() / f64::from(self.n - 1)
+        }
+    }
+
+    /// The time it covers, s (one sample period is added by the caller's
+    /// next sample: a window of n samples at rate r spans (n - 1) / r).
+    fn span(&self) -> f64 {
+        if self.n == 0 {
+            0.0
+        } else {
+            self.end_t - self.start_t
+        }
+    }
+
     fn mean(&self) -> Wrench {
         let n = f64::from(self.n);
         let m: Vec<f64> = self.sum.iter().map(|s| s / n).collect();
         Wrench::new(Vec3::new(m[0], m[1], m[2]), Vec3::new(m[3], m[4], m[5]))
     }
 
-    /// Largest standard deviation among the force and the moment components.
-    fn spread(&self) -> (f64, f64) {
-        let n = f64::from(self.n);
-        let sd = |i: usize| {
+    /// Standard deviation of each component.
+    fn sd(&self) -> [f64; 6] {
+        let n = f64::from(self.n.max(1));
+        std::array::from_fn(|i| {
             let mean = self.sum[i] / n;
             (self.sum_sq[i] / n - mean * mean).max(0.0).sqrt()
-        };
+        })
+    }
+
+    /// Largest standard deviation among the force and the moment components.
+    fn spread(&self) -> (f64, f64) {
+        let sd = self.sd();
         (
-            (0..3).map(sd).fold(0.0, f64::max),
-            (3..6).map(sd).fold(0.0, f64::max),
+            sd[..3].iter().copied().fold(0.0, f64::max),
+            sd[3..].iter().copied().fold(0.0, f64::max),
         )
     }
+}
+
+/// The band of a hand's tremor: the difference of two first-order
+/// low-passes (corners 6 and 25 Hz) of the force, which passes 8-12 Hz
+/// at about half and white sensor noise hardly at all (a fifth of its RMS
+/// at 1 kHz, a third at 250 Hz). A step (a touch ending) rings in it for
+/// about 0.15 s. Backward Euler on each sample's
+/// own interval, so any rate and any jitter filter alike.
+#[derive(Debug, Clone, Copy, Default)]
+struct TremorBand {
+    fast: Vec3,
+    slow: Vec3,
+    last_t: Option<f64>,
+    /// The first sample's time: the band settles in `BAND_SETTLE_S`.
+    first_t: f64,
+}
+
+/// The band's filters start from the first sample, noise included; that
+/// error dies away in about two slow time constants.
+const BAND_SETTLE_S: f64 = 2.0 * BAND_SLOW_S;
+
+const BAND_FAST_S: f64 = 1.0 / (2.0 * std::f64::consts::PI * 25.0);
+const BAND_SLOW_S: f64 = 1.0 / (2.0 * std::f64::consts::PI * 6.0);
+
+impl TremorBand {
+    /// The band of the force at `t`; `None` while it settles.
+    fn push(&mut self, t: f64, f: &Vec3) -> Option<Vec3> {
+        match self.last_t.replace(t) {
+            None => {
+                self.fast = *f;
+                self.slow = *f;
+                self.first_t = t;
+            }
+            Some(last) => {
+                let dt = (t - last).max(0.0);
+                self.fast += (f - self.fast) * (dt / (BAND_FAST_S + dt));
+                self.slow += (f - self.slow) * (dt / (BAND_SLOW_S + dt));
+            }
+        }
+        (t - self.first_t >= BAND_SETTLE_S).then(|| self.fast - self.slow)
+    }
+
+    /// The band's RMS for white noise of unit RMS sampled every `dt`: the
+    /// energy of its impulse response, in closed form.
+    fn noise_gain(dt: f64) -> f64 {
+        if dt <= 0.0 {
+            return 1.0;
+        }
+        let a = dt / (BAND_FAST_S + dt);
+        let b = dt / (BAND_SLOW_S + dt);
+        let (qa, qb) = (1.0 - a, 1.0 - b);
+        let energy =
+            a * a / (1.0 - qa * qa) + b * b / (1.0 - qb * qb) - 2.0 * a * b / (1.0 - qa * qb);
+        energy.max(0.0).sqrt()
+    }
+}
+
+/// A window whose tremor band carries more than this many times what the
+/// sensors' noise puts in it is touched. (The band holds few independent
+/// samples -- about 4 in 0.1 s --, so its RMS is measured to about 30 %:
+/// twice the noise is four of those errors away.)
+const TREMOR_RATIO: f64 = 1.8;
+
+/// Where the tare stands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TareStatus {
+    /// Not learned yet: waiting for the shell to be quiet.
+    Waiting,
+    /// Not learned: the last window looked touched, its spread this many
+    /// times what the sensors' noise gives.
+    Touched {
+        noise_ratio: f64,
+    },
+    /// Learned, but a load present at start-up may be in it (until a
+    /// touch has come and gone).
+    Provisional,
+    Ready,
+}
+
+impl TareStatus {
+    /// The bias is learned (recognition runs).
+    pub fn is_ready(&self) -> bool {
+        matches!(self, TareStatus::Provisional | TareStatus::Ready)
+    }
+}
+
+impl std::fmt::Display for TareStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TareStatus::Waiting => write!(f, "taring: keep the shell untouched"),
+            TareStatus::Touched { noise_ratio } => write!(
+                f,
+                "shell touched during tare (its force varies {noise_ratio:.1} times the sensors' noise): release it, or raise sensors.noise_n if nothing touches it"
+            ),
+            TareStatus::Provisional => {
+                write!(f, "tared (provisional until a touch has come and gone)")
+            }
+            TareStatus::Ready => write!(f, "tared"),
+        }
+    }
+}
+
+/// What [`Tare::update`] did with a sample, when it changed the bias.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TareEvent {
+    /// The start-up tare is learned.
+    Learned,
+    /// Re-zeroed after a touch, the bias's force moved by this much, N.
+    Rezeroed { moved_n: f64 },
+    /// A quiet "touch" after a provisional tare was that tare's error:
+    /// the bias moved by this much, N.
+    PhantomCleared { moved_n: f64 },
+}
+
+/// Consecutive quiet windows, judged one `window_s` chunk at a time.
+#[derive(Debug, Clone, Copy, Default)]
+struct QuietRun {
+    chunk: Window,
+    run: Window,
 }
 
 /// Learns and tracks the sensors' bias wrench.
 #[derive(Debug, Clone)]
 pub struct Tare {
     params: TareConfig,
+    /// The sensors' noise alone: 1-sigma of each wrench component.
+    noise: [f64; 6],
     bias: Option<Wrench>,
+    status: TareStatus,
+    /// Slow drift tracking.
     window: Window,
+    quiet: QuietRun,
+    band: TremorBand,
+    /// A touch has ended: the next quiet window re-zeroes.
+    rezero_pending: bool,
+    /// The previous sample's `untouched`.
+    was_untouched: bool,
+    /// The touch in progress had its phantom cleared (its end confirms
+    /// nothing).
+    cleared_in_touch: bool,
     still_windows: u32,
 }
 
 impl Tare {
-    pub fn new(params: TareConfig) -> Tare {
+    /// `noise`: the 1-sigma of each of the wrench's six components
+    /// (Fx, Fy, Fz in N, Mx, My, Mz in N m) with the shell untouched, from
+    /// the sensors' noise.
+    pub fn new(params: TareConfig, noise: [f64; 6]) -> Tare {
         Tare {
             params,
+            noise,
             bias: None,
+            status: TareStatus::Waiting,
             window: Window::default(),
+            quiet: QuietRun::default(),
+            band: TremorBand::default(),
+            rezero_pending: false,
+            was_untouched: true,
+            cleared_in_touch: false,
             still_windows: 0,
         }
     }
@@ -115,45 +341,173 @@ impl Tare {
         self.bias.is_some()
     }
 
-    /// Forgets the bias: the next still window sets it anew.
+    pub fn status(&self) -> TareStatus {
+        self.status
+    }
+
+    /// Forgets the bias: the start-up tare runs again.
     pub fn reset(&mut self) {
         self.bias = None;
+        self.status = TareStatus::Waiting;
         self.window = Window::default();
+        self.quiet = QuietRun::default();
+        self.rezero_pending = false;
+        self.cleared_in_touch = false;
+    }
+
+    /// The largest ratio of a component's spread to the sensors' noise.
+    fn noise_ratio(&self, w: &Window) -> f64 {
+        w.sd()
+            .iter()
+            .zip(&self.noise)
+            .map(|(sd, n)| sd / n.max(1e-12))
+            .fold(0.0, f64::max)
+    }
+
+    /// The largest ratio of a force component's tremor band to what the
+    /// sensors' noise puts in it.
+    fn tremor_ratio(&self, w: &Window) -> f64 {
+        let gain = TremorBand::noise_gain(w.mean_dt());
+        w.band_rms()
+            .iter()
+            .zip(&self.noise)
+            .map(|(rms, n)| rms / (n * gain).max(1e-12))
+            .fold(0.0, f64::max)
+    }
+
+    /// Quiet: within the stillness bounds, the tremor band within
+    /// [`TREMOR_RATIO`] of the noise's share of it, and every spread within
+    /// `quiet_noise_ratio` of the noise, plus 2.5 standard errors of a
+    /// spread measured on that many samples (so that a window of noise
+    /// alone is quiet at any rate: 25 samples at 250 Hz measure a spread
+    /// to 14 %, 800 at 8 kHz to 2.5 %).
+    fn is_quiet(&self, w: &Window) -> bool {
+        let (sd_f, sd_m) = w.spread();
+        let n = f64::from(w.n.max(2));
+        let limit = self.params.quiet_noise_ratio + 2.5 / (2.0 * (n - 1.0)).sqrt();
+        sd_f <= self.params.stillness_std_n
+            && sd_m <= self.params.stillness_std_nm
+            && self.noise_ratio(w) <= limit
+            && self.tremor_ratio(w) <= TREMOR_RATIO
+    }
+
+    /// Feeds one sample to the quiet run: true when a chunk was judged.
+    fn push_quiet(&mut self, t: f64, w: &Wrench) -> bool {
+        let band = self.band.push(t, &w.force);
+        self.quiet.chunk.push_band(t, w, band);
+        if self.quiet.chunk.span() < self.params.window_s - 1e-9 || self.quiet.chunk.n < 3 {
+            return false;
+        }
+        let chunk = self.quiet.chunk;
+        self.quiet.chunk = Window::default();
+        if self.is_quiet(&chunk) {
+            self.quiet.run.merge(&chunk);
+            if !self.is_quiet(&self.quiet.run) {
+                // The chunks are quiet but their means wander (a slow push):
+                // start again from this chunk.
+                self.quiet.run = chunk;
+            }
+        } else {
+            self.quiet.run = Window::default();
+            if self.bias.is_none() {
+                self.status = TareStatus::Touched {
+                    noise_ratio: self.noise_ratio(&chunk).max(self.tremor_ratio(&chunk)),
+                };
+            }
+        }
+        true
     }
 
     /// Feeds one sample of `unbiased` = measured wrench less the shell's
     /// load. `untouched` says whether the caller believes nothing touches the
-    /// shell; samples that are touched end the current window unused.
-    pub fn update(&mut self, t: f64, unbiased: &Wrench, untouched: bool) {
-        if !untouched {
+    /// shell (always true before the bias is learned); `touch_ended`, that a
+    /// touch (one the recognizer counted, not a light brush) ended on this
+    /// sample.
+    pub fn update(
+        &mut self,
+        t: f64,
+        unbiased: &Wrench,
+        untouched: bool,
+        touch_ended: bool,
+    ) -> Option<TareEvent> {
+        if untouched != self.was_untouched {
+            self.quiet = QuietRun::default();
             self.window = Window::default();
-            return;
+            self.was_untouched = untouched;
         }
+        if touch_ended {
+            self.quiet = QuietRun::default();
+            self.rezero_pending = true;
+            if !self.cleared_in_touch && self.status == TareStatus::Provisional {
+                self.status = TareStatus::Ready;
+            }
+            self.cleared_in_touch = false;
+        }
+        let judged = self.push_quiet(t, unbiased);
+        let Some(bias) = self.bias else {
+            let run = &self.quiet.run;
+            if judged && run.span() + run.mean_dt() >= self.params.startup_s - 1e-9 {
+                self.bias = Some(self.quiet.run.mean());
+                self.status = TareStatus::Provisional;
+                self.quiet = QuietRun::default();
+                return Some(TareEvent::Learned);
+            }
+            return None;
+        };
+        if !untouched {
+            let phantom_possible = self.status == TareStatus::Provisional && !self.cleared_in_touch;
+            let run = &self.quiet.run;
+            if judged
+                && phantom_possible
+                && run.span() + run.mean_dt() >= self.params.phantom_s - 1e-9
+            {
+                let mean = self.quiet.run.mean();
+                self.bias = Some(mean);
+                self.cleared_in_touch = true;
+                self.quiet = QuietRun::default();
+                return Some(TareEvent::PhantomCleared {
+                    moved_n: (mean.force - bias.force).norm(),
+                });
+            }
+            return None;
+        }
+        if judged && self.rezero_pending && self.quiet.run.n > 0 {
+            self.rezero_pending = false;
+            let mean = self.quiet.run.mean();
+            let moved_n = (mean.force - bias.force).norm();
+            if moved_n <= self.params.rezero_max_n
+                && (mean.moment - bias.moment).norm() <= self.params.rezero_max_nm
+            {
+                self.bias = Some(mean);
+                return Some(TareEvent::Rezeroed { moved_n });
+            }
+        }
+        self.track_drift(t, unbiased);
+        None
+    }
+
+    /// Slow drift tracking on still windows while untouched.
+    fn track_drift(&mut self, t: f64, unbiased: &Wrench) {
         self.window.push(t, unbiased);
-        if t - self.window.start_t < self.params.window_s || self.window.n < 3 {
+        if self.window.span() < self.params.window_s - 1e-9 || self.window.n < 3 {
             return;
         }
         let (sd_f, sd_m) = self.window.spread();
-        let still = sd_f <= self.params.stillness_std_n && sd_m <= self.params.stillness_std_nm;
-        if still {
+        if sd_f <= self.params.stillness_std_n && sd_m <= self.params.stillness_std_nm {
             let mean = self.window.mean();
-            self.bias = Some(match self.bias {
-                None => mean,
-                Some(b) => {
-                    let span = t - self.window.start_t;
-                    let alpha = 1.0 - (-span / self.params.drift_time_constant_s).exp();
-                    Wrench::new(
-                        b.force + (mean.force - b.force) * alpha,
-                        b.moment + (mean.moment - b.moment) * alpha,
-                    )
-                }
-            });
+            if let Some(b) = self.bias {
+                let alpha = 1.0 - (-self.window.span() / self.params.drift_time_constant_s).exp();
+                self.bias = Some(Wrench::new(
+                    b.force + (mean.force - b.force) * alpha,
+                    b.moment + (mean.moment - b.moment) * alpha,
+                ));
+            }
             self.still_windows += 1;
         }
         self.window = Window::default();
     }
 
-    /// Number of still windows used so far.
+    /// Number of still windows used for drift tracking so far.
     pub fn still_windows(&self) -> u32 {
         self.still_windows
     }
@@ -164,8 +518,40 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
-    fn params() -> TareConfig {
-        TareConfig::default()
+    /// Sensor noise of the tests' samples: 0.03 N per force axis, 1.5 mN m
+    /// per moment axis.
+    const SD: f64 = 0.03;
+
+    /// A tare fed as the pipeline feeds it: a touch ends on the first
+    /// untouched sample after touched ones.
+    struct Fed {
+        tare: Tare,
+        was_untouched: bool,
+    }
+
+    impl Fed {
+        fn update(&mut self, t: f64, w: &Wrench, untouched: bool) -> Option<TareEvent> {
+            let ended = untouched && !self.was_untouched;
+            self.was_untouched = untouched;
+            self.tare.update(t, w, untouched, ended)
+        }
+    }
+
+    impl std::ops::Deref for Fed {
+        type Target = Tare;
+        fn deref(&self) -> &Tare {
+            &self.tare
+        }
+    }
+
+    fn tare() -> Fed {
+        Fed {
+            tare: Tare::new(
+                TareConfig::default(),
+                [SD, SD, SD, SD * 0.05, SD * 0.05, SD * 0.05],
+            ),
+            was_untouched: true,
+        }
     }
 
     fn noisy(rng: &mut Rng, base: &Wrench, sd: f64) -> Wrench {
@@ -175,50 +561,201 @@ mod tests {
         )
     }
 
-    #[test]
-    fn a_still_window_sets_the_bias() {
-        let mut tare = Tare::new(params());
-        let bias = Wrench::new(Vec3::new(0.4, -0.2, 3.1), Vec3::new(0.01, 0.02, 0.0));
-        let mut rng = Rng::seed(1);
-        for i in 0..150 {
-            tare.update(i as f64 * 1e-3, &noisy(&mut rng, &bias, 0.05), true);
-        }
-        let b = tare.bias().expect("tared after one window");
-        assert!((b.force - bias.force).norm() < 0.03);
+    /// A 3 N press from above with a hand's tremor (2 % at 10 Hz).
+    fn pressed(t: f64, bias: &Wrench) -> Wrench {
+        let f = 3.0 * (1.0 + 0.02 * (2.0 * std::f64::consts::PI * 10.0 * t).sin());
+        *bias + Wrench::of_force_at(Vec3::new(0.0, 0.0, -f), Vec3::new(0.03, 0.01, 0.107))
     }
 
     #[test]
-    fn a_moving_window_is_not_used() {
-        let mut tare = Tare::new(params());
-        // Someone's hand resting and shifting: a ramp of 2 N over the window.
-        for i in 0..300 {
+    fn a_quiet_start_sets_the_bias_in_startup_s() {
+        for (rate, seed) in [250.0, 1000.0, 8000.0]
+            .into_iter()
+            .flat_map(|r| (1..=20).map(move |s| (r, s)))
+        {
+            let mut tare = tare();
+            let bias = Wrench::new(Vec3::new(0.4, -0.2, 3.1), Vec3::new(0.01, 0.02, 0.0));
+            let mut rng = Rng::seed(seed);
+            let mut learned_at = None;
+            for i in 0..(0.5 * rate) as usize {
+                let t = i as f64 / rate;
+                if tare.update(t, &noisy(&mut rng, &bias, SD), true) == Some(TareEvent::Learned) {
+                    learned_at = Some(t);
+                }
+            }
+            let t = learned_at.expect("tared");
+            assert!(
+                (0.3..0.42).contains(&t),
+                "{rate} Hz, seed {seed}: tared at {t} s"
+            );
+            assert_eq!(tare.status(), TareStatus::Provisional);
+            let b = tare.bias().unwrap();
+            assert!((b.force - bias.force).norm() < 0.03, "{rate} Hz");
+        }
+    }
+
+    #[test]
+    fn a_shell_touched_at_start_up_is_not_tared_until_released() {
+        let mut tare = tare();
+        let bias = Wrench::new(Vec3::new(0.2, 0.1, -0.5), Vec3::zeros());
+        let mut rng = Rng::seed(2);
+        for i in 0..2000 {
             let t = i as f64 * 1e-3;
-            let w = Wrench::new(Vec3::new(0.0, 0.0, 2.0 * (t * 30.0).sin()), Vec3::zeros());
-            tare.update(t, &w, true);
+            let w = noisy(&mut rng, &pressed(t, &bias), SD);
+            assert_eq!(
+                tare.update(t, &w, true),
+                None,
+                "tared under a press at {t} s"
+            );
+        }
+        let TareStatus::Touched { noise_ratio } = tare.status() else {
+            panic!("{:?}", tare.status());
+        };
+        assert!(noise_ratio > 1.3, "{noise_ratio}");
+        assert!(
+            tare.status()
+                .to_string()
+                .contains("shell touched during tare")
+        );
+        // Released at 2 s: tared from what follows.
+        for i in 2000..2700 {
+            tare.update(i as f64 * 1e-3, &noisy(&mut rng, &bias, SD), true);
+        }
+        let b = tare.bias().expect("tared after the release");
+        assert!((b.force - bias.force).norm() < 0.03, "{b:?}");
+    }
+
+    #[test]
+    fn a_slow_push_is_not_quiet() {
+        let mut tare = tare();
+        // A ramp of 2 N/s: every 0.1 s window is nearly within the noise,
+        // their means are not.
+        let mut rng = Rng::seed(3);
+        for i in 0..1000 {
+            let t = i as f64 * 1e-3;
+            let w = Wrench::new(Vec3::new(0.0, 0.0, -2.0 * t), Vec3::zeros());
+            tare.update(t, &noisy(&mut rng, &w, SD), true);
         }
         assert!(!tare.is_ready());
     }
 
+    /// Runs a provisional tare learned under a steady lean through its
+    /// release; `untouched` is what a recognizer would say.
+    #[test]
+    fn a_steady_lean_learned_at_start_up_is_cleared_after_its_release() {
+        let mut tare = tare();
+        let bias = Wrench::new(Vec3::new(0.1, 0.0, 0.3), Vec3::zeros());
+        let lean =
+            bias + Wrench::of_force_at(Vec3::new(0.0, 0.0, -3.0), Vec3::new(0.0, 0.0, 0.107));
+        let mut rng = Rng::seed(4);
+        for i in 0..1000 {
+            tare.update(i as f64 * 1e-3, &noisy(&mut rng, &lean, SD), true);
+        }
+        assert_eq!(tare.status(), TareStatus::Provisional);
+        // Released: the phantom is a touch until the tare clears it.
+        let mut cleared = None;
+        for i in 1000..2000 {
+            let t = i as f64 * 1e-3;
+            let w = noisy(&mut rng, &bias, SD);
+            let untouched = (w.force - tare.bias().unwrap().force).norm() < 0.3;
+            if let Some(TareEvent::PhantomCleared { moved_n }) = tare.update(t, &w, untouched) {
+                assert!((moved_n - 3.0).abs() < 0.05, "{moved_n}");
+                cleared = Some(t);
+            }
+        }
+        let t = cleared.expect("cleared");
+        assert!(t - 1.0 <= 0.85, "cleared {} s after the release", t - 1.0);
+        assert!((tare.bias().unwrap().force - bias.force).norm() < 0.03);
+    }
+
+    #[test]
+    fn a_held_touch_is_never_cleared_and_a_confirmed_tare_stays() {
+        let mut tare = tare();
+        let bias = Wrench::new(Vec3::new(0.0, 0.0, 0.3), Vec3::zeros());
+        let mut rng = Rng::seed(5);
+        for i in 0..500 {
+            tare.update(i as f64 * 1e-3, &noisy(&mut rng, &bias, SD), true);
+        }
+        let learned = tare.bias().unwrap();
+        // A person's press (with tremor) held 3 s: not a phantom.
+        for i in 500..3500 {
+            let t = i as f64 * 1e-3;
+            assert_eq!(
+                tare.update(t, &noisy(&mut rng, &pressed(t, &bias), SD), false),
+                None
+            );
+        }
+        assert_eq!(tare.bias(), Some(learned));
+        // It came and went: the tare is confirmed.
+        tare.update(3.5, &noisy(&mut rng, &bias, SD), true);
+        assert_eq!(tare.status(), TareStatus::Ready);
+        // Now even a quiet touch is a touch (a load set down on the shell).
+        let load =
+            bias + Wrench::of_force_at(Vec3::new(0.0, 0.0, -2.0), Vec3::new(0.0, 0.0, 0.107));
+        for i in 3501..5000 {
+            let t = i as f64 * 1e-3;
+            assert_eq!(tare.update(t, &noisy(&mut rng, &load, SD), false), None);
+        }
+    }
+
+    #[test]
+    fn each_touch_ends_with_a_re_zero_within_bounds() {
+        let mut tare = tare();
+        let mut rng = Rng::seed(6);
+        let b0 = Wrench::new(Vec3::new(0.0, 0.0, 1.0), Vec3::zeros());
+        for i in 0..400 {
+            tare.update(i as f64 * 1e-3, &noisy(&mut rng, &b0, SD), true);
+        }
+        // The sensors drifted by 0.08 N during a touch.
+        for i in 400..800 {
+            let t = i as f64 * 1e-3;
+            tare.update(t, &noisy(&mut rng, &pressed(t, &b0), SD), false);
+        }
+        let b1 = Wrench::new(Vec3::new(0.0, 0.05, 1.06), Vec3::zeros());
+        let mut event = None;
+        // (The release's step rings in the tremor band for about 0.2 s.)
+        for i in 800..1200 {
+            event = event.or(tare.update(i as f64 * 1e-3, &noisy(&mut rng, &b1, SD), true));
+        }
+        assert!(
+            matches!(event, Some(TareEvent::Rezeroed { .. })),
+            "{event:?}"
+        );
+        assert!((tare.bias().unwrap().force - b1.force).norm() < 0.02);
+        // A 0.3 N load left resting after the next touch is not drift.
+        for i in 1200..1600 {
+            let t = i as f64 * 1e-3;
+            tare.update(t, &noisy(&mut rng, &pressed(t, &b1), SD), false);
+        }
+        let rest = b1 + Wrench::of_force_at(Vec3::new(0.0, 0.0, -0.3), Vec3::new(0.05, 0.0, 0.107));
+        for i in 1600..2100 {
+            let e = tare.update(i as f64 * 1e-3, &noisy(&mut rng, &rest, SD), true);
+            assert!(!matches!(e, Some(TareEvent::Rezeroed { .. })), "{e:?}");
+        }
+    }
+
     #[test]
     fn drift_is_followed_slowly_and_only_when_untouched() {
-        let mut tare = Tare::new(params());
+        let mut tare = tare();
         let mut rng = Rng::seed(2);
         let b0 = Wrench::new(Vec3::new(0.0, 0.0, 1.0), Vec3::zeros());
-        for i in 0..=100 {
+        for i in 0..=400 {
             tare.update(i as f64 * 1e-3, &noisy(&mut rng, &b0, 0.02), true);
         }
         assert!(tare.is_ready());
+        let start = tare.bias().unwrap().force.z;
         // The bias steps by 0.1 N; after one time constant about 63 % of it.
         let b1 = Wrench::new(Vec3::new(0.0, 0.0, 1.1), Vec3::zeros());
-        for i in 101..5100 {
+        for i in 401..5401 {
             tare.update(i as f64 * 1e-3, &noisy(&mut rng, &b1, 0.02), true);
         }
         let z = tare.bias().unwrap().force.z;
-        assert!((z - (1.0 + 0.1 * 0.632)).abs() < 0.01, "z {z}");
-        // A touch held for 5 s changes nothing.
-        let touch = Wrench::new(Vec3::new(0.0, 0.0, 4.0), Vec3::zeros());
-        for i in 5100..10100 {
-            tare.update(i as f64 * 1e-3, &noisy(&mut rng, &touch, 0.02), false);
+        let want = start + (1.1 - start) * 0.632;
+        assert!((z - want).abs() < 0.01, "z {z}, want {want}");
+        // A person's touch held for 5 s changes nothing.
+        for i in 5401..10401 {
+            let t = i as f64 * 1e-3;
+            tare.update(t, &noisy(&mut rng, &pressed(t, &b1), 0.02), false);
         }
         assert_eq!(tare.bias().unwrap().force.z, z);
     }

@@ -2,7 +2,7 @@
 //! compensation and tare, contact, recognition. Pure: the caller passes the
 //! time and the arm's motion; nothing here reads a clock.
 
-use crate::compensation::{ShellMass, Tare};
+use crate::compensation::{ShellMass, Tare, TareEvent};
 use crate::config::NodeSetup;
 use crate::contact::{ContactEstimate, ContactEstimator, Flags, Located};
 use crate::math::{STANDARD_GRAVITY, Vec3};
@@ -46,6 +46,8 @@ pub struct Output {
     pub external: Wrench,
     pub contact: ContactEstimate,
     pub step: Step,
+    /// The tare changed the bias on this sample.
+    pub tare_event: Option<TareEvent>,
 }
 
 /// One sample of a touch as published (`ContactEvent`) and replayed
@@ -121,7 +123,7 @@ impl Pipeline {
         let cov = *setup.solver.noise_covariance();
         Pipeline {
             mass: setup.mass,
-            tare: Tare::new(setup.tare),
+            tare: Tare::new(setup.tare, std::array::from_fn(|i| cov[(i, i)].sqrt())),
             estimator: ContactEstimator::new(setup.shell, setup.contact, cov),
             recognizer: Recognizer::new(setup.recognition),
             solver: setup.solver,
@@ -158,12 +160,13 @@ impl Pipeline {
         let measured = self.solver.wrench(readings);
         let unbiased = measured - self.mass.load(&motion.gravity, &motion.acceleration);
         let Some(bias) = self.tare.bias() else {
-            self.tare.update(t, &unbiased, true);
+            let tare_event = self.tare.update(t, &unbiased, true, false);
             return Output {
                 tared: false,
                 external: Wrench::default(),
                 contact: self.estimator.estimate(&Wrench::default()),
                 step: Step::default(),
+                tare_event,
             };
         };
         let external = unbiased - bias;
@@ -177,13 +180,18 @@ impl Pipeline {
             (Some(_), Some(l)) => self.last_located = Some(l),
             (Some(_), None) => contact.located = self.last_located,
         }
-        self.tare
-            .update(t, &unbiased, self.recognizer.is_untouched());
+        let tare_event = self.tare.update(
+            t,
+            &unbiased,
+            self.recognizer.is_untouched(),
+            step.phase == Some(ContactPhase::End),
+        );
         Output {
             tared: true,
             external,
             contact,
             step,
+            tare_event,
         }
     }
 }

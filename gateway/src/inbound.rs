@@ -26,7 +26,7 @@ pub enum Inbound {
         robot: String,
         online: bool,
     },
-    State(RobotState),
+    State(Box<RobotState>),
     Contact(ContactEvent),
     Wrench(WrenchEvent),
     Command(CommandEvent),
@@ -79,7 +79,9 @@ fn read<T: serde::de::DeserializeOwned + msg::Versioned + msg::Checked>(
 pub fn decode(key: &str, payload: &[u8]) -> Result<Inbound, InboundError> {
     let (id, leaf) = Leaf::parse(key).ok_or_else(|| InboundError::Key(key.to_owned()))?;
     Ok(match leaf {
-        Leaf::State => Inbound::State(read(key, id, payload, |m: &RobotState| &m.header)?),
+        Leaf::State => Inbound::State(Box::new(read(key, id, payload, |m: &RobotState| {
+            &m.header
+        })?)),
         Leaf::Contact => Inbound::Contact(read(key, id, payload, |m: &ContactEvent| &m.header)?),
         Leaf::Wrench => Inbound::Wrench(read(key, id, payload, |m: &WrenchEvent| &m.header)?),
         Leaf::Command => Inbound::Command(read(key, id, payload, |m: &CommandEvent| &m.header)?),
@@ -127,6 +129,8 @@ mod tests {
                 speed_mps: None,
                 start_m: None,
                 stroke_length_m: None,
+                area_margin_m: None,
+                area_margin_sigma_m: None,
             },
         })
         .unwrap()

@@ -198,7 +198,7 @@ impl RobotBook {
     pub fn handle(&mut self, msg: Inbound, now: f64) -> Vec<Action> {
         match msg {
             Inbound::Presence { robot, online } => self.presence(&robot, online, now),
-            Inbound::State(s) => self.state(s, now),
+            Inbound::State(s) => self.state(*s, now),
             Inbound::Contact(c) => {
                 self.contact(c);
                 Vec::new()
@@ -571,7 +571,7 @@ mod tests {
     }
 
     fn state(robot: &str, x: f64, y: f64, touched: bool, emergency: bool) -> Inbound {
-        Inbound::State(RobotState {
+        Inbound::State(Box::new(RobotState {
             header: Header::new(robot, 1, 0.0),
             pose: Pose {
                 position_m: [x, y, 0.3],
@@ -588,12 +588,13 @@ mod tests {
             }),
             touched,
             tared: true,
+            tare_note: None,
             last_command: None,
             last_command_s: None,
             source: "sim".into(),
             config_version: Some(1),
             loop_stats: LoopStats::default(),
-        })
+        }))
     }
 
     fn command(robot: &str, c: Command) -> Inbound {
@@ -608,6 +609,8 @@ mod tests {
                 speed_mps: None,
                 start_m: None,
                 stroke_length_m: None,
+                area_margin_m: None,
+                area_margin_sigma_m: None,
             },
         })
     }

@@ -9,6 +9,7 @@
 //! detects it, before any event leaves, and nothing here waits on anything.
 
 use crate::arm::Arm;
+use haptic_core::compensation::{TareEvent, TareStatus};
 use haptic_core::config::{NodeConfig, NodeSetup, SensingConfig};
 use haptic_core::faults::{Fault, FaultDetector, FaultParams};
 use haptic_core::math::Vec3;
@@ -31,7 +32,7 @@ pub enum Event {
     /// Telemetry: may be dropped under congestion.
     Contact(ContactEvent),
     Wrench(WrenchEvent),
-    State(RobotState),
+    State(Box<RobotState>),
 }
 
 impl Event {
@@ -210,7 +211,7 @@ impl Control {
         }));
         // The state changed: say so now, not at the next 50 Hz tick.
         let state = self.state(stamp);
-        out.push(Event::State(state));
+        out.push(Event::State(Box::new(state)));
     }
 
     fn goal_status(
@@ -256,6 +257,9 @@ impl Control {
         if let Some(r) = usable {
             let motion = self.arm.state().armor_motion();
             let o = self.pipeline.process(t, r, &motion);
+            if let Some(e) = o.tare_event {
+                log_tare(&self.robot, e);
+            }
             self.act(stamp, &o, out);
             self.telemetry(t, stamp, &o, out);
             self.last_output = Some(o);
@@ -267,7 +271,7 @@ impl Control {
         if t >= self.next_state_t {
             self.next_state_t = t + 1.0 / self.config.node.state_rate_hz;
             let state = self.state(stamp);
-            out.push(Event::State(state));
+            out.push(Event::State(Box::new(state)));
         }
     }
 
@@ -423,6 +427,9 @@ impl Control {
             Some(why)
         } else if self.latched.is_some() {
             Some("an emergency stop is latched".to_owned())
+        } else if !self.pipeline.tare().is_ready() {
+            // Without the tare nothing is recognised: no safety reflex.
+            Some(format!("not tared yet: {}", self.pipeline.tare().status()))
         } else if self.pipeline.recognizer().in_touch() {
             Some("the robot is being touched".to_owned())
         } else {
@@ -513,7 +520,7 @@ impl Control {
             reset_reason: Some(req.reason.clone()),
         }));
         let state = self.state(stamp);
-        out.push(Event::State(state));
+        out.push(Event::State(Box::new(state)));
         Reply::accepted()
     }
 
@@ -588,12 +595,32 @@ impl Control {
             emergency: self.latched.clone(),
             touched: self.pipeline.recognizer().in_touch(),
             tared: self.pipeline.tare().is_ready(),
+            tare_note: match self.pipeline.tare().status() {
+                TareStatus::Ready => None,
+                other => Some(other.to_string()),
+            },
             last_command: self.last_command.map(|c| c.0),
             last_command_s: self.last_command.map(|c| c.1),
             source: self.source_name.clone(),
             config_version: self.config_version,
             loop_stats: self.loop_stats,
         }
+    }
+}
+
+/// Logs what the tare did: learning it and clearing a phantom are worth
+/// an operator's attention, a re-zero is routine.
+fn log_tare(robot: &str, e: TareEvent) {
+    match e {
+        TareEvent::Learned => tracing::info!(robot, "tared: the sensors' bias is learned"),
+        TareEvent::Rezeroed { moved_n } => {
+            tracing::debug!(robot, moved_n, "re-zeroed after a touch")
+        }
+        TareEvent::PhantomCleared { moved_n } => tracing::warn!(
+            robot,
+            moved_n,
+            "a load present at start-up was in the tare: it was released, the bias is learned again"
+        ),
     }
 }
 
@@ -678,6 +705,17 @@ mod tests {
         fn run(&mut self, ticks: usize) -> Vec<Event> {
             (0..ticks).flat_map(|_| self.tick()).collect()
         }
+
+        /// Runs until the start-up tare is learned (bounded).
+        fn tared(&mut self) {
+            for _ in 0..2000 {
+                if self.control.pipeline.tare().is_ready() {
+                    return;
+                }
+                self.tick();
+            }
+            panic!("not tared: {}", self.control.pipeline.tare().status());
+        }
     }
 
     fn push(hold_s: f64) -> VirtualTouch {
@@ -695,7 +733,7 @@ mod tests {
     #[test]
     fn an_emergency_halts_the_arm_in_the_tick_that_detects_it() {
         let mut rig = Rig::new();
-        rig.run(300);
+        rig.tared();
         rig.play(push(2.0));
         rig.run(400);
         assert!(rig.control.arm().state().velocity.x < -0.05, "following");
@@ -746,7 +784,7 @@ mod tests {
     #[test]
     fn goals_are_obeyed_only_from_the_leading_trusted_gateway() {
         let mut rig = Rig::new();
-        rig.run(300);
+        rig.tared();
         let goal = |source: &str| Goal {
             schema: SCHEMA_VERSION,
             goal_id: format!("{source}-1"),
@@ -886,7 +924,7 @@ mod tests {
     #[test]
     fn a_reset_past_its_deadline_is_refused_and_the_stop_stays_latched() {
         let mut rig = Rig::new();
-        rig.run(300);
+        rig.tared();
         rig.play(VirtualTouch::Slap {
             point_m: [0.0, 0.0, 0.107],
             direction: None,
@@ -922,7 +960,7 @@ mod tests {
     #[test]
     fn following_stops_promptly_on_release() {
         let mut rig = Rig::new();
-        rig.run(300);
+        rig.tared();
         rig.play(push(0.5));
         let events = rig.run(2000);
         // The arm follows, then the touch ends; within 0.3 s of the end

@@ -161,7 +161,8 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Replay { trace, config } => {
-            let (_, setup) = load(&config)?;
+            let (node_config, setup) = load(&config)?;
+            let setup_noise = node_config.sensors.noise_n;
             let out = BufWriter::with_capacity(1 << 16, std::io::stdout());
             let stats = if trace == Path::new("-") {
                 haptic_node::replay::replay(
@@ -176,6 +177,12 @@ fn run(cli: Cli) -> Result<()> {
             }
             .with_context(|| format!("replaying {}", trace.display()))?;
             tracing::debug!(?stats, "replay done");
+            if let Some(tare) = stats.tare.filter(|t| !t.is_ready()) {
+                tracing::warn!(
+                    "the trace never tared, nothing was recognised: {tare} (sensors.noise_n is {} N)",
+                    setup_noise
+                );
+            }
             Ok(())
         }
         Cmd::Simulate {

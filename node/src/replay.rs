@@ -33,6 +33,8 @@ pub struct ReplayStats {
     pub samples: u64,
     pub contact_samples: u64,
     pub commands: u64,
+    /// The tare at the end; not ready means nothing was recognised.
+    pub tare: Option<haptic_core::compensation::TareStatus>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -305,6 +307,7 @@ pub fn replay<R: BufRead + Send, W: Write + Send>(
             .unwrap_or_else(|_| Err(std::io::Error::other("the writing thread panicked")));
         written.map_err(ReplayError::Output)?;
         processed?;
+        stats.tare = Some(pipeline.tare().status());
         Ok(stats)
     })
 }

@@ -201,9 +201,17 @@ crate::section! {
 }
 
 crate::section! {
-    /// The tare: the sensors' bias learned on still, untouched windows.
+    /// The tare: the sensors' bias, learned while the shell is untouched.
+    ///
+    /// "Quiet" below means still at the sensors' own noise level: every
+    /// force and moment component's spread within `quiet_noise_ratio` times
+    /// the noise `sensors.noise_n` predicts for it (and within the stillness
+    /// bounds). A hand on the shell is never that quiet (physiological
+    /// tremor, 8-12 Hz, adds 1-3 % of its force), so a quiet shell is an
+    /// untouched one, or a load nobody holds.
     pub struct TareConfig {
-        /// A stillness window, s; the first still one sets the bias.
+        /// The unit of every stillness test, s: spreads are judged on
+        /// windows this long.
         pub window_s: f64 = 0.1; above(0.0, 10.0),
         /// Still: every force component's standard deviation below this, N.
         pub stillness_std_n: f64 = 0.15; above(0.0, 10.0),
@@ -211,6 +219,22 @@ crate::section! {
         pub stillness_std_nm: f64 = 0.015; above(0.0, 1.0),
         /// Slow drift tracking, only while untouched: time constant, s.
         pub drift_time_constant_s: f64 = 5.0; above(0.0, 3600.0),
+        /// Quiet: spreads within this multiple of the sensors' noise.
+        pub quiet_noise_ratio: f64 = 1.3; range(1.05, 10.0),
+        /// The start-up tare needs the shell quiet this long; until then
+        /// recognition does not start (and a touch is reported as "shell
+        /// touched during tare"), s.
+        pub startup_s: f64 = 0.3; range(0.0, 10.0),
+        /// After each touch, the first quiet window re-zeroes the bias
+        /// (drift), unless that moves its force by more than this: a load
+        /// left resting on the shell is not drift, N.
+        pub rezero_max_n: f64 = 0.1; range(0.0, 10.0),
+        /// ... or its moment by more than this, N m.
+        pub rezero_max_nm: f64 = 0.02; range(0.0, 1.0),
+        /// Until a touch has come and gone, the start-up tare may hold a
+        /// touch present at start-up: a "touch" quiet this long is then
+        /// that tare's error (the shell released), and is tared away, s.
+        pub phantom_s: f64 = 0.4; range(0.05, 10.0),
     }
 }
 
@@ -261,6 +285,19 @@ crate::section! {
         pub onset_max_s: f64 = 0.08; above(0.0, 2.0),
         /// The start point's 1-sigma good enough to stop watching, m.
         pub onset_sigma_m: f64 = 0.003; above(0.0, 0.1),
+        /// A start within this many of its sigmas of the gesture area's edge
+        /// is not decided on its position alone: the touch is watched until
+        /// its point slides (a stroke) or boundary_wait_s passes (then the
+        /// side its averaged point lies on decides).
+        pub boundary_sigmas: f64 = 2.0; range(0.0, 10.0),
+        /// ... and always within this distance of the edge, m (calibration
+        /// errors are not in the sigma).
+        pub boundary_floor_m: f64 = 0.004; range(0.0, 0.05),
+        /// The longest wait for that evidence after the touch starts, s.
+        pub boundary_wait_s: f64 = 0.35; range(0.0, 2.0),
+        /// A point that moved this far from the start has slid, m (and
+        /// at least three times its own smoothed noise).
+        pub slide_m: f64 = 0.005; above(0.0, 0.1),
         /// The gesture area: a touch starting inside is a stroke, outside it
         /// is force following.
         pub definite_area: DefiniteAreaConfig = DefiniteAreaConfig::default(); any(),

@@ -121,6 +121,8 @@ fn recognized(p: &mut Vec<Problem>, r: &Recognized) {
     at(p, "speed_mps", &r.speed_mps, SPEED_MPS);
     at(p, "start_m", &r.start_m, ARMOR_M);
     at(p, "stroke_length_m", &r.stroke_length_m, range(0.0, 10.0));
+    at(p, "area_margin_m", &r.area_margin_m, ARMOR_M);
+    at(p, "area_margin_sigma_m", &r.area_margin_sigma_m, ARMOR_M);
 }
 
 impl Checked for ContactEvent {
@@ -193,6 +195,7 @@ impl Checked for RobotState {
             at(p, "emergency.detail", &e.detail, DETAIL);
             at(p, "emergency.since_s", &e.since_s, STAMP_S);
         }
+        at(p, "tare_note", &self.tare_note, DETAIL);
         at(p, "last_command_s", &self.last_command_s, STAMP_S);
         at(p, "source", &self.source, chars(1, 16));
         let l = &self.loop_stats;

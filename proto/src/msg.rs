@@ -128,6 +128,15 @@ pub struct Recognized {
     /// For a stroke: its length, m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stroke_length_m: Option<f64>,
+    /// For following and strokes: how far inside the gesture area the
+    /// touch was judged to start (negative: outside), m; the decision's
+    /// margin.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub area_margin_m: Option<f64>,
+    /// That start point's 1-sigma, m: a margin within a few of them was
+    /// decided on more evidence (did the point slide?).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub area_margin_sigma_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
@@ -283,8 +292,14 @@ pub struct RobotState {
     pub emergency: Option<LatchedEmergency>,
     /// A touch is in progress.
     pub touched: bool,
-    /// The tare has learned the sensors' bias.
+    /// The tare has learned the sensors' bias (until then nothing is
+    /// recognised and goals are refused).
     pub tared: bool,
+    /// Why the tare is not ready ("shell touched during tare ..."), or
+    /// that it is provisional; absent once it is ready (0 to 1000
+    /// characters).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tare_note: Option<String>,
     /// The last command recognized, with its stamp.
     pub last_command: Option<Command>,
     pub last_command_s: Option<f64>,

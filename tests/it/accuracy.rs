@@ -6,10 +6,12 @@
 //! it. Targets: at 3 N, mean error per axis at most 0.5 mm with
 //! 0.02 N noise and no calibration error, at most 2 mm with 3 % gain error
 //! (1-sigma per channel). The per-sample 1-sigma must cover the true
-//! coordinate about 68 % of the time.
+//! coordinate about 68 % of the time. With the sensors drifting (0.25 N a
+//! minute per channel) and presses following each other with 0.6 s
+//! pauses, at most 1 mm, at every sample rate and on every sensor layout.
 
-use crate::support::default_setup;
-use crate::support::scoring::simulate_and_run;
+use crate::support::scoring::{layouts, simulate_and_run};
+use haptic_core::config::NodeConfig;
 use haptic_core::math::Vec3;
 use haptic_core::sim::SensorErrors;
 use haptic_core::sim::scenario::{EpisodeSpec, Scenario, VirtualTouch};
@@ -39,15 +41,40 @@ struct Accuracy {
     coverage: f64,
 }
 
+/// How a measurement is taken.
+struct Session {
+    config: NodeConfig,
+    rate_hz: f64,
+    gap_s: f64,
+    /// Times round the 18 points.
+    rounds: usize,
+}
+
+impl Default for Session {
+    fn default() -> Self {
+        Session {
+            config: NodeConfig::default(),
+            rate_hz: 1000.0,
+            gap_s: 0.3,
+            rounds: 1,
+        }
+    }
+}
+
 fn measure(force_n: f64, errors: SensorErrors, seed: u64) -> Accuracy {
-    let setup = default_setup();
-    let pts = points();
+    measure_in(&Session::default(), force_n, errors, seed)
+}
+
+fn measure_in(session: &Session, force_n: f64, errors: SensorErrors, seed: u64) -> Accuracy {
+    let pts: Vec<_> = (0..session.rounds).flat_map(|_| points()).collect();
     let scenario = Scenario {
         seed,
-        rate_hz: 1000.0,
+        rate_hz: session.rate_hz,
         lead_in_s: 0.5,
-        gap_s: 0.3,
+        gap_s: session.gap_s,
         sensors: errors,
+        jitter: if session.rate_hz == 1000.0 { 0.0 } else { 0.2 },
+        missing: if session.rate_hz == 1000.0 { 0.0 } else { 0.01 },
         episodes: pts
             .iter()
             .map(|(p, d)| EpisodeSpec {
@@ -66,7 +93,7 @@ fn measure(force_n: f64, errors: SensorErrors, seed: u64) -> Accuracy {
         batches: Vec::new(),
     };
     let mut samples = Vec::new();
-    let truth = simulate_and_run(&scenario, &setup, |t, out| {
+    let truth = simulate_and_run(&scenario, &session.config, |t, out| {
         if let Some(l) = out.contact.located {
             samples.push((t, l.position, l.sigma));
         }
@@ -162,4 +189,37 @@ fn presses_are_located_within_two_millimetres_with_gain_error() {
             }
         }
     }
+}
+
+#[test]
+fn presses_are_located_within_a_millimetre_while_the_sensors_drift() {
+    let errors = SensorErrors {
+        noise_n: 0.02,
+        bias_n: 0.5,
+        gain_error: 0.0,
+        cross_talk: 0.0,
+        drift_n_per_s: 0.25 / 60.0,
+        ..SensorErrors::default()
+    };
+    let mut worst: f64 = 0.0;
+    for (layout, config) in layouts() {
+        for rate_hz in [250.0, 1000.0, 8000.0] {
+            // Four rounds of the 18 points: about 80 s, the channels
+            // drift by about 0.3 N each. (Without the re-zero after each
+            // touch the error reaches 3 mm.)
+            let session = Session {
+                config: config.clone(),
+                rate_hz,
+                gap_s: 0.6,
+                rounds: 4,
+            };
+            let a = measure_in(&session, 3.0, errors, 51);
+            eprintln!(
+                "drift 0.25 N/min, {layout} at {rate_hz} Hz, 3 N: mean error {}",
+                mm(a.mean_error)
+            );
+            worst = worst.max(a.mean_error.max());
+        }
+    }
+    assert!(worst <= 0.001, "worst mean error {:.2} mm", worst * 1e3);
 }

@@ -991,6 +991,7 @@ async fn fake_robots(
                         emergency: None,
                         touched: true,
                         tared: true,
+                        tare_note: None,
                         last_command: None,
                         last_command_s: None,
                         source: "fake".into(),

@@ -36,7 +36,14 @@ fn simulate_then_replay_recognises_the_corpus_through_files() {
         &std::fs::read_to_string(dir.path().join("trace.truth.json")).unwrap(),
     )
     .unwrap();
-    let o = node(&["replay", trace.to_str().unwrap()]);
+    // The node is told its sensors' noise (the scenario's 0.03 N): the
+    // tare judges stillness against it.
+    let o = node(&[
+        "replay",
+        trace.to_str().unwrap(),
+        "--set",
+        "sensors.noise_n=0.03",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8(o.stdout).unwrap();
     let mut decided = Vec::new();

@@ -1,130 +1,259 @@
 //! The labelled corpus: every scenario in `tests/corpus/`, simulated and
 //! recognised, scored against its ground truth.
 //!
-//! Targets: at least 300 episodes covering all nine commands,
-//! finger and palm pushes and three noise levels; at least 99 % recognised
-//! exactly; no false emergency stop; every slap stopped within 3 ms of its
-//! onset; every slow overload stopped before the force reaches 35 N.
+//! Targets (README, "Recognition figures"): at least 99.5 % of episodes
+//! exactly right; no false emergency stop; no command outside a touch;
+//! every slap stopped within 2 samples or 2 ms of its onset, whichever is
+//! longer; every slow overload stopped before the force reaches 35 N.
+//!
+//! `real-sensors.toml` is played at every sample rate from 250 Hz to
+//! 8 kHz, with jittered timestamps and lost samples, on three sensor
+//! layouts; the other files at their own rate on the default layout.
 
-use crate::support::scoring::{Decided, before_first, score, simulate_and_run};
-use crate::support::{default_setup, root};
-use haptic_core::sim::scenario::Scenario;
+use crate::support::root;
+use crate::support::scoring::{Decided, layouts, score, simulate_and_run};
+use haptic_core::config::NodeConfig;
+use haptic_core::sim::scenario::{Scenario, Truth};
 use haptic_proto::Command;
 use std::collections::BTreeSet;
 
+/// The figures of one or more runs.
+#[derive(Debug, Default)]
+struct Figures {
+    total: usize,
+    exact: usize,
+    false_stops: usize,
+    outside: usize,
+    /// Slowest slap stop, in units of its allowance (1.0: exactly on it).
+    slowest_slap: f64,
+    slowest_slap_ms: f64,
+    highest_overload_n: f64,
+    late_overloads: usize,
+    kinds: BTreeSet<Command>,
+    palms: usize,
+    misses: Vec<String>,
+}
+
+impl Figures {
+    fn add(&mut self, o: Figures) {
+        self.total += o.total;
+        self.exact += o.exact;
+        self.false_stops += o.false_stops;
+        self.outside += o.outside;
+        self.slowest_slap = self.slowest_slap.max(o.slowest_slap);
+        self.slowest_slap_ms = self.slowest_slap_ms.max(o.slowest_slap_ms);
+        self.highest_overload_n = self.highest_overload_n.max(o.highest_overload_n);
+        self.late_overloads += o.late_overloads;
+        self.kinds.extend(o.kinds);
+        self.palms += o.palms;
+        self.misses.extend(o.misses);
+    }
+
+    fn rate(&self) -> f64 {
+        self.exact as f64 / self.total.max(1) as f64
+    }
+
+    fn summary(&self) -> String {
+        format!(
+            "{}/{} exact ({:.2} %), false stops {}, commands outside touches {}, slowest slap {:.1} ms ({:.0} % of its allowance), overloads stopped at <= {:.1} N",
+            self.exact,
+            self.total,
+            self.rate() * 100.0,
+            self.false_stops,
+            self.outside,
+            self.slowest_slap_ms,
+            self.slowest_slap * 100.0,
+            self.highest_overload_n
+        )
+    }
+
+    fn assert_targets(&self) {
+        for m in &self.misses {
+            eprintln!("  miss: {m}");
+        }
+        assert_eq!(self.false_stops, 0, "false emergency stops");
+        assert_eq!(self.outside, 0, "commands outside any touch");
+        assert_eq!(self.late_overloads, 0, "overloads stopped past 35 N");
+        assert!(
+            self.slowest_slap <= 1.0 + 1e-6,
+            "a slap took {:.1} ms",
+            self.slowest_slap_ms
+        );
+        assert!(self.rate() >= 0.995, "{}", self.summary());
+    }
+}
+
+/// Commands recognised outside every episode: before its first force
+/// (less 50 ms) or after its end (plus the release hold and 50 ms).
+fn outside_touches<'a>(truth: &Truth, decided: &'a [Decided]) -> Vec<&'a Decided> {
+    decided
+        .iter()
+        .filter(|d| {
+            !truth
+                .episodes
+                .iter()
+                .any(|e| d.t >= e.t_start - 0.05 && d.t <= e.t_end + 0.1)
+        })
+        .collect()
+}
+
+/// Plays one scenario and scores it; `label` names it in the misses.
+fn play(scenario: &Scenario, config: &NodeConfig, label: &str) -> Figures {
+    let mut decided = Vec::new();
+    let mut times = Vec::new();
+    let truth = simulate_and_run(scenario, config, |t, out| {
+        times.push(t);
+        if let Some(c) = out.step.command {
+            decided.push(Decided {
+                t,
+                command: c.command,
+                force_n: c.force_norm_n,
+            });
+        }
+    });
+    // A slap is stopped within 2 samples or 2 ms, whichever is longer,
+    // counted from the first sample that sees it (jitter can make two
+    // periods longer by up to twice its share).
+    let allowance = (2.0 * (1.0 + scenario.jitter) / scenario.rate_hz).max(0.002);
+    let first_sample = |t0: f64| times[times.partition_point(|&t| t < t0).min(times.len() - 1)];
+    let outside = outside_touches(&truth, &decided);
+    let mut f = Figures {
+        outside: outside.len(),
+        misses: outside
+            .iter()
+            .map(|d| {
+                format!(
+                    "{label}: {:?} at {:.3} s, outside any touch",
+                    d.command, d.t
+                )
+            })
+            .collect(),
+        ..Figures::default()
+    };
+    for v in score(&truth, &decided) {
+        let e = v.episode;
+        f.total += 1;
+        f.kinds.extend(e.expected.iter().copied());
+        f.palms += usize::from(e.palm);
+        if v.exact() {
+            f.exact += 1;
+        } else {
+            f.misses.push(format!(
+                "{label} episode {} ({}{}, at {:.2} s): expected {:?}, got {:?}",
+                e.index,
+                e.kind,
+                if e.palm { ", palm" } else { "" },
+                e.t_start,
+                e.expected,
+                v.got.iter().map(|d| d.command).collect::<Vec<_>>()
+            ));
+        }
+        let wants_stop = e.expected.contains(&Command::EmergencyStop);
+        match (v.emergency(), wants_stop) {
+            (Some(_), false) => f.false_stops += 1,
+            (Some(stop), true) if e.kind == "slap" => {
+                let delay = stop.t - first_sample(e.t_start);
+                f.slowest_slap = f.slowest_slap.max(delay / allowance);
+                f.slowest_slap_ms = f.slowest_slap_ms.max(delay * 1e3);
+            }
+            (Some(stop), true) if e.kind == "overload" => {
+                let limit = e.t_over_35_n.expect("overloads pass 35 N");
+                f.late_overloads += usize::from(stop.t >= limit);
+                f.highest_overload_n = f.highest_overload_n.max(stop.force_n);
+            }
+            _ => {}
+        }
+    }
+    f
+}
+
+fn corpus_file(name: &str) -> Scenario {
+    let path = root().join("tests/corpus").join(name);
+    let text = std::fs::read_to_string(&path).unwrap();
+    Scenario::from_toml(&text, &path.display().to_string()).unwrap()
+}
+
 #[test]
 fn the_corpus_is_recognised() {
-    let setup = default_setup();
-    let mut files: Vec<_> = std::fs::read_dir(root().join("tests/corpus"))
+    let mut files: Vec<String> = std::fs::read_dir(root().join("tests/corpus"))
         .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".toml") && n != "real-sensors.toml")
         .collect();
     files.sort();
-    let (mut total, mut exact, mut false_stops) = (0usize, 0usize, 0usize);
-    let mut slowest_slap_ms: f64 = 0.0;
-    let mut highest_overload_n: f64 = 0.0;
-    let mut kinds = BTreeSet::new();
+    let mut all = Figures::default();
     let mut noise_levels = BTreeSet::new();
-    let mut palms = 0;
-    let mut failures = Vec::new();
-    for file in &files {
-        let text = std::fs::read_to_string(file).unwrap();
-        let scenario = Scenario::from_toml(&text, &file.display().to_string()).unwrap();
+    for name in &files {
+        let scenario = corpus_file(name);
         noise_levels.insert((scenario.sensors.noise_n * 1000.0).round() as i64);
         assert!(
             scenario.sensors.gain_error >= 0.02,
-            "{}: the corpus needs 2 % gain error",
-            file.display()
+            "{name}: the corpus needs 2 % gain error"
         );
-        let mut decided = Vec::new();
-        let truth = simulate_and_run(&scenario, &setup, |t, out| {
-            if let Some(c) = out.step.command {
-                decided.push(Decided {
-                    t,
-                    command: c.command,
-                    force_n: c.force_norm_n,
-                });
-            }
-        });
-        assert_eq!(
-            before_first(&truth, &decided),
-            0,
-            "{}: commands before any touch",
-            file.display()
-        );
-        let verdicts = score(&truth, &decided);
-        let mut file_exact = 0;
-        for v in &verdicts {
-            let e = v.episode;
-            total += 1;
-            kinds.extend(e.expected.iter().copied());
-            palms += usize::from(e.palm);
-            if v.exact() {
-                exact += 1;
-                file_exact += 1;
-            } else {
-                failures.push(format!(
-                    "{} episode {} ({}{}): expected {:?}, got {:?}",
-                    file.file_name().unwrap().to_string_lossy(),
-                    e.index,
-                    e.kind,
-                    if e.palm { ", palm" } else { "" },
-                    e.expected,
-                    v.got.iter().map(|d| d.command).collect::<Vec<_>>()
-                ));
-            }
-            let wants_stop = e.expected.contains(&Command::EmergencyStop);
-            match (v.emergency(), wants_stop) {
-                (Some(_), false) => false_stops += 1,
-                (Some(stop), true) => {
-                    if e.kind == "slap" {
-                        slowest_slap_ms = slowest_slap_ms.max((stop.t - e.t_start) * 1e3);
-                    }
-                    if e.kind == "overload" {
-                        let limit = e.t_over_35_n.expect("overloads pass 35 N");
-                        assert!(
-                            stop.t < limit,
-                            "episode {}: stopped at {} s, 35 N at {limit} s",
-                            e.index,
-                            stop.t
-                        );
-                        highest_overload_n = highest_overload_n.max(stop.force_n);
-                    }
-                }
-                (None, true) => {}
-                (None, false) => {}
-            }
-        }
-        eprintln!(
-            "{}: {file_exact}/{} exact",
-            file.file_name().unwrap().to_string_lossy(),
-            verdicts.len()
-        );
+        let f = play(&scenario, &NodeConfig::default(), name);
+        eprintln!("{name}: {}", f.summary());
+        all.add(f);
     }
-    let rate = exact as f64 / total as f64;
-    eprintln!(
-        "corpus: {exact}/{total} exact ({:.2} %), false stops {false_stops}, slowest slap {slowest_slap_ms:.1} ms, overloads stopped at <= {highest_overload_n:.1} N",
-        rate * 100.0
-    );
-    for f in &failures {
-        eprintln!("  miss: {f}");
-    }
-    assert!(total >= 300, "only {total} episodes");
-    assert_eq!(
-        kinds.len(),
-        9,
-        "all nine commands must be exercised: {kinds:?}"
-    );
+    eprintln!("corpus: {}", all.summary());
+    assert!(all.total >= 300, "only {} episodes", all.total);
+    assert_eq!(all.kinds.len(), 9, "all nine commands: {:?}", all.kinds);
     assert!(
         noise_levels.len() >= 3,
         "three noise levels: {noise_levels:?}"
     );
-    assert!(palms >= 30, "palm pushes: {palms}");
-    assert_eq!(false_stops, 0);
-    assert!(
-        slowest_slap_ms <= 3.0 + 1e-6,
-        "a slap took {slowest_slap_ms} ms"
-    );
-    assert!(rate >= 0.99, "{:.2} % exact", rate * 100.0);
+    assert!(all.palms >= 30, "palm pushes: {}", all.palms);
+    all.assert_targets();
+}
+
+/// The sample rates recognition must work at alike.
+const RATES_HZ: [f64; 5] = [250.0, 500.0, 1000.0, 2000.0, 8000.0];
+
+#[test]
+fn real_sensors_are_recognised_at_every_rate_on_every_layout() {
+    let base = corpus_file("real-sensors.toml");
+    assert!(base.jitter >= 0.2 && base.missing >= 0.01);
+    assert!(base.sensors.drift_n_per_s >= 0.25 / 60.0);
+    let runs: Vec<(f64, &'static str, NodeConfig)> = RATES_HZ
+        .iter()
+        .flat_map(|&rate| {
+            layouts()
+                .into_iter()
+                .map(move |(name, config)| (rate, name, config))
+        })
+        .collect();
+    // Two at a time: the runs are independent.
+    let results: Vec<(String, Figures)> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..2)
+            .map(|k| {
+                let (runs, base) = (&runs, &base);
+                s.spawn(move || {
+                    runs.iter()
+                        .skip(k)
+                        .step_by(2)
+                        .map(|(rate, layout, config)| {
+                            let scenario = Scenario {
+                                rate_hz: *rate,
+                                ..base.clone()
+                            };
+                            let label = format!("{layout} at {rate} Hz");
+                            let f = play(&scenario, config, &label);
+                            (label, f)
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap())
+            .collect()
+    });
+    let mut all = Figures::default();
+    for (label, f) in results {
+        eprintln!("{label}: {}", f.summary());
+        all.add(f);
+    }
+    eprintln!("real sensors: {}", all.summary());
+    assert_eq!(all.kinds.len(), 9, "all nine commands: {:?}", all.kinds);
+    all.assert_targets();
 }

@@ -416,3 +416,81 @@ async fn a_start_up_scenario_is_played_on_the_simulated_armor() {
     assert_eq!(c.recognized.command, Command::MoveLeft);
     h.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_node_started_under_a_press_tares_once_it_is_released() {
+    // Someone leans on the shell while the node starts: 3 N on its right
+    // face from the first sample, released at 2.0 s (node time), then a
+    // slap at 2.6 s.
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("lean.toml");
+    std::fs::write(
+        &scenario,
+        "lead_in_s = 0.0\ngap_s = 0.6\n\
+         [[episode]]\nkind = \"press\"\npoint_m = [0.1, 0.0, 0.05]\nforce_n = 3.0\nramp_s = 0.05\nhold_s = 1.9\n\
+         [[episode]]\nkind = \"slap\"\npoint_m = [0.0, 0.0, 0.107]\npeak_n = 10.0\nduration_s = 0.012\n",
+    )
+    .unwrap();
+    let h = Harness::start("leaned", |c| {
+        c.sim.startup_scenario = Some(scenario.display().to_string())
+    })
+    .await;
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    let status = h.subscribe(keys::goal_status(&h.robot)).await;
+    let wrenches = h.subscribe(keys::wrench(&h.robot)).await;
+    let emergencies = h.subscribe(keys::emergency(&h.robot)).await;
+    let _gateway =
+        h.ws.liveliness()
+            .declare_token(keys::gateway_alive("gw-1"))
+            .await
+            .unwrap();
+    let node_time = |s: &RobotState| s.loop_stats.ticks as f64 / 1000.0;
+    // While it is pressed: not tared, and the state says why.
+    let s = state_until(&states, |s| {
+        s.tare_note
+            .as_deref()
+            .is_some_and(|n| n.contains("shell touched during tare"))
+    })
+    .await;
+    assert!(!s.tared && node_time(&s) < 2.0, "{s:?}");
+    let goal = |id: &str| Goal {
+        schema: SCHEMA_VERSION,
+        goal_id: id.into(),
+        source: "gw-1".into(),
+        pose: Pose {
+            position_m: [0.1, 0.4, 0.3],
+            rpy_rad: [0.0; 3],
+        },
+        max_speed_mps: Some(0.1),
+        deadline: None,
+    };
+    let early = send_goal(&h, &status, &goal("early")).await;
+    assert_eq!(early.state, GoalState::Refused, "{early:?}");
+    assert!(early.reason.unwrap().contains("not tared"));
+    // Released at 2.0 s: tared within 1 s of it.
+    let s = state_until(&states, |s| s.tared).await;
+    assert!(
+        (2.0..=3.0).contains(&node_time(&s)),
+        "tared at {} s of node time",
+        node_time(&s)
+    );
+    // Nothing of the press is left in the bias: the untouched shell reads
+    // no force (the emergency thresholds are where they were).
+    let w: msg::WrenchEvent = next(&wrenches, |_| true).await;
+    let f = w.force_n.iter().map(|x| x * x).sum::<f64>().sqrt();
+    assert!(f < 0.3, "{f} N on the untouched shell");
+    // The slap is stopped; once it is over the reset is accepted, and
+    // then a goal.
+    let e: EmergencyEvent = next(&emergencies, |e: &EmergencyEvent| {
+        e.state == EmergencyState::Raised
+    })
+    .await;
+    assert_eq!(e.cause, EmergencyCause::ForceRate, "{e:?}");
+    let s = state_until(&states, |s| s.emergency.is_some() && !s.touched).await;
+    assert!(node_time(&s) <= 3.0, "{}", node_time(&s));
+    let r = h.reset().await;
+    assert!(r.accepted, "{r:?}");
+    let active = send_goal(&h, &status, &goal("late")).await;
+    assert_eq!(active.state, GoalState::Active, "{active:?}");
+    h.stop().await;
+}

@@ -130,7 +130,7 @@ fn the_pipeline_gives_back_point_and_force_after_the_tare() {
     let mut readings = vec![0.0; 9];
     let motion = Motion::at_rest();
     let mut t = 0.0;
-    for _ in 0..200 {
+    for _ in 0..500 {
         sim.readings(t, &[], &motion, &mut readings);
         pipeline.process(t, &readings, &motion);
         t += 1e-3;

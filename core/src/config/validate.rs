@@ -150,6 +150,15 @@ fn runtime_checks(c: &NodeConfig, v: &mut Validator) {
             "source `replay` needs a trace file".into(),
         );
     }
+    if n.source == SourceKind::Sim && c.sim.noise_n > c.sensors.noise_n * 1.05 {
+        v.problem(
+            "sim.noise_n",
+            format!(
+                "{} N is above sensors.noise_n ({} N): the tare would take the simulated sensors' noise for a touch; tell sensors.noise_n the noise the sensors have",
+                c.sim.noise_n, c.sensors.noise_n
+            ),
+        );
+    }
     let a = &c.arm;
     let (lo, hi, home) = (a.bounds_min_m, a.bounds_max_m, a.home_position_m);
     if (0..3).any(|i| lo[i] >= hi[i]) {

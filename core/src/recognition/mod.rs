@@ -60,10 +60,17 @@ impl DefiniteArea {
     }
 
     pub fn contains(&self, p: &Vec3) -> bool {
+        self.margin(p) >= 0.0
+    }
+
+    /// How far inside the area a point is, m: its distance from the disc's
+    /// edge (or from the plane tolerance, whichever is nearer), negative
+    /// outside.
+    pub fn margin(&self, p: &Vec3) -> f64 {
         let r = p - self.center;
         let h = r.dot(&self.normal);
         let radial = r - self.normal * h;
-        h.abs() <= self.plane_tolerance_m && radial.norm() <= self.radius_m
+        (self.radius_m - radial.norm()).min(self.plane_tolerance_m - h.abs())
     }
 }
 
@@ -110,6 +117,9 @@ pub struct CommandEvent {
     pub start: Option<Vec3>,
     /// For a stroke: its summary.
     pub stroke: Option<Stroke>,
+    /// For following and strokes: the start's margin inside the gesture
+    /// area (negative outside) and its 1-sigma, m.
+    pub area_margin: Option<(f64, f64)>,
 }
 
 /// The wire form of a recognized command (what a node publishes and
@@ -126,6 +136,8 @@ impl From<&CommandEvent> for Recognized {
             speed_mps: c.speed_mps,
             start_m: c.start.map(Into::into),
             stroke_length_m: c.stroke.map(|s| s.length_m),
+            area_margin_m: c.area_margin.map(|m| m.0),
+            area_margin_sigma_m: c.area_margin.map(|m| m.1),
         }
     }
 }
@@ -149,6 +161,9 @@ pub struct Step {
 enum Mode {
     /// Touch observed, start not yet placed.
     Onset,
+    /// Placed too near the gesture area's edge to tell: watching whether
+    /// the point slides.
+    Undecided,
     /// Started outside the area; waiting for a clear direction.
     FollowPending,
     Following(Command),
@@ -177,6 +192,11 @@ impl OnsetFit {
         self.wp += p * w;
         self.wtp += p * (w * t);
         self.n += 1;
+    }
+
+    /// The weighted mean of the points and its 1-sigma, m.
+    fn mean(&self) -> Option<(Vec3, f64)> {
+        (self.w > 0.0).then(|| (self.wp / self.w, 1.0 / self.w.sqrt()))
     }
 
     /// Rough 1-sigma of the fitted start point, m: that of the weighted
@@ -222,6 +242,9 @@ pub struct Recognizer {
     onset: OnsetFit,
     /// Largest filtered |F| of the touch in progress, N.
     peak_n: f64,
+    /// The start's margin inside the gesture area and its sigma, once placed.
+    margin: Option<(f64, f64)>,
+
     track: Vec<TrackPoint>,
     bins: Vec<[f64; 3]>,
 }
@@ -242,6 +265,7 @@ impl Recognizer {
             touch: None,
             onset: OnsetFit::default(),
             peak_n: 0.0,
+            margin: None,
             track: Vec::with_capacity(4096),
             bins: Vec::with_capacity(512),
         }
@@ -320,6 +344,7 @@ impl Recognizer {
                     speed_mps: None,
                     start: None,
                     stroke: None,
+                    area_margin: None,
                 });
                 match &mut self.touch {
                     Some((_, mode)) => *mode = Mode::Stopped,
@@ -344,6 +369,7 @@ impl Recognizer {
                     self.touch = Some((since, Mode::Onset));
                     self.below_since = None;
                     self.onset = OnsetFit::default();
+                    self.margin = None;
                     self.peak_n = lpf_n;
                     self.track.clear();
                     step.phase = Some(ContactPhase::Start);
@@ -394,13 +420,25 @@ impl Recognizer {
                 if (age >= self.params.onset_s - 1e-9 && placed && self.onset.n >= 3)
                     || (age >= self.params.onset_max_s - 1e-9 && self.onset.n >= 1)
                 {
-                    let start = self.onset.start();
-                    let inside = start.is_some_and(|s| self.params.area.contains(&s));
-                    if inside {
+                    self.place(age, step);
+                }
+            }
+            Mode::Undecided => {
+                if let (Some(l), Some(w)) = (located, weight) {
+                    self.onset.push(t - t0, l.position, w);
+                    self.track_point(t, &l.position, w);
+                }
+                if self.has_slid(t) {
+                    self.set_mode(Mode::Gesture);
+                } else if t - t0 >= self.params.boundary_wait_s - 1e-9 {
+                    // It stayed put: the side its averaged point is on.
+                    let mean = self.onset.mean();
+                    self.margin = mean.map(|(p, sigma)| (self.params.area.margin(&p), sigma));
+                    if self.margin.is_some_and(|m| m.0 >= 0.0) {
                         self.set_mode(Mode::Gesture);
                     } else {
                         self.set_mode(Mode::FollowPending);
-                        self.try_follow(start, step);
+                        self.try_follow(self.onset.start(), step);
                     }
                 }
             }
@@ -422,6 +460,54 @@ impl Recognizer {
                 }
             }
         }
+    }
+
+    /// Decides where a touch `age` seconds old started: inside the area
+    /// (a gesture), outside (following), or too near its edge to tell yet.
+    fn place(&mut self, age: f64, step: &mut Step) {
+        let p = &self.params;
+        let start = self.onset.start();
+        let sigma = self.onset.start_sigma();
+        self.margin = start.map(|s| (p.area.margin(&s), sigma));
+        let band = (p.boundary_sigmas * sigma).max(p.boundary_floor_m);
+        match self.margin {
+            Some((m, _)) if m.abs() < band && age < p.boundary_wait_s => {
+                self.set_mode(Mode::Undecided);
+            }
+            Some((m, _)) if m >= 0.0 => self.set_mode(Mode::Gesture),
+            _ => {
+                self.set_mode(Mode::FollowPending);
+                self.try_follow(start, step);
+            }
+        }
+    }
+
+    /// Whether the touch's point has moved: the weighted mean of the last
+    /// `stroke.smoothing_s` of points is further from the weighted mean of
+    /// all its points than `slide_m` and three sigmas of their difference.
+    /// (Weighted by inverse variance, the mean of all is the firm part of
+    /// the touch's; the placed start, fitted on the first light samples,
+    /// would be too uncertain a reference.)
+    fn has_slid(&self, t: f64) -> bool {
+        let Some((all, all_sigma)) = self.onset.mean() else {
+            return false;
+        };
+        let s = self.params.area.uv(&all);
+        let (mut w, mut u, mut v) = (0.0, 0.0, 0.0);
+        for p in self.track.iter().rev() {
+            if t - p.t > self.params.stroke.smoothing_s {
+                break;
+            }
+            w += p.weight;
+            u += p.uv[0] * p.weight;
+            v += p.uv[1] * p.weight;
+        }
+        if w <= 0.0 {
+            return false;
+        }
+        let moved = (u / w - s[0]).hypot(v / w - s[1]);
+        let sigma = (1.0 / w + all_sigma * all_sigma).sqrt();
+        moved > self.params.slide_m.max(3.0 * sigma)
     }
 
     fn set_mode(&mut self, mode: Mode) {
@@ -480,6 +566,7 @@ impl Recognizer {
             speed_mps: Some(speed),
             start,
             stroke: None,
+            area_margin: self.margin,
         });
         step.follow_speed_mps = Some(speed);
         self.set_mode(Mode::Following(command));
@@ -487,11 +574,16 @@ impl Recognizer {
 
     fn end_touch(&mut self, _t: f64, mode: Mode, step: &mut Step) {
         let p = &self.params;
-        if let Mode::Gesture | Mode::Onset = mode {
+        if let Mode::Gesture | Mode::Onset | Mode::Undecided = mode {
             // A touch that ended before it was placed is judged as a stroke
-            // only if it started inside the area.
+            // only if it started inside the area; one still undecided, if
+            // its averaged point is inside.
             let start = self.onset.start();
-            let inside = mode == Mode::Gesture || start.is_some_and(|s| p.area.contains(&s));
+            let inside = match mode {
+                Mode::Gesture => true,
+                Mode::Undecided => self.onset.mean().is_some_and(|(m, _)| p.area.contains(&m)),
+                _ => start.is_some_and(|s| p.area.contains(&s)),
+            };
             if inside && self.peak_n < p.command_force_n {
                 step.rejection = Some(Rejection::TooLight {
                     peak_n: self.peak_n,
@@ -508,6 +600,7 @@ impl Recognizer {
                             speed_mps: None,
                             start,
                             stroke: Some(s),
+                            area_margin: self.margin,
                         });
                     }
                     Err(r) => step.rejection = Some(r),

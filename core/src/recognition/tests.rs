@@ -1,11 +1,14 @@
 //! Recognition through the whole pipeline, on simulated touches.
 
+use crate::compensation::TareEvent;
 use crate::config::NodeConfig;
 use crate::math::{STANDARD_GRAVITY, Vec3, rotation_from_rpy};
 use crate::pipeline::{Motion, Pipeline};
 use crate::recognition::CommandEvent;
+use crate::rng::Rng;
 use crate::sim::scenario::{Scenario, Truth};
-use crate::sim::{SensorErrors, SimArmor};
+use crate::sim::scenario::{Touch, VirtualTouch};
+use crate::sim::{PointForce, SensorErrors, SimArmor};
 use haptic_proto::{Command, EmergencyCause};
 
 struct Run {
@@ -15,11 +18,11 @@ struct Run {
 }
 
 fn run(scenario: &str) -> Run {
-    let setup = NodeConfig::default().validate().unwrap();
-    let sim = Scenario::from_toml(scenario, "test")
-        .unwrap()
-        .plan(&setup)
-        .unwrap();
+    let scenario = Scenario::from_toml(scenario, "test").unwrap();
+    let mut config = NodeConfig::default();
+    scenario.configure(&mut config.sensors);
+    let setup = config.validate().unwrap();
+    let sim = scenario.plan(&setup).unwrap();
     let mut pipeline = Pipeline::new(setup);
     let mut commands = Vec::new();
     let mut contact_samples = 0;
@@ -262,4 +265,168 @@ fn a_tilting_accelerating_arm_makes_no_phantom_contact() {
         control_contacts > 1000,
         "the control must see the tilt: {control_contacts}"
     );
+}
+
+/// What [`start_under`] saw: the tare's events and the commands, with
+/// their times, the largest |F| of the untouched shell at the end, and the
+/// pipeline.
+type StartUnder = (
+    Vec<(f64, TareEvent)>,
+    Vec<(f64, CommandEvent)>,
+    f64,
+    Pipeline,
+);
+
+/// Plays `load` (point forces at a time) on the default armor from the
+/// first sample for 4 s, with a slap on the top at 3.0 s; returns the
+/// tare's events, the commands, and the largest |F| the untouched shell
+/// read between 3.4 and 4 s.
+fn start_under(load: impl Fn(f64, &mut Vec<PointForce>)) -> StartUnder {
+    let setup = NodeConfig::default().validate().unwrap();
+    let errors = SensorErrors {
+        noise_n: 0.02,
+        bias_n: 0.3,
+        ..SensorErrors::default()
+    };
+    let shell = setup.shell.clone();
+    let slap = Touch::resolve(
+        &VirtualTouch::Slap {
+            point_m: [0.0, 0.0, 0.107],
+            direction: None,
+            peak_n: 10.0,
+            duration_s: 0.012,
+        },
+        &shell,
+        &mut Rng::seed(1),
+    )
+    .unwrap();
+    let mut sim = SimArmor::new(setup.solver.layout().clone(), setup.mass, errors, 8);
+    let mut p = Pipeline::new(setup);
+    let (mut events, mut commands, mut idle) = (Vec::new(), Vec::new(), 0.0f64);
+    let mut readings = vec![0.0; 9];
+    let mut contacts = Vec::new();
+    for k in 0..4000 {
+        let t = k as f64 * 1e-3;
+        contacts.clear();
+        load(t, &mut contacts);
+        slap.contacts(t - 3.0, &shell, &mut contacts);
+        sim.readings(t, &contacts, &Motion::at_rest(), &mut readings);
+        let o = p.process(t, &readings, &Motion::at_rest());
+        events.extend(o.tare_event.map(|e| (t, e)));
+        commands.extend(o.step.command.map(|c| (t, c)));
+        if t > 3.4 {
+            idle = idle.max(o.external.force.norm());
+        }
+    }
+    (events, commands, idle, p)
+}
+
+#[test]
+fn a_hand_on_the_shell_at_start_up_holds_the_tare_until_it_is_released() {
+    // A person's press (with tremor) from the first sample, released at 2 s.
+    let press = Touch::resolve(
+        &VirtualTouch::Press {
+            point_m: [0.1, 0.0, 0.05],
+            direction: None,
+            force_n: 3.0,
+            ramp_s: 0.05,
+            hold_s: 1.9,
+            palm_radius_m: 0.0,
+            palm_points: 0,
+        },
+        &NodeConfig::default().validate().unwrap().shell,
+        &mut Rng::seed(1),
+    )
+    .unwrap();
+    let shell = NodeConfig::default().validate().unwrap().shell;
+    let (events, commands, idle, p) = start_under(|t, out| press.contacts(t, &shell, out));
+    let (learned_at, first) = events[0];
+    assert_eq!(first, TareEvent::Learned);
+    assert!(
+        (2.0..2.6).contains(&learned_at),
+        "tared at {learned_at} s: {events:?}"
+    );
+    // Nothing was recognised before, the slap after is, and the shell
+    // reads nothing once untouched.
+    assert_eq!(commands.len(), 1, "{commands:?}");
+    assert_eq!(commands[0].1.command, Command::EmergencyStop);
+    assert!(idle < 0.3, "{idle} N");
+    assert!(p.tare().is_ready());
+}
+
+#[test]
+fn a_steady_load_learned_at_start_up_is_cleared_once_released() {
+    // A load nobody holds (no tremor: an object, a perfectly steady lean)
+    // is quiet, and the start-up tare learns it; its release reads as a
+    // touch of -3 N that the provisional tare clears.
+    let (events, commands, idle, p) = start_under(|t, out| {
+        if t < 2.0 {
+            out.push(PointForce {
+                point: Vec3::new(0.1, 0.0, 0.05),
+                force: Vec3::new(-3.0, 0.0, 0.0),
+            })
+        }
+    });
+    assert_eq!(events[0].1, TareEvent::Learned);
+    let (cleared_at, cleared) = events
+        .iter()
+        .copied()
+        .find(|(_, e)| matches!(e, TareEvent::PhantomCleared { .. }))
+        .expect("the phantom is cleared");
+    assert!(
+        (2.0..3.0).contains(&cleared_at),
+        "cleared at {cleared_at} s"
+    );
+    let TareEvent::PhantomCleared { moved_n } = cleared else {
+        unreachable!()
+    };
+    assert!((moved_n - 3.0).abs() < 0.1, "{moved_n}");
+    // The phantom may have been followed while it lasted; the slap after
+    // it is stopped, and the untouched shell reads nothing.
+    assert_eq!(
+        commands.last().unwrap().1.command,
+        Command::EmergencyStop,
+        "{commands:?}"
+    );
+    assert!(
+        commands
+            .iter()
+            .all(|(t, _)| *t < cleared_at + 0.05 || *t >= 3.0),
+        "{commands:?}"
+    );
+    assert!(idle < 0.3, "{idle} N");
+    assert!(p.tare().is_ready());
+}
+
+#[test]
+fn presses_of_3_n_and_more_at_start_up_are_seen_as_touches() {
+    // 30 placements on the right face at 3, 4 and 5 N: none is tared
+    // while pressed (a 2 N press's tremor, 0.03 N, is near the summed
+    // sensors' 0.035 N of noise: a few of those are tared, and cleared
+    // as phantoms after the release).
+    let shell = NodeConfig::default().validate().unwrap().shell;
+    for k in 0..30 {
+        let z = 0.02 + 0.002 * k as f64;
+        let force_n = 3.0 + (k % 3) as f64;
+        let press = Touch::resolve(
+            &VirtualTouch::Press {
+                point_m: [0.1, 0.0, z],
+                direction: None,
+                force_n,
+                ramp_s: 0.05,
+                hold_s: 1.9,
+                palm_radius_m: 0.0,
+                palm_points: 0,
+            },
+            &shell,
+            &mut Rng::seed(1),
+        )
+        .unwrap();
+        let (events, ..) = start_under(|t, out| press.contacts(t, &shell, out));
+        assert!(
+            events[0].0 >= 2.0,
+            "{force_n} N at z {z}: tared at {} s",
+            events[0].0
+        );
+    }
 }

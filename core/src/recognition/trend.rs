@@ -14,8 +14,9 @@
 use crate::math::Vec3;
 use nalgebra::Vector4;
 
-/// Ring capacity; the window is expected to hold a handful of samples.
-const CAP: usize = 64;
+/// Ring capacity: 10 ms (the longest window the envelope allows) at
+/// 8 kHz is 80 samples; a longer window is cut to this many.
+const CAP: usize = 128;
 
 #[derive(Debug, Clone)]
 pub struct Trend {
@@ -74,16 +75,25 @@ impl Trend {
         let f = Vector4::new(f.x, f.y, f.z, f.norm());
         self.values[self.head] = f;
         self.len = (self.len + 1).min(CAP);
-        // Samples within the window, newest first.
+        // Samples within the window, newest first, and at least the one
+        // before the newest: at a rate slower than the window (250 Hz and a
+        // 3 ms window) the fit is the last two samples' slope.
         let mut n = 0;
         while n < self.len {
             let i = (self.head + CAP - n) % CAP;
-            if t - self.times[i] > self.window_s + 1e-9 {
+            if n >= 2 && t - self.times[i] > self.window_s + 1e-9 {
                 break;
             }
             n += 1;
         }
         self.len = n.max(1);
+        // A fit over much less than the window (the stream just started,
+        // at a rate the window holds many samples of) would have the
+        // noise of a two-sample difference at that rate: no rate yet.
+        let oldest = self.times[(self.head + CAP - (n - 1)) % CAP];
+        if t - oldest < 0.5 * self.window_s {
+            return Fit::from(f, Vector4::zeros());
+        }
         let (mut st, mut sf) = (0.0, Vector4::zeros());
         for k in 0..n {
             let i = (self.head + CAP - k) % CAP;
@@ -165,6 +175,26 @@ mod tests {
         // The last four samples (6..9) are all zero: no rate left.
         let fit = trend.push(0.010, Vec3::zeros());
         assert!(fit.rate.norm() < 1e-9, "{fit:?}");
+    }
+
+    #[test]
+    fn a_window_shorter_than_the_period_still_fits_two_samples() {
+        // 250 Hz with a 3 ms window: the slope of the last two samples.
+        let mut trend = Trend::new(0.003);
+        trend.push(0.0, Vec3::new(0.0, 0.0, 1.0));
+        let fit = trend.push(0.004, Vec3::new(0.0, 0.0, 3.0));
+        assert!((fit.rate.z - 500.0).abs() < 1e-9, "{fit:?}");
+        assert!((fit.magnitude_rate - 500.0).abs() < 1e-9, "{fit:?}");
+    }
+
+    #[test]
+    fn the_first_samples_of_a_fast_stream_give_no_rate() {
+        // 8 kHz: two samples 0.125 ms apart would turn 0.05 N of noise
+        // into 560 N/s.
+        let mut trend = Trend::new(0.003);
+        trend.push(0.0, Vec3::new(0.0, 0.0, 0.0));
+        let fit = trend.push(0.000125, Vec3::new(0.0, 0.0, 0.07));
+        assert_eq!(fit.magnitude_rate, 0.0);
     }
 
     #[test]

@@ -26,7 +26,7 @@ impl Publishers {
             Event::Command(m) => (Leaf::Command, msg::encode(m)),
             Event::GoalStatus(m) => (Leaf::GoalStatus, msg::encode(m)),
             Event::Contact(m) => (Leaf::Contact, msg::encode(m)),
-            Event::State(m) => (Leaf::State, msg::encode(m)),
+            Event::State(m) => (Leaf::State, msg::encode(m.as_ref())),
             Event::Wrench(m) => (Leaf::Wrench, msg::encode(m)),
         };
         let bytes = bytes.map_err(|e| e.to_string())?;

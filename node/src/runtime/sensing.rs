@@ -200,7 +200,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         // events and then asks for the state sees it already.
         if let Some(Event::State(s)) = events.iter().rev().find(|e| matches!(e, Event::State(_))) {
             if let Ok(mut shared) = io.shared.lock() {
-                shared.state = s.clone();
+                shared.state = (**s).clone();
             }
         }
         // Hand out the events: safety ones at once, always; telemetry in

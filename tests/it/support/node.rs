@@ -43,6 +43,10 @@ impl Harness {
         let mut config = NodeConfig::default();
         config.node.robot_id = robot.to_owned();
         tweak(&mut config);
+        // An untouched simulated armor tares in its first 0.3 s; the tests
+        // start on a tared node (goals are refused before).
+        let wait_tared = config.node.source == haptic_core::config::SourceKind::Sim
+            && config.sim.startup_scenario.is_none();
         let zenoh = ZenohArgs {
             connect,
             ..ZenohArgs::default()
@@ -77,12 +81,16 @@ impl Harness {
             .await
             .expect("node liveliness")
             .unwrap();
-        Harness {
+        let h = Harness {
             robot: robot.to_owned(),
             ws,
             stop: Some(stop_tx),
             task: Some(task),
+        };
+        if wait_tared {
+            h.tared().await;
         }
+        h
     }
 
     pub async fn subscribe(&self, key: String) -> Subscriber<FifoChannelHandler<Sample>> {

@@ -1,6 +1,6 @@
 //! Scoring recognised commands against a scenario's ground truth.
 
-use haptic_core::config::NodeSetup;
+use haptic_core::config::{NodeConfig, NodeSetup, SixAxisConfig};
 use haptic_core::pipeline::{Motion, Output, Pipeline};
 use haptic_core::sim::scenario::{EpisodeTruth, Scenario, Truth};
 use haptic_proto::Command;
@@ -13,15 +13,45 @@ pub struct Decided {
     pub force_n: f64,
 }
 
-/// Simulates a scenario and runs every sample through a fresh pipeline,
+/// The sensor layouts recognition must work on alike: the paper's three
+/// three-axis sensors, the same sensors mounted rotated (each its own
+/// roll, pitch and yaw), and one six-axis sensor below the shell
+/// (`config/six-axis.toml`).
+pub fn layouts() -> Vec<(&'static str, NodeConfig)> {
+    let mut rotated = NodeConfig::default();
+    let rpy = [[0.35, -0.25, 1.2], [-0.4, 0.3, -2.1], [0.15, 0.5, 2.9]];
+    for (s, r) in rotated.sensors.three_axis.iter_mut().zip(rpy) {
+        s.rotation_rpy_rad = r;
+    }
+    let mut six = NodeConfig::default();
+    six.sensors.three_axis.clear();
+    six.sensors.six_axis = Some(SixAxisConfig::default());
+    vec![
+        ("default", NodeConfig::default()),
+        ("rotated", rotated),
+        ("six-axis", six),
+    ]
+}
+
+/// `config` told the noise of the scenario's sensors, validated.
+pub fn setup_for(scenario: &Scenario, config: &NodeConfig) -> NodeSetup {
+    let mut config = config.clone();
+    scenario.configure(&mut config.sensors);
+    config.sim.noise_n = scenario.sensors.noise_n;
+    config.validate().unwrap()
+}
+
+/// Simulates a scenario and runs every sample through a fresh pipeline
+/// configured by `config` (told the noise of the scenario's sensors),
 /// handing each output to `each`.
 pub fn simulate_and_run(
     scenario: &Scenario,
-    setup: &NodeSetup,
+    config: &NodeConfig,
     mut each: impl FnMut(f64, &Output),
 ) -> Truth {
-    let sim = scenario.plan(setup).unwrap();
-    let mut pipeline = Pipeline::new(setup.clone());
+    let setup = setup_for(scenario, config);
+    let sim = scenario.plan(&setup).unwrap();
+    let mut pipeline = Pipeline::new(setup);
     sim.run(|t, r| {
         let out = pipeline.process(t, r, &Motion::at_rest());
         each(t, &out);
@@ -66,13 +96,4 @@ pub fn score<'a>(truth: &'a Truth, decided: &'a [Decided]) -> Vec<Verdict<'a>> {
             }
         })
         .collect()
-}
-
-/// Commands recognised before the first episode's window.
-pub fn before_first(truth: &Truth, decided: &[Decided]) -> usize {
-    let first = truth
-        .episodes
-        .first()
-        .map_or(f64::INFINITY, |e| e.t_start - 0.05);
-    decided.iter().filter(|d| d.t < first).count()
 }

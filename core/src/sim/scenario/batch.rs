@@ -25,6 +25,8 @@ pub enum BatchKind {
     Light,
     /// Still presses inside the gesture area (no stroke: no command).
     AreaPress,
+    /// Brief taps in the gesture area, no slide (no command).
+    Tap,
 }
 
 /// `count` random episodes of one kind, drawn from the scenario's seed.
@@ -53,6 +55,21 @@ pub struct BatchSpec {
     /// For strokes: the friction build-up travel (0: a Coulomb step), m.
     #[serde(default = "default_presliding")]
     pub presliding_m: f64,
+    /// For strokes: how long the slide lasts, s (instead of a speed of
+    /// 0.08-0.25 m/s).
+    #[serde(default)]
+    pub slide_s: Option<[f64; 2]>,
+    /// For follow pushes: how fast the force ramps up, N/s on average
+    /// (instead of a ramp of 0.08-0.2 s).
+    #[serde(default)]
+    pub ramp_n_per_s: Option<[f64; 2]>,
+    /// For slaps: on the gesture area only.
+    #[serde(default)]
+    pub in_area: bool,
+    /// Near the gesture area's edge, m: strokes start this far inside it;
+    /// follow pushes press down on its face this far outside it.
+    #[serde(default)]
+    pub edge_m: Option<[f64; 2]>,
 }
 
 pub(super) fn default_presliding() -> f64 {
@@ -86,6 +103,30 @@ pub(super) fn point_on(
             .enumerate()
             .all(|(j, s)| j == k || s.signed_distance(&p) <= -margin);
         if clear && keep(&p) {
+            return Some(p);
+        }
+    }
+    None
+}
+
+/// A random point of the gesture area's plane at `r` from its centre that
+/// lies on the shell at least 5 mm inside its face's edges.
+fn near_edge(
+    shell: &Shell,
+    area: &crate::recognition::DefiniteArea,
+    r: f64,
+    rng: &mut Rng,
+) -> Option<Vec3> {
+    for _ in 0..1000 {
+        let a = rng.uniform(0.0, 2.0 * PI);
+        let p = area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin());
+        let (d, k) = shell.signed_distance(&p);
+        let clear = shell
+            .surfaces()
+            .iter()
+            .enumerate()
+            .all(|(j, s)| j == k || s.signed_distance(&p) <= -0.005);
+        if d.abs() < 1e-9 && clear {
             return Some(p);
         }
     }
@@ -144,13 +185,25 @@ pub(super) fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng
     let faces = ["right", "left", "back", "front", "top", "bottom"];
     match batch.kind {
         BatchKind::Follow | BatchKind::Overload => {
-            let c = pick(&follows, rng);
+            let c = if batch.edge_m.is_some() {
+                Command::FollowDown
+            } else {
+                pick(&follows, rng)
+            };
             let (face, axis) = follow_face(c)?;
-            let palm = rng.unit() < batch.palm_fraction;
+            let palm = batch.edge_m.is_none() && rng.unit() < batch.palm_fraction;
             let radius = if palm { rng.uniform(0.02, 0.03) } else { 0.0 };
-            let point = point_on(shell, face, 0.01 + radius * 0.7, rng, |p| {
-                outside_area(p) && (!palm || p.x.abs() > 0.06 || face != "top")
-            })?;
+            let point = match batch.edge_m {
+                Some(edge) => near_edge(
+                    shell,
+                    area,
+                    area.radius_m + range(Some(edge), edge, rng),
+                    rng,
+                )?,
+                None => point_on(shell, face, 0.01 + radius * 0.7, rng, |p| {
+                    outside_area(p) && (!palm || p.x.abs() > 0.06 || face != "top")
+                })?,
+            };
             let dir = jittered(axis, batch.angle_jitter_deg, rng);
             let palm = if palm {
                 make_palm(shell, point, dir, radius, 5, rng)
@@ -158,11 +211,16 @@ pub(super) fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng
                 Vec::new()
             };
             Some(if batch.kind == BatchKind::Follow {
+                let force = range(batch.force_n, [1.5, 12.0], rng);
+                let ramp = match batch.ramp_n_per_s {
+                    Some(r) => force / range(Some(r), r, rng),
+                    None => rng.uniform(0.08, 0.2),
+                };
                 Touch::Press {
                     point,
                     dir,
-                    force: range(batch.force_n, [1.5, 12.0], rng),
-                    ramp: rng.uniform(0.08, 0.2),
+                    force,
+                    ramp,
                     hold: rng.uniform(0.3, 0.8),
                     palm,
                 }
@@ -191,9 +249,20 @@ pub(super) fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng
                 Command::GoBackward => (area.v_axis(), rng.uniform(0.025, 0.035)),
                 _ => return None,
             };
-            let r = 0.012 * rng.unit().sqrt();
-            let a = rng.uniform(0.0, 2.0 * PI);
-            let from = area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin());
+            let from = match batch.edge_m {
+                // On the edge the stroke leaves from, so that it crosses the area.
+                Some(edge) => {
+                    let r = area.radius_m - range(Some(edge), edge, rng);
+                    let a = rng.uniform(-PI / 3.0, PI / 3.0);
+                    let back = -axis * a.cos() + area.normal.cross(&axis) * a.sin();
+                    area.center + back * r
+                }
+                None => {
+                    let r = 0.012 * rng.unit().sqrt();
+                    let a = rng.uniform(0.0, 2.0 * PI);
+                    area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin())
+                }
+            };
             let angle = rng
                 .uniform(-batch.angle_jitter_deg, batch.angle_jitter_deg)
                 .to_radians();
@@ -202,11 +271,15 @@ pub(super) fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng
             if shell.signed_distance(&(from + dir * len)).0.abs() > 1e-6 {
                 return None;
             }
+            let speed = match batch.slide_s {
+                Some(d) => len / range(Some(d), d, rng),
+                None => rng.uniform(0.08, 0.25),
+            };
             Some(Touch::Stroke {
                 from,
                 to,
                 normal_force: range(batch.force_n, [1.5, 4.0], rng),
-                speed: rng.uniform(0.08, 0.25),
+                speed,
                 dwell: rng.uniform(0.02, 0.08),
                 ramp: rng.uniform(0.03, 0.06),
                 wobble: rng.uniform(0.0, 0.002),
@@ -215,8 +288,14 @@ pub(super) fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng
             })
         }
         BatchKind::Slap => {
-            let face = faces[rng.below(faces.len())];
-            let point = point_on(shell, face, 0.005, rng, |_| true)?;
+            let point = if batch.in_area {
+                let r = (area.radius_m - 0.005) * rng.unit().sqrt();
+                let a = rng.uniform(0.0, 2.0 * PI);
+                area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin())
+            } else {
+                let face = faces[rng.below(faces.len())];
+                point_on(shell, face, 0.005, rng, |_| true)?
+            };
             let dir = jittered(inward(shell, &point), 20.0, rng);
             Some(Touch::Slap {
                 point,
@@ -234,6 +313,19 @@ pub(super) fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng
                 force: range(batch.force_n, [0.1, 0.3], rng),
                 ramp: rng.uniform(0.05, 0.2),
                 hold: rng.uniform(0.2, 0.8),
+                palm: Vec::new(),
+            })
+        }
+        BatchKind::Tap => {
+            let r = 0.02 * rng.unit().sqrt();
+            let a = rng.uniform(0.0, 2.0 * PI);
+            let point = area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin());
+            Some(Touch::Press {
+                point,
+                dir: jittered(-area.normal, 10.0, rng),
+                force: range(batch.force_n, [1.0, 3.0], rng),
+                ramp: rng.uniform(0.02, 0.04),
+                hold: rng.uniform(0.02, 0.08),
                 palm: Vec::new(),
             })
         }

@@ -59,7 +59,7 @@ pub struct Scenario {
     pub seed: u64,
     #[serde(default = "default_rate")]
     pub rate_hz: f64,
-    /// Untouched time at the start, s (at least 0.3).
+    /// Untouched time at the start, s (at least 0.4: the start-up tare's).
     #[serde(default = "default_lead")]
     pub lead_in_s: f64,
     /// Untouched time between episodes, s.
@@ -67,6 +67,14 @@ pub struct Scenario {
     pub gap_s: f64,
     #[serde(default)]
     pub sensors: SensorErrors,
+    /// Timestamp jitter: each sample is taken up to this fraction of a
+    /// period early or late (uniform), 0 to 0.45.
+    #[serde(default)]
+    pub jitter: f64,
+    /// The share of samples lost on the way (the node never sees them),
+    /// 0 to 0.5.
+    #[serde(default)]
+    pub missing: f64,
     #[serde(default, rename = "episode")]
     pub episodes: Vec<EpisodeSpec>,
     #[serde(default, rename = "batch")]
@@ -136,11 +144,24 @@ pub struct Simulation {
     armor: SimArmor,
     shell: Shell,
     rate_hz: f64,
+    jitter: f64,
+    missing: f64,
     end_t: f64,
     seed: u64,
 }
 
 impl Scenario {
+    /// Configures `sensors` for this scenario's simulated sensors: the
+    /// noise a node is told its sensors have (`noise_n`, and for a six-axis
+    /// sensor its torque noise) is theirs, as an operator sets it from the
+    /// sensors' data sheet. The tare judges stillness against it.
+    pub fn configure(&self, sensors: &mut crate::config::SensorsConfig) {
+        sensors.noise_n = self.sensors.noise_n.max(1e-4);
+        if let Some(six) = &mut sensors.six_axis {
+            six.torque_noise_nm = (self.sensors.noise_n * 0.05).max(1e-6);
+        }
+    }
+
     pub fn from_toml(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
         toml::from_str(text).map_err(|e| ScenarioError::Parse {
             origin: origin.to_owned(),
@@ -160,14 +181,26 @@ impl Scenario {
                 format!("must be within 50..100000 Hz, got {}", self.rate_hz),
             ));
         }
-        if !(self.lead_in_s >= 0.3 && self.lead_in_s.is_finite()) {
+        if !(self.lead_in_s >= 0.4 && self.lead_in_s.is_finite()) {
             return Err(invalid(
                 "lead_in_s",
-                "must be at least 0.3 s: the tare needs an untouched start".into(),
+                "must be at least 0.4 s: the tare needs an untouched start (tare.startup_s)".into(),
             ));
         }
         if !(self.gap_s >= 0.05 && self.gap_s.is_finite()) {
             return Err(invalid("gap_s", "must be at least 0.05 s".into()));
+        }
+        if !(0.0..=0.45).contains(&self.jitter) {
+            return Err(invalid(
+                "jitter",
+                format!("must be within 0..0.45 of a period, got {}", self.jitter),
+            ));
+        }
+        if !(0.0..=0.5).contains(&self.missing) {
+            return Err(invalid(
+                "missing",
+                format!("must be within 0..0.5, got {}", self.missing),
+            ));
         }
         let e = &self.sensors;
         for (name, v) in [
@@ -250,6 +283,8 @@ impl Scenario {
             armor,
             shell: shell.clone(),
             rate_hz: self.rate_hz,
+            jitter: self.jitter,
+            missing: self.missing,
             end_t: t,
             seed: self.seed,
         })
@@ -276,16 +311,25 @@ impl Simulation {
         (self.end_t * self.rate_hz).ceil() as u64
     }
 
-    /// Runs the scenario, handing every sample's time and readings to `sink`.
-    /// Returns the ground truth.
+    /// Runs the scenario, handing every sample's time and readings to `sink`
+    /// (samples lost to `missing` are not handed over; `jitter` moves each
+    /// sample's instant, and the touch is sampled at it). Returns the
+    /// ground truth.
     pub fn run(mut self, mut sink: impl FnMut(f64, &[f64])) -> Truth {
         let n = self.sample_count();
         let mut readings = vec![0.0; self.armor.channels()];
         let mut contacts = Vec::new();
         let motion = Motion::at_rest();
         let mut next = 0;
+        let mut timing = Rng::seed(self.seed ^ 0x7135_C0DE);
         for k in 0..n {
-            let t = k as f64 / self.rate_hz;
+            let shift = if self.jitter > 0.0 {
+                timing.uniform(-self.jitter, self.jitter)
+            } else {
+                0.0
+            };
+            let lost = self.missing > 0.0 && k > 0 && timing.unit() < self.missing;
+            let t = ((k as f64 + shift) / self.rate_hz).max(0.0);
             contacts.clear();
             while next < self.planned.len()
                 && t > self.planned[next].t0 + self.planned[next].touch.duration()
@@ -298,7 +342,9 @@ impl Simulation {
                 }
             }
             self.armor.readings(t, &contacts, &motion, &mut readings);
-            sink(t, &readings);
+            if !lost {
+                sink(t, &readings);
+            }
         }
         self.truth(n)
     }
@@ -352,7 +398,8 @@ mod tests {
         }
         let mut out = Vec::new();
         touch.contacts(0.5, &setup.shell, &mut out);
-        assert!((out[0].force.norm() - 20.0).abs() < 1e-9);
+        // 20 N, with the hand's tremor (a few per cent).
+        assert!((out[0].force.norm() - 20.0).abs() < 1.0, "{out:?}");
     }
 
     #[test]

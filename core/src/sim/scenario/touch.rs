@@ -83,6 +83,25 @@ pub struct PalmPoint {
     phase: f64,
 }
 
+/// A hand's force tremor: the relative fluctuation of a held force at `t`.
+///
+/// Physiological tremor makes a force held by a person fluctuate by 1-3 %
+/// (coefficient of variation of isometric finger forces at low levels),
+/// mostly at 8-12 Hz, with a slower wander below 1 Hz. Modelled as three
+/// sines in that band (1.5 % RMS together) and one at 0.7 Hz (0.7 % RMS),
+/// their phases fixed by `key` (the touch's own start point), so a touch
+/// replays identically.
+pub(super) fn tremor(t: f64, key: f64) -> f64 {
+    const BAND: [(f64, f64); 4] = [(8.3, 0.0122), (9.7, 0.0122), (11.1, 0.0122), (0.7, 0.01)];
+    BAND.iter()
+        .enumerate()
+        .map(|(i, (hz, amp))| {
+            let phase = (key * (i as f64 + 1.0) * 7919.0).sin() * PI;
+            amp * (2.0 * PI * hz * t + phase).sin()
+        })
+        .sum()
+}
+
 pub(super) fn raised_cosine(x: f64) -> f64 {
     let x = x.clamp(0.0, 1.0);
     0.5 - 0.5 * (PI * x).cos()
@@ -179,8 +198,23 @@ impl Touch {
         }
     }
 
-    /// The magnitude of the total force at `t` (since the episode's start).
+    /// The hand's tremor factor at `t` (1 for a slap: too short to matter).
+    fn tremor_factor(&self, t: f64) -> f64 {
+        let p = self.start_point();
+        match self {
+            Touch::Slap { .. } => 1.0,
+            _ => 1.0 + tremor(t, p.x * 31.0 + p.y * 17.0 + p.z * 13.0),
+        }
+    }
+
+    /// The magnitude of the total force at `t` (since the episode's start),
+    /// with the hand's tremor.
     pub(super) fn magnitude(&self, t: f64) -> f64 {
+        self.tremor_factor(t) * self.held_magnitude(t)
+    }
+
+    /// The magnitude a perfectly steady hand would apply.
+    fn held_magnitude(&self, t: f64) -> f64 {
         match self {
             Touch::Press {
                 force, ramp, hold, ..
@@ -262,7 +296,7 @@ impl Touch {
                 } else {
                     1.0
                 };
-                let normal = normal_force * level;
+                let normal = normal_force * level * self.tremor_factor(t);
                 // Friction drags the surface along the finger's motion. Skin
                 // shears before it slides, so the tangential force builds
                 // over the first millimetre of travel (an exponential
