@@ -7,6 +7,8 @@
 //! - [`sensors`]: readings of N three-axis sensors or one six-axis sensor to
 //!   the wrench at the standard point (eqs. 1-2), and its noise.
 //! - [`compensation`]: the shell's weight and inertia, and the tare.
+//! - [`calibration`]: each sensor's gain and cross-talk from a session of
+//!   known loads.
 //! - [`contact`]: line of action intersected with the shell (eqs. 3-6),
 //!   with the point's uncertainty.
 //! - [`recognition`]: the command flowchart (Fig. 7) as a state machine.
@@ -20,6 +22,7 @@
 //! - [`math`], [`rng`]: small shared pieces (nalgebra aliases, a seeded
 //!   generator).
 
+pub mod calibration;
 pub mod compensation;
 pub mod config;
 pub mod contact;

@@ -148,6 +148,32 @@ impl WrenchSolver {
         w
     }
 
+    /// For each block of three channels, the 6x3 map from its readings to
+    /// the wrench `[F; M]`.
+    pub fn block_maps(&self) -> Vec<Mat6x3> {
+        self.blocks.iter().map(|(fm, mm)| stack(*fm, *mm)).collect()
+    }
+
+    /// This solver with each block's readings corrected by its gain
+    /// matrix (`r` becomes `G r`; see `calibration`). Its noise
+    /// covariance stays that of the uncorrected sensors (the corrections
+    /// are a few per cent).
+    pub fn calibrated(&self, gains: &[Mat3]) -> Result<WrenchSolver, String> {
+        if gains.len() != self.blocks.len() {
+            return Err(format!(
+                "the calibration has {} blocks of three channels, the sensors {}",
+                gains.len(),
+                self.blocks.len()
+            ));
+        }
+        let mut out = self.clone();
+        for ((fm, mm), g) in out.blocks.iter_mut().zip(gains) {
+            *fm *= g;
+            *mm *= g;
+        }
+        Ok(out)
+    }
+
     /// Covariance of the wrench `[F; M]` from the configured sensor noise.
     /// It depends on the geometry only, so it is computed once.
     pub fn noise_covariance(&self) -> &Mat6 {

@@ -9,6 +9,7 @@
 //! detects it, before any event leaves, and nothing here waits on anything.
 
 use crate::arm::Arm;
+use haptic_core::calibration::Calibration;
 use haptic_core::compensation::{TareEvent, TareStatus};
 use haptic_core::config::{NodeConfig, NodeSetup, SensingConfig};
 use haptic_core::faults::{Fault, FaultDetector, FaultParams};
@@ -94,6 +95,8 @@ pub struct Control {
     config_version: Option<u64>,
     /// The last external sensor sample refused, and why (loop time).
     refused_sample: Option<(f64, String)>,
+    /// This node's sensor calibration (`node.calibration_file`).
+    calibration: Option<Calibration>,
 }
 
 impl std::fmt::Debug for Control {
@@ -143,8 +146,16 @@ impl Control {
             config_version: None,
             refused_sample: None,
             loop_stats: LoopStats::default(),
+            calibration: None,
             config,
         }
+    }
+
+    /// The sensors' calibration the setup was made with: applied again to
+    /// every configuration pushed.
+    pub fn with_calibration(mut self, calibration: Option<Calibration>) -> Control {
+        self.calibration = calibration;
+        self
     }
 
     pub fn config(&self) -> &NodeConfig {
@@ -549,10 +560,15 @@ impl Control {
         if self.pipeline.recognizer().in_touch() {
             return Reply::refused("a touch is in progress: try again once the shell is released");
         }
-        let setup = match new.validate() {
+        let mut setup = match new.validate() {
             Ok(s) => s,
             Err(e) => return Reply::refused(e.to_string()),
         };
+        if let Some(c) = &self.calibration {
+            if let Err(e) = c.apply(&mut setup) {
+                return Reply::refused(format!("this node's calibration does not fit: {e}"));
+            }
+        }
         if setup.solver.channels() != self.pipeline.channels() {
             return Reply::refused(
                 "the number of sensor channels cannot change while the node runs",

@@ -15,3 +15,27 @@ pub mod arm;
 pub mod control;
 pub mod replay;
 pub mod runtime;
+
+use haptic_core::calibration::Calibration;
+use haptic_core::config::{NodeConfig, NodeSetup};
+
+/// Validates `config` and applies the calibration its
+/// `node.calibration_file` names (read here: the core reads no files).
+pub fn load_setup(
+    config: &NodeConfig,
+) -> Result<(NodeSetup, Option<Calibration>), runtime::NodeError> {
+    let mut setup = config.validate()?;
+    let Some(path) = &config.node.calibration_file else {
+        return Ok((setup, None));
+    };
+    let text = std::fs::read_to_string(path).map_err(|source| runtime::NodeError::Io {
+        what: format!("reading the calibration {path}"),
+        source,
+    })?;
+    let calibration = Calibration::from_toml(&text, path, setup.solver.channels())
+        .map_err(|e| runtime::NodeError::Setup(format!("node.calibration_file: {e}")))?;
+    calibration
+        .apply(&mut setup)
+        .map_err(|e| runtime::NodeError::Setup(format!("node.calibration_file {path}: {e}")))?;
+    Ok((setup, Some(calibration)))
+}

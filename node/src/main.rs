@@ -78,6 +78,41 @@ enum Cmd {
         #[command(flatten)]
         config: ConfigArgs,
     },
+    /// Calibrate the sensors from a recorded session of known loads (a
+    /// reference weight on marked points, the shell alone, at several arm
+    /// orientations): each sensor's gain and cross-talk by least squares.
+    /// The calibration is written only if the fit is good; the node loads
+    /// it with `node.calibration_file`.
+    #[command(after_help = "Examples:
+  haptic-node calibrate config/calibration-plan.toml --schedule          when to place the weight
+  haptic-node calibrate config/calibration-plan.toml --simulate s.csv    a simulated session
+  haptic-node calibrate config/calibration-plan.toml s.csv -o cal.toml  fit, report, write
+  haptic-node run --set node.calibration_file=cal.toml")]
+    Calibrate {
+        /// The session's plan (TOML): the weight, the steps and their timing.
+        plan: PathBuf,
+        /// The recorded session (the replay CSV format, e.g. from
+        /// `haptic-node run --record`), starting untouched at home.
+        session: Option<PathBuf>,
+        /// Where to write the calibration.
+        #[arg(
+            long,
+            short = 'o',
+            value_name = "FILE",
+            default_value = "calibration.toml"
+        )]
+        out: PathBuf,
+        /// Print the plan's schedule (when each step is held) and exit.
+        #[arg(long)]
+        schedule: bool,
+        /// Write a simulated session of the plan to FILE and exit (its
+        /// sensors err as the plan's [simulate] section says; 3 % gain
+        /// error and 1 % cross-talk, seed 1, without it).
+        #[arg(long, value_name = "FILE")]
+        simulate: Option<PathBuf>,
+        #[command(flatten)]
+        config: ConfigArgs,
+    },
     /// Check a configuration file and print it with every default filled in.
     Config {
         #[command(flatten)]
@@ -110,7 +145,7 @@ fn toml_string(s: &str) -> String {
 
 fn load(args: &ConfigArgs) -> Result<(NodeConfig, NodeSetup)> {
     let cfg = NodeConfig::load(args.config.as_deref(), &args.overrides)?;
-    let setup = cfg.validate()?;
+    let (setup, _) = haptic_node::load_setup(&cfg)?;
     Ok((cfg, setup))
 }
 
@@ -230,6 +265,21 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
+        Cmd::Calibrate {
+            plan,
+            session,
+            out,
+            schedule,
+            simulate,
+            config,
+        } => calibrate(
+            &plan,
+            session.as_deref(),
+            &out,
+            schedule,
+            simulate.as_deref(),
+            &config,
+        ),
         Cmd::Config { config } => {
             let (cfg, _) = load(&config)?;
             let mut stdout = std::io::stdout().lock();
@@ -237,4 +287,122 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// `haptic-node calibrate`.
+fn calibrate(
+    plan_path: &Path,
+    session: Option<&Path>,
+    out: &Path,
+    schedule: bool,
+    simulate: Option<&Path>,
+    args: &ConfigArgs,
+) -> Result<()> {
+    use haptic_core::calibration::{Plan, Simulated, fit};
+    let text = std::fs::read_to_string(plan_path)
+        .with_context(|| format!("cannot read {}", plan_path.display()))?;
+    let mut plan = Plan::from_toml(&text, &plan_path.display().to_string())?;
+    // Fitted against the sensors as they are: without any calibration.
+    let cfg = NodeConfig::load(args.config.as_deref(), &args.overrides)?;
+    let setup = cfg.validate()?;
+    let six_axis = matches!(setup.solver.layout(), SensorLayout::SixAxis { .. });
+    let mut stdout = std::io::stdout().lock();
+    if schedule {
+        for (i, (from, to)) in plan.schedule().iter().enumerate() {
+            let s = &plan.steps[i];
+            let weight = match s.weight_at_m {
+                Some(p) => format!("{} kg at {p:?}", plan.weight_kg),
+                None => "no weight".into(),
+            };
+            writeln!(
+                stdout,
+                "step {i:>3}: hold {from:>6.1} .. {to:>6.1} s   rpy {:?}   {weight}",
+                s.rpy_rad
+            )?;
+        }
+        return Ok(());
+    }
+    if let Some(path) = simulate {
+        plan.simulate.get_or_insert(Simulated {
+            seed: 1,
+            sensors: haptic_core::sim::SensorErrors {
+                gain_error: 0.03,
+                cross_talk: 0.01,
+                ..haptic_core::sim::SensorErrors::default()
+            },
+            rate_hz: 1000.0,
+        });
+        let file =
+            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let mut writer = TraceWriter::new(BufWriter::new(file), setup.solver.channels(), six_axis)?;
+        let mut failure = None;
+        haptic_core::calibration::simulate(&plan, &setup, |t, r| {
+            if failure.is_none() {
+                failure = writer.row(t, r).err();
+            }
+        })?;
+        if let Some(e) = failure {
+            return Err(e).with_context(|| format!("writing {}", path.display()));
+        }
+        writer
+            .finish()
+            .with_context(|| format!("writing {}", path.display()))?;
+        tracing::info!(session = %path.display(), "simulated a calibration session");
+        return Ok(());
+    }
+    let Some(session) = session else {
+        anyhow::bail!("give the recorded session (or --schedule, or --simulate FILE)");
+    };
+    let file = File::open(session).with_context(|| format!("cannot open {}", session.display()))?;
+    let mut reader = haptic_core::trace::TraceReader::new(
+        BufReader::with_capacity(1 << 16, file),
+        setup.solver.channels(),
+        six_axis,
+    )
+    .with_context(|| format!("reading {}", session.display()))?;
+    let mut rows = Vec::new();
+    let mut readings = vec![0.0; setup.solver.channels()];
+    while let Some(t) = reader
+        .next_sample(&mut readings)
+        .with_context(|| format!("reading {}", session.display()))?
+    {
+        rows.push((t, readings.clone()));
+    }
+    let fit = fit(&plan, &setup, rows.iter().map(|(t, r)| (*t, r.as_slice())))
+        .with_context(|| format!("calibrating from {}", session.display()))?;
+    for (i, s) in fit.steps.iter().enumerate() {
+        let contact = s
+            .contact_error_m
+            .map(|e| {
+                format!(
+                    "   contact off by {:.2} {:.2} {:.2} mm",
+                    e.x * 1e3,
+                    e.y * 1e3,
+                    e.z * 1e3
+                )
+            })
+            .unwrap_or_default();
+        writeln!(
+            stdout,
+            "step {i:>3}: residual {:.4} N {:.5} N m{contact}   ({})",
+            s.force_n, s.moment_nm, s.what
+        )?;
+    }
+    let (b, a) = (fit.accuracy_before_m * 1e3, fit.accuracy_after_m * 1e3);
+    let summary = format!(
+        "expected contact accuracy on the weighted steps (mean per axis): {:.2} {:.2} {:.2} mm calibrated, {:.2} {:.2} {:.2} mm before",
+        a.x, a.y, a.z, b.x, b.y, b.z
+    );
+    writeln!(stdout, "{summary}")?;
+    let comment = format!(
+        "haptic-node calibrate {} {}\n{summary}\nsession bias (the tare learns it at every start): force {:.3?} N, moment {:.4?} N m",
+        plan_path.display(),
+        session.display(),
+        fit.bias.force.as_slice(),
+        fit.bias.moment.as_slice()
+    );
+    std::fs::write(out, fit.calibration.to_toml(&comment))
+        .with_context(|| format!("writing {}", out.display()))?;
+    writeln!(stdout, "wrote {}", out.display())?;
+    Ok(())
 }

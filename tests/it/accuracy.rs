@@ -10,7 +10,8 @@
 //! minute per channel) and presses following each other with 0.6 s
 //! pauses, at most 1 mm, at every sample rate and on every sensor layout.
 
-use crate::support::scoring::{layouts, simulate_and_run};
+use crate::support::scoring::{layouts, setup_for, simulate_and_run_on};
+use haptic_core::calibration::{self, Calibration, Plan, Simulated};
 use haptic_core::config::NodeConfig;
 use haptic_core::math::Vec3;
 use haptic_core::sim::SensorErrors;
@@ -48,6 +49,7 @@ struct Session {
     gap_s: f64,
     /// Times round the 18 points.
     rounds: usize,
+    calibration: Option<Calibration>,
 }
 
 impl Default for Session {
@@ -57,6 +59,7 @@ impl Default for Session {
             rate_hz: 1000.0,
             gap_s: 0.3,
             rounds: 1,
+            calibration: None,
         }
     }
 }
@@ -93,7 +96,11 @@ fn measure_in(session: &Session, force_n: f64, errors: SensorErrors, seed: u64) 
         batches: Vec::new(),
     };
     let mut samples = Vec::new();
-    let truth = simulate_and_run(&scenario, &session.config, |t, out| {
+    let mut setup = setup_for(&scenario, &session.config);
+    if let Some(c) = &session.calibration {
+        c.apply(&mut setup).unwrap();
+    }
+    let truth = simulate_and_run_on(&scenario, setup, |t, out| {
         if let Some(l) = out.contact.located {
             samples.push((t, l.position, l.sigma));
         }
@@ -212,6 +219,7 @@ fn presses_are_located_within_a_millimetre_while_the_sensors_drift() {
                 rate_hz,
                 gap_s: 0.6,
                 rounds: 4,
+                calibration: None,
             };
             let a = measure_in(&session, 3.0, errors, 51);
             eprintln!(
@@ -222,4 +230,50 @@ fn presses_are_located_within_a_millimetre_while_the_sensors_drift() {
         }
     }
     assert!(worst <= 0.001, "worst mean error {:.2} mm", worst * 1e3);
+}
+
+/// The calibration `haptic-node calibrate` fits from the default plan's
+/// session, simulated on the armor a scenario of `seed` simulates (the
+/// same sensors, with their errors unknown to the fit).
+fn calibrate(errors: SensorErrors, seed: u64) -> Calibration {
+    let setup = NodeConfig::default().validate().unwrap();
+    let mut plan = Plan::from_toml(calibration::default_plan_toml(), "default").unwrap();
+    plan.simulate = Some(Simulated {
+        // The scenario's armor draws its errors from this seed.
+        seed: seed ^ 0xA5A5_5A5A,
+        sensors: errors,
+        rate_hz: 1000.0,
+    });
+    let mut rows = Vec::new();
+    calibration::simulate(&plan, &setup, |t, r| rows.push((t, r.to_vec()))).unwrap();
+    calibration::fit(&plan, &setup, rows.iter().map(|(t, r)| (*t, r.as_slice())))
+        .unwrap()
+        .calibration
+}
+
+#[test]
+fn calibrated_sensors_locate_presses_within_a_third_of_a_millimetre() {
+    let errors = SensorErrors {
+        gain_error: 0.03,
+        cross_talk: 0.01,
+        ..noise_only()
+    };
+    for seed in [61, 62, 63] {
+        let raw = measure(3.0, errors, seed);
+        let session = Session {
+            calibration: Some(calibrate(errors, seed)),
+            ..Session::default()
+        };
+        let calibrated = measure_in(&session, 3.0, errors, seed);
+        eprintln!(
+            "3 % gain error, 1 % cross-talk, seed {seed}, 3 N: mean error {} uncalibrated, {} calibrated",
+            mm(raw.mean_error),
+            mm(calibrated.mean_error)
+        );
+        assert!(
+            calibrated.mean_error.max() <= 0.0003,
+            "seed {seed}: {}",
+            mm(calibrated.mean_error)
+        );
+    }
 }

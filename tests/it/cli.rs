@@ -195,3 +195,93 @@ fn bad_configuration_is_named_and_good_configuration_round_trips() {
         assert!(help.contains(sub), "{help}");
     }
 }
+
+#[test]
+fn calibrate_fits_a_simulated_session_and_refuses_a_wrong_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let plan = root().join("config/calibration-plan.toml");
+    let session = dir.path().join("session.csv");
+    let cal = dir.path().join("cal.toml");
+    let o = node(&[
+        "calibrate",
+        plan.to_str().unwrap(),
+        "--simulate",
+        session.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = node(&[
+        "calibrate",
+        plan.to_str().unwrap(),
+        session.to_str().unwrap(),
+        "-o",
+        cal.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(
+        report.lines().filter(|l| l.starts_with("step ")).count(),
+        50
+    );
+    let summary = report
+        .lines()
+        .find(|l| l.starts_with("expected contact accuracy"))
+        .expect("the accuracy is reported");
+    let mm: Vec<f64> = summary
+        .split_whitespace()
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    assert!(mm[..3].iter().all(|&e| e < 0.3), "{summary}");
+    assert!(mm[3..6].iter().any(|&e| e > 0.5), "{summary}");
+    // The node loads it; a replay of the session runs on it.
+    let o = node(&[
+        "replay",
+        session.to_str().unwrap(),
+        "--set",
+        &format!("node.calibration_file={}", toml_str(&cal)),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // A plan whose weight is not the one used: refused, naming a step,
+    // and nothing written.
+    let wrong = dir.path().join("wrong.toml");
+    let text = std::fs::read_to_string(&plan).unwrap();
+    std::fs::write(
+        &wrong,
+        text.replacen("weight_kg = 0.5", "weight_kg = 0.6", 1),
+    )
+    .unwrap();
+    let refused = dir.path().join("refused.toml");
+    let o = node(&[
+        "calibrate",
+        wrong.to_str().unwrap(),
+        session.to_str().unwrap(),
+        "-o",
+        refused.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("the fit is poor: step "),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!refused.exists());
+    // A calibration for other sensors is refused by the node.
+    let o = node(&[
+        "replay",
+        session.to_str().unwrap(),
+        "--config",
+        root().join("config/six-axis.toml").to_str().unwrap(),
+        "--set",
+        &format!("node.calibration_file={}", toml_str(&cal)),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("these sensors have 6"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+/// A path as a TOML string (for `--set`).
+fn toml_str(p: &std::path::Path) -> String {
+    format!("{:?}", p.display().to_string())
+}

@@ -133,6 +133,10 @@ haptic_proto::section! {
         pub gateways: Vec<String> = Vec::new(); chars(1, 64).items(0, 8),
         /// Follow along the full 3-D force instead of its main axis.
         pub follow_full_3d: bool = false; any(),
+        /// The sensors' calibration, as `haptic-node calibrate` writes it
+        /// (each sensor's gain and cross-talk); none: uncalibrated. This
+        /// node's own: it never comes from the network.
+        pub calibration_file: Option<String> = None; chars(1, 4096),
         /// Sensor fault: saturated at this level, N.
         pub saturation_n: f64 = 200.0; above(0.0, 100_000.0),
         /// Sensor fault: values frozen this long, s.
@@ -295,7 +299,9 @@ mod tests {
         for entry in std::fs::read_dir(dir).unwrap() {
             let path = entry.unwrap().path();
             let name = path.file_name().unwrap().to_string_lossy().into_owned();
-            if path.extension().is_some_and(|e| e == "toml") && name != "gateway.toml" {
+            // (The gateway's, and the calibration plan: `calibration` tests it.)
+            let other = ["gateway.toml", "calibration-plan.toml"].contains(&name.as_str());
+            if path.extension().is_some_and(|e| e == "toml") && !other {
                 let cfg =
                     NodeConfig::load(Some(&path), &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
                 cfg.validate().unwrap_or_else(|e| panic!("{name}: {e}"));

@@ -103,7 +103,7 @@ pub async fn run(
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), NodeError> {
     let config = opts.config;
-    let setup = config.validate()?;
+    let (setup, calibration) = crate::load_setup(&config)?;
     let robot = config.node.robot_id.clone();
     let source = sources::make_source(&config, &setup)?;
     let record = recorder(
@@ -116,7 +116,8 @@ pub async fn run(
         setup,
         Box::new(SimArm::from_config(&config.arm)),
         source.name(),
-    );
+    )
+    .with_calibration(calibration);
     let initial_state = control.state(0.0);
 
     let session = zenoh::open(opts.zenoh).await.map_err(zerr)?;

@@ -47,9 +47,17 @@ pub fn setup_for(scenario: &Scenario, config: &NodeConfig) -> NodeSetup {
 pub fn simulate_and_run(
     scenario: &Scenario,
     config: &NodeConfig,
+    each: impl FnMut(f64, &Output),
+) -> Truth {
+    simulate_and_run_on(scenario, setup_for(scenario, config), each)
+}
+
+/// The same on a prepared setup (a calibrated one, say).
+pub fn simulate_and_run_on(
+    scenario: &Scenario,
+    setup: NodeSetup,
     mut each: impl FnMut(f64, &Output),
 ) -> Truth {
-    let setup = setup_for(scenario, config);
     let sim = scenario.plan(&setup).unwrap();
     let mut pipeline = Pipeline::new(setup);
     sim.run(|t, r| {
