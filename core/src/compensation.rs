@@ -443,7 +443,23 @@ impl Tare {
             }
             self.cleared_in_touch = false;
         }
-        let judged = self.push_quiet(t, unbiased);
+        // The quiet run is only needed to tare at start-up, to clear a
+        // phantom, or to re-zero after a touch; skipped otherwise (the
+        // common cases, untouched or touched, pay nothing for it), and
+        // started afresh when needed again, its band settling anew.
+        let phantom_possible = self.status == TareStatus::Provisional && !self.cleared_in_touch;
+        let needed = self.bias.is_none()
+            || (!untouched && phantom_possible)
+            || (untouched && self.rezero_pending);
+        let judged = if needed {
+            self.push_quiet(t, unbiased)
+        } else {
+            if self.band.last_t.is_some() {
+                self.quiet = QuietRun::default();
+                self.band = TremorBand::default();
+            }
+            false
+        };
         let Some(bias) = self.bias else {
             let run = &self.quiet.run;
             if judged && run.span() + run.mean_dt() >= self.params.startup_s - 1e-9 {
@@ -455,7 +471,6 @@ impl Tare {
             return None;
         };
         if !untouched {
-            let phantom_possible = self.status == TareStatus::Provisional && !self.cleared_in_touch;
             let run = &self.quiet.run;
             if judged
                 && phantom_possible
