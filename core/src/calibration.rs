@@ -27,7 +27,7 @@
 //! calibrated sensors reach on the weighted steps.
 
 use crate::config::NodeSetup;
-use crate::contact::{ContactConfig, ContactEstimator};
+use crate::contact::ContactEstimator;
 use crate::math::{Mat3, STANDARD_GRAVITY, Vec3, rotation_from_rpy};
 use crate::pipeline::Motion;
 use crate::sensors::{Wrench, WrenchSolver};
@@ -163,9 +163,9 @@ impl Plan {
             ("weight_kg", self.weight_kg, 0.01, 20.0),
             ("move_s", self.move_s, 0.0, 60.0),
             ("hold_s", self.hold_s, 0.2, 60.0),
-            ("max_residual_n", self.max_residual_n, 0.0, 10.0),
-            ("max_residual_nm", self.max_residual_nm, 0.0, 1.0),
-            ("max_spread_n", self.max_spread_n, 0.0, 10.0),
+            ("max_residual_n", self.max_residual_n, 1e-6, 10.0),
+            ("max_residual_nm", self.max_residual_nm, 1e-6, 1.0),
+            ("max_spread_n", self.max_spread_n, 1e-6, 10.0),
         ] {
             if !(v.is_finite() && v >= lo && v <= hi) {
                 return invalid(field, format!("must be within {lo}..{hi}, got {v}"));
@@ -177,6 +177,25 @@ impl Plan {
                 format!(
                     "a plan needs 6 to 1000 steps (six equations each, over 30 unknowns), has {}",
                     self.steps.len()
+                ),
+            );
+        }
+        // Gains are told apart only by loads in several directions: the
+        // weight at three points or more, and two orientations or more.
+        let weighted = self
+            .steps
+            .iter()
+            .filter(|s| s.weight_at_m.is_some())
+            .count();
+        let mut orientations: Vec<[f64; 3]> = self.steps.iter().map(|s| s.rpy_rad).collect();
+        orientations.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        orientations.dedup();
+        if weighted < 3 || orientations.len() < 2 {
+            return invalid(
+                "step",
+                format!(
+                    "a plan needs the weight at 3 points or more and 2 orientations or more; it has {weighted} and {}",
+                    orientations.len()
                 ),
             );
         }
@@ -233,7 +252,7 @@ impl Plan {
     }
 
     /// What step `i` is, for people.
-    fn describe(&self, i: usize) -> String {
+    pub fn describe(&self, i: usize) -> String {
         let s = &self.steps[i];
         let at = match s.weight_at_m {
             Some(p) => format!("{} kg at {p:?}", self.weight_kg),
@@ -442,7 +461,17 @@ pub fn fit<'a>(
         schedule.len()
     ];
     let mut t0 = None;
-    for (t, r) in samples {
+    for (k, (t, r)) in samples.into_iter().enumerate() {
+        if r.len() != channels || !t.is_finite() || r.iter().any(|v| !v.is_finite()) {
+            return Err(CalibrationError::Invalid {
+                field: format!("session sample {}", k + 1),
+                message: format!(
+                    "{} readings (these sensors have {channels}), all finite, at a finite time",
+                    r.len()
+                ),
+            });
+        }
+        // The schedule's t = 0 is the session's first sample.
         let t = t - *t0.get_or_insert(t);
         let Some(i) = schedule
             .iter()
@@ -476,7 +505,7 @@ pub fn fit<'a>(
         let spread = (h.force_sq / h.n - mean_f.component_mul(&mean_f))
             .map(|v| v.max(0.0).sqrt())
             .max();
-        if spread > plan.max_spread_n {
+        if spread.is_nan() || spread > plan.max_spread_n {
             return Err(step_error(format!(
                 "was not still: its force wandered by {spread:.3} N (at most {} N); did the weight move?",
                 plan.max_spread_n
@@ -554,7 +583,7 @@ pub fn fit<'a>(
     let estimator = |s: &WrenchSolver| {
         ContactEstimator::new(
             setup.shell.clone(),
-            ContactConfig::default(),
+            setup.contact.clone(),
             *s.noise_covariance(),
         )
     };
@@ -567,6 +596,11 @@ pub fn fit<'a>(
         let force_n = (predicted.force - w.force).norm();
         let moment_nm = (predicted.moment - w.moment).norm();
         let badness = (force_n / plan.max_residual_n).max(moment_nm / plan.max_residual_nm);
+        let badness = if badness.is_finite() {
+            badness
+        } else {
+            f64::INFINITY
+        };
         if worst.is_none_or(|(_, b)| badness > b) {
             worst = Some((i, badness));
         }
@@ -585,9 +619,12 @@ pub fn fit<'a>(
                 solver.wrench(r) - (shell_load + bias_of(solver, &means, &known, plan, i)),
             );
             let a = locate(&after, predicted - shell_load);
-            err_before += b;
-            err_after += a;
-            weighted += 1.0;
+            // (A step whose weight is not located counts in neither.)
+            if a.iter().chain(b.iter()).all(|v| v.is_finite()) {
+                err_before += b;
+                err_after += a;
+                weighted += 1.0;
+            }
             a
         });
         steps.push(StepFit {
@@ -609,6 +646,12 @@ pub fn fit<'a>(
             });
         }
     }
+    calibration
+        .check()
+        .map_err(|message| CalibrationError::Invalid {
+            field: "calibration".into(),
+            message: format!("the fitted gains are not plausible: {message}"),
+        })?;
     let n = weighted.max(1.0);
     Ok(Fit {
         calibration,
@@ -645,19 +688,20 @@ fn bias_of(
     Wrench::default()
 }
 
-/// The default plan: the reference weight on a 3x3 grid of the top face
-/// and the shell alone, at home and tilted 30 degrees four ways.
-pub fn default_plan_toml() -> &'static str {
-    include_str!("../../config/calibration-plan.toml")
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::config::NodeConfig;
 
+    /// The shipped default plan: the reference weight on a 3x3 grid of the
+    /// top face and the shell alone, at home and tilted 30 degrees four ways.
     fn plan(gain: f64, cross: f64, seed: u64) -> Plan {
-        let mut p = Plan::from_toml(default_plan_toml(), "default").unwrap();
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/calibration-plan.toml"
+        );
+        let text = std::fs::read_to_string(path).unwrap();
+        let mut p = Plan::from_toml(&text, path).unwrap();
         p.simulate = Some(Simulated {
             seed,
             sensors: SensorErrors {

@@ -127,6 +127,12 @@ impl Window {
         self.band_sq.map(|s| (s / n).sqrt())
     }
 
+    /// Whether the window holds samples covering `duration` (n samples
+    /// cover n periods).
+    fn covers(&self, duration: f64) -> bool {
+        self.n > 0 && self.span() + self.mean_dt() >= duration - 1e-9
+    }
+
     /// The mean sample interval, s.
     fn mean_dt(&self) -> f64 {
         if self.n < 2 {
@@ -226,19 +232,14 @@ impl TremorBand {
     }
 }
 
-/// A window whose tremor band carries more than this many times what the
-/// sensors' noise puts in it is touched. (The band holds few independent
-/// samples -- about 4 in 0.1 s --, so its RMS is measured to about 30 %:
-/// twice the noise is four of those errors away.)
-const TREMOR_RATIO: f64 = 1.8;
-
 /// Where the tare stands.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TareStatus {
     /// Not learned yet: waiting for the shell to be quiet.
     Waiting,
-    /// Not learned: the last window looked touched, its spread this many
-    /// times what the sensors' noise gives.
+    /// Not learned: the last window looked touched (or was beyond the
+    /// stillness bounds), its spread or its tremor band this many times
+    /// what the sensors' noise gives, whichever is more.
     Touched {
         noise_ratio: f64,
     },
@@ -309,6 +310,9 @@ pub struct Tare {
     /// The touch in progress had its phantom cleared (its end confirms
     /// nothing).
     cleared_in_touch: bool,
+    /// A re-zero was refused: a load rests on the shell; drift tracking
+    /// waits for the next touch to end.
+    resting: bool,
     still_windows: u32,
 }
 
@@ -328,6 +332,7 @@ impl Tare {
             rezero_pending: false,
             was_untouched: true,
             cleared_in_touch: false,
+            resting: false,
             still_windows: 0,
         }
     }
@@ -345,14 +350,15 @@ impl Tare {
         self.status
     }
 
-    /// Forgets the bias: the start-up tare runs again.
-    pub fn reset(&mut self) {
-        self.bias = None;
-        self.status = TareStatus::Waiting;
-        self.window = Window::default();
-        self.quiet = QuietRun::default();
-        self.rezero_pending = false;
-        self.cleared_in_touch = false;
+    /// Takes over another tare's learned state (bias, status, what it
+    /// waits for), keeping this one's parameters and noise: a configuration
+    /// push that changes only the tare's keys keeps the bias and obeys the
+    /// new keys.
+    pub fn adopt(&mut self, other: &Tare) {
+        let (params, noise) = (self.params.clone(), self.noise);
+        *self = other.clone();
+        self.params = params;
+        self.noise = noise;
     }
 
     /// The largest ratio of a component's spread to the sensors' noise.
@@ -376,7 +382,7 @@ impl Tare {
     }
 
     /// Quiet: within the stillness bounds, the tremor band within
-    /// [`TREMOR_RATIO`] of the noise's share of it, and every spread within
+    /// `tremor_ratio` of the noise's share of it, and every spread within
     /// `quiet_noise_ratio` of the noise, plus 2.5 standard errors of a
     /// spread measured on that many samples (so that a window of noise
     /// alone is quiet at any rate: 25 samples at 250 Hz measure a spread
@@ -388,7 +394,7 @@ impl Tare {
         sd_f <= self.params.stillness_std_n
             && sd_m <= self.params.stillness_std_nm
             && self.noise_ratio(w) <= limit
-            && self.tremor_ratio(w) <= TREMOR_RATIO
+            && self.tremor_ratio(w) <= self.params.tremor_ratio
     }
 
     /// Feeds one sample to the quiet run: true when a chunk was judged.
@@ -434,14 +440,18 @@ impl Tare {
             self.quiet = QuietRun::default();
             self.window = Window::default();
             self.was_untouched = untouched;
+            if untouched {
+                // A touch, or a brush under the contact threshold, is over.
+                if touch_ended && !self.cleared_in_touch && self.status == TareStatus::Provisional {
+                    self.status = TareStatus::Ready;
+                }
+                self.cleared_in_touch = false;
+            }
         }
         if touch_ended {
             self.quiet = QuietRun::default();
             self.rezero_pending = true;
-            if !self.cleared_in_touch && self.status == TareStatus::Provisional {
-                self.status = TareStatus::Ready;
-            }
-            self.cleared_in_touch = false;
+            self.resting = false;
         }
         // The quiet run is only needed to tare at start-up, to clear a
         // phantom, or to re-zero after a touch; skipped otherwise (the
@@ -461,8 +471,7 @@ impl Tare {
             false
         };
         let Some(bias) = self.bias else {
-            let run = &self.quiet.run;
-            if judged && run.span() + run.mean_dt() >= self.params.startup_s - 1e-9 {
+            if judged && self.quiet.run.covers(self.params.startup_s) {
                 self.bias = Some(self.quiet.run.mean());
                 self.status = TareStatus::Provisional;
                 self.quiet = QuietRun::default();
@@ -471,11 +480,7 @@ impl Tare {
             return None;
         };
         if !untouched {
-            let run = &self.quiet.run;
-            if judged
-                && phantom_possible
-                && run.span() + run.mean_dt() >= self.params.phantom_s - 1e-9
-            {
+            if judged && phantom_possible && self.quiet.run.covers(self.params.phantom_s) {
                 let mean = self.quiet.run.mean();
                 self.bias = Some(mean);
                 self.cleared_in_touch = true;
@@ -496,8 +501,13 @@ impl Tare {
                 self.bias = Some(mean);
                 return Some(TareEvent::Rezeroed { moved_n });
             }
+            // A load left resting: not drift, and not to be tracked as such
+            // either, until the next touch ends.
+            self.resting = true;
         }
-        self.track_drift(t, unbiased);
+        if !self.resting {
+            self.track_drift(t, unbiased);
+        }
         None
     }
 
@@ -743,10 +753,13 @@ mod tests {
             tare.update(t, &noisy(&mut rng, &pressed(t, &b1), SD), false);
         }
         let rest = b1 + Wrench::of_force_at(Vec3::new(0.0, 0.0, -0.3), Vec3::new(0.05, 0.0, 0.107));
-        for i in 1600..2100 {
+        let before = tare.bias().unwrap();
+        for i in 1600..5000 {
             let e = tare.update(i as f64 * 1e-3, &noisy(&mut rng, &rest, SD), true);
             assert!(!matches!(e, Some(TareEvent::Rezeroed { .. })), "{e:?}");
         }
+        // Nor is it tracked as drift while it rests.
+        assert_eq!(tare.bias().unwrap(), before);
     }
 
     #[test]

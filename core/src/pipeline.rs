@@ -134,7 +134,7 @@ impl Pipeline {
     /// Takes over another pipeline's learned bias (same sensors and shell
     /// mass assumed: the caller checks).
     pub fn adopt_tare(&mut self, other: &Pipeline) {
-        self.tare = other.tare.clone();
+        self.tare.adopt(&other.tare);
     }
 
     /// Number of reading channels each sample must have.

@@ -138,13 +138,24 @@ function robotsChanged() {
   const r = app.robots.get(app.selected);
   if (r) {
     $('robot-name').textContent = r.id;
-    $('robot-motion').textContent = r.online ? (r.state ? r.state.motion.replace('_', ' ') : '') : 'offline';
+    $('robot-motion').textContent = motionLabel(r);
     $('place').textContent = r.territory ? `${r.territory} · ${r.level}` : 'unknown';
     $('goal').textContent = r.goal ? `${r.goal.territory} · ${r.goal.level} (by ${r.goal.requested_by})` : 'none';
     shell.online(r.online);
   }
   workspace.setRobots(app.robots);
   banner();
+}
+
+// What a robot is doing; until its tare is learned it recognises nothing,
+// and says why (the note in full on hover).
+function motionLabel(r) {
+  if (!r.online) return 'offline';
+  if (!r.state) return '';
+  const motion = r.state.motion.replace('_', ' ');
+  const el = $('robot-motion');
+  el.title = r.state.tared ? '' : (r.state.tare_note ?? '');
+  return r.state.tared ? motion : `${motion} · not tared`;
 }
 
 function select(id) {
@@ -180,7 +191,7 @@ function openLive(id) {
       r.state.header_t = s.t_s;
       r.state.motion = s.motion;
       r.state.goal = s.goal_position_m ? { ...(r.state.goal || {}), pose: { position_m: s.goal_position_m } } : null;
-      $('robot-motion').textContent = s.motion.replace('_', ' ');
+      $('robot-motion').textContent = motionLabel(r);
     }
     workspace.state(s);
     workspace.setRobots(app.robots);

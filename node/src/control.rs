@@ -575,8 +575,8 @@ impl Control {
             );
         }
         // The learned bias carries over when the sensors and the shell's
-        // mass are unchanged; otherwise the new pipeline tares again on the
-        // next still window.
+        // mass are unchanged; otherwise the new pipeline tares again once
+        // the shell is quiet for tare.startup_s (goals are refused meanwhile).
         let keep_tare = new.sensors == self.config.sensors
             && new.armor.mass_kg == self.config.armor.mass_kg
             && new.armor.center_of_mass_m == self.config.armor.center_of_mass_m;

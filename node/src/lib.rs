@@ -20,7 +20,8 @@ use haptic_core::calibration::Calibration;
 use haptic_core::config::{NodeConfig, NodeSetup};
 
 /// Validates `config` and applies the calibration its
-/// `node.calibration_file` names (read here: the core reads no files).
+/// `node.calibration_file` names (read here, with the node's other files;
+/// the core parses and checks it).
 pub fn load_setup(
     config: &NodeConfig,
 ) -> Result<(NodeSetup, Option<Calibration>), runtime::NodeError> {

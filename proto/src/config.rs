@@ -153,7 +153,9 @@ crate::section! {
 crate::section! {
     /// The sensors: three-axis ones, or one six-axis force/torque sensor.
     pub struct SensorsConfig {
-        /// 1-sigma noise per force axis, N; drives the reported uncertainty.
+        /// 1-sigma noise per force axis, N, at the sample rate (white):
+        /// drives the reported uncertainty, and the tare judges stillness
+        /// against it (set lower than the sensors' noise, it never tares).
         pub noise_n: f64 = 0.02; above(0.0, 10.0),
         /// Three-axis sensors (at least three, not on one line); readings in
         /// each sensor's frame.
@@ -195,7 +197,8 @@ crate::section! {
         pub position_m: [f64; 3] = [0.0, 0.0, -0.03]; ARMOR_M,
         /// Sensor frame to armor frame, roll-pitch-yaw, rad.
         pub rotation_rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; ANGLE_RAD,
-        /// 1-sigma torque noise per axis, N m.
+        /// 1-sigma torque noise per axis, N m (the tare judges against it
+        /// too).
         pub torque_noise_nm: f64 = 0.002; above(0.0, 10.0),
     }
 }
@@ -224,7 +227,13 @@ crate::section! {
         /// The start-up tare needs the shell quiet this long; until then
         /// recognition does not start (and a touch is reported as "shell
         /// touched during tare"), s.
-        pub startup_s: f64 = 0.3; range(0.0, 10.0),
+        pub startup_s: f64 = 0.3; range(0.05, 10.0),
+        /// Quiet: the tremor band (6-25 Hz) within this multiple of what
+        /// white sensor noise puts in it. Its RMS is measured to about 30 %
+        /// on 0.1 s (few independent samples), so the default is about
+        /// three of those errors above the noise; sensors whose own filter
+        /// colours their noise into the band need it higher.
+        pub tremor_ratio: f64 = 1.8; range(1.2, 20.0),
         /// After each touch, the first quiet window re-zeroes the bias
         /// (drift), unless that moves its force by more than this: a load
         /// left resting on the shell is not drift, N.

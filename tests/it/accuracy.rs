@@ -237,7 +237,9 @@ fn presses_are_located_within_a_millimetre_while_the_sensors_drift() {
 /// same sensors, with their errors unknown to the fit).
 fn calibrate(errors: SensorErrors, seed: u64) -> Calibration {
     let setup = NodeConfig::default().validate().unwrap();
-    let mut plan = Plan::from_toml(calibration::default_plan_toml(), "default").unwrap();
+    let path = crate::support::root().join("config/calibration-plan.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut plan = Plan::from_toml(&text, &path.display().to_string()).unwrap();
     plan.simulate = Some(Simulated {
         // The scenario's armor draws its errors from this seed.
         seed: seed ^ 0xA5A5_5A5A,

@@ -431,10 +431,7 @@ impl Recognizer {
                 if self.has_slid(t) {
                     self.set_mode(Mode::Gesture);
                 } else if t - t0 >= self.params.boundary_wait_s - 1e-9 {
-                    // It stayed put: the side its averaged point is on.
-                    let mean = self.onset.mean();
-                    self.margin = mean.map(|(p, sigma)| (self.params.area.margin(&p), sigma));
-                    if self.margin.is_some_and(|m| m.0 >= 0.0) {
+                    if self.decide_by_mean() {
                         self.set_mode(Mode::Gesture);
                     } else {
                         self.set_mode(Mode::FollowPending);
@@ -480,6 +477,14 @@ impl Recognizer {
                 self.try_follow(start, step);
             }
         }
+    }
+
+    /// A touch that stayed put near the edge: the side its averaged point
+    /// is on (true: inside), which becomes the reported margin.
+    fn decide_by_mean(&mut self) -> bool {
+        let area = &self.params.area;
+        self.margin = self.onset.mean().map(|(p, sigma)| (area.margin(&p), sigma));
+        self.margin.is_some_and(|m| m.0 >= 0.0)
     }
 
     /// Whether the touch's point has moved: the weighted mean of the last
@@ -573,7 +578,6 @@ impl Recognizer {
     }
 
     fn end_touch(&mut self, _t: f64, mode: Mode, step: &mut Step) {
-        let p = &self.params;
         if let Mode::Gesture | Mode::Onset | Mode::Undecided = mode {
             // A touch that ended before it was placed is judged as a stroke
             // only if it started inside the area; one still undecided, if
@@ -581,9 +585,10 @@ impl Recognizer {
             let start = self.onset.start();
             let inside = match mode {
                 Mode::Gesture => true,
-                Mode::Undecided => self.onset.mean().is_some_and(|(m, _)| p.area.contains(&m)),
-                _ => start.is_some_and(|s| p.area.contains(&s)),
+                Mode::Undecided => self.decide_by_mean(),
+                _ => start.is_some_and(|s| self.params.area.contains(&s)),
             };
+            let p = &self.params;
             if inside && self.peak_n < p.command_force_n {
                 step.rejection = Some(Rejection::TooLight {
                     peak_n: self.peak_n,

@@ -357,13 +357,14 @@ fn a_hand_on_the_shell_at_start_up_holds_the_tare_until_it_is_released() {
 #[test]
 fn a_steady_load_learned_at_start_up_is_cleared_once_released() {
     // A load nobody holds (no tremor: an object, a perfectly steady lean)
-    // is quiet, and the start-up tare learns it; its release reads as a
-    // touch of -3 N that the provisional tare clears.
+    // is quiet, and the start-up tare learns it; lifted off over 60 ms at
+    // 2.0 s, it reads as a touch of -3 N that the provisional tare clears.
     let (events, commands, idle, p) = start_under(|t, out| {
-        if t < 2.0 {
+        let left = ((2.06 - t) / 0.06).clamp(0.0, 1.0);
+        if left > 0.0 {
             out.push(PointForce {
                 point: Vec3::new(0.1, 0.0, 0.05),
-                force: Vec3::new(-3.0, 0.0, 0.0),
+                force: Vec3::new(-3.0 * left, 0.0, 0.0),
             })
         }
     });
@@ -381,13 +382,16 @@ fn a_steady_load_learned_at_start_up_is_cleared_once_released() {
         unreachable!()
     };
     assert!((moved_n - 3.0).abs() < 0.1, "{moved_n}");
-    // The phantom may have been followed while it lasted; the slap after
-    // it is stopped, and the untouched shell reads nothing.
-    assert_eq!(
-        commands.last().unwrap().1.command,
-        Command::EmergencyStop,
-        "{commands:?}"
-    );
+    // The phantom may have been followed while it lasted (a known limit:
+    // see the notes), never stopped for; the slap after it is, and
+    // the untouched shell reads nothing.
+    let stops: Vec<f64> = commands
+        .iter()
+        .filter(|(_, c)| c.command == Command::EmergencyStop)
+        .map(|(t, _)| *t)
+        .collect();
+    assert_eq!(stops.len(), 1, "{commands:?}");
+    assert!(stops[0] >= 3.0, "{commands:?}");
     assert!(
         commands
             .iter()

@@ -14,9 +14,9 @@
 use crate::math::Vec3;
 use nalgebra::Vector4;
 
-/// Ring capacity: 10 ms (the longest window the envelope allows) at
-/// 8 kHz is 80 samples; a longer window is cut to this many.
-const CAP: usize = 128;
+/// Ring capacity: the longest window the configuration allows (50 ms) at
+/// the fastest rate a node runs at (10 kHz) is 500 samples.
+const CAP: usize = 512;
 
 #[derive(Debug, Clone)]
 pub struct Trend {

@@ -109,6 +109,14 @@ pub(super) fn point_on(
     None
 }
 
+/// A random point, uniform over the disc of radius `r` at the gesture
+/// area's centre.
+fn in_disc(area: &crate::recognition::DefiniteArea, r: f64, rng: &mut Rng) -> Vec3 {
+    let r = r * rng.unit().sqrt();
+    let a = rng.uniform(0.0, 2.0 * PI);
+    area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin())
+}
+
 /// A random point of the gesture area's plane at `r` from its centre that
 /// lies on the shell at least 5 mm inside its face's edges.
 fn near_edge(
@@ -257,11 +265,7 @@ pub(super) fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng
                     let back = -axis * a.cos() + area.normal.cross(&axis) * a.sin();
                     area.center + back * r
                 }
-                None => {
-                    let r = 0.012 * rng.unit().sqrt();
-                    let a = rng.uniform(0.0, 2.0 * PI);
-                    area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin())
-                }
+                None => in_disc(area, 0.012, rng),
             };
             let angle = rng
                 .uniform(-batch.angle_jitter_deg, batch.angle_jitter_deg)
@@ -289,9 +293,7 @@ pub(super) fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng
         }
         BatchKind::Slap => {
             let point = if batch.in_area {
-                let r = (area.radius_m - 0.005) * rng.unit().sqrt();
-                let a = rng.uniform(0.0, 2.0 * PI);
-                area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin())
+                in_disc(area, area.radius_m - 0.005, rng)
             } else {
                 let face = faces[rng.below(faces.len())];
                 point_on(shell, face, 0.005, rng, |_| true)?
@@ -316,29 +318,27 @@ pub(super) fn draw(batch: &BatchSpec, k: usize, setup: &NodeSetup, rng: &mut Rng
                 palm: Vec::new(),
             })
         }
-        BatchKind::Tap => {
-            let r = 0.02 * rng.unit().sqrt();
-            let a = rng.uniform(0.0, 2.0 * PI);
-            let point = area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin());
+        // A still press in the gesture area, or a brief tap: no command.
+        BatchKind::AreaPress | BatchKind::Tap => {
+            let tap = batch.kind == BatchKind::Tap;
             Some(Touch::Press {
-                point,
+                point: in_disc(area, 0.02, rng),
                 dir: jittered(-area.normal, 10.0, rng),
-                force: range(batch.force_n, [1.0, 3.0], rng),
-                ramp: rng.uniform(0.02, 0.04),
-                hold: rng.uniform(0.02, 0.08),
-                palm: Vec::new(),
-            })
-        }
-        BatchKind::AreaPress => {
-            let r = 0.02 * rng.unit().sqrt();
-            let a = rng.uniform(0.0, 2.0 * PI);
-            let point = area.center + area.u_axis * (r * a.cos()) + area.v_axis() * (r * a.sin());
-            Some(Touch::Press {
-                point,
-                dir: jittered(-area.normal, 10.0, rng),
-                force: range(batch.force_n, [1.0, 6.0], rng),
-                ramp: rng.uniform(0.08, 0.2),
-                hold: rng.uniform(0.3, 0.6),
+                force: range(
+                    batch.force_n,
+                    if tap { [1.0, 3.0] } else { [1.0, 6.0] },
+                    rng,
+                ),
+                ramp: if tap {
+                    rng.uniform(0.02, 0.04)
+                } else {
+                    rng.uniform(0.08, 0.2)
+                },
+                hold: if tap {
+                    rng.uniform(0.02, 0.08)
+                } else {
+                    rng.uniform(0.3, 0.6)
+                },
                 palm: Vec::new(),
             })
         }
