@@ -319,7 +319,7 @@ impl Calibration {
         Ok(cal)
     }
 
-    /// Every entry finite and within [`MAX_CORRECTION`] of the identity.
+    /// Every entry finite and within 0.3 (30 %) of the identity.
     pub fn check(&self) -> Result<(), String> {
         for (j, g) in self.gains.iter().enumerate() {
             let off = (g - Mat3::identity()).abs().max();
