@@ -350,6 +350,10 @@ impl Tare {
         self.status
     }
 
+    pub fn params(&self) -> &TareConfig {
+        &self.params
+    }
+
     /// Takes over another tare's learned state (bias, status, what it
     /// waits for), keeping this one's parameters and noise: a configuration
     /// push that changes only the tare's keys keeps the bias and obeys the

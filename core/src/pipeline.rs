@@ -150,6 +150,11 @@ impl Pipeline {
         &self.recognizer
     }
 
+    /// The readings-to-wrench solver (calibrated, if the setup was).
+    pub fn solver(&self) -> &WrenchSolver {
+        &self.solver
+    }
+
     pub fn tare(&self) -> &Tare {
         &self.tare
     }

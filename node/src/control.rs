@@ -865,6 +865,26 @@ mod tests {
     }
 
     #[test]
+    fn a_pushed_configuration_keeps_the_nodes_calibration_and_its_tare_keys() {
+        let mut rig = Rig::new();
+        let gains = vec![haptic_core::math::Mat3::identity() * 1.1; 3];
+        rig.control.calibration = Some(Calibration { gains });
+        rig.tared();
+        let readings = [0.0, 0.0, -1.0, 0.0, 0.0, -1.0, 0.0, 0.0, -1.0];
+        let mut sensing = rig.control.config().sensing();
+        sensing.recognition.emergency_force_n = 30.0;
+        sensing.tare.rezero_max_n = 0.05;
+        let r = rig.control.configure(sensing, None, 0.0, None);
+        assert!(r.accepted, "{r:?}");
+        // Calibrated: three loads of 1 N read as 3.3 N.
+        let f = rig.control.pipeline().solver().wrench(&readings).force.z;
+        assert!((f + 3.3).abs() < 1e-9, "{f}");
+        // The bias carried over, the new tare keys with it.
+        assert!(rig.control.pipeline().tare().is_ready());
+        assert_eq!(rig.control.pipeline().tare().params().rezero_max_n, 0.05);
+    }
+
+    #[test]
     fn a_silent_sensor_whose_samples_were_refused_says_why_it_stops() {
         let mut rig = Rig::new();
         rig.run(200);

@@ -434,3 +434,68 @@ fn presses_of_3_n_and_more_at_start_up_are_seen_as_touches() {
         );
     }
 }
+
+/// Touches whose start lies at the gesture area's edge (radius 35 mm on
+/// the top face, centred at the origin), each decided on more evidence.
+#[test]
+fn a_start_at_the_areas_edge_is_decided_by_whether_it_slides() {
+    // A 1 N stroke from 2 mm inside the edge towards -x: it slides, a stroke.
+    let r = run(r#"
+        [sensors]
+        noise_n = 0.02
+        gain_error = 0.02
+        [[episode]]
+        kind = "stroke"
+        from_m = [0.033, 0.0, 0.107]
+        to_m = [-0.012, 0.0, 0.107]
+        force_n = 1.0
+        "#);
+    assert_eq!(names(&r), vec![Command::MoveLeft]);
+    let margin = r.commands[0].1.area_margin.expect("a margin");
+    assert!(margin.0 > -0.004 && margin.0 < 0.006, "{margin:?}");
+    // A 1.7 N push 3 mm outside the edge that stays put: following, decided
+    // by its averaged point once 0.35 s have passed.
+    let r = run(r#"
+        [sensors]
+        noise_n = 0.02
+        gain_error = 0.02
+        [[episode]]
+        kind = "press"
+        point_m = [0.038, 0.0, 0.107]
+        direction = [0.0, 0.0, -1.0]
+        force_n = 1.7
+        "#);
+    assert_eq!(names(&r), vec![Command::FollowDown]);
+    let (t, c) = r.commands[0];
+    let margin = c.area_margin.expect("a margin");
+    assert!(margin.0 < 0.0, "{margin:?}");
+    let waited = t - r.truth.episodes[0].t_start;
+    assert!(
+        waited >= 0.3,
+        "decided after {waited} s, before the evidence"
+    );
+    // A still press 3 mm inside: nothing.
+    let r = run(r#"
+        [sensors]
+        noise_n = 0.02
+        gain_error = 0.02
+        [[episode]]
+        kind = "press"
+        point_m = [0.032, 0.0, 0.107]
+        direction = [0.0, 0.0, -1.0]
+        force_n = 1.7
+        "#);
+    assert_eq!(names(&r), vec![]);
+    // A tap 2 mm inside the edge, over before the evidence is in: its
+    // averaged point is inside, and it did not slide, so nothing.
+    let r = run(r#"
+        [[episode]]
+        kind = "press"
+        point_m = [0.0, 0.033, 0.107]
+        direction = [0.0, 0.0, -1.0]
+        force_n = 2.0
+        ramp_s = 0.03
+        hold_s = 0.05
+        "#);
+    assert_eq!(names(&r), vec![]);
+}
