@@ -439,32 +439,27 @@ fn presses_of_3_n_and_more_at_start_up_are_seen_as_touches() {
 /// the top face, centred at the origin), each decided on more evidence.
 #[test]
 fn a_start_at_the_areas_edge_is_decided_by_whether_it_slides() {
+    // Sensors with 2 % gain error; one touch per run.
+    let edge = |episode: &str| {
+        run(&format!(
+            "[sensors]\nnoise_n = 0.02\ngain_error = 0.02\n[[episode]]\n{episode}"
+        ))
+    };
+    let press = |point: &str, extra: &str| {
+        edge(&format!(
+            "kind = \"press\"\npoint_m = {point}\ndirection = [0.0, 0.0, -1.0]\n{extra}"
+        ))
+    };
     // A 1 N stroke from 2 mm inside the edge towards -x: it slides, a stroke.
-    let r = run(r#"
-        [sensors]
-        noise_n = 0.02
-        gain_error = 0.02
-        [[episode]]
-        kind = "stroke"
-        from_m = [0.033, 0.0, 0.107]
-        to_m = [-0.012, 0.0, 0.107]
-        force_n = 1.0
-        "#);
+    let r = edge(
+        "kind = \"stroke\"\nfrom_m = [0.033, 0.0, 0.107]\nto_m = [-0.012, 0.0, 0.107]\nforce_n = 1.0\n",
+    );
     assert_eq!(names(&r), vec![Command::MoveLeft]);
     let margin = r.commands[0].1.area_margin.expect("a margin");
     assert!(margin.0 > -0.004 && margin.0 < 0.006, "{margin:?}");
     // A 1.7 N push 3 mm outside the edge that stays put: following, decided
     // by its averaged point once 0.35 s have passed.
-    let r = run(r#"
-        [sensors]
-        noise_n = 0.02
-        gain_error = 0.02
-        [[episode]]
-        kind = "press"
-        point_m = [0.038, 0.0, 0.107]
-        direction = [0.0, 0.0, -1.0]
-        force_n = 1.7
-        "#);
+    let r = press("[0.038, 0.0, 0.107]", "force_n = 1.7");
     assert_eq!(names(&r), vec![Command::FollowDown]);
     let (t, c) = r.commands[0];
     let margin = c.area_margin.expect("a margin");
@@ -475,27 +470,13 @@ fn a_start_at_the_areas_edge_is_decided_by_whether_it_slides() {
         "decided after {waited} s, before the evidence"
     );
     // A still press 3 mm inside: nothing.
-    let r = run(r#"
-        [sensors]
-        noise_n = 0.02
-        gain_error = 0.02
-        [[episode]]
-        kind = "press"
-        point_m = [0.032, 0.0, 0.107]
-        direction = [0.0, 0.0, -1.0]
-        force_n = 1.7
-        "#);
+    let r = press("[0.032, 0.0, 0.107]", "force_n = 1.7");
     assert_eq!(names(&r), vec![]);
     // A tap 2 mm inside the edge, over before the evidence is in: its
     // averaged point is inside, and it did not slide, so nothing.
-    let r = run(r#"
-        [[episode]]
-        kind = "press"
-        point_m = [0.0, 0.033, 0.107]
-        direction = [0.0, 0.0, -1.0]
-        force_n = 2.0
-        ramp_s = 0.03
-        hold_s = 0.05
-        "#);
+    let r = press(
+        "[0.0, 0.033, 0.107]",
+        "force_n = 2.0\nramp_s = 0.03\nhold_s = 0.05",
+    );
     assert_eq!(names(&r), vec![]);
 }
