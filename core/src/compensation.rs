@@ -133,6 +133,12 @@ impl Window {
         self.n > 0 && self.span() + self.mean_dt() >= duration - 1e-9
     }
 
+    /// Whether the window is long enough to be judged: `window_s` and
+    /// three samples.
+    fn is_full(&self, window_s: f64) -> bool {
+        self.n >= 3 && self.span() >= window_s - 1e-9
+    }
+
     /// The mean sample interval, s.
     fn mean_dt(&self) -> f64 {
         if self.n < 2 {
@@ -142,8 +148,8 @@ impl Window {
         }
     }
 
-    /// The time it covers, s (one sample period is added by the caller's
-    /// next sample: a window of n samples at rate r spans (n - 1) / r).
+    /// From its first sample to its last, s (n samples at rate r span
+    /// (n - 1) / r; see `covers`).
     fn span(&self) -> f64 {
         if self.n == 0 {
             0.0
@@ -405,7 +411,7 @@ impl Tare {
     fn push_quiet(&mut self, t: f64, w: &Wrench) -> bool {
         let band = self.band.push(t, &w.force);
         self.quiet.chunk.push_band(t, w, band);
-        if self.quiet.chunk.span() < self.params.window_s - 1e-9 || self.quiet.chunk.n < 3 {
+        if !self.quiet.chunk.is_full(self.params.window_s) {
             return false;
         }
         let chunk = self.quiet.chunk;
@@ -518,7 +524,7 @@ impl Tare {
     /// Slow drift tracking on still windows while untouched.
     fn track_drift(&mut self, t: f64, unbiased: &Wrench) {
         self.window.push(t, unbiased);
-        if self.window.span() < self.params.window_s - 1e-9 || self.window.n < 3 {
+        if !self.window.is_full(self.params.window_s) {
             return;
         }
         let (sd_f, sd_m) = self.window.spread();

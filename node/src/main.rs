@@ -236,23 +236,8 @@ fn run(cli: Cli) -> Result<()> {
                 .with_context(|| format!("in {}", scenario.display()))?;
             let out = out.unwrap_or_else(|| scenario.with_extension("csv"));
             let truth_path = truth.unwrap_or_else(|| out.with_extension("truth.json"));
-            let file =
-                File::create(&out).with_context(|| format!("cannot create {}", out.display()))?;
-            let mut writer = TraceWriter::new(BufWriter::new(file), sim.channels(), six_axis)?;
-            let mut failure = None;
-            let truth = sim.run(|t, r| {
-                if failure.is_none() {
-                    if let Err(e) = writer.row(t, r) {
-                        failure = Some(e);
-                    }
-                }
-            });
-            if let Some(e) = failure {
-                return Err(e).with_context(|| format!("writing {}", out.display()));
-            }
-            writer
-                .finish()
-                .with_context(|| format!("writing {}", out.display()))?;
+            let channels = sim.channels();
+            let truth = write_trace(&out, channels, six_axis, |row| sim.run(row))?;
             let json = serde_json::to_string_pretty(&truth)?;
             std::fs::write(&truth_path, json + "\n")
                 .with_context(|| format!("writing {}", truth_path.display()))?;
@@ -289,6 +274,31 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// Writes the samples `produce` hands to its sink as a replay trace at
+/// `path`; the first write error stops the writing and is returned.
+fn write_trace<T>(
+    path: &Path,
+    channels: usize,
+    six_axis: bool,
+    produce: impl FnOnce(&mut dyn FnMut(f64, &[f64])) -> T,
+) -> Result<T> {
+    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut writer = TraceWriter::new(BufWriter::new(file), channels, six_axis)?;
+    let mut failure = None;
+    let produced = produce(&mut |t, r| {
+        if failure.is_none() {
+            failure = writer.row(t, r).err();
+        }
+    });
+    if let Some(e) = failure {
+        return Err(e).with_context(|| format!("writing {}", path.display()));
+    }
+    writer
+        .finish()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(produced)
+}
+
 /// `haptic-node calibrate`.
 fn calibrate(
     plan_path: &Path,
@@ -308,16 +318,15 @@ fn calibrate(
     let six_axis = matches!(setup.solver.layout(), SensorLayout::SixAxis { .. });
     let mut stdout = std::io::stdout().lock();
     if schedule {
+        writeln!(
+            stdout,
+            "t = 0 is the recording's first sample, the shell untouched at home"
+        )?;
         for (i, (from, to)) in plan.schedule().iter().enumerate() {
-            let s = &plan.steps[i];
-            let weight = match s.weight_at_m {
-                Some(p) => format!("{} kg at {p:?}", plan.weight_kg),
-                None => "no weight".into(),
-            };
             writeln!(
                 stdout,
-                "step {i:>3}: hold {from:>6.1} .. {to:>6.1} s   rpy {:?}   {weight}",
-                s.rpy_rad
+                "step {i:>3}: hold {from:>6.1} .. {to:>6.1} s   {}",
+                plan.describe(i)
             )?;
         }
         return Ok(());
@@ -332,21 +341,9 @@ fn calibrate(
             },
             rate_hz: 1000.0,
         });
-        let file =
-            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        let mut writer = TraceWriter::new(BufWriter::new(file), setup.solver.channels(), six_axis)?;
-        let mut failure = None;
-        haptic_core::calibration::simulate(&plan, &setup, |t, r| {
-            if failure.is_none() {
-                failure = writer.row(t, r).err();
-            }
-        })?;
-        if let Some(e) = failure {
-            return Err(e).with_context(|| format!("writing {}", path.display()));
-        }
-        writer
-            .finish()
-            .with_context(|| format!("writing {}", path.display()))?;
+        write_trace(path, setup.solver.channels(), six_axis, |row| {
+            haptic_core::calibration::simulate(&plan, &setup, row)
+        })??;
         tracing::info!(session = %path.display(), "simulated a calibration session");
         return Ok(());
     }

@@ -241,8 +241,12 @@ fn calibrate(errors: SensorErrors, seed: u64) -> Calibration {
     let text = std::fs::read_to_string(&path).unwrap();
     let mut plan = Plan::from_toml(&text, &path.display().to_string()).unwrap();
     plan.simulate = Some(Simulated {
-        // The scenario's armor draws its errors from this seed.
-        seed: seed ^ 0xA5A5_5A5A,
+        // The same sensors, and so the same errors, as the scenario's.
+        seed: Scenario {
+            seed,
+            ..Scenario::from_toml("", "seed").unwrap()
+        }
+        .armor_seed(),
         sensors: errors,
         rate_hz: 1000.0,
     });

@@ -190,7 +190,6 @@ async fn bad_requests_get_clear_4xx_problems() {
     drop(touches);
     zenoh.close().await.unwrap();
     // Touches are rate-limited per robot: a burst gets 429s, naming the limit.
-    let light = json!({ "touch": { "kind": "slap", "point_m": [0.1, 0.0, 0.05], "peak_n": 1.0 } });
     let started = std::time::Instant::now();
     let (mut accepted, mut limited) = (0, 0);
     for _ in 0..60 {

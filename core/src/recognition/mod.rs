@@ -412,8 +412,7 @@ impl Recognizer {
             Mode::Stopped => {}
             Mode::Onset => {
                 if let (Some(l), Some(w)) = (located, weight) {
-                    self.onset.push(t - t0, l.position, w);
-                    self.track_point(t, &l.position, w);
+                    self.keep_point(t - t0, t, &l.position, w);
                 }
                 let age = t - t0;
                 let placed = self.onset.start_sigma() <= self.params.onset_sigma_m;
@@ -425,8 +424,7 @@ impl Recognizer {
             }
             Mode::Undecided => {
                 if let (Some(l), Some(w)) = (located, weight) {
-                    self.onset.push(t - t0, l.position, w);
-                    self.track_point(t, &l.position, w);
+                    self.keep_point(t - t0, t, &l.position, w);
                 }
                 if self.has_slid(t) {
                     self.set_mode(Mode::Gesture);
@@ -519,6 +517,13 @@ impl Recognizer {
         if let Some((_, m)) = &mut self.touch {
             *m = mode;
         }
+    }
+
+    /// A point while the start is being placed: for the placement's fit
+    /// and the stroke's track.
+    fn keep_point(&mut self, age: f64, t: f64, pos: &Vec3, weight: f64) {
+        self.onset.push(age, *pos, weight);
+        self.track_point(t, pos, weight);
     }
 
     fn track_point(&mut self, t: f64, pos: &Vec3, weight: f64) {

@@ -162,6 +162,13 @@ impl Scenario {
         }
     }
 
+    /// The seed the simulated armor draws its sensors' errors (and noise)
+    /// from: another simulation of the same sensors (a calibration
+    /// session) uses it to meet the same errors.
+    pub fn armor_seed(&self) -> u64 {
+        self.seed ^ 0xA5A5_5A5A
+    }
+
     pub fn from_toml(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
         toml::from_str(text).map_err(|e| ScenarioError::Parse {
             origin: origin.to_owned(),
@@ -276,7 +283,7 @@ impl Scenario {
             setup.solver.layout().clone(),
             setup.mass,
             self.sensors,
-            self.seed ^ 0xA5A5_5A5A,
+            self.armor_seed(),
         );
         Ok(Simulation {
             planned,
