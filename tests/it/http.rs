@@ -81,6 +81,9 @@ async fn bad_requests_get_clear_4xx_problems() {
         .await
         .unwrap();
     assert_eq!(r.status(), StatusCode::UNAUTHORIZED);
+    // Its body was not read: the connection is closed after the answer, so
+    // the client does not reuse it for the next request.
+    assert_eq!(r.headers()["connection"], "close");
     // Roles: a viewer may not send goals, an operator may not configure.
     let r = c
         .post(&goal)

@@ -28,7 +28,26 @@ pub fn required(method: &Method, path: &str) -> Option<Role> {
 
 /// The middleware: 401 without a valid token where one is needed, 403
 /// when the token's role is not enough.
-pub async fn authenticate(State(s): State<AppState>, mut req: Request, next: Next) -> Response {
+///
+/// A refusal is answered before the request's body is read, so it closes
+/// the connection (`Connection: close`): a client must not send its next
+/// request on a connection whose unread body the server drops (a reused
+/// connection then fails as an incomplete message).
+pub async fn authenticate(State(s): State<AppState>, req: Request, next: Next) -> Response {
+    match admit(&s, req) {
+        Ok(req) => next.run(req).await,
+        Err(mut refusal) => {
+            refusal.headers_mut().insert(
+                header::CONNECTION,
+                header::HeaderValue::from_static("close"),
+            );
+            refusal
+        }
+    }
+}
+
+/// The request with its person, or the refusal.
+fn admit(s: &AppState, mut req: Request) -> Result<Request, Response> {
     let need = required(req.method(), req.uri().path());
     let given = req
         .headers()
@@ -39,12 +58,12 @@ pub async fn authenticate(State(s): State<AppState>, mut req: Request, next: Nex
         Some(token) => match s.people.who(token) {
             Some(p) => p.clone(),
             None => {
-                return ApiError::new(
+                return Err(ApiError::new(
                     StatusCode::UNAUTHORIZED,
                     "unauthorized",
                     "this bearer token is not valid",
                 )
-                .into_response();
+                .into_response());
             }
         },
         None if s.anonymous_reads => Person {
@@ -53,14 +72,14 @@ pub async fn authenticate(State(s): State<AppState>, mut req: Request, next: Nex
         },
         None => {
             if need.is_none() {
-                return next.run(req).await;
+                return Ok(req);
             }
-            return ApiError::new(
+            return Err(ApiError::new(
                 StatusCode::UNAUTHORIZED,
                 "unauthorized",
                 "a bearer token is required",
             )
-            .into_response();
+            .into_response());
         }
     };
     if let Some(need) = need {
@@ -81,11 +100,11 @@ pub async fn authenticate(State(s): State<AppState>, mut req: Request, next: Nex
                     person.name, person.role
                 )
             };
-            return ApiError::new(status, title, detail).into_response();
+            return Err(ApiError::new(status, title, detail).into_response());
         }
     }
     req.extensions_mut().insert(person);
-    next.run(req).await
+    Ok(req)
 }
 
 #[cfg(test)]
