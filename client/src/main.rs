@@ -1,10 +1,14 @@
 //! `haptic`: the terminal client for workstations, over the gateway's HTTP
-//! API, with the proto's types (no hand-written JSON).
+//! API, or over Zenoh directly (`--zenoh`, reading only: see [`zenoh`]),
+//! with the proto's types (no hand-written JSON).
 //!
 //! Exit codes a script can use: 0 done, 1 refused by the gateway (a 4xx:
 //! its problem is printed, with the field when it names one), 2 bad usage
 //! (arguments, an unknown key or kind, the token file: nothing was asked),
-//! 3 the gateway is unreachable, 4 the gateway failed (a 5xx).
+//! 3 the gateway (or the Zenoh router) is unreachable, 4 the gateway failed
+//! (a 5xx).
+
+mod zenoh;
 
 use anyhow::{Context, anyhow};
 use clap::{Parser, Subcommand};
@@ -22,13 +26,14 @@ macro_rules! say {
         let _ = writeln!(std::io::stdout().lock(), $($t)*);
     }};
 }
+pub(crate) use say;
 
 #[derive(Debug, Parser)]
 #[command(
     name = "haptic",
     version,
-    about = "The haptic workstation client: robots, events, goals, resets, touches and the shared configuration, over the gateway's HTTP API",
-    after_help = "Examples:\n  haptic robots\n  haptic watch robot-1 --kind command,emergency\n  haptic history --since 10m --json\n  haptic goal robot-1 territory-2 near\n  haptic reset robot-1 --reason \"checked the cell\"\n  haptic touch robot-1 stroke --from 0.01,0 --to -0.04,0\n  haptic config get workspace.territories\n  haptic config set node.recognition.emergency_force_n=30\n\nThe token (for goals, resets, touches, configuration) comes from --token-file or HAPTIC_TOKEN.\nExit codes: 0 done, 1 refused (4xx), 2 usage (nothing asked), 3 unreachable, 4 gateway error (5xx)."
+    about = "The haptic workstation client: robots, events, goals, resets, touches and the shared configuration, over the gateway's HTTP API (or, reading only, over Zenoh)",
+    after_help = "Examples:\n  haptic robots\n  haptic watch robot-1 --kind command,emergency\n  haptic history --since 10m --json\n  haptic goal robot-1 territory-2 near\n  haptic reset robot-1 --reason \"checked the cell\"\n  haptic touch robot-1 stroke --from 0.01,0 --to -0.04,0\n  haptic config get workspace.territories\n  haptic config set node.recognition.emergency_force_n=30\n  haptic --zenoh tcp/127.0.0.1:7447 robots\n  haptic --zenoh tcp/router:7447 --zenoh-config workstation.json5 watch --kind command\n\nThe token (for goals, resets, touches, configuration) comes from --token-file or HAPTIC_TOKEN.\nOver Zenoh (--zenoh) only robots and watch (command, emergency, goal, presence) work: the rest is the gateway's.\nExit codes: 0 done, 1 refused (4xx), 2 usage (nothing asked), 3 unreachable, 4 gateway error (5xx)."
 )]
 struct Cli {
     /// The gateway's HTTP address.
@@ -40,12 +45,21 @@ struct Cli {
     /// JSON out (one document, or one event a line) instead of text.
     #[arg(long, global = true)]
     json: bool,
+    /// Talk to the robots over Zenoh through this router endpoint (such as
+    /// tcp/127.0.0.1:7447) instead of the gateway's HTTP API: robots and
+    /// watch only.
+    #[arg(long, global = true, value_name = "ENDPOINT")]
+    zenoh: Option<String>,
+    /// The workstation's Zenoh client file (json5: credentials, TLS), with
+    /// --zenoh.
+    #[arg(long, global = true, value_name = "FILE", requires = "zenoh")]
+    zenoh_config: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Cmd,
 }
 
 #[derive(Debug, Subcommand)]
-enum Cmd {
+pub(crate) enum Cmd {
     /// Every robot: presence, territory, level, goal, emergency.
     Robots,
     /// Live events, as they happen (Ctrl-C to stop).
@@ -152,7 +166,7 @@ fn assignment(s: &str) -> Result<(String, String), String> {
 
 /// How a command failed, and so the exit code.
 #[derive(Debug, thiserror::Error)]
-enum Failure {
+pub(crate) enum Failure {
     /// Bad usage found before asking the gateway (exit 2, as clap's).
     #[error("{0}")]
     Usage(String),
@@ -303,6 +317,15 @@ fn line(e: &StoredEvent) -> String {
 }
 
 async fn run(cli: Cli) -> Result<(), Failure> {
+    if let Some(endpoint) = &cli.zenoh {
+        return zenoh::run(
+            &cli.command,
+            endpoint,
+            cli.zenoh_config.as_deref(),
+            cli.json,
+        )
+        .await;
+    }
     let api = Api {
         http: reqwest::Client::new(),
         base: cli.url.trim_end_matches('/').to_owned(),
@@ -532,10 +555,10 @@ async fn run(cli: Cli) -> Result<(), Failure> {
                             .clone(),
                         None => config,
                     };
-                    if !cli.json {
-                        if let Some(e) = etag {
-                            eprintln!("version {e}");
-                        }
+                    if !cli.json
+                        && let Some(e) = etag
+                    {
+                        eprintln!("version {e}");
                     }
                     say!(
                         "{}",
@@ -622,7 +645,9 @@ fn urlencode(s: &str) -> String {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let rt = match tokio::runtime::Builder::new_current_thread()
+    // Multi-threaded: Zenoh refuses tokio's current-thread scheduler.
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
         .enable_all()
         .build()
     {

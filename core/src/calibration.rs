@@ -208,13 +208,13 @@ impl Plan {
                 );
             }
         }
-        if let Some(sim) = &self.simulate {
-            if !(sim.rate_hz.is_finite() && (50.0..=10_000.0).contains(&sim.rate_hz)) {
-                return invalid(
-                    "simulate.rate_hz",
-                    format!("must be within 50..10000, got {}", sim.rate_hz),
-                );
-            }
+        if let Some(sim) = &self.simulate
+            && !(sim.rate_hz.is_finite() && (50.0..=10_000.0).contains(&sim.rate_hz))
+        {
+            return invalid(
+                "simulate.rate_hz",
+                format!("must be within 50..10000, got {}", sim.rate_hz),
+            );
         }
         Ok(())
     }
@@ -418,13 +418,14 @@ pub fn simulate(
             acceleration: Vec3::zeros(),
         };
         contacts.clear();
-        if t >= schedule[i].0 && t < schedule[i].1 {
-            if let Some(p) = plan.steps[i].weight_at_m {
-                contacts.push(crate::sim::PointForce {
-                    point: Vec3::from(p),
-                    force: motion.gravity * plan.weight_kg,
-                });
-            }
+        if t >= schedule[i].0
+            && t < schedule[i].1
+            && let Some(p) = plan.steps[i].weight_at_m
+        {
+            contacts.push(crate::sim::PointForce {
+                point: Vec3::from(p),
+                force: motion.gravity * plan.weight_kg,
+            });
         }
         armor.readings(t, &contacts, &motion, &mut readings);
         sink(t, &readings);
@@ -634,17 +635,17 @@ pub fn fit<'a>(
             contact_error_m,
         });
     }
-    if let Some((i, badness)) = worst {
-        if badness > 1.0 {
-            return Err(CalibrationError::Poor {
-                step: i,
-                what: steps[i].what.clone(),
-                force_n: steps[i].force_n,
-                moment_nm: steps[i].moment_nm,
-                max_n: plan.max_residual_n,
-                max_nm: plan.max_residual_nm,
-            });
-        }
+    if let Some((i, badness)) = worst
+        && badness > 1.0
+    {
+        return Err(CalibrationError::Poor {
+            step: i,
+            what: steps[i].what.clone(),
+            force_n: steps[i].force_n,
+            moment_nm: steps[i].moment_nm,
+            max_n: plan.max_residual_n,
+            max_nm: plan.max_residual_nm,
+        });
     }
     calibration
         .check()

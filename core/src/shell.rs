@@ -370,6 +370,86 @@ impl Shell {
     }
 }
 
+/// A triangle mesh of a shell's surface, for viewers (the gateway's
+/// Foxglove scene): vertices on the surface, triangles counter-clockwise
+/// seen from outside.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mesh {
+    pub vertices: Vec<Vec3>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl Mesh {
+    /// The volume the mesh encloses (divergence theorem), m^3: positive when
+    /// its triangles face outwards.
+    pub fn volume(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| self.vertices[i as usize]);
+                a.dot(&b.cross(&c)) / 6.0
+            })
+            .sum()
+    }
+}
+
+impl Shell {
+    /// The surface as a mesh of `12 n^2` triangles: an `n` x `n` grid on
+    /// each face of the box that the shell's extents along the axes (from
+    /// its interior point) span, each grid point carried onto the shell
+    /// along its ray from the interior point (the shell is convex, so every
+    /// ray leaves it once). A box shell's mesh is exact, edges included; a
+    /// curved one's is as fine as the grid. `n` is clamped to 1..=64.
+    pub fn mesh(&self, n: usize) -> Mesh {
+        let n = n.clamp(1, 64);
+        let o = self.interior;
+        // How far the shell reaches from `o` along -x, +x, -y, +y, -z, +z.
+        let reach = |axis: usize, sign: f64| {
+            let mut dir = Vec3::zeros();
+            dir[axis] = sign;
+            self.clip_line(&o, &dir).map_or(0.0, |h| h.exit_s)
+        };
+        let lo = Vec3::new(-reach(0, -1.0), -reach(1, -1.0), -reach(2, -1.0));
+        let hi = Vec3::new(reach(0, 1.0), reach(1, 1.0), reach(2, 1.0));
+        let mut mesh = Mesh {
+            vertices: Vec::with_capacity(6 * (n + 1) * (n + 1)),
+            triangles: Vec::with_capacity(12 * n * n),
+        };
+        for axis in 0..3 {
+            let (b, c) = ((axis + 1) % 3, (axis + 2) % 3);
+            for outward in [false, true] {
+                let base = mesh.vertices.len() as u32;
+                for i in 0..=n {
+                    for j in 0..=n {
+                        let mut q = Vec3::zeros();
+                        q[axis] = if outward { hi[axis] } else { lo[axis] };
+                        q[b] = lo[b] + (hi[b] - lo[b]) * i as f64 / n as f64;
+                        q[c] = lo[c] + (hi[c] - lo[c]) * j as f64 / n as f64;
+                        let exit = self.clip_line(&o, &q).map_or(1.0, |h| h.exit_s);
+                        mesh.vertices.push(o + q * exit);
+                    }
+                }
+                let at = |i: usize, j: usize| base + (i * (n + 1) + j) as u32;
+                for i in 0..n {
+                    for j in 0..n {
+                        // e_b x e_c = e_axis: (i, j) -> (i+1, j) -> (i+1, j+1)
+                        // turns counter-clockwise seen from +axis.
+                        let (p, q, r, s) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+                        if outward {
+                            mesh.triangles.push([p, q, r]);
+                            mesh.triangles.push([p, r, s]);
+                        } else {
+                            mesh.triangles.push([p, r, q]);
+                            mesh.triangles.push([p, s, r]);
+                        }
+                    }
+                }
+            }
+        }
+        mesh
+    }
+}
+
 /// The six faces of an axis-aligned box, as planes.
 pub fn box_surfaces(min: Vec3, max: Vec3) -> Vec<Surface> {
     let face = |name: &str, normal: Vec3, offset: f64| Surface {
@@ -482,6 +562,51 @@ mod tests {
                 checked += 1;
             }
         }
+    }
+
+    #[test]
+    fn the_mesh_lies_on_the_surface_and_encloses_the_shells_volume() {
+        let b = paper_box();
+        let m = b.mesh(8);
+        assert_eq!(m.triangles.len(), 12 * 64);
+        for v in &m.vertices {
+            assert!(b.signed_distance(v).0.abs() < 1e-12, "{v:?} off the box");
+        }
+        let exact = 0.2 * 0.101 * 0.107;
+        assert!(
+            (m.volume() - exact).abs() < 1e-12 * exact.max(1.0),
+            "{}",
+            m.volume()
+        );
+        // A curved shell: every vertex on it, the volume converging from
+        // below (a convex polyhedron inscribed in a convex solid) to the
+        // Monte Carlo estimate.
+        let c = curved_shell();
+        let coarse = c.mesh(4).volume();
+        let fine = c.mesh(32);
+        for v in &fine.vertices {
+            assert!(c.signed_distance(v).0.abs() < 1e-9, "{v:?} off the shell");
+        }
+        let mut rng = Rng::seed(5);
+        let (lo, hi) = (Vec3::new(-0.1, -0.05, 0.0), Vec3::new(0.1, 0.05, 0.12));
+        let samples = 200_000;
+        let inside = (0..samples)
+            .filter(|_| {
+                let p = Vec3::new(
+                    rng.uniform(lo.x, hi.x),
+                    rng.uniform(lo.y, hi.y),
+                    rng.uniform(lo.z, hi.z),
+                );
+                c.signed_distance(&p).0 < 0.0
+            })
+            .count();
+        let estimate = (hi - lo).product() * inside as f64 / samples as f64;
+        assert!(coarse < fine.volume() && fine.volume() < estimate * 1.01);
+        assert!(
+            fine.volume() > estimate * 0.98,
+            "{} vs {estimate}",
+            fine.volume()
+        );
     }
 
     #[test]

@@ -67,6 +67,8 @@ pub struct DemoReady {
     pub http_addr: std::net::SocketAddr,
     /// The gateway's Zenoh locators (connect a Zenoh client here).
     pub zenoh: Vec<String>,
+    /// Where the Foxglove view listens, when served.
+    pub foxglove: Option<std::net::SocketAddr>,
     pub robots: Vec<String>,
     pub token: String,
     /// A read-only Zenoh workstation's client configuration (its
@@ -188,6 +190,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         ready: DemoReady {
             http_addr: running.http_addr,
             zenoh: running.locators.clone(),
+            foxglove: running.foxglove_addr,
             robots: robots.clone(),
             token: opts.token.clone(),
             workstation: client_file("workstation")?,
@@ -294,7 +297,7 @@ pub fn banner(r: &DemoReady) -> Vec<String> {
         r.robots.len(),
         r.robots.join(", ")
     )];
-    lines.extend(where_to_look(&format!("http://{}", r.http_addr), &r.zenoh));
+    lines.extend(where_to_look(&http, &r.zenoh, r.foxglove));
     lines.extend([
         format!(
             "  token      {}   (for the dashboard's write actions and the API's POST/PUT/PATCH)",

@@ -15,7 +15,7 @@ use std::process::ExitCode;
 #[derive(Debug, Parser)]
 #[command(
     version,
-    after_help = "Examples:\n  haptic-demo --tour                       the tour, then keeps running (Ctrl-C stops it)\n  haptic-demo --robots 4 --data-dir demo   four robots, the history kept in ./demo\n  HAPTIC_TOKEN=secret haptic-demo          the API token from the environment"
+    after_help = "Examples:\n  haptic-demo --tour                       the tour, then keeps running (Ctrl-C stops it)\n  haptic-demo --robots 4 --data-dir demo   four robots, the history kept in ./demo\n  haptic-demo --foxglove 127.0.0.1:8765    the live Foxglove view too (open ws://127.0.0.1:8765 in Foxglove)\n  HAPTIC_TOKEN=secret haptic-demo          the API token from the environment"
 )]
 struct Cli {
     /// Play a scripted tour: a stroke that sends robot-1 to the other
@@ -29,6 +29,10 @@ struct Cli {
     /// Where the HTTP API listens.
     #[arg(long, default_value = "127.0.0.1:8080", value_name = "ADDR")]
     http_listen: String,
+    /// Serve the live Foxglove view on this address, such as
+    /// 127.0.0.1:8765 (off by default).
+    #[arg(long, value_name = "ADDR")]
+    foxglove: Option<String>,
     /// Where the gateway's Zenoh router listens (connect Zenoh clients here).
     #[arg(long, default_value = "tcp/127.0.0.1:7447", value_name = "ENDPOINT")]
     zenoh_listen: String,
@@ -63,6 +67,11 @@ fn start(cli: Cli) -> Result<()> {
         .map_err(|m| anyhow::anyhow!("--http-listen: {m}"))?;
     let mut gateway = GatewayConfig::load(cli.gateway_config.as_deref())?;
     gateway.http.listen = cli.http_listen.clone();
+    if let Some(addr) = &cli.foxglove {
+        haptic_gateway::config::check_listen(addr)
+            .map_err(|m| anyhow::anyhow!("--foxglove: {m}"))?;
+        gateway.foxglove.listen = Some(addr.clone());
+    }
     gateway.validate()?;
     let node = NodeConfig::load(cli.node_config.as_deref(), &[])?;
     node.validate()?;

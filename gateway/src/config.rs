@@ -21,6 +21,7 @@ haptic_proto::section! {
         pub robot_answer_s: f64 = 3.0; range(0.6, 30.0),
         pub http: HttpConfig = HttpConfig::default(); any(),
         pub history: HistoryConfig = HistoryConfig::default(); any(),
+        pub foxglove: FoxgloveConfig = FoxgloveConfig::default(); any(),
         /// Where the shared configuration (workspace and node settings) is
         /// kept once changed through the API; it overrides `workspace` below.
         pub config_store: String = "haptic-config.json".into(); chars(1, 4096),
@@ -64,6 +65,17 @@ haptic_proto::section! {
         pub tls_certificate: Option<String> = None; chars(1, 4096),
         /// HTTPS: its private key (PEM, PKCS#8, PKCS#1 or SEC1).
         pub tls_private_key: Option<String> = None; chars(1, 4096),
+    }
+}
+
+haptic_proto::section! {
+    /// The live Foxglove view (the Foxglove WebSocket protocol, read-only).
+    pub struct FoxgloveConfig {
+        /// The IP address and port to serve it on, e.g. 127.0.0.1:8765;
+        /// absent: not served. It has no authentication: an address that
+        /// is not loopback needs `http.anonymous_reads` (anyone may read
+        /// the same over HTTP then).
+        pub listen: Option<String> = None; chars(1, 64),
     }
 }
 
@@ -143,6 +155,25 @@ impl GatewayConfig {
                 message: m,
             });
         }
+        if let Some(addr) = &self.foxglove.listen {
+            match check_listen(addr) {
+                Err(m) => problems.push(Problem {
+                    field: "foxglove.listen".into(),
+                    message: m,
+                }),
+                Ok(a) if !a.ip().is_loopback() && !self.http.anonymous_reads => {
+                    problems.push(Problem {
+                        field: "foxglove.listen".into(),
+                        message: format!(
+                            "`{addr}` is not loopback, and the Foxglove view has no authentication \
+                             while http.anonymous_reads is false: serve it on 127.0.0.1 (reach it \
+                             through an SSH tunnel) or allow anonymous reads"
+                        ),
+                    });
+                }
+                Ok(_) => {}
+            }
+        }
         if !problems.is_empty() {
             return Err(GatewayConfigError::Invalid(problems));
         }
@@ -183,6 +214,23 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .starts_with("goal_speed_mps")
+        );
+        cfg = GatewayConfig::default();
+        cfg.foxglove.listen = Some("0.0.0.0:8765".into());
+        cfg.validate().unwrap();
+        cfg.http.anonymous_reads = false;
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(
+            err.starts_with("foxglove.listen: `0.0.0.0:8765` is not loopback"),
+            "{err}"
+        );
+        cfg.foxglove.listen = Some("127.0.0.1:8765".into());
+        cfg.validate().unwrap();
+        cfg.foxglove.listen = Some("8765".into());
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(
+            err.starts_with("foxglove.listen: `8765` is not an IP address"),
+            "{err}"
         );
         cfg = GatewayConfig::default();
         cfg.http.listen = "localhost:8080".into();

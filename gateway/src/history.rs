@@ -155,10 +155,10 @@ impl History {
     }
 
     fn send(&self, job: Job) {
-        if let Ok(jobs) = self.jobs.lock() {
-            if let Some(tx) = jobs.as_ref() {
-                let _ = tx.send(job);
-            }
+        if let Ok(jobs) = self.jobs.lock()
+            && let Some(tx) = jobs.as_ref()
+        {
+            let _ = tx.send(job);
         }
     }
 

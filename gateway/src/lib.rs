@@ -11,6 +11,8 @@
 //!   returns the actions it calls for.
 //! - [`live`]: a robot's live view (force, contacts, commands, pose),
 //!   decimated for browsers.
+//! - [`foxglove::view`]: what a robot looks like in Foxglove (JSON views with
+//!   their schemas, the scene of the shell, the contact and the force).
 //!
 //! The shell around them:
 //! - [`inbound`]: every robot's messages decoded once into typed messages,
@@ -25,11 +27,13 @@
 //! - [`sse`]: Server-Sent Events for many clients: frames formatted once,
 //!   a burst in one write, one keep-alive for all.
 //! - [`dashboard`]: the workstation page, embedded, served at `/`.
+//! - [`foxglove`]: the live Foxglove view (WebSocket), when configured.
 //! - [`config`]: `config/gateway.toml`, declared and validated.
 //! - [`runtime`]: the wiring and the gateway's lifetime.
 
 pub mod config;
 pub mod dashboard;
+pub mod foxglove;
 pub mod history;
 pub mod http;
 pub mod inbound;

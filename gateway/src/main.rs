@@ -29,6 +29,11 @@ struct Cli {
     /// 127.0.0.1:8080 (overrides `http.listen`).
     #[arg(long, value_name = "ADDR")]
     http_listen: Option<String>,
+    /// Serve the live Foxglove view (WebSocket, read-only) on this IP
+    /// address and port, such as 127.0.0.1:8765 (overrides
+    /// `foxglove.listen`).
+    #[arg(long, value_name = "ADDR")]
+    foxglove: Option<String>,
     #[command(flatten)]
     zenoh: ZenohArgs,
     #[command(subcommand)]
@@ -194,6 +199,11 @@ fn start(cli: Cli) -> Result<()> {
             .map_err(|m| anyhow::anyhow!("--http-listen: {m}"))?;
         config.http.listen = addr.clone();
     }
+    if let Some(addr) = &cli.foxglove {
+        haptic_gateway::config::check_listen(addr)
+            .map_err(|m| anyhow::anyhow!("--foxglove: {m}"))?;
+        config.foxglove.listen = Some(addr.clone());
+    }
     config.validate()?;
     let opts = GatewayOptions {
         config,
@@ -211,7 +221,7 @@ fn start(cli: Cli) -> Result<()> {
             // Where to look, on stdout (tests read the `HTTP API` line).
             let mut out = std::io::stdout().lock();
             let _ = writeln!(out, "haptic-gateway ready");
-            for line in where_to_look(&r.http_base, &r.locators) {
+            for line in where_to_look(&r.http_base, &r.locators, r.foxglove_addr) {
                 let _ = writeln!(out, "{line}");
             }
             let _ = out.flush();

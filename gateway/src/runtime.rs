@@ -55,6 +55,8 @@ pub enum GatewayError {
     People(#[from] crate::people::PeopleError),
     #[error(transparent)]
     Tls(#[from] crate::http::serve::TlsError),
+    #[error(transparent)]
+    Foxglove(#[from] crate::foxglove::FoxgloveError),
     #[error("binding the HTTP API on {addr}")]
     Bind {
         addr: String,
@@ -80,6 +82,8 @@ pub struct Running {
     /// The same, serialized, as the event stream's clients receive them
     /// (its receiver count is the number of stream clients).
     pub sse: broadcast::Sender<Frame>,
+    /// Where the Foxglove view listens, when served.
+    pub foxglove_addr: Option<std::net::SocketAddr>,
 }
 
 #[derive(Debug)]
@@ -183,6 +187,13 @@ pub async fn run(
         (Some(c), Some(k)) => Some(crate::http::serve::tls_config(c, k)?),
         _ => None,
     };
+    let foxglove_listen =
+        match &opts.config.foxglove.listen {
+            Some(a) => Some(crate::config::check_listen(a).map_err(|m| {
+                GatewayError::Foxglove(crate::foxglove::FoxgloveError::address(a, m))
+            })?),
+            None => None,
+        };
     let session = zenoh::open(opts.zenoh).await.map_err(zerr)?;
     let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
     let state = AppState {
@@ -268,11 +279,22 @@ pub async fn run(
             prune_history.prune(wall_clock_s() - retention_s);
         }
     });
+    let foxglove = match foxglove_listen {
+        Some(addr) => Some(Arc::new(
+            crate::foxglove::Foxglove::start(addr, state.store.clone()).await?,
+        )),
+        None => None,
+    };
+    let foxglove_addr = foxglove
+        .as_ref()
+        .zip(foxglove_listen)
+        .map(|(f, a)| f.addr(a.ip()));
     let dispatch_task = tokio::spawn(dispatch(
         state.clone(),
         robots_alive,
         urgent_rx,
         telemetry_rx,
+        foxglove.clone(),
     ));
 
     let locators: Vec<String> = session
@@ -282,7 +304,7 @@ pub async fn run(
         .iter()
         .map(|l| l.to_string())
         .collect();
-    tracing::info!(gateway = %id, ?locators, http = %http_addr, "gateway running");
+    tracing::info!(gateway = %id, ?locators, http = %http_addr, foxglove = ?foxglove_addr, "gateway running");
     if let Some(ready) = ready {
         let _ = ready.send(Running {
             locators,
@@ -291,6 +313,7 @@ pub async fn run(
             book: book.clone(),
             events: events.clone(),
             sse: sse.clone(),
+            foxglove_addr,
         });
     }
 
@@ -299,6 +322,10 @@ pub async fn run(
     let _ = http_stop_tx.send(());
     let _ = tokio::time::timeout(Duration::from_secs(5), http_task).await;
     dispatch_task.abort();
+    let _ = dispatch_task.await;
+    if let Some(f) = foxglove.and_then(Arc::into_inner) {
+        f.stop().await;
+    }
     prune_task.abort();
     keep_alive_task.abort();
     drop(subscribers);
@@ -376,6 +403,7 @@ async fn dispatch(
     alive: Subscriber<FifoChannelHandler<Sample>>,
     mut urgent: mpsc::UnboundedReceiver<Inbound>,
     mut telemetry: mpsc::Receiver<Inbound>,
+    foxglove: Option<Arc<crate::foxglove::Foxglove>>,
 ) {
     let mut decimator = crate::live::Decimator::new();
     loop {
@@ -413,6 +441,9 @@ async fn dispatch(
                 Err(e) => tracing::error!("formatting a live message: {e}"),
             }
         }
+        if let Some(f) = &foxglove {
+            f.feed(&msg);
+        }
         let actions = match state.book.lock() {
             Ok(mut b) => b.handle(msg, wall_clock_s()),
             Err(_) => break,
@@ -425,8 +456,12 @@ async fn dispatch(
 
 /// Where the gateway's API and Zenoh session are, and how to watch them:
 /// what `haptic-gateway` (and the demo) print once ready.
-pub fn where_to_look(http: &str, zenoh: &[String]) -> Vec<String> {
-    vec![
+pub fn where_to_look(
+    http: &str,
+    zenoh: &[String],
+    foxglove: Option<std::net::SocketAddr>,
+) -> Vec<String> {
+    let mut lines = vec![
         format!("  dashboard  {http}/"),
         format!("  HTTP API   {http}/api/v1/robots   (OpenAPI: {http}/api/v1/openapi.json)"),
         format!(
@@ -436,5 +471,11 @@ pub fn where_to_look(http: &str, zenoh: &[String]) -> Vec<String> {
             "  zenoh      {}   (key expressions haptic/v1/**)",
             zenoh.join(" ")
         ),
-    ]
+    ];
+    if let Some(a) = foxglove {
+        lines.push(format!(
+            "  foxglove   ws://{a}   (Foxglove: Open connection > Foxglove WebSocket)"
+        ));
+    }
+    lines
 }

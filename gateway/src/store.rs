@@ -206,10 +206,10 @@ impl ConfigStore {
             let _ = std::fs::remove_file(&tmp);
             return Err(io(e));
         }
-        if let Some(dir) = self.path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            if let Ok(d) = std::fs::File::open(dir) {
-                let _ = d.sync_all();
-            }
+        if let Some(dir) = self.path.parent().filter(|d| !d.as_os_str().is_empty())
+            && let Ok(d) = std::fs::File::open(dir)
+        {
+            let _ = d.sync_all();
         }
         self.version = stored.version;
         self.config = stored.config;

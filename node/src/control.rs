@@ -575,10 +575,10 @@ impl Control {
             Ok(s) => s,
             Err(e) => return Reply::refused(e.to_string()),
         };
-        if let Some(c) = &self.calibration {
-            if let Err(e) = c.apply(&mut setup) {
-                return Reply::refused(format!("this node's calibration does not fit: {e}"));
-            }
+        if let Some(c) = &self.calibration
+            && let Err(e) = c.apply(&mut setup)
+        {
+            return Reply::refused(format!("this node's calibration does not fit: {e}"));
         }
         if setup.solver.channels() != self.pipeline.channels() {
             return Reply::refused(

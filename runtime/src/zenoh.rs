@@ -87,14 +87,14 @@ impl ZenohArgs {
     /// and without a configuration file, the session listens on
     /// `default_listen` (loopback).
     pub fn to_config(&self, default_listen: &str) -> Result<zenoh::Config, ZenohArgsError> {
-        if let Some(mode) = &self.mode {
-            if !["peer", "client", "router"].contains(&mode.as_str()) {
-                return Err(ZenohArgsError::Option {
-                    option: "mode",
-                    value: mode.clone(),
-                    why: "must be peer, client or router".into(),
-                });
-            }
+        if let Some(mode) = &self.mode
+            && !["peer", "client", "router"].contains(&mode.as_str())
+        {
+            return Err(ZenohArgsError::Option {
+                option: "mode",
+                value: mode.clone(),
+                why: "must be peer, client or router".into(),
+            });
         }
         for e in &self.connect {
             check_endpoint("connect", e)?;

@@ -216,3 +216,110 @@ async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() 
     h.stop().await;
     gw.stop().await;
 }
+
+/// `--zenoh`: the robots and their events straight from the Zenoh session
+/// of the cell (here the gateway's), no HTTP; commanding is refused.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let mut events = gw.running.events.subscribe();
+    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
+    event(&mut events, |e| {
+        e.kind() == EventKind::Presence && e.robot == "arm-a"
+    })
+    .await;
+    h.tared().await;
+    let url = format!("http://{}", gw.running.http_addr);
+    let url = url.as_str();
+    let z = gw.running.locators[0].as_str();
+
+    let o = haptic(url, None, &["--zenoh", z, "robots"]).await;
+    assert!(o.status.success(), "{}", err(&o));
+    let table = out(&o);
+    assert!(
+        table
+            .lines()
+            .any(|l| l.starts_with("arm-a") && l.contains("online") && l.contains("idle")),
+        "{table}"
+    );
+    let o = haptic(url, None, &["--zenoh", z, "--json", "robots"]).await;
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["robots"][0]["id"], "arm-a", "{v}");
+    assert_eq!(v["robots"][0]["state"]["robot"], "arm-a", "{v}");
+    assert_eq!(v["robots"][0]["state"]["tared"], true, "{v}");
+
+    // A stroke (sent over HTTP): its command, then the goal the gateway
+    // sent for it, as the robot publishes them.
+    let (watching, watch) = watch(
+        url,
+        &[
+            "--zenoh",
+            z,
+            "watch",
+            "arm-a",
+            "--kind",
+            "command,goal",
+            "--count",
+            "2",
+        ],
+    );
+    tokio::time::timeout(WAIT, watching)
+        .await
+        .expect("the watcher's subscription")
+        .unwrap();
+    let o = haptic(
+        url,
+        Some(TOKEN),
+        &[
+            "touch", "arm-a", "stroke", "--from", "0.01,0", "--to", "-0.04,0",
+        ],
+    )
+    .await;
+    assert!(o.status.success(), "{}", err(&o));
+    let w = tokio::time::timeout(WAIT, watch).await.unwrap().unwrap();
+    assert!(w.status.success(), "{}", err(&w));
+    let lines: Vec<String> = out(&w).lines().map(str::to_owned).collect();
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    assert!(
+        lines[0].contains("arm-a") && lines[0].contains("command=move_left"),
+        "{lines:?}"
+    );
+    assert!(
+        lines[1].contains("goal") && lines[1].contains("state=active"),
+        "{lines:?}"
+    );
+
+    // Commanding, the history and the configuration are the gateway's:
+    // bad usage (2), nothing sent; so is a kind only the history has.
+    for args in [
+        &["goal", "arm-a", "territory-1"][..],
+        &["reset", "arm-a", "--reason", "x"],
+        &["history"],
+        &["config", "get"],
+    ] {
+        let mut a = vec!["--zenoh", z];
+        a.extend_from_slice(args);
+        let o = haptic(url, Some(TOKEN), &a).await;
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", err(&o));
+        assert!(err(&o).contains("use --url"), "{}", err(&o));
+    }
+    let o = haptic(url, None, &["--zenoh", z, "watch", "--kind", "place"]).await;
+    assert_eq!(o.status.code(), Some(2));
+    assert!(err(&o).contains("the gateway's history"), "{}", err(&o));
+    // A router that is not there is unreachable (3); an endpoint that is
+    // not one is bad usage (2).
+    let o = haptic(url, None, &["--zenoh", "tcp/127.0.0.1:1", "robots"]).await;
+    assert_eq!(o.status.code(), Some(3), "{}", err(&o));
+    assert!(err(&o).contains("tcp/127.0.0.1:1"), "{}", err(&o));
+    let o = haptic(url, None, &["--zenoh", "127.0.0.1:7447", "robots"]).await;
+    assert_eq!(o.status.code(), Some(2), "{}", err(&o));
+    assert!(
+        err(&o).starts_with("haptic: --zenoh `127.0.0.1:7447`: an endpoint is"),
+        "{}",
+        err(&o)
+    );
+
+    h.stop().await;
+    gw.stop().await;
+}

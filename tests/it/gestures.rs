@@ -104,10 +104,10 @@ fn play(scenario: &Scenario, config: &NodeConfig) -> Vec<(EpisodeTruth, Taken, V
                 c.stroke.as_ref().and_then(|s| s.gesture.clone()),
             ));
         }
-        if let (Some(l), Some(_)) = (out.contact.located, out.step.phase) {
-            if located.last().is_none_or(|(last, _, _)| t - last >= 0.02) {
-                located.push((t, l.position, l.sigma));
-            }
+        if let (Some(l), Some(_)) = (out.contact.located, out.step.phase)
+            && located.last().is_none_or(|(last, _, _)| t - last >= 0.02)
+        {
+            located.push((t, l.position, l.sigma));
         }
     });
     truth

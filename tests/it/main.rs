@@ -8,6 +8,7 @@
 //! - `node`, `gateway`, `http`: the node and the gateway in-process on real
 //!   Zenoh sessions and real HTTP.
 //! - `system`: the deployed topology, processes and all.
+//! - `foxglove`: the gateway's Foxglove view, by a plain WebSocket client.
 //! - `schemathesis`: the HTTP API against its OpenAPI document, by
 //!   schemathesis.
 //!
@@ -21,6 +22,7 @@ mod browser;
 mod cli;
 mod client;
 mod corpus;
+mod foxglove;
 mod gateway;
 mod gestures;
 mod http;

@@ -81,12 +81,13 @@ fn sensor(socket: UdpSocket, controls: Arc<Controls>) {
     let mut k = 0u64;
     while !controls.stop.load(Ordering::Relaxed) {
         // Requests: 0x1234, 0x0002 starts (numbering from 1 again).
-        if let Ok((n, from)) = socket.recv_from(&mut buf) {
-            if n == 8 && buf[..4] == [0x12, 0x34, 0x00, 0x02] {
-                controls.requests.fetch_add(1, Ordering::Relaxed);
-                client = Some(from);
-                seq = 0;
-            }
+        if let Ok((n, from)) = socket.recv_from(&mut buf)
+            && n == 8
+            && buf[..4] == [0x12, 0x34, 0x00, 0x02]
+        {
+            controls.requests.fetch_add(1, Ordering::Relaxed);
+            client = Some(from);
+            seq = 0;
         }
         if controls.restart.swap(false, Ordering::Relaxed) {
             client = None;

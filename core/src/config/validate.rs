@@ -464,13 +464,13 @@ fn recognition(
     let center = Vec3::from(a.center_m);
     let normal = v.direction("recognition.definite_area.normal", a.normal);
     let u = v.direction("recognition.definite_area.u_axis", a.u_axis);
-    if let (Some(n), Some(u)) = (normal, u) {
-        if n.dot(&u).abs() > 1e-6 {
-            v.problem(
-                "recognition.definite_area.u_axis",
-                "must be perpendicular to the normal".into(),
-            );
-        }
+    if let (Some(n), Some(u)) = (normal, u)
+        && n.dot(&u).abs() > 1e-6
+    {
+        v.problem(
+            "recognition.definite_area.u_axis",
+            "must be perpendicular to the normal".into(),
+        );
     }
     if let Some(shell) = shell {
         let (d, _) = shell.signed_distance(&center);

@@ -363,13 +363,14 @@ fn classify_paper(
     if best_d > params.max_template_distance {
         return Err(Rejection::NoTemplate { distance: best_d });
     }
-    if let Some((second_d, second)) = runner_up {
-        if second != best && second_d - best_d < params.min_template_margin {
-            return Err(Rejection::Ambiguous {
-                best,
-                runner_up: second,
-            });
-        }
+    if let Some((second_d, second)) = runner_up
+        && second != best
+        && second_d - best_d < params.min_template_margin
+    {
+        return Err(Rejection::Ambiguous {
+            best,
+            runner_up: second,
+        });
     }
     Ok(Stroke {
         command: best,

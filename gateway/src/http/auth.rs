@@ -82,26 +82,26 @@ fn admit(s: &AppState, mut req: Request) -> Result<Request, Response> {
             .into_response());
         }
     };
-    if let Some(need) = need {
-        if person.role < need {
-            let anonymous = person.name == ANONYMOUS;
-            let (status, title) = if anonymous {
-                (StatusCode::UNAUTHORIZED, "unauthorized")
-            } else {
-                (StatusCode::FORBIDDEN, "forbidden")
-            };
-            let detail = if s.people.is_empty() {
-                "no API token is configured: write requests are disabled".to_owned()
-            } else if anonymous {
-                format!("a bearer token with the {need} role is required")
-            } else {
-                format!(
-                    "{} is a {}: this needs the {need} role",
-                    person.name, person.role
-                )
-            };
-            return Err(ApiError::new(status, title, detail).into_response());
-        }
+    if let Some(need) = need
+        && person.role < need
+    {
+        let anonymous = person.name == ANONYMOUS;
+        let (status, title) = if anonymous {
+            (StatusCode::UNAUTHORIZED, "unauthorized")
+        } else {
+            (StatusCode::FORBIDDEN, "forbidden")
+        };
+        let detail = if s.people.is_empty() {
+            "no API token is configured: write requests are disabled".to_owned()
+        } else if anonymous {
+            format!("a bearer token with the {need} role is required")
+        } else {
+            format!(
+                "{} is a {}: this needs the {need} role",
+                person.name, person.role
+            )
+        };
+        return Err(ApiError::new(status, title, detail).into_response());
     }
     req.extensions_mut().insert(person);
     Ok(req)

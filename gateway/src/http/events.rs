@@ -52,12 +52,12 @@ impl EventQuery {
             )));
         }
         for (name, v) in [("since_s", self.since_s), ("until_s", self.until_s)] {
-            if let Some(t) = v {
-                if !(t.is_finite() && (0.0..=1.0e11).contains(&t)) {
-                    return Err(ApiError::bad_query(format!(
-                        "{name} must be a Unix time in seconds within [0, 1e11], got {t}"
-                    )));
-                }
+            if let Some(t) = v
+                && !(t.is_finite() && (0.0..=1.0e11).contains(&t))
+            {
+                return Err(ApiError::bad_query(format!(
+                    "{name} must be a Unix time in seconds within [0, 1e11], got {t}"
+                )));
             }
         }
         if self.after_id.is_some_and(|id| id < 0) {

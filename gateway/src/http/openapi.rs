@@ -170,27 +170,27 @@ fn patch_of(schema: &Value) -> Value {
             return out;
         }
     }
-    if schema["type"] == "object" {
-        if let Some(props) = schema["properties"].as_object() {
-            let properties: serde_json::Map<String, Value> = props
-                .iter()
-                .map(|(k, p)| {
-                    (
-                        k.clone(),
-                        json!({ "anyOf": [patch_of(p), { "type": "null" }] }),
-                    )
-                })
-                .collect();
-            let mut out = json!({
-                "type": "object",
-                "additionalProperties": false,
-                "properties": properties,
-            });
-            if let Some(d) = schema.get("description") {
-                out["description"] = d.clone();
-            }
-            return out;
+    if schema["type"] == "object"
+        && let Some(props) = schema["properties"].as_object()
+    {
+        let properties: serde_json::Map<String, Value> = props
+            .iter()
+            .map(|(k, p)| {
+                (
+                    k.clone(),
+                    json!({ "anyOf": [patch_of(p), { "type": "null" }] }),
+                )
+            })
+            .collect();
+        let mut out = json!({
+            "type": "object",
+            "additionalProperties": false,
+            "properties": properties,
+        });
+        if let Some(d) = schema.get("description") {
+            out["description"] = d.clone();
         }
+        return out;
     }
     let mut s = schema.clone();
     if let Some(o) = s.as_object_mut() {

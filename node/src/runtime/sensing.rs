@@ -184,13 +184,12 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         // Sense and act.
         let motion = control.arm().state().armor_motion();
         let got = source.read(t, &motion, &mut readings);
-        if got {
-            if let Some(rec) = io.record.as_mut() {
-                if let Err(e) = rec.row(t, &readings) {
-                    tracing::error!("recording stopped: {e}");
-                    io.record = None;
-                }
-            }
+        if got
+            && let Some(rec) = io.record.as_mut()
+            && let Err(e) = rec.row(t, &readings)
+        {
+            tracing::error!("recording stopped: {e}");
+            io.record = None;
         }
         control.report_sensor(source.reported());
         control.tick(t, stamp, got.then_some(readings.as_slice()), &mut events);
@@ -199,10 +198,10 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         }
         // The queryable's state first, so that whoever receives this tick's
         // events and then asks for the state sees it already.
-        if let Some(Event::State(s)) = events.iter().rev().find(|e| matches!(e, Event::State(_))) {
-            if let Ok(mut shared) = io.shared.lock() {
-                shared.state = (**s).clone();
-            }
+        if let Some(Event::State(s)) = events.iter().rev().find(|e| matches!(e, Event::State(_)))
+            && let Ok(mut shared) = io.shared.lock()
+        {
+            shared.state = (**s).clone();
         }
         // Hand out the events: safety ones at once, always; telemetry in
         // batches, if there is room -- and at once too in a tick with a
@@ -235,10 +234,10 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
             }
         }
     }
-    if let Some(rec) = io.record.take() {
-        if let Err(e) = rec.finish() {
-            tracing::error!("finishing the recording: {e}");
-        }
+    if let Some(rec) = io.record.take()
+        && let Err(e) = rec.finish()
+    {
+        tracing::error!("finishing the recording: {e}");
     }
     control
 }
@@ -299,10 +298,10 @@ fn handle_input(
             reply,
         } => {
             let r = control.configure(*sensing, version, stamp, expires_s);
-            if r.accepted {
-                if let Ok(mut s) = shared.lock() {
-                    s.config = control.config().clone();
-                }
+            if r.accepted
+                && let Ok(mut s) = shared.lock()
+            {
+                s.config = control.config().clone();
             }
             let _ = reply.send(r);
         }

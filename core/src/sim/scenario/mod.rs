@@ -343,10 +343,10 @@ impl Simulation {
             {
                 next += 1;
             }
-            if let Some(p) = self.planned.get(next) {
-                if t >= p.t0 {
-                    p.touch.contacts(t - p.t0, &self.shell, &mut contacts);
-                }
+            if let Some(p) = self.planned.get(next)
+                && t >= p.t0
+            {
+                p.touch.contacts(t - p.t0, &self.shell, &mut contacts);
             }
             self.armor.readings(t, &contacts, &motion, &mut readings);
             if !lost {

@@ -1,0 +1,415 @@
+//! The gateway's live Foxglove view, read by a plain WebSocket client
+//! speaking `foxglove.sdk.v1` (no SDK on this side): the channels of a
+//! simulated robot, the scene on subscribing, then a stroke and a slap as
+//! JSON, log lines and scene updates. The JSON messages are checked against
+//! the schemas their channels advertise by an independent validator
+//! (Python's `jsonschema_rs`).
+
+use crate::support::gateway::{Gateway, event};
+use crate::support::node::Harness;
+use foxglove::messages::{Log, SceneUpdate};
+use futures_util::{SinkExt, StreamExt};
+use haptic_proto::events::EventKind;
+use haptic_proto::touch::VirtualTouch;
+use prost::Message as _;
+use serde_json::{Value, json};
+use std::collections::HashMap;
+use std::time::Duration;
+use tokio::time::timeout;
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+
+const WAIT: Duration = Duration::from_secs(10);
+const TOPICS: [&str; 7] = [
+    "wrench",
+    "contact",
+    "command",
+    "emergency",
+    "log",
+    "scene",
+    "transform",
+];
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// One message received on a subscription.
+#[derive(Debug)]
+struct Received {
+    topic: &'static str,
+    log_time_ns: u64,
+    payload: Vec<u8>,
+}
+
+impl Received {
+    fn json(&self) -> Value {
+        serde_json::from_slice(&self.payload).unwrap()
+    }
+}
+
+/// The next binary message, by its subscription id (text messages, such as
+/// new advertisements, are skipped).
+async fn next(ws: &mut Ws, subs: &HashMap<u32, &'static str>) -> Received {
+    loop {
+        let m = timeout(WAIT, ws.next())
+            .await
+            .expect("a message from the Foxglove server")
+            .unwrap()
+            .unwrap();
+        if let Message::Binary(b) = m {
+            assert_eq!(b[0], 0x01, "message data opcode");
+            let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
+            let log_time_ns = u64::from_le_bytes(b[5..13].try_into().unwrap());
+            return Received {
+                topic: subs[&sub],
+                log_time_ns,
+                payload: b[13..].to_vec(),
+            };
+        }
+    }
+}
+
+/// Collects messages until `done` says the last one completes the set.
+async fn until(
+    ws: &mut Ws,
+    subs: &HashMap<u32, &'static str>,
+    seen: &mut Vec<Received>,
+    done: impl Fn(&Received) -> bool,
+) {
+    loop {
+        let r = next(ws, subs).await;
+        let stop = done(&r);
+        seen.push(r);
+        if stop {
+            return;
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn foxglove_shows_a_stroke_and_a_slap_on_a_simulated_robot() {
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start_with(dir.path(), |c| {
+        c.foxglove.listen = Some("127.0.0.1:0".into());
+    })
+    .await;
+    let addr = gw
+        .running
+        .foxglove_addr
+        .expect("the Foxglove view is served");
+    let mut events = gw.running.events.subscribe();
+    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
+    event(&mut events, |e| {
+        e.kind() == EventKind::Presence && e.robot == "arm-a"
+    })
+    .await;
+
+    // The legacy subprotocol is refused; the SDK's is accepted.
+    let request = |protocol: &str| {
+        let mut r = format!("ws://{addr}").into_client_request().unwrap();
+        r.headers_mut()
+            .insert("Sec-WebSocket-Protocol", protocol.parse().unwrap());
+        r
+    };
+    let legacy = timeout(
+        WAIT,
+        tokio_tungstenite::connect_async(request("foxglove.websocket.v1")),
+    )
+    .await
+    .unwrap();
+    assert!(legacy.is_err(), "the legacy subprotocol was accepted");
+    let (mut ws, response) = timeout(
+        WAIT,
+        tokio_tungstenite::connect_async(request("foxglove.sdk.v1")),
+    )
+    .await
+    .unwrap()
+    .unwrap();
+    assert_eq!(
+        response.headers()["sec-websocket-protocol"],
+        "foxglove.sdk.v1"
+    );
+
+    // serverInfo, then the advertisements: arm-a's channels (it was online
+    // before this client came).
+    let mut channels: HashMap<String, Value> = HashMap::new();
+    let mut server_info = None;
+    while !TOPICS
+        .iter()
+        .all(|t| channels.contains_key(&format!("/arm-a/{t}")))
+    {
+        let m = timeout(WAIT, ws.next()).await.unwrap().unwrap().unwrap();
+        let Message::Text(text) = m else { continue };
+        let v: Value = serde_json::from_str(&text).unwrap();
+        match v["op"].as_str() {
+            Some("serverInfo") => server_info = Some(v),
+            Some("advertise") => {
+                for c in v["channels"].as_array().unwrap() {
+                    channels.insert(c["topic"].as_str().unwrap().to_owned(), c.clone());
+                }
+            }
+            _ => {}
+        }
+    }
+    let info = server_info.expect("serverInfo first");
+    eprintln!("serverInfo: {info}");
+    assert_eq!(info["name"], "haptic gateway");
+    // Read-only: nothing a viewer could publish or call.
+    let caps = info["capabilities"].as_array().unwrap();
+    for c in ["clientPublish", "services", "parameters"] {
+        assert!(!caps.iter().any(|x| x == c), "{info}");
+    }
+    let kinds: Vec<(String, String, String)> = TOPICS
+        .iter()
+        .map(|t| {
+            let c = &channels[&format!("/arm-a/{t}")];
+            (
+                t.to_string(),
+                c["encoding"].as_str().unwrap().to_owned(),
+                c["schemaName"].as_str().unwrap().to_owned(),
+            )
+        })
+        .collect();
+    let expected = [
+        ("wrench", "json", "haptic.Wrench"),
+        ("contact", "json", "haptic.Contact"),
+        ("command", "json", "haptic.Command"),
+        ("emergency", "json", "haptic.Emergency"),
+        ("log", "protobuf", "foxglove.Log"),
+        ("scene", "protobuf", "foxglove.SceneUpdate"),
+        ("transform", "protobuf", "foxglove.FrameTransform"),
+    ];
+    for ((t, e, s), (et, ee, es)) in kinds.iter().zip(expected) {
+        assert_eq!((t.as_str(), e.as_str(), s.as_str()), (et, ee, es));
+    }
+
+    let mut subs: HashMap<u32, &'static str> = HashMap::new();
+    let subscriptions: Vec<Value> = TOPICS
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            subs.insert(i as u32 + 1, t);
+            json!({"id": i + 1, "channelId": channels[&format!("/arm-a/{t}")]["id"]})
+        })
+        .collect();
+    ws.send(Message::Text(
+        json!({"op": "subscribe", "subscriptions": subscriptions})
+            .to_string()
+            .into(),
+    ))
+    .await
+    .unwrap();
+
+    // On subscribing, the scene: the shell and the gesture area.
+    let mut seen = Vec::new();
+    until(&mut ws, &subs, &mut seen, |r| r.topic == "scene").await;
+    let scene = SceneUpdate::decode(seen.last().unwrap().payload.as_slice()).unwrap();
+    let ids: Vec<&str> = scene.entities.iter().map(|e| e.id.as_str()).collect();
+    assert_eq!(ids, ["armor", "gesture_area"]);
+    assert_eq!(scene.entities[0].frame_id, "arm-a/armor");
+    let shell = &scene.entities[0].triangles[0];
+    assert!(shell.indices.len() >= 3 * 12 && shell.indices.len() % 3 == 0);
+    for p in &shell.points {
+        // The paper's box: 0.2 x 0.101 x 0.107 m.
+        assert!(p.x.abs() <= 0.1 + 1e-9 && p.y.abs() <= 0.0505 + 1e-9);
+        assert!((-1e-9..=0.107 + 1e-9).contains(&p.z));
+    }
+    // The armor moves in the workspace: its pose, 50 Hz.
+    until(&mut ws, &subs, &mut seen, |r| r.topic == "transform").await;
+    let tf = foxglove::messages::FrameTransform::decode(seen.last().unwrap().payload.as_slice())
+        .unwrap();
+    assert_eq!(
+        (tf.parent_frame_id.as_str(), tf.child_frame_id.as_str()),
+        ("workspace", "arm-a/armor")
+    );
+    assert!(
+        (tf.translation.unwrap().x - 0.3).abs() < 0.01,
+        "robot-1 starts in territory-1"
+    );
+
+    // A stroke to the left on the gesture area.
+    h.tared().await;
+    seen.clear();
+    h.touch(VirtualTouch::stroke(
+        [0.01, 0.0, 0.107],
+        [-0.04, 0.0, 0.107],
+        2.5,
+    ))
+    .await;
+    until(&mut ws, &subs, &mut seen, |r| r.topic == "command").await;
+    let cmd = seen.last().unwrap().json();
+    eprintln!("command: {cmd}");
+    assert_eq!(cmd["label"], "move_left");
+    assert_eq!(cmd["command"], "move_left");
+    assert!(cmd["stroke_length_m"].as_f64().unwrap() > 0.03, "{cmd}");
+    until(&mut ws, &subs, &mut seen, |r| r.topic == "log").await;
+    let log = Log::decode(seen.last().unwrap().payload.as_slice()).unwrap();
+    assert_eq!(
+        (log.name.as_str(), log.level),
+        ("arm-a", 2),
+        "INFO: {log:?}"
+    );
+    assert!(log.message.starts_with("move_left: |F| "), "{log:?}");
+    // The touch ends (commands are sent ahead of telemetry): the contact
+    // is removed from the scene.
+    until(&mut ws, &subs, &mut seen, |r| {
+        r.topic == "scene"
+            && SceneUpdate::decode(r.payload.as_slice())
+                .unwrap()
+                .deletions
+                .iter()
+                .any(|d| d.id == "contact")
+    })
+    .await;
+    // The touch's contacts: located on the top, with their 1-sigma, sliding
+    // left; the scene draws each.
+    let contacts: Vec<Value> = seen
+        .iter()
+        .filter(|r| r.topic == "contact")
+        .map(Received::json)
+        .collect();
+    let located: Vec<&Value> = contacts
+        .iter()
+        .filter(|c| !c["position"].is_null())
+        .collect();
+    assert!(located.len() > 10, "{} contacts located", located.len());
+    for c in &located {
+        assert_eq!(c["frame_id"], "arm-a/armor");
+        assert!(
+            (c["position"]["z"].as_f64().unwrap() - 0.107).abs() < 0.005,
+            "{c}"
+        );
+        // The 1-sigma shrinks as the force grows (the paper's 2.5 N).
+        let bound = if c["force_norm_n"].as_f64().unwrap() > 2.0 {
+            0.003
+        } else {
+            0.02
+        };
+        for k in ["x", "y", "z"] {
+            let s = c["sigma"][k].as_f64().unwrap();
+            assert!((0.0..bound).contains(&s), "{c}");
+        }
+    }
+    let first_x = located[0]["position"]["x"].as_f64().unwrap();
+    let last_x = located.last().unwrap()["position"]["x"].as_f64().unwrap();
+    assert!(last_x < first_x - 0.03, "slid from {first_x} to {last_x}");
+    let drawn = seen
+        .iter()
+        .filter(|r| r.topic == "scene")
+        .map(|r| SceneUpdate::decode(r.payload.as_slice()).unwrap())
+        .find(|s| s.entities.iter().any(|e| e.id == "contact"))
+        .expect("the contact drawn in the scene");
+    let e = &drawn.entities[0];
+    assert_eq!((e.spheres.len(), e.arrows.len()), (1, 1));
+    let wrench_z: Vec<f64> = seen
+        .iter()
+        .filter(|r| r.topic == "wrench")
+        .map(|r| r.json()["force"]["z"].as_f64().unwrap())
+        .collect();
+    let deepest = wrench_z.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(
+        (-3.5..-1.5).contains(&deepest),
+        "the push was {deepest} N along z"
+    );
+    // Log times are the robot's own stamps, in order per channel.
+    for t in TOPICS {
+        let times: Vec<u64> = seen
+            .iter()
+            .filter(|r| r.topic == t)
+            .map(|r| r.log_time_ns)
+            .collect();
+        assert!(times.windows(2).all(|w| w[0] <= w[1]), "{t} out of order");
+    }
+
+    // A slap: an emergency stop.
+    h.touch(VirtualTouch::Slap {
+        point_m: [0.0, 0.0, 0.107],
+        direction: None,
+        peak_n: 10.0,
+        duration_s: 0.012,
+    })
+    .await;
+    until(&mut ws, &subs, &mut seen, |r| r.topic == "emergency").await;
+    let em = seen.last().unwrap().json();
+    eprintln!("emergency: {em}");
+    assert_eq!(em["state"], "raised");
+    assert_eq!(em["cause"], "force_rate");
+    let mut stop = None;
+    let mut error_log = None;
+    while stop.is_none() || error_log.is_none() {
+        let r = next(&mut ws, &subs).await;
+        match r.topic {
+            "command" => {
+                stop = stop
+                    .or(Some(r.json()))
+                    .filter(|c| c["command"] == "emergency_stop")
+            }
+            "log" => {
+                let l = Log::decode(r.payload.as_slice()).unwrap();
+                if l.level == 4 {
+                    error_log = Some(l);
+                }
+            }
+            _ => {}
+        }
+        seen.push(r);
+    }
+    assert_eq!(stop.unwrap()["cause"], "force_rate");
+    let l = error_log.unwrap();
+    assert!(l.message.contains("emergency"), "{l:?}");
+
+    // Every JSON message against its channel's schema.
+    let mut pairs = Vec::new();
+    for t in ["wrench", "contact", "command", "emergency"] {
+        let schema: Value =
+            serde_json::from_str(channels[&format!("/arm-a/{t}")]["schema"].as_str().unwrap())
+                .unwrap();
+        let instances: Vec<Value> = seen
+            .iter()
+            .filter(|r| r.topic == t)
+            .map(Received::json)
+            .collect();
+        assert!(!instances.is_empty(), "no {t} message");
+        pairs.push(json!({"topic": t, "schema": schema, "instances": instances}));
+    }
+    let file = dir.path().join("pairs.json");
+    std::fs::write(&file, serde_json::to_vec(&pairs).unwrap()).unwrap();
+    let script = "import json, sys, jsonschema_rs\n\
+        n = 0\n\
+        for p in json.load(open(sys.argv[1])):\n\
+        \x20   v = jsonschema_rs.validator_for(p['schema'])\n\
+        \x20   for i in p['instances']:\n\
+        \x20       v.validate(i)\n\
+        \x20       n += 1\n\
+        print(n)\n";
+    let python = crate::support::python();
+    let out = tokio::task::spawn_blocking(move || {
+        std::process::Command::new(python)
+            .arg("-c")
+            .arg(script)
+            .arg(&file)
+            .output()
+    });
+    let out = timeout(Duration::from_secs(60), out)
+        .await
+        .unwrap()
+        .unwrap()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "schema validation: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let n: usize = String::from_utf8_lossy(&out.stdout).trim().parse().unwrap();
+    eprintln!("{n} JSON messages valid against their schemas");
+    assert_eq!(
+        n,
+        pairs
+            .iter()
+            .map(|p| p["instances"].as_array().unwrap().len())
+            .sum::<usize>()
+    );
+
+    h.stop().await;
+    gw.stop().await;
+}
