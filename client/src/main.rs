@@ -48,7 +48,7 @@ struct Cli {
     /// Talk to the robots over Zenoh through this router endpoint (such as
     /// tcp/127.0.0.1:7447) instead of the gateway's HTTP API: robots and
     /// watch only.
-    #[arg(long, global = true, value_name = "ENDPOINT")]
+    #[arg(long, global = true, value_name = "ENDPOINT", conflicts_with_all = ["url", "token_file"])]
     zenoh: Option<String>,
     /// The workstation's Zenoh client file (json5: credentials, TLS), with
     /// --zenoh.

@@ -117,10 +117,23 @@ async fn robots(session: &zenoh::Session, json_out: bool) -> Result<(), Failure>
     }
     ids.sort();
     ids.dedup();
+    // Asked all at once: a robot that does not answer delays the table by
+    // one timeout, not one each.
+    let asks: Vec<_> = ids
+        .into_iter()
+        .map(|id| {
+            let session = session.clone();
+            tokio::spawn(async move {
+                let s = state(&session, &id).await;
+                (id, s)
+            })
+        })
+        .collect();
     let mut rows = Vec::new();
-    for id in ids {
-        let state = state(session, &id).await;
-        rows.push((id, state));
+    for ask in asks {
+        if let Ok(row) = ask.await {
+            rows.push(row);
+        }
     }
     if json_out {
         let list: Vec<Value> = rows
@@ -224,10 +237,7 @@ fn decode(key: &str, payload: &[u8]) -> Result<Option<Event>, String> {
             let c: CommandEvent = msg::decode(payload).map_err(|e| e.to_string())?;
             check(&c.header.robot)?;
             let r = &c.recognized;
-            let name = match &r.gesture {
-                Some(g) => format!("{}:{g}", r.command),
-                None => r.command.to_string(),
-            };
+            let name = r.label();
             Event {
                 t_s: c.header.stamp_s,
                 robot: id.to_owned(),

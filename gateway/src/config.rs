@@ -171,6 +171,16 @@ impl GatewayConfig {
                         ),
                     });
                 }
+                Ok(a) if !a.ip().is_loopback() && self.http.tls_certificate.is_some() => {
+                    problems.push(Problem {
+                        field: "foxglove.listen".into(),
+                        message: format!(
+                            "`{addr}` is not loopback, and the Foxglove view is not encrypted while \
+                             the HTTP API is (https): serve it on 127.0.0.1 and reach it through an \
+                             SSH tunnel"
+                        ),
+                    });
+                }
                 Ok(_) => {}
             }
         }
@@ -226,6 +236,15 @@ mod tests {
         );
         cfg.foxglove.listen = Some("127.0.0.1:8765".into());
         cfg.validate().unwrap();
+        cfg.http.anonymous_reads = true;
+        cfg.http.tls_certificate = Some("cert.pem".into());
+        cfg.http.tls_private_key = Some("key.pem".into());
+        cfg.validate().unwrap();
+        cfg.foxglove.listen = Some("192.168.1.5:8765".into());
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(err.contains("not encrypted while the HTTP API is"), "{err}");
+        cfg.http.tls_certificate = None;
+        cfg.http.tls_private_key = None;
         cfg.foxglove.listen = Some("8765".into());
         let err = cfg.validate().unwrap_err().to_string();
         assert!(

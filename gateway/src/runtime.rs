@@ -187,17 +187,25 @@ pub async fn run(
         (Some(c), Some(k)) => Some(crate::http::serve::tls_config(c, k)?),
         _ => None,
     };
-    let foxglove_listen =
-        match &opts.config.foxglove.listen {
-            Some(a) => Some(crate::config::check_listen(a).map_err(|m| {
+    let store = Arc::new(Mutex::new(store));
+    // Bound before the session opens, as the HTTP listener is: a port in
+    // use stops the gateway before anything else has started.
+    let foxglove = match &opts.config.foxglove.listen {
+        Some(a) => {
+            let addr = crate::config::check_listen(a).map_err(|m| {
                 GatewayError::Foxglove(crate::foxglove::FoxgloveError::address(a, m))
-            })?),
-            None => None,
-        };
+            })?;
+            let f = crate::foxglove::Foxglove::start(addr, store.clone()).await?;
+            Some((Arc::new(f), addr))
+        }
+        None => None,
+    };
+    let foxglove_addr = foxglove.as_ref().map(|(f, a)| f.addr(a.ip()));
+    let foxglove = foxglove.map(|(f, _)| f);
     let session = zenoh::open(opts.zenoh).await.map_err(zerr)?;
     let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
     let state = AppState {
-        store: Arc::new(Mutex::new(store)),
+        store,
         closing: closing_rx,
         book: book.clone(),
         history: history.clone(),
@@ -279,16 +287,6 @@ pub async fn run(
             prune_history.prune(wall_clock_s() - retention_s);
         }
     });
-    let foxglove = match foxglove_listen {
-        Some(addr) => Some(Arc::new(
-            crate::foxglove::Foxglove::start(addr, state.store.clone()).await?,
-        )),
-        None => None,
-    };
-    let foxglove_addr = foxglove
-        .as_ref()
-        .zip(foxglove_listen)
-        .map(|(f, a)| f.addr(a.ip()));
     let dispatch_task = tokio::spawn(dispatch(
         state.clone(),
         robots_alive,

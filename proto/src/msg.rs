@@ -143,6 +143,17 @@ pub struct Recognized {
     pub area_margin_sigma_m: Option<f64>,
 }
 
+impl Recognized {
+    /// What people read: the wire name (`move_left`), or `gesture:<name>`
+    /// for a taught gesture.
+    pub fn label(&self) -> String {
+        match &self.gesture {
+            Some(g) => format!("{}:{g}", self.command),
+            None => self.command.as_str().to_owned(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum EmergencyState {

@@ -6,14 +6,14 @@ use crate::support::node::Harness;
 use haptic_proto::events::{EventDetail, EventKind, GoalPhase};
 use std::process::Output;
 
-/// Runs `haptic` with `args` against `url` (bounded; off the runtime, so
-/// the in-process gateway keeps serving).
+/// Runs `haptic` with `args` against `url` (none when empty; bounded; off
+/// the runtime, so the in-process gateway keeps serving).
 async fn haptic(url: &str, token: Option<&str>, args: &[&str]) -> Output {
     let mut cmd = std::process::Command::new(crate::support::bin("haptic"));
-    cmd.arg("--url")
-        .arg(url)
-        .args(args)
-        .env_remove("HAPTIC_TOKEN");
+    if !url.is_empty() {
+        cmd.arg("--url").arg(url);
+    }
+    cmd.args(args).env_remove("HAPTIC_TOKEN");
     if let Some(t) = token {
         cmd.env("HAPTIC_TOKEN", t);
     }
@@ -36,11 +36,10 @@ fn watch(
     use std::io::BufRead;
     use std::process::Stdio;
     let mut cmd = std::process::Command::new(crate::support::bin("haptic"));
-    cmd.arg("--url")
-        .arg(url)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
+    if !url.is_empty() {
+        cmd.arg("--url").arg(url);
+    }
+    cmd.args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
     let (tx, rx) = tokio::sync::oneshot::channel();
     let run = tokio::task::spawn_blocking(move || {
         let mut child = cmd.spawn().unwrap();
@@ -234,7 +233,7 @@ async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
     let url = url.as_str();
     let z = gw.running.locators[0].as_str();
 
-    let o = haptic(url, None, &["--zenoh", z, "robots"]).await;
+    let o = haptic("", None, &["--zenoh", z, "robots"]).await;
     assert!(o.status.success(), "{}", err(&o));
     let table = out(&o);
     assert!(
@@ -243,7 +242,7 @@ async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
             .any(|l| l.starts_with("arm-a") && l.contains("online") && l.contains("idle")),
         "{table}"
     );
-    let o = haptic(url, None, &["--zenoh", z, "--json", "robots"]).await;
+    let o = haptic("", None, &["--zenoh", z, "--json", "robots"]).await;
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["robots"][0]["id"], "arm-a", "{v}");
     assert_eq!(v["robots"][0]["state"]["robot"], "arm-a", "{v}");
@@ -252,7 +251,7 @@ async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
     // A stroke (sent over HTTP): its command, then the goal the gateway
     // sent for it, as the robot publishes them.
     let (watching, watch) = watch(
-        url,
+        "",
         &[
             "--zenoh",
             z,
@@ -300,19 +299,22 @@ async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
     ] {
         let mut a = vec!["--zenoh", z];
         a.extend_from_slice(args);
-        let o = haptic(url, Some(TOKEN), &a).await;
+        let o = haptic("", Some(TOKEN), &a).await;
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", err(&o));
         assert!(err(&o).contains("use --url"), "{}", err(&o));
     }
-    let o = haptic(url, None, &["--zenoh", z, "watch", "--kind", "place"]).await;
+    let o = haptic("", None, &["--zenoh", z, "watch", "--kind", "place"]).await;
     assert_eq!(o.status.code(), Some(2));
     assert!(err(&o).contains("the gateway's history"), "{}", err(&o));
     // A router that is not there is unreachable (3); an endpoint that is
-    // not one is bad usage (2).
-    let o = haptic(url, None, &["--zenoh", "tcp/127.0.0.1:1", "robots"]).await;
+    // not one is bad usage (2), as is asking both ways at once.
+    let o = haptic(url, None, &["--zenoh", z, "robots"]).await;
+    assert_eq!(o.status.code(), Some(2), "{}", err(&o));
+    assert!(err(&o).contains("cannot be used with"), "{}", err(&o));
+    let o = haptic("", None, &["--zenoh", "tcp/127.0.0.1:1", "robots"]).await;
     assert_eq!(o.status.code(), Some(3), "{}", err(&o));
     assert!(err(&o).contains("tcp/127.0.0.1:1"), "{}", err(&o));
-    let o = haptic(url, None, &["--zenoh", "127.0.0.1:7447", "robots"]).await;
+    let o = haptic("", None, &["--zenoh", "127.0.0.1:7447", "robots"]).await;
     assert_eq!(o.status.code(), Some(2), "{}", err(&o));
     assert!(
         err(&o).starts_with("haptic: --zenoh `127.0.0.1:7447`: an endpoint is"),

@@ -35,8 +35,13 @@ use std::time::Duration;
 /// How often the configuration is looked at for a new shell.
 const REFRESH: Duration = Duration::from_secs(1);
 
-/// Messages queued per viewer before the oldest are dropped (about 2 s of
-/// one robot's telemetry).
+/// The shell is sent again this often (in refreshes): it goes out on the
+/// same lossy queue as the telemetry, so a viewer that fell behind and lost
+/// it gets it back.
+const RESEND_EVERY: u32 = 5;
+
+/// Messages queued per viewer, for all robots together, before the oldest
+/// are dropped (a robot sends about 350 a second: about 3 s of one).
 const BACKLOG: usize = 1024;
 
 /// A robot's channels.
@@ -112,13 +117,16 @@ fn log_json(channel: &RawChannel, value: &impl serde::Serialize, t_s: f64) {
     }
 }
 
-/// What the server, its listener and the refresh task share.
+/// What the server, its listener and the refresh task share. The SDK is
+/// never called with `robots` locked (it calls back into the listener
+/// under its own locks); `armor` is held while a shell is sent, so that a
+/// new one is never overtaken by an older one.
 #[derive(Default)]
 struct Shared {
     robots: Mutex<HashMap<String, Arc<RobotChannels>>>,
     /// The configuration version the shell was drawn from, and what it
-    /// built.
-    armor: Mutex<Option<(u64, Arc<NodeSetup>)>>,
+    /// built (`None` when that version did not build one).
+    armor: Mutex<Option<(u64, Option<Arc<NodeSetup>>)>>,
 }
 
 impl Shared {
@@ -126,9 +134,21 @@ impl Shared {
         self.robots.lock().ok()?.get(id).cloned()
     }
 
-    fn setup(&self) -> Option<Arc<NodeSetup>> {
-        self.armor.lock().ok()?.as_ref().map(|(_, s)| s.clone())
+    fn all(&self) -> Vec<(String, Arc<RobotChannels>)> {
+        self.robots.lock().map_or(Vec::new(), |r| {
+            r.iter().map(|(k, v)| (k.clone(), v.clone())).collect()
+        })
     }
+}
+
+/// Sends a robot's shell, to one viewer or to all its scene's viewers.
+fn send_armor(robot: &str, ch: &RobotChannels, setup: &NodeSetup, to: Option<foxglove::SinkId>) {
+    let t = haptic_runtime::wall_clock_s();
+    ch.scene.log_with_meta_to_sink(
+        &view::armor_scene(robot, setup, t),
+        PartialMetadata::with_log_time(view::log_time_ns(t)),
+        to,
+    );
 }
 
 /// Sends a robot's shell to a viewer as it subscribes to its scene.
@@ -143,15 +163,14 @@ impl ServerListener for Listener {
         else {
             return;
         };
-        let (Some(channels), Some(setup)) = (self.0.robot(robot), self.0.setup()) else {
+        let Some(ch) = self.0.robot(robot).filter(|c| c.scene.id() == channel.id()) else {
             return;
         };
-        let t = haptic_runtime::wall_clock_s();
-        channels.scene.log_with_meta_to_sink(
-            &view::armor_scene(robot, &setup, t),
-            PartialMetadata::with_log_time(view::log_time_ns(t)),
-            client.sink_id(),
-        );
+        if let Ok(armor) = self.0.armor.lock()
+            && let Some((_, Some(setup))) = armor.as_ref()
+        {
+            send_armor(robot, &ch, setup, client.sink_id());
+        }
     }
 }
 
@@ -173,19 +192,33 @@ impl FoxgloveError {
     }
 }
 
-/// A running Foxglove server.
+/// A running Foxglove server; dropping it stops it.
 pub struct Foxglove {
     shared: Arc<Shared>,
     ctx: Arc<Context>,
-    server: WebSocketServerHandle,
+    /// `None` once stopped.
+    server: Option<WebSocketServerHandle>,
+    port: u16,
     refresh: tokio::task::JoinHandle<()>,
 }
 
 impl std::fmt::Debug for Foxglove {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Foxglove")
-            .field("port", &self.server.port())
+            .field("port", &self.port)
             .finish_non_exhaustive()
+    }
+}
+
+impl Drop for Foxglove {
+    /// However the gateway ends (an error on the way too), the server and
+    /// its refresh end with it (viewers are cut off at once; see
+    /// [`Foxglove::stop`] for a graceful end).
+    fn drop(&mut self) {
+        self.refresh.abort();
+        if let Some(s) = self.server.take() {
+            drop(s.stop());
+        }
     }
 }
 
@@ -213,22 +246,23 @@ impl Foxglove {
         let refreshing = shared.clone();
         let refresh = tokio::spawn(async move {
             let mut every = tokio::time::interval(REFRESH);
-            loop {
+            for tick in 0u32.. {
                 every.tick().await;
-                refresh_armor(&refreshing, &store);
+                refresh_armor(&refreshing, &store, tick % RESEND_EVERY == 0);
             }
         });
         Ok(Foxglove {
             shared,
             ctx,
-            server,
+            port: server.port(),
+            server: Some(server),
             refresh,
         })
     }
 
     /// Where it listens.
     pub fn addr(&self, ip: std::net::IpAddr) -> SocketAddr {
-        SocketAddr::new(ip, self.server.port())
+        SocketAddr::new(ip, self.port)
     }
 
     /// Shows one message from a robot to the viewers subscribed to it.
@@ -254,10 +288,9 @@ impl Foxglove {
             Inbound::Wrench(w) => log_json(&ch.wrench, &view::wrench(w), w.header.stamp_s),
             Inbound::Contact(c) => {
                 log_json(&ch.contact, &view::contact(c), c.header.stamp_s);
-                if ch.scene.has_sinks()
-                    && let Some(scene) = view::contact_scene(c)
-                {
-                    ch.scene.log_with_meta(&scene, at(c.header.stamp_s));
+                if ch.scene.has_sinks() {
+                    ch.scene
+                        .log_with_meta(&view::contact_scene(c), at(c.header.stamp_s));
                 }
             }
             Inbound::Command(c) => {
@@ -284,76 +317,80 @@ impl Foxglove {
         }
     }
 
+    /// A robot's channels appear with its liveliness and go with it (the
+    /// map changes under the lock; the SDK is called outside it). Only the
+    /// dispatch task calls this, so nothing races between the two steps.
     fn presence(&self, robot: &str, online: bool) {
-        let Ok(mut robots) = self.shared.robots.lock() else {
-            return;
-        };
         if !online {
-            if let Some(ch) = robots.remove(robot) {
+            let gone = self
+                .shared
+                .robots
+                .lock()
+                .ok()
+                .and_then(|mut r| r.remove(robot));
+            if let Some(ch) = gone {
                 ch.close();
             }
             return;
         }
-        if robots.contains_key(robot) {
+        if self.shared.robot(robot).is_some() {
             return;
         }
         match RobotChannels::new(&self.ctx, robot) {
             Ok(ch) => {
-                robots.insert(robot.to_owned(), Arc::new(ch));
+                if let Ok(mut r) = self.shared.robots.lock() {
+                    r.insert(robot.to_owned(), Arc::new(ch));
+                }
             }
             Err(e) => tracing::error!(robot, "Foxglove channels: {e}"),
         }
     }
 
     /// Stops serving; viewers are disconnected.
-    pub async fn stop(self) {
+    pub async fn stop(mut self) {
         self.refresh.abort();
-        if let Ok(robots) = self.shared.robots.lock() {
-            robots.values().for_each(|c| c.close());
+        self.shared.all().iter().for_each(|(_, c)| c.close());
+        if let Some(s) = self.server.take() {
+            let _ = tokio::time::timeout(Duration::from_secs(2), s.stop().wait()).await;
         }
-        let _ = tokio::time::timeout(Duration::from_secs(2), self.server.stop().wait()).await;
     }
 }
 
 /// Redraws the shell for every viewer when the stored configuration
-/// changed. The store's lock is only tried: a configuration write in
-/// progress (it waits for the robots' answers) is looked at next time.
-fn refresh_armor(shared: &Shared, store: &Mutex<ConfigStore>) {
-    let Ok(store) = store.try_lock() else {
+/// changed, or when `resend`. The store's lock is only tried, never waited
+/// for. The shell drawn is the stored configuration's: the one every robot
+/// is pushed (a robot that refused it says so in its state and events).
+fn refresh_armor(shared: &Shared, store: &Mutex<ConfigStore>, resend: bool) {
+    let Ok(mut armor) = shared.armor.lock() else {
         return;
     };
-    let version = store.version();
-    if shared
-        .armor
-        .lock()
-        .is_ok_and(|a| a.as_ref().is_some_and(|(v, _)| *v == version))
-    {
-        return;
-    }
-    let sensing = store.config().node.clone();
-    drop(store);
-    let setup = match haptic_core::config::validate_sensing(&sensing) {
-        Ok(s) => Arc::new(s),
-        Err(e) => {
-            // The store only holds validated configurations.
-            tracing::error!("the stored configuration does not build a shell: {e}");
-            return;
+    let known = armor.as_ref().map(|(v, _)| *v);
+    let changed = match store.try_lock() {
+        Ok(store) if known != Some(store.version()) => {
+            Some((store.version(), store.config().node.clone()))
         }
+        _ => None,
     };
-    if let Ok(mut a) = shared.armor.lock() {
-        *a = Some((version, setup.clone()));
+    if let Some((version, sensing)) = changed {
+        let setup = match haptic_core::config::validate_sensing(&sensing) {
+            Ok(s) => Some(Arc::new(s)),
+            Err(e) => {
+                // The store only holds validated configurations; said once
+                // per version.
+                tracing::error!("configuration version {version} does not build a shell: {e}");
+                None
+            }
+        };
+        *armor = Some((version, setup));
+    } else if !resend {
+        return;
     }
-    let robots: Vec<(String, Arc<RobotChannels>)> = match shared.robots.lock() {
-        Ok(r) => r.iter().map(|(k, v)| (k.clone(), v.clone())).collect(),
-        Err(_) => return,
+    let Some((_, Some(setup))) = armor.as_ref() else {
+        return;
     };
-    let t = haptic_runtime::wall_clock_s();
-    for (robot, ch) in robots {
+    for (robot, ch) in shared.all() {
         if ch.scene.has_sinks() {
-            ch.scene.log_with_meta(
-                &view::armor_scene(&robot, &setup, t),
-                PartialMetadata::with_log_time(view::log_time_ns(t)),
-            );
+            send_armor(&robot, &ch, setup, None);
         }
     }
 }

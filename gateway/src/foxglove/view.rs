@@ -30,6 +30,7 @@ use haptic_proto::msg::{
     CommandEvent, ContactEvent, EmergencyEvent, EmergencyState, RobotState, WrenchEvent,
 };
 use haptic_proto::{Command, ContactFlag, ContactPhase, EmergencyCause};
+use nalgebra::UnitQuaternion;
 use serde::Serialize;
 
 /// The frame every robot's messages are in.
@@ -201,19 +202,11 @@ pub fn contact(c: &ContactEvent) -> ContactView {
     }
 }
 
-/// `move_left`, or `gesture:<name>`.
-fn label(command: Command, gesture: Option<&str>) -> String {
-    match gesture {
-        Some(g) => format!("{command}:{g}"),
-        None => command.as_str().to_owned(),
-    }
-}
-
 pub fn command(c: &CommandEvent) -> CommandView {
     let r = &c.recognized;
     CommandView {
         timestamp: Time::of(c.header.stamp_s),
-        label: label(r.command, r.gesture.as_deref()),
+        label: r.label(),
         command: r.command,
         gesture: r.gesture.clone(),
         cause: r.cause,
@@ -242,7 +235,7 @@ pub fn command_log(c: &CommandEvent) -> Log {
     let r = &c.recognized;
     let mut message = format!(
         "{}: |F| {:.1} N, d|F|/dt {:.0} N/s",
-        label(r.command, r.gesture.as_deref()),
+        r.label(),
         r.force_norm_n,
         r.force_rate_n_per_s
     );
@@ -332,42 +325,27 @@ fn pose(position: &Vec3, orientation: Quaternion) -> Option<Pose> {
     })
 }
 
-/// The rotation taking +x onto the unit vector `d`.
-fn x_onto(d: &Vec3) -> Quaternion {
-    let x = Vec3::x();
-    let c = x.dot(d);
-    if c < -1.0 + 1e-12 {
-        // Opposite: half a turn about z.
-        return Quaternion {
-            x: 0.0,
-            y: 0.0,
-            z: 1.0,
-            w: 0.0,
-        };
-    }
-    let axis = x.cross(d);
-    let w = 1.0 + c;
-    let n = (w * w + axis.norm_squared()).sqrt();
+fn quaternion(q: &UnitQuaternion<f64>) -> Quaternion {
     Quaternion {
-        x: axis.x / n,
-        y: axis.y / n,
-        z: axis.z / n,
-        w: w / n,
+        x: q.i,
+        y: q.j,
+        z: q.k,
+        w: q.w,
     }
 }
 
-/// Roll, pitch, yaw about the fixed x, y, z axes (REP 103) as a
-/// quaternion.
+/// The rotation taking +x onto the unit vector `d` (opposite: half a turn
+/// about z).
+fn x_onto(d: &Vec3) -> Quaternion {
+    let q = UnitQuaternion::rotation_between(&Vec3::x(), d)
+        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vec3::z_axis(), std::f64::consts::PI));
+    quaternion(&q)
+}
+
+/// Roll, pitch, yaw about the fixed x, y, z axes (REP 103, as
+/// [`haptic_core::math::rotation_from_rpy`]) as a quaternion.
 fn rpy_quaternion([roll, pitch, yaw]: [f64; 3]) -> Quaternion {
-    let (sr, cr) = (roll / 2.0).sin_cos();
-    let (sp, cp) = (pitch / 2.0).sin_cos();
-    let (sy, cy) = (yaw / 2.0).sin_cos();
-    Quaternion {
-        x: sr * cp * cy - cr * sp * sy,
-        y: cr * sp * cy + sr * cp * sy,
-        z: cr * cp * sy - sr * sp * cy,
-        w: cr * cp * cy + sr * sp * sy,
-    }
+    quaternion(&UnitQuaternion::from_euler_angles(roll, pitch, yaw))
 }
 
 /// The shell (translucent) and the gesture area (a blue circle with its u
@@ -435,20 +413,23 @@ pub fn armor_scene(robot: &str, setup: &NodeSetup, t_s: f64) -> SceneUpdate {
 
 /// The contact point (an ellipsoid of its 1-sigma, at least 3 mm across)
 /// and the force arrow ending on it, pushing in; removed when the touch
-/// ends. `None` while the touch is not located yet.
-pub fn contact_scene(c: &ContactEvent) -> Option<SceneUpdate> {
+/// ends or cannot be located.
+pub fn contact_scene(c: &ContactEvent) -> SceneUpdate {
     let stamp = Some(timestamp(c.header.stamp_s));
-    if c.contact.phase == ContactPhase::End {
-        return Some(SceneUpdate {
+    let located = c
+        .contact
+        .position_m
+        .filter(|_| c.contact.phase != ContactPhase::End);
+    let Some(p) = located.map(Vec3::from) else {
+        return SceneUpdate {
             deletions: vec![SceneEntityDeletion {
                 timestamp: stamp,
                 r#type: fm::scene_entity_deletion::Type::MatchingId as i32,
                 id: "contact".into(),
             }],
             entities: Vec::new(),
-        });
-    }
-    let p = Vec3::from(c.contact.position_m?);
+        };
+    };
     let sigma = c.contact.sigma_m.map_or(Vec3::zeros(), Vec3::from);
     let size = (sigma * 2.0).map(|s| s.max(MIN_SPHERE_M));
     let f = Vec3::from(c.contact.force_n);
@@ -466,7 +447,7 @@ pub fn contact_scene(c: &ContactEvent) -> Option<SceneUpdate> {
             color: color(0.95, 0.35, 0.1, 1.0),
         });
     }
-    Some(SceneUpdate {
+    SceneUpdate {
         deletions: Vec::new(),
         entities: vec![SceneEntity {
             timestamp: stamp,
@@ -481,7 +462,7 @@ pub fn contact_scene(c: &ContactEvent) -> Option<SceneUpdate> {
             }],
             ..SceneEntity::default()
         }],
-    })
+    }
 }
 
 /// The armor frame in the workspace frame, from a robot's state.
@@ -528,7 +509,7 @@ mod tests {
                     follow_speed_mps: None,
                 },
             };
-            let scene = contact_scene(&c).unwrap();
+            let scene = contact_scene(&c);
             let e = &scene.entities[0];
             assert_eq!(e.frame_id, "arm/armor");
             let a = &e.arrows[0];
@@ -548,7 +529,7 @@ mod tests {
     }
 
     #[test]
-    fn a_touch_that_ends_is_removed_and_an_unlocated_one_not_drawn() {
+    fn a_touch_that_ends_or_is_lost_is_removed() {
         let mut c = ContactEvent {
             header: Header::new("arm", 1, 1.0),
             contact: ContactInfo {
@@ -562,11 +543,17 @@ mod tests {
                 follow_speed_mps: None,
             },
         };
-        assert!(contact_scene(&c).is_none());
+        for phase in [ContactPhase::Start, ContactPhase::Update, ContactPhase::End] {
+            c.contact.phase = phase;
+            let s = contact_scene(&c);
+            assert_eq!(s.deletions[0].id, "contact");
+            assert!(s.entities.is_empty());
+        }
+        c.contact.position_m = Some([0.0, 0.0, 0.107]);
+        c.contact.phase = ContactPhase::Update;
+        assert!(contact_scene(&c).deletions.is_empty());
         c.contact.phase = ContactPhase::End;
-        let s = contact_scene(&c).unwrap();
-        assert_eq!(s.deletions[0].id, "contact");
-        assert!(s.entities.is_empty());
+        assert_eq!(contact_scene(&c).deletions.len(), 1);
     }
 
     #[test]

@@ -129,11 +129,12 @@ impl Inputs {
                 Ok(s) = self.heartbeats.recv_async() => {
                     let key = s.key_expr().as_str();
                     if let Some(id) = keys::gateway_of_heartbeat(key)
-                        && msg::decode::<msg::Heartbeat>(&s.payload().to_bytes()).is_ok() {
-                            // Dropped when the queue is full: the next one
-                            // comes 50 ms later, well within the deadman.
-                            let _ = loop_tx.try_send(LoopInput::Heartbeat { id: id.to_owned() });
-                        }
+                        && msg::decode::<msg::Heartbeat>(&s.payload().to_bytes()).is_ok()
+                    {
+                        // Dropped when the queue is full: the next one
+                        // comes 50 ms later, well within the deadman.
+                        let _ = loop_tx.try_send(LoopInput::Heartbeat { id: id.to_owned() });
+                    }
                 }
                 Ok(q) = self.state.recv_async() => {
                     let state = shared.lock().map(|s| s.state.clone()).ok();
