@@ -61,6 +61,29 @@ fn err(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// `haptic watch_args` (its events over `watch_url`, none when empty)
+/// while a stroke is sent to arm-a over `url`'s HTTP API: the watcher's
+/// output once it ended.
+async fn watch_a_stroke(url: &str, watch_url: &str, watch_args: &[&str]) -> Output {
+    let (watching, watch) = watch(watch_url, watch_args);
+    tokio::time::timeout(WAIT, watching)
+        .await
+        .expect("the watcher's stream")
+        .unwrap();
+    let o = haptic(
+        url,
+        Some(TOKEN),
+        &[
+            "touch", "arm-a", "stroke", "--from", "0.01,0", "--to", "-0.04,0",
+        ],
+    )
+    .await;
+    assert!(o.status.success(), "{}", err(&o));
+    let w = tokio::time::timeout(WAIT, watch).await.unwrap().unwrap();
+    assert!(w.status.success(), "{}", err(&w));
+    w
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() {
     let dir = tempfile::tempdir().unwrap();
@@ -125,25 +148,12 @@ async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() 
     assert!(err(&o).contains("no key `node.no_such`"), "{}", err(&o));
 
     // A stroke on the robot, seen live by `watch` and kept by `history`.
-    let (watching, watch) = watch(
+    let w = watch_a_stroke(
+        url,
         url,
         &["watch", "arm-a", "--kind", "command", "--count", "1"],
-    );
-    tokio::time::timeout(WAIT, watching)
-        .await
-        .expect("the watcher's stream")
-        .unwrap();
-    let o = haptic(
-        url,
-        Some(TOKEN),
-        &[
-            "touch", "arm-a", "stroke", "--from", "0.01,0", "--to", "-0.04,0",
-        ],
     )
     .await;
-    assert!(o.status.success(), "{}", err(&o));
-    let w = tokio::time::timeout(WAIT, watch).await.unwrap().unwrap();
-    assert!(w.status.success(), "{}", err(&w));
     assert!(out(&w).contains("command=move_left"), "{}", out(&w));
     let o = haptic(
         url,
@@ -250,7 +260,8 @@ async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
 
     // A stroke (sent over HTTP): its command, then the goal the gateway
     // sent for it, as the robot publishes them.
-    let (watching, watch) = watch(
+    let w = watch_a_stroke(
+        url,
         "",
         &[
             "--zenoh",
@@ -262,22 +273,8 @@ async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
             "--count",
             "2",
         ],
-    );
-    tokio::time::timeout(WAIT, watching)
-        .await
-        .expect("the watcher's subscription")
-        .unwrap();
-    let o = haptic(
-        url,
-        Some(TOKEN),
-        &[
-            "touch", "arm-a", "stroke", "--from", "0.01,0", "--to", "-0.04,0",
-        ],
     )
     .await;
-    assert!(o.status.success(), "{}", err(&o));
-    let w = tokio::time::timeout(WAIT, watch).await.unwrap().unwrap();
-    assert!(w.status.success(), "{}", err(&w));
     let lines: Vec<String> = out(&w).lines().map(str::to_owned).collect();
     assert_eq!(lines.len(), 2, "{lines:?}");
     assert!(
