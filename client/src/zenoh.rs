@@ -86,7 +86,17 @@ pub async fn run(
         .await
         .map_err(|_| Failure::Unreachable(format!("no Zenoh router answered at {endpoint}")))?
         .map_err(|e| {
-            Failure::Unreachable(format!("the Zenoh router at {endpoint}: {}", zerr(e)))
+            // A provisioned router closes the link of a client without
+            // credentials: it looks the same as no router at all.
+            let hint = if config_file.is_none() {
+                " (a provisioned cell's router admits only its users: give the workstation's client file with --zenoh-config)"
+            } else {
+                ""
+            };
+            Failure::Unreachable(format!(
+                "the Zenoh router at {endpoint}: {}{hint}",
+                zerr(e)
+            ))
         })?;
     let result = match cmd {
         Cmd::Robots => robots(&session, json_out).await,
