@@ -5,9 +5,9 @@
 #   crates.io, built from source: about 4 minutes on 2 cores, once);
 # - Debian's chromium and chromium-driver, for the dashboard's browser test
 #   (with sudo only when not root);
-# - target/pyenv, a Python with the official Zenoh client (`eclipse-zenoh`)
-#   and schemathesis, from PyPI (tests/python/requirements.txt), for the
-#   interoperability and API-conformance tests.
+# - target/pyenv, a Python with the official Zenoh client (`eclipse-zenoh`),
+#   schemathesis and rosbags, from PyPI (tests/python/requirements.txt), for
+#   the interoperability, API-conformance and ROS 2 message tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if ! cargo nextest --version >/dev/null 2>&1; then

@@ -27,6 +27,7 @@ pub mod events;
 pub mod keys;
 pub mod limits;
 pub mod msg;
+pub mod ros2;
 pub mod schema;
 pub mod touch;
 

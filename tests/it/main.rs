@@ -9,6 +9,7 @@
 //!   Zenoh sessions and real HTTP.
 //! - `system`: the deployed topology, processes and all.
 //! - `foxglove`: the gateway's Foxglove view, by a plain WebSocket client.
+//! - `ros2`: the ROS 2 message hashes and CDR against Python's rosbags.
 //! - `schemathesis`: the HTTP API against its OpenAPI document, by
 //!   schemathesis.
 //!
@@ -28,6 +29,7 @@ mod gestures;
 mod http;
 mod netft;
 mod node;
+mod ros2;
 mod roundtrip;
 mod schemathesis;
 mod support;

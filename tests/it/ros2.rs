@@ -1,0 +1,259 @@
+//! haptic's ROS 2 messages against an independent implementation: Python's
+//! `rosbags` computes the RIHS01 hash of every type from the repository's
+//! `.msg` files (and, for the standard types, from its own copy of ROS 2
+//! Jazzy's definitions) and decodes the CDR haptic writes for each.
+
+use haptic_proto::msg::{
+    CommandEvent, ContactEvent, ContactInfo, EmergencyEvent, EmergencyState, Header, Recognized,
+};
+use haptic_proto::ros2;
+use haptic_proto::{Command, ContactFlag, ContactPhase, EmergencyCause};
+use serde_json::{Value, json};
+use std::time::Duration;
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn rosbags_computes_the_same_hashes_and_reads_every_message() {
+    let stroke = CommandEvent {
+        header: Header::new("robot-1", 7, 1_797_000_000.25),
+        recognized: Recognized {
+            command: Command::MoveLeft,
+            cause: None,
+            force_norm_n: 2.5,
+            force_rate_n_per_s: 12.0,
+            direction: None,
+            speed_mps: None,
+            start_m: Some([0.01, 0.0, 0.107]),
+            stroke_length_m: Some(0.05),
+            gesture: None,
+            area_margin_m: None,
+            area_margin_sigma_m: None,
+        },
+    };
+    let stop = CommandEvent {
+        header: Header::new("robot-1", 8, 1_797_000_001.0),
+        recognized: Recognized {
+            command: Command::EmergencyStop,
+            cause: Some(EmergencyCause::ForceRate),
+            force_norm_n: 9.0,
+            force_rate_n_per_s: 750.0,
+            direction: Some([-1.0, 0.0, 0.0]),
+            speed_mps: Some(0.1),
+            start_m: None,
+            stroke_length_m: None,
+            gesture: None,
+            area_margin_m: None,
+            area_margin_sigma_m: None,
+        },
+    };
+    let contact = ContactEvent {
+        header: Header::new("robot-1", 3, 1_797_000_000.5),
+        contact: ContactInfo {
+            phase: ContactPhase::Update,
+            position_m: Some([0.01, -0.02, 0.107]),
+            sigma_m: Some([0.001, 0.002, 0.0]),
+            force_n: [0.1, 0.0, -2.5],
+            force_norm_n: 2.502,
+            face: Some("top".into()),
+            flags: vec![ContactFlag::OffShell, ContactFlag::Weak],
+            follow_speed_mps: None,
+        },
+    };
+    let emergency = EmergencyEvent {
+        header: Header::new("robot-1", 1, 1_797_000_001.0),
+        state: EmergencyState::Cleared,
+        cause: EmergencyCause::SensorFault,
+        detail: "sensor 2 silent".into(),
+        reset_by: Some("alice".into()),
+        reset_reason: Some("cable checked".into()),
+    };
+    let frame = "haptic_armor";
+    let messages = [
+        (
+            "geometry_msgs/msg/WrenchStamped",
+            ros2::wrench_stamped(1.5, frame, [1.0, 2.0, 3.0], [0.1, 0.2, 0.3]),
+        ),
+        (
+            "geometry_msgs/msg/PointStamped",
+            ros2::point_stamped(1.5, frame, [0.01, -0.02, 0.107]),
+        ),
+        (
+            "geometry_msgs/msg/TwistStamped",
+            ros2::twist_stamped(1.5, frame, [-0.1, 0.0, 0.0], [0.0; 3]),
+        ),
+        ("std_msgs/msg/Bool", ros2::bool_msg(true)),
+        (
+            "geometry_msgs/msg/PoseStamped",
+            ros2::PoseStamped {
+                stamp_s: 2.0,
+                frame_id: "base_link".into(),
+                position_m: [0.3, 0.4, 0.3],
+                orientation: [
+                    0.0,
+                    0.0,
+                    std::f64::consts::FRAC_1_SQRT_2,
+                    std::f64::consts::FRAC_1_SQRT_2,
+                ],
+            }
+            .encode(),
+        ),
+        ("haptic_msgs/msg/Command", ros2::command(&stroke, frame)),
+        ("haptic_msgs/msg/Command", ros2::command(&stop, frame)),
+        (
+            "haptic_msgs/msg/ContactEvent",
+            ros2::contact_event(&contact, frame),
+        ),
+        (
+            "haptic_msgs/msg/Emergency",
+            ros2::emergency(&emergency, frame),
+        ),
+        (
+            "haptic_msgs/msg/Readings",
+            ros2::readings(
+                1.5,
+                frame,
+                false,
+                &[0.1, 0.2, -1.0, 0.0, 0.0, -1.1, 0.3, 0.0, -0.9],
+            ),
+        ),
+    ];
+    let hashes: serde_json::Map<String, Value> = ros2::SOURCES
+        .iter()
+        .map(|(t, _)| (t.to_string(), json!(ros2::type_hash(t))))
+        .collect();
+    let request = json!({
+        "root": crate::support::root(),
+        "hashes": hashes,
+        "messages": messages.iter().map(|(t, b)| json!({"type": t, "hex": hex(b)})).collect::<Vec<_>>(),
+    });
+    let script = crate::support::root().join("tests/python/ros2_oracle.py");
+    let python = crate::support::python();
+    let run = tokio::task::spawn_blocking(move || {
+        use std::io::Write;
+        let mut child = std::process::Command::new(python)
+            .arg(script)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(request.to_string().as_bytes())
+            .unwrap();
+        child.wait_with_output().unwrap()
+    });
+    let out = tokio::time::timeout(Duration::from_secs(60), run)
+        .await
+        .expect("the rosbags oracle did not finish")
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "rosbags: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+
+    // The hashes: rosbags from the same files, and from its own Jazzy
+    // definitions for the standard types.
+    assert_eq!(
+        v["types"].as_array().unwrap().len(),
+        ros2::SOURCES.len(),
+        "rosbags read every .msg file: {}",
+        v["types"]
+    );
+    for (t, h) in &hashes {
+        assert_eq!(&v["hashes"][t]["files"], h, "{t}");
+        let jazzy = &v["hashes"][t]["jazzy"];
+        if t.starts_with("haptic_msgs/") {
+            assert!(jazzy.is_null());
+        } else {
+            assert_eq!(
+                jazzy, h,
+                "{t}: the copy in ros2/standard/ differs from ROS 2's"
+            );
+        }
+    }
+
+    // Every message as rosbags reads it.
+    let d = v["decoded"].as_array().unwrap();
+    assert_eq!(d.len(), messages.len());
+    assert_eq!(
+        d[0]["header"]["stamp"],
+        json!({"sec": 1, "nanosec": 500_000_000})
+    );
+    assert_eq!(d[0]["header"]["frame_id"], frame);
+    assert_eq!(
+        d[0]["wrench"]["force"],
+        json!({"x": 1.0, "y": 2.0, "z": 3.0})
+    );
+    assert_eq!(d[0]["wrench"]["torque"]["z"], 0.3);
+    assert_eq!(d[1]["point"], json!({"x": 0.01, "y": -0.02, "z": 0.107}));
+    assert_eq!(d[2]["twist"]["linear"]["x"], -0.1);
+    assert_eq!(d[3]["data"], true);
+    assert_eq!(
+        d[4]["pose"]["orientation"]["w"],
+        std::f64::consts::FRAC_1_SQRT_2
+    );
+    assert_eq!(d[4]["header"]["frame_id"], "base_link");
+    let c = &d[5];
+    assert_eq!(c["seq"], 7);
+    assert_eq!(
+        c["header"]["stamp"],
+        json!({"sec": 1_797_000_000, "nanosec": 250_000_000})
+    );
+    assert_eq!(
+        (c["command"].as_str(), c["cause"].as_str()),
+        (Some("move_left"), Some(""))
+    );
+    assert_eq!(
+        (c["has_start"].as_bool(), c["start"]["z"].as_f64()),
+        (Some(true), Some(0.107))
+    );
+    assert_eq!(
+        (c["stroke_length_m"].as_f64(), &c["speed_mps"]),
+        (Some(0.05), &json!("NaN"))
+    );
+    let s = &d[6];
+    assert_eq!(
+        (s["command"].as_str(), s["cause"].as_str()),
+        (Some("emergency_stop"), Some("force_rate"))
+    );
+    assert_eq!(s["direction"], json!({"x": -1.0, "y": 0.0, "z": 0.0}));
+    assert_eq!(
+        (s["has_start"].as_bool(), &s["stroke_length_m"]),
+        (Some(false), &json!("NaN"))
+    );
+    let k = &d[7];
+    assert_eq!(
+        (k["phase"].as_str(), k["located"].as_bool()),
+        (Some("update"), Some(true))
+    );
+    assert_eq!(k["sigma"], json!({"x": 0.001, "y": 0.002, "z": 0.0}));
+    assert_eq!(k["flags"], json!(["off_shell", "weak"]));
+    assert_eq!(
+        (k["face"].as_str(), &k["follow_speed_mps"]),
+        (Some("top"), &json!("NaN"))
+    );
+    let e = &d[8];
+    assert_eq!(
+        [&e["state"], &e["cause"], &e["reset_by"], &e["reset_reason"]],
+        [
+            &json!("cleared"),
+            &json!("sensor_fault"),
+            &json!("alice"),
+            &json!("cable checked")
+        ]
+    );
+    let r = &d[9];
+    assert_eq!(r["six_axis"], false);
+    assert_eq!(
+        r["values"],
+        json!([0.1, 0.2, -1.0, 0.0, 0.0, -1.1, 0.3, 0.0, -0.9])
+    );
+}
