@@ -33,6 +33,10 @@ struct Cli {
     /// 127.0.0.1:8765 (off by default).
     #[arg(long, value_name = "ADDR")]
     foxglove: Option<String>,
+    /// Publish each simulated robot's ROS 2 topics (rmw_zenoh's format, on
+    /// the demo's Zenoh router; `[ros2]` of the node configuration).
+    #[arg(long)]
+    ros2: bool,
     /// Where the gateway's Zenoh router listens (connect Zenoh clients here).
     #[arg(long, default_value = "tcp/127.0.0.1:7447", value_name = "ENDPOINT")]
     zenoh_listen: String,
@@ -73,7 +77,8 @@ fn start(cli: Cli) -> Result<()> {
         gateway.foxglove.listen = Some(addr.clone());
     }
     gateway.validate()?;
-    let node = NodeConfig::load(cli.node_config.as_deref(), &[])?;
+    let mut node = NodeConfig::load(cli.node_config.as_deref(), &[])?;
+    node.ros2.enabled |= cli.ros2;
     node.validate()?;
     let temp;
     let data_dir = match &cli.data_dir {

@@ -14,6 +14,7 @@
 pub mod arm;
 pub mod control;
 pub mod replay;
+pub mod ros2;
 pub mod runtime;
 
 use haptic_core::calibration::Calibration;

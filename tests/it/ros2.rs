@@ -257,3 +257,155 @@ async fn rosbags_computes_the_same_hashes_and_reads_every_message() {
         json!([0.1, 0.2, -1.0, 0.0, 0.0, -1.1, 0.3, 0.0, -0.9])
     );
 }
+
+/// A node with `[ros2]` on, seen by zenoh-ros2-sdk (an independent
+/// rmw_zenoh implementation, with the definitions in `ros2/standard/`):
+/// its wrench decodes, the ROS graph lists the node and its publishers, a
+/// push gives MoveIt Servo twists along the push and a zero on release,
+/// and a late subscriber gets the latched emergency state.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_ros_workstation_sees_the_node_and_a_push_drives_moveit_servo() {
+    use crate::support::node::{Harness, state_until};
+    use crate::support::procs::Proc;
+    use haptic_proto::ros2::rmw;
+    use haptic_proto::touch::VirtualTouch;
+    let h = Harness::launch("robot-1", |c| c.ros2.enabled = true, None, Vec::new()).await;
+    let endpoint = h.locators[0].clone();
+    let root = crate::support::root();
+    let script = root.join("tests/python/ros2_workstation.py");
+    let mut live = Proc::spawn_path(
+        "ROS 2 workstation",
+        &crate::support::python(),
+        &[
+            script.display().to_string(),
+            "live".into(),
+            endpoint.clone(),
+            "/haptic/robot_1".into(),
+            "/servo_node/delta_twist_cmds".into(),
+            root.join("ros2/standard").display().to_string(),
+        ],
+    );
+    let ready = live
+        .wait_line(Duration::from_secs(40), |l| l.starts_with("{\"ready\""))
+        .await;
+    let ready: Value = serde_json::from_str(&ready).unwrap();
+    let r = &ready["ready"];
+    eprintln!("ROS 2 workstation: {r}");
+    assert_eq!(r["frame_id"], "haptic_armor");
+    assert!(
+        r["stamp_sec"].as_i64().unwrap() > 1_700_000_000,
+        "wall-clock stamps"
+    );
+    let tokens: Vec<&str> = r["tokens"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_str().unwrap())
+        .collect();
+    let wrench_hash = ros2::type_hash("geometry_msgs/msg/WrenchStamped");
+    assert!(
+        tokens
+            .iter()
+            .any(|t| t.contains("/NN/%/%haptic%robot_1/haptic_node")),
+        "{tokens:?}"
+    );
+    for (topic, ty) in [
+        (
+            "%haptic%robot_1%wrench",
+            "geometry_msgs::msg::dds_::WrenchStamped_",
+        ),
+        (
+            "%haptic%robot_1%command",
+            "haptic_msgs::msg::dds_::Command_",
+        ),
+        (
+            "%haptic%robot_1%emergency_stop",
+            "std_msgs::msg::dds_::Bool_",
+        ),
+        (
+            "%servo_node%delta_twist_cmds",
+            "geometry_msgs::msg::dds_::TwistStamped_",
+        ),
+    ] {
+        assert!(
+            tokens
+                .iter()
+                .any(|t| t.contains("/MP/") && t.contains(&format!("/haptic_node/{topic}/{ty}/"))),
+            "no publisher token for {topic}: {tokens:?}"
+        );
+    }
+    assert!(tokens.iter().any(|t| t.contains(&wrench_hash)));
+
+    // A push on the right face, leftwards: following, then released.
+    h.touch(VirtualTouch::Press {
+        point_m: [0.1, 0.0, 0.05],
+        direction: Some([-1.0, 0.0, 0.0]),
+        force_n: 6.0,
+        ramp_s: 0.1,
+        hold_s: 0.6,
+        palm_radius_m: 0.0,
+        palm_points: 5,
+    })
+    .await;
+    let mut twists = Vec::new();
+    loop {
+        let l = live
+            .wait_line(Duration::from_secs(20), |l| l.starts_with('{'))
+            .await;
+        let v: Value = serde_json::from_str(&l).unwrap();
+        if let Some(n) = v.get("done") {
+            assert!(n.as_u64().unwrap() >= 10, "{n} twists while following");
+            break;
+        }
+        assert_eq!(v["frame_id"], "haptic_armor");
+        twists.push(v["twist"].clone());
+    }
+    let (last, moving) = twists.split_last().unwrap();
+    assert_eq!(last, &json!([0.0, 0.0, 0.0]), "a zero twist on release");
+    for t in moving {
+        let x = t[0].as_f64().unwrap();
+        assert!(
+            (-0.25..0.0).contains(&x),
+            "along the push, at most 0.25 m/s: {t}"
+        );
+        assert_eq!(
+            (t[1].as_f64(), t[2].as_f64()),
+            (Some(0.0), Some(0.0)),
+            "{t}"
+        );
+    }
+
+    // A slap latches the emergency; a subscriber that comes later still
+    // gets it (transient local).
+    let states = h.subscribe(haptic_proto::keys::state("robot-1")).await;
+    h.touch(VirtualTouch::Slap {
+        point_m: [0.0, 0.0, 0.107],
+        direction: None,
+        peak_n: 10.0,
+        duration_s: 0.012,
+    })
+    .await;
+    state_until(&states, |s| s.emergency.is_some()).await;
+    let key = rmw::data_key(
+        0,
+        "/haptic/robot_1/emergency_stop",
+        "std_msgs/msg/Bool",
+        &ros2::type_hash("std_msgs/msg/Bool"),
+    );
+    let mut late = Proc::spawn_path(
+        "late ROS 2 subscriber",
+        &crate::support::python(),
+        &[
+            script.display().to_string(),
+            "latched".into(),
+            endpoint,
+            key,
+        ],
+    );
+    let l = late
+        .wait_line(Duration::from_secs(30), |l| l.starts_with("{\"latched\""))
+        .await;
+    let v: Value = serde_json::from_str(&l).unwrap();
+    assert_eq!(v["latched"][0], hex(&ros2::bool_msg(true)), "{v}");
+    h.stop().await;
+}

@@ -45,6 +45,8 @@ haptic_proto::section! {
         pub sim: SimConfig = SimConfig::default(); any(),
         /// An ATI Net F/T sensor (source `netft`).
         pub netft: NetFtConfig = NetFtConfig::default(); any(),
+        /// ROS 2 topics on the node's Zenoh session (rmw_zenoh's format).
+        pub ros2: Ros2Config = Ros2Config::default(); any(),
         /// The safety envelope: bounds the live sensing configuration must
         /// stay within whoever sends it. Only this file sets it.
         pub envelope: EnvelopeConfig = EnvelopeConfig::default(); any(),
@@ -175,6 +177,30 @@ haptic_proto::section! {
         pub bounds_min_m: [f64; 3] = [-0.6, 0.1, 0.05]; WORKSPACE_M,
         /// The workspace box's highest corner, m.
         pub bounds_max_m: [f64; 3] = [0.6, 0.8, 0.8]; WORKSPACE_M,
+    }
+}
+
+haptic_proto::section! {
+    /// ROS 2 on the node's own Zenoh session, in rmw_zenoh's wire format
+    /// (no ROS installation, no bridge): the wrench, the contact point, the
+    /// commands, contact events and emergencies (haptic_msgs), the latched
+    /// emergency state and, while following, MoveIt Servo twists. A ROS
+    /// machine sees them once its router (rmw_zenohd) and this node's
+    /// session are connected. Off by default.
+    pub struct Ros2Config {
+        pub enabled: bool = false; any(),
+        /// ROS_DOMAIN_ID, 0 to 232.
+        pub domain_id: u32 = 0; range(0.0, 232.0),
+        /// The topics' namespace (a ROS name: `/`, letters, digits, `_`);
+        /// absent: `/haptic/<robot id with every other character as _>`.
+        pub namespace: Option<String> = None; chars(2, 255),
+        /// The ROS node's name, as `ros2 node list` shows it.
+        pub node_name: String = "haptic_node".into(); chars(1, 255),
+        /// The frame of every message (a frame of the arm's URDF for MoveIt
+        /// Servo): the armor frame.
+        pub frame_id: String = "haptic_armor".into(); chars(1, 255),
+        /// MoveIt Servo's twist command topic (a ROS name).
+        pub servo_topic: String = "/servo_node/delta_twist_cmds".into(); chars(2, 255),
     }
 }
 

@@ -167,6 +167,44 @@ fn runtime_checks(c: &NodeConfig, v: &mut Validator) {
             "source `netft` is a six-axis sensor: give its pose in sensors.six_axis".into(),
         );
     }
+    let r = &c.ros2;
+    if let Some(ns) = &r.namespace
+        && let Err(e) = haptic_proto::ros2::rmw::check_name(ns, "namespace", false)
+    {
+        v.problem("ros2.namespace", e.to_string());
+    }
+    if let Err(e) = haptic_proto::ros2::rmw::check_name(&r.servo_topic, "topic", false) {
+        v.problem("ros2.servo_topic", e.to_string());
+    }
+    if let Err(e) =
+        haptic_proto::ros2::rmw::check_name(&format!("/{}", r.node_name), "node name", false)
+            .and_then(|()| {
+                if r.node_name.contains('/') {
+                    Err(haptic_proto::ros2::rmw::NameError {
+                        name: r.node_name.clone(),
+                        what: "node name",
+                        why: "a node name has no `/`",
+                    })
+                } else {
+                    Ok(())
+                }
+            })
+    {
+        v.problem("ros2.node_name", e.to_string());
+    }
+    if !r
+        .frame_id
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || "_/-.".contains(c))
+    {
+        v.problem(
+            "ros2.frame_id",
+            format!(
+                "`{}`: a frame id is letters, digits and `_ / - .`",
+                r.frame_id
+            ),
+        );
+    }
     if n.source == SourceKind::Replay && n.replay_file.is_none() {
         v.problem(
             "node.replay_file",

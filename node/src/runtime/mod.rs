@@ -22,6 +22,7 @@
 pub mod inbound;
 pub mod netft;
 pub mod outbound;
+pub mod ros2;
 pub mod sensing;
 pub mod sources;
 
@@ -121,7 +122,15 @@ pub async fn run(
     .with_calibration(calibration);
     let initial_state = control.state(0.0);
 
-    let session = zenoh::open(opts.zenoh).await.map_err(zerr)?;
+    let mut zconfig = opts.zenoh;
+    if config.ros2.enabled {
+        // The latched emergency state's advanced publisher stamps its
+        // samples (as rmw_zenoh's sessions do).
+        zconfig
+            .insert_json5("timestamping/enabled", "true")
+            .map_err(zerr)?;
+    }
+    let session = zenoh::open(zconfig).await.map_err(zerr)?;
     // What the node publishes, each with its key's delivery class.
     let mut pubs = outbound::Publishers::default();
     for leaf in [
@@ -136,6 +145,13 @@ pub async fn run(
             .await
             .map_err(zerr)?;
         pubs.insert(leaf, p);
+    }
+    if config.ros2.enabled {
+        pubs.with_ros2(
+            ros2::Ros2::declare(&session, &config.ros2, &robot)
+                .await
+                .map_err(zerr)?,
+        );
     }
     let inputs = inbound::Inputs::declare(&session, &robot)
         .await

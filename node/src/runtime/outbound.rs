@@ -10,13 +10,20 @@ use std::sync::Arc;
 use tokio::sync::mpsc;
 use zenoh::pubsub::Publisher;
 
-/// The node's publishers, by key leaf.
+/// The node's publishers, by key leaf, and its ROS 2 topics when on.
 #[derive(Debug, Default)]
-pub struct Publishers(HashMap<Leaf, Publisher<'static>>);
+pub struct Publishers {
+    json: HashMap<Leaf, Publisher<'static>>,
+    ros2: Option<super::ros2::Ros2>,
+}
 
 impl Publishers {
     pub fn insert(&mut self, leaf: Leaf, p: Publisher<'static>) {
-        self.0.insert(leaf, p);
+        self.json.insert(leaf, p);
+    }
+
+    pub fn with_ros2(&mut self, r: super::ros2::Ros2) {
+        self.ros2 = Some(r);
     }
 
     /// Encodes and publishes one event on its key.
@@ -31,10 +38,15 @@ impl Publishers {
         };
         let bytes = bytes.map_err(|e| e.to_string())?;
         let p = self
-            .0
+            .json
             .get(&leaf)
             .ok_or_else(|| format!("no publisher for {}", leaf.as_str()))?;
-        p.put(bytes).await.map_err(|e| e.to_string())
+        p.put(bytes).await.map_err(|e| e.to_string())?;
+        // Our own key first: ROS 2 adds nothing before it.
+        match &self.ros2 {
+            Some(r) => r.publish(e).await,
+            None => Ok(()),
+        }
     }
 }
 

@@ -20,6 +20,7 @@
 
 pub mod cdr;
 pub mod idl;
+pub mod rmw;
 
 use crate::msg::{CommandEvent, ContactEvent, EmergencyEvent};
 use cdr::{CdrError, CdrReader, CdrWriter};

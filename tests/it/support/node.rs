@@ -23,6 +23,8 @@ pub const WAIT: Duration = Duration::from_secs(10);
 pub struct Harness {
     pub robot: String,
     pub ws: Session,
+    /// Where the node's session listens.
+    pub locators: Vec<String>,
     stop: Option<oneshot::Sender<()>>,
     task: Option<tokio::task::JoinHandle<()>>,
 }
@@ -84,6 +86,7 @@ impl Harness {
         let h = Harness {
             robot: robot.to_owned(),
             ws,
+            locators: running.locators.clone(),
             stop: Some(stop_tx),
             task: Some(task),
         };
