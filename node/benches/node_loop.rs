@@ -14,6 +14,9 @@
 //! - the slap's detection delay in samples, from the pipeline.
 //!
 //! It prints a table; the figures are recorded in README.md. Linux only.
+//! With `HAPTIC_BENCH_ROS2=1` the node also publishes its ROS 2 topics
+//! (`[ros2]`), which a subscriber here receives (every `0/**` key): the
+//! same table, to compare.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
@@ -179,17 +182,22 @@ async fn main() {
     let port = free_port();
     let router = zenoh::open(config(None, Some(port))).await.unwrap();
     let robot = "bench";
+    let ros2 = std::env::var("HAPTIC_BENCH_ROS2").is_ok_and(|v| v == "1");
+    let mut args = vec![
+        "run".to_owned(),
+        "--robot-id".into(),
+        robot.into(),
+        "--mode".into(),
+        "client".into(),
+        "--connect".into(),
+        format!("tcp/127.0.0.1:{port}"),
+    ];
+    if ros2 {
+        args.extend(["--set".into(), "ros2.enabled=true".into()]);
+    }
     let node = Node {
         child: Command::new(env!("CARGO_BIN_EXE_haptic-node"))
-            .args([
-                "run",
-                "--robot-id",
-                robot,
-                "--mode",
-                "client",
-                "--connect",
-                &format!("tcp/127.0.0.1:{port}"),
-            ])
+            .args(&args)
             .env("RUST_LOG", "warn")
             .stdout(Stdio::null())
             .stderr(Stdio::inherit())
@@ -198,6 +206,23 @@ async fn main() {
     };
     let pid = node.child.id();
     let session = zenoh::open(config(Some(port), None)).await.unwrap();
+    // The ROS 2 samples, received (a topic nobody subscribes to may cost
+    // less than one a ROS machine reads).
+    let ros_samples = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let _ros_sub = if ros2 {
+        let n = ros_samples.clone();
+        Some(
+            session
+                .declare_subscriber("0/**")
+                .callback(move |_| {
+                    n.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                })
+                .await
+                .unwrap(),
+        )
+    } else {
+        None
+    };
     let alive = session
         .liveliness()
         .declare_subscriber(keys::robot_alive(robot))
@@ -393,8 +418,16 @@ async fn main() {
         percentile(&mut raw, 0.99),
     );
     println!(
-        "node at 1 kHz (simulated armor and arm), {} cores",
-        std::thread::available_parallelism().map_or(0, |n| n.get())
+        "node at 1 kHz (simulated armor and arm), {} cores, ROS 2 topics {}",
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        if ros2 {
+            format!(
+                "on ({} ROS samples received)",
+                ros_samples.load(std::sync::atomic::Ordering::Relaxed)
+            )
+        } else {
+            "off".to_owned()
+        }
     );
     println!("| what | figure |");
     println!("|---|---|");

@@ -97,6 +97,40 @@ pub struct Control {
     refused_sample: Option<(f64, String)>,
     /// This node's sensor calibration (`node.calibration_file`).
     calibration: Option<Calibration>,
+    /// A real arm's pose, when its driver publishes one (`ros2.pose_topic`).
+    arm_pose: Option<ArmPose>,
+}
+
+/// The armor's orientation from a real arm's driver: it replaces the
+/// simulated arm's in the gravity compensation, and a pose that stops
+/// coming is a sensor fault.
+#[derive(Debug, Clone)]
+struct ArmPose {
+    topic: String,
+    timeout_s: f64,
+    /// When the last pose arrived (loop time), and the first tick.
+    last_t: Option<f64>,
+    first_t: Option<f64>,
+    /// The armor frame in the base frame.
+    rotation: Option<nalgebra::Rotation3<f64>>,
+    /// Why it is stale, as of the last tick.
+    stale: Option<String>,
+}
+
+impl ArmPose {
+    fn judge(&mut self, t: f64) -> Option<String> {
+        let since = self.last_t.unwrap_or(*self.first_t.get_or_insert(t));
+        let age = t - since;
+        self.stale = (age > self.timeout_s).then(|| match self.last_t {
+            Some(_) => format!(
+                "the arm's pose on {} is {:.0} ms old",
+                self.topic,
+                age * 1e3
+            ),
+            None => format!("no arm pose on {} for {:.0} ms", self.topic, age * 1e3),
+        });
+        self.stale.clone()
+    }
 }
 
 impl std::fmt::Debug for Control {
@@ -147,7 +181,54 @@ impl Control {
             refused_sample: None,
             loop_stats: LoopStats::default(),
             calibration: None,
+            arm_pose: config
+                .ros2
+                .pose_topic
+                .as_ref()
+                .filter(|_| config.ros2.enabled)
+                .map(|topic| ArmPose {
+                    topic: topic.clone(),
+                    timeout_s: config.ros2.pose_timeout_s,
+                    last_t: None,
+                    first_t: None,
+                    rotation: None,
+                    stale: None,
+                }),
             config,
+        }
+    }
+
+    /// The armor's pose from a real arm's driver arrived at loop time `t`:
+    /// its orientation (x, y, z, w) is used from now on. Refused, with the
+    /// reason, when it is not a rotation or no pose topic is configured.
+    pub fn arm_pose(&mut self, t: f64, orientation: [f64; 4]) -> Result<(), String> {
+        let Some(p) = self.arm_pose.as_mut() else {
+            return Err("no ros2.pose_topic is configured".into());
+        };
+        let [x, y, z, w] = orientation;
+        let q = nalgebra::Quaternion::new(w, x, y, z);
+        let n = q.norm();
+        if !n.is_finite() || (n - 1.0).abs() > 0.01 {
+            return Err(format!(
+                "the orientation {orientation:?} is not a unit quaternion (norm {n:.3})"
+            ));
+        }
+        p.rotation = Some(nalgebra::UnitQuaternion::from_quaternion(q).to_rotation_matrix());
+        p.last_t = Some(t);
+        Ok(())
+    }
+
+    /// Gravity and acceleration in the armor frame: the real arm's
+    /// orientation when it gives one, with the simulated arm's acceleration
+    /// (it follows the same commands); else the simulated arm's.
+    fn armor_motion(&self) -> haptic_core::pipeline::Motion {
+        let sim = self.arm.state();
+        match self.arm_pose.as_ref().and_then(|p| p.rotation) {
+            Some(r) => haptic_core::pipeline::Motion {
+                gravity: r.transpose() * Vec3::new(0.0, 0.0, -haptic_core::math::STANDARD_GRAVITY),
+                acceleration: r.transpose() * sim.acceleration,
+            },
+            None => sim.armor_motion(),
         }
     }
 
@@ -257,6 +338,10 @@ impl Control {
             Some(r) => self.faults.sample(t, r),
             None => self.faults.missing(t),
         };
+        // 1b. A real arm's pose that stopped coming is a fault too.
+        if let Some(detail) = self.arm_pose.as_mut().and_then(|p| p.judge(t)) {
+            self.emergency(stamp, EmergencyCause::SensorFault, detail, out);
+        }
         if let Some(f) = &fault {
             let detail = match (f, &self.refused_sample) {
                 // Silent, but samples came and were refused: say why.
@@ -277,7 +362,7 @@ impl Control {
             )
         });
         if let Some(r) = usable {
-            let motion = self.arm.state().armor_motion();
+            let motion = self.armor_motion();
             let o = self.pipeline.process(t, r, &motion);
             if let Some(e) = o.tare_event {
                 log_tare(&self.robot, e);
@@ -530,6 +615,9 @@ impl Control {
         }
         if let Some(fault) = self.faults.current() {
             return Reply::refused(format!("the sensor fault persists: {fault}"));
+        }
+        if let Some(stale) = self.arm_pose.as_ref().and_then(|p| p.stale.as_ref()) {
+            return Reply::refused(format!("the sensor fault persists: {stale}"));
         }
         self.latched = None;
         self.arm.release();

@@ -409,3 +409,129 @@ async fn a_ros_workstation_sees_the_node_and_a_push_drives_moveit_servo() {
     assert_eq!(v["latched"][0], hex(&ros2::bool_msg(true)), "{v}");
     h.stop().await;
 }
+
+/// A real arm's driver publishes the armor's pose (`ros2.pose_topic`):
+/// until it does, and whenever it stops, the node is at fault (an
+/// emergency, and no reset); its orientation replaces the simulated arm's
+/// in the gravity compensation (tilting the pose by 90 degrees under a
+/// level armor shows the shell's weight moving: m g sqrt(2)).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_real_arms_pose_drives_the_compensation_and_its_silence_is_a_fault() {
+    use crate::support::node::{Harness, next, state_until};
+    use haptic_proto::msg::WrenchEvent;
+    use haptic_proto::ros2::rmw;
+    const TOPIC: &str = "/arm/armor_pose";
+    let h = Harness::launch(
+        "arm-p",
+        |c| {
+            c.ros2.enabled = true;
+            c.ros2.pose_topic = Some(TOPIC.into());
+            c.ros2.pose_timeout_s = 0.1;
+        },
+        None,
+        Vec::new(),
+    )
+    .await;
+    let states = h.subscribe(haptic_proto::keys::state("arm-p")).await;
+    // No pose yet: a fault.
+    let s = state_until(&states, |s| s.emergency.is_some()).await;
+    let detail = &s.emergency.unwrap().detail;
+    assert!(
+        detail.starts_with("no arm pose on /arm/armor_pose for"),
+        "{detail}"
+    );
+
+    // The arm's driver: PoseStamped at 100 Hz, the orientation of the
+    // moment, or silence.
+    let (pose_tx, mut pose_rx) = tokio::sync::watch::channel(Some([0.0, 0.0, 0.0, 1.0]));
+    let key = rmw::data_key(
+        0,
+        TOPIC,
+        "geometry_msgs/msg/PoseStamped",
+        &ros2::type_hash("geometry_msgs/msg/PoseStamped"),
+    );
+    let publisher = h.ws.declare_publisher(key).await.unwrap();
+    let driver = tokio::spawn(async move {
+        let mut every = tokio::time::interval(Duration::from_millis(10));
+        loop {
+            every.tick().await;
+            let q = *pose_rx.borrow_and_update();
+            if let Some(orientation) = q {
+                let p = ros2::PoseStamped {
+                    stamp_s: haptic_runtime::wall_clock_s(),
+                    frame_id: "base_link".into(),
+                    position_m: [0.3, 0.4, 0.3],
+                    orientation,
+                };
+                publisher.put(p.encode()).await.unwrap();
+            }
+        }
+    });
+    let reset_until_accepted = || async {
+        for _ in 0..100 {
+            let r = h.reset().await;
+            if r.accepted {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        panic!("the reset was never accepted");
+    };
+    reset_until_accepted().await;
+
+    // The driver stops: a fault within the timeout, and no reset.
+    pose_tx.send(None).unwrap();
+    // (States queued before the reset still say the first fault.)
+    let s = state_until(&states, |s| {
+        s.emergency
+            .as_ref()
+            .is_some_and(|e| !e.detail.starts_with("no arm pose"))
+    })
+    .await;
+    let detail = s.emergency.unwrap().detail;
+    assert!(
+        detail.starts_with("the arm's pose on /arm/armor_pose is"),
+        "{detail}"
+    );
+    let r = h.reset().await;
+    assert!(!r.accepted);
+    assert!(
+        r.reason.as_deref().unwrap_or("").contains("arm's pose"),
+        "{r:?}"
+    );
+    pose_tx.send(Some([0.0, 0.0, 0.0, 1.0])).unwrap();
+    reset_until_accepted().await;
+
+    // Level: the external force is about zero. Tilted 90 degrees about x
+    // (by the pose only: the simulated shell stays level), the compensation
+    // expects the weight along the armor's y: the shell's weight shows
+    // up twice over, as m g sqrt(2).
+    let wrenches = h.subscribe(haptic_proto::keys::wrench("arm-p")).await;
+    let mean = |n: usize| {
+        let wrenches = &wrenches;
+        async move {
+            let mut sum = [0.0; 3];
+            for _ in 0..n {
+                let w: WrenchEvent = next(wrenches, |_| true).await;
+                (0..3).for_each(|i| sum[i] += w.force_n[i] / n as f64);
+            }
+            sum
+        }
+    };
+    let level = mean(10).await;
+    let half = std::f64::consts::FRAC_1_SQRT_2;
+    pose_tx.send(Some([half, 0.0, 0.0, half])).unwrap();
+    // The first samples may still be level.
+    let _ = mean(5).await;
+    let tilted = mean(10).await;
+    let change = ((0..3).map(|i| (tilted[i] - level[i]).powi(2)).sum::<f64>()).sqrt();
+    let setup = haptic_core::config::NodeConfig::default();
+    let expected = setup.armor.mass_kg * haptic_core::math::STANDARD_GRAVITY * 2f64.sqrt();
+    eprintln!("level {level:?} tilted {tilted:?}: |change| {change:.3} N, expected {expected:.3}");
+    assert!(
+        (change - expected).abs() < 0.1 * expected,
+        "the compensation follows the pose: {change} vs {expected}"
+    );
+    driver.abort();
+    h.stop().await;
+}

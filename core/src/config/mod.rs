@@ -201,6 +201,14 @@ haptic_proto::section! {
         pub frame_id: String = "haptic_armor".into(); chars(1, 255),
         /// MoveIt Servo's twist command topic (a ROS name).
         pub servo_topic: String = "/servo_node/delta_twist_cmds".into(); chars(2, 255),
+        /// A real arm's driver publishes the armor's pose here
+        /// (geometry_msgs/msg/PoseStamped, in the robot's base frame, z up):
+        /// its orientation then gives the gravity compensation instead of
+        /// the simulated arm's. Absent: the simulated arm's pose.
+        pub pose_topic: Option<String> = None; chars(2, 255),
+        /// A pose older than this (by when it arrived) is a sensor fault,
+        /// as a silent sensor is, s.
+        pub pose_timeout_s: f64 = 0.1; range(0.005, 10.0),
     }
 }
 

@@ -176,6 +176,11 @@ fn runtime_checks(c: &NodeConfig, v: &mut Validator) {
     if let Err(e) = haptic_proto::ros2::rmw::check_name(&r.servo_topic, "topic", false) {
         v.problem("ros2.servo_topic", e.to_string());
     }
+    if let Some(p) = &r.pose_topic
+        && let Err(e) = haptic_proto::ros2::rmw::check_name(p, "topic", false)
+    {
+        v.problem("ros2.pose_topic", e.to_string());
+    }
     if let Err(e) =
         haptic_proto::ros2::rmw::check_name(&format!("/{}", r.node_name), "node name", false)
             .and_then(|()| {

@@ -169,6 +169,19 @@ pub async fn run(
         state: initial_state,
         config: config.clone(),
     }));
+    let _pose_input = match config
+        .ros2
+        .pose_topic
+        .as_ref()
+        .filter(|_| config.ros2.enabled)
+    {
+        Some(topic) => Some(
+            ros2::PoseInput::declare(&session, &config.ros2, &robot, topic, input_tx.clone())
+                .await
+                .map_err(zerr)?,
+        ),
+        None => None,
+    };
     let stop = Arc::new(AtomicBool::new(false));
     let loop_handle = {
         let io = LoopIo {

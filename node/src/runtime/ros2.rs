@@ -170,6 +170,73 @@ impl Ros2 {
     }
 }
 
+/// The subscription to a real arm's pose (`ros2.pose_topic`), with its
+/// liveliness token: each pose goes into the loop (dropped when the loop's
+/// input queue is full: the next comes within milliseconds, and a pose
+/// that stops coming is a fault).
+pub struct PoseInput {
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+    _token: LivelinessToken,
+}
+
+impl std::fmt::Debug for PoseInput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PoseInput").finish_non_exhaustive()
+    }
+}
+
+impl PoseInput {
+    pub async fn declare(
+        session: &zenoh::Session,
+        cfg: &Ros2Config,
+        robot: &str,
+        topic: &str,
+        loop_tx: std::sync::mpsc::SyncSender<super::sensing::LoopInput>,
+    ) -> zenoh::Result<PoseInput> {
+        const TYPE: &str = "geometry_msgs/msg/PoseStamped";
+        let hash = ros2::type_hash(TYPE);
+        let refused = haptic_runtime::Throttle::default();
+        let subscriber = session
+            .declare_subscriber(rmw::data_key(cfg.domain_id, topic, TYPE, &hash))
+            .callback(
+                move |s| match ros2::PoseStamped::decode(&s.payload().to_bytes()) {
+                    Ok(p) if p.orientation.iter().all(|x| x.is_finite()) => {
+                        let _ = loop_tx.try_send(super::sensing::LoopInput::ArmPose(p.orientation));
+                    }
+                    Ok(_) => {
+                        haptic_runtime::warn_throttled!(refused, "arm pose ignored: not finite")
+                    }
+                    Err(e) => haptic_runtime::warn_throttled!(refused, "arm pose ignored: {e}"),
+                },
+            )
+            .await?;
+        let token = session
+            .liveliness()
+            .declare_token(rmw::endpoint_token(
+                rmw::Endpoint::Subscription,
+                cfg.domain_id,
+                &session.zid().to_string(),
+                0,
+                Topic::ALL.len() as u32 + 1,
+                &namespace(cfg, robot),
+                &cfg.node_name,
+                topic,
+                TYPE,
+                &hash,
+                rmw::Qos {
+                    reliable: true,
+                    transient_local: false,
+                    depth: 10,
+                },
+            ))
+            .await?;
+        Ok(PoseInput {
+            _subscriber: subscriber,
+            _token: token,
+        })
+    }
+}
+
 fn namespace(cfg: &Ros2Config, robot: &str) -> String {
     cfg.namespace
         .clone()

@@ -49,6 +49,9 @@ pub enum LoopInput {
         id: String,
     },
     Sensors(Vec<f64>),
+    /// A real arm's pose (`ros2.pose_topic`): the armor's orientation,
+    /// x, y, z, w.
+    ArmPose([f64; 4]),
     /// An external sensor sample that could not be used, and why.
     SensorsRefused(String),
 }
@@ -248,6 +251,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
 struct Notes {
     touch_refused: Throttle,
     sample_refused: Throttle,
+    pose_refused: Throttle,
     said_not_zenoh: bool,
 }
 
@@ -307,6 +311,11 @@ fn handle_input(
         }
         LoopInput::Gateway { id, alive } => control.gateway(&id, alive),
         LoopInput::Heartbeat { id } => control.heartbeat(&id, stamp),
+        LoopInput::ArmPose(q) => {
+            if let Err(e) = control.arm_pose(t, q) {
+                warn_throttled!(notes.pose_refused, "arm pose refused: {e}");
+            }
+        }
         LoopInput::Sensors(r) => match source {
             Source::Zenoh { latest } => {
                 let channels = control.pipeline().channels();
