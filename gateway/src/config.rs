@@ -22,6 +22,7 @@ haptic_proto::section! {
         pub http: HttpConfig = HttpConfig::default(); any(),
         pub history: HistoryConfig = HistoryConfig::default(); any(),
         pub foxglove: FoxgloveConfig = FoxgloveConfig::default(); any(),
+        pub ros2: GatewayRos2Config = GatewayRos2Config::default(); any(),
         /// Where the shared configuration (workspace and node settings) is
         /// kept once changed through the API; it overrides `workspace` below.
         pub config_store: String = "haptic-config.json".into(); chars(1, 4096),
@@ -76,6 +77,22 @@ haptic_proto::section! {
         /// is not loopback needs `http.anonymous_reads` (anyone may read
         /// the same over HTTP then).
         pub listen: Option<String> = None; chars(1, 64),
+    }
+}
+
+haptic_proto::section! {
+    /// Goals for robots whose arm a ROS motion stack drives: each goal
+    /// sent to one of them also goes out as a geometry_msgs/msg/PoseStamped
+    /// on `/haptic/<robot id, every other character as _>/goal_pose`
+    /// (rmw_zenoh's format, on the gateway's session).
+    pub struct GatewayRos2Config {
+        /// Their ids (at most 256).
+        pub robots: Vec<String> = Vec::new(); chars(1, 64).items(0, 256),
+        /// ROS_DOMAIN_ID, 0 to 232.
+        pub domain_id: u32 = 0; range(0.0, 232.0),
+        /// The frame the goals are in: the workspace frame's name in the
+        /// robots' TF tree.
+        pub frame_id: String = "world".into(); chars(1, 255),
     }
 }
 
@@ -154,6 +171,14 @@ impl GatewayConfig {
                 field: "http.listen".into(),
                 message: m,
             });
+        }
+        for (i, r) in self.ros2.robots.iter().enumerate() {
+            if let Err(e) = haptic_proto::keys::check_id(r) {
+                problems.push(Problem {
+                    field: format!("ros2.robots[{i}]"),
+                    message: e.to_string(),
+                });
+            }
         }
         if let Some(addr) = &self.foxglove.listen {
             match check_listen(addr) {

@@ -28,6 +28,7 @@
 //!   a burst in one write, one keep-alive for all.
 //! - [`dashboard`]: the workstation page, embedded, served at `/`.
 //! - [`foxglove`]: the live Foxglove view (WebSocket), when configured.
+//! - [`ros2`]: goals as ROS 2 poses, for robots a ROS motion stack drives.
 //! - [`config`]: `config/gateway.toml`, declared and validated.
 //! - [`runtime`]: the wiring and the gateway's lifetime.
 
@@ -41,6 +42,7 @@ pub mod live;
 pub mod outbound;
 pub mod people;
 pub mod robots;
+pub mod ros2;
 pub mod runtime;
 pub mod sse;
 pub mod store;

@@ -211,6 +211,10 @@ pub async fn run(
         history: history.clone(),
         events: events.clone(),
         outbound: Outbound::new(session.clone()),
+        goal_poses: crate::ros2::GoalPoses::declare(&session, &opts.config.ros2)
+            .await
+            .map_err(zerr)?
+            .map(Arc::new),
         people: Arc::new(people),
         anonymous_reads: opts.config.http.anonymous_reads,
         touch_rates: Arc::default(),

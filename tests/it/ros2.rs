@@ -535,3 +535,80 @@ async fn a_real_arms_pose_drives_the_compensation_and_its_silence_is_a_fault() {
     driver.abort();
     h.stop().await;
 }
+
+/// A robot a ROS motion stack drives (`[ros2] robots` of the gateway): the
+/// goal its stroke earns also goes out as a PoseStamped on its
+/// `goal_pose`, with rmw_zenoh's attachment, from the gateway's ROS node.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_goal_for_a_ros_driven_arm_goes_out_as_a_pose() {
+    use crate::support::gateway::{Gateway, event};
+    use crate::support::node::{Harness, open_client};
+    use haptic_proto::events::EventKind;
+    use haptic_proto::ros2::rmw;
+    use haptic_proto::touch::VirtualTouch;
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start_with(dir.path(), |c| c.ros2.robots = vec!["arm-a".into()]).await;
+    let mut events = gw.running.events.subscribe();
+    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
+    event(&mut events, |e| {
+        e.kind() == EventKind::Presence && e.robot == "arm-a"
+    })
+    .await;
+    let ws = open_client(&gw.running.locators).await;
+    let key = rmw::data_key(
+        0,
+        "/haptic/arm_a/goal_pose",
+        "geometry_msgs/msg/PoseStamped",
+        &ros2::type_hash("geometry_msgs/msg/PoseStamped"),
+    );
+    let poses = ws.declare_subscriber(key).await.unwrap();
+    let graph = ws
+        .liveliness()
+        .get("@ros2_lv/0/**")
+        .timeout(Duration::from_secs(5))
+        .await
+        .unwrap();
+    let mut tokens = Vec::new();
+    while let Ok(r) = graph.recv_async().await {
+        if let Ok(s) = r.result() {
+            tokens.push(s.key_expr().to_string());
+        }
+    }
+    assert!(
+        tokens
+            .iter()
+            .any(|t| t.contains("/NN/%/%haptic/haptic_gateway")),
+        "{tokens:?}"
+    );
+    assert!(
+        tokens.iter().any(|t| t.contains("/MP/")
+            && t.contains(
+                "/haptic_gateway/%haptic%arm_a%goal_pose/geometry_msgs::msg::dds_::PoseStamped_/"
+            )),
+        "{tokens:?}"
+    );
+    h.tared().await;
+    h.touch(VirtualTouch::stroke(
+        [0.01, 0.0, 0.107],
+        [-0.04, 0.0, 0.107],
+        2.5,
+    ))
+    .await;
+    let s = tokio::time::timeout(Duration::from_secs(10), poses.recv_async())
+        .await
+        .expect("a goal pose")
+        .unwrap();
+    let pose = ros2::PoseStamped::decode(&s.payload().to_bytes()).unwrap();
+    assert_eq!(pose.frame_id, "world");
+    assert_eq!(
+        pose.position_m,
+        [-0.3, 0.4, 0.3],
+        "territory-2, its entry level"
+    );
+    assert_eq!(pose.orientation, [0.0, 0.0, 0.0, 1.0]);
+    let attachment = s.attachment().unwrap().to_bytes();
+    assert_eq!(attachment.len(), 33);
+    assert_eq!(attachment[..8], 1i64.to_le_bytes(), "the first goal");
+    h.stop().await;
+    gw.stop().await;
+}

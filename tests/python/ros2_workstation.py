@@ -65,7 +65,12 @@ def live(endpoint, namespace, servo_topic, msgs_dir):
     )
     w = wrenches.get(timeout=20)
     deadline = time.time() + 10
-    while not any("/NN/" in t for t in tokens) and time.time() < deadline:
+    # The graph's tokens come one by one: wait for the node's seven
+    # publishers (or the deadline; the test then says what is missing).
+    def complete():
+        return sum("/MP/" in t and "/haptic_node/" in t for t in list(tokens)) >= 7
+
+    while not complete() and time.time() < deadline:
         time.sleep(0.05)
     say(
         {

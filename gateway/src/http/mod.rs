@@ -96,6 +96,8 @@ pub struct AppState {
     /// clients skip.
     pub live: broadcast::Sender<Frame>,
     pub outbound: Outbound,
+    /// Goals as ROS 2 poses, for the robots a ROS motion stack drives.
+    pub goal_poses: Option<Arc<crate::ros2::GoalPoses>>,
     /// Whose bearer token is which (see `auth`).
     pub people: Arc<People>,
     /// Requests without a token may read.
@@ -131,6 +133,11 @@ impl AppState {
         }
         for (robot, goal) in goals {
             self.outbound.goal(&robot, &goal).await?;
+            if let Some(g) = &self.goal_poses
+                && let Err(e) = g.goal(&robot, &goal).await
+            {
+                tracing::warn!("{e}");
+            }
         }
         Ok(())
     }

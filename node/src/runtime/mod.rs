@@ -126,9 +126,7 @@ pub async fn run(
     if config.ros2.enabled {
         // The latched emergency state's advanced publisher stamps its
         // samples (as rmw_zenoh's sessions do).
-        zconfig
-            .insert_json5("timestamping/enabled", "true")
-            .map_err(zerr)?;
+        haptic_runtime::ros2::enable_timestamping(&mut zconfig).map_err(zerr)?;
     }
     let session = zenoh::open(zconfig).await.map_err(zerr)?;
     // What the node publishes, each with its key's delivery class.
@@ -146,12 +144,16 @@ pub async fn run(
             .map_err(zerr)?;
         pubs.insert(leaf, p);
     }
-    if config.ros2.enabled {
-        pubs.with_ros2(
+    let ros = match config.ros2.enabled {
+        true => Some(Arc::new(
             ros2::Ros2::declare(&session, &config.ros2, &robot)
                 .await
                 .map_err(zerr)?,
-        );
+        )),
+        false => None,
+    };
+    if let Some(r) = &ros {
+        pubs.with_ros2(r.clone());
     }
     let inputs = inbound::Inputs::declare(&session, &robot)
         .await
@@ -169,18 +171,13 @@ pub async fn run(
         state: initial_state,
         config: config.clone(),
     }));
-    let _pose_input = match config
-        .ros2
-        .pose_topic
-        .as_ref()
-        .filter(|_| config.ros2.enabled)
-    {
-        Some(topic) => Some(
-            ros2::PoseInput::declare(&session, &config.ros2, &robot, topic, input_tx.clone())
+    let _pose_input = match (&ros, &config.ros2.pose_topic) {
+        (Some(r), Some(topic)) => Some(
+            r.pose_input(&session, topic, input_tx.clone())
                 .await
                 .map_err(zerr)?,
         ),
-        None => None,
+        _ => None,
     };
     let stop = Arc::new(AtomicBool::new(false));
     let loop_handle = {

@@ -14,7 +14,7 @@ use zenoh::pubsub::Publisher;
 #[derive(Debug, Default)]
 pub struct Publishers {
     json: HashMap<Leaf, Publisher<'static>>,
-    ros2: Option<super::ros2::Ros2>,
+    ros2: Option<Arc<super::ros2::Ros2>>,
 }
 
 impl Publishers {
@@ -22,7 +22,7 @@ impl Publishers {
         self.json.insert(leaf, p);
     }
 
-    pub fn with_ros2(&mut self, r: super::ros2::Ros2) {
+    pub fn with_ros2(&mut self, r: Arc<super::ros2::Ros2>) {
         self.ros2 = Some(r);
     }
 

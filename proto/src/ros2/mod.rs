@@ -83,6 +83,20 @@ pub fn default_namespace(robot_id: &str) -> String {
     format!("/haptic/{id}")
 }
 
+/// Roll, pitch, yaw about the fixed x, y, z axes (REP 103) as a unit
+/// quaternion, x, y, z, w.
+pub fn quaternion_from_rpy([roll, pitch, yaw]: [f64; 3]) -> [f64; 4] {
+    let (sr, cr) = (roll / 2.0).sin_cos();
+    let (sp, cp) = (pitch / 2.0).sin_cos();
+    let (sy, cy) = (yaw / 2.0).sin_cos();
+    [
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    ]
+}
+
 /// `builtin_interfaces/Time` from Unix seconds (times before 1970 are 0).
 pub fn time(t_s: f64) -> (i32, u32) {
     let t = if t_s.is_finite() { t_s.max(0.0) } else { 0.0 };
@@ -296,6 +310,14 @@ mod tests {
         let b = p.encode();
         assert!(PoseStamped::decode(&b[..b.len() - 1]).is_err());
         assert!(PoseStamped::decode(&[0, 0, 0, 0]).is_err());
+    }
+
+    #[test]
+    fn a_quarter_yaw_is_the_quaternion_about_z() {
+        let [x, y, z, w] = quaternion_from_rpy([0.0, 0.0, std::f64::consts::FRAC_PI_2]);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((x.abs() + y.abs()) < 1e-15 && (z - h).abs() < 1e-15 && (w - h).abs() < 1e-15);
+        assert_eq!(quaternion_from_rpy([0.0; 3]), [0.0, 0.0, 0.0, 1.0]);
     }
 
     #[test]
