@@ -179,6 +179,7 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
                 config,
                 zenoh,
                 record: None,
+                record_mcap: None,
             },
             None,
             stopped(&stop_rx),

@@ -13,6 +13,7 @@
 
 pub mod arm;
 pub mod control;
+pub mod mcap;
 pub mod replay;
 pub mod ros2;
 pub mod runtime;

@@ -54,14 +54,24 @@ enum Cmd {
         /// Record every sample sensed, in the replay CSV format.
         #[arg(long, value_name = "FILE")]
         record: Option<PathBuf>,
+        /// Record the node as MCAP (ROS 2 profile): the raw readings and
+        /// every ROS 2 topic, for Foxglove, `ros2 bag play` and `replay`.
+        #[arg(long, value_name = "FILE")]
+        record_mcap: Option<PathBuf>,
         #[command(flatten)]
         zenoh: ZenohArgs,
     },
-    /// Replay a recorded sensor trace (CSV) and print contacts and commands
-    /// as JSON lines on stdout.
+    /// Replay a recorded sensor trace (CSV, or the raw readings of an MCAP
+    /// recording) and print contacts and commands as JSON lines on stdout.
     Replay {
-        /// The trace: header `t,f1x,f1y,f1z,...`, one row per sample; `-` for stdin.
+        /// The trace: header `t,f1x,f1y,f1z,...`, one row per sample; `-` for
+        /// stdin; a `.mcap` file: its haptic_msgs/msg/Readings messages.
         trace: PathBuf,
+        /// Also record the replay as MCAP (ROS 2 profile: ros2msg schemas,
+        /// CDR): the readings, wrench, contacts and commands, for Foxglove
+        /// and `ros2 bag play`.
+        #[arg(long, value_name = "OUT.mcap")]
+        mcap: Option<PathBuf>,
         #[command(flatten)]
         config: ConfigArgs,
     },
@@ -157,6 +167,7 @@ fn run(cli: Cli) -> Result<()> {
             source,
             replay_file,
             record,
+            record_mcap,
             zenoh,
         } => {
             if let Some(id) = robot_id {
@@ -179,6 +190,7 @@ fn run(cli: Cli) -> Result<()> {
                 config: cfg,
                 zenoh: zenoh.to_config("tcp/127.0.0.1:0")?,
                 record,
+                record_mcap,
             };
             // One worker: the async side only publishes and answers (the
             // loop has its own thread, Zenoh its own runtime), and a second
@@ -195,20 +207,54 @@ fn run(cli: Cli) -> Result<()> {
             ))?;
             Ok(())
         }
-        Cmd::Replay { trace, config } => {
+        Cmd::Replay {
+            trace,
+            mcap,
+            config,
+        } => {
+            use haptic_node::replay::{McapSamples, replay_samples};
             let (node_config, setup) = load(&config)?;
             let setup_noise = node_config.sensors.noise_n;
             let out = BufWriter::with_capacity(1 << 16, std::io::stdout());
-            let stats = if trace == Path::new("-") {
-                haptic_node::replay::replay(
-                    setup,
-                    BufReader::with_capacity(1 << 16, std::io::stdin()),
-                    out,
-                )
+            let recording = match &mcap {
+                Some(path) => {
+                    let file = File::create(path)
+                        .with_context(|| format!("cannot create {}", path.display()))?;
+                    Some(
+                        haptic_node::mcap::McapOut::new(
+                            BufWriter::new(file),
+                            &haptic_node::mcap::REPLAY_TOPICS,
+                        )
+                        .with_context(|| format!("writing {}", path.display()))?,
+                    )
+                }
+                None => None,
+            };
+            let channels = setup.solver.channels();
+            let six_axis = matches!(
+                setup.solver.layout(),
+                haptic_core::sensors::SensorLayout::SixAxis { .. }
+            );
+            let stats = if trace.extension().is_some_and(|e| e == "mcap") {
+                let bytes = std::fs::read(&trace)
+                    .with_context(|| format!("cannot open {}", trace.display()))?;
+                let rows = haptic_node::mcap::read_readings(&bytes)
+                    .with_context(|| format!("reading {}", trace.display()))?;
+                let samples = McapSamples::new(rows, channels, six_axis)
+                    .with_context(|| format!("reading {}", trace.display()))?;
+                replay_samples(setup, samples, out, recording)
+            } else if trace == Path::new("-") {
+                let input = BufReader::with_capacity(1 << 16, std::io::stdin());
+                let reader = haptic_core::trace::TraceReader::new(input, channels, six_axis)
+                    .with_context(|| format!("replaying {}", trace.display()))?;
+                replay_samples(setup, reader, out, recording)
             } else {
                 let file = File::open(&trace)
                     .with_context(|| format!("cannot open {}", trace.display()))?;
-                haptic_node::replay::replay(setup, BufReader::with_capacity(1 << 16, file), out)
+                let input = BufReader::with_capacity(1 << 16, file);
+                let reader = haptic_core::trace::TraceReader::new(input, channels, six_axis)
+                    .with_context(|| format!("replaying {}", trace.display()))?;
+                replay_samples(setup, reader, out, recording)
             }
             .with_context(|| format!("replaying {}", trace.display()))?;
             tracing::debug!(?stats, "replay done");

@@ -24,7 +24,7 @@ use haptic_core::trace::{TraceError, TraceReader};
 use haptic_proto::msg::{ContactInfo, Recognized};
 use haptic_proto::{ContactFlag, ContactPhase};
 use serde::Serialize;
-use std::io::{BufRead, Write};
+use std::io::{BufRead, Seek, Write};
 
 /// Counts from one replay.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -42,7 +42,81 @@ pub enum ReplayError {
     Trace(#[from] TraceError),
     #[error("writing the output: {0}")]
     Output(std::io::Error),
+    #[error(transparent)]
+    Mcap(#[from] crate::mcap::McapError),
 }
+
+/// Where samples come from: a CSV trace, or an MCAP recording's readings.
+pub trait Samples: Send {
+    /// The next sample's readings into `readings`, and its time; `None` at
+    /// the end.
+    fn next_sample(&mut self, readings: &mut [f64]) -> Result<Option<f64>, TraceError>;
+}
+
+impl<R: BufRead + Send> Samples for TraceReader<R> {
+    fn next_sample(&mut self, readings: &mut [f64]) -> Result<Option<f64>, TraceError> {
+        TraceReader::next_sample(self, readings)
+    }
+}
+
+/// An MCAP recording's raw readings, checked against the sensor layout
+/// (each error names the message).
+#[derive(Debug)]
+pub struct McapSamples {
+    rows: std::vec::IntoIter<crate::mcap::Readings>,
+    index: usize,
+}
+
+impl McapSamples {
+    pub fn new(
+        rows: Vec<crate::mcap::Readings>,
+        channels: usize,
+        six_axis: bool,
+    ) -> Result<McapSamples, TraceError> {
+        for (i, r) in rows.iter().enumerate() {
+            if r.values.len() != channels || r.six_axis != six_axis {
+                return Err(TraceError::Malformed {
+                    line: i + 1,
+                    message: format!(
+                        "readings message {}: {} {} readings, the layout has {channels} {}",
+                        i + 1,
+                        r.values.len(),
+                        if r.six_axis { "six-axis" } else { "three-axis" },
+                        if six_axis { "six-axis" } else { "three-axis" }
+                    ),
+                });
+            }
+        }
+        if rows.is_empty() {
+            return Err(TraceError::Malformed {
+                line: 0,
+                message: "the recording has no haptic_msgs/msg/Readings messages".into(),
+            });
+        }
+        Ok(McapSamples {
+            rows: rows.into_iter(),
+            index: 0,
+        })
+    }
+}
+
+impl Samples for McapSamples {
+    fn next_sample(&mut self, readings: &mut [f64]) -> Result<Option<f64>, TraceError> {
+        self.index += 1;
+        Ok(self.rows.next().map(|r| {
+            readings.copy_from_slice(&r.values);
+            r.t
+        }))
+    }
+}
+
+/// The topics of a replay's recording, by index in
+/// [`crate::mcap::REPLAY_TOPICS`].
+const READINGS: usize = 0;
+const WRENCH: usize = 1;
+const CONTACT: usize = 2;
+const CONTACT_EVENT: usize = 3;
+const COMMAND: usize = 4;
 
 /// One output line, as serde writes it. Contact lines, one per touched
 /// sample, are written by [`write_contact`] (the same JSON, a test checks).
@@ -86,6 +160,55 @@ fn event_lines(t: f64, out: &Output) -> impl Iterator<Item = Line> {
 enum Rec {
     Contact(f64, ContactSample),
     Bytes(Vec<u8>),
+    /// A recording's message: its topic's index, time, CDR.
+    Mcap(usize, f64, Vec<u8>),
+}
+
+/// The recording's messages of one sample.
+fn mcap_records(
+    t: f64,
+    seq: u64,
+    readings: &[f64],
+    six_axis: bool,
+    out: &Output,
+    shell: &haptic_core::shell::Shell,
+    recs: &mut Vec<Rec>,
+) {
+    use haptic_proto::msg::{CommandEvent, ContactEvent, Header};
+    use haptic_proto::ros2;
+    const FRAME: &str = "haptic_armor";
+    recs.push(Rec::Mcap(
+        READINGS,
+        t,
+        ros2::readings(t, FRAME, six_axis, readings),
+    ));
+    let (f, m) = (out.external.force, out.external.moment);
+    recs.push(Rec::Mcap(
+        WRENCH,
+        t,
+        ros2::wrench_stamped(t, FRAME, f.into(), m.into()),
+    ));
+    if let Some(sample) = out.contact_sample() {
+        if let (Some(p), false) = (sample.position_m, sample.phase == ContactPhase::End) {
+            recs.push(Rec::Mcap(CONTACT, t, ros2::point_stamped(t, FRAME, p)));
+        }
+        let event = ContactEvent {
+            header: Header::new("replay", seq, t),
+            contact: sample.info(shell),
+        };
+        recs.push(Rec::Mcap(
+            CONTACT_EVENT,
+            t,
+            ros2::contact_event(&event, FRAME),
+        ));
+    }
+    if let Some(c) = out.step.command.as_ref() {
+        let event = CommandEvent {
+            header: Header::new("replay", seq, t),
+            recognized: c.into(),
+        };
+        recs.push(Rec::Mcap(COMMAND, t, ros2::command(&event, FRAME)));
+    }
 }
 
 /// Writes a contact line and its newline: the same JSON serde writes for
@@ -177,11 +300,28 @@ const BATCH_ROWS: usize = 4096;
 pub fn replay<R: BufRead + Send, W: Write + Send>(
     setup: NodeSetup,
     input: R,
+    output: W,
+) -> Result<ReplayStats, ReplayError> {
+    let six_axis = matches!(setup.solver.layout(), SensorLayout::SixAxis { .. });
+    let reader = TraceReader::new(input, setup.solver.channels(), six_axis)?;
+    replay_samples::<_, _, std::fs::File>(setup, reader, output, None)
+}
+
+/// The same from any [`Samples`], also recording to `mcap` when given: the
+/// raw readings and wrench of every sample, the contact point and event of
+/// every touched one, and every command ([`crate::mcap::REPLAY_TOPICS`]),
+/// stamped with the trace's time.
+pub fn replay_samples<S: Samples, W: Write + Send, M: Write + Seek + Send>(
+    setup: NodeSetup,
+    mut reader: S,
     mut output: W,
+    mut mcap: Option<crate::mcap::McapOut<M>>,
 ) -> Result<ReplayStats, ReplayError> {
     let six_axis = matches!(setup.solver.layout(), SensorLayout::SixAxis { .. });
     let mut pipeline = Pipeline::new(setup);
     let channels = pipeline.channels();
+    let recording = mcap.is_some();
+    let mut seq = 0u64;
     let faces: Vec<String> = pipeline
         .estimator()
         .shell()
@@ -189,7 +329,6 @@ pub fn replay<R: BufRead + Send, W: Write + Send>(
         .iter()
         .map(|s| s.name.clone())
         .collect();
-    let mut reader = TraceReader::new(input, channels, six_axis)?;
     let motion = Motion::at_rest();
     let mut stats = ReplayStats::default();
     let width = channels + 1;
@@ -223,17 +362,31 @@ pub fn replay<R: BufRead + Send, W: Write + Send>(
                 }
             }
         });
-        let writer = scope.spawn(move || -> std::io::Result<()> {
+        let writer = scope.spawn(move || -> Result<(), ReplayError> {
             let num = &mut zmij::Buffer::new();
             for batch in recs_rx {
                 for rec in &batch {
                     match rec {
-                        Rec::Contact(t, c) => write_contact(&mut output, num, *t, c, &faces)?,
-                        Rec::Bytes(b) => output.write_all(b)?,
+                        Rec::Contact(t, c) => write_contact(&mut output, num, *t, c, &faces)
+                            .map_err(ReplayError::Output)?,
+                        Rec::Bytes(b) => output.write_all(b).map_err(ReplayError::Output)?,
+                        Rec::Mcap(topic, t, cdr) => {
+                            if let Some(m) = mcap.as_mut() {
+                                m.write(
+                                    crate::mcap::REPLAY_TOPICS[*topic].0,
+                                    crate::mcap::nanos(*t),
+                                    cdr,
+                                )?;
+                            }
+                        }
                     }
                 }
             }
-            output.flush()
+            output.flush().map_err(ReplayError::Output)?;
+            if let Some(m) = mcap {
+                m.finish()?;
+            }
+            Ok(())
         });
         let mut process = || -> Result<(), ReplayError> {
             for batch in &rows_rx {
@@ -243,6 +396,11 @@ pub fn replay<R: BufRead + Send, W: Write + Send>(
                     let (t, readings) = (row[0], &row[1..]);
                     let out = pipeline.process(t, readings, &motion);
                     stats.samples += 1;
+                    if recording {
+                        seq += 1;
+                        let shell = pipeline.estimator().shell();
+                        mcap_records(t, seq, readings, six_axis, &out, shell, &mut recs);
+                    }
                     if let Some(sample) = out.contact_sample() {
                         stats.contact_samples += 1;
                         recs.push(Rec::Contact(t, sample));
@@ -267,10 +425,12 @@ pub fn replay<R: BufRead + Send, W: Write + Send>(
         let processed = process();
         drop(recs_tx);
         drop(rows_rx);
-        let written = writer
-            .join()
-            .unwrap_or_else(|_| Err(std::io::Error::other("the writing thread panicked")));
-        written.map_err(ReplayError::Output)?;
+        let written = writer.join().unwrap_or_else(|_| {
+            Err(ReplayError::Output(std::io::Error::other(
+                "the writing thread panicked",
+            )))
+        });
+        written?;
         processed?;
         stats.tare = Some(pipeline.tare().status());
         Ok(stats)

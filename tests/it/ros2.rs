@@ -612,3 +612,194 @@ async fn a_goal_for_a_ros_driven_arm_goes_out_as_a_pose() {
     h.stop().await;
     gw.stop().await;
 }
+
+/// Runs a program to its end (bounded, off the async workers).
+async fn run_to_end(program: std::path::PathBuf, args: Vec<String>) -> std::process::Output {
+    let run = tokio::task::spawn_blocking(move || {
+        std::process::Command::new(program)
+            .args(&args)
+            .output()
+            .unwrap()
+    });
+    let out = tokio::time::timeout(Duration::from_secs(120), run)
+        .await
+        .expect("did not finish")
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// `(t, command)` of a replay's JSON lines.
+fn commands(jsonl: &[u8]) -> Vec<(f64, String)> {
+    String::from_utf8_lossy(jsonl)
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .filter(|v| v["type"] == "command")
+        .map(|v| {
+            (
+                v["t"].as_f64().unwrap(),
+                v["command"].as_str().unwrap().to_owned(),
+            )
+        })
+        .collect()
+}
+
+/// `replay --mcap`: the Python `mcap` reader opens the recording, rosbags
+/// decodes every message from its own schemas, the counts are the replay's
+/// own; replaying the recording gives the same commands as the CSV did; a
+/// recording cut short reads up to its last complete chunk.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replay_recorded_as_mcap_opens_in_python_and_replays_to_the_same_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).display().to_string();
+    let node = crate::support::bin("haptic-node");
+    let tour = crate::support::root().join("scenarios/tour.toml");
+    run_to_end(
+        node.clone(),
+        vec![
+            "simulate".into(),
+            tour.display().to_string(),
+            "-o".into(),
+            p("tour.csv"),
+        ],
+    )
+    .await;
+    let from_csv = run_to_end(
+        node.clone(),
+        vec![
+            "replay".into(),
+            p("tour.csv"),
+            "--mcap".into(),
+            p("tour.mcap"),
+        ],
+    )
+    .await;
+    let from_mcap = run_to_end(node.clone(), vec!["replay".into(), p("tour.mcap")]).await;
+    let (a, b) = (commands(&from_csv.stdout), commands(&from_mcap.stdout));
+    assert_eq!(a.len(), 10, "the tour's ten commands: {a:?}");
+    assert_eq!(a.len(), b.len());
+    for ((ta, ca), (tb, cb)) in a.iter().zip(&b) {
+        assert_eq!(ca, cb);
+        assert!((ta - tb).abs() < 1e-6, "{ta} vs {tb}");
+    }
+    let samples = std::fs::read_to_string(p("tour.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    let contacts = String::from_utf8_lossy(&from_csv.stdout)
+        .lines()
+        .filter(|l| l.starts_with("{\"type\":\"contact\""))
+        .count();
+
+    let check = |file: String| {
+        let script = crate::support::root().join("tests/python/mcap_check.py");
+        run_to_end(
+            crate::support::python(),
+            vec![script.display().to_string(), file],
+        )
+    };
+    let v: Value = serde_json::from_slice(&check(p("tour.mcap")).await.stdout).unwrap();
+    eprintln!("python mcap: {v}");
+    assert_eq!(v["profile"], "ros2");
+    assert_eq!(v["truncated"], false);
+    let counts = &v["counts"];
+    assert_eq!(counts["/haptic/readings"], samples);
+    assert_eq!(counts["/haptic/wrench"], samples);
+    assert_eq!(counts["/haptic/contact_event"], contacts);
+    assert_eq!(counts["/haptic/command"], a.len());
+    let names: Vec<&str> = a.iter().map(|(_, c)| c.as_str()).collect();
+    assert_eq!(v["commands"], json!(names));
+
+    // Cut at 60 %: what the complete chunks hold, on both sides.
+    let bytes = std::fs::read(p("tour.mcap")).unwrap();
+    std::fs::write(p("cut.mcap"), &bytes[..bytes.len() * 6 / 10]).unwrap();
+    let v: Value = serde_json::from_slice(&check(p("cut.mcap")).await.stdout).unwrap();
+    assert_eq!(v["truncated"], true);
+    let kept = v["counts"]["/haptic/readings"].as_u64().unwrap() as usize;
+    assert!(kept > samples / 3 && kept < samples, "{kept} of {samples}");
+    let from_cut = run_to_end(node, vec!["replay".into(), p("cut.mcap")]).await;
+    let c = commands(&from_cut.stdout);
+    assert!(!c.is_empty() && c.len() < a.len());
+    for ((_, x), (_, y)) in c.iter().zip(&a) {
+        assert_eq!(x, y, "a prefix of the commands");
+    }
+}
+
+/// `run --record-mcap`: a live node slapped, then killed with SIGKILL
+/// while recording; the file reads up to its last complete chunk (the
+/// Python reader and rosbags), with the emergency on its topics, and its
+/// raw readings replay to the same emergency stop.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_live_recording_cut_by_kill_9_reads_and_replays_its_slap() {
+    use crate::support::procs::Proc;
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).display().to_string();
+    std::fs::write(
+        p("slap.toml"),
+        "lead_in_s = 1.0\n\n[[episode]]\nkind = \"slap\"\npoint_m = [0.1, 0.0, 0.05]\npeak_n = 10.0\n",
+    )
+    .unwrap();
+    let file = p("live.mcap");
+    let mut node = Proc::spawn(
+        "recording node",
+        "haptic-node",
+        &[
+            "run".into(),
+            "--robot-id".into(),
+            "arm-k".into(),
+            "--listen".into(),
+            "tcp/127.0.0.1:0".into(),
+            "--set".into(),
+            format!("sim.startup_scenario={:?}", p("slap.toml")),
+            "--record-mcap".into(),
+            file.clone(),
+        ],
+    );
+    node.wait_line(Duration::from_secs(20), |l| l.contains("emergency stop"))
+        .await;
+    // Two more chunks (256 KiB each) after the slap, then SIGKILL.
+    let size = |f: &str| std::fs::metadata(f).map_or(0, |m| m.len());
+    let at_slap = size(&file);
+    for _ in 0..400 {
+        if size(&file) >= at_slap + 600 * 1024 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(size(&file) >= at_slap + 600 * 1024, "the recording grows");
+    node.kill9();
+
+    let script = crate::support::root().join("tests/python/mcap_check.py");
+    let out = run_to_end(
+        crate::support::python(),
+        vec![script.display().to_string(), file.clone()],
+    )
+    .await;
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    eprintln!("python mcap: {v}");
+    assert_eq!(v["truncated"], true, "no footer after SIGKILL");
+    let counts = &v["counts"];
+    assert!(
+        counts["/haptic/arm_k/readings"].as_u64().unwrap() > 1000,
+        "{counts}"
+    );
+    assert!(
+        counts["/haptic/arm_k/wrench"].as_u64().unwrap() > 100,
+        "{counts}"
+    );
+    assert_eq!(counts["/haptic/arm_k/emergency"], 1, "{counts}");
+    assert_eq!(v["commands"], json!(["emergency_stop"]));
+    let replayed = run_to_end(
+        crate::support::bin("haptic-node"),
+        vec!["replay".into(), file],
+    )
+    .await;
+    let c = commands(&replayed.stdout);
+    assert_eq!(c.len(), 1, "{c:?}");
+    assert_eq!(c[0].1, "emergency_stop");
+}

@@ -274,12 +274,12 @@ async fn a_killed_gateway_stops_its_goal_by_deadman_and_the_reflex_needs_no_netw
     let etag = r.headers()["etag"].to_str().unwrap().to_owned();
 
     send_goal(&sys, "arm-a", "territory-2").await;
-    sys.zws
-        .log
-        .wait("the goal active", |s| {
-            s.kind == "goal" && s.what == "active"
-        })
-        .await;
+    // Seen on the event stream too: announced once stored, so the goal's
+    // `sent` (before it, in id order) is on disk before the kill.
+    sys.both("the goal active", |s| {
+        s.kind == "goal" && s.what == "active"
+    })
+    .await;
     let killed = Instant::now();
     sys.gw.proc.kill9();
     let aborted = sys

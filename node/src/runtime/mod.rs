@@ -22,6 +22,7 @@
 pub mod inbound;
 pub mod netft;
 pub mod outbound;
+pub mod recorder;
 pub mod ros2;
 pub mod sensing;
 pub mod sources;
@@ -68,6 +69,8 @@ pub struct NodeOptions {
     pub zenoh: zenoh::Config,
     /// Record every tick's readings here, in the replay CSV format.
     pub record: Option<PathBuf>,
+    /// Record the node as MCAP here (ROS 2 profile).
+    pub record_mcap: Option<PathBuf>,
 }
 
 /// Handles the running node exposes (for tests and the demo).
@@ -179,6 +182,18 @@ pub async fn run(
         ),
         _ => None,
     };
+    let six_axis = matches!(
+        control.pipeline().solver().layout(),
+        SensorLayout::SixAxis { .. }
+    );
+    let (recorder, mcap) = match &opts.record_mcap {
+        Some(path) => {
+            let (r, tx) = recorder::Recorder::start(path, &config, six_axis)
+                .map_err(|e| NodeError::Setup(e.to_string()))?;
+            (Some(r), Some(tx))
+        }
+        None => (None, None),
+    };
     let stop = Arc::new(AtomicBool::new(false));
     let loop_handle = {
         let io = LoopIo {
@@ -188,6 +203,7 @@ pub async fn run(
             shared: shared.clone(),
             stop: stop.clone(),
             record,
+            mcap,
         };
         std::thread::Builder::new()
             .name(format!("sensing-{robot}"))
@@ -221,6 +237,10 @@ pub async fn run(
     shutdown.await;
     stop.store(true, Ordering::Relaxed);
     let _ = tokio::task::spawn_blocking(move || loop_handle.join()).await;
+    // The loop's queue is gone: the recording ends.
+    if let Some(r) = recorder {
+        let _ = tokio::task::spawn_blocking(move || r.finish()).await;
+    }
     // The loop has dropped its senders: the publishers drain and end.
     inputs_task.abort();
     let _ = tokio::time::timeout(Duration::from_secs(2), safety_task).await;

@@ -75,6 +75,8 @@ pub struct LoopIo {
     pub shared: Arc<Mutex<Shared>>,
     pub stop: Arc<AtomicBool>,
     pub record: Option<TraceWriter<BufWriter<File>>>,
+    /// The MCAP recording's queue, if recording.
+    pub mcap: Option<super::recorder::RecorderTx>,
 }
 
 /// Telemetry leaves the loop in batches this long apart: one wake-up of the
@@ -194,8 +196,14 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
             tracing::error!("recording stopped: {e}");
             io.record = None;
         }
+        if got && let Some(m) = &io.mcap {
+            m.readings(stamp, &readings);
+        }
         control.report_sensor(source.reported());
         control.tick(t, stamp, got.then_some(readings.as_slice()), &mut events);
+        if let Some(m) = &io.mcap {
+            events.iter().for_each(|e| m.event(e));
+        }
         if k.is_multiple_of((window as u64 / 10).max(1)) {
             control.set_loop_stats(timing.stats(rate));
         }

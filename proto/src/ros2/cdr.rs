@@ -123,6 +123,10 @@ impl<'a> CdrReader<'a> {
         Ok(s)
     }
 
+    pub fn bool(&mut self) -> Result<bool, CdrError> {
+        Ok(self.take(1, 1)?[0] != 0)
+    }
+
     pub fn u32(&mut self) -> Result<u32, CdrError> {
         let b = self.take(4, 4)?;
         Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))

@@ -61,6 +61,33 @@ pub fn registry() -> &'static Registry {
     REGISTRY.get_or_init(|| Registry::new(SOURCES).unwrap_or_default())
 }
 
+/// A type's full definition as MCAP's `ros2msg` schema encoding (and
+/// rosbag2) carries it: its `.msg` text, then every type it uses, each
+/// after a line of 80 `=` and `MSG: pkg/Type`. `None` for a type not
+/// defined in `ros2/`.
+pub fn ros2msg_definition(type_name: &str) -> Option<String> {
+    let text = |name: &str| SOURCES.iter().find(|(n, _)| *n == name).map(|(_, t)| *t);
+    let mut out = text(type_name)?.to_owned();
+    let mut used = std::collections::BTreeSet::new();
+    let mut todo = vec![type_name.to_owned()];
+    while let Some(t) = todo.pop() {
+        for f in &registry().get(&t)?.fields {
+            if let idl::Base::Nested(n) = &f.base
+                && used.insert(n.clone())
+            {
+                todo.push(n.clone());
+            }
+        }
+    }
+    for dep in used {
+        out.push_str("\n================================================================================\nMSG: ");
+        out.push_str(&dep.replace("/msg/", "/"));
+        out.push('\n');
+        out.push_str(text(&dep)?);
+    }
+    Some(out)
+}
+
 /// A type's RIHS01 hash (empty for a type not defined in `ros2/`).
 pub fn type_hash(type_name: &str) -> String {
     registry().rihs01(type_name).unwrap_or_default()

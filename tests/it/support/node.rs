@@ -61,6 +61,7 @@ impl Harness {
             config,
             zenoh,
             record,
+            record_mcap: None,
         };
         let task = tokio::spawn(async move {
             run(opts, Some(ready_tx), async {
