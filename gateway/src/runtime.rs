@@ -446,6 +446,11 @@ async fn dispatch(
         if let Some(f) = &foxglove {
             f.feed(&msg);
         }
+        if let (Some(g), Inbound::GoalStatus(s)) = (&state.goal_poses, &msg)
+            && let Err(e) = g.status(s).await
+        {
+            tracing::warn!("{e}");
+        }
         let actions = match state.book.lock() {
             Ok(mut b) => b.handle(msg, wall_clock_s()),
             Err(_) => break,

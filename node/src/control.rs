@@ -118,18 +118,28 @@ struct ArmPose {
 }
 
 impl ArmPose {
+    /// Whether the pose is stale at `t`: the reason when it just became so
+    /// (said once; `stale` keeps it for resets), `None` otherwise.
     fn judge(&mut self, t: f64) -> Option<String> {
         let since = self.last_t.unwrap_or(*self.first_t.get_or_insert(t));
         let age = t - since;
-        self.stale = (age > self.timeout_s).then(|| match self.last_t {
+        if age <= self.timeout_s {
+            self.stale = None;
+            return None;
+        }
+        if self.stale.is_some() {
+            return None;
+        }
+        let why = match self.last_t {
             Some(_) => format!(
                 "the arm's pose on {} is {:.0} ms old",
                 self.topic,
                 age * 1e3
             ),
             None => format!("no arm pose on {} for {:.0} ms", self.topic, age * 1e3),
-        });
-        self.stale.clone()
+        };
+        self.stale = Some(why.clone());
+        Some(why)
     }
 }
 
@@ -361,7 +371,11 @@ impl Control {
                 Some(Fault::NotFinite { .. } | Fault::Reported { .. })
             )
         });
-        if let Some(r) = usable {
+        // With a real arm's pose configured, nothing is sensed before the
+        // first pose (the node is at fault meanwhile): a tare learned under
+        // the simulated arm's orientation would hold the difference.
+        let posed = self.arm_pose.as_ref().is_none_or(|p| p.rotation.is_some());
+        if let Some(r) = usable.filter(|_| posed) {
             let motion = self.armor_motion();
             let o = self.pipeline.process(t, r, &motion);
             if let Some(e) = o.tare_event {

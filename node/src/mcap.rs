@@ -156,9 +156,10 @@ pub fn read_readings(bytes: &[u8]) -> Result<Vec<Readings>, McapError> {
         let _frame = r.string().map_err(bad)?;
         let six_axis = r.bool().map_err(bad)?;
         let n = r.u32().map_err(bad)? as usize;
-        if n > 1024 {
+        let most = haptic_proto::limits::READING.items.1;
+        if n > most {
             return Err(McapError::Read(format!(
-                "message {} on {}: {n} readings (at most 1024)",
+                "message {} on {}: {n} readings (at most {most})",
                 i + 1,
                 m.channel.topic
             )));
@@ -168,7 +169,7 @@ pub fn read_readings(bytes: &[u8]) -> Result<Vec<Readings>, McapError> {
             values.push(r.f64().map_err(bad)?);
         }
         out.push(Readings {
-            t: f64::from(sec) + f64::from(nanosec) * 1e-9,
+            t: f64::from(sec) + f64::from(nanosec) / 1e9,
             six_axis,
             values,
         });

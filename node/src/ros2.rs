@@ -91,6 +91,9 @@ pub struct RosView {
     following: Option<[f64; 3]>,
     /// The emergency state last said on `emergency_stop`.
     latched: Option<bool>,
+    /// An emergency event was seen: from then on only events move the
+    /// latch (a state batched before it must not flip it back).
+    events_seen: bool,
 }
 
 impl RosView {
@@ -99,6 +102,7 @@ impl RosView {
             frame_id: frame_id.to_owned(),
             following: None,
             latched: None,
+            events_seen: false,
         }
     }
 
@@ -160,11 +164,13 @@ impl RosView {
                 if em.state == EmergencyState::Raised {
                     self.stop_following(em.header.stamp_s, out);
                 }
+                self.events_seen = true;
                 self.latch(em.state == EmergencyState::Raised, out);
             }
             // The state says the latched emergency from the start (and
             // after any event lost on the way).
-            Event::State(s) => self.latch(s.emergency.is_some(), out),
+            Event::State(s) if !self.events_seen => self.latch(s.emergency.is_some(), out),
+            Event::State(_) => {}
             Event::GoalStatus(_) => {}
         }
     }
@@ -287,6 +293,21 @@ mod tests {
             .map(|(_, b)| b)
             .collect();
         assert_eq!(latched, [&ros2::bool_msg(true)], "said on change only");
+        // A state batched before the event (no emergency yet) does not
+        // flip it back.
+        let mut state = crate::control::Control::new(
+            haptic_core::config::NodeConfig::default(),
+            haptic_core::config::NodeConfig::default()
+                .validate()
+                .unwrap(),
+            Box::new(crate::arm::SimArm::from_config(&Default::default())),
+            "sim",
+        )
+        .state(3.0);
+        state.emergency = None;
+        out.clear();
+        v.map(&Event::State(Box::new(state)), &mut out);
+        assert!(out.is_empty(), "{out:?}");
         out.clear();
         v.map(&em(EmergencyState::Cleared), &mut out);
         assert!(out.contains(&(Topic::EmergencyStop, ros2::bool_msg(false))));

@@ -109,7 +109,11 @@ impl RosNode {
             type_name,
             &ros2::type_hash(type_name),
         );
-        let (priority, congestion, express) = crate::zenoh::qos(delivery);
+        // Dropped, never blocking, when the link is congested (as
+        // rmw_zenoh's reliable keep-last): a slow ROS link must not hold
+        // up haptic's own next safety message on the same task.
+        let (priority, _, express) = crate::zenoh::qos(delivery);
+        let congestion = zenoh::qos::CongestionControl::Drop;
         let put = if qos.transient_local {
             Put::Latched(
                 self.session

@@ -84,10 +84,16 @@ async fn watch_a_stroke(url: &str, watch_url: &str, watch_args: &[&str]) -> Outp
     w
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() {
-    let dir = tempfile::tempdir().unwrap();
-    let gw = Gateway::start(dir.path()).await;
+/// A gateway, its history events, and a simulated robot `arm-a` it has
+/// seen come online, tared.
+async fn gateway_with_tared_robot(
+    dir: &std::path::Path,
+) -> (
+    Gateway,
+    tokio::sync::broadcast::Receiver<haptic_proto::events::StoredEvent>,
+    Harness,
+) {
+    let gw = Gateway::start(dir).await;
     let mut events = gw.running.events.subscribe();
     let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
     event(&mut events, |e| {
@@ -95,6 +101,13 @@ async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() 
     })
     .await;
     h.tared().await;
+    (gw, events, h)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() {
+    let dir = tempfile::tempdir().unwrap();
+    let (gw, mut events, h) = gateway_with_tared_robot(dir.path()).await;
     let url = format!("http://{}", gw.running.http_addr);
     let url = url.as_str();
 
@@ -231,14 +244,7 @@ async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
     let dir = tempfile::tempdir().unwrap();
-    let gw = Gateway::start(dir.path()).await;
-    let mut events = gw.running.events.subscribe();
-    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
-    event(&mut events, |e| {
-        e.kind() == EventKind::Presence && e.robot == "arm-a"
-    })
-    .await;
-    h.tared().await;
+    let (gw, _events, h) = gateway_with_tared_robot(dir.path()).await;
     let url = format!("http://{}", gw.running.http_addr);
     let url = url.as_str();
     let z = gw.running.locators[0].as_str();

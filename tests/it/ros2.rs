@@ -315,8 +315,32 @@ async fn a_ros_workstation_sees_the_node_and_a_push_drives_moveit_servo() {
             "geometry_msgs::msg::dds_::WrenchStamped_",
         ),
         (
+            "%haptic%robot_1%contact",
+            "geometry_msgs::msg::dds_::PointStamped_",
+        ),
+        (
+            "%haptic%robot_1%contact",
+            "geometry_msgs::msg::dds_::PointStamped_",
+        ),
+        (
             "%haptic%robot_1%command",
             "haptic_msgs::msg::dds_::Command_",
+        ),
+        (
+            "%haptic%robot_1%contact_event",
+            "haptic_msgs::msg::dds_::ContactEvent_",
+        ),
+        (
+            "%haptic%robot_1%emergency",
+            "haptic_msgs::msg::dds_::Emergency_",
+        ),
+        (
+            "%haptic%robot_1%contact_event",
+            "haptic_msgs::msg::dds_::ContactEvent_",
+        ),
+        (
+            "%haptic%robot_1%emergency",
+            "haptic_msgs::msg::dds_::Emergency_",
         ),
         (
             "%haptic%robot_1%emergency_stop",
@@ -433,8 +457,9 @@ async fn a_real_arms_pose_drives_the_compensation_and_its_silence_is_a_fault() {
     )
     .await;
     let states = h.subscribe(haptic_proto::keys::state("arm-p")).await;
-    // No pose yet: a fault.
+    // No pose yet: a fault, and nothing sensed (no tare).
     let s = state_until(&states, |s| s.emergency.is_some()).await;
+    assert!(!s.tared);
     let detail = &s.emergency.unwrap().detail;
     assert!(
         detail.starts_with("no arm pose on /arm/armor_pose for"),
@@ -501,6 +526,8 @@ async fn a_real_arms_pose_drives_the_compensation_and_its_silence_is_a_fault() {
     );
     pose_tx.send(Some([0.0, 0.0, 0.0, 1.0])).unwrap();
     reset_until_accepted().await;
+    // Nothing was sensed before the first pose: the tare learns now.
+    h.tared().await;
 
     // Level: the external force is about zero. Tilted 90 degrees about x
     // (by the pose only: the simulated shell stays level), the compensation
@@ -609,6 +636,45 @@ async fn a_goal_for_a_ros_driven_arm_goes_out_as_a_pose() {
     let attachment = s.attachment().unwrap().to_bytes();
     assert_eq!(attachment.len(), 33);
     assert_eq!(attachment[..8], 1i64.to_le_bytes(), "the first goal");
+
+    // A goal the node does not take (its emergency latched by a slap) never
+    // reaches the motion stack.
+    use haptic_proto::events::{EventDetail, GoalPhase};
+    event(
+        &mut events,
+        |e| matches!(&e.event, EventDetail::Goal(g) if g.state == GoalPhase::Reached),
+    )
+    .await;
+    h.touch(VirtualTouch::Slap {
+        point_m: [0.0, 0.0, 0.107],
+        direction: None,
+        peak_n: 10.0,
+        duration_s: 0.012,
+    })
+    .await;
+    event(&mut events, |e| e.kind() == EventKind::Emergency).await;
+    let r = reqwest::Client::new()
+        .post(crate::support::gateway::url(
+            &gw,
+            "/api/v1/robots/arm-a/goal",
+        ))
+        .bearer_auth(crate::support::gateway::TOKEN)
+        .json(&json!({"territory": "territory-1", "level": "home", "by": "test"}))
+        .send()
+        .await
+        .unwrap();
+    eprintln!("goal while latched: {}", r.status());
+    if r.status().is_success() {
+        event(
+            &mut events,
+            |e| matches!(&e.event, EventDetail::Goal(g) if g.state == GoalPhase::Refused),
+        )
+        .await;
+    }
+    assert!(
+        poses.try_recv().unwrap().is_none(),
+        "a goal the node refused was published"
+    );
     h.stop().await;
     gw.stop().await;
 }

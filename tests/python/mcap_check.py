@@ -33,7 +33,10 @@ def main(path):
                     registered.add(schema.name)
                 if channel.message_encoding != "cdr":
                     raise SystemExit(f"{channel.topic}: encoding {channel.message_encoding}")
-                msg = store.deserialize_cdr(message.data, schema.name)
+                try:
+                    msg = store.deserialize_cdr(message.data, schema.name)
+                except Exception as e:  # a decode error is a failure, never "truncated"
+                    raise SystemExit(f"{channel.topic}: message {message.sequence} does not decode: {e!r}")
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
                 if schema.name == "haptic_msgs/msg/Command":
                     commands.append(msg.command)

@@ -168,10 +168,19 @@ fn runtime_checks(c: &NodeConfig, v: &mut Validator) {
         );
     }
     let r = &c.ros2;
-    if let Some(ns) = &r.namespace
-        && let Err(e) = haptic_proto::ros2::rmw::check_name(ns, "namespace", false)
+    let ns = r
+        .namespace
+        .clone()
+        .unwrap_or_else(|| haptic_proto::ros2::default_namespace(&n.robot_id));
+    if r.enabled
+        && let Err(e) = haptic_proto::ros2::rmw::check_name(&ns, "namespace", false)
     {
-        v.problem("ros2.namespace", e.to_string());
+        let why = if r.namespace.is_some() {
+            e.to_string()
+        } else {
+            format!("{e} (from node.robot_id: set ros2.namespace)")
+        };
+        v.problem("ros2.namespace", why);
     }
     if let Err(e) = haptic_proto::ros2::rmw::check_name(&r.servo_topic, "topic", false) {
         v.problem("ros2.servo_topic", e.to_string());

@@ -132,12 +132,10 @@ impl AppState {
             }
         }
         for (robot, goal) in goals {
-            self.outbound.goal(&robot, &goal).await?;
-            if let Some(g) = &self.goal_poses
-                && let Err(e) = g.goal(&robot, &goal).await
-            {
-                tracing::warn!("{e}");
+            if let Some(g) = &self.goal_poses {
+                g.sent(&robot, &goal);
             }
+            self.outbound.goal(&robot, &goal).await?;
         }
         Ok(())
     }

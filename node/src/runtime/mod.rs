@@ -174,9 +174,10 @@ pub async fn run(
         state: initial_state,
         config: config.clone(),
     }));
+    let latest_pose = ros2::LatestPose::default();
     let _pose_input = match (&ros, &config.ros2.pose_topic) {
         (Some(r), Some(topic)) => Some(
-            r.pose_input(&session, topic, input_tx.clone())
+            r.pose_input(&session, topic, latest_pose.clone())
                 .await
                 .map_err(zerr)?,
         ),
@@ -204,6 +205,7 @@ pub async fn run(
             stop: stop.clone(),
             record,
             mcap,
+            arm_pose: _pose_input.as_ref().map(|_| latest_pose.clone()),
         };
         std::thread::Builder::new()
             .name(format!("sensing-{robot}"))

@@ -14,13 +14,15 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
 
-/// Readings per sample a record holds (16 three-axis sensors).
-pub const MAX_READINGS: usize = 48;
+/// Readings per sample a record holds: the most a layout may have.
+pub const MAX_READINGS: usize = haptic_proto::limits::READING.items.1;
 
-/// About a second of the loop's records at 1 kHz.
+/// About 1.5 s of the loop's records at 1 kHz (readings and events).
 const QUEUE: usize = 2048;
 
-/// One record, by value (no allocation in the loop for readings).
+/// One record, by value (no allocation in the loop for readings: the
+/// queue's slots are its fixed size).
+#[allow(clippy::large_enum_variant)]
 enum Rec {
     Readings {
         stamp_s: f64,

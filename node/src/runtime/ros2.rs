@@ -84,14 +84,14 @@ impl Ros2 {
         Ok(())
     }
 
-    /// Subscribes to a real arm's pose on `topic`: each pose goes into the
-    /// loop (dropped when the loop's input queue is full: the next comes
-    /// within milliseconds, and a pose that stops coming is a fault).
+    /// Subscribes to a real arm's pose on `topic`: the latest one waits in
+    /// `latest` for the loop (which reads it once a tick: a flood of poses
+    /// never crowds the loop's input queue).
     pub async fn pose_input(
         &self,
         session: &zenoh::Session,
         topic: &str,
-        loop_tx: std::sync::mpsc::SyncSender<super::sensing::LoopInput>,
+        latest: LatestPose,
     ) -> zenoh::Result<PoseInput> {
         const TYPE: &str = "geometry_msgs/msg/PoseStamped";
         let refused = haptic_runtime::Throttle::default();
@@ -100,7 +100,7 @@ impl Ros2 {
             .callback(
                 move |s| match ros2::PoseStamped::decode(&s.payload().to_bytes()) {
                     Ok(p) if p.orientation.iter().all(|x| x.is_finite()) => {
-                        let _ = loop_tx.try_send(super::sensing::LoopInput::ArmPose(p.orientation));
+                        latest.put(p.orientation);
                     }
                     Ok(_) => {
                         haptic_runtime::warn_throttled!(refused, "arm pose ignored: not finite")
@@ -125,6 +125,23 @@ impl Ros2 {
             _subscriber: subscriber,
             _token: token,
         })
+    }
+}
+
+/// The latest pose a real arm's driver sent, until the loop takes it.
+#[derive(Debug, Clone, Default)]
+pub struct LatestPose(std::sync::Arc<Mutex<Option<[f64; 4]>>>);
+
+impl LatestPose {
+    fn put(&self, orientation: [f64; 4]) {
+        if let Ok(mut p) = self.0.lock() {
+            *p = Some(orientation);
+        }
+    }
+
+    /// The pose that came since the last take, if any.
+    pub fn take(&self) -> Option<[f64; 4]> {
+        self.0.lock().ok()?.take()
     }
 }
 

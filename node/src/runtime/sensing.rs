@@ -49,9 +49,6 @@ pub enum LoopInput {
         id: String,
     },
     Sensors(Vec<f64>),
-    /// A real arm's pose (`ros2.pose_topic`): the armor's orientation,
-    /// x, y, z, w.
-    ArmPose([f64; 4]),
     /// An external sensor sample that could not be used, and why.
     SensorsRefused(String),
 }
@@ -77,6 +74,8 @@ pub struct LoopIo {
     pub record: Option<TraceWriter<BufWriter<File>>>,
     /// The MCAP recording's queue, if recording.
     pub mcap: Option<super::recorder::RecorderTx>,
+    /// A real arm's latest pose, if its topic is subscribed.
+    pub arm_pose: Option<super::ros2::LatestPose>,
 }
 
 /// Telemetry leaves the loop in batches this long apart: one wake-up of the
@@ -148,6 +147,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     let batch_ticks = ((rate * TELEMETRY_BATCH_S).round() as u64).max(1);
     let catch_up_after_overrun = !matches!(source, Source::Zenoh { .. });
     let mut notes = Notes::default();
+    let wall_start = haptic_runtime::wall_clock_s();
     let mut k: u64 = 0;
     while !io.stop.load(Ordering::Relaxed) {
         // Sleep to the tick's deadline. No spinning: the loop must stay a
@@ -186,6 +186,13 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
                 &mut events,
             );
         }
+        // A real arm's pose: only the latest counts (a flood of them costs
+        // the loop one read a tick).
+        if let Some(q) = io.arm_pose.as_ref().and_then(|p| p.take())
+            && let Err(e) = control.arm_pose(t, q)
+        {
+            warn_throttled!(notes.pose_refused, "arm pose refused: {e}");
+        }
         // Sense and act.
         let motion = control.arm().state().armor_motion();
         let got = source.read(t, &motion, &mut readings);
@@ -197,7 +204,8 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
             io.record = None;
         }
         if got && let Some(m) = &io.mcap {
-            m.readings(stamp, &readings);
+            // Loop time on the wall clock: steady, as the samples came.
+            m.readings(wall_start + t, &readings);
         }
         control.report_sensor(source.reported());
         control.tick(t, stamp, got.then_some(readings.as_slice()), &mut events);
@@ -319,11 +327,6 @@ fn handle_input(
         }
         LoopInput::Gateway { id, alive } => control.gateway(&id, alive),
         LoopInput::Heartbeat { id } => control.heartbeat(&id, stamp),
-        LoopInput::ArmPose(q) => {
-            if let Err(e) = control.arm_pose(t, q) {
-                warn_throttled!(notes.pose_refused, "arm pose refused: {e}");
-            }
-        }
         LoopInput::Sensors(r) => match source {
             Source::Zenoh { latest } => {
                 let channels = control.pipeline().channels();

@@ -196,7 +196,7 @@ impl PoseStamped {
             *x = r.f64()?;
         }
         Ok(PoseStamped {
-            stamp_s: f64::from(sec) + f64::from(nanosec) * 1e-9,
+            stamp_s: f64::from(sec) + f64::from(nanosec) / 1e9,
             frame_id,
             position_m: [v[0], v[1], v[2]],
             orientation: [v[3], v[4], v[5], v[6]],

@@ -47,8 +47,10 @@ impl Harness {
         tweak(&mut config);
         // An untouched simulated armor tares in its first 0.3 s; the tests
         // start on a tared node (goals are refused before).
+        // (A node waiting for a real arm's pose senses nothing before it.)
         let wait_tared = config.node.source == haptic_core::config::SourceKind::Sim
-            && config.sim.startup_scenario.is_none();
+            && config.sim.startup_scenario.is_none()
+            && !(config.ros2.enabled && config.ros2.pose_topic.is_some());
         let zenoh = ZenohArgs {
             connect,
             ..ZenohArgs::default()
