@@ -1,9 +1,9 @@
 //! The `haptic` terminal client against a running gateway and a simulated
 //! robot: every subcommand, its output, its errors and its exit codes.
 
-use crate::support::gateway::{Gateway, TOKEN, WAIT, event};
+use crate::support::gateway::{Gateway, TOKEN, WAIT, event, gateway_with_robot};
 use crate::support::node::Harness;
-use haptic_proto::events::{EventDetail, EventKind, GoalPhase};
+use haptic_proto::events::{EventDetail, GoalPhase};
 use std::process::Output;
 
 /// Runs `haptic` with `args` against `url` (none when empty; bounded; off
@@ -84,8 +84,7 @@ async fn watch_a_stroke(url: &str, watch_url: &str, watch_args: &[&str]) -> Outp
     w
 }
 
-/// A gateway, its history events, and a simulated robot `arm-a` it has
-/// seen come online, tared.
+/// [`gateway_with_robot`], the robot tared.
 async fn gateway_with_tared_robot(
     dir: &std::path::Path,
 ) -> (
@@ -93,13 +92,7 @@ async fn gateway_with_tared_robot(
     tokio::sync::broadcast::Receiver<haptic_proto::events::StoredEvent>,
     Harness,
 ) {
-    let gw = Gateway::start(dir).await;
-    let mut events = gw.running.events.subscribe();
-    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
-    event(&mut events, |e| {
-        e.kind() == EventKind::Presence && e.robot == "arm-a"
-    })
-    .await;
+    let (gw, events, h) = gateway_with_robot(dir).await;
     h.tared().await;
     (gw, events, h)
 }

@@ -384,24 +384,11 @@ async fn foxglove_shows_a_stroke_and_a_slap_on_a_simulated_robot() {
         \x20       v.validate(i)\n\
         \x20       n += 1\n\
         print(n)\n";
-    let python = crate::support::python();
-    let out = tokio::task::spawn_blocking(move || {
-        std::process::Command::new(python)
-            .arg("-c")
-            .arg(script)
-            .arg(&file)
-            .output()
-    });
-    let out = timeout(Duration::from_secs(60), out)
-        .await
-        .unwrap()
-        .unwrap()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "schema validation: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = crate::support::procs::run_to_end(
+        crate::support::python(),
+        vec!["-c".into(), script.into(), file.display().to_string()],
+    )
+    .await;
     let n: usize = String::from_utf8_lossy(&out.stdout).trim().parse().unwrap();
     eprintln!("{n} JSON messages valid against their schemas");
     assert_eq!(

@@ -1,6 +1,6 @@
 //! The gateway with a live node on real Zenoh sessions over loopback.
 
-use crate::support::gateway::{Gateway, event, url};
+use crate::support::gateway::{Gateway, event, gateway_with_robot, url};
 use crate::support::node::{Harness, next};
 use crate::support::sse::{SseReader, wait_sse};
 use haptic_proto::events::{EventDetail, EventKind, GoalPhase};
@@ -8,24 +8,6 @@ use haptic_proto::keys;
 use haptic_proto::msg::{GoalState, GoalStatus};
 use haptic_proto::touch::VirtualTouch;
 use std::time::Duration;
-/// A gateway, its history events, and a live simulated robot `arm-a` it
-/// has seen come online.
-async fn gateway_with_robot(
-    dir: &std::path::Path,
-) -> (
-    Gateway,
-    tokio::sync::broadcast::Receiver<haptic_proto::events::StoredEvent>,
-    Harness,
-) {
-    let gw = Gateway::start(dir).await;
-    let mut events = gw.running.events.subscribe();
-    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
-    event(&mut events, |e| {
-        e.kind() == EventKind::Presence && e.robot == "arm-a"
-    })
-    .await;
-    (gw, events, h)
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {

@@ -3,6 +3,7 @@
 //! `.msg` files (and, for the standard types, from its own copy of ROS 2
 //! Jazzy's definitions) and decodes the CDR haptic writes for each.
 
+use crate::support::procs::run_to_end;
 use haptic_proto::msg::{
     CommandEvent, ContactEvent, ContactInfo, EmergencyEvent, EmergencyState, Header, Recognized,
 };
@@ -677,26 +678,6 @@ async fn a_goal_for_a_ros_driven_arm_goes_out_as_a_pose() {
     );
     h.stop().await;
     gw.stop().await;
-}
-
-/// Runs a program to its end (bounded, off the async workers).
-async fn run_to_end(program: std::path::PathBuf, args: Vec<String>) -> std::process::Output {
-    let run = tokio::task::spawn_blocking(move || {
-        std::process::Command::new(program)
-            .args(&args)
-            .output()
-            .unwrap()
-    });
-    let out = tokio::time::timeout(Duration::from_secs(120), run)
-        .await
-        .expect("did not finish")
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
 }
 
 /// `(t, command)` of a replay's JSON lines.

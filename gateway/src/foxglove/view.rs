@@ -342,10 +342,11 @@ fn x_onto(d: &Vec3) -> Quaternion {
     quaternion(&q)
 }
 
-/// Roll, pitch, yaw about the fixed x, y, z axes (REP 103, as
-/// [`haptic_core::math::rotation_from_rpy`]) as a quaternion.
-fn rpy_quaternion([roll, pitch, yaw]: [f64; 3]) -> Quaternion {
-    quaternion(&UnitQuaternion::from_euler_angles(roll, pitch, yaw))
+/// Roll, pitch, yaw about the fixed x, y, z axes (REP 103) as a
+/// quaternion.
+fn rpy_quaternion(rpy: [f64; 3]) -> Quaternion {
+    let [x, y, z, w] = haptic_proto::ros2::quaternion_from_rpy(rpy);
+    Quaternion { x, y, z, w }
 }
 
 /// The shell (translucent) and the gesture area (a blue circle with its u

@@ -95,19 +95,12 @@ impl Recorder {
             path: path.display().to_string(),
             message,
         };
-        let ns = config
-            .ros2
-            .namespace
-            .clone()
-            .unwrap_or_else(|| haptic_proto::ros2::default_namespace(&config.node.robot_id));
-        let readings_topic = format!("{ns}/readings");
+        let robot = &config.node.robot_id;
+        let readings_topic = format!("{}/readings", super::ros2::namespace(&config.ros2, robot));
         let mut topics: Vec<(String, &str)> =
             vec![(readings_topic.clone(), "haptic_msgs/msg/Readings")];
         for t in Topic::ALL {
-            let name = match t {
-                Topic::Servo => config.ros2.servo_topic.clone(),
-                _ => format!("{ns}/{}", t.leaf()),
-            };
+            let name = super::ros2::Ros2::topic_name(&config.ros2, robot, t);
             topics.push((name, t.type_name()));
         }
         let by_topic: Vec<(Topic, String)> = Topic::ALL

@@ -24,7 +24,7 @@ pub struct Ros2 {
 }
 
 /// The topics' namespace: the configured one, or `/haptic/<robot>`.
-fn namespace(cfg: &Ros2Config, robot: &str) -> String {
+pub fn namespace(cfg: &Ros2Config, robot: &str) -> String {
     cfg.namespace
         .clone()
         .unwrap_or_else(|| ros2::default_namespace(robot))

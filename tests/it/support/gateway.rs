@@ -100,3 +100,24 @@ pub async fn event(
 pub fn url(gw: &Gateway, path: &str) -> String {
     format!("http://{}{path}", gw.running.http_addr)
 }
+
+/// A gateway, its history events, and a live simulated robot `arm-a` it
+/// has seen come online.
+pub async fn gateway_with_robot(
+    dir: &std::path::Path,
+) -> (
+    Gateway,
+    tokio::sync::broadcast::Receiver<haptic_proto::events::StoredEvent>,
+    crate::support::node::Harness,
+) {
+    let gw = Gateway::start(dir).await;
+    let mut events = gw.running.events.subscribe();
+    let h =
+        crate::support::node::Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone())
+            .await;
+    event(&mut events, |e| {
+        e.kind() == haptic_proto::events::EventKind::Presence && e.robot == "arm-a"
+    })
+    .await;
+    (gw, events, h)
+}

@@ -148,3 +148,24 @@ impl Drop for Proc {
         }
     }
 }
+
+/// Runs a program to its end (bounded, off the async workers), which must
+/// succeed (its stderr is the failure's message).
+pub async fn run_to_end(program: std::path::PathBuf, args: Vec<String>) -> std::process::Output {
+    let run = tokio::task::spawn_blocking(move || {
+        std::process::Command::new(program)
+            .args(&args)
+            .output()
+            .unwrap()
+    });
+    let out = tokio::time::timeout(std::time::Duration::from_secs(120), run)
+        .await
+        .expect("did not finish")
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
