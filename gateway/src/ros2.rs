@@ -8,7 +8,6 @@
 //! must also stop on the robot's latched `emergency_stop`.
 
 use crate::config::GatewayRos2Config;
-use haptic_proto::keys::Delivery;
 use haptic_proto::msg::{Goal, GoalState, GoalStatus};
 use haptic_proto::ros2::{self, rmw::Qos};
 use haptic_runtime::ros2::{RosNode, RosPublisher};
@@ -63,9 +62,7 @@ impl GoalPoses {
                 transient_local: false,
                 depth: 10,
             };
-            let p = node
-                .publisher(&goal_topic(robot), TYPE, qos, Delivery::Event)
-                .await?;
+            let p = node.publisher(&goal_topic(robot), TYPE, qos).await?;
             publishers.insert(robot.clone(), p);
         }
         Ok(Some(GoalPoses {

@@ -13,10 +13,15 @@
 //!   router, measured in the same run;
 //! - the slap's detection delay in samples, from the pipeline.
 //!
+//! Everything the node publishes is received here, as a gateway would.
 //! It prints a table; the figures are recorded in README.md. Linux only.
-//! With `HAPTIC_BENCH_ROS2=1` the node also publishes its ROS 2 topics
-//! (`[ros2]`), which a subscriber here receives (every `0/**` key): the
-//! same table, to compare.
+//! With `HAPTIC_BENCH_ROS2=1` a second node runs beside the first with its
+//! ROS 2 topics on (`[ros2]`), received here too (every `0/**` key): both
+//! are measured over the same seconds and slapped in turn, a column each
+//! (this machine's speed moves between runs by more than the difference);
+//! `HAPTIC_BENCH_ROS2=first` starts the node with them on first, and
+//! `HAPTIC_BENCH_ROS2=control` runs the second node with them off too, to
+//! show the method's own spread.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
@@ -66,17 +71,22 @@ fn config(connect: Option<u16>, listen: Option<u16>) -> zenoh::Config {
     c
 }
 
-/// CPU seconds (user + system) and resident/peak memory of a process.
+/// CPU seconds on a core (every thread's, from the scheduler's
+/// nanosecond accounting: /proc ticks are 10 ms, a tenth of the idle node's
+/// second) and resident/peak memory of a process.
 fn usage(pid: u32) -> (f64, u64, u64) {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
-    let fields: Vec<&str> = stat
-        .rsplit(')')
-        .next()
-        .unwrap()
-        .split_whitespace()
-        .collect();
-    // Fields after the command: state is 0, utime 11, stime 12 (clock ticks).
-    let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
+    let mut ns = 0u64;
+    for task in std::fs::read_dir(format!("/proc/{pid}/task")).unwrap() {
+        let path = task.unwrap().path().join("schedstat");
+        // A thread that ended meanwhile is gone with its time.
+        if let Ok(text) = std::fs::read_to_string(path) {
+            ns += text
+                .split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<u64>().ok())
+                .unwrap_or(0);
+        }
+    }
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
     let kb = |key: &str| {
         status
@@ -86,7 +96,7 @@ fn usage(pid: u32) -> (f64, u64, u64) {
             .and_then(|v| v.parse::<u64>().ok())
             .unwrap_or(0)
     };
-    (ticks / 100.0, kb("VmRSS:"), kb("VmHWM:"))
+    (ns as f64 * 1e-9, kb("VmRSS:"), kb("VmHWM:"))
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -147,8 +157,48 @@ fn bare_loop(seconds: u64) {
     );
 }
 
+/// A `haptic-node run` child process, killed when dropped.
 struct Node {
+    robot: String,
+    ros2: bool,
     child: Child,
+}
+
+impl Node {
+    fn spawn(robot: &str, port: u16, ros2: bool) -> Node {
+        let mut args = vec![
+            "run".to_owned(),
+            "--robot-id".into(),
+            robot.into(),
+            "--mode".into(),
+            "client".into(),
+            "--connect".into(),
+            format!("tcp/127.0.0.1:{port}"),
+        ];
+        if ros2 {
+            args.extend(["--set".into(), "ros2.enabled=true".into()]);
+        }
+        let child = Command::new(env!("CARGO_BIN_EXE_haptic-node"))
+            .args(&args)
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start haptic-node");
+        Node {
+            robot: robot.to_owned(),
+            ros2,
+            child,
+        }
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    fn cpu_s(&self) -> f64 {
+        usage(self.pid()).0
+    }
 }
 
 impl Drop for Node {
@@ -156,6 +206,122 @@ impl Drop for Node {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+}
+
+/// Waits until `robot` is up and tared.
+async fn ready(session: &zenoh::Session, robot: &str) {
+    let alive = session
+        .liveliness()
+        .declare_subscriber(keys::robot_alive(robot))
+        .history(true)
+        .await
+        .unwrap();
+    tokio::time::timeout(Duration::from_secs(20), alive.recv_async())
+        .await
+        .expect("node up")
+        .unwrap();
+    let states = session
+        .declare_subscriber(keys::state(robot))
+        .await
+        .unwrap();
+    loop {
+        let s = tokio::time::timeout(Duration::from_secs(20), states.recv_async())
+            .await
+            .expect("a state")
+            .unwrap();
+        let st: RobotState = msg::decode(&s.payload().to_bytes()).unwrap();
+        if st.tared {
+            break;
+        }
+    }
+}
+
+async fn query_state(session: &zenoh::Session, robot: &str) -> RobotState {
+    let replies = session.get(keys::state(robot)).await.unwrap();
+    let r = tokio::time::timeout(Duration::from_secs(5), replies.recv_async())
+        .await
+        .expect("a state reply")
+        .unwrap();
+    msg::decode::<RobotState>(&r.result().unwrap().payload().to_bytes()).unwrap()
+}
+
+/// Slaps `robot` once and waits for its emergency; returns the delay from
+/// the detecting tick to here, and the event's size. Then resets it.
+async fn slap_and_reset(
+    session: &zenoh::Session,
+    robot: &str,
+    emergencies: &zenoh::pubsub::Subscriber<
+        zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>,
+    >,
+    i: usize,
+) -> (f64, usize) {
+    let slap = VirtualTouch::Slap {
+        point_m: [0.0, 0.0, 0.107],
+        direction: None,
+        peak_n: 10.0,
+        duration_s: 0.012,
+    };
+    let touch = msg::encode(&TouchRequest {
+        schema: SCHEMA_VERSION,
+        touch: slap,
+    })
+    .unwrap();
+    let reset = msg::encode(&ResetRequest {
+        schema: SCHEMA_VERSION,
+        by: "bench".into(),
+        reason: "next slap".into(),
+        deadline: None,
+    })
+    .unwrap();
+    session.put(keys::touch(robot), touch).await.unwrap();
+    let found = loop {
+        let s = tokio::time::timeout(Duration::from_secs(5), emergencies.recv_async())
+            .await
+            .unwrap_or_else(|_| panic!("{robot}, slap {i}: no emergency within 5 s"))
+            .unwrap();
+        let received = now_s();
+        let bytes = s.payload().to_bytes();
+        let e: EmergencyEvent = msg::decode(&bytes).unwrap();
+        if e.state == msg::EmergencyState::Raised {
+            break (received - e.header.stamp_s, bytes.len());
+        }
+    };
+    // Reset once released (retry while still pressed).
+    for attempt in 0.. {
+        assert!(
+            attempt < 100,
+            "{robot}, slap {i}: the reset was never accepted"
+        );
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        let replies = session
+            .get(keys::reset(robot))
+            .payload(reset.clone())
+            .await
+            .unwrap();
+        let r = tokio::time::timeout(Duration::from_secs(5), replies.recv_async())
+            .await
+            .expect("a reset reply")
+            .unwrap();
+        let reply: msg::Reply = msg::decode(&r.result().unwrap().payload().to_bytes()).unwrap();
+        if reply.accepted {
+            break;
+        }
+        if attempt > 20 {
+            eprintln!("{robot}, slap {i}: reset refused: {:?}", reply.reason);
+        }
+    }
+    found
+}
+
+/// One node's figures.
+struct Figures {
+    idle_share: f64,
+    busy_share: f64,
+    rss_idle_kb: u64,
+    peak_kb: u64,
+    idle_loop: haptic_proto::msg::LoopStats,
+    busy_loop: haptic_proto::msg::LoopStats,
+    delays: Vec<f64>,
 }
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
@@ -181,155 +347,105 @@ async fn main() {
     }
     let port = free_port();
     let router = zenoh::open(config(None, Some(port))).await.unwrap();
-    let robot = "bench";
-    let ros2 = std::env::var("HAPTIC_BENCH_ROS2").is_ok_and(|v| v == "1");
-    let mut args = vec![
-        "run".to_owned(),
-        "--robot-id".into(),
-        robot.into(),
-        "--mode".into(),
-        "client".into(),
-        "--connect".into(),
-        format!("tcp/127.0.0.1:{port}"),
-    ];
-    if ros2 {
-        args.extend(["--set".into(), "ros2.enabled=true".into()]);
-    }
-    let node = Node {
-        child: Command::new(env!("CARGO_BIN_EXE_haptic-node"))
-            .args(&args)
-            .env("RUST_LOG", "warn")
-            .stdout(Stdio::null())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("start haptic-node"),
+    let second = std::env::var("HAPTIC_BENCH_ROS2").unwrap_or_default();
+    let nodes: Vec<Node> = match second.as_str() {
+        "1" => vec![
+            Node::spawn("bench", port, false),
+            Node::spawn("bench-ros", port, true),
+        ],
+        // The other way round: the second node has shown to cost a few
+        // per cent less than the first here (see `control`).
+        "first" => vec![
+            Node::spawn("bench-ros", port, true),
+            Node::spawn("bench", port, false),
+        ],
+        // The method's own spread: two identical nodes side by side.
+        "control" => vec![
+            Node::spawn("bench", port, false),
+            Node::spawn("bench-control", port, false),
+        ],
+        _ => vec![Node::spawn("bench", port, false)],
     };
-    let pid = node.child.id();
     let session = zenoh::open(config(Some(port), None)).await.unwrap();
-    // The ROS 2 samples, received (a topic nobody subscribes to may cost
-    // less than one a ROS machine reads).
-    let ros_samples = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let _ros_sub = if ros2 {
-        let n = ros_samples.clone();
-        Some(
-            session
-                .declare_subscriber("0/**")
-                .callback(move |_| {
-                    n.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                })
-                .await
-                .unwrap(),
-        )
-    } else {
-        None
+    // Everything the nodes publish is received, as deployed: their own keys
+    // by a gateway, their ROS 2 topics by a ROS machine (a key nobody
+    // subscribes to is never sent, and would cost less).
+    let counter = |key: String| {
+        let n = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let m = n.clone();
+        let sub = session
+            .declare_subscriber(key)
+            .callback(move |_| {
+                m.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            })
+            .into_future();
+        async move { (sub.await.unwrap(), n) }
     };
-    let alive = session
-        .liveliness()
-        .declare_subscriber(keys::robot_alive(robot))
-        .history(true)
-        .await
-        .unwrap();
-    tokio::time::timeout(Duration::from_secs(20), alive.recv_async())
-        .await
-        .expect("node up")
-        .unwrap();
-    let states = session
-        .declare_subscriber(keys::state(robot))
-        .await
-        .unwrap();
-    loop {
-        let s = states.recv_async().await.unwrap();
-        let st: RobotState = msg::decode(&s.payload().to_bytes()).unwrap();
-        if st.tared {
-            break;
-        }
+    let (_own_sub, own_samples) = counter(format!("{}/robot/*/**", keys::PREFIX)).await;
+    let (_ros_sub, ros_samples) = counter("0/**".into()).await;
+    for n in &nodes {
+        ready(&session, &n.robot).await;
     }
-    // A subscriber nobody reads fills up and pushes back on the node.
-    drop(states);
 
     // 1. Idle: CPU and memory over 10 s.
-    let (cpu0, _, _) = usage(pid);
+    let cpu0: Vec<f64> = nodes.iter().map(Node::cpu_s).collect();
     let t0 = Instant::now();
     tokio::time::sleep(Duration::from_secs(10)).await;
-    let (cpu1, rss_idle, _) = usage(pid);
-    let idle_share = (cpu1 - cpu0) / t0.elapsed().as_secs_f64();
-    let query_state = || async {
-        let replies = session.get(keys::state(robot)).await.unwrap();
-        let r = replies.recv_async().await.unwrap();
-        msg::decode::<RobotState>(&r.result().unwrap().payload().to_bytes()).unwrap()
-    };
-    let idle_loop = query_state().await.loop_stats;
-
-    // 2. Slaps: emergency delay from the detecting tick to this subscriber.
-    let emergencies = session
-        .declare_subscriber(keys::emergency(robot))
-        .await
-        .unwrap();
-    let touch = |t: VirtualTouch| {
-        msg::encode(&TouchRequest {
-            schema: SCHEMA_VERSION,
-            touch: t,
+    let idle: Vec<(f64, u64)> = nodes
+        .iter()
+        .zip(&cpu0)
+        .map(|(n, c0)| {
+            let (c1, rss, _) = usage(n.pid());
+            ((c1 - c0) / t0.elapsed().as_secs_f64(), rss)
         })
-        .unwrap()
-    };
-    let slap = VirtualTouch::Slap {
-        point_m: [0.0, 0.0, 0.107],
-        direction: None,
-        peak_n: 10.0,
-        duration_s: 0.012,
-    };
-    let reset = msg::encode(&ResetRequest {
-        schema: SCHEMA_VERSION,
-        by: "bench".into(),
-        reason: "next slap".into(),
-        deadline: None,
-    })
-    .unwrap();
-    let (cpu_a, _, _) = usage(pid);
+        .collect();
+    let mut idle_loops = Vec::new();
+    for n in &nodes {
+        idle_loops.push(query_state(&session, &n.robot).await.loop_stats);
+    }
+
+    // 2. Slaps: emergency delay from the detecting tick to this subscriber,
+    // each node in turn.
+    let mut emergencies = Vec::new();
+    for n in &nodes {
+        emergencies.push(
+            session
+                .declare_subscriber(keys::emergency(&n.robot))
+                .await
+                .unwrap(),
+        );
+    }
+    let cpu_a: Vec<f64> = nodes.iter().map(Node::cpu_s).collect();
     let t_a = Instant::now();
-    let mut delays = Vec::new();
+    let mut delays = vec![Vec::new(); nodes.len()];
     let mut size = 0;
     for i in 0..100 {
-        session
-            .put(keys::touch(robot), touch(slap.clone()))
-            .await
-            .unwrap();
-        loop {
-            let s = tokio::time::timeout(Duration::from_secs(5), emergencies.recv_async())
-                .await
-                .unwrap_or_else(|_| panic!("slap {i}: no emergency within 5 s"))
-                .unwrap();
-            let received = now_s();
-            let bytes = s.payload().to_bytes();
-            let e: EmergencyEvent = msg::decode(&bytes).unwrap();
-            if e.state == msg::EmergencyState::Raised {
-                delays.push(received - e.header.stamp_s);
-                size = bytes.len();
-                break;
-            }
-        }
-        // Reset once released (retry while still pressed).
-        for attempt in 0.. {
-            assert!(attempt < 100, "slap {i}: the reset was never accepted");
-            tokio::time::sleep(Duration::from_millis(30)).await;
-            let replies = session
-                .get(keys::reset(robot))
-                .payload(reset.clone())
-                .await
-                .unwrap();
-            let r = replies.recv_async().await.unwrap();
-            let reply: msg::Reply = msg::decode(&r.result().unwrap().payload().to_bytes()).unwrap();
-            if reply.accepted {
-                break;
-            }
-            if attempt > 20 {
-                eprintln!("slap {i}: reset refused: {:?}", reply.reason);
-            }
+        // Each node first every other round.
+        let order: Vec<usize> = match i % 2 {
+            0 => (0..nodes.len()).collect(),
+            _ => (0..nodes.len()).rev().collect(),
+        };
+        for k in order {
+            let n = &nodes[k];
+            let (d, s) = slap_and_reset(&session, &n.robot, &emergencies[k], i).await;
+            delays[k].push(d);
+            size = s;
         }
     }
-    let (cpu_b, _, peak) = usage(pid);
-    let busy_share = (cpu_b - cpu_a) / t_a.elapsed().as_secs_f64();
-    let busy_loop = query_state().await.loop_stats;
+    let nodes_ros2: Vec<bool> = nodes.iter().map(|n| n.ros2).collect();
+    let mut figures = Vec::new();
+    for (k, n) in nodes.iter().enumerate() {
+        let (cpu_b, _, peak) = usage(n.pid());
+        figures.push(Figures {
+            idle_share: idle[k].0,
+            busy_share: (cpu_b - cpu_a[k]) / t_a.elapsed().as_secs_f64(),
+            rss_idle_kb: idle[k].1,
+            peak_kb: peak,
+            idle_loop: idle_loops[k],
+            busy_loop: query_state(&session, &n.robot).await.loop_stats,
+            delays: std::mem::take(&mut delays[k]),
+        });
+    }
 
     // 3. Raw Zenoh, same size, from another process, same run.
     let raw_sub = session.declare_subscriber("bench/raw").await.unwrap();
@@ -406,38 +522,109 @@ async fn main() {
         .collect();
 
     session.close().await.unwrap();
-    drop(node);
+    drop(nodes);
     router.close().await.unwrap();
     let ms = |x: f64| x * 1e3;
-    let (e50, e99) = (
-        percentile(&mut delays.clone(), 0.5),
-        percentile(&mut delays, 0.99),
-    );
     let (r50, r99) = (
         percentile(&mut raw.clone(), 0.5),
         percentile(&mut raw, 0.99),
     );
     println!(
-        "node at 1 kHz (simulated armor and arm), {} cores, ROS 2 topics {}",
+        "node at 1 kHz (simulated armor and arm), {} cores; received: {} samples on haptic's keys, {} on ROS 2's",
         std::thread::available_parallelism().map_or(0, |n| n.get()),
-        if ros2 {
+        own_samples.load(std::sync::atomic::Ordering::Relaxed),
+        ros_samples.load(std::sync::atomic::Ordering::Relaxed),
+    );
+    // One column per node, side by side over the same seconds.
+    let heads: Vec<&str> = nodes_ros2
+        .iter()
+        .enumerate()
+        .map(|(k, &r)| match (k, r) {
+            (_, true) => "ROS 2 on",
+            (k, false) if k == 0 || second != "control" => "ROS 2 off",
+            _ => "ROS 2 off (control)",
+        })
+        .collect();
+    println!("| what | {} |", heads.join(" | "));
+    println!("|---|{}", "---|".repeat(heads.len()));
+    let row = |what: &str, f: &dyn Fn(&Figures) -> String| {
+        let cells: Vec<String> = figures.iter().map(f).collect();
+        println!("| {what} | {} |", cells.join(" | "));
+    };
+    row("CPU share of one core, idle", &|f| {
+        format!("{:.2} %", f.idle_share * 100.0)
+    });
+    row("CPU share of one core, slapped and reset 100 times", &|f| {
+        format!("{:.2} %", f.busy_share * 100.0)
+    });
+    row(
+        "the loop's own work per tick (wake to sleep), idle: p50 / max, and p50 as a share of one core",
+        &|f| {
             format!(
-                "on ({} ROS samples received)",
-                ros_samples.load(std::sync::atomic::Ordering::Relaxed)
+                "{:.1} / {:.0} us, {:.2} %",
+                f.idle_loop.work_p50_s * 1e6,
+                f.idle_loop.work_max_s * 1e6,
+                f.idle_loop.work_p50_s * f.idle_loop.rate_hz * 100.0
             )
-        } else {
-            "off".to_owned()
-        }
+        },
     );
-    println!("| what | figure |");
-    println!("|---|---|");
-    println!(
-        "| CPU share of one core, idle | {:.1} % |",
-        idle_share * 100.0
+    row("the same, slapped", &|f| {
+        format!(
+            "{:.1} / {:.0} us, {:.2} %",
+            f.busy_loop.work_p50_s * 1e6,
+            f.busy_loop.work_max_s * 1e6,
+            f.busy_loop.work_p50_s * f.busy_loop.rate_hz * 100.0
+        )
+    });
+    row("resident memory idle / peak", &|f| {
+        format!(
+            "{:.1} MB / {:.1} MB",
+            f.rss_idle_kb as f64 / 1024.0,
+            f.peak_kb as f64 / 1024.0
+        )
+    });
+    row("loop jitter p50 / p99 / max, idle", &|f| {
+        format!(
+            "{:.3} / {:.3} / {:.3} ms",
+            ms(f.idle_loop.jitter_p50_s),
+            ms(f.idle_loop.jitter_p99_s),
+            ms(f.idle_loop.jitter_max_s)
+        )
+    });
+    row("loop jitter p50 / p99 / max, busy", &|f| {
+        format!(
+            "{:.3} / {:.3} / {:.3} ms (overruns {})",
+            ms(f.busy_loop.jitter_p50_s),
+            ms(f.busy_loop.jitter_p99_s),
+            ms(f.busy_loop.jitter_max_s),
+            f.busy_loop.overruns
+        )
+    });
+    row(
+        &format!(
+            "emergency: detecting tick -> remote subscriber via a router, p50 / p99 ({size} B)"
+        ),
+        &|f| {
+            let mut d = f.delays.clone();
+            format!(
+                "{:.3} / {:.3} ms",
+                ms(percentile(&mut d, 0.5)),
+                ms(percentile(&mut d, 0.99))
+            )
+        },
     );
+    row("ratio to the raw put below, p50 / p99", &|f| {
+        let mut d = f.delays.clone();
+        format!(
+            "{:.2} / {:.2}",
+            percentile(&mut d, 0.5) / r50,
+            percentile(&mut d, 0.99) / r99
+        )
+    });
     println!(
-        "| CPU share of one core, slapped and reset 100 times | {:.1} % |",
-        busy_share * 100.0
+        "| raw Zenoh put -> subscriber via the router, same size, p50 / p99 | {:.3} / {:.3} ms |",
+        ms(r50),
+        ms(r99)
     );
     println!(
         "| a bare 1 kHz sleep loop (the platform's floor): CPU share, lateness p50 / p99 | {:.1} %, {:.3} / {:.3} ms |",
@@ -445,47 +632,6 @@ async fn main() {
         ms(bare50),
         ms(bare99)
     );
-    println!(
-        "| the loop's own work per tick (wake to sleep), idle: p50 / max, and p50 as a share of one core | {:.1} / {:.0} us, {:.2} % |",
-        idle_loop.work_p50_s * 1e6,
-        idle_loop.work_max_s * 1e6,
-        idle_loop.work_p50_s * idle_loop.rate_hz * 100.0
-    );
-    println!(
-        "| the same, slapped | {:.1} / {:.0} us, {:.2} % |",
-        busy_loop.work_p50_s * 1e6,
-        busy_loop.work_max_s * 1e6,
-        busy_loop.work_p50_s * busy_loop.rate_hz * 100.0
-    );
-    println!(
-        "| resident memory idle / peak | {:.1} MB / {:.1} MB |",
-        rss_idle as f64 / 1024.0,
-        peak as f64 / 1024.0
-    );
-    println!(
-        "| loop jitter p50 / p99 / max, idle | {:.3} / {:.3} / {:.3} ms |",
-        ms(idle_loop.jitter_p50_s),
-        ms(idle_loop.jitter_p99_s),
-        ms(idle_loop.jitter_max_s)
-    );
-    println!(
-        "| loop jitter p50 / p99 / max, busy | {:.3} / {:.3} / {:.3} ms (overruns {}) |",
-        ms(busy_loop.jitter_p50_s),
-        ms(busy_loop.jitter_p99_s),
-        ms(busy_loop.jitter_max_s),
-        busy_loop.overruns
-    );
-    println!(
-        "| emergency: detecting tick -> remote subscriber via a router, p50 / p99 ({size} B) | {:.3} / {:.3} ms |",
-        ms(e50),
-        ms(e99)
-    );
-    println!(
-        "| raw Zenoh put -> subscriber via the router, same size, p50 / p99 | {:.3} / {:.3} ms |",
-        ms(r50),
-        ms(r99)
-    );
-    println!("| ratio p50 / p99 | {:.2} / {:.2} |", e50 / r50, e99 / r99);
     println!(
         "| slap detection delay, samples p50 / max (200 slaps, 8-20 ms, 5-20 N) | {:.0} / {:.0} |",
         percentile(&mut samples.clone(), 0.5),

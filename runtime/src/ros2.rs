@@ -3,7 +3,6 @@
 //! publishers that declare their own token and put every sample with its
 //! attachment. The node and the gateway both speak through it.
 
-use haptic_proto::keys::Delivery;
 use haptic_proto::ros2::{self, rmw};
 use std::sync::atomic::{AtomicI64, AtomicU32, Ordering};
 use zenoh::Session;
@@ -93,15 +92,19 @@ impl RosNode {
     }
 
     /// A publisher on `topic` (a fully qualified ROS name) of `type_name`,
-    /// with the Zenoh settings of `delivery`; transient local keeps the
-    /// last `qos.depth` samples for late subscribers (an advanced
-    /// publisher: the session needs [`enable_timestamping`]).
+    /// with rmw_zenoh's own Zenoh settings for a reliable keep-last topic:
+    /// default priority, not express, dropped rather than blocking when
+    /// the link is congested -- a slow ROS link never holds up haptic's
+    /// own messages, and never competes with them for the real-time lane
+    /// (the node's emergency goes out there, on its own key, first).
+    /// Transient local keeps the last `qos.depth` samples for late
+    /// subscribers (an advanced publisher: the session needs
+    /// [`enable_timestamping`]).
     pub async fn publisher(
         &self,
         topic: &str,
         type_name: &str,
         qos: rmw::Qos,
-        delivery: Delivery,
     ) -> zenoh::Result<RosPublisher> {
         let key = rmw::data_key(
             self.domain_id,
@@ -109,18 +112,12 @@ impl RosNode {
             type_name,
             &ros2::type_hash(type_name),
         );
-        // Dropped, never blocking, when the link is congested (as
-        // rmw_zenoh's reliable keep-last): a slow ROS link must not hold
-        // up haptic's own next safety message on the same task.
-        let (priority, _, express) = crate::zenoh::qos(delivery);
         let congestion = zenoh::qos::CongestionControl::Drop;
         let put = if qos.transient_local {
             Put::Latched(
                 self.session
                     .declare_publisher(key)
-                    .priority(priority)
                     .congestion_control(congestion)
-                    .express(express)
                     .cache(CacheConfig::default().max_samples(qos.depth as usize))
                     .publisher_detection()
                     .await?,
@@ -129,9 +126,7 @@ impl RosNode {
             Put::Plain(
                 self.session
                     .declare_publisher(key)
-                    .priority(priority)
                     .congestion_control(congestion)
-                    .express(express)
                     .await?,
             )
         };

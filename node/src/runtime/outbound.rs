@@ -1,6 +1,7 @@
 //! The node's publishing tasks: safety events (emergencies, commands, goal
 //! status) as they come, telemetry (contacts, wrenches, states) in the
-//! loop's batches. Each event is encoded once, on its key's publisher.
+//! loop's batches. Each event is encoded once, on its key's publisher; the
+//! ROS 2 messages of a batch follow its messages on our keys.
 
 use crate::control::Event;
 use haptic_proto::keys::Leaf;
@@ -26,8 +27,16 @@ impl Publishers {
         self.ros2 = Some(r);
     }
 
+    /// Publishes what `e` makes on ROS 2, if on.
+    async fn publish_ros(&self, e: &Event) -> Result<(), String> {
+        match &self.ros2 {
+            Some(r) => r.publish(e).await,
+            None => Ok(()),
+        }
+    }
+
     /// Encodes and publishes one event on its key.
-    async fn publish(&self, e: &Event) -> Result<(), String> {
+    async fn publish_json(&self, e: &Event) -> Result<(), String> {
         let (leaf, bytes) = match e {
             Event::Emergency(m) => (Leaf::Emergency, msg::encode(m)),
             Event::Command(m) => (Leaf::Command, msg::encode(m)),
@@ -41,35 +50,44 @@ impl Publishers {
             .json
             .get(&leaf)
             .ok_or_else(|| format!("no publisher for {}", leaf.as_str()))?;
-        p.put(bytes).await.map_err(|e| e.to_string())?;
-        // Our own key first: ROS 2 adds nothing before it.
-        match &self.ros2 {
-            Some(r) => r.publish(e).await,
-            None => Ok(()),
+        p.put(bytes).await.map_err(|e| e.to_string())
+    }
+}
+
+/// Publishes the safety events, never dropping one: those waiting are
+/// taken together, on our keys first, then on ROS 2 (an emergency queued
+/// behind a command is never held up by the command's ROS message).
+pub async fn safety(pubs: Arc<Publishers>, mut rx: mpsc::UnboundedReceiver<Event>) {
+    let mut batch = Vec::new();
+    while rx.recv_many(&mut batch, 64).await > 0 {
+        for e in &batch {
+            if let Err(err) = pubs.publish_json(e).await {
+                tracing::warn!("publishing: {err}");
+            }
+        }
+        batch.iter().for_each(log_safety);
+        for e in batch.drain(..) {
+            if let Err(err) = pubs.publish_ros(&e).await {
+                tracing::warn!("publishing: {err}");
+            }
         }
     }
 }
 
-/// Publishes the safety events, never dropping one.
-pub async fn safety(pubs: Arc<Publishers>, mut rx: mpsc::UnboundedReceiver<Event>) {
-    while let Some(e) = rx.recv().await {
-        // Logged after the fact: the arm was halted in the tick that
-        // detected it, before this event was even queued.
-        match &e {
-            Event::Emergency(m) if m.state == EmergencyState::Raised => tracing::warn!(
-                cause = ?m.cause,
-                stamp_s = m.header.stamp_s,
-                "emergency stop: arm halted"
-            ),
-            Event::Emergency(m) => tracing::info!(by = ?m.reset_by, "emergency cleared"),
-            Event::GoalStatus(g) if g.state != GoalState::Active => {
-                tracing::info!(goal = %g.goal_id, state = ?g.state, reason = ?g.reason, "goal finished")
-            }
-            _ => {}
+/// Logged after the fact: the arm was halted in the tick that detected it,
+/// before this event was even queued, and the event is already out.
+fn log_safety(e: &Event) {
+    match e {
+        Event::Emergency(m) if m.state == EmergencyState::Raised => tracing::warn!(
+            cause = ?m.cause,
+            stamp_s = m.header.stamp_s,
+            "emergency stop: arm halted"
+        ),
+        Event::Emergency(m) => tracing::info!(by = ?m.reset_by, "emergency cleared"),
+        Event::GoalStatus(g) if g.state != GoalState::Active => {
+            tracing::info!(goal = %g.goal_id, state = ?g.state, reason = ?g.reason, "goal finished")
         }
-        if let Err(err) = pubs.publish(&e).await {
-            tracing::warn!("publishing: {err}");
-        }
+        _ => {}
     }
 }
 
@@ -79,8 +97,16 @@ pub async fn telemetry(pubs: Arc<Publishers>, mut rx: mpsc::Receiver<Vec<Event>>
     // wire: said once a second, with a count.
     let refused = haptic_runtime::Throttle::default();
     while let Some(batch) = rx.recv().await {
-        for e in batch {
-            if let Err(err) = pubs.publish(&e).await {
+        // The batch on our keys, then on ROS 2, letting a safety event that
+        // came meanwhile go first (the node's async side has one thread).
+        for e in &batch {
+            if let Err(err) = pubs.publish_json(e).await {
+                haptic_runtime::warn_throttled!(refused, "telemetry not published: {err}");
+            }
+        }
+        for e in &batch {
+            tokio::task::yield_now().await;
+            if let Err(err) = pubs.publish_ros(e).await {
                 haptic_runtime::warn_throttled!(refused, "telemetry not published: {err}");
             }
         }

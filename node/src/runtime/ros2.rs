@@ -8,7 +8,6 @@
 use crate::control::Event;
 use crate::ros2::{RosView, Topic};
 use haptic_core::config::Ros2Config;
-use haptic_proto::keys::Delivery;
 use haptic_proto::ros2::{self, rmw};
 use haptic_runtime::ros2::{RosNode, RosPublisher};
 use std::collections::HashMap;
@@ -49,15 +48,8 @@ impl Ros2 {
         let node = RosNode::declare(session, cfg.domain_id, &ns, &cfg.node_name).await?;
         let mut publishers = HashMap::new();
         for t in Topic::ALL {
-            let delivery = match t {
-                Topic::Emergency | Topic::EmergencyStop => Delivery::Safety,
-                Topic::Command | Topic::ContactEvent => Delivery::Event,
-                _ => Delivery::Telemetry,
-            };
             let topic = Ros2::topic_name(cfg, robot, t);
-            let p = node
-                .publisher(&topic, t.type_name(), t.qos(), delivery)
-                .await?;
+            let p = node.publisher(&topic, t.type_name(), t.qos()).await?;
             publishers.insert(t, p);
         }
         tracing::info!(namespace = %ns, domain = cfg.domain_id, "ROS 2 topics declared");
