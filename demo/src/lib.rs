@@ -74,6 +74,8 @@ pub struct DemoReady {
     /// A read-only Zenoh workstation's client configuration (its
     /// credentials), for any Zenoh client to watch the robots with.
     pub workstation: PathBuf,
+    /// With ROS 2 on: a ROS machine's client configuration (user `ros`).
+    pub ros: Option<PathBuf>,
 }
 
 /// A running demo.
@@ -118,6 +120,17 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
         robots: robot_ids.clone(),
         workstations: vec!["workstation".into()],
         sensor_drivers: Vec::new(),
+        // With ROS 2 on: the robots' topics cross the router, and a ROS
+        // machine logs in as `ros`.
+        ros2: opts
+            .node
+            .ros2
+            .enabled
+            .then(|| haptic_runtime::acl::RosCell {
+                domain_id: opts.node.ros2.domain_id,
+                servo_topic: opts.node.ros2.servo_topic.clone(),
+                users: vec!["ros".into()],
+            }),
     };
     let provisioned = haptic_runtime::acl::provision(
         &credentials,
@@ -195,6 +208,10 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
             robots: robots.clone(),
             token: opts.token.clone(),
             workstation: client_file("workstation")?,
+            ros: match opts.node.ros2.enabled {
+                true => Some(client_file("ros")?),
+                false => None,
+            },
         },
         book: running.book.clone(),
         events: running.events.clone(),
@@ -316,8 +333,14 @@ pub fn banner(r: &DemoReady) -> Vec<String> {
             "  workstation  {}   (a read-only Zenoh client's configuration: the router admits only the cell's users)",
             r.workstation.display()
         ),
-        "  stop       Ctrl-C".into(),
     ]);
+    if let Some(ros) = &r.ros {
+        lines.push(format!(
+            "  ros        {}   (a ROS machine's credentials: the ROS 2 topics, not /haptic's to write)",
+            ros.display()
+        ));
+    }
+    lines.extend(["  stop       Ctrl-C".into()]);
     lines
 }
 

@@ -55,9 +55,10 @@ enum Cmd {
     /// workstations only read), the password dictionary, and one client
     /// configuration per user, with a random password (files mode 0600).
     /// Run it again to add a robot or a workstation (every password is
-    /// then new: hand out the files again).
+    /// then new: hand out the files again). With `--ros2-domain` the
+    /// robots' ROS 2 topics cross the router too, under the same rules.
     #[command(
-        after_help = "Examples:\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 \\\n      --robot robot-1 --robot robot-2 --workstation ws-1 \\\n      --listen tcp/0.0.0.0:7447 --connect tcp/router.local:7447\n  zenohd -c /etc/haptic/zenoh/router.json5        (or haptic-gateway --zenoh-config .../router.json5)\n  haptic-node run --robot-id robot-1 --zenoh-config /etc/haptic/zenoh/robot-1.json5"
+        after_help = "Examples:\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 \\\n      --robot robot-1 --robot robot-2 --workstation ws-1 \\\n      --listen tcp/0.0.0.0:7447 --connect tcp/router.local:7447\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 --robot robot-1 \\\n      --ros2-domain 0 --ros2-user arm-pc      (robot-1's ROS 2 topics; arm-pc runs its ROS stack)\n  zenohd -c /etc/haptic/zenoh/router.json5        (or haptic-gateway --zenoh-config .../router.json5)\n  haptic-node run --robot-id robot-1 --zenoh-config /etc/haptic/zenoh/robot-1.json5"
     )]
     Provision {
         /// The directory to write into (created if missing).
@@ -76,6 +77,21 @@ enum Cmd {
         /// `sensor-<robot>` (repeatable).
         #[arg(long = "sensor-driver", value_name = "ROBOT")]
         sensor_drivers: Vec<String>,
+        /// The robots speak ROS 2 on this domain (their `[ros2]` with the
+        /// default namespace, `/haptic/<robot>`): each may publish only
+        /// there and on the servo topic, the gateways only goal poses.
+        #[arg(long, value_name = "ID")]
+        ros2_domain: Option<u32>,
+        /// The robots' `ros2.servo_topic`, when not MoveIt Servo's
+        /// `/servo_node/delta_twist_cmds` (implies `--ros2-domain 0` unless
+        /// given).
+        #[arg(long, value_name = "TOPIC")]
+        ros2_servo_topic: Option<String>,
+        /// A machine of the ROS stack (an arm's driver, MoveIt): it reads
+        /// and writes the ROS domain, except haptic's `/haptic` names
+        /// (repeatable; implies `--ros2-domain 0` unless given).
+        #[arg(long = "ros2-user", value_name = "NAME")]
+        ros2_users: Vec<String>,
         /// Where the router listens (repeatable).
         #[arg(long, value_name = "ENDPOINT", default_value = "tcp/0.0.0.0:7447")]
         listen: Vec<String>,
@@ -167,14 +183,27 @@ fn start(cli: Cli) -> Result<()> {
             robots,
             workstations,
             sensor_drivers,
+            ros2_domain,
+            ros2_servo_topic,
+            ros2_users,
             listen,
             connect,
         }) => {
+            let on = ros2_domain.is_some() || ros2_servo_topic.is_some() || !ros2_users.is_empty();
+            let ros2 = on.then(|| {
+                let default = haptic_runtime::acl::RosCell::default();
+                haptic_runtime::acl::RosCell {
+                    domain_id: ros2_domain.unwrap_or(default.domain_id),
+                    servo_topic: ros2_servo_topic.unwrap_or(default.servo_topic),
+                    users: ros2_users,
+                }
+            });
             let cell = haptic_runtime::acl::Cell {
                 gateways,
                 robots,
                 workstations,
                 sensor_drivers,
+                ros2,
             };
             let done = haptic_runtime::acl::provision(&out, &cell, &listen, &connect)?;
             let mut o = std::io::stdout().lock();

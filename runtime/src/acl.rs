@@ -10,7 +10,14 @@
 //!   goals, touches and sensor samples;
 //! - a workstation subscribes to everything under `haptic/v1/**`, watches
 //!   liveliness and queries `state`, and nothing else;
-//! - a sensor driver for robot `<id>` puts only `robot/<id>/sensors`.
+//! - a sensor driver for robot `<id>` puts only `robot/<id>/sensors`;
+//! - with ROS 2 (`Cell::ros2`, rmw_zenoh's keys of one domain): a robot
+//!   publishes only under its namespace (`/haptic/<robot>`, data and graph
+//!   tokens) and on the cell's servo topic, and reads the domain (its arm's
+//!   pose); a gateway publishes only `/haptic/*/goal_pose`; the cell's ROS
+//!   users (the machines of the ROS stack: an arm's driver, MoveIt) read
+//!   and write the domain, services included, but nothing under `/haptic`;
+//!   workstations read the domain.
 //!
 //! Denied messages are dropped by the router, silently (the sender's put
 //! still succeeds). Each allowed message must be allowed twice: on ingress
@@ -40,6 +47,31 @@ pub struct Cell {
     /// Robots whose sensors an external driver publishes; each driver logs
     /// in as `sensor-<robot>`.
     pub sensor_drivers: Vec<String>,
+    /// The ROS 2 side of the cell, if its robots speak ROS 2.
+    pub ros2: Option<RosCell>,
+}
+
+/// A cell's ROS 2 domain: its robots publish with the default namespace
+/// (`[ros2] namespace` unset) and on one servo topic.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RosCell {
+    /// ROS_DOMAIN_ID, 0 to 232.
+    pub domain_id: u32,
+    /// The robots' `ros2.servo_topic` (a ROS name).
+    pub servo_topic: String,
+    /// The ROS machines' users: each logs in with its own file (rmw_zenoh's
+    /// session configuration takes the same `transport/auth/usrpwd`).
+    pub users: Vec<String>,
+}
+
+impl Default for RosCell {
+    fn default() -> RosCell {
+        RosCell {
+            domain_id: 0,
+            servo_topic: "/servo_node/delta_twist_cmds".into(),
+            users: Vec::new(),
+        }
+    }
 }
 
 /// A cell that cannot be provisioned.
@@ -62,6 +94,8 @@ pub enum AclError {
     },
     #[error("no randomness for the passwords: {0}")]
     Random(String),
+    #[error("ROS 2: {0}")]
+    Ros2(String),
 }
 
 /// The user name of robot `robot`'s sensor driver.
@@ -76,10 +110,13 @@ impl Cell {
             return Err(AclError::Empty);
         }
         let mut users = Vec::new();
+        let no_ros = Vec::new();
+        let ros_users = self.ros2.as_ref().map_or(&no_ros, |r| &r.users);
         for (what, names) in [
             ("gateway", &self.gateways),
             ("robot", &self.robots),
             ("workstation", &self.workstations),
+            ("ROS 2 user", ros_users),
         ] {
             for n in names {
                 check_id(n).map_err(|e| AclError::Name {
@@ -99,6 +136,16 @@ impl Cell {
                 });
             }
             users.push((sensor_user(r), "sensor driver"));
+        }
+        if let Some(r) = &self.ros2 {
+            if r.domain_id > 232 {
+                return Err(AclError::Ros2(format!(
+                    "domain {} is out of 0 to 232",
+                    r.domain_id
+                )));
+            }
+            haptic_proto::ros2::rmw::check_name(&r.servo_topic, "topic", false)
+                .map_err(|e| AclError::Ros2(e.to_string()))?;
         }
         let mut seen = std::collections::BTreeSet::new();
         for (u, _) in &users {
@@ -344,6 +391,9 @@ pub fn access_control(cell: &Cell) -> Result<Value, AclError> {
         subjects.push(json!({ "id": id, "usernames": [sensor_user(r)] }));
         policies.push(json!({ "id": id, "subjects": [id], "rules": [format!("{id}_in_put"), "publisher_out_subscribers"] }));
     }
+    if let Some(ros) = &cell.ros2 {
+        ros2_rules(cell, ros, &mut rules, &mut subjects, &mut policies);
+    }
     Ok(json!({
         "enabled": true,
         "default_permission": "deny",
@@ -351,6 +401,166 @@ pub fn access_control(cell: &Cell) -> Result<Value, AclError> {
         "subjects": subjects,
         "policies": policies,
     }))
+}
+
+/// The ROS 2 rules (rmw_zenoh's keys: data under `<domain>/`, the graph's
+/// tokens under `@ros2_lv/<domain>/`, a transient-local publisher's cache
+/// and liveliness under `<data key>/@adv/`, a verbatim chunk no `**`
+/// crosses).
+fn ros2_rules(
+    cell: &Cell,
+    ros: &RosCell,
+    rules: &mut Vec<Value>,
+    subjects: &mut Vec<Value>,
+    policies: &mut Vec<Value>,
+) {
+    use haptic_proto::ros2::{default_namespace, rmw::mangle};
+    let d = ros.domain_id;
+    let domain = format!("{d}/**");
+    let adv = format!("{d}/**/@adv/**");
+    let graph = format!("@ros2_lv/{d}/**");
+    // A name's data keys, and its graph tokens (node, publishers,
+    // subscriptions: namespace in the 8th chunk).
+    let data = |name: &str| format!("{d}/{}/**", name.trim_matches('/'));
+    let tokens = |ns: &str| format!("@ros2_lv/{d}/*/*/*/*/*/{}/**", mangle(ns));
+    let haptic = "/haptic";
+    rules.extend([
+        // Readers: robots (their arm's pose), workstations, ROS users.
+        rule(
+            "ros2_in_subscribe",
+            "ingress",
+            &["declare_subscriber"],
+            vec![domain.clone(), adv.clone()],
+        ),
+        rule(
+            "ros2_in_graph",
+            "ingress",
+            &["declare_liveliness_subscriber", "liveliness_query"],
+            vec![graph.clone(), adv.clone()],
+        ),
+        rule("ros2_in_history", "ingress", &["query"], vec![adv.clone()]),
+        rule(
+            "ros2_in_reader_token",
+            "ingress",
+            &["liveliness_token"],
+            vec![format!("{d}/**/@adv/sub/**")],
+        ),
+        rule(
+            "ros2_out_read",
+            "egress",
+            &["put", "liveliness_token"],
+            vec![domain.clone(), adv.clone(), graph.clone()],
+        ),
+        // (A cache's replies carry the samples' own keys.)
+        rule(
+            "ros2_out_history",
+            "egress",
+            &["reply", "declare_queryable"],
+            vec![domain.clone(), adv.clone()],
+        ),
+        // Publishers learn of their subscribers, a cache of its queries.
+        rule(
+            "ros2_out_subscribers",
+            "egress",
+            &["declare_subscriber", "query"],
+            vec![domain.clone(), adv.clone()],
+        ),
+        // The ROS stack's machines: the whole domain, services too...
+        rule(
+            "ros2_user_in",
+            "ingress",
+            &[
+                "put",
+                "query",
+                "reply",
+                "declare_queryable",
+                "liveliness_token",
+            ],
+            vec![domain.clone(), adv.clone(), graph.clone()],
+        ),
+        rule(
+            "ros2_user_out",
+            "egress",
+            &[
+                "query",
+                "reply",
+                "declare_queryable",
+                "declare_liveliness_subscriber",
+            ],
+            vec![domain.clone(), adv.clone(), graph.clone()],
+        ),
+        // ...but nothing under haptic's names, data or graph.
+        json!({ "id": "ros2_user_not_haptic", "permission": "deny", "flows": ["ingress"],
+            "messages": ["put", "reply", "declare_queryable", "liveliness_token"],
+            "key_exprs": [data(haptic), format!("{d}/haptic/**/@adv/**"), tokens(haptic),
+                format!("@ros2_lv/{d}/*/*/*/*/*/{}$*/**", mangle(&format!("{haptic}/")))] }),
+        // Gateways: goal poses, from their ROS node (namespace /haptic).
+        rule(
+            "ros2_gateway_in",
+            "ingress",
+            &["put"],
+            vec![format!("{d}/haptic/*/goal_pose/**")],
+        ),
+        rule(
+            "ros2_gateway_in_token",
+            "ingress",
+            &["liveliness_token"],
+            vec![tokens(haptic)],
+        ),
+    ]);
+    let readers = [
+        "ros2_in_subscribe",
+        "ros2_in_graph",
+        "ros2_in_history",
+        "ros2_in_reader_token",
+        "ros2_out_read",
+        "ros2_out_history",
+    ];
+    policies.push(
+        json!({ "id": "ros2_gateways", "subjects": ["gateways"], "rules": [
+        "ros2_gateway_in", "ros2_gateway_in_token", "ros2_out_subscribers"] }),
+    );
+    policies.push(json!({ "id": "ros2_robots", "subjects": ["robots"],
+        "rules": readers.iter().chain(&["ros2_out_subscribers"]).collect::<Vec<_>>() }));
+    if !cell.workstations.is_empty() {
+        policies.push(
+            json!({ "id": "ros2_workstations", "subjects": ["workstations"],
+            "rules": readers }),
+        );
+    }
+    if !ros.users.is_empty() {
+        subjects.push(json!({ "id": "ros2_users", "usernames": ros.users }));
+        policies.push(json!({ "id": "ros2_users", "subjects": ["ros2_users"],
+            "rules": readers.iter().chain(&["ros2_out_subscribers", "ros2_user_in",
+                "ros2_user_out", "ros2_user_not_haptic"]).collect::<Vec<_>>() }));
+    }
+    // Each robot: its namespace and the servo topic.
+    for r in &cell.robots {
+        let ns = default_namespace(r);
+        let id = format!("ros2_robot_{r}");
+        rules.push(rule(
+            &format!("{id}_in_publish"),
+            "ingress",
+            &["put"],
+            vec![data(&ns), data(&ros.servo_topic)],
+        ));
+        rules.push(rule(
+            &format!("{id}_in_token"),
+            "ingress",
+            &["liveliness_token"],
+            vec![tokens(&ns), format!("{}/@adv/pub/**", data(&ns))],
+        ));
+        rules.push(rule(
+            &format!("{id}_in_cache"),
+            "ingress",
+            &["declare_queryable", "reply"],
+            vec![format!("{}/@adv/**", data(&ns)), data(&ns)],
+        ));
+        policies.push(
+            json!({ "id": id, "subjects": [format!("robot_{r}")], "rules": [
+            format!("{id}_in_publish"), format!("{id}_in_token"), format!("{id}_in_cache")] }),
+        );
+    }
 }
 
 /// What [`provision`] wrote.
@@ -469,21 +679,72 @@ mod tests {
             robots: vec!["robot-1".into(), "robot-2".into()],
             workstations: vec!["ws-1".into()],
             sensor_drivers: vec!["robot-2".into()],
+            ros2: Some(RosCell {
+                users: vec!["ros-pc".into()],
+                ..RosCell::default()
+            }),
         }
+    }
+
+    fn rule<'a>(acl: &'a Value, id: &str) -> &'a Value {
+        acl["rules"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["id"] == id)
+            .unwrap_or_else(|| panic!("no rule {id}"))
+    }
+
+    #[test]
+    fn on_ros_2_each_robot_keeps_to_its_namespace_and_nobody_else_writes_there() {
+        let acl = access_control(&cell()).unwrap();
+        assert_eq!(
+            rule(&acl, "ros2_robot_robot-1_in_publish")["key_exprs"],
+            json!(["0/haptic/robot_1/**", "0/servo_node/delta_twist_cmds/**"])
+        );
+        assert_eq!(
+            rule(&acl, "ros2_robot_robot-2_in_token")["key_exprs"],
+            json!([
+                "@ros2_lv/0/*/*/*/*/*/%haptic%robot_2/**",
+                "0/haptic/robot_2/**/@adv/pub/**"
+            ])
+        );
+        let deny = rule(&acl, "ros2_user_not_haptic");
+        assert_eq!(deny["permission"], "deny");
+        for k in ["0/haptic/**", "0/haptic/**/@adv/**"] {
+            assert!(
+                deny["key_exprs"].as_array().unwrap().contains(&json!(k)),
+                "{k}"
+            );
+        }
+        // Every key expression is one Zenoh accepts.
+        for r in acl["rules"].as_array().unwrap() {
+            for k in r["key_exprs"].as_array().unwrap() {
+                zenoh::key_expr::KeyExpr::try_from(k.as_str().unwrap().to_owned())
+                    .unwrap_or_else(|e| panic!("{k}: {e}"));
+            }
+        }
+        let mut bad = cell();
+        bad.ros2.as_mut().unwrap().servo_topic = "servo".into();
+        assert!(
+            access_control(&bad)
+                .unwrap_err()
+                .to_string()
+                .contains("servo")
+        );
+        bad.ros2.as_mut().unwrap().domain_id = 300;
+        assert!(
+            access_control(&bad)
+                .unwrap_err()
+                .to_string()
+                .contains("300")
+        );
     }
 
     #[test]
     fn each_robot_is_pinned_to_its_own_keys() {
         let acl = access_control(&cell()).unwrap();
-        let rule = |id: &str| {
-            acl["rules"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .find(|r| r["id"] == id)
-                .cloned()
-                .unwrap_or_else(|| panic!("no rule {id}"))
-        };
+        let rule = |id: &str| rule(&acl, id);
         let publish = rule("robot_robot-1_in_publish");
         assert!(
             publish["key_exprs"]
@@ -535,6 +796,7 @@ mod tests {
             robots: vec!["robot-1".into(), "robot-2".into()],
             workstations: vec!["workstation".into()],
             sensor_drivers: vec!["robot-2".into()],
+            ros2: None,
         };
         assert_eq!(shipped["access_control"], access_control(&example).unwrap());
         zenoh::Config::from_file(path).unwrap();
@@ -569,13 +831,13 @@ mod tests {
         )
         .unwrap();
         let users = std::fs::read_to_string(dir.path().join("users.txt")).unwrap();
-        assert_eq!(users.lines().count(), 5);
+        assert_eq!(users.lines().count(), 6);
         let mut passwords: Vec<&str> = users
             .lines()
             .map(|l| l.split(':').nth(1).unwrap())
             .collect();
         passwords.dedup();
-        assert_eq!(passwords.len(), 5);
+        assert_eq!(passwords.len(), 6);
         for (_, path) in &p.clients {
             zenoh::Config::from_file(path).unwrap();
         }

@@ -850,3 +850,88 @@ async fn a_live_recording_cut_by_kill_9_reads_and_replays_its_slap() {
     assert_eq!(c.len(), 1, "{c:?}");
     assert_eq!(c[0].1, "emergency_stop");
 }
+
+/// ROS 2 through a provisioned cell's router (`haptic-gateway provision
+/// --ros2-user`), checked with the official Zenoh client: the ROS machine
+/// and a workstation see the node, its wrench and its latched state; the
+/// arm's poses from the ROS machine reach the node (its wrench flows only
+/// after the first); a gateway's goal pose reaches the ROS machine; nobody
+/// but the robot writes under its namespace, and neither a workstation, a
+/// gateway nor a robot publishes the arm's pose.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_provisioned_cell_carries_ros_2_and_keeps_haptics_names_to_the_robot() {
+    use crate::support::procs::Proc;
+    use crate::support::system::{Router, node_as};
+    use haptic_proto::ros2::rmw;
+    const ROBOT: &str = "ros-a";
+    const POSE: &str = "/arm/armor_pose";
+    let dir = tempfile::tempdir().unwrap();
+    let cell = haptic_runtime::acl::Cell {
+        gateways: vec!["gateway-1".into()],
+        robots: vec![ROBOT.into()],
+        workstations: vec!["ws".into()],
+        sensor_drivers: Vec::new(),
+        ros2: Some(haptic_runtime::acl::RosCell {
+            users: vec!["ros-pc".into()],
+            ..Default::default()
+        }),
+    };
+    let creds = dir.path().join("zenoh");
+    let p = haptic_runtime::acl::provision(
+        &creds,
+        &cell,
+        &["tcp/127.0.0.1:0".into()],
+        &["tcp/127.0.0.1:7447".into()],
+    )
+    .unwrap();
+    let router = Router::start_from(&p.router).await;
+    let node_file = p.client(ROBOT).unwrap().display().to_string();
+    let _node = node_as(
+        ROBOT,
+        &router.endpoint,
+        &node_file,
+        &[
+            "--set",
+            "ros2.enabled=true",
+            "--set",
+            &format!("ros2.pose_topic={POSE}"),
+        ],
+    );
+    let ns = ros2::default_namespace(ROBOT);
+    let key = |topic: &str, ty: &str| rmw::data_key(0, topic, ty, &ros2::type_hash(ty));
+    let script = crate::support::root().join("tests/python/ros2_acl.py");
+    let mut py = Proc::spawn_path(
+        "ROS 2 through the ACL",
+        &crate::support::python(),
+        &[
+            script.display().to_string(),
+            router.endpoint.clone(),
+            creds.display().to_string(),
+            ROBOT.into(),
+            ns.clone(),
+            key(&format!("{ns}/wrench"), "geometry_msgs/msg/WrenchStamped"),
+            key(POSE, "geometry_msgs/msg/PoseStamped"),
+            key(&format!("{ns}/emergency_stop"), "std_msgs/msg/Bool"),
+            key(
+                &haptic_gateway::ros2::goal_topic(ROBOT),
+                haptic_gateway::ros2::TYPE,
+            ),
+        ],
+    );
+    let mut checks = Vec::new();
+    loop {
+        let line = py
+            .wait_line(Duration::from_secs(90), |l| l.starts_with('{'))
+            .await;
+        let v: Value = serde_json::from_str(&line).unwrap();
+        eprintln!("python: {v}");
+        if v["check"] == "done" {
+            break;
+        }
+        checks.push(v);
+    }
+    assert_eq!(checks.len(), 12, "{checks:#?}");
+    for c in &checks {
+        assert_eq!(c["ok"], true, "{c}");
+    }
+}

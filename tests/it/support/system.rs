@@ -542,6 +542,7 @@ impl System {
             robots: robots.iter().map(|r| r.to_string()).collect(),
             workstations: vec!["ws".into()],
             sensor_drivers: Vec::new(),
+            ros2: None,
         };
         let p = haptic_runtime::acl::provision(
             &zdir,
