@@ -74,6 +74,66 @@ struct Window {
     band_n: u32,
 }
 
+/// The armor's linear acceleration from a real arm's pose stream (for the
+/// inertia compensation): the second difference of its last three
+/// positions, by their own stamps (the driver's clock: arrival times
+/// jitter), smoothed over `smoothing_s` and bounded by the arm's
+/// acceleration limit (a pose stream's noise must never weigh more than the
+/// arm can). A sample not newer than the last, or one after a gap of more
+/// than `max_gap_s`, starts over from rest.
+#[derive(Debug, Clone)]
+pub struct PoseAcceleration {
+    smoothing_s: f64,
+    max_gap_s: f64,
+    limit_mps2: f64,
+    /// The last three (stamp, position), oldest first.
+    samples: Vec<(f64, Vec3)>,
+    estimate: Vec3,
+}
+
+impl PoseAcceleration {
+    pub fn new(smoothing_s: f64, max_gap_s: f64, limit_mps2: f64) -> PoseAcceleration {
+        PoseAcceleration {
+            smoothing_s,
+            max_gap_s,
+            limit_mps2,
+            samples: Vec::with_capacity(3),
+            estimate: Vec3::zeros(),
+        }
+    }
+
+    /// A position (base frame, m) stamped `stamp_s`.
+    pub fn push(&mut self, stamp_s: f64, position: Vec3) {
+        match self.samples.last() {
+            Some(&(t, _)) if stamp_s <= t || stamp_s - t > self.max_gap_s => {
+                self.samples.clear();
+                self.estimate = Vec3::zeros();
+            }
+            _ => {}
+        }
+        if self.samples.len() == 3 {
+            self.samples.remove(0);
+        }
+        self.samples.push((stamp_s, position));
+        let [(t0, p0), (t1, p1), (t2, p2)] = match self.samples.as_slice() {
+            &[a, b, c] => [a, b, c],
+            _ => return,
+        };
+        let raw = ((p2 - p1) / (t2 - t1) - (p1 - p0) / (t1 - t0)) * (2.0 / (t2 - t0));
+        let k = (t2 - t1) / (self.smoothing_s + (t2 - t1));
+        self.estimate += (raw - self.estimate) * k;
+        let n = self.estimate.norm();
+        if n > self.limit_mps2 {
+            self.estimate *= self.limit_mps2 / n;
+        }
+    }
+
+    /// The acceleration, base frame, m/s^2 (zero until three samples).
+    pub fn get(&self) -> Vec3 {
+        self.estimate
+    }
+}
+
 impl Window {
     fn push(&mut self, t: f64, w: &Wrench) {
         self.push_band(t, w, None);
@@ -581,6 +641,34 @@ impl Tare {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_pose_streams_acceleration_is_its_second_difference_smoothed_and_bounded() {
+        // 0.5 m/s^2 along x, 100 Hz, stamps a little uneven.
+        let mut a = PoseAcceleration::new(0.02, 0.1, 1.0);
+        let mut t = 0.0;
+        for k in 0..100 {
+            t += if k % 2 == 0 { 0.009 } else { 0.011 };
+            a.push(t, Vec3::new(0.25 * t * t, 0.4, 0.3));
+        }
+        assert!(
+            (a.get() - Vec3::new(0.5, 0.0, 0.0)).norm() < 1e-6,
+            "{}",
+            a.get()
+        );
+        // Jerky (1 mm noise at 100 Hz would be tens of m/s^2): bounded.
+        let mut rng = crate::rng::Rng::seed(7);
+        for _ in 0..200 {
+            t += 0.01;
+            a.push(t, Vec3::new(0.001 * rng.normal(), 0.4, 0.3));
+            assert!(a.get().norm() <= 1.0 + 1e-12);
+        }
+        // A sample out of order, or after a gap: from rest again.
+        a.push(t - 0.005, Vec3::zeros());
+        assert_eq!(a.get(), Vec3::zeros());
+        a.push(t + 1.0, Vec3::zeros());
+        assert_eq!(a.get(), Vec3::zeros());
+    }
     use crate::rng::Rng;
 
     /// Sensor noise of the tests' samples: 0.03 N per force axis, 1.5 mN m

@@ -130,6 +130,8 @@ pub async fn start(opts: DemoOptions) -> Result<Demo, DemoError> {
                 domain_id: opts.node.ros2.domain_id,
                 servo_topic: opts.node.ros2.servo_topic.clone(),
                 users: vec!["ros".into()],
+                // A playground: the whole domain but /haptic.
+                user_topics: Vec::new(),
             }),
     };
     let provisioned = haptic_runtime::acl::provision(

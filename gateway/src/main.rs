@@ -58,7 +58,7 @@ enum Cmd {
     /// then new: hand out the files again). With `--ros2-domain` the
     /// robots' ROS 2 topics cross the router too, under the same rules.
     #[command(
-        after_help = "Examples:\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 \\\n      --robot robot-1 --robot robot-2 --workstation ws-1 \\\n      --listen tcp/0.0.0.0:7447 --connect tcp/router.local:7447\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 --robot robot-1 \\\n      --ros2-domain 0 --ros2-user arm-pc      (robot-1's ROS 2 topics; arm-pc runs its ROS stack)\n  zenohd -c /etc/haptic/zenoh/router.json5        (or haptic-gateway --zenoh-config .../router.json5)\n  haptic-node run --robot-id robot-1 --zenoh-config /etc/haptic/zenoh/robot-1.json5"
+        after_help = "Examples:\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 \\\n      --robot robot-1 --robot robot-2 --workstation ws-1 \\\n      --listen tcp/0.0.0.0:7447 --connect tcp/router.local:7447\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 --robot robot-1 \\\n      --ros2-domain 0 --ros2-user arm-pc --ros2-user-topic /arm --ros2-user-topic /tf \\\n      (robot-1's ROS 2 topics; arm-pc runs the arm's ROS stack, publishing under /arm and /tf)\n  zenohd -c /etc/haptic/zenoh/router.json5        (or haptic-gateway --zenoh-config .../router.json5)\n  haptic-node run --robot-id robot-1 --zenoh-config /etc/haptic/zenoh/robot-1.json5"
     )]
     Provision {
         /// The directory to write into (created if missing).
@@ -92,6 +92,12 @@ enum Cmd {
         /// (repeatable; implies `--ros2-domain 0` unless given).
         #[arg(long = "ros2-user", value_name = "NAME")]
         ros2_users: Vec<String>,
+        /// What the ROS users may publish and serve: this ROS name and
+        /// everything under it (repeatable, never under `/haptic`).
+        /// Without it they may write the whole domain but `/haptic`'s
+        /// names, which a wildcard put still reaches.
+        #[arg(long = "ros2-user-topic", value_name = "TOPIC")]
+        ros2_user_topics: Vec<String>,
         /// Where the router listens (repeatable).
         #[arg(long, value_name = "ENDPOINT", default_value = "tcp/0.0.0.0:7447")]
         listen: Vec<String>,
@@ -186,16 +192,21 @@ fn start(cli: Cli) -> Result<()> {
             ros2_domain,
             ros2_servo_topic,
             ros2_users,
+            ros2_user_topics,
             listen,
             connect,
         }) => {
-            let on = ros2_domain.is_some() || ros2_servo_topic.is_some() || !ros2_users.is_empty();
+            let on = ros2_domain.is_some()
+                || ros2_servo_topic.is_some()
+                || !ros2_users.is_empty()
+                || !ros2_user_topics.is_empty();
             let ros2 = on.then(|| {
                 let default = haptic_runtime::acl::RosCell::default();
                 haptic_runtime::acl::RosCell {
                     domain_id: ros2_domain.unwrap_or(default.domain_id),
                     servo_topic: ros2_servo_topic.unwrap_or(default.servo_topic),
                     users: ros2_users,
+                    user_topics: ros2_user_topics,
                 }
             });
             let cell = haptic_runtime::acl::Cell {

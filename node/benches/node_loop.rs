@@ -99,6 +99,21 @@ fn usage(pid: u32) -> (f64, u64, u64) {
     (ns as f64 * 1e-9, kb("VmRSS:"), kb("VmHWM:"))
 }
 
+/// CPU seconds by /proc's 10 ms ticks (user + system; threads that ended
+/// count too): a cross-check of [`usage`]'s, which loses a thread's time
+/// when it ends.
+fn ticks_s(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+    let fields: Vec<&str> = stat
+        .rsplit(')')
+        .next()
+        .unwrap()
+        .split_whitespace()
+        .collect();
+    // Fields after the command: state is 0, utime 11, stime 12.
+    (fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap()) / 100.0
+}
+
 fn percentile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     v[((v.len() as f64 - 1.0) * q).round() as usize]
@@ -316,6 +331,7 @@ async fn slap_and_reset(
 /// One node's figures.
 struct Figures {
     idle_share: f64,
+    idle_ticks_share: f64,
     busy_share: f64,
     rss_idle_kb: u64,
     peak_kb: u64,
@@ -389,6 +405,7 @@ async fn main() {
 
     // 1. Idle: CPU and memory over 10 s.
     let cpu0: Vec<f64> = nodes.iter().map(Node::cpu_s).collect();
+    let ticks0: Vec<f64> = nodes.iter().map(|n| ticks_s(n.pid())).collect();
     let t0 = Instant::now();
     tokio::time::sleep(Duration::from_secs(10)).await;
     let idle: Vec<(f64, u64)> = nodes
@@ -398,6 +415,11 @@ async fn main() {
             let (c1, rss, _) = usage(n.pid());
             ((c1 - c0) / t0.elapsed().as_secs_f64(), rss)
         })
+        .collect();
+    let idle_ticks: Vec<f64> = nodes
+        .iter()
+        .zip(&ticks0)
+        .map(|(n, c0)| (ticks_s(n.pid()) - c0) / t0.elapsed().as_secs_f64())
         .collect();
     let mut idle_loops = Vec::new();
     for n in &nodes {
@@ -438,6 +460,7 @@ async fn main() {
         let (cpu_b, _, peak) = usage(n.pid());
         figures.push(Figures {
             idle_share: idle[k].0,
+            idle_ticks_share: idle_ticks[k],
             busy_share: (cpu_b - cpu_a[k]) / t_a.elapsed().as_secs_f64(),
             rss_idle_kb: idle[k].1,
             peak_kb: peak,
@@ -551,8 +574,12 @@ async fn main() {
         let cells: Vec<String> = figures.iter().map(f).collect();
         println!("| {what} | {} |", cells.join(" | "));
     };
-    row("CPU share of one core, idle", &|f| {
-        format!("{:.2} %", f.idle_share * 100.0)
+    row("CPU share of one core, idle (and by /proc ticks)", &|f| {
+        format!(
+            "{:.2} % ({:.1} %)",
+            f.idle_share * 100.0,
+            f.idle_ticks_share * 100.0
+        )
     });
     row("CPU share of one core, slapped and reset 100 times", &|f| {
         format!("{:.2} %", f.busy_share * 100.0)
@@ -602,7 +629,7 @@ async fn main() {
     });
     row(
         &format!(
-            "emergency: detecting tick -> remote subscriber via a router, p50 / p99 ({size} B)"
+            "emergency: detecting tick -> remote subscriber via a router, p50 / p99 ({size} B, the last node's)"
         ),
         &|f| {
             let mut d = f.delays.clone();

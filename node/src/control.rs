@@ -66,6 +66,9 @@ struct Seqs {
 /// cause of a no-data stop, s.
 const REFUSED_RECENT_S: f64 = 0.1;
 
+/// A real arm's acceleration from its poses is smoothed over this, s.
+const POSE_SMOOTHING_S: f64 = 0.02;
+
 /// The node's state machine.
 pub struct Control {
     config: NodeConfig,
@@ -101,13 +104,26 @@ pub struct Control {
     arm_pose: Option<ArmPose>,
 }
 
-/// The armor's orientation from a real arm's driver: it replaces the
-/// simulated arm's in the gravity compensation, and a pose that stops
-/// coming is a sensor fault.
+/// One pose of the armor from a real arm's driver (a PoseStamped), base
+/// frame: its stamp (the driver's clock), position and orientation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseSample {
+    pub stamp_s: f64,
+    pub position_m: [f64; 3],
+    /// x, y, z, w.
+    pub orientation: [f64; 4],
+}
+
+/// The armor's pose from a real arm's driver: its orientation replaces the
+/// simulated arm's in the gravity compensation and its positions' second
+/// difference the simulated arm's acceleration in the inertia
+/// compensation; a pose that stops coming is a sensor fault.
 #[derive(Debug, Clone)]
 struct ArmPose {
     topic: String,
     timeout_s: f64,
+    /// The armor's acceleration, base frame, from the poses' positions.
+    acceleration: haptic_core::compensation::PoseAcceleration,
     /// When the last pose arrived (loop time), and the first tick.
     last_t: Option<f64>,
     first_t: Option<f64>,
@@ -199,6 +215,13 @@ impl Control {
                 .map(|topic| ArmPose {
                     topic: topic.clone(),
                     timeout_s: config.ros2.pose_timeout_s,
+                    // Smoothed over two poses at 100 Hz; a pose after more
+                    // than the timeout starts it over.
+                    acceleration: haptic_core::compensation::PoseAcceleration::new(
+                        POSE_SMOOTHING_S,
+                        config.ros2.pose_timeout_s,
+                        config.arm.max_accel_mps2,
+                    ),
                     last_t: None,
                     first_t: None,
                     rotation: None,
@@ -209,12 +232,20 @@ impl Control {
     }
 
     /// The armor's pose from a real arm's driver arrived at loop time `t`:
-    /// its orientation (x, y, z, w) is used from now on. Refused, with the
-    /// reason, when it is not a rotation or no pose topic is configured.
-    pub fn arm_pose(&mut self, t: f64, orientation: [f64; 4]) -> Result<(), String> {
+    /// its orientation is used from now on, its position for the
+    /// acceleration. Refused, with the reason, when its orientation is not
+    /// a rotation, a number is not finite, or no pose topic is configured.
+    pub fn arm_pose(&mut self, t: f64, pose: PoseSample) -> Result<(), String> {
         let Some(p) = self.arm_pose.as_mut() else {
             return Err("no ros2.pose_topic is configured".into());
         };
+        if !pose.stamp_s.is_finite() || !pose.position_m.iter().all(|x| x.is_finite()) {
+            return Err(format!(
+                "the stamp {} or position {:?} is not finite",
+                pose.stamp_s, pose.position_m
+            ));
+        }
+        let orientation = pose.orientation;
         let [x, y, z, w] = orientation;
         let q = nalgebra::Quaternion::new(w, x, y, z);
         let n = q.norm();
@@ -224,21 +255,25 @@ impl Control {
             ));
         }
         p.rotation = Some(nalgebra::UnitQuaternion::from_quaternion(q).to_rotation_matrix());
+        p.acceleration
+            .push(pose.stamp_s, Vec3::from(pose.position_m));
         p.last_t = Some(t);
         Ok(())
     }
 
-    /// Gravity and acceleration in the armor frame: the real arm's
-    /// orientation when it gives one, with the simulated arm's acceleration
-    /// (it follows the same commands); else the simulated arm's.
+    /// Gravity and acceleration in the armor frame: the real arm's, from
+    /// its poses, when it gives them; else the simulated arm's.
     fn armor_motion(&self) -> haptic_core::pipeline::Motion {
-        let sim = self.arm.state();
-        match self.arm_pose.as_ref().and_then(|p| p.rotation) {
-            Some(r) => haptic_core::pipeline::Motion {
+        match self.arm_pose.as_ref() {
+            Some(ArmPose {
+                rotation: Some(r),
+                acceleration,
+                ..
+            }) => haptic_core::pipeline::Motion {
                 gravity: r.transpose() * Vec3::new(0.0, 0.0, -haptic_core::math::STANDARD_GRAVITY),
-                acceleration: r.transpose() * sim.acceleration,
+                acceleration: r.transpose() * acceleration.get(),
             },
-            None => sim.armor_motion(),
+            _ => self.arm.state().armor_motion(),
         }
     }
 
@@ -774,6 +809,56 @@ mod tests {
     use haptic_core::sim::{SensorErrors, SimArmor};
     use haptic_proto::msg::MotionState;
     use haptic_proto::touch::VirtualTouch;
+
+    #[test]
+    fn a_real_arms_poses_give_the_gravity_and_the_acceleration_in_the_armor_frame() {
+        let mut config = NodeConfig::default();
+        config.ros2.enabled = true;
+        config.ros2.pose_topic = Some("/arm/pose".into());
+        let setup = config.validate().unwrap();
+        let arm = SimArm::from_config(&config.arm);
+        let mut c = Control::new(config, setup, Box::new(arm), "sim");
+        // Turned 90 degrees about z, accelerating at 0.5 m/s^2 along the
+        // base's x, poses at 100 Hz.
+        let half = std::f64::consts::FRAC_1_SQRT_2;
+        for k in 0..50 {
+            let t = k as f64 * 0.01;
+            let pose = PoseSample {
+                stamp_s: 1000.0 + t,
+                position_m: [0.3 + 0.25 * t * t, 0.4, 0.3],
+                orientation: [0.0, 0.0, half, half],
+            };
+            c.arm_pose(t, pose).unwrap();
+        }
+        let m = c.armor_motion();
+        // The base's x is the armor's -y.
+        assert!(
+            (m.acceleration - Vec3::new(0.0, -0.5, 0.0)).norm() < 1e-6,
+            "{}",
+            m.acceleration
+        );
+        assert!(
+            (m.gravity - Vec3::new(0.0, 0.0, -haptic_core::math::STANDARD_GRAVITY)).norm() < 1e-9
+        );
+        // Bad numbers are refused, naming them; the last good pose stays.
+        let bad = PoseSample {
+            stamp_s: f64::NAN,
+            position_m: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+        };
+        assert!(c.arm_pose(1.0, bad).unwrap_err().contains("NaN"));
+        let bad = PoseSample {
+            stamp_s: 1001.0,
+            position_m: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 2.0],
+        };
+        assert!(
+            c.arm_pose(1.0, bad)
+                .unwrap_err()
+                .contains("unit quaternion")
+        );
+        assert_eq!(c.armor_motion(), m);
+    }
 
     struct Rig {
         control: Control,

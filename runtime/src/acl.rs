@@ -16,8 +16,9 @@
 //!   tokens) and on the cell's servo topic, and reads the domain (its arm's
 //!   pose); a gateway publishes only `/haptic/*/goal_pose`; the cell's ROS
 //!   users (the machines of the ROS stack: an arm's driver, MoveIt) read
-//!   and write the domain, services included, but nothing under `/haptic`;
-//!   workstations read the domain.
+//!   the domain and write their listed topics (or the whole domain),
+//!   services included, but no name under `/haptic`; workstations read
+//!   the domain.
 //!
 //! Denied messages are dropped by the router, silently (the sender's put
 //! still succeeds). Each allowed message must be allowed twice: on ingress
@@ -26,9 +27,12 @@
 //! `declare_subscriber`/`declare_queryable` announcements to them (without
 //! those they never send). A session opened in the router's own process
 //! (the gateway as the router) is not filtered on ingress, only on egress to
-//! its receivers. The rule set was checked message by message with the
-//! official Python client (each rule removed breaks a check), and the
-//! integration tests exercise it with the real processes.
+//! its receivers. The haptic rule set was checked message by message with
+//! the official Python client (each rule removed breaks a check), and the
+//! integration tests exercise it with the real processes; the ROS 2 rules
+//! are exercised through a router by `tests/python/ros2_acl.py` (not every
+//! one of them breaks a check when removed: the gateway's own ROS node,
+//! services and robot-to-robot are not tried there).
 
 use haptic_proto::keys::{PREFIX, check_id};
 use serde_json::{Value, json};
@@ -62,6 +66,11 @@ pub struct RosCell {
     /// The ROS machines' users: each logs in with its own file (rmw_zenoh's
     /// session configuration takes the same `transport/auth/usrpwd`).
     pub users: Vec<String>,
+    /// What the ROS users may publish and serve: these ROS names and
+    /// everything under them (never under `/haptic`). Empty: the whole
+    /// domain but `/haptic`'s concrete names (a wildcard put still reaches
+    /// them: list the topics to close that).
+    pub user_topics: Vec<String>,
 }
 
 impl Default for RosCell {
@@ -70,6 +79,7 @@ impl Default for RosCell {
             domain_id: 0,
             servo_topic: "/servo_node/delta_twist_cmds".into(),
             users: Vec::new(),
+            user_topics: Vec::new(),
         }
     }
 }
@@ -144,8 +154,31 @@ impl Cell {
                     r.domain_id
                 )));
             }
-            haptic_proto::ros2::rmw::check_name(&r.servo_topic, "topic", false)
-                .map_err(|e| AclError::Ros2(e.to_string()))?;
+            let name = |n: &str, what| {
+                haptic_proto::ros2::rmw::check_name(n, what, false)
+                    .map_err(|e| AclError::Ros2(e.to_string()))
+            };
+            name(&r.servo_topic, "topic")?;
+            for t in &r.user_topics {
+                name(t, "topic")?;
+                if t == "/haptic" || t.starts_with("/haptic/") {
+                    return Err(AclError::Ros2(format!(
+                        "the ROS users' topic {t} is under /haptic, the robots' own"
+                    )));
+                }
+            }
+            // Each robot's namespace is its own: `robot-1` and `robot_1`
+            // would share one.
+            let mut spaces = std::collections::BTreeMap::new();
+            for robot in &self.robots {
+                let ns = haptic_proto::ros2::default_namespace(robot);
+                name(&ns, "namespace")?;
+                if let Some(other) = spaces.insert(ns.clone(), robot) {
+                    return Err(AclError::Ros2(format!(
+                        "robots {other} and {robot} would share the namespace {ns}"
+                    )));
+                }
+            }
         }
         let mut seen = std::collections::BTreeSet::new();
         for (u, _) in &users {
@@ -407,6 +440,13 @@ pub fn access_control(cell: &Cell) -> Result<Value, AclError> {
 /// tokens under `@ros2_lv/<domain>/`, a transient-local publisher's cache
 /// and liveliness under `<data key>/@adv/`, a verbatim chunk no `**`
 /// crosses).
+///
+/// Zenoh's ACL applies a rule, allow or deny, only to keys it *includes*:
+/// a deny rule stops a concrete key under `/haptic`, but not a wildcard
+/// put such as `0/**`, which an allow rule of `0/**` includes. So the ROS
+/// users' writes are bounded by [`RosCell::user_topics`] when it is given
+/// (nothing they put can then reach a key outside it); the deny rule keeps
+/// haptic's names out of it.
 fn ros2_rules(
     cell: &Cell,
     ros: &RosCell,
@@ -420,12 +460,26 @@ fn ros2_rules(
     let adv = format!("{d}/**/@adv/**");
     let graph = format!("@ros2_lv/{d}/**");
     // A name's data keys, and its graph tokens (node, publishers,
-    // subscriptions: namespace in the 8th chunk).
+    // subscriptions: the node's namespace in the 8th chunk, a topic in the
+    // 10th).
     let data = |name: &str| format!("{d}/{}/**", name.trim_matches('/'));
     let tokens = |ns: &str| format!("@ros2_lv/{d}/*/*/*/*/*/{}/**", mangle(ns));
     let haptic = "/haptic";
+    let under_haptic = mangle("/haptic/");
+    // What the ROS users may write: their topics (and services) when
+    // listed, else the whole domain.
+    let user_keys: Vec<String> = match ros.user_topics.is_empty() {
+        true => vec![domain.clone(), adv.clone()],
+        false => ros
+            .user_topics
+            .iter()
+            .flat_map(|t| [data(t), format!("{}/@adv/**", data(t))])
+            .collect(),
+    };
+    let mut user_writes = user_keys.clone();
+    user_writes.push(graph.clone());
     rules.extend([
-        // Readers: robots (their arm's pose), workstations, ROS users.
+        // Readers: workstations, ROS users; robots read their arm's pose.
         rule(
             "ros2_in_subscribe",
             "ingress",
@@ -440,12 +494,6 @@ fn ros2_rules(
         ),
         rule("ros2_in_history", "ingress", &["query"], vec![adv.clone()]),
         rule(
-            "ros2_in_reader_token",
-            "ingress",
-            &["liveliness_token"],
-            vec![format!("{d}/**/@adv/sub/**")],
-        ),
-        rule(
             "ros2_out_read",
             "egress",
             &["put", "liveliness_token"],
@@ -458,14 +506,22 @@ fn ros2_rules(
             &["reply", "declare_queryable"],
             vec![domain.clone(), adv.clone()],
         ),
-        // Publishers learn of their subscribers, a cache of its queries.
+        // Publishers learn of their subscribers.
         rule(
             "ros2_out_subscribers",
             "egress",
-            &["declare_subscriber", "query"],
+            &["declare_subscriber"],
             vec![domain.clone(), adv.clone()],
         ),
-        // The ROS stack's machines: the whole domain, services too...
+        // A cache hears the queries for its history.
+        rule(
+            "ros2_out_history_queries",
+            "egress",
+            &["query"],
+            vec![adv.clone()],
+        ),
+        // The ROS stack's machines: their topics and services, their
+        // nodes in the graph...
         rule(
             "ros2_user_in",
             "ingress",
@@ -476,7 +532,7 @@ fn ros2_rules(
                 "declare_queryable",
                 "liveliness_token",
             ],
-            vec![domain.clone(), adv.clone(), graph.clone()],
+            user_writes,
         ),
         rule(
             "ros2_user_out",
@@ -489,11 +545,15 @@ fn ros2_rules(
             ],
             vec![domain.clone(), adv.clone(), graph.clone()],
         ),
-        // ...but nothing under haptic's names, data or graph.
+        // ...but nothing under haptic's names: data, caches, nodes in its
+        // namespace, publishers of its topics or servers of its services
+        // (subscribing to them is reading).
         json!({ "id": "ros2_user_not_haptic", "permission": "deny", "flows": ["ingress"],
             "messages": ["put", "reply", "declare_queryable", "liveliness_token"],
-            "key_exprs": [data(haptic), format!("{d}/haptic/**/@adv/**"), tokens(haptic),
-                format!("@ros2_lv/{d}/*/*/*/*/*/{}$*/**", mangle(&format!("{haptic}/")))] }),
+            "key_exprs": [data(haptic), format!("{d}/haptic/**/@adv/pub/**"), tokens(haptic),
+                format!("@ros2_lv/{d}/*/*/*/*/*/{under_haptic}$*/**"),
+                format!("@ros2_lv/{d}/*/*/*/MP/*/*/*/{under_haptic}$*/**"),
+                format!("@ros2_lv/{d}/*/*/*/SS/*/*/*/{under_haptic}$*/**")] }),
         // Gateways: goal poses, from their ROS node (namespace /haptic).
         rule(
             "ros2_gateway_in",
@@ -512,7 +572,6 @@ fn ros2_rules(
         "ros2_in_subscribe",
         "ros2_in_graph",
         "ros2_in_history",
-        "ros2_in_reader_token",
         "ros2_out_read",
         "ros2_out_history",
     ];
@@ -520,8 +579,11 @@ fn ros2_rules(
         json!({ "id": "ros2_gateways", "subjects": ["gateways"], "rules": [
         "ros2_gateway_in", "ros2_gateway_in_token", "ros2_out_subscribers"] }),
     );
-    policies.push(json!({ "id": "ros2_robots", "subjects": ["robots"],
-        "rules": readers.iter().chain(&["ros2_out_subscribers"]).collect::<Vec<_>>() }));
+    policies.push(
+        json!({ "id": "ros2_robots", "subjects": ["robots"], "rules": [
+        "ros2_in_subscribe", "ros2_out_read", "ros2_out_subscribers",
+        "ros2_out_history_queries"] }),
+    );
     if !cell.workstations.is_empty() {
         policies.push(
             json!({ "id": "ros2_workstations", "subjects": ["workstations"],
@@ -531,10 +593,11 @@ fn ros2_rules(
     if !ros.users.is_empty() {
         subjects.push(json!({ "id": "ros2_users", "usernames": ros.users }));
         policies.push(json!({ "id": "ros2_users", "subjects": ["ros2_users"],
-            "rules": readers.iter().chain(&["ros2_out_subscribers", "ros2_user_in",
-                "ros2_user_out", "ros2_user_not_haptic"]).collect::<Vec<_>>() }));
+            "rules": readers.iter().chain(&["ros2_out_subscribers", "ros2_out_history_queries",
+                "ros2_user_in", "ros2_user_out", "ros2_user_not_haptic"]).collect::<Vec<_>>() }));
     }
-    // Each robot: its namespace and the servo topic.
+    // Each robot: its namespace (but not its own goal pose, the gateway's)
+    // and the servo topic.
     for r in &cell.robots {
         let ns = default_namespace(r);
         let id = format!("ros2_robot_{r}");
@@ -544,6 +607,11 @@ fn ros2_rules(
             &["put"],
             vec![data(&ns), data(&ros.servo_topic)],
         ));
+        rules.push(
+            json!({ "id": format!("{id}_not_goal"), "permission": "deny",
+            "flows": ["ingress"], "messages": ["put"],
+            "key_exprs": [data(&format!("{ns}/goal_pose"))] }),
+        );
         rules.push(rule(
             &format!("{id}_in_token"),
             "ingress",
@@ -553,12 +621,19 @@ fn ros2_rules(
         rules.push(rule(
             &format!("{id}_in_cache"),
             "ingress",
-            &["declare_queryable", "reply"],
-            vec![format!("{}/@adv/**", data(&ns)), data(&ns)],
+            &["declare_queryable"],
+            vec![format!("{}/@adv/**", data(&ns))],
+        ));
+        rules.push(rule(
+            &format!("{id}_in_reply"),
+            "ingress",
+            &["reply"],
+            vec![data(&ns), format!("{}/@adv/**", data(&ns))],
         ));
         policies.push(
             json!({ "id": id, "subjects": [format!("robot_{r}")], "rules": [
-            format!("{id}_in_publish"), format!("{id}_in_token"), format!("{id}_in_cache")] }),
+            format!("{id}_in_publish"), format!("{id}_not_goal"), format!("{id}_in_token"),
+            format!("{id}_in_cache"), format!("{id}_in_reply")] }),
         );
     }
 }
@@ -711,7 +786,7 @@ mod tests {
         );
         let deny = rule(&acl, "ros2_user_not_haptic");
         assert_eq!(deny["permission"], "deny");
-        for k in ["0/haptic/**", "0/haptic/**/@adv/**"] {
+        for k in ["0/haptic/**", "0/haptic/**/@adv/pub/**"] {
             assert!(
                 deny["key_exprs"].as_array().unwrap().contains(&json!(k)),
                 "{k}"
@@ -724,6 +799,22 @@ mod tests {
                     .unwrap_or_else(|e| panic!("{k}: {e}"));
             }
         }
+        let mut bad = cell();
+        bad.robots.push("robot_1".into());
+        assert!(
+            access_control(&bad)
+                .unwrap_err()
+                .to_string()
+                .contains("robot-1 and robot_1 would share the namespace /haptic/robot_1")
+        );
+        let mut bad = cell();
+        bad.ros2.as_mut().unwrap().user_topics = vec!["/haptic/x".into()];
+        assert!(
+            access_control(&bad)
+                .unwrap_err()
+                .to_string()
+                .contains("/haptic/x")
+        );
         let mut bad = cell();
         bad.ros2.as_mut().unwrap().servo_topic = "servo".into();
         assert!(

@@ -873,6 +873,7 @@ async fn a_provisioned_cell_carries_ros_2_and_keeps_haptics_names_to_the_robot()
         sensor_drivers: Vec::new(),
         ros2: Some(haptic_runtime::acl::RosCell {
             users: vec!["ros-pc".into()],
+            user_topics: vec!["/arm".into()],
             ..Default::default()
         }),
     };
@@ -930,7 +931,7 @@ async fn a_provisioned_cell_carries_ros_2_and_keeps_haptics_names_to_the_robot()
         }
         checks.push(v);
     }
-    assert_eq!(checks.len(), 12, "{checks:#?}");
+    assert_eq!(checks.len(), 13, "{checks:#?}");
     for c in &checks {
         assert_eq!(c["ok"], true, "{c}");
     }

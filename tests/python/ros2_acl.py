@@ -7,8 +7,8 @@ usage: ros2_acl.py ROUTER CREDENTIALS_DIR ROBOT NAMESPACE WRENCH_KEY POSE_KEY LA
 state and the robot's goal_pose)
 
 Users: `ros-pc` (a ROS machine: the arm's driver), `ws` (a workstation),
-`gateway-1` and ROBOT's own credentials. The ROS machine publishes the arm's pose at 50 Hz
-for the whole run. Prints one JSON line per check:
+`gateway-1` and ROBOT's own credentials. The ROS machine (allowed to write under /arm only)
+publishes the arm's pose at 50 Hz for the whole run. Prints one JSON line per check:
 {"check": ..., "ok": true|false, "detail": ...}, then {"check": "done"}.
 """
 
@@ -158,15 +158,24 @@ def main():
 
     gw.put(POSE_KEY, pose("forged-by-gateway"), attachment=Attach()())
     ros.put(WRENCH_KEY, wrench("forged-by-ros"), attachment=Attach()())
+    # A wildcard put is not stopped by a deny rule (Zenoh's ACL applies a
+    # rule only to keys it includes): the ROS user's allowed keys are.
+    ros.put(f"{DOMAIN}/**", wrench("forged-wildcard"), attachment=Attach()())
     ws.put(POSE_KEY, pose("forged-by-ws"), attachment=Attach()())
     rb.put(POSE_KEY, pose("forged-by-robot"), attachment=Attach()())
-    fake = f"@ros2_lv/{DOMAIN}/{ros.info.zid()}/9/9/NN/%/{mangled}/forged_node"
-    token = ros.liveliness().declare_token(fake)
+    zid = ros.info.zid()
+    fake = f"@ros2_lv/{DOMAIN}/{zid}/9/9/NN/%/{mangled}/forged_node"
+    own = f"@ros2_lv/{DOMAIN}/{zid}/8/8/NN/%/%arm/arm_driver"
+    qos = "::,10:,:,:,,"
+    fake_pub = (f"@ros2_lv/{DOMAIN}/{zid}/8/9/MP/%/%arm/arm_driver/{mangled}%wrench/"
+                f"geometry_msgs::msg::dds_::WrenchStamped_/{WRENCH_KEY.rsplit('/', 1)[1]}/{qos}")
+    KEEP.extend(ros.liveliness().declare_token(k) for k in (fake, own, fake_pub))
     n0 = len(ws_poses)
     until(lambda: False, WINDOW_S)
     say("the genuine poses kept arriving", len(ws_poses) - n0 >= 10, len(ws_poses) - n0)
-    say("a ROS machine cannot write under haptic's namespace",
-        "forged-by-ros" not in ws_wrench, sorted(set(ws_wrench)))
+    say("a ROS machine cannot write under haptic's namespace, not even by a wildcard",
+        ws_wrench and not {"forged-by-ros", "forged-wildcard"} & set(ws_wrench),
+        sorted(set(ws_wrench)))
     say("a workstation cannot publish the arm's pose",
         "forged-by-ws" not in ros_poses, sorted(set(ros_poses)))
     say("a gateway cannot publish the arm's pose",
@@ -178,10 +187,13 @@ def main():
     KEEP.append(ws.liveliness().declare_subscriber(
         f"@ros2_lv/{DOMAIN}/**", lambda s: ws_tokens.add(str(s.key_expr)), history=True
     ))
-    until(lambda: any(f"/NN/%/{mangled}/" in t for t in ws_tokens), 10)
-    say("nobody else can add a node to haptic's namespace",
-        fake not in ws_tokens and node(), [t for t in ws_tokens if "/NN/" in t])
-    token.undeclare()
+    until(lambda: own in ws_tokens and any(f"/NN/%/{mangled}/" in t for t in ws_tokens), 10)
+    say("the ROS machine's own node shows in the graph, haptic's node too",
+        own in ws_tokens and any(f"/NN/%/{mangled}/" in t for t in ws_tokens),
+        [t for t in ws_tokens if "/NN/" in t])
+    say("nobody else can add a node to haptic's namespace or a publisher of its topics",
+        fake not in ws_tokens and fake_pub not in ws_tokens,
+        [t for t in ws_tokens if "forged" in t or "arm_driver" in t])
     stop.set()
     say("done", True)
 

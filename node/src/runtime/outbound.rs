@@ -59,16 +59,25 @@ impl Publishers {
 /// behind a command is never held up by the command's ROS message).
 pub async fn safety(pubs: Arc<Publishers>, mut rx: mpsc::UnboundedReceiver<Event>) {
     let mut batch = Vec::new();
+    // Out on our keys, waiting for their ROS copies.
+    let mut ros = std::collections::VecDeque::new();
     while rx.recv_many(&mut batch, 64).await > 0 {
-        for e in &batch {
-            if let Err(err) = pubs.publish_json(e).await {
-                tracing::warn!("publishing: {err}");
+        loop {
+            for e in batch.drain(..) {
+                if let Err(err) = pubs.publish_json(&e).await {
+                    tracing::warn!("publishing: {err}");
+                }
+                log_safety(&e);
+                ros.push_back(e);
             }
-        }
-        batch.iter().for_each(log_safety);
-        for e in batch.drain(..) {
+            // One ROS copy at a time, and any event that came meanwhile
+            // goes out on our keys first.
+            let Some(e) = ros.pop_front() else { break };
             if let Err(err) = pubs.publish_ros(&e).await {
                 tracing::warn!("publishing: {err}");
+            }
+            while let Ok(e) = rx.try_recv() {
+                batch.push(e);
             }
         }
     }

@@ -5,7 +5,7 @@
 //! Each event goes out on haptic's own key first (outbound), then here: the
 //! ROS path adds nothing before the emergency's own message.
 
-use crate::control::Event;
+use crate::control::{Event, PoseSample};
 use crate::ros2::{RosView, Topic};
 use haptic_core::config::Ros2Config;
 use haptic_proto::ros2::{self, rmw};
@@ -91,12 +91,12 @@ impl Ros2 {
             .declare_subscriber(self.node.data_key(topic, TYPE))
             .callback(
                 move |s| match ros2::PoseStamped::decode(&s.payload().to_bytes()) {
-                    Ok(p) if p.orientation.iter().all(|x| x.is_finite()) => {
-                        latest.put(p.orientation);
-                    }
-                    Ok(_) => {
-                        haptic_runtime::warn_throttled!(refused, "arm pose ignored: not finite")
-                    }
+                    // Checked by the loop (`Control::arm_pose`).
+                    Ok(p) => latest.put(PoseSample {
+                        stamp_s: p.stamp_s,
+                        position_m: p.position_m,
+                        orientation: p.orientation,
+                    }),
                     Err(e) => haptic_runtime::warn_throttled!(refused, "arm pose ignored: {e}"),
                 },
             )
@@ -122,17 +122,17 @@ impl Ros2 {
 
 /// The latest pose a real arm's driver sent, until the loop takes it.
 #[derive(Debug, Clone, Default)]
-pub struct LatestPose(std::sync::Arc<Mutex<Option<[f64; 4]>>>);
+pub struct LatestPose(std::sync::Arc<Mutex<Option<PoseSample>>>);
 
 impl LatestPose {
-    fn put(&self, orientation: [f64; 4]) {
+    fn put(&self, pose: PoseSample) {
         if let Ok(mut p) = self.0.lock() {
-            *p = Some(orientation);
+            *p = Some(pose);
         }
     }
 
     /// The pose that came since the last take, if any.
-    pub fn take(&self) -> Option<[f64; 4]> {
+    pub fn take(&self) -> Option<PoseSample> {
         self.0.lock().ok()?.take()
     }
 }
