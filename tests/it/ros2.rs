@@ -919,20 +919,5 @@ async fn a_provisioned_cell_carries_ros_2_and_keeps_haptics_names_to_the_robot()
             ),
         ],
     );
-    let mut checks = Vec::new();
-    loop {
-        let line = py
-            .wait_line(Duration::from_secs(90), |l| l.starts_with('{'))
-            .await;
-        let v: Value = serde_json::from_str(&line).unwrap();
-        eprintln!("python: {v}");
-        if v["check"] == "done" {
-            break;
-        }
-        checks.push(v);
-    }
-    assert_eq!(checks.len(), 13, "{checks:#?}");
-    for c in &checks {
-        assert_eq!(c["ok"], true, "{c}");
-    }
+    py.checks(Duration::from_secs(90), 13).await;
 }

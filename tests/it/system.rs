@@ -868,22 +868,7 @@ async fn the_router_lets_only_the_gateway_command_and_each_robot_speak_for_itsel
             "acl-b".into(),
         ],
     );
-    let mut checks = Vec::new();
-    loop {
-        let line = py
-            .wait_line(Duration::from_secs(60), |l| l.starts_with('{'))
-            .await;
-        let v: Value = serde_json::from_str(&line).unwrap();
-        eprintln!("python: {v}");
-        if v["check"] == "done" {
-            break;
-        }
-        checks.push(v);
-    }
-    assert_eq!(checks.len(), 7, "{checks:#?}");
-    for c in &checks {
-        assert_eq!(c["ok"], true, "{c}");
-    }
+    py.checks(Duration::from_secs(60), 7).await;
 
     // The gateway still commands: a goal for robot a is accepted and
     // started. Everything the attacker sent reached the router before it,

@@ -91,6 +91,27 @@ impl Proc {
         }
     }
 
+    /// A checking script's verdicts: one JSON line
+    /// `{"check": ..., "ok": ..., "detail": ...}` per check until
+    /// `{"check": "done"}`, each within `within`; asserts there are `count`
+    /// and every one is ok.
+    pub async fn checks(&mut self, within: Duration, count: usize) {
+        let mut checks = Vec::new();
+        loop {
+            let line = self.wait_line(within, |l| l.starts_with('{')).await;
+            let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+            eprintln!("{}: {v}", self.name);
+            if v["check"] == "done" {
+                break;
+            }
+            checks.push(v);
+        }
+        assert_eq!(checks.len(), count, "{checks:#?}");
+        for c in &checks {
+            assert_eq!(c["ok"], true, "{c}");
+        }
+    }
+
     /// The last lines of output, for failure messages.
     pub fn tail(&self) -> String {
         let log = self.log.lock().unwrap();
