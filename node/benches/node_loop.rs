@@ -25,7 +25,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::print_stdout)]
 
-use haptic_proto::msg::{self, EmergencyEvent, ResetRequest, RobotState, TouchRequest};
+use haptic_proto::msg::{self, EmergencyEvent, LoopStats, ResetRequest, RobotState, TouchRequest};
 use haptic_proto::touch::VirtualTouch;
 use haptic_proto::{SCHEMA_VERSION, keys};
 use std::process::{Child, Command, Stdio};
@@ -335,8 +335,8 @@ struct Figures {
     busy_share: f64,
     rss_idle_kb: u64,
     peak_kb: u64,
-    idle_loop: haptic_proto::msg::LoopStats,
-    busy_loop: haptic_proto::msg::LoopStats,
+    idle_loop: LoopStats,
+    busy_loop: LoopStats,
     delays: Vec<f64>,
 }
 
@@ -584,25 +584,19 @@ async fn main() {
     row("CPU share of one core, slapped and reset 100 times", &|f| {
         format!("{:.2} %", f.busy_share * 100.0)
     });
-    row(
-        "the loop's own work per tick (wake to sleep), idle: p50 / max, and p50 as a share of one core",
-        &|f| {
-            format!(
-                "{:.1} / {:.0} us, {:.2} %",
-                f.idle_loop.work_p50_s * 1e6,
-                f.idle_loop.work_max_s * 1e6,
-                f.idle_loop.work_p50_s * f.idle_loop.rate_hz * 100.0
-            )
-        },
-    );
-    row("the same, slapped", &|f| {
+    let work = |l: &LoopStats| {
         format!(
             "{:.1} / {:.0} us, {:.2} %",
-            f.busy_loop.work_p50_s * 1e6,
-            f.busy_loop.work_max_s * 1e6,
-            f.busy_loop.work_p50_s * f.busy_loop.rate_hz * 100.0
+            l.work_p50_s * 1e6,
+            l.work_max_s * 1e6,
+            l.work_p50_s * l.rate_hz * 100.0
         )
-    });
+    };
+    row(
+        "the loop's own work per tick (wake to sleep), idle: p50 / max, and p50 as a share of one core",
+        &|f| work(&f.idle_loop),
+    );
+    row("the same, slapped", &|f| work(&f.busy_loop));
     row("resident memory idle / peak", &|f| {
         format!(
             "{:.1} MB / {:.1} MB",

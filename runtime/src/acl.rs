@@ -468,7 +468,7 @@ fn ros2_rules(
     let under_haptic = mangle("/haptic/");
     // What the ROS users may write: their topics (and services) when
     // listed, else the whole domain.
-    let user_keys: Vec<String> = match ros.user_topics.is_empty() {
+    let mut user_writes: Vec<String> = match ros.user_topics.is_empty() {
         true => vec![domain.clone(), adv.clone()],
         false => ros
             .user_topics
@@ -476,7 +476,6 @@ fn ros2_rules(
             .flat_map(|t| [data(t), format!("{}/@adv/**", data(t))])
             .collect(),
     };
-    let mut user_writes = user_keys.clone();
     user_writes.push(graph.clone());
     rules.extend([
         // Readers: workstations, ROS users; robots read their arm's pose.

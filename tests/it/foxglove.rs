@@ -6,7 +6,7 @@
 //! (Python's `jsonschema_rs`).
 
 use crate::support::gateway::{Gateway, event};
-use crate::support::node::Harness;
+use crate::support::node::{Harness, slap};
 use foxglove::messages::{Log, SceneUpdate};
 use futures_util::{SinkExt, StreamExt};
 use haptic_proto::events::EventKind;
@@ -324,13 +324,7 @@ async fn foxglove_shows_a_stroke_and_a_slap_on_a_simulated_robot() {
     }
 
     // A slap: an emergency stop.
-    h.touch(VirtualTouch::Slap {
-        point_m: [0.0, 0.0, 0.107],
-        direction: None,
-        peak_n: 10.0,
-        duration_s: 0.012,
-    })
-    .await;
+    h.touch(slap()).await;
     until(&mut ws, &subs, &mut seen, |r| r.topic == "emergency").await;
     let em = seen.last().unwrap().json();
     eprintln!("emergency: {em}");

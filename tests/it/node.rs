@@ -1,7 +1,7 @@
 //! The live node on real Zenoh sessions over loopback. Every wait is
 //! bounded; synchronisation is on liveliness and on events, never on sleeps.
 
-use crate::support::node::{Harness, next, send_goal, state_until};
+use crate::support::node::{Harness, next, send_goal, slap, state_until};
 use haptic_core::config::{NodeConfig, SensingConfig};
 use haptic_proto::msg::{
     self, CommandEvent, ConfigUpdate, EmergencyEvent, EmergencyState, Goal, GoalState, GoalStatus,
@@ -22,15 +22,6 @@ fn push(force_n: f64, hold_s: f64) -> VirtualTouch {
         hold_s,
         palm_radius_m: 0.0,
         palm_points: 5,
-    }
-}
-
-fn slap() -> VirtualTouch {
-    VirtualTouch::Slap {
-        point_m: [0.0, 0.0, 0.107],
-        direction: None,
-        peak_n: 10.0,
-        duration_s: 0.012,
     }
 }
 

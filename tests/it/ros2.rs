@@ -266,7 +266,7 @@ async fn rosbags_computes_the_same_hashes_and_reads_every_message() {
 /// and a late subscriber gets the latched emergency state.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_ros_workstation_sees_the_node_and_a_push_drives_moveit_servo() {
-    use crate::support::node::{Harness, state_until};
+    use crate::support::node::{Harness, slap, state_until};
     use crate::support::procs::Proc;
     use haptic_proto::ros2::rmw;
     use haptic_proto::touch::VirtualTouch;
@@ -403,13 +403,7 @@ async fn a_ros_workstation_sees_the_node_and_a_push_drives_moveit_servo() {
     // A slap latches the emergency; a subscriber that comes later still
     // gets it (transient local).
     let states = h.subscribe(haptic_proto::keys::state("robot-1")).await;
-    h.touch(VirtualTouch::Slap {
-        point_m: [0.0, 0.0, 0.107],
-        direction: None,
-        peak_n: 10.0,
-        duration_s: 0.012,
-    })
-    .await;
+    h.touch(slap()).await;
     state_until(&states, |s| s.emergency.is_some()).await;
     let key = rmw::data_key(
         0,
@@ -570,7 +564,7 @@ async fn a_real_arms_pose_drives_the_compensation_and_its_silence_is_a_fault() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_goal_for_a_ros_driven_arm_goes_out_as_a_pose() {
     use crate::support::gateway::{Gateway, event};
-    use crate::support::node::{Harness, open_client};
+    use crate::support::node::{Harness, open_client, slap};
     use haptic_proto::events::EventKind;
     use haptic_proto::ros2::rmw;
     use haptic_proto::touch::VirtualTouch;
@@ -646,13 +640,7 @@ async fn a_goal_for_a_ros_driven_arm_goes_out_as_a_pose() {
         |e| matches!(&e.event, EventDetail::Goal(g) if g.state == GoalPhase::Reached),
     )
     .await;
-    h.touch(VirtualTouch::Slap {
-        point_m: [0.0, 0.0, 0.107],
-        direction: None,
-        peak_n: 10.0,
-        duration_s: 0.012,
-    })
-    .await;
+    h.touch(slap()).await;
     event(&mut events, |e| e.kind() == EventKind::Emergency).await;
     let r = reqwest::Client::new()
         .post(crate::support::gateway::url(
@@ -878,14 +866,7 @@ async fn a_provisioned_cell_carries_ros_2_and_keeps_haptics_names_to_the_robot()
         }),
     };
     let creds = dir.path().join("zenoh");
-    let p = haptic_runtime::acl::provision(
-        &creds,
-        &cell,
-        &["tcp/127.0.0.1:0".into()],
-        &["tcp/127.0.0.1:7447".into()],
-    )
-    .unwrap();
-    let router = Router::start_from(&p.router).await;
+    let (router, p) = Router::provisioned(&creds, &cell).await;
     let node_file = p.client(ROBOT).unwrap().display().to_string();
     let _node = node_as(
         ROBOT,

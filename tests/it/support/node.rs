@@ -162,6 +162,16 @@ impl Harness {
 }
 
 /// A client-side session connected to `locators`, no scouting, no listener.
+/// A slap on the top of the shell: 10 N for 12 ms, an emergency stop.
+pub fn slap() -> VirtualTouch {
+    VirtualTouch::Slap {
+        point_m: [0.0, 0.0, 0.107],
+        direction: None,
+        peak_n: 10.0,
+        duration_s: 0.012,
+    }
+}
+
 pub async fn open_client(locators: &[String]) -> Session {
     let args = ZenohArgs {
         mode: Some("peer".into()),

@@ -38,10 +38,21 @@ impl Router {
         Router::open(&root().join("config/zenoh/router.json5"), "tcp/127.0.0.1:0").await
     }
 
-    /// A router from `file` (a provisioned cell's, with authentication and
-    /// access control), listening on a free loopback port.
-    pub async fn start_from(file: &Path) -> Router {
-        Router::open(file, "tcp/127.0.0.1:0").await
+    /// A provisioned cell (`haptic-gateway provision`, its files written
+    /// into `dir`) and its router, with authentication and access
+    /// control, listening on a free loopback port.
+    pub async fn provisioned(
+        dir: &Path,
+        cell: &haptic_runtime::acl::Cell,
+    ) -> (Router, haptic_runtime::acl::Provisioned) {
+        let p = haptic_runtime::acl::provision(
+            dir,
+            cell,
+            &["tcp/127.0.0.1:0".into()],
+            &["tcp/127.0.0.1:7447".into()],
+        )
+        .unwrap();
+        (Router::open(&p.router, "tcp/127.0.0.1:0").await, p)
     }
 
     async fn open(file: &Path, listen: &str) -> Router {
@@ -544,15 +555,8 @@ impl System {
             sensor_drivers: Vec::new(),
             ros2: None,
         };
-        let p = haptic_runtime::acl::provision(
-            &zdir,
-            &cell,
-            &["tcp/127.0.0.1:0".into()],
-            &["tcp/127.0.0.1:7447".into()],
-        )
-        .unwrap();
+        let (router, p) = Router::provisioned(&zdir, &cell).await;
         let file = |user: &str| p.client(user).unwrap().display().to_string();
-        let router = Router::start_from(&p.router).await;
         let zws = ZenohWs::open_as(&router.endpoint, &file("ws")).await;
         let gw = GatewayProc::start_as(
             dir,
