@@ -19,8 +19,16 @@
 //!
 //! The tare learns the bias while nothing touches the shell. It judges
 //! windows of `window_s`: a window is *quiet* when every component's spread
-//! is within `quiet_noise_ratio` of what the sensors' noise alone gives. A
-//! person's hand is never that quiet (physiological tremor), so:
+//! is within `quiet_noise_ratio` of what the sensors' noise alone gives,
+//! and its tremor band (6-25 Hz) within `tremor_ratio` of what that noise
+//! puts in it. The noise is the one measured
+//! ([`crate::monitor::SensorMonitor`]: each channel's white noise from its
+//! second differences, which a hand's slow force and tremor hardly reach,
+//! propagated to the wrench with the channels independent), never the
+//! configured one: a window's low-frequency spread and tremor band are
+//! compared with the high-frequency floor of the same sensors. A person's
+//! hand is never that quiet (its force wanders and trembles, on every
+//! channel at once), so:
 //!
 //! - **start-up**: `startup_s` of consecutive quiet windows sets the bias.
 //!   A shell touched at start-up is not quiet: recognition waits
@@ -305,9 +313,11 @@ pub enum TareStatus {
     Waiting,
     /// Not learned: the last window looked touched (or was beyond the
     /// stillness bounds), its spread or its tremor band this many times
-    /// what the sensors' noise gives, whichever is more.
+    /// what the sensors' measured noise gives, whichever is more (`noise_n`:
+    /// that noise, the largest force component's 1-sigma, N).
     Touched {
         noise_ratio: f64,
+        noise_n: f64,
     },
     /// Learned, but a load present at start-up may be in it (until a
     /// touch has come and gone).
@@ -326,9 +336,12 @@ impl std::fmt::Display for TareStatus {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             TareStatus::Waiting => write!(f, "taring: keep the shell untouched"),
-            TareStatus::Touched { noise_ratio } => write!(
+            TareStatus::Touched {
+                noise_ratio,
+                noise_n,
+            } => write!(
                 f,
-                "shell touched during tare (its force varies {noise_ratio:.1} times the sensors' noise): release it, or raise sensors.noise_n if nothing touches it"
+                "shell touched during tare (its force varies {noise_ratio:.1} times the {noise_n:.3} N the sensors' noise gives): release it; if nothing touches it, the shell vibrates or the sensors' noise is not white (tare.quiet_noise_ratio, tare.tremor_ratio)"
             ),
             TareStatus::Provisional => {
                 write!(f, "tared (provisional until a touch has come and gone)")
@@ -361,8 +374,12 @@ struct QuietRun {
 #[derive(Debug, Clone)]
 pub struct Tare {
     params: TareConfig,
-    /// The sensors' noise alone: 1-sigma of each wrench component.
+    /// The sensors' noise alone: 1-sigma of each wrench component, as
+    /// measured (the prior until [`Tare::set_noise`]), and the relative
+    /// error of that measure.
     noise: [f64; 6],
+    noise_error: f64,
+    measured: bool,
     bias: Option<Wrench>,
     status: TareStatus,
     /// Slow drift tracking.
@@ -384,16 +401,37 @@ pub struct Tare {
     /// of it were judged, and whether one after its first two was not
     /// quiet (a hand's tremor).
     touch: Option<(f64, u32, bool)>,
+    /// The bias's history: when it last changed, and the fast and slow
+    /// averages of its force (their difference is its drift), since when.
+    changed_t: Option<f64>,
+    drift: Option<BiasDrift>,
 }
 
+/// Two exponential averages of the bias's force, [`DRIFT_FAST_S`] and
+/// [`DRIFT_SLOW_S`]: for a bias drifting steadily, their difference over
+/// the difference of their time constants is the drift's rate.
+#[derive(Debug, Clone, Copy)]
+struct BiasDrift {
+    since: f64,
+    last: f64,
+    fast: Vec3,
+    slow: Vec3,
+}
+
+const DRIFT_FAST_S: f64 = 5.0;
+const DRIFT_SLOW_S: f64 = 50.0;
+
 impl Tare {
-    /// `noise`: the 1-sigma of each of the wrench's six components
+    /// `noise`: the prior 1-sigma of each of the wrench's six components
     /// (Fx, Fy, Fz in N, Mx, My, Mz in N m) with the shell untouched, from
-    /// the sensors' noise.
+    /// the configured sensor noise: the stillness bounds use it until the
+    /// noise is measured; no window is judged quiet or touched before that.
     pub fn new(params: TareConfig, noise: [f64; 6]) -> Tare {
         Tare {
             params,
             noise,
+            noise_error: 1.0,
+            measured: false,
             bias: None,
             status: TareStatus::Waiting,
             window: Window::default(),
@@ -405,7 +443,42 @@ impl Tare {
             resting: false,
             still_windows: 0,
             touch: None,
+            changed_t: None,
+            drift: None,
         }
+    }
+
+    /// When the bias was last learned, re-zeroed or cleared of a phantom.
+    pub fn changed_t(&self) -> Option<f64> {
+        self.changed_t
+    }
+
+    /// How fast the bias's force moves, N/s (once a minute of its
+    /// history: its re-zeros and drift tracking).
+    pub fn drift_n_per_s(&self) -> Option<f64> {
+        let d = self.drift?;
+        (d.last - d.since >= DRIFT_SLOW_S)
+            .then(|| (d.fast - d.slow).norm() / (DRIFT_SLOW_S - DRIFT_FAST_S))
+    }
+
+    /// The bias moved (any way) at `t`: its history.
+    fn moved(&mut self, t: f64, event: bool) {
+        if event {
+            self.changed_t = Some(t);
+        }
+        let Some(b) = self.bias else {
+            return;
+        };
+        let d = self.drift.get_or_insert(BiasDrift {
+            since: t,
+            last: t,
+            fast: b.force,
+            slow: b.force,
+        });
+        let dt = (t - d.last).max(0.0);
+        d.fast += (b.force - d.fast) * (1.0 - (-dt / DRIFT_FAST_S).exp());
+        d.slow += (b.force - d.slow) * (1.0 - (-dt / DRIFT_SLOW_S).exp());
+        d.last = t;
     }
 
     /// Whether the touch in progress may be a phantom of the provisional
@@ -444,14 +517,51 @@ impl Tare {
     }
 
     /// Takes over another tare's learned state (bias, status, what it
-    /// waits for), keeping this one's parameters and noise: a configuration
-    /// push that changes only the tare's keys keeps the bias and obeys the
-    /// new keys.
+    /// waits for, the noise measured), keeping this one's parameters: a
+    /// configuration push that changes only the tare's keys keeps the bias
+    /// and obeys the new keys.
     pub fn adopt(&mut self, other: &Tare) {
-        let (params, noise) = (self.params.clone(), self.noise);
+        let params = self.params.clone();
         *self = other.clone();
         self.params = params;
+    }
+
+    /// The sensors' noise as measured now: the 1-sigma of each wrench
+    /// component and the measure's relative standard error.
+    pub fn set_noise(&mut self, noise: [f64; 6], relative_error: f64) {
         self.noise = noise;
+        self.noise_error = relative_error;
+        self.measured = true;
+    }
+
+    /// The noise the tare judges against: each wrench component's 1-sigma.
+    pub fn noise(&self) -> &[f64; 6] {
+        &self.noise
+    }
+
+    /// How far a re-zero over `n` samples may move the bias (force N,
+    /// moment N m): `rezero_max_n` / `rezero_max_nm`, or five standard
+    /// errors of the mean's norm where that is more.
+    fn rezero_bounds(&self, n: u32) -> (f64, f64) {
+        let n = f64::from(n.max(1));
+        let err = |r: std::ops::Range<usize>| {
+            5.0 * self.noise[r].iter().map(|s| s * s).sum::<f64>().sqrt() / n.sqrt()
+        };
+        (
+            self.params.rezero_max_n.max(err(0..3)),
+            self.params.rezero_max_nm.max(err(3..6)),
+        )
+    }
+
+    /// The stillness bounds (force N, moment N m): the configured ones, or
+    /// twice the measured noise where that is more (noisy sensors are
+    /// still too).
+    fn stillness(&self) -> (f64, f64) {
+        let most = |r: std::ops::Range<usize>| self.noise[r].iter().copied().fold(0.0, f64::max);
+        (
+            self.params.stillness_std_n.max(2.0 * most(0..3)),
+            self.params.stillness_std_nm.max(2.0 * most(3..6)),
+        )
     }
 
     /// The largest ratio of a component's spread to the sensors' noise.
@@ -477,17 +587,20 @@ impl Tare {
     /// Quiet: within the stillness bounds, the tremor band within
     /// `tremor_ratio` of the noise's share of it, and every spread within
     /// `quiet_noise_ratio` of the noise, plus 2.5 standard errors of a
-    /// spread measured on that many samples (so that a window of noise
-    /// alone is quiet at any rate: 25 samples at 250 Hz measure a spread
-    /// to 14 %, 800 at 8 kHz to 2.5 %).
+    /// spread measured on that many samples and of the noise's own measure
+    /// (so that a window of noise alone is quiet at any rate: 25 samples at
+    /// 250 Hz measure a spread to 14 %, 800 at 8 kHz to 2.5 %; the noise is
+    /// measured to 8 % at 250 Hz, 1.6 % at 8 kHz).
     fn is_quiet(&self, w: &Window) -> bool {
         let (sd_f, sd_m) = w.spread();
+        let (still_f, still_m) = self.stillness();
         let n = f64::from(w.n.max(2));
-        let limit = self.params.quiet_noise_ratio + 2.5 / (2.0 * (n - 1.0)).sqrt();
-        sd_f <= self.params.stillness_std_n
-            && sd_m <= self.params.stillness_std_nm
+        let e = self.noise_error;
+        let limit = self.params.quiet_noise_ratio + 2.5 * (1.0 / (2.0 * (n - 1.0)) + e * e).sqrt();
+        sd_f <= still_f
+            && sd_m <= still_m
             && self.noise_ratio(w) <= limit
-            && self.tremor_ratio(w) <= self.params.tremor_ratio
+            && self.tremor_ratio(w) <= self.params.tremor_ratio * (1.0 + 2.5 * e)
     }
 
     /// Feeds one sample to the quiet run: true when a chunk was judged.
@@ -499,6 +612,10 @@ impl Tare {
         }
         let chunk = self.quiet.chunk;
         self.quiet.chunk = Window::default();
+        if !self.measured {
+            // Nothing to judge it against yet.
+            return false;
+        }
         if let Some((_, judged, _)) = &mut self.touch {
             *judged += 1;
         }
@@ -517,6 +634,7 @@ impl Tare {
             if self.bias.is_none() {
                 self.status = TareStatus::Touched {
                     noise_ratio: self.noise_ratio(&chunk).max(self.tremor_ratio(&chunk)),
+                    noise_n: self.noise[..3].iter().copied().fold(0.0, f64::max),
                 };
             }
         }
@@ -575,6 +693,7 @@ impl Tare {
                 self.bias = Some(self.quiet.run.mean());
                 self.status = TareStatus::Provisional;
                 self.quiet = QuietRun::default();
+                self.moved(t, true);
                 return Some(TareEvent::Learned);
             }
             return None;
@@ -585,6 +704,7 @@ impl Tare {
                 self.bias = Some(mean);
                 self.cleared_in_touch = true;
                 self.quiet = QuietRun::default();
+                self.moved(t, true);
                 return Some(TareEvent::PhantomCleared {
                     moved_n: (mean.force - bias.force).norm(),
                 });
@@ -595,10 +715,12 @@ impl Tare {
             self.rezero_pending = false;
             let mean = self.quiet.run.mean();
             let moved_n = (mean.force - bias.force).norm();
-            if moved_n <= self.params.rezero_max_n
-                && (mean.moment - bias.moment).norm() <= self.params.rezero_max_nm
-            {
+            // A window's mean is only known to the noise over its samples:
+            // noisy sensors move it further than rezero_max_n by chance.
+            let (max_n, max_nm) = self.rezero_bounds(self.quiet.run.n);
+            if moved_n <= max_n && (mean.moment - bias.moment).norm() <= max_nm {
                 self.bias = Some(mean);
+                self.moved(t, true);
                 return Some(TareEvent::Rezeroed { moved_n });
             }
             // A load left resting: not drift, and not to be tracked as such
@@ -618,7 +740,8 @@ impl Tare {
             return;
         }
         let (sd_f, sd_m) = self.window.spread();
-        if sd_f <= self.params.stillness_std_n && sd_m <= self.params.stillness_std_nm {
+        let (still_f, still_m) = self.stillness();
+        if sd_f <= still_f && sd_m <= still_m {
             let mean = self.window.mean();
             if let Some(b) = self.bias {
                 let alpha = 1.0 - (-self.window.span() / self.params.drift_time_constant_s).exp();
@@ -626,6 +749,7 @@ impl Tare {
                     b.force + (mean.force - b.force) * alpha,
                     b.moment + (mean.moment - b.moment) * alpha,
                 ));
+                self.moved(t, false);
             }
             self.still_windows += 1;
         }
@@ -697,12 +821,13 @@ mod tests {
         }
     }
 
+    /// A tare whose noise was measured (to 4 %: a second at 1 kHz).
     fn tare() -> Fed {
+        let noise = [SD, SD, SD, SD * 0.05, SD * 0.05, SD * 0.05];
+        let mut tare = Tare::new(TareConfig::default(), noise);
+        tare.set_noise(noise, 0.04);
         Fed {
-            tare: Tare::new(
-                TareConfig::default(),
-                [SD, SD, SD, SD * 0.05, SD * 0.05, SD * 0.05],
-            ),
+            tare,
             was_untouched: true,
         }
     }
@@ -761,7 +886,7 @@ mod tests {
                 "tared under a press at {t} s"
             );
         }
-        let TareStatus::Touched { noise_ratio } = tare.status() else {
+        let TareStatus::Touched { noise_ratio, .. } = tare.status() else {
             panic!("{:?}", tare.status());
         };
         assert!(noise_ratio > 1.3, "{noise_ratio}");

@@ -106,6 +106,11 @@ impl ContactEstimator {
         }
     }
 
+    /// The external wrench's noise covariance from now on (as measured).
+    pub fn set_wrench_covariance(&mut self, wrench_cov: Mat6) {
+        self.wrench_cov = wrench_cov;
+    }
+
     pub fn shell(&self) -> &Shell {
         &self.shell
     }

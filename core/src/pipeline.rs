@@ -1,13 +1,25 @@
-//! One sample through the whole sensing core: readings to wrench,
-//! compensation and tare, contact, recognition. Pure: the caller passes the
-//! time and the arm's motion; nothing here reads a clock.
+//! One sample through the whole sensing core: readings to wrench, the
+//! sensors' measured noise, compensation and tare, the safety reflex,
+//! contact, recognition. Pure: the caller passes the time and the arm's
+//! motion; nothing here reads a clock.
+//!
+//! The reflex runs on every sample from the first one. Until the tare has
+//! learned the bias, the external force is measured against a provisional
+//! one: the first sample's level, at most `tare.provisional_max_n` from a
+//! prior (the last bias this node learned, when the caller kept it, else
+//! zero). So a hand on the shell at start-up moves the effective force
+//! threshold by at most that much (plus the prior's own error); the force
+//! rate is unaffected but for the direction of `|F|`. Touches are tracked
+//! meanwhile but give no command (they are "silent") and are not published.
 
 use crate::compensation::{ShellMass, Tare, TareEvent};
 use crate::config::NodeSetup;
 use crate::contact::{ContactEstimate, ContactEstimator, Flags, Located};
 use crate::math::{STANDARD_GRAVITY, Vec3};
+use crate::monitor::SensorMonitor;
 use crate::recognition::{Recognizer, Step};
-use crate::sensors::{Wrench, WrenchSolver};
+use crate::reflex::{Reflex, Verdict};
+use crate::sensors::{SensorLayout, Wrench, WrenchSolver};
 use crate::shell::Shell;
 use haptic_proto::ContactPhase;
 use haptic_proto::msg::ContactInfo;
@@ -40,10 +52,13 @@ impl Default for Motion {
 /// The pipeline's answer for one sample.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Output {
-    /// False until the tare has learned the bias; nothing else is valid then.
+    /// The tare has learned the bias. Until then `external` is measured
+    /// against the provisional bias and only an emergency is recognised.
     pub tared: bool,
     /// The external wrench (bias, weight and inertia removed).
     pub external: Wrench,
+    /// The reflex's verdict on this sample.
+    pub reflex: Verdict,
     pub contact: ContactEstimate,
     pub step: Step,
     /// The tare changed the bias on this sample.
@@ -70,9 +85,10 @@ pub struct ContactSample {
 }
 
 impl Output {
-    /// The touch sample of this output, if the shell is touched.
+    /// The touch sample of this output, if the shell is touched by a touch
+    /// that is recognised (not a silent one, measured before the tare).
     pub fn contact_sample(&self) -> Option<ContactSample> {
-        let phase = self.step.phase?;
+        let phase = self.step.phase.filter(|_| !self.step.silent)?;
         let located = self.contact.located;
         Some(ContactSample {
             phase,
@@ -106,35 +122,138 @@ impl ContactSample {
     }
 }
 
+/// The bias the reflex runs on until the tare has learned one.
+#[derive(Debug, Clone)]
+struct Provisional {
+    /// The last bias learned, or zero.
+    prior: Wrench,
+    /// How far from the prior the first level may set it, N (`None`: the
+    /// first level as it is).
+    max_n: Option<f64>,
+    bias: Option<Wrench>,
+}
+
+impl Provisional {
+    fn bias(&mut self, unbiased: &Wrench) -> Wrench {
+        let Provisional { prior, max_n, bias } = self;
+        *bias.get_or_insert_with(|| {
+            let d = unbiased.force - prior.force;
+            let force = match *max_n {
+                Some(max) if d.norm() > max => prior.force + d * (max / d.norm()),
+                _ => unbiased.force,
+            };
+            Wrench::new(force, unbiased.moment)
+        })
+    }
+}
+
 /// The sensing core for one armor.
 #[derive(Debug, Clone)]
 pub struct Pipeline {
     solver: WrenchSolver,
     mass: ShellMass,
+    monitor: SensorMonitor,
     tare: Tare,
+    provisional: Provisional,
+    reflex: Reflex,
     estimator: ContactEstimator,
     recognizer: Recognizer,
     /// The last located point of the touch in progress.
     last_located: Option<Located>,
+    /// When the tare started waiting (the first sample, or the first after
+    /// new sensors were configured).
+    first_t: Option<f64>,
+    /// The tare may learn (the armor's orientation is known).
+    learning: bool,
+    /// The shell's load changed its model (the first real pose): the
+    /// provisional bias follows it on the next sample.
+    reanchor: bool,
+    last_load: Wrench,
 }
 
 impl Pipeline {
     pub fn new(setup: NodeSetup) -> Pipeline {
         let cov = *setup.solver.noise_covariance();
+        let prior = channel_priors(setup.solver.layout());
         Pipeline {
             mass: setup.mass,
+            monitor: SensorMonitor::new(setup.solver.block_maps(), &prior, setup.tare.window_s),
+            provisional: Provisional {
+                prior: Wrench::default(),
+                max_n: Some(setup.tare.provisional_max_n),
+                bias: None,
+            },
             tare: Tare::new(setup.tare, std::array::from_fn(|i| cov[(i, i)].sqrt())),
+            reflex: Reflex::new(&setup.recognition),
             estimator: ContactEstimator::new(setup.shell, setup.contact, cov),
             recognizer: Recognizer::new(setup.recognition),
             solver: setup.solver,
             last_located: None,
+            first_t: None,
+            learning: true,
+            reanchor: false,
+            last_load: Wrench::default(),
         }
     }
 
-    /// Takes over another pipeline's learned bias (same sensors and shell
-    /// mass assumed: the caller checks).
-    pub fn adopt_tare(&mut self, other: &Pipeline) {
-        self.tare.adopt(&other.tare);
+    /// The last bias this armor's tare learned (kept across restarts by
+    /// the caller): the provisional bias starts from it, before the first
+    /// sample.
+    pub fn set_prior_bias(&mut self, bias: Wrench) {
+        self.provisional.prior = bias;
+        self.provisional.bias = None;
+    }
+
+    /// Takes over what another pipeline of the same sensors measured and
+    /// is doing: the sensors' noise, the reflex's recent samples (its rate
+    /// is known on the next sample) and, with `keep_tare`, the learned bias
+    /// (same sensors and shell mass: the caller checks). Without it, the
+    /// tare starts over on a provisional bias taken, as it is, from the
+    /// first sample (the caller makes sure the shell is not touched then).
+    pub fn adopt(&mut self, other: &Pipeline, keep_tare: bool) {
+        self.monitor.adopt(&other.monitor);
+        let mut reflex = other.reflex.clone();
+        reflex.retune(self.recognizer.params());
+        self.reflex = reflex;
+        if self.monitor.windows() > 0 {
+            self.measured();
+        }
+        self.learning = other.learning;
+        self.last_load = other.last_load;
+        if keep_tare {
+            self.tare.adopt(&other.tare);
+            self.provisional = other.provisional.clone();
+            self.first_t = other.first_t;
+        } else {
+            self.provisional.max_n = None;
+        }
+    }
+
+    /// The monitor measured a window: everything that runs on the
+    /// sensors' noise takes the new measure.
+    fn measured(&mut self) {
+        let sd = self.monitor.wrench_sd();
+        self.tare.set_noise(sd, self.monitor.noise_relative_error());
+        self.estimator
+            .set_wrench_covariance(*self.monitor.wrench_covariance());
+        if let Some(rate) = self.monitor.rate_hz() {
+            let force = sd[..3].iter().copied().fold(0.0, f64::max);
+            self.reflex.set_noise(force, rate);
+            self.recognizer.set_noise(force, rate);
+        }
+    }
+
+    /// Whether the tare may learn: false while the armor's orientation is
+    /// not known (a real arm's first pose has not come), when a bias would
+    /// hold the difference. The reflex runs regardless; when learning
+    /// starts, the provisional bias follows the change of the shell's load
+    /// model (the orientation now known) so that the external force does
+    /// not jump.
+    pub fn set_learning(&mut self, on: bool) {
+        if on && !self.learning {
+            self.reanchor = true;
+        }
+        self.learning = on;
     }
 
     /// Number of reading channels each sample must have.
@@ -159,26 +278,71 @@ impl Pipeline {
         &self.tare
     }
 
+    /// Whether the tare's alarm is due at `t` (see [`Pipeline::tare_alarm`]).
+    pub fn tare_alarm_due(&self, t: f64) -> bool {
+        !self.tare.is_ready()
+            && self
+                .first_t
+                .is_some_and(|f| t - f >= self.tare.params().alarm_after_s)
+    }
+
+    /// What is measured of the sensors.
+    pub fn monitor(&self) -> &SensorMonitor {
+        &self.monitor
+    }
+
+    pub fn reflex(&self) -> &Reflex {
+        &self.reflex
+    }
+
+    /// The bias the reflex runs on while the tare has none.
+    pub fn provisional_bias(&self) -> Option<Wrench> {
+        self.provisional.bias.filter(|_| !self.tare.is_ready())
+    }
+
+    /// Why the node is still not tared `tare.alarm_after_s` after it
+    /// started waiting, with the noise measured; `None` once tared or
+    /// before then.
+    pub fn tare_alarm(&self, t: f64) -> Option<String> {
+        self.tare_alarm_due(t).then(|| {
+            let waited = t - self.first_t.unwrap_or(t);
+            let noise = self.tare.noise()[..3].iter().copied().fold(0.0, f64::max);
+            format!(
+                "not tared {waited:.0} s after start-up: {} (the sensors' noise measures {noise:.3} N per force axis)",
+                self.tare.status()
+            )
+        })
+    }
+
     /// Processes one sample of `readings` (length [`Self::channels`]) taken
     /// at time `t`, seconds.
     pub fn process(&mut self, t: f64, readings: &[f64], motion: &Motion) -> Output {
+        self.first_t.get_or_insert(t);
         let measured = self.solver.wrench(readings);
-        let unbiased = measured - self.mass.load(&motion.gravity, &motion.acceleration);
-        let Some(bias) = self.tare.bias() else {
-            let tare_event = self.tare.update(t, &unbiased, true, false);
-            return Output {
-                tared: false,
-                external: Wrench::default(),
-                contact: self.estimator.estimate(&Wrench::default()),
-                step: Step::default(),
-                tare_event,
-            };
+        let load = self.mass.load(&motion.gravity, &motion.acceleration);
+        if std::mem::take(&mut self.reanchor)
+            && let Some(b) = &mut self.provisional.bias
+        {
+            *b += self.last_load - load;
+        }
+        self.last_load = load;
+        let unbiased = measured - load;
+        let tared = self.tare.is_ready();
+        let untouched = tared && self.recognizer.is_untouched();
+        if self.monitor.push(t, readings, untouched, &motion.gravity) {
+            self.measured();
+        }
+        let bias = match self.tare.bias() {
+            Some(b) => b,
+            None => self.provisional.bias(&unbiased),
         };
         let external = unbiased - bias;
+        let reflex = self.reflex.check(t, external.force);
         let mut contact = self.estimator.estimate(&external);
+        self.recognizer.recognize(tared);
         self.recognizer
-            .hold_following(self.tare.phantom_suspected(t));
-        let step = self.recognizer.step(t, &contact);
+            .hold_following(tared && self.tare.phantom_suspected(t));
+        let step = self.recognizer.step(t, &contact, &reflex);
         // Within a touch, a sample too weak to locate (a finger lifting)
         // keeps the touch's last point, flagged weak.
         match (step.phase, contact.located) {
@@ -187,18 +351,38 @@ impl Pipeline {
             (Some(_), Some(l)) => self.last_located = Some(l),
             (Some(_), None) => contact.located = self.last_located,
         }
-        let tare_event = self.tare.update(
-            t,
-            &unbiased,
-            self.recognizer.is_untouched(),
-            step.phase == Some(ContactPhase::End),
-        );
+        let tare_event = if tared {
+            self.tare.update(
+                t,
+                &unbiased,
+                self.recognizer.is_untouched(),
+                step.phase == Some(ContactPhase::End) && !step.silent,
+            )
+        } else if self.learning {
+            // Before the bias, the tare judges the shell itself.
+            self.tare.update(t, &unbiased, true, false)
+        } else {
+            None
+        };
         Output {
-            tared: true,
+            tared,
             external,
+            reflex,
             contact,
             step,
             tare_event,
         }
+    }
+}
+
+/// Each channel's prior 1-sigma noise, from the configuration.
+fn channel_priors(layout: &SensorLayout) -> Vec<f64> {
+    match layout {
+        SensorLayout::ThreeAxis { sensors, noise_n } => vec![*noise_n; 3 * sensors.len()],
+        SensorLayout::SixAxis {
+            force_noise_n,
+            torque_noise_nm,
+            ..
+        } => [[*force_noise_n; 3], [*torque_noise_nm; 3]].concat(),
     }
 }

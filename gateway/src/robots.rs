@@ -599,6 +599,7 @@ mod tests {
             source: "sim".into(),
             config_version: Some(1),
             loop_stats: LoopStats::default(),
+            health: None,
         }))
     }
 

@@ -102,6 +102,12 @@ pub struct Control {
     calibration: Option<Calibration>,
     /// A real arm's pose, when its driver publishes one (`ros2.pose_topic`).
     arm_pose: Option<ArmPose>,
+    /// The latest tick's loop time.
+    now_t: f64,
+    /// Records the source lost, when it can tell (a Net F/T).
+    records_lost: Option<u64>,
+    /// The tare's alarm was raised (and said).
+    tare_alarmed: bool,
 }
 
 /// One pose of the armor from a real arm's driver (a PoseStamped), base
@@ -207,6 +213,9 @@ impl Control {
             refused_sample: None,
             loop_stats: LoopStats::default(),
             calibration: None,
+            now_t: 0.0,
+            records_lost: None,
+            tare_alarmed: false,
             arm_pose: config
                 .ros2
                 .pose_topic
@@ -277,6 +286,15 @@ impl Control {
         }
     }
 
+    /// The last bias this node learned (`node.tare_file`): the stops'
+    /// provisional bias starts from it.
+    pub fn with_prior_bias(mut self, bias: Option<haptic_core::sensors::Wrench>) -> Control {
+        if let Some(b) = bias {
+            self.pipeline.set_prior_bias(b);
+        }
+        self
+    }
+
     /// The sensors' calibration the setup was made with: applied again to
     /// every configuration pushed.
     pub fn with_calibration(mut self, calibration: Option<Calibration>) -> Control {
@@ -302,6 +320,12 @@ impl Control {
 
     pub fn set_loop_stats(&mut self, stats: LoopStats) {
         self.loop_stats = stats;
+    }
+
+    /// How many records the source has lost since start-up, when it can
+    /// tell (a Net F/T, from its sequence numbers).
+    pub fn set_records_lost(&mut self, lost: Option<u64>) {
+        self.records_lost = lost;
     }
 
     fn header(robot: &str, seq: &mut u64, stamp: f64) -> Header {
@@ -378,6 +402,7 @@ impl Control {
     /// gave nothing this tick.
     pub fn tick(&mut self, t: f64, stamp: f64, readings: Option<&[f64]>, out: &mut Vec<Event>) {
         let dt = self.period_s;
+        self.now_t = t;
         // 1. Sensor health: a fault is an emergency.
         let fault = match readings {
             Some(r) => self.faults.sample(t, r),
@@ -406,15 +431,25 @@ impl Control {
                 Some(Fault::NotFinite { .. } | Fault::Reported { .. })
             )
         });
-        // With a real arm's pose configured, nothing is sensed before the
-        // first pose (the node is at fault meanwhile): a tare learned under
-        // the simulated arm's orientation would hold the difference.
+        // With a real arm's pose configured, the tare waits for the first
+        // pose (the node is at fault meanwhile): a bias learned under the
+        // simulated arm's orientation would hold the difference. The reflex
+        // does not wait.
         let posed = self.arm_pose.as_ref().is_none_or(|p| p.rotation.is_some());
-        if let Some(r) = usable.filter(|_| posed) {
+        self.pipeline.set_learning(posed);
+        if let Some(r) = usable {
             let motion = self.armor_motion();
             let o = self.pipeline.process(t, r, &motion);
             if let Some(e) = o.tare_event {
                 log_tare(&self.robot, e);
+            }
+            let alarmed = self.pipeline.tare_alarm_due(t);
+            if alarmed != self.tare_alarmed {
+                self.tare_alarmed = alarmed;
+                match self.pipeline.tare_alarm(t) {
+                    Some(why) => tracing::error!(robot = %self.robot, "{why}"),
+                    None => tracing::info!(robot = %self.robot, "the tare's alarm cleared: tared"),
+                }
             }
             self.act(stamp, &o, out);
             self.telemetry(t, stamp, &o, out);
@@ -729,9 +764,7 @@ impl Control {
             && new.armor.mass_kg == self.config.armor.mass_kg
             && new.armor.center_of_mass_m == self.config.armor.center_of_mass_m;
         let mut pipeline = Pipeline::new(setup);
-        if keep_tare {
-            pipeline.adopt_tare(&self.pipeline);
-        }
+        pipeline.adopt(&self.pipeline, keep_tare);
         self.pipeline = pipeline;
         self.config = new;
         self.config_version = version;
@@ -768,7 +801,18 @@ impl Control {
             source: self.source_name.clone(),
             config_version: self.config_version,
             loop_stats: self.loop_stats,
+            health: Some(self.health()),
         }
+    }
+
+    /// What the node measures about its sensors and its tare now.
+    pub fn health(&self) -> haptic_proto::health::SensorHealth {
+        haptic_core::health::assess(
+            &self.pipeline,
+            self.now_t,
+            self.config.node.saturation_n,
+            self.records_lost,
+        )
     }
 }
 

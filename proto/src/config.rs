@@ -153,9 +153,12 @@ crate::section! {
 crate::section! {
     /// The sensors: three-axis ones, or one six-axis force/torque sensor.
     pub struct SensorsConfig {
-        /// 1-sigma noise per force axis, N, at the sample rate (white):
-        /// drives the reported uncertainty, and the tare judges stillness
-        /// against it (set lower than the sensors' noise, it never tares).
+        /// The sensors' 1-sigma noise per force axis expected from their
+        /// data sheet, N, at the sample rate (white). Only a prior and an
+        /// alarm bound: the node measures each channel's noise from its
+        /// own samples within 0.1 s and runs on that (the tare, the
+        /// contact's uncertainty); a channel measured above 5 times this is
+        /// a warning in the sensor health.
         pub noise_n: f64 = 0.02; above(0.0, 10.0),
         /// Three-axis sensors (at least three, not on one line); readings in
         /// each sensor's frame.
@@ -197,8 +200,9 @@ crate::section! {
         pub position_m: [f64; 3] = [0.0, 0.0, -0.03]; ARMOR_M,
         /// Sensor frame to armor frame, roll-pitch-yaw, rad.
         pub rotation_rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; ANGLE_RAD,
-        /// 1-sigma torque noise per axis, N m (the tare judges against it
-        /// too).
+        /// The expected 1-sigma torque noise per axis, N m: like
+        /// `sensors.noise_n`, a prior and an alarm bound (the node measures
+        /// it).
         pub torque_noise_nm: f64 = 0.002; above(0.0, 10.0),
     }
 }
@@ -208,21 +212,26 @@ crate::section! {
     ///
     /// "Quiet" below means still at the sensors' own noise level: every
     /// force and moment component's spread within `quiet_noise_ratio` times
-    /// the noise `sensors.noise_n` predicts for it (and within the stillness
-    /// bounds). A hand on the shell is never that quiet (physiological
-    /// tremor, 8-12 Hz, adds 1-3 % of its force), so a quiet shell is an
-    /// untouched one, or a load nobody holds.
+    /// the noise measured for it (each channel's white noise, measured by
+    /// the node from its samples), and within the stillness bounds. A hand
+    /// on the shell is never that quiet (physiological tremor, 8-12 Hz,
+    /// adds 1-3 % of its force), so a quiet shell is an untouched one, or a
+    /// load nobody holds. The force and force-rate stops never wait for the
+    /// tare: before it, they run on a provisional bias.
     pub struct TareConfig {
         /// The unit of every stillness test, s: spreads are judged on
         /// windows this long.
         pub window_s: f64 = 0.1; above(0.0, 10.0),
-        /// Still: every force component's standard deviation below this, N.
+        /// Still: every force component's standard deviation below this (or
+        /// twice its measured noise, when that is more), N.
         pub stillness_std_n: f64 = 0.15; above(0.0, 10.0),
-        /// Still: every moment component's standard deviation below this, N m.
+        /// Still: every moment component's standard deviation below this
+        /// (or twice its measured noise), N m.
         pub stillness_std_nm: f64 = 0.015; above(0.0, 1.0),
         /// Slow drift tracking, only while untouched: time constant, s.
         pub drift_time_constant_s: f64 = 5.0; above(0.0, 3600.0),
-        /// Quiet: spreads within this multiple of the sensors' noise.
+        /// Quiet: spreads within this multiple of the sensors' measured
+        /// noise.
         pub quiet_noise_ratio: f64 = 1.3; range(1.05, 10.0),
         /// The start-up tare needs the shell quiet this long; until then
         /// recognition does not start (and a touch is reported as "shell
@@ -244,6 +253,17 @@ crate::section! {
         /// touch present at start-up: a "touch" quiet this long is then
         /// that tare's error (the shell released), and is tared away, s.
         pub phantom_s: f64 = 0.4; range(0.05, 10.0),
+        /// Until the tare has learned the bias, the stops run on a
+        /// provisional one: the first sample's level, at most this far from
+        /// the last bias this node learned (`node.tare_file`), or from zero
+        /// without one. It bounds how far a hand on the shell at start-up
+        /// can move the effective force threshold meanwhile, N.
+        pub provisional_max_n: f64 = 5.0; range(0.0, 10.0)
+            .because("the untared force stop may move by at most this much"),
+        /// Not tared this long after start-up (or after new sensors were
+        /// configured): an alarm in the sensor health, with why and the
+        /// noise measured (it clears once tared), s.
+        pub alarm_after_s: f64 = 10.0; above(0.0, 3600.0),
     }
 }
 

@@ -17,6 +17,7 @@
 //!   ranges and described in JSON Schema.
 //! - [`events`]: the gateway's history and event stream, one typed event
 //!   per kind; [`api`]: the bodies of the gateway's HTTP API.
+//! - [`health`]: what a node measures about its sensors and its tare.
 //!
 //! Everything here is plain serde data (JSON on the wire, snake_case names),
 //! with no I/O.
@@ -24,6 +25,7 @@
 pub mod api;
 pub mod config;
 pub mod events;
+pub mod health;
 pub mod keys;
 pub mod limits;
 pub mod msg;

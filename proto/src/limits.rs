@@ -234,6 +234,9 @@ impl Checked for RobotState {
             at(p, "emergency.since_s", &e.since_s, STAMP_S);
         }
         at(p, "tare_note", &self.tare_note, DETAIL);
+        if let Some(h) = &self.health {
+            crate::schema::check_doc(h, "health", p);
+        }
         at(p, "last_command_s", &self.last_command_s, STAMP_S);
         at(p, "source", &self.source, chars(1, 16));
         let l = &self.loop_stats;

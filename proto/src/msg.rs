@@ -326,6 +326,10 @@ pub struct RobotState {
     pub config_version: Option<u64>,
     #[serde(rename = "loop")]
     pub loop_stats: LoopStats,
+    /// What the node measures about its sensors and its tare (absent only
+    /// from nodes older than it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub health: Option<crate::health::SensorHealth>,
 }
 
 /// A virtual touch for a simulated robot.

@@ -96,7 +96,7 @@ fn measure_in(session: &Session, force_n: f64, errors: SensorErrors, seed: u64) 
         batches: Vec::new(),
     };
     let mut samples = Vec::new();
-    let mut setup = setup_for(&scenario, &session.config);
+    let mut setup = setup_for(&session.config);
     if let Some(c) = &session.calibration {
         c.apply(&mut setup).unwrap();
     }

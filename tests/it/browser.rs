@@ -1106,6 +1106,7 @@ async fn fake_robots(
                         source: "fake".into(),
                         config_version: None,
                         loop_stats: LoopStats::default(),
+                        health: None,
                     };
                     state.put(msg::encode(&st).unwrap()).await.unwrap();
                 }

@@ -8,7 +8,10 @@
 //!
 //! `real-sensors.toml` is played at every sample rate from 250 Hz to
 //! 8 kHz, with jittered timestamps and lost samples, on three sensor
-//! layouts; the other files at their own rate on the default layout.
+//! layouts, at four noise levels from 0.01 to 0.05 N with channels whose
+//! noise differs threefold; the other files at their own rate on the
+//! default layout. Every run uses the default configuration: the node is
+//! never told the noise (it measures it).
 
 use crate::support::root;
 use crate::support::scoring::{Decided, layouts, score, simulate_and_run};
@@ -29,6 +32,8 @@ struct Figures {
     slowest_slap_ms: f64,
     highest_overload_n: f64,
     late_overloads: usize,
+    /// Episodes that wanted an emergency stop and got none.
+    missed_stops: usize,
     kinds: BTreeSet<Command>,
     palms: usize,
     misses: Vec<String>,
@@ -44,6 +49,7 @@ impl Figures {
         self.slowest_slap_ms = self.slowest_slap_ms.max(o.slowest_slap_ms);
         self.highest_overload_n = self.highest_overload_n.max(o.highest_overload_n);
         self.late_overloads += o.late_overloads;
+        self.missed_stops += o.missed_stops;
         self.kinds.extend(o.kinds);
         self.palms += o.palms;
         self.misses.extend(o.misses);
@@ -74,6 +80,7 @@ impl Figures {
         assert_eq!(self.false_stops, 0, "false emergency stops");
         assert_eq!(self.outside, 0, "commands outside any touch");
         assert_eq!(self.late_overloads, 0, "overloads stopped past 35 N");
+        assert_eq!(self.missed_stops, 0, "emergencies not stopped");
         assert!(
             self.slowest_slap <= 1.0 + 1e-6,
             "a slap took {:.1} ms",
@@ -151,6 +158,7 @@ fn play(scenario: &Scenario, config: &NodeConfig, label: &str) -> Figures {
         let wants_stop = e.expected.contains(&Command::EmergencyStop);
         match (v.emergency(), wants_stop) {
             (Some(_), false) => f.false_stops += 1,
+            (None, true) => f.missed_stops += 1,
             (Some(stop), true) if e.kind == "slap" => {
                 let delay = stop.t - first_sample(e.t_start);
                 f.slowest_slap = f.slowest_slap.max(delay / allowance);
@@ -208,17 +216,25 @@ fn the_corpus_is_recognised() {
 /// The sample rates recognition must work at alike.
 const RATES_HZ: [f64; 5] = [250.0, 500.0, 1000.0, 2000.0, 8000.0];
 
+/// The sensors' noise, 1-sigma per channel (the median channel's), N.
+const NOISE_N: [f64; 4] = [0.01, 0.02, 0.03, 0.05];
+
+/// From the quietest channel to the noisiest.
+const NOISE_SPREAD: f64 = 3.0;
+
 #[test]
-fn real_sensors_are_recognised_at_every_rate_on_every_layout() {
+fn real_sensors_are_recognised_at_every_rate_layout_and_noise() {
     let base = corpus_file("real-sensors.toml");
     assert!(base.jitter >= 0.2 && base.missing >= 0.01);
     assert!(base.sensors.drift_n_per_s >= 0.25 / 60.0);
-    let runs: Vec<(f64, &'static str, NodeConfig)> = RATES_HZ
+    let runs: Vec<(f64, f64, &'static str, NodeConfig)> = RATES_HZ
         .iter()
         .flat_map(|&rate| {
-            layouts()
-                .into_iter()
-                .map(move |(name, config)| (rate, name, config))
+            NOISE_N.iter().flat_map(move |&noise| {
+                layouts()
+                    .into_iter()
+                    .map(move |(name, config)| (rate, noise, name, config))
+            })
         })
         .collect();
     // Two at a time: the runs are independent.
@@ -230,12 +246,14 @@ fn real_sensors_are_recognised_at_every_rate_on_every_layout() {
                     runs.iter()
                         .skip(k)
                         .step_by(2)
-                        .map(|(rate, layout, config)| {
-                            let scenario = Scenario {
+                        .map(|(rate, noise, layout, config)| {
+                            let mut scenario = Scenario {
                                 rate_hz: *rate,
                                 ..base.clone()
                             };
-                            let label = format!("{layout} at {rate} Hz");
+                            scenario.sensors.noise_n = *noise;
+                            scenario.sensors.noise_spread = NOISE_SPREAD;
+                            let label = format!("{layout} at {rate} Hz, {noise} N");
                             let f = play(&scenario, config, &label);
                             (label, f)
                         })
@@ -256,4 +274,43 @@ fn real_sensors_are_recognised_at_every_rate_on_every_layout() {
     eprintln!("real sensors: {}", all.summary());
     assert_eq!(all.kinds.len(), 9, "all nine commands: {:?}", all.kinds);
     all.assert_targets();
+}
+
+/// The ends of the range the node must work on with the default
+/// configuration: sensors of 0.002 N and of 0.1 N a channel, at 250 Hz,
+/// 1 kHz and 8 kHz, on every layout. Every stop is made and none is false;
+/// at 0.1 N (the force 0.17 N per axis on three sensors) light touches are
+/// lost at low rates, so the share exactly right is only printed there,
+/// and a slap is stopped within 5 ms (the rate's fit lengthens, see
+/// `haptic_core::reflex`).
+#[test]
+fn the_quietest_and_the_noisiest_sensors_tare_recognise_and_stop() {
+    let base = corpus_file("real-sensors.toml");
+    for noise in [0.002, 0.1] {
+        let mut all = Figures::default();
+        for rate in [250.0, 1000.0, 8000.0] {
+            for (name, config) in layouts() {
+                let mut scenario = Scenario {
+                    rate_hz: rate,
+                    ..base.clone()
+                };
+                scenario.sensors.noise_n = noise;
+                let label = format!("{name} at {rate} Hz, {noise} N");
+                let f = play(&scenario, &config, &label);
+                eprintln!("{label}: {}", f.summary());
+                all.add(f);
+            }
+        }
+        eprintln!("{noise} N: {}", all.summary());
+        assert_eq!(all.false_stops, 0, "{noise} N: false stops");
+        assert_eq!(all.outside, 0, "{noise} N: commands outside touches");
+        assert_eq!(all.missed_stops, 0, "{noise} N: emergencies not stopped");
+        assert_eq!(all.late_overloads, 0, "{noise} N: overloads past 35 N");
+        if noise < 0.01 {
+            all.assert_targets();
+        } else {
+            assert!(all.slowest_slap_ms <= 5.0, "{noise} N: {}", all.summary());
+            assert!(all.rate() >= 0.8, "{noise} N: {}", all.summary());
+        }
+    }
 }

@@ -92,7 +92,7 @@ type Taken = Vec<(Command, Option<String>)>;
 /// Plays `scenario` on `config`; returns each episode with its commands
 /// and its located points at 50 Hz (a demonstration, as recorded).
 fn play(scenario: &Scenario, config: &NodeConfig) -> Vec<(EpisodeTruth, Taken, Vec<TrackPoint>)> {
-    let setup = setup_for(scenario, config);
+    let setup = setup_for(config);
     let area = setup.recognition.area.clone();
     let mut commands = Vec::new();
     let mut located: Vec<(f64, Vec3, Vec3)> = Vec::new();

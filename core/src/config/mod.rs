@@ -149,6 +149,13 @@ haptic_proto::section! {
         /// (each sensor's gain and cross-talk); none: uncalibrated. This
         /// node's own: it never comes from the network.
         pub calibration_file: Option<String> = None; chars(1, 4096),
+        /// The last bias the tare learned is kept here across restarts
+        /// (JSON, this node's own): at start-up the stops' provisional bias
+        /// starts from it, so that a hand on the shell then moves the
+        /// untared force threshold by at most `tare.provisional_max_n`
+        /// plus the drift since. Absent: it starts from zero (the
+        /// threshold may then also move by the sensors' own bias).
+        pub tare_file: Option<String> = None; chars(1, 4096),
         /// Sensor fault: saturated at this level, N.
         pub saturation_n: f64 = 200.0; above(0.0, 100_000.0),
         /// Sensor fault: values frozen this long, s.

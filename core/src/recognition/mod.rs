@@ -3,7 +3,7 @@
 //!
 //! ```text
 //!            every sample: |F| > F_th or d|F|/dt > dF_th ──> emergency_stop
-//!                          (outranks everything, any time in a touch)
+//!                          (outranks everything, any time: crate::reflex)
 //! idle ──|F| > F_contact for debounce──> onset ──(where did it start?)──┐
 //!  ^                                                                    │
 //!  │            inside the definite area: gesture ── at release: stroke ┤
@@ -21,6 +21,13 @@
 //! Following uses only the force, never the point, which is what makes palm
 //! pushes (several contacts, a wandering resultant) as reliable as finger
 //! pushes.
+//!
+//! The emergency test itself is the [`crate::reflex`]'s, fed in with every
+//! sample: the recognizer turns its verdict into the touch's one
+//! `emergency_stop` (a touch that tripped it is `Stopped` until released),
+//! and no state of the recognizer can hold it back. Until the tare has
+//! learned the bias ([`Recognizer::recognize`]), touches are tracked but
+//! give nothing else.
 
 pub mod stroke;
 pub mod teach;
@@ -28,6 +35,7 @@ mod trend;
 
 use crate::contact::ContactEstimate;
 use crate::math::Vec3;
+use crate::reflex::Verdict;
 pub use haptic_proto::config::{FollowingConfig, RecognitionConfig};
 use haptic_proto::msg::Recognized;
 use haptic_proto::{Command, ContactFlag, ContactPhase, EmergencyCause};
@@ -166,6 +174,31 @@ pub struct Step {
     pub force_rate_n_per_s: f64,
     /// A stroke rejected at the end of this touch, and why.
     pub rejection: Option<Rejection>,
+    /// The touch started before recognition could run (no tare yet): it
+    /// gives an emergency if it trips the reflex, nothing else, and is
+    /// not a touch to confirm or re-zero the tare by.
+    pub silent: bool,
+}
+
+/// Where the recognizer stands, for diagnostics and tests.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum RecognizerState {
+    /// No touch.
+    Idle,
+    /// The force is above the contact threshold, not yet for the debounce.
+    Debouncing,
+    /// A touch whose start is being placed.
+    Onset,
+    /// Placed at the gesture area's edge: watching whether it slides.
+    Undecided,
+    /// Outside the area, waiting for a clear direction (or held: a
+    /// suspected phantom).
+    FollowPending,
+    Following,
+    /// A stroke in the area.
+    Gesture,
+    /// The touch tripped the reflex; nothing else until it is released.
+    Stopped,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -239,7 +272,6 @@ impl OnsetFit {
 #[derive(Debug, Clone)]
 pub struct Recognizer {
     params: RecognitionParams,
-    trend: Trend,
     lpf: Vec3,
     /// The low-pass gain for the last sample interval: (dt, alpha).
     alpha_dt: (f64, f64),
@@ -260,15 +292,27 @@ pub struct Recognizer {
     bins: Vec<[f64; 3]>,
     /// Following may not start (see [`Recognizer::hold_following`]).
     hold: bool,
+    /// Touches may give commands (see [`Recognizer::recognize`]).
+    recognizing: bool,
+    /// The force's measured noise (its largest component's 1-sigma, N) and
+    /// the sample rate (Hz), and the touch thresholds they give (see
+    /// [`Recognizer::set_noise`]): contact, release, N.
+    noise: Option<(f64, f64)>,
+    thresholds: (f64, f64),
+    /// The touch in progress started while not recognizing.
+    silent: bool,
 }
+
+/// The release threshold stays this many times the low-passed force's
+/// noise (per axis) above it.
+pub const RELEASE_SIGMAS: f64 = 3.5;
 
 /// A stroke longer than this many samples keeps only its first part.
 const MAX_TRACK: usize = 60_000;
 
 impl Recognizer {
     pub fn new(params: RecognitionParams) -> Recognizer {
-        Recognizer {
-            trend: Trend::new(params.force_rate_window_s),
+        let mut r = Recognizer {
             params,
             lpf: Vec3::zeros(),
             alpha_dt: (f64::NAN, 0.0),
@@ -282,7 +326,57 @@ impl Recognizer {
             track: Vec::with_capacity(4096),
             bins: Vec::with_capacity(512),
             hold: false,
-        }
+            recognizing: true,
+            silent: false,
+            noise: None,
+            thresholds: (0.0, 0.0),
+        };
+        r.update_thresholds();
+        r
+    }
+
+    /// The sensors' force noise as measured (its largest component's
+    /// 1-sigma, N) at the measured sample rate (Hz). The touch thresholds
+    /// are the configured ones, raised where the low-passed force's noise
+    /// would cross them by itself: the release threshold to
+    /// [`RELEASE_SIGMAS`] times that noise (its magnitude, three axes, stays
+    /// below it 99.4 % of the time), the contact threshold as far above it
+    /// as configured. Only very noisy sensors at low rates need it: 0.1 N a
+    /// channel on three sensors at 250 Hz raises them to about 0.4 and
+    /// 0.6 N; at 1 kHz, or below 0.07 N a channel, nothing changes.
+    pub fn set_noise(&mut self, sigma_n: f64, rate_hz: f64) {
+        self.noise = Some((sigma_n, rate_hz));
+        self.update_thresholds();
+    }
+
+    /// The touch thresholds in use: contact and release, N.
+    pub fn thresholds(&self) -> (f64, f64) {
+        self.thresholds
+    }
+
+    fn update_thresholds(&mut self) {
+        let p = &self.params;
+        let release = match self.noise {
+            Some((sigma, rate)) => {
+                let a = 1.0 - (-1.0 / (rate * p.force_filter_s)).exp();
+                let filtered = sigma * (a / (2.0 - a)).sqrt();
+                p.release_threshold_n.max(RELEASE_SIGMAS * filtered)
+            }
+            None => p.release_threshold_n,
+        };
+        self.thresholds = (
+            p.contact_threshold_n + (release - p.release_threshold_n),
+            release,
+        );
+    }
+
+    /// Whether touches that start from now on may give commands (false
+    /// until the tare has learned the bias: the force is then measured
+    /// against a provisional one). A touch that started while not
+    /// recognizing stays silent to its end; the reflex's emergency is
+    /// never held.
+    pub fn recognize(&mut self, on: bool) {
+        self.recognizing = on;
     }
 
     /// Holds force following from starting while `hold` (the tare suspects
@@ -303,10 +397,31 @@ impl Recognizer {
         if self.in_touch() {
             return false;
         }
-        self.trend = Trend::new(params.force_rate_window_s);
         self.alpha_dt = (f64::NAN, 0.0);
         self.params = params;
+        self.update_thresholds();
         true
+    }
+
+    /// Where the recognizer stands, whether the touch in progress is
+    /// silent, and whether it is in its release hold.
+    pub fn state(&self) -> (RecognizerState, bool, bool) {
+        let state = match self.touch {
+            None if self.above_since.is_some() => RecognizerState::Debouncing,
+            None => RecognizerState::Idle,
+            Some((_, Mode::Onset)) => RecognizerState::Onset,
+            Some((_, Mode::Undecided)) => RecognizerState::Undecided,
+            Some((_, Mode::FollowPending)) => RecognizerState::FollowPending,
+            Some((_, Mode::Following(_))) => RecognizerState::Following,
+            Some((_, Mode::Gesture)) => RecognizerState::Gesture,
+            Some((_, Mode::Stopped)) => RecognizerState::Stopped,
+        };
+        let touched = state != RecognizerState::Idle;
+        (
+            state,
+            touched && self.silent,
+            self.touch.is_some() && self.below_since.is_some(),
+        )
     }
 
     /// Whether a touch is in progress (or an emergency is waiting for release).
@@ -317,11 +432,12 @@ impl Recognizer {
     /// Whether the shell counts as untouched for the tare: no touch and the
     /// filtered force under the release threshold.
     pub fn is_untouched(&self) -> bool {
-        !self.in_touch() && self.lpf.norm() < self.params.release_threshold_n
+        !self.in_touch() && self.lpf.norm() < self.thresholds.1
     }
 
-    /// Processes one sample of external force and its contact estimate.
-    pub fn step(&mut self, t: f64, est: &ContactEstimate) -> Step {
+    /// Processes one sample of external force, its contact estimate and
+    /// the reflex's verdict on it.
+    pub fn step(&mut self, t: f64, est: &ContactEstimate, reflex: &Verdict) -> Step {
         let p = &self.params;
         let dt = self.last_t.map_or(0.0, |l| (t - l).max(0.0));
         self.last_t = Some(t);
@@ -337,56 +453,54 @@ impl Recognizer {
             0.0
         };
         self.lpf += (est.force - self.lpf) * alpha;
-        let fit = self.trend.push(t, est.force);
-        let force_n = fit.magnitude;
-        let rate = fit.magnitude_rate;
+        let force_n = reflex.fit.magnitude;
+        let rate = reflex.fit.magnitude_rate;
         let lpf_n = self.lpf.norm();
         let mut step = Step {
             force_n,
             force_rate_n_per_s: rate,
+            silent: self.in_touch() && self.silent,
             ..Step::default()
         };
 
         // 1. Emergency, at any time, once per touch.
         let stopped = matches!(self.touch, Some((_, Mode::Stopped)));
-        if !stopped {
-            let cause = if force_n > p.emergency_force_n {
-                Some(EmergencyCause::Force)
-            } else if rate > p.emergency_force_rate_n_per_s {
-                Some(EmergencyCause::ForceRate)
-            } else {
-                None
-            };
-            if let Some(cause) = cause {
-                step.command = Some(CommandEvent {
-                    command: Command::EmergencyStop,
-                    cause: Some(cause),
-                    force_norm_n: force_n,
-                    force_rate_n_per_s: rate,
-                    direction: None,
-                    speed_mps: None,
-                    start: None,
-                    stroke: None,
-                    area_margin: None,
-                });
-                match &mut self.touch {
-                    Some((_, mode)) => *mode = Mode::Stopped,
-                    // An impact faster than the debounce: the touch starts
-                    // now, already stopped, and ends like any other.
-                    None => {
-                        self.touch = Some((self.above_since.unwrap_or(t), Mode::Stopped));
-                        self.below_since = None;
-                        self.track.clear();
-                        step.phase = Some(ContactPhase::Start);
-                        return step;
+        if let Some(cause) = reflex.trip.filter(|_| !stopped) {
+            step.command = Some(CommandEvent {
+                command: Command::EmergencyStop,
+                cause: Some(cause),
+                force_norm_n: force_n,
+                force_rate_n_per_s: rate,
+                direction: None,
+                speed_mps: None,
+                start: None,
+                stroke: None,
+                area_margin: None,
+            });
+            match &mut self.touch {
+                Some((_, mode)) => *mode = Mode::Stopped,
+                // An impact faster than the debounce: the touch starts
+                // now, already stopped, and ends like any other.
+                None => {
+                    self.touch = Some((self.above_since.unwrap_or(t), Mode::Stopped));
+                    if self.above_since.is_none() {
+                        self.silent = !self.recognizing;
                     }
+                    step.silent = self.silent;
+                    self.below_since = None;
+                    self.track.clear();
+                    step.phase = Some(ContactPhase::Start);
+                    return step;
                 }
             }
         }
 
         // 2. Touch start and end, with hysteresis and debounce.
         let Some((t0, mode)) = self.touch else {
-            if lpf_n > p.contact_threshold_n {
+            if lpf_n > self.thresholds.0 {
+                if self.above_since.is_none() {
+                    self.silent = !self.recognizing;
+                }
                 let since = *self.above_since.get_or_insert(t);
                 if t - since >= p.contact_debounce_s - 1e-9 {
                     self.touch = Some((since, Mode::Onset));
@@ -396,6 +510,7 @@ impl Recognizer {
                     self.peak_n = lpf_n;
                     self.track.clear();
                     step.phase = Some(ContactPhase::Start);
+                    step.silent = self.silent;
                     self.observe(t, since, est, &mut step);
                 }
             } else {
@@ -403,7 +518,7 @@ impl Recognizer {
             }
             return step;
         };
-        if lpf_n < p.release_threshold_n {
+        if lpf_n < self.thresholds.1 {
             let since = *self.below_since.get_or_insert(t);
             if t - since >= p.release_hold_s - 1e-9 {
                 step.phase = Some(ContactPhase::End);
@@ -424,6 +539,9 @@ impl Recognizer {
         let Some((_, mode)) = self.touch else {
             return;
         };
+        if self.silent {
+            return;
+        }
         // Samples after the force fell under the release threshold belong to
         // the lifting finger: they neither place nor draw anything.
         let usable = self.below_since.is_none();
@@ -609,7 +727,9 @@ impl Recognizer {
     }
 
     fn end_touch(&mut self, _t: f64, mode: Mode, step: &mut Step) {
-        if let Mode::Gesture | Mode::Onset | Mode::Undecided = mode {
+        if !self.silent
+            && let Mode::Gesture | Mode::Onset | Mode::Undecided = mode
+        {
             // A touch that ended before it was placed is judged as a stroke
             // only if it started inside the area; one still undecided, if
             // its averaged point is inside.

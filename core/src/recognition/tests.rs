@@ -19,9 +19,8 @@ struct Run {
 
 fn run(scenario: &str) -> Run {
     let scenario = Scenario::from_toml(scenario, "test").unwrap();
-    let mut config = NodeConfig::default();
-    scenario.configure(&mut config.sensors);
-    let setup = config.validate().unwrap();
+    // The default configuration: the node measures the sensors' noise.
+    let setup = NodeConfig::default().validate().unwrap();
     let sim = scenario.plan(&setup).unwrap();
     let mut pipeline = Pipeline::new(setup);
     let mut commands = Vec::new();
@@ -197,18 +196,23 @@ fn a_still_press_in_the_area_and_a_light_touch_mean_nothing() {
 fn new_parameters_are_refused_during_a_touch() {
     let setup = NodeConfig::default().validate().unwrap();
     let mut rec = super::Recognizer::new(setup.recognition.clone());
-    let est = |f: Vec3| crate::contact::ContactEstimate {
-        force: f,
-        located: None,
-        flags: Default::default(),
+    let mut reflex = crate::reflex::Reflex::new(&setup.recognition);
+    let mut step = |rec: &mut super::Recognizer, t: f64, f: Vec3| {
+        let est = crate::contact::ContactEstimate {
+            force: f,
+            located: None,
+            flags: Default::default(),
+        };
+        let verdict = reflex.check(t, f);
+        rec.step(t, &est, &verdict);
     };
     for i in 0..20 {
-        rec.step(i as f64 * 1e-3, &est(Vec3::new(0.0, 0.0, -2.0)));
+        step(&mut rec, i as f64 * 1e-3, Vec3::new(0.0, 0.0, -2.0));
     }
     assert!(rec.in_touch());
     assert!(!rec.set_params(setup.recognition.clone()));
     for i in 20..60 {
-        rec.step(i as f64 * 1e-3, &est(Vec3::zeros()));
+        step(&mut rec, i as f64 * 1e-3, Vec3::zeros());
     }
     assert!(!rec.in_touch());
     assert!(rec.set_params(setup.recognition));

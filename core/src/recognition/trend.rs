@@ -68,6 +68,17 @@ impl Trend {
         self.len = 0;
     }
 
+    /// The fit's window, s.
+    pub fn window_s(&self) -> f64 {
+        self.window_s
+    }
+
+    /// Fits over `window_s` from now on, keeping the samples seen (the
+    /// next sample's fit uses them).
+    pub fn set_window(&mut self, window_s: f64) {
+        self.window_s = window_s;
+    }
+
     /// Adds a sample and fits the samples of the last `window_s` seconds.
     pub fn push(&mut self, t: f64, f: Vec3) -> Fit {
         self.head = (self.head + 1) % CAP;

@@ -44,6 +44,11 @@ pub struct SensorErrors {
     pub drift_n_per_s: f64,
     /// Shear over axial stiffness of the mounts (load sharing only).
     pub shear_stiffness_ratio: f64,
+    /// The channels' noise differs by this factor from the quietest to the
+    /// noisiest (each channel `noise_n` times a factor from
+    /// `spread^-1/2` to `spread^1/2`, evenly spaced in ratio, shuffled); 1:
+    /// every channel alike.
+    pub noise_spread: f64,
 }
 
 impl Default for SensorErrors {
@@ -55,6 +60,7 @@ impl Default for SensorErrors {
             cross_talk: 0.0,
             drift_n_per_s: 0.0,
             shear_stiffness_ratio: 0.5,
+            noise_spread: 1.0,
         }
     }
 }
@@ -164,8 +170,21 @@ impl SimArmor {
         let drift = (0..channels)
             .map(|c| rng.normal() * errors.drift_n_per_s * torque_scale(c))
             .collect();
+        let mut spread: Vec<f64> = (0..channels)
+            .map(|k| {
+                let x = k as f64 / (channels.max(2) - 1) as f64 - 0.5;
+                errors.noise_spread.max(1.0).powf(x)
+            })
+            .collect();
+        // Drawn last, and only when spread, so that every other error of a
+        // seed stays what it was.
+        if errors.noise_spread > 1.0 {
+            for k in (1..channels).rev() {
+                spread.swap(k, rng.below(k + 1));
+            }
+        }
         let noise = (0..channels)
-            .map(|c| errors.noise_n * torque_scale(c))
+            .map(|c| errors.noise_n * torque_scale(c) * spread[c])
             .collect();
         SimArmor {
             layout,

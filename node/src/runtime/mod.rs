@@ -26,6 +26,7 @@ pub mod recorder;
 pub mod ros2;
 pub mod sensing;
 pub mod sources;
+pub mod tare_file;
 
 use crate::arm::SimArm;
 use crate::control::{Control, Event};
@@ -116,13 +117,28 @@ pub async fn run(
         setup.solver.layout(),
         setup.solver.channels(),
     )?;
-    let mut control = Control::new(
+    let control = Control::new(
         config.clone(),
         setup,
         Box::new(SimArm::from_config(&config.arm)),
         source.name(),
     )
     .with_calibration(calibration);
+    let tare_path = config.node.tare_file.as_ref().map(PathBuf::from);
+    let mut control = control.with_prior_bias(
+        tare_path
+            .as_deref()
+            .and_then(|p| tare_file::load(p, &config)),
+    );
+    let tare_saver = match &tare_path {
+        Some(p) => Some(
+            tare_file::Saver::start(p.clone()).map_err(|source| NodeError::Io {
+                what: "starting the tare file's thread".into(),
+                source,
+            })?,
+        ),
+        None => None,
+    };
     let initial_state = control.state(0.0);
 
     let mut zconfig = opts.zenoh;
@@ -206,6 +222,7 @@ pub async fn run(
             record,
             mcap,
             arm_pose: _pose_input.as_ref().map(|_| latest_pose.clone()),
+            tare_file: tare_saver.as_ref().map(|s| s.sender()),
         };
         std::thread::Builder::new()
             .name(format!("sensing-{robot}"))
@@ -239,9 +256,13 @@ pub async fn run(
     shutdown.await;
     stop.store(true, Ordering::Relaxed);
     let _ = tokio::task::spawn_blocking(move || loop_handle.join()).await;
-    // The loop's queue is gone: the recording ends.
+    // The loop's queue is gone: the recording ends, the last bias is
+    // written.
     if let Some(r) = recorder {
         let _ = tokio::task::spawn_blocking(move || r.finish()).await;
+    }
+    if let Some(s) = tare_saver {
+        let _ = tokio::task::spawn_blocking(move || s.finish()).await;
     }
     // The loop has dropped its senders: the publishers drain and end.
     inputs_task.abort();

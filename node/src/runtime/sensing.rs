@@ -76,6 +76,8 @@ pub struct LoopIo {
     pub mcap: Option<super::recorder::RecorderTx>,
     /// A real arm's latest pose, if its topic is subscribed.
     pub arm_pose: Option<super::ros2::LatestPose>,
+    /// Where the learned bias goes to be kept (`node.tare_file`).
+    pub tare_file: Option<std::sync::mpsc::Sender<super::tare_file::TareFile>>,
 }
 
 /// Telemetry leaves the loop in batches this long apart: one wake-up of the
@@ -148,6 +150,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     let catch_up_after_overrun = !matches!(source, Source::Zenoh { .. });
     let mut notes = Notes::default();
     let wall_start = haptic_runtime::wall_clock_s();
+    let mut kept = KeptBias::default();
     let mut k: u64 = 0;
     while !io.stop.load(Ordering::Relaxed) {
         // Sleep to the tick's deadline. No spinning: the loop must stay a
@@ -215,6 +218,9 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         if k.is_multiple_of((window as u64 / 10).max(1)) {
             control.set_loop_stats(timing.stats(rate));
         }
+        if let Some(tx) = &io.tare_file {
+            kept.offer(&control, t, stamp, tx, false);
+        }
         // The queryable's state first, so that whoever receives this tick's
         // events and then asks for the state sees it already.
         if let Some(Event::State(s)) = events.iter().rev().find(|e| matches!(e, Event::State(_)))
@@ -258,7 +264,50 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     {
         tracing::error!("finishing the recording: {e}");
     }
+    if let Some(tx) = &io.tare_file {
+        let t = k as f64 / rate;
+        kept.offer(&control, t, haptic_runtime::wall_clock_s(), tx, true);
+    }
     control
+}
+
+/// The learned bias as last handed to the tare file's thread.
+#[derive(Debug, Default)]
+struct KeptBias {
+    bias: Option<haptic_core::sensors::Wrench>,
+    next_t: f64,
+}
+
+impl KeptBias {
+    /// Hands over the learned bias when it moved (by a millinewton) and
+    /// [`super::tare_file::SAVE_EVERY_S`] has passed, or at the end.
+    fn offer(
+        &mut self,
+        control: &Control,
+        t: f64,
+        stamp: f64,
+        tx: &std::sync::mpsc::Sender<super::tare_file::TareFile>,
+        last: bool,
+    ) {
+        if t < self.next_t && !last {
+            return;
+        }
+        let Some(bias) = control.pipeline().tare().bias() else {
+            return;
+        };
+        let moved = self.bias.is_none_or(|b| {
+            (b.force - bias.force).norm() > 1e-3 || (b.moment - bias.moment).norm() > 1e-4
+        });
+        if moved {
+            self.bias = Some(bias);
+            self.next_t = t + super::tare_file::SAVE_EVERY_S;
+            let _ = tx.send(super::tare_file::TareFile::new(
+                control.config(),
+                &bias,
+                stamp,
+            ));
+        }
+    }
 }
 
 /// What the loop has already said, so that it says it once (or once a

@@ -33,23 +33,20 @@ pub fn layouts() -> Vec<(&'static str, NodeConfig)> {
     ]
 }
 
-/// `config` told the noise of the scenario's sensors, validated.
-pub fn setup_for(scenario: &Scenario, config: &NodeConfig) -> NodeSetup {
-    let mut config = config.clone();
-    scenario.configure(&mut config.sensors);
-    config.sim.noise_n = scenario.sensors.noise_n;
+/// `config` validated (never told the noise of the scenario's sensors: the
+/// node measures it).
+pub fn setup_for(config: &NodeConfig) -> NodeSetup {
     config.validate().unwrap()
 }
 
 /// Simulates a scenario and runs every sample through a fresh pipeline
-/// configured by `config` (told the noise of the scenario's sensors),
-/// handing each output to `each`.
+/// configured by `config`, handing each output to `each`.
 pub fn simulate_and_run(
     scenario: &Scenario,
     config: &NodeConfig,
     each: impl FnMut(f64, &Output),
 ) -> Truth {
-    simulate_and_run_on(scenario, setup_for(scenario, config), each)
+    simulate_and_run_on(scenario, setup_for(config), each)
 }
 
 /// The same on a prepared setup (a calibrated one, say).

@@ -151,17 +151,6 @@ pub struct Simulation {
 }
 
 impl Scenario {
-    /// Configures `sensors` for this scenario's simulated sensors: the
-    /// noise a node is told its sensors have (`noise_n`, and for a six-axis
-    /// sensor its torque noise) is theirs, as an operator sets it from the
-    /// sensors' data sheet. The tare judges stillness against it.
-    pub fn configure(&self, sensors: &mut crate::config::SensorsConfig) {
-        sensors.noise_n = self.sensors.noise_n.max(1e-4);
-        if let Some(six) = &mut sensors.six_axis {
-            six.torque_noise_nm = (self.sensors.noise_n * 0.05).max(1e-6);
-        }
-    }
-
     /// The seed the simulated armor draws its sensors' errors (and noise)
     /// from: another simulation of the same sensors (a calibration
     /// session) uses it to meet the same errors.
@@ -223,6 +212,12 @@ impl Scenario {
                     format!("must be finite and non-negative, got {v}"),
                 ));
             }
+        }
+        if !(e.noise_spread.is_finite() && (1.0..=100.0).contains(&e.noise_spread)) {
+            return Err(invalid(
+                "sensors.noise_spread",
+                format!("must be within 1..100, got {}", e.noise_spread),
+            ));
         }
         if !(e.shear_stiffness_ratio.is_finite() && e.shear_stiffness_ratio > 0.0) {
             return Err(invalid(
