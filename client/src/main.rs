@@ -342,25 +342,22 @@ async fn run(cli: Cli) -> Result<(), Failure> {
                 return Ok(());
             }
             say!(
-                "{:<16} {:<8} {:<14} {:<8} {:<24} emergency",
+                "{:<16} {:<8} {:<14} {:<8} {:<24} {:<8} why",
                 "robot",
                 "presence",
                 "territory",
                 "level",
-                "goal"
+                "goal",
+                "sensors"
             );
             for r in &list.robots {
                 let goal = r
                     .goal
                     .as_ref()
                     .map_or("-".to_owned(), |g| format!("{}/{}", g.territory, g.level));
-                let emergency = r
-                    .state
-                    .as_ref()
-                    .and_then(|s| s.emergency.as_ref())
-                    .map_or("-".to_owned(), |e| e.detail.clone());
+                let (sensors, why) = sensors_and_why(r.state.as_ref());
                 say!(
-                    "{:<16} {:<8} {:<14} {:<8} {:<24} {emergency}",
+                    "{:<16} {:<8} {:<14} {:<8} {:<24} {sensors:<8} {why}",
                     r.id,
                     if r.online { "online" } else { "offline" },
                     r.territory.as_deref().unwrap_or("-"),
@@ -664,4 +661,38 @@ fn main() -> ExitCode {
             ExitCode::from(e.code())
         }
     }
+}
+
+/// A robot's sensor health level (`ok`, `warn`, `error`; `-` when its
+/// node does not say) and why it is stopped or not ok: the latched
+/// emergency's detail, then what the sensor health says (an untared node's
+/// reason and measured noise, a noisy channel, ...).
+pub(crate) fn sensors_and_why(state: Option<&haptic_proto::msg::RobotState>) -> (String, String) {
+    let Some(s) = state else {
+        return ("-".into(), "-".into());
+    };
+    let mut why = Vec::new();
+    if let Some(e) = &s.emergency {
+        why.push(format!("stopped: {}", e.detail));
+    }
+    let level = match &s.health {
+        Some(h) => {
+            if !h.message.is_empty() {
+                why.push(h.message.clone());
+            }
+            h.level.to_string()
+        }
+        None => {
+            if let Some(note) = s.tare_note.as_ref().filter(|_| !s.tared) {
+                why.push(note.clone());
+            }
+            "-".into()
+        }
+    };
+    let why = if why.is_empty() {
+        "-".into()
+    } else {
+        why.join("; ")
+    };
+    (level, why)
 }

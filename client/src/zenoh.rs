@@ -160,12 +160,13 @@ async fn robots(session: &zenoh::Session, json_out: bool) -> Result<(), Failure>
         return Ok(());
     }
     say!(
-        "{:<16} {:<8} {:<10} {:<22} {:<8} emergency",
+        "{:<16} {:<8} {:<10} {:<22} {:<8} {:<8} why",
         "robot",
         "presence",
         "motion",
         "position (m)",
-        "goal"
+        "goal",
+        "sensors"
     );
     for (id, s) in rows {
         match s {
@@ -175,14 +176,14 @@ async fn robots(session: &zenoh::Session, json_out: bool) -> Result<(), Failure>
                     .ok()
                     .and_then(|v| v.as_str().map(str::to_owned))
                     .unwrap_or_default();
+                let (sensors, why) = crate::sensors_and_why(Some(&s));
                 say!(
-                    "{:<16} {:<8} {:<10} {:<22} {:<8} {}",
+                    "{:<16} {:<8} {:<10} {:<22} {:<8} {sensors:<8} {why}",
                     id,
                     "online",
                     motion,
                     format!("{x:.3} {y:.3} {z:.3}"),
                     if s.goal.is_some() { "active" } else { "-" },
-                    s.emergency.as_ref().map_or("-", |e| e.detail.as_str())
                 );
             }
             Err(e) => say!("{id:<16} {:<8} ({e})", "online"),

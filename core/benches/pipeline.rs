@@ -85,6 +85,31 @@ fn sample_untouched(bencher: Bencher<'_, '_>) {
     bench_pipeline(bencher, "", UNTOUCHED);
 }
 
+/// The noise estimator alone, on the same touched samples: what measuring
+/// the sensors' noise adds to every sample (the monitor runs inside the
+/// pipeline above; this is its share, side by side in the same run).
+#[divan::bench]
+fn noise_estimator_touched(bencher: Bencher<'_, '_>) {
+    let setup = setup("");
+    let (ts, rs, channels) = samples(&setup, TOUCHED);
+    let monitor = haptic_core::monitor::SensorMonitor::new(
+        setup.solver.block_maps(),
+        &vec![0.02; channels],
+        setup.tare.window_s,
+    );
+    let gravity = Motion::at_rest().gravity;
+    bencher
+        .counter(ItemsCount::new(ts.len()))
+        .with_inputs(|| monitor.clone())
+        .bench_local_values(|mut m| {
+            let mut windows = 0usize;
+            for (t, r) in ts.iter().zip(rs.chunks_exact(channels)) {
+                windows += usize::from(m.push(*t, r, true, &gravity));
+            }
+            divan::black_box(windows)
+        });
+}
+
 /// One six-axis force/torque sensor instead of three 3-axis ones.
 #[divan::bench]
 fn sample_touched_six_axis(bencher: Bencher<'_, '_>) {

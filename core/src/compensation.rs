@@ -38,7 +38,11 @@
 //!   quiet and is learned; its release then reads as a touch of the
 //!   opposite force that never ends. So until one touch has come and gone
 //!   after the start-up tare, the bias is *provisional*: a touch quiet for
-//!   `phantom_s` is that error, and the bias is learned again from it.
+//!   `phantom_s` is that error, and the bias is learned again from it --
+//!   only when that moves the bias back towards the prior (the last bias
+//!   kept, else zero) or by at most `provisional_max_n`, and never in a
+//!   touch that tripped the stops (a machine's steady overload is not a
+//!   phantom to tare away).
 //! - **re-zero**: after every touch, the first quiet window sets the bias
 //!   (strain gauges drift; F/T users re-zero before each interaction),
 //!   unless that moves it by more than `rezero_max_n` / `rezero_max_nm`
@@ -405,6 +409,10 @@ pub struct Tare {
     /// averages of its force (their difference is its drift), since when.
     changed_t: Option<f64>,
     drift: Option<BiasDrift>,
+    /// The last bias kept (or zero): a phantom moves the bias towards it.
+    prior: Wrench,
+    /// The touch in progress tripped the stops: it is no phantom.
+    stopped_in_touch: bool,
 }
 
 /// Two exponential averages of the bias's force, [`DRIFT_FAST_S`] and
@@ -445,7 +453,20 @@ impl Tare {
             touch: None,
             changed_t: None,
             drift: None,
+            prior: Wrench::default(),
+            stopped_in_touch: false,
         }
+    }
+
+    /// The last bias kept across restarts (zero without one).
+    pub fn set_prior(&mut self, prior: Wrench) {
+        self.prior = prior;
+    }
+
+    /// The touch in progress tripped the stops: it is never taken for a
+    /// phantom.
+    pub fn touch_stopped(&mut self) {
+        self.stopped_in_touch = true;
     }
 
     /// When the bias was last learned, re-zeroed or cleared of a phantom.
@@ -664,6 +685,7 @@ impl Tare {
                     self.status = TareStatus::Ready;
                 }
                 self.cleared_in_touch = false;
+                self.stopped_in_touch = false;
             }
         }
         if touch_ended {
@@ -675,7 +697,9 @@ impl Tare {
         // phantom, or to re-zero after a touch; skipped otherwise (the
         // common cases, untouched or touched, pay nothing for it), and
         // started afresh when needed again, its band settling anew.
-        let phantom_possible = self.status == TareStatus::Provisional && !self.cleared_in_touch;
+        let phantom_possible = self.status == TareStatus::Provisional
+            && !self.cleared_in_touch
+            && !self.stopped_in_touch;
         let needed = self.bias.is_none()
             || (!untouched && phantom_possible)
             || (untouched && self.rezero_pending);
@@ -699,8 +723,15 @@ impl Tare {
             return None;
         };
         if !untouched {
-            if judged && phantom_possible && self.quiet.run.covers(self.params.phantom_s) {
-                let mean = self.quiet.run.mean();
+            let mean = self.quiet.run.mean();
+            let towards_prior =
+                (mean.force - self.prior.force).norm() < (bias.force - self.prior.force).norm();
+            let small = (mean.force - bias.force).norm() <= self.params.provisional_max_n;
+            if judged
+                && phantom_possible
+                && (towards_prior || small)
+                && self.quiet.run.covers(self.params.phantom_s)
+            {
                 self.bias = Some(mean);
                 self.cleared_in_touch = true;
                 self.quiet = QuietRun::default();

@@ -7,10 +7,15 @@
 //! learned the bias, the external force is measured against a provisional
 //! one: the first sample's level, at most `tare.provisional_max_n` from a
 //! prior (the last bias this node learned, when the caller kept it, else
-//! zero). So a hand on the shell at start-up moves the effective force
-//! threshold by at most that much (plus the prior's own error); the force
-//! rate is unaffected but for the direction of `|F|`. Touches are tracked
-//! meanwhile but give no command (they are "silent") and are not published.
+//! zero). A hand on the shell at start-up is in that level: so the force
+//! stop also trips, meanwhile, when the force against the prior alone
+//! passes `F_th` (a backstop, armed again once it falls 1 N below). The
+//! untared force stop thus comes at the first of the two: never later than
+//! the tared one by more than the smaller of their errors (a hand's force
+//! is the first's, a sensor bias the second's, without a kept one). The
+//! force rate is the first's (a constant offset changes it only through
+//! the direction of `|F|`). Touches are tracked meanwhile but give no
+//! command (they are "silent") and are not published.
 
 use crate::compensation::{ShellMass, Tare, TareEvent};
 use crate::config::NodeSetup;
@@ -21,8 +26,8 @@ use crate::recognition::{Recognizer, Step};
 use crate::reflex::{Reflex, Verdict};
 use crate::sensors::{SensorLayout, Wrench, WrenchSolver};
 use crate::shell::Shell;
-use haptic_proto::ContactPhase;
 use haptic_proto::msg::ContactInfo;
+use haptic_proto::{Command, ContactPhase};
 
 /// What the arm tells the pipeline about the armor's motion, armor frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -169,7 +174,12 @@ pub struct Pipeline {
     /// provisional bias follows it on the next sample.
     reanchor: bool,
     last_load: Wrench,
+    /// The untared backstop may trip (see the module's doc).
+    backstop_armed: bool,
 }
+
+/// The backstop is armed again this far below `F_th`, N.
+const BACKSTOP_REARM_N: f64 = 1.0;
 
 impl Pipeline {
     pub fn new(setup: NodeSetup) -> Pipeline {
@@ -193,6 +203,7 @@ impl Pipeline {
             learning: true,
             reanchor: false,
             last_load: Wrench::default(),
+            backstop_armed: true,
         }
     }
 
@@ -202,6 +213,7 @@ impl Pipeline {
     pub fn set_prior_bias(&mut self, bias: Wrench) {
         self.provisional.prior = bias;
         self.provisional.bias = None;
+        self.tare.set_prior(bias);
     }
 
     /// Takes over what another pipeline of the same sensors measured and
@@ -337,7 +349,20 @@ impl Pipeline {
             None => self.provisional.bias(&unbiased),
         };
         let external = unbiased - bias;
-        let reflex = self.reflex.check(t, external.force);
+        let mut reflex = self.reflex.check(t, external.force);
+        if !tared {
+            let against_prior = (unbiased.force - self.provisional.prior.force).norm();
+            let (f_th, _) = self.reflex.thresholds();
+            if against_prior > f_th && self.backstop_armed {
+                self.backstop_armed = false;
+                if reflex.trip.is_none() {
+                    reflex.trip = Some(haptic_proto::EmergencyCause::Force);
+                    reflex.fit.magnitude = reflex.fit.magnitude.max(against_prior);
+                }
+            } else if against_prior < f_th - BACKSTOP_REARM_N {
+                self.backstop_armed = true;
+            }
+        }
         let mut contact = self.estimator.estimate(&external);
         self.recognizer.recognize(tared);
         self.recognizer
@@ -350,6 +375,13 @@ impl Pipeline {
             (Some(ContactPhase::Start), None) => self.last_located = None,
             (Some(_), Some(l)) => self.last_located = Some(l),
             (Some(_), None) => contact.located = self.last_located,
+        }
+        if step
+            .command
+            .as_ref()
+            .is_some_and(|c| c.command == Command::EmergencyStop)
+        {
+            self.tare.touch_stopped();
         }
         let tare_event = if tared {
             self.tare.update(

@@ -145,8 +145,11 @@ function robotsChanged() {
     const r = app.robots.get(b.dataset.robot);
     b.classList.toggle('online', r.online);
     b.classList.toggle('emergency', app.emergencies.has(r.id));
+    const health = r.online ? r.state?.health : null;
+    b.classList.toggle('sensor-warn', health?.level === 'warn');
+    b.classList.toggle('sensor-error', health?.level === 'error');
     b.setAttribute('aria-pressed', String(r.id === app.selected));
-    b.title = `${r.id}: ${r.online ? 'online' : 'offline'}`;
+    b.title = `${r.id}: ${r.online ? 'online' : 'offline'}` + (health && health.level !== 'ok' ? `; sensors ${health.level}: ${health.message}` : '');
     b.querySelector('.where').textContent = r.territory ? `${r.territory} · ${r.level}` : '';
   }
   const r = app.robots.get(app.selected);
@@ -156,9 +159,63 @@ function robotsChanged() {
     $('place').textContent = r.territory ? `${r.territory} · ${r.level}` : 'unknown';
     $('goal').textContent = r.goal ? `${r.goal.territory} · ${r.goal.level} (by ${r.goal.requested_by})` : 'none';
     shell.online(r.online);
+    sensorHealth(r.online ? r.state?.health : null);
   }
   workspace.setRobots(app.robots);
   banner();
+  alarms();
+}
+
+// ---- sensor health: what the selected robot's node measures of its
+// sensors (proto/src/health.rs), and every robot's errors in a banner that
+// clears by itself (the tare's alarm, a saturated channel, noise the stops
+// cannot take).
+
+const fmt = (x, unit) => (x == null ? '–' : `${Math.abs(x) < 0.1 ? x.toPrecision(2) : x.toFixed(2)} ${unit}`);
+
+function sensorHealth(h) {
+  const level = $('sensor-level');
+  level.className = `level ${h ? h.level : ''}`;
+  level.textContent = h ? h.level : '–';
+  $('sensor-message').textContent = h && h.level !== 'ok' ? h.message : '';
+  const body = $('sensor-table').tBodies[0];
+  if (!h) {
+    $('sensor-summary').textContent = '';
+    body.replaceChildren();
+    return;
+  }
+  const t = h.tare;
+  $('sensor-summary').textContent = [
+    `${h.rate_hz.toFixed(0)} Hz measured`,
+    t.tared ? `tared ${t.since_s == null ? '' : `${t.since_s.toFixed(0)} s ago`}` : 'not tared (the stops run on a provisional bias)',
+    t.drift_n_per_s == null ? null : `bias drifting ${(t.drift_n_per_s * 60).toFixed(3)} N/min`,
+    `stops: ${h.reflex.force_threshold_n} N, ${h.reflex.rate_threshold_n_per_s} N/s over ${(h.reflex.rate_window_s * 1e3).toFixed(1)} ms (noise ${fmt(h.reflex.force_noise_n, 'N')}, ${h.reflex.rate_noise_n_per_s.toFixed(0)} N/s)`,
+    h.records_lost == null ? null : `${h.records_lost} records lost`,
+  ].filter(Boolean).join(' · ');
+  body.replaceChildren(...h.sensors.flatMap((s) => s.channels.map((c, i) => {
+    const tr = document.createElement('tr');
+    tr.className = `level ${c.level}`;
+    const cells = [i === 0 ? s.name : '', c.name, fmt(c.noise, c.unit), fmt(c.noise_floor, c.unit), fmt(c.level_reading, c.unit), fmt(c.saturation_margin, c.unit)];
+    tr.replaceChildren(...cells.map((text) => {
+      const td = document.createElement('td');
+      td.textContent = text;
+      return td;
+    }));
+    return tr;
+  })));
+}
+
+function alarms() {
+  const errors = [...app.robots.values()]
+    .filter((r) => r.online && r.state?.health?.level === 'error')
+    .sort((a, b) => a.id.localeCompare(b.id));
+  $('alarm').hidden = errors.length === 0;
+  $('alarm-list').replaceChildren(...errors.map((r) => {
+    const li = document.createElement('li');
+    li.dataset.robot = r.id;
+    li.textContent = `${r.id}: ${r.state.health.message}`;
+    return li;
+  }));
 }
 
 // What a robot is doing; until its tare is learned it recognises nothing,

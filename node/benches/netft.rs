@@ -1,5 +1,5 @@
 //! Cost of the Net F/T driver per record: datagrams waiting on a loopback
-//! socket, drained, ordered, decoded and converted by one `read`.
+//! socket, drained, ordered, decoded, timed and converted by one `read`.
 //!
 //! `cargo bench -p haptic-node --bench netft`. Each benchmark counts
 //! records, so divan reports the time per record. Figures in README.md.
@@ -11,6 +11,7 @@ use divan::counter::ItemsCount;
 use haptic_core::config::NetFtConfig;
 use haptic_core::netft::Record;
 use haptic_node::runtime::netft::NetFt;
+use haptic_node::runtime::sources::Samples;
 use std::net::UdpSocket;
 
 fn main() {
@@ -27,8 +28,8 @@ fn read(bencher: Bencher<'_, '_>, waiting: usize) {
         rerequest_s: 1e9,
         ..NetFtConfig::default()
     };
-    let mut driver = NetFt::open(&config).unwrap();
-    let mut out = Vec::with_capacity(6);
+    let mut driver = NetFt::open(&config, 1000.0).unwrap();
+    let mut out = Samples::default();
     // The first read asks the sensor to stream: where to send.
     driver.read(0.0, &mut out);
     let mut buf = [0u8; 16];
@@ -51,6 +52,8 @@ fn read(bencher: Bencher<'_, '_>, waiting: usize) {
         })
         .bench_local_values(|()| {
             t += 1e-3;
-            assert!(driver.read(t, &mut out));
+            out.clear();
+            driver.read(t, &mut out);
+            assert_eq!(out.len(), waiting);
         });
 }

@@ -102,8 +102,9 @@ pub struct Control {
     calibration: Option<Calibration>,
     /// A real arm's pose, when its driver publishes one (`ros2.pose_topic`).
     arm_pose: Option<ArmPose>,
-    /// The latest tick's loop time.
+    /// The latest tick's loop time, and the latest sample's time.
     now_t: f64,
+    sample_t: f64,
     /// Records the source lost, when it can tell (a Net F/T).
     records_lost: Option<u64>,
     /// The tare's alarm was raised (and said).
@@ -214,6 +215,7 @@ impl Control {
             loop_stats: LoopStats::default(),
             calibration: None,
             now_t: 0.0,
+            sample_t: 0.0,
             records_lost: None,
             tare_alarmed: false,
             arm_pose: config
@@ -398,72 +400,100 @@ impl Control {
         self.faults.report(problem);
     }
 
-    /// One tick of the sensing loop. `readings` is `None` when the sensor
-    /// gave nothing this tick.
+    /// One tick of the sensing loop at loop time `t` with at most one
+    /// sample, taken at `t`; `readings` is `None` when the sensor gave
+    /// nothing this tick.
     pub fn tick(&mut self, t: f64, stamp: f64, readings: Option<&[f64]>, out: &mut Vec<Event>) {
+        self.tick_samples(t, stamp, readings.map(|r| (t, r)), out);
+    }
+
+    /// One tick of the sensing loop at loop time `t`, with every sample
+    /// that came since the last one, in order, each with the time it was
+    /// taken (on the loop's clock): the sensing core runs on the samples'
+    /// own times, faults and goals on the loop's.
+    pub fn tick_samples<'a>(
+        &mut self,
+        t: f64,
+        stamp: f64,
+        samples: impl IntoIterator<Item = (f64, &'a [f64])>,
+        out: &mut Vec<Event>,
+    ) {
         let dt = self.period_s;
         self.now_t = t;
-        // 1. Sensor health: a fault is an emergency.
-        let fault = match readings {
-            Some(r) => self.faults.sample(t, r),
-            None => self.faults.missing(t),
-        };
-        // 1b. A real arm's pose that stopped coming is a fault too.
+        // A real arm's pose that stopped coming is a sensor fault.
         if let Some(detail) = self.arm_pose.as_mut().and_then(|p| p.judge(t)) {
             self.emergency(stamp, EmergencyCause::SensorFault, detail, out);
         }
-        if let Some(f) = &fault {
-            let detail = match (f, &self.refused_sample) {
-                // Silent, but samples came and were refused: say why.
-                (Fault::NoData { for_s }, Some((at, why)))
-                    if t - at <= *for_s + REFUSED_RECENT_S =>
-                {
-                    format!("{f}: the samples that arrived were refused ({why})")
-                }
-                _ => f.to_string(),
-            };
-            self.emergency(stamp, EmergencyCause::SensorFault, detail, out);
-        }
-        // 2. Sensing and recognition, when there is a usable sample.
-        let usable = readings.filter(|_| {
-            !matches!(
-                fault,
-                Some(Fault::NotFinite { .. } | Fault::Reported { .. })
-            )
-        });
         // With a real arm's pose configured, the tare waits for the first
         // pose (the node is at fault meanwhile): a bias learned under the
         // simulated arm's orientation would hold the difference. The reflex
         // does not wait.
         let posed = self.arm_pose.as_ref().is_none_or(|p| p.rotation.is_some());
         self.pipeline.set_learning(posed);
-        if let Some(r) = usable {
-            let motion = self.armor_motion();
-            let o = self.pipeline.process(t, r, &motion);
-            if let Some(e) = o.tare_event {
-                log_tare(&self.robot, e);
+        let mut any = false;
+        for (ts, r) in samples {
+            any = true;
+            // A fault is an emergency; a sample that is not a number, or
+            // that the sensor itself calls bad, is not sensed.
+            let fault = self.faults.sample(t, r);
+            self.fault(t, stamp, fault.as_ref(), out);
+            if !matches!(
+                fault,
+                Some(Fault::NotFinite { .. } | Fault::Reported { .. })
+            ) {
+                self.sense(ts, t, stamp, r, out);
             }
-            let alarmed = self.pipeline.tare_alarm_due(t);
-            if alarmed != self.tare_alarmed {
-                self.tare_alarmed = alarmed;
-                match self.pipeline.tare_alarm(t) {
-                    Some(why) => tracing::error!(robot = %self.robot, "{why}"),
-                    None => tracing::info!(robot = %self.robot, "the tare's alarm cleared: tared"),
-                }
-            }
-            self.act(stamp, &o, out);
-            self.telemetry(t, stamp, &o, out);
-            self.last_output = Some(o);
         }
-        // 3. Goals: reached, or abandoned by the deadman.
+        if !any {
+            let fault = self.faults.missing(t);
+            self.fault(t, stamp, fault.as_ref(), out);
+        }
+        // Goals: reached, or abandoned by the deadman.
         self.watch_goal(t, stamp, out);
-        // 4. The arm moves.
+        // The arm moves.
         self.arm.step(dt);
         if t >= self.next_state_t {
             self.next_state_t = t + 1.0 / self.config.node.state_rate_hz;
             let state = self.state(stamp);
             out.push(Event::State(Box::new(state)));
         }
+    }
+
+    /// A sensor fault at loop time `t`: an emergency, saying why.
+    fn fault(&mut self, t: f64, stamp: f64, fault: Option<&Fault>, out: &mut Vec<Event>) {
+        let Some(f) = fault else {
+            return;
+        };
+        let detail = match (f, &self.refused_sample) {
+            // Silent, but samples came and were refused: say why.
+            (Fault::NoData { for_s }, Some((at, why))) if t - at <= *for_s + REFUSED_RECENT_S => {
+                format!("{f}: the samples that arrived were refused ({why})")
+            }
+            _ => f.to_string(),
+        };
+        self.emergency(stamp, EmergencyCause::SensorFault, detail, out);
+    }
+
+    /// One sample taken at `ts` through the sensing core, the reflex and
+    /// following (in the tick at loop time `t`).
+    fn sense(&mut self, ts: f64, t: f64, stamp: f64, r: &[f64], out: &mut Vec<Event>) {
+        self.sample_t = ts;
+        let motion = self.armor_motion();
+        let o = self.pipeline.process(ts, r, &motion);
+        if let Some(e) = o.tare_event {
+            log_tare(&self.robot, e);
+        }
+        let alarmed = self.pipeline.tare_alarm_due(ts);
+        if alarmed != self.tare_alarmed {
+            self.tare_alarmed = alarmed;
+            match self.pipeline.tare_alarm(ts) {
+                Some(why) => tracing::error!(robot = %self.robot, "{why}"),
+                None => tracing::info!(robot = %self.robot, "the tare's alarm cleared: tared"),
+            }
+        }
+        self.act(stamp, &o, out);
+        self.telemetry(t, stamp, &o, out);
+        self.last_output = Some(o);
     }
 
     /// The safety reflex and force following.
@@ -809,7 +839,7 @@ impl Control {
     pub fn health(&self) -> haptic_proto::health::SensorHealth {
         haptic_core::health::assess(
             &self.pipeline,
-            self.now_t,
+            self.sample_t,
             self.config.node.saturation_n,
             self.records_lost,
         )
@@ -973,6 +1003,143 @@ mod tests {
                 self.tick();
             }
             panic!("not tared: {}", self.control.pipeline.tare().status());
+        }
+    }
+
+    /// A hard slap on the top of the shell (20 N, 10 ms).
+    fn hard_slap() -> VirtualTouch {
+        VirtualTouch::Slap {
+            point_m: [0.0, 0.0, 0.107],
+            direction: None,
+            peak_n: 20.0,
+            duration_s: 0.010,
+        }
+    }
+
+    /// The node in every state it can be in when a slap comes: the arm is
+    /// halted and the stop latched within 2 ticks of the slap's first
+    /// non-zero sample, whatever the node was doing. The arm's pose not
+    /// known yet, the tare not learned (a hand on the shell), a
+    /// configuration just pushed (the bias kept, or new sensors), following
+    /// a push, driving a goal, just reset, or a sensor fault (then the
+    /// fault has stopped it already, and it stays stopped).
+    #[test]
+    fn the_node_stops_within_2_ticks_in_every_state() {
+        type Setup = fn(&mut Rig);
+        let cases: [(&str, Setup); 9] = [
+            ("untared, a hand on the shell", |rig| {
+                rig.play(VirtualTouch::Press {
+                    point_m: [0.06, 0.02, 0.107],
+                    direction: None,
+                    force_n: 5.0,
+                    ramp_s: 0.02,
+                    hold_s: 10.0,
+                    palm_radius_m: 0.0,
+                    palm_points: 5,
+                });
+                rig.run(300);
+                assert!(!rig.control.pipeline.tare().is_ready());
+            }),
+            ("the arm's pose not known yet", |rig| {
+                let mut config = NodeConfig::default();
+                config.ros2.enabled = true;
+                config.ros2.pose_topic = Some("/arm/pose".into());
+                config.ros2.pose_timeout_s = 10.0;
+                let setup = config.validate().unwrap();
+                let arm = SimArm::from_config(&config.arm);
+                rig.control = Control::new(config, setup, Box::new(arm), "sim");
+                rig.run(100);
+            }),
+            ("tared, idle", |rig| rig.tared()),
+            ("following a push", |rig| {
+                rig.tared();
+                rig.play(push(3.0));
+                rig.run(400);
+                assert!(rig.control.following.is_some());
+            }),
+            ("driving a goal", |rig| {
+                rig.tared();
+                rig.control.gateway("gw", true);
+                let mut out = Vec::new();
+                let goal = Goal {
+                    schema: SCHEMA_VERSION,
+                    goal_id: "g".into(),
+                    source: "gw".into(),
+                    pose: haptic_proto::msg::Pose {
+                        position_m: [0.1, 0.4, 0.3],
+                        rpy_rad: [0.0; 3],
+                    },
+                    max_speed_mps: None,
+                    deadline: None,
+                };
+                let stamp = rig.t();
+                rig.control.goal(stamp, goal, None, &mut out);
+                rig.run(100);
+                assert!(rig.control.goal.is_some());
+            }),
+            ("a configuration just pushed, the bias kept", |rig| {
+                rig.tared();
+                let mut sensing = rig.control.config().sensing();
+                sensing.recognition.contact_threshold_n = 0.6;
+                let stamp = rig.t();
+                assert!(
+                    rig.control
+                        .configure(sensing, Some(2), stamp, None)
+                        .accepted
+                );
+            }),
+            ("new sensors just pushed", |rig| {
+                rig.tared();
+                rig.control.config.envelope.armor_and_sensors_from_network = true;
+                let mut sensing = rig.control.config().sensing();
+                sensing.sensors.noise_n = 0.03;
+                let stamp = rig.t();
+                assert!(
+                    rig.control
+                        .configure(sensing, Some(2), stamp, None)
+                        .accepted
+                );
+                assert!(!rig.control.pipeline.tare().is_ready());
+            }),
+            ("just reset", |rig| {
+                rig.tared();
+                rig.play(hard_slap());
+                rig.run(100);
+                let mut out = Vec::new();
+                let req = ResetRequest {
+                    schema: SCHEMA_VERSION,
+                    by: "t".into(),
+                    reason: "r".into(),
+                    deadline: None,
+                };
+                let stamp = rig.t();
+                assert!(rig.control.reset(stamp, &req, None, &mut out).accepted);
+            }),
+            ("the sensor reports a fault", |rig| {
+                rig.tared();
+                rig.control.report_sensor(Some("0x80020000: error"));
+                rig.run(5);
+                assert!(rig.control.latched().is_some());
+            }),
+        ];
+        for (name, setup) in cases {
+            let mut rig = Rig::new();
+            setup(&mut rig);
+            rig.play(hard_slap());
+            // The slap's first tick is its onset (zero force).
+            rig.tick();
+            let mut stopped_at = None;
+            for k in 1..=2 {
+                rig.tick();
+                let latched = rig.control.latched().is_some();
+                let s = rig.control.arm().state();
+                if latched && s.motion == MotionState::Halted && s.velocity == Vec3::zeros() {
+                    stopped_at = Some(k);
+                    break;
+                }
+            }
+            let k = stopped_at.unwrap_or_else(|| panic!("{name}: not stopped within 2 ticks"));
+            eprintln!("{name}: stopped {k} tick(s) into the slap");
         }
     }
 

@@ -213,8 +213,7 @@ fn run(cli: Cli) -> Result<()> {
             config,
         } => {
             use haptic_node::replay::{McapSamples, replay_samples};
-            let (node_config, setup) = load(&config)?;
-            let setup_noise = node_config.sensors.noise_n;
+            let (_, setup) = load(&config)?;
             let out = BufWriter::with_capacity(1 << 16, std::io::stdout());
             let recording = match &mcap {
                 Some(path) => {
@@ -260,8 +259,7 @@ fn run(cli: Cli) -> Result<()> {
             tracing::debug!(?stats, "replay done");
             if let Some(tare) = stats.tare.filter(|t| !t.is_ready()) {
                 tracing::warn!(
-                    "the trace never tared, nothing was recognised: {tare} (sensors.noise_n is {} N)",
-                    setup_noise
+                    "the trace never tared, nothing but emergency stops was recognised: {tare}"
                 );
             }
             Ok(())

@@ -10,8 +10,10 @@
 //! | `emergency` | haptic_msgs/msg/Emergency | every emergency raised or cleared |
 //! | `emergency_stop` | std_msgs/msg/Bool | the latched state, on change (transient local) |
 //! | `servo_topic` | geometry_msgs/msg/TwistStamped | while following: the velocity, m/s, with every contact (100 Hz); a zero twist when it ends |
+//! | `/diagnostics` (absolute) | diagnostic_msgs/msg/DiagnosticArray | the sensor health: once a second, and at once when its level changes |
 
 use crate::control::Event;
+use haptic_proto::health::HealthLevel;
 use haptic_proto::msg::EmergencyState;
 use haptic_proto::ros2::{self, rmw::Qos};
 use haptic_proto::{CommandClass, ContactPhase};
@@ -26,10 +28,15 @@ pub enum Topic {
     Emergency,
     EmergencyStop,
     Servo,
+    Diagnostics,
 }
 
+/// The sensor health goes to `/diagnostics` this often (ROS's
+/// `diagnostic_updater` default), s.
+pub const DIAGNOSTICS_PERIOD_S: f64 = 1.0;
+
 impl Topic {
-    pub const ALL: [Topic; 7] = [
+    pub const ALL: [Topic; 8] = [
         Topic::Wrench,
         Topic::Contact,
         Topic::Command,
@@ -37,10 +44,11 @@ impl Topic {
         Topic::Emergency,
         Topic::EmergencyStop,
         Topic::Servo,
+        Topic::Diagnostics,
     ];
 
     /// Its name under the namespace (the servo topic is absolute, from the
-    /// configuration).
+    /// configuration; `/diagnostics` is ROS's one place for them).
     pub fn leaf(self) -> &'static str {
         match self {
             Topic::Wrench => "wrench",
@@ -50,6 +58,7 @@ impl Topic {
             Topic::Emergency => "emergency",
             Topic::EmergencyStop => "emergency_stop",
             Topic::Servo => "servo",
+            Topic::Diagnostics => "diagnostics",
         }
     }
 
@@ -62,6 +71,7 @@ impl Topic {
             Topic::Emergency => "haptic_msgs/msg/Emergency",
             Topic::EmergencyStop => "std_msgs/msg/Bool",
             Topic::Servo => "geometry_msgs/msg/TwistStamped",
+            Topic::Diagnostics => "diagnostic_msgs/msg/DiagnosticArray",
         }
     }
 
@@ -87,6 +97,12 @@ impl Topic {
 #[derive(Debug, Clone)]
 pub struct RosView {
     frame_id: String,
+    /// The ROS node's name and the robot's id (the diagnostics' names).
+    node: String,
+    robot: String,
+    /// The sensor health last said on `/diagnostics`: when (the state's
+    /// stamp) and its level.
+    diagnosed: Option<(f64, HealthLevel)>,
     /// While following: its unit direction, armor frame.
     following: Option<[f64; 3]>,
     /// The emergency state last said on `emergency_stop`.
@@ -97,9 +113,12 @@ pub struct RosView {
 }
 
 impl RosView {
-    pub fn new(frame_id: &str) -> RosView {
+    pub fn new(frame_id: &str, node: &str, robot: &str) -> RosView {
         RosView {
             frame_id: frame_id.to_owned(),
+            node: node.to_owned(),
+            robot: robot.to_owned(),
+            diagnosed: None,
             following: None,
             latched: None,
             events_seen: false,
@@ -167,10 +186,27 @@ impl RosView {
                 self.events_seen = true;
                 self.latch(em.state == EmergencyState::Raised, out);
             }
-            // The state says the latched emergency from the start (and
-            // after any event lost on the way).
-            Event::State(s) if !self.events_seen => self.latch(s.emergency.is_some(), out),
-            Event::State(_) => {}
+            Event::State(s) => {
+                // The state says the latched emergency from the start (and
+                // after any event lost on the way).
+                if !self.events_seen {
+                    self.latch(s.emergency.is_some(), out);
+                }
+                if let Some(h) = &s.health {
+                    let stamp = s.header.stamp_s;
+                    let due = self.diagnosed.is_none_or(|(at, level)| {
+                        stamp - at >= DIAGNOSTICS_PERIOD_S || level != h.level
+                    });
+                    if due {
+                        self.diagnosed = Some((stamp, h.level));
+                        let status = ros2::diagnostics(h, &self.node, &self.robot);
+                        out.push((
+                            Topic::Diagnostics,
+                            ros2::diagnostic_array(stamp, "", &status),
+                        ));
+                    }
+                }
+            }
             Event::GoalStatus(_) => {}
         }
     }
@@ -236,7 +272,7 @@ mod tests {
 
     #[test]
     fn following_sends_twists_along_the_push_and_a_zero_at_the_end() {
-        let mut v = RosView::new("haptic_armor");
+        let mut v = RosView::new("haptic_armor", "haptic_node", "r");
         let mut out = Vec::new();
         // Before following: contacts, no twist.
         v.map(&contact(ContactPhase::Start, None), &mut out);
@@ -261,8 +297,37 @@ mod tests {
     }
 
     #[test]
+    fn the_sensor_health_goes_to_diagnostics_once_a_second_and_on_a_change() {
+        let config = haptic_core::config::NodeConfig::default();
+        let mut control = crate::control::Control::new(
+            config.clone(),
+            config.validate().unwrap(),
+            Box::new(crate::arm::SimArm::from_config(&config.arm)),
+            "sim",
+        );
+        let mut v = RosView::new("f", "haptic_node", "r");
+        let mut said = Vec::new();
+        for k in 0..150 {
+            // States at 50 Hz for 3 s; the level changes at 2.5 s.
+            let stamp = 100.0 + k as f64 * 0.02;
+            let mut s = control.state(stamp);
+            if k >= 125
+                && let Some(h) = &mut s.health
+            {
+                h.level = HealthLevel::Error;
+            }
+            let mut out = Vec::new();
+            v.map(&Event::State(Box::new(s)), &mut out);
+            if out.iter().any(|(t, _)| *t == Topic::Diagnostics) {
+                said.push(k);
+            }
+        }
+        assert_eq!(said, [0, 50, 100, 125], "once a second, and at the change");
+    }
+
+    #[test]
     fn an_emergency_stops_the_twists_and_latches_the_state() {
-        let mut v = RosView::new("f");
+        let mut v = RosView::new("f", "haptic_node", "r");
         let mut out = Vec::new();
         v.map(&command(Command::FollowUp, None), &mut out);
         v.map(&contact(ContactPhase::Update, Some(0.1)), &mut out);
@@ -305,6 +370,7 @@ mod tests {
         )
         .state(3.0);
         state.emergency = None;
+        state.health = None;
         out.clear();
         v.map(&Event::State(Box::new(state)), &mut out);
         assert!(out.is_empty(), "{out:?}");

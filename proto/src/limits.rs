@@ -296,6 +296,7 @@ impl Checked for Heartbeat {
 impl Checked for SensorSample {
     fn check_fields(&self, p: &mut Vec<Problem>) {
         at(p, "readings", &self.readings, READING);
+        at(p, "stamp_s", &self.stamp_s, STAMP_S);
     }
 }
 

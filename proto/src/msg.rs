@@ -461,6 +461,12 @@ pub struct Heartbeat {
 pub struct SensorSample {
     pub schema: u32,
     pub readings: Vec<f64>,
+    /// When the driver took the sample, s on its own steady clock (any
+    /// origin, 0 to 1e11): the node then runs on the samples' own spacing,
+    /// as a replay of them would, whatever the network does to their
+    /// arrival. Absent: spaced by their arrival.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stamp_s: Option<f64>,
 }
 
 versioned_by_header!(

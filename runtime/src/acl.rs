@@ -13,7 +13,8 @@
 //! - a sensor driver for robot `<id>` puts only `robot/<id>/sensors`;
 //! - with ROS 2 (`Cell::ros2`, rmw_zenoh's keys of one domain): a robot
 //!   publishes only under its namespace (`/haptic/<robot>`, data and graph
-//!   tokens) and on the cell's servo topic, and reads the domain (its arm's
+//!   tokens), on the cell's servo topic and on `/diagnostics` (its sensor
+//!   health, ROS's shared topic for it), and reads the domain (its arm's
 //!   pose); a gateway publishes only `/haptic/*/goal_pose`; the cell's ROS
 //!   users (the machines of the ROS stack: an arm's driver, MoveIt) read
 //!   the domain and write their listed topics (or the whole domain),
@@ -595,8 +596,10 @@ fn ros2_rules(
             "rules": readers.iter().chain(&["ros2_out_subscribers", "ros2_out_history_queries",
                 "ros2_user_in", "ros2_user_out", "ros2_user_not_haptic"]).collect::<Vec<_>>() }));
     }
-    // Each robot: its namespace (but not its own goal pose, the gateway's)
-    // and the servo topic.
+    // Each robot: its namespace (but not its own goal pose, the gateway's),
+    // the servo topic and ROS's shared `/diagnostics` (every robot's
+    // statuses there are named by its id; ROS has no per-publisher topic
+    // for them).
     for r in &cell.robots {
         let ns = default_namespace(r);
         let id = format!("ros2_robot_{r}");
@@ -604,7 +607,7 @@ fn ros2_rules(
             &format!("{id}_in_publish"),
             "ingress",
             &["put"],
-            vec![data(&ns), data(&ros.servo_topic)],
+            vec![data(&ns), data(&ros.servo_topic), data("/diagnostics")],
         ));
         rules.push(
             json!({ "id": format!("{id}_not_goal"), "permission": "deny",
@@ -774,7 +777,11 @@ mod tests {
         let acl = access_control(&cell()).unwrap();
         assert_eq!(
             rule(&acl, "ros2_robot_robot-1_in_publish")["key_exprs"],
-            json!(["0/haptic/robot_1/**", "0/servo_node/delta_twist_cmds/**"])
+            json!([
+                "0/haptic/robot_1/**",
+                "0/servo_node/delta_twist_cmds/**",
+                "0/diagnostics/**"
+            ])
         );
         assert_eq!(
             rule(&acl, "ros2_robot_robot-2_in_token")["key_exprs"],

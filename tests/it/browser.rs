@@ -428,7 +428,7 @@ if (robots === 0 || robotNames !== robots) problems.push(`${robots} robots drawn
 // The page's panels: none overlaps another; none holds content wider than
 // itself; none is stretched with a large empty area at its bottom (more
 // than 40 px: two lines of text).
-const panels = [document.querySelector('header.top'), document.getElementById('banner'), ...document.querySelectorAll('main > .panel')].filter(shown);
+const panels = [document.querySelector('header.top'), document.getElementById('banner'), document.getElementById('alarm'), ...document.querySelectorAll('main > .panel')].filter(shown);
 const what = (p) => p.className.split(' ').pop() || p.id;
 panels.forEach((a, i) => {
   for (const b of panels.slice(i + 1)) {
@@ -614,6 +614,14 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         "document.querySelector('#robot-motion').textContent === 'idle'",
     )
     .await;
+    // The sensor health of the robot: ok, with its nine channels' noise.
+    let rows = s
+        .until(
+            "the sensor health",
+            "document.querySelector('#sensor-level').textContent === 'ok' && document.querySelectorAll('#sensor-table tbody tr').length",
+        )
+        .await;
+    assert_eq!(rows, json!(9));
 
     // A slap: the emergency banner with its cause; a reset clears it.
     let centre = s.at("top", [0.0, 0.0, 0.107]).await;
@@ -1037,6 +1045,30 @@ async fn fake_robots(
     .to_config("tcp/127.0.0.1:0")
     .unwrap();
     let session = zenoh::open(zenoh).await.unwrap();
+    // Their sensor health: a second of the simulated armor's; fake-02's
+    // with the tare's alarm.
+    let health = {
+        let setup = crate::support::default_setup();
+        let mut armor = haptic_core::sim::SimArmor::new(
+            setup.solver.layout().clone(),
+            setup.mass,
+            haptic_core::sim::SensorErrors::default(),
+            2,
+        );
+        let mut p = haptic_core::pipeline::Pipeline::new(setup);
+        let mut r = vec![0.0; 9];
+        let motion = haptic_core::pipeline::Motion::at_rest();
+        for k in 0..1000 {
+            let t = k as f64 * 1e-3;
+            armor.readings(t, &[], &motion, &mut r);
+            p.process(t, &r, &motion);
+        }
+        haptic_core::health::assess(&p, 1.0, 200.0, None)
+    };
+    let mut alarmed = health.clone();
+    alarmed.level = haptic_proto::health::HealthLevel::Error;
+    alarmed.message = "not tared 12 s after start-up: shell touched during tare".into();
+    alarmed.tare.alarm = Some(alarmed.message.clone());
     let mut robots = Vec::new();
     for r in 0..n {
         let id = format!("fake-{r:02}");
@@ -1106,7 +1138,11 @@ async fn fake_robots(
                         source: "fake".into(),
                         config_version: None,
                         loop_stats: LoopStats::default(),
-                        health: None,
+                        health: Some(if i == 2 {
+                            alarmed.clone()
+                        } else {
+                            health.clone()
+                        }),
                     };
                     state.put(msg::encode(&st).unwrap()).await.unwrap();
                 }
@@ -1136,6 +1172,23 @@ async fn the_dashboard_keeps_up_with_ten_streaming_robots() {
     s.until(
         "fake-03 selected and streaming",
         "window.dashboard.selected() === 'fake-03' && window.dashboardStats().samples > 20",
+    )
+    .await;
+    // fake-02 cannot tare: its alarm, on the page whichever robot is
+    // selected.
+    let alarm = s
+        .until(
+            "the sensor alarm",
+            "!document.querySelector('#alarm').hidden && document.querySelector('#alarm-list').textContent",
+        )
+        .await;
+    assert!(
+        alarm.as_str().unwrap().starts_with("fake-02: not tared"),
+        "{alarm}"
+    );
+    s.until(
+        "fake-02's button says it",
+        "document.querySelector(\"#robots button[data-robot='fake-02']\").classList.contains('sensor-error')",
     )
     .await;
     // Switching robots switches the views.

@@ -36,16 +36,30 @@ fn simulate_then_replay_recognises_the_corpus_through_files() {
         &std::fs::read_to_string(dir.path().join("trace.truth.json")).unwrap(),
     )
     .unwrap();
-    // The node is told its sensors' noise (the scenario's 0.03 N): the
-    // tare judges stillness against it.
-    let o = node(&[
+    // The default configuration: the node measures the sensors' noise
+    // (the scenario's 0.03 N).
+    let o = node(&["replay", trace.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8(o.stdout).unwrap();
+    // Told another noise (a prior only), replay gives the same lines: the
+    // simulator's own sim.noise_n does not stand in its way either.
+    let told = node(&[
         "replay",
         trace.to_str().unwrap(),
         "--set",
-        "sensors.noise_n=0.03",
+        "sensors.noise_n=0.01",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let stdout = String::from_utf8(o.stdout).unwrap();
+    assert!(told.status.success(), "{}", stderr(&told));
+    let commands = |out: &str| -> Vec<String> {
+        out.lines()
+            .filter(|l| l.contains(r#""type":"command""#))
+            .map(str::to_owned)
+            .collect()
+    };
+    assert_eq!(
+        commands(&stdout),
+        commands(&String::from_utf8(told.stdout).unwrap())
+    );
     let mut decided = Vec::new();
     let mut contacts = 0;
     for line in stdout.lines() {

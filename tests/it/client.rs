@@ -108,9 +108,10 @@ async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() 
     assert!(o.status.success(), "{}", err(&o));
     let table = out(&o);
     assert!(
-        table
-            .lines()
-            .any(|l| l.starts_with("arm-a") && l.contains("online") && l.contains("territory-1")),
+        table.lines().any(|l| l.starts_with("arm-a")
+            && l.contains("online")
+            && l.contains("territory-1")
+            && l.split_whitespace().nth(5) == Some("ok")),
         "{table}"
     );
 
@@ -246,9 +247,10 @@ async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
     assert!(o.status.success(), "{}", err(&o));
     let table = out(&o);
     assert!(
-        table
-            .lines()
-            .any(|l| l.starts_with("arm-a") && l.contains("online") && l.contains("idle")),
+        table.lines().any(|l| l.starts_with("arm-a")
+            && l.contains("online")
+            && l.contains("idle")
+            && l.split_whitespace().nth(7) == Some("ok")),
         "{table}"
     );
     let o = haptic("", None, &["--zenoh", z, "--json", "robots"]).await;
@@ -320,4 +322,109 @@ async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
 
     h.stop().await;
     gw.stop().await;
+}
+
+/// A robot that cannot tare (here: it asks for 10 s of quiet, the alarm
+/// after 0.5 s) raises an alarm that its state, the gateway's robot view,
+/// `/metrics` and `haptic robots` all show, with why and the measured
+/// noise; its stops run meanwhile (the property tests in haptic-core).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_robot_that_cannot_tare_raises_an_alarm_everyone_sees() {
+    let dir = tempfile::tempdir().unwrap();
+    // The cell's shared configuration (the gateway pushes its sensing
+    // sections to every robot): 10 s of quiet to tare, the alarm at 0.5 s.
+    let mut shared = haptic_proto::config::SharedConfig {
+        workspace: haptic_gateway::config::GatewayConfig::default().workspace,
+        ..Default::default()
+    };
+    shared.node.tare.startup_s = 10.0;
+    shared.node.tare.alarm_after_s = 0.5;
+    std::fs::write(
+        dir.path().join("config.json"),
+        serde_json::json!({"version": 1, "config": shared}).to_string(),
+    )
+    .unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let h = Harness::launch(
+        "arm-alarm",
+        |c| {
+            c.tare.startup_s = 10.0;
+            c.tare.alarm_after_s = 0.5;
+        },
+        None,
+        gw.running.locators.clone(),
+    )
+    .await;
+    let url = format!("http://{}", gw.running.http_addr);
+    let client = reqwest::Client::new();
+    let view: serde_json::Value = tokio::time::timeout(WAIT, async {
+        loop {
+            let v: serde_json::Value = client
+                .get(format!("{url}/api/v1/robots/arm-alarm"))
+                .send()
+                .await
+                .unwrap()
+                .json()
+                .await
+                .unwrap();
+            if v["state"]["health"]["tare"]["alarm"].is_string() {
+                return v;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+        }
+    })
+    .await
+    .expect("the alarm in the gateway's robot view");
+    let health = &view["state"]["health"];
+    let alarm = health["tare"]["alarm"].as_str().unwrap();
+    assert!(
+        alarm.contains("not tared") && alarm.contains("N per force axis"),
+        "{alarm}"
+    );
+    assert_eq!(health["level"], "error", "{health}");
+    assert_eq!(health["tare"]["tared"], false);
+    assert_eq!(view["state"]["tared"], false);
+    let noise = health["sensors"][0]["channels"][2]["noise"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        noise > 0.01 && noise < 0.03,
+        "the simulated 0.02 N: {noise}"
+    );
+
+    let metrics = client
+        .get(format!("{url}/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    for line in [
+        "haptic_tare_alarm{robot=\"arm-alarm\"} 1",
+        "haptic_sensor_health{robot=\"arm-alarm\"} 2",
+        "haptic_tared{robot=\"arm-alarm\"} 0",
+    ] {
+        assert!(
+            metrics.lines().any(|l| l == line),
+            "no `{line}` in:\n{metrics}"
+        );
+    }
+    assert!(
+        metrics.lines().any(|l| l.starts_with(
+            "haptic_sensor_channel_noise{robot=\"arm-alarm\",sensor=\"sensor 1\",channel=\"fz\",unit=\"N\"} 0.0"
+        )),
+        "{metrics}"
+    );
+
+    let o = haptic(&url, None, &["robots"]).await;
+    assert!(o.status.success(), "{}", err(&o));
+    let table = out(&o);
+    let line = table
+        .lines()
+        .find(|l| l.starts_with("arm-alarm"))
+        .unwrap_or_else(|| panic!("{table}"));
+    assert_eq!(line.split_whitespace().nth(5), Some("error"), "{line}");
+    assert!(line.contains("not tared"), "{line}");
+    h.stop().await;
 }

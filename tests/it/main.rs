@@ -31,6 +31,8 @@ mod netft;
 mod node;
 mod ros2;
 mod roundtrip;
+mod safety;
 mod schemathesis;
+mod sources;
 mod support;
 mod system;

@@ -5,9 +5,9 @@
 //! status error, and a restart (it stops, and streams again only when
 //! asked).
 
+use crate::support::netft::{COUNTS, LossyLink};
 use crate::support::node::{Harness, next};
 use haptic_core::config::{NodeConfig, SixAxisConfig, SourceKind};
-use haptic_core::netft::{RECORD_LEN, Record};
 use haptic_core::pipeline::Motion;
 use haptic_core::rng::Rng;
 use haptic_core::sim::scenario::Touch;
@@ -19,8 +19,6 @@ use std::net::UdpSocket;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::{Duration, Instant};
-
-const COUNTS: f64 = 1_000_000.0;
 
 /// What the simulated sensor is told to do, by the test.
 #[derive(Default)]
@@ -72,9 +70,9 @@ fn sensor(socket: UdpSocket, controls: Arc<Controls>) {
         .set_read_timeout(Some(Duration::from_millis(1)))
         .unwrap();
     let start = Instant::now();
-    let (mut client, mut seq, mut ft) = (None, 0u32, 0u32);
+    let (mut client, mut seq) = (None, 0u32);
     let mut pushed_at = None;
-    let mut held: Option<[u8; RECORD_LEN]> = None;
+    let mut link = LossyLink::default();
     let mut readings = vec![0.0; 6];
     let mut contacts = Vec::new();
     let mut buf = [0u8; 64];
@@ -111,32 +109,8 @@ fn sensor(socket: UdpSocket, controls: Arc<Controls>) {
         }
         armor.readings(t, &contacts, &Motion::at_rest(), &mut readings);
         seq = seq.wrapping_add(1);
-        ft = ft.wrapping_add(7);
-        let mut counts = [0i32; 6];
-        for (c, r) in counts.iter_mut().zip(&readings) {
-            *c = (r * COUNTS).round() as i32;
-        }
-        let record = Record {
-            rdt_sequence: seq,
-            ft_sequence: ft,
-            status: controls.status.load(Ordering::Relaxed),
-            counts,
-        }
-        .encode();
-        if seq % 97 == 0 {
-            continue;
-        }
-        if seq % 61 == 0 {
-            held = Some(record);
-            continue;
-        }
-        let _ = socket.send_to(&record, to);
-        if let Some(late) = held.take() {
-            let _ = socket.send_to(&late, to);
-        }
-        if seq % 89 == 0 {
-            let _ = socket.send_to(&record, to);
-        }
+        let status = controls.status.load(Ordering::Relaxed);
+        link.send(&socket, to, seq, status, &readings);
     }
 }
 

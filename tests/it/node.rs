@@ -372,6 +372,7 @@ async fn an_external_driver_feeds_the_node_over_zenoh() {
         let sample = msg::SensorSample {
             schema: SCHEMA_VERSION,
             readings: readings.clone(),
+            stamp_s: None,
         };
         publisher.put(msg::encode(&sample).unwrap()).await.unwrap();
         if let Ok(Some(s)) = commands.try_recv() {

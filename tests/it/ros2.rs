@@ -72,6 +72,28 @@ async fn rosbags_computes_the_same_hashes_and_reads_every_message() {
         reset_reason: Some("cable checked".into()),
     };
     let frame = "haptic_armor";
+    // A node's sensor health after a second on the simulated armor.
+    let health = {
+        let setup = haptic_core::config::NodeConfig::default()
+            .validate()
+            .unwrap();
+        let mut armor = haptic_core::sim::SimArmor::new(
+            setup.solver.layout().clone(),
+            setup.mass,
+            haptic_core::sim::SensorErrors::default(),
+            1,
+        );
+        let mut p = haptic_core::pipeline::Pipeline::new(setup);
+        let mut r = vec![0.0; 9];
+        let motion = haptic_core::pipeline::Motion::at_rest();
+        for k in 0..1000 {
+            let t = k as f64 * 1e-3;
+            armor.readings(t, &[], &motion, &mut r);
+            p.process(t, &r, &motion);
+        }
+        haptic_core::health::assess(&p, 1.0, 200.0, Some(3))
+    };
+    let diagnostics = ros2::diagnostics(&health, "haptic_node", "robot-1");
     let messages = [
         (
             "geometry_msgs/msg/WrenchStamped",
@@ -119,6 +141,10 @@ async fn rosbags_computes_the_same_hashes_and_reads_every_message() {
                 false,
                 &[0.1, 0.2, -1.0, 0.0, 0.0, -1.1, 0.3, 0.0, -0.9],
             ),
+        ),
+        (
+            "diagnostic_msgs/msg/DiagnosticArray",
+            ros2::diagnostic_array(1.5, "", &diagnostics),
         ),
     ];
     let hashes: serde_json::Map<String, Value> = ros2::SOURCES
@@ -257,13 +283,45 @@ async fn rosbags_computes_the_same_hashes_and_reads_every_message() {
         r["values"],
         json!([0.1, 0.2, -1.0, 0.0, 0.0, -1.1, 0.3, 0.0, -0.9])
     );
+    // The sensor health: the tare, the sensing, one status per sensor,
+    // levels as ROS's bytes, figures as key-values.
+    let status = d[10]["status"].as_array().unwrap();
+    let names: Vec<&str> = status.iter().map(|s| s["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "haptic_node: robot-1 tare",
+            "haptic_node: robot-1 sensing",
+            "haptic_node: robot-1 sensor 1",
+            "haptic_node: robot-1 sensor 2",
+            "haptic_node: robot-1 sensor 3"
+        ]
+    );
+    assert!(status.iter().all(|s| s["level"] == 0), "{status:?}");
+    let value = |s: &Value, key: &str| {
+        s["values"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|kv| kv["key"] == key)
+            .map(|kv| kv["value"].as_str().unwrap().to_owned())
+    };
+    assert_eq!(value(&status[0], "tared").as_deref(), Some("true"));
+    assert_eq!(value(&status[0], "records lost").as_deref(), Some("3"));
+    let noise: f64 = value(&status[2], "fx noise (N)").unwrap().parse().unwrap();
+    assert!(
+        (noise / 0.02 - 1.0).abs() < 0.2,
+        "the simulated 0.02 N: {noise}"
+    );
+    assert_eq!(status[3]["hardware_id"], "robot-1/sensor 2");
 }
 
 /// A node with `[ros2]` on, seen by zenoh-ros2-sdk (an independent
 /// rmw_zenoh implementation, with the definitions in `ros2/standard/`):
-/// its wrench decodes, the ROS graph lists the node and its publishers, a
-/// push gives MoveIt Servo twists along the push and a zero on release,
-/// and a late subscriber gets the latched emergency state.
+/// its wrench decodes, its sensor health comes on `/diagnostics`, the ROS
+/// graph lists the node and its publishers, a push gives MoveIt Servo
+/// twists along the push and a zero on release, and a late subscriber gets
+/// the latched emergency state.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_ros_workstation_sees_the_node_and_a_push_drives_moveit_servo() {
     use crate::support::node::{Harness, slap, state_until};
@@ -351,6 +409,10 @@ async fn a_ros_workstation_sees_the_node_and_a_push_drives_moveit_servo() {
             "%servo_node%delta_twist_cmds",
             "geometry_msgs::msg::dds_::TwistStamped_",
         ),
+        (
+            "%diagnostics",
+            "diagnostic_msgs::msg::dds_::DiagnosticArray_",
+        ),
     ] {
         assert!(
             tokens
@@ -360,6 +422,32 @@ async fn a_ros_workstation_sees_the_node_and_a_push_drives_moveit_servo() {
         );
     }
     assert!(tokens.iter().any(|t| t.contains(&wrench_hash)));
+    // The sensor health, as ROS's diagnostics: the tare, the sensing, and
+    // one status per sensor with its channels' measured noise.
+    let d = r["diagnostics"].as_array().unwrap();
+    let names: Vec<&str> = d.iter().map(|s| s["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "haptic_node: robot-1 tare",
+            "haptic_node: robot-1 sensing",
+            "haptic_node: robot-1 sensor 1",
+            "haptic_node: robot-1 sensor 2",
+            "haptic_node: robot-1 sensor 3"
+        ],
+        "{d:?}"
+    );
+    assert_eq!(d[0]["values"]["tared"], "true", "{d:?}");
+    assert_eq!(d[0]["level"], 0, "{d:?}");
+    let noise: f64 = d[2]["values"]["fz noise (N)"]
+        .as_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(
+        noise > 0.01 && noise < 0.03,
+        "the simulated 0.02 N: {noise}"
+    );
 
     // A push on the right face, leftwards: following, then released.
     h.touch(VirtualTouch::Press {

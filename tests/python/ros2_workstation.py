@@ -4,7 +4,8 @@ the official Zenoh client reads the ROS graph's liveliness tokens and, as a
 late transient-local subscriber, the latched emergency state.
 
     ros2_workstation.py live ENDPOINT NAMESPACE SERVO_TOPIC MSGS_DIR
-        prints {"ready": ...} once it sees the node and its wrench, then
+        prints {"ready": ...} once it sees the node, its wrench and its
+        sensor health on /diagnostics, then
         one line per servo twist, then {"done": ...} after a zero twist
         that follows non-zero ones.
     ros2_workstation.py latched ENDPOINT KEY
@@ -44,6 +45,7 @@ def live(endpoint, namespace, servo_topic, msgs_dir):
     get_registry(messages_dir=msgs_dir)
     wrenches = queue.Queue()
     twists = queue.Queue()
+    diagnostics = queue.Queue()
     ROS2Subscriber(
         topic=f"{namespace}/wrench",
         msg_type="geometry_msgs/msg/WrenchStamped",
@@ -58,17 +60,25 @@ def live(endpoint, namespace, servo_topic, msgs_dir):
         router_ip=host,
         router_port=int(port),
     )
+    ROS2Subscriber(
+        topic="/diagnostics",
+        msg_type="diagnostic_msgs/msg/DiagnosticArray",
+        callback=diagnostics.put,
+        router_ip=host,
+        router_port=int(port),
+    )
     s = raw_session(endpoint)
     tokens = set()
     s.liveliness().declare_subscriber(
         "@ros2_lv/0/**", lambda sample: tokens.add(str(sample.key_expr)), history=True
     )
     w = wrenches.get(timeout=20)
+    d = diagnostics.get(timeout=20)
     deadline = time.time() + 10
-    # The graph's tokens come one by one: wait for the node's seven
+    # The graph's tokens come one by one: wait for the node's eight
     # publishers (or the deadline; the test then says what is missing).
     def complete():
-        return sum("/MP/" in t and "/haptic_node/" in t for t in list(tokens)) >= 7
+        return sum("/MP/" in t and "/haptic_node/" in t for t in list(tokens)) >= 8
 
     while not complete() and time.time() < deadline:
         time.sleep(0.05)
@@ -79,6 +89,16 @@ def live(endpoint, namespace, servo_topic, msgs_dir):
                 "stamp_sec": w.header.stamp.sec,
                 "force": [w.wrench.force.x, w.wrench.force.y, w.wrench.force.z],
                 "tokens": sorted(tokens),
+                "diagnostics": [
+                    {
+                        "level": int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level),
+                        "name": st.name,
+                        "message": st.message,
+                        "hardware_id": st.hardware_id,
+                        "values": {kv.key: kv.value for kv in st.values},
+                    }
+                    for st in d.status
+                ],
             }
         }
     )

@@ -106,37 +106,6 @@ fn build(c: &SensingConfig, v: &mut Validator) -> Option<NodeSetup> {
         None => None,
     };
     let solver = sensors(c, v);
-    if let Some(s) = &solver {
-        // A stillness band inside the noise would never tare.
-        let cov = s.noise_covariance();
-        let sd =
-            |range: std::ops::Range<usize>| range.map(|i| cov[(i, i)].sqrt()).fold(0.0, f64::max);
-        for (field, bound, sd, unit, noise) in [
-            (
-                "tare.stillness_std_n",
-                c.tare.stillness_std_n,
-                sd(0..3),
-                "N",
-                "the summed force",
-            ),
-            (
-                "tare.stillness_std_nm",
-                c.tare.stillness_std_nm,
-                sd(3..6),
-                "N m",
-                "the moment",
-            ),
-        ] {
-            if bound < 1.5 * sd {
-                v.problem(
-                    field,
-                    format!(
-                        "{bound} {unit} is inside the sensor noise of {noise} ({sd:.4} {unit}): raise it or lower sensors.noise_n"
-                    ),
-                );
-            }
-        }
-    }
     let recognition = recognition(c, v, shell.as_ref());
     Some(NodeSetup {
         shell: shell?,
@@ -223,27 +192,6 @@ fn runtime_checks(c: &NodeConfig, v: &mut Validator) {
         v.problem(
             "node.replay_file",
             "source `replay` needs a trace file".into(),
-        );
-    }
-    let torque_noise = c.sensors.six_axis.as_ref().map(|s| s.torque_noise_nm);
-    // (The simulated six-axis sensor's torque noise is 0.05 m times its force noise.)
-    if n.source == SourceKind::Sim && torque_noise.is_some_and(|t| c.sim.noise_n * 0.05 > t * 1.05)
-    {
-        v.problem(
-            "sim.noise_n",
-            format!(
-                "the simulated six-axis sensor's torque noise ({} N m) is above sensors.six_axis.torque_noise_nm: the tare would take it for a touch",
-                c.sim.noise_n * 0.05
-            ),
-        );
-    }
-    if n.source == SourceKind::Sim && c.sim.noise_n > c.sensors.noise_n * 1.05 {
-        v.problem(
-            "sim.noise_n",
-            format!(
-                "{} N is above sensors.noise_n ({} N): the tare would take the simulated sensors' noise for a touch; tell sensors.noise_n the noise the sensors have",
-                c.sim.noise_n, c.sensors.noise_n
-            ),
         );
     }
     let a = &c.arm;

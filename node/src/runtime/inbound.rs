@@ -103,7 +103,14 @@ impl Inputs {
                 }
                 Ok(s) = self.sensors.recv_async() => {
                     match msg::decode::<msg::SensorSample>(&s.payload().to_bytes()) {
-                        Ok(t) => forward(Ok(LoopInput::Sensors(t.readings)), 2, "sensor sample"),
+                        Ok(t) => forward(
+                            Ok(LoopInput::Sensors {
+                                readings: t.readings,
+                                stamp_s: t.stamp_s,
+                            }),
+                            2,
+                            "sensor sample",
+                        ),
                         Err(e) => {
                             // The loop hears of it too: if the sensor then
                             // counts as silent, its stop names this cause.

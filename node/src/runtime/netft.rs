@@ -3,16 +3,17 @@
 //!
 //! The node asks the sensor to stream (and asks again whenever it has been
 //! silent `netft.rerequest_s`: a restarted sensor streams only when
-//! asked), drains the socket every tick without blocking, and hands the
-//! newest record of the tick to the loop: set `node.rate_hz` to the
-//! sensor's RDT rate to use every record. Records that come late
-//! (overtaken on the way) or twice are dropped, lost ones counted, from
-//! their RDT sequence; a datagram that is not a record is counted and
-//! logged. A record whose status word is not 0 is a sensor fault, with its
+//! asked), drains the socket every tick without blocking, and hands every
+//! new record of the tick to the loop, each timed by its RDT sequence at
+//! the rate the sensor streams at ([`RdtClock`]: measured, `node.rate_hz`
+//! until then). Records that come late (overtaken on the way) or twice are
+//! dropped, lost ones counted, from their RDT sequence; a datagram that is
+//! not a record is counted and logged. A record whose status word is not 0 is a sensor fault, with its
 //! bits named ([`Source::reported`](super::sources::Source::reported)); a
 //! silent sensor is the loop's own `no_data_s` fault.
 
 use super::NodeError;
+use super::sources::Samples;
 use haptic_core::config::NetFtConfig;
 use haptic_core::netft::{Arrival, Command, Record, Sequencer, describe_status, request};
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
@@ -32,9 +33,6 @@ pub struct Counters {
     pub restarts: u64,
     pub malformed: u64,
     pub requests: u64,
-    /// Records a newer one of the same tick replaced (a sensor faster
-    /// than the loop: raise `node.rate_hz`).
-    pub superseded: u64,
 }
 
 #[derive(Debug)]
@@ -48,7 +46,7 @@ pub struct NetFt {
     records: u64,
     malformed: u64,
     requests: u64,
-    superseded: u64,
+    clock: RdtClock,
     /// The newest record's status, in words, when not 0.
     status: Option<String>,
     heard_t: Option<f64>,
@@ -59,7 +57,9 @@ pub struct NetFt {
 
 impl NetFt {
     /// A socket for the sensor at `netft.address`:`netft.port`.
-    pub fn open(c: &NetFtConfig) -> Result<NetFt, NodeError> {
+    /// The sensor of `c`, streaming at about `rate_hz` (the prior of its
+    /// measured rate).
+    pub fn open(c: &NetFtConfig, rate_hz: f64) -> Result<NetFt, NodeError> {
         let port = u16::try_from(c.port)
             .map_err(|_| NodeError::Setup(format!("netft.port {} is not a port", c.port)))?;
         let sensor = (c.address.as_str(), port)
@@ -104,7 +104,7 @@ impl NetFt {
             records: 0,
             malformed: 0,
             requests: 0,
-            superseded: 0,
+            clock: RdtClock::new(rate_hz),
             status: None,
             heard_t: None,
             asked_t: None,
@@ -122,7 +122,6 @@ impl NetFt {
             restarts: self.seq.restarts,
             malformed: self.malformed,
             requests: self.requests,
-            superseded: self.superseded,
         }
     }
 
@@ -131,22 +130,26 @@ impl NetFt {
         self.status.as_deref()
     }
 
-    /// The newest record that came since the last tick, as Fx Fy Fz Tx Ty
-    /// Tz in N and N m, into `out`; false when none came.
-    pub fn read(&mut self, t: f64, out: &mut Vec<f64>) -> bool {
-        let mut newest = None;
-        // Every record's status counts, the ones a newer record replaces
-        // and late or repeated ones too: a one-record error is not lost.
+    /// Every new record that came since the last tick, in order, as Fx Fy
+    /// Fz Tx Ty Tz in N and N m, each at its time by its sequence number
+    /// (see [`RdtClock`]), into `out`.
+    pub fn read(&mut self, t: f64, out: &mut Samples) {
+        let mut any = false;
+        // Every record's status counts, late or repeated ones too: a
+        // one-record error is not lost.
         let mut status = 0u32;
         for _ in 0..MAX_PER_TICK {
             match self.socket.recv(&mut self.buf) {
                 Ok(n) => match Record::decode(&self.buf[..n]) {
                     Ok(r) => {
                         status |= r.status;
-                        if let Arrival::New { .. } = self.seq.accept(r.rdt_sequence) {
+                        if let Arrival::New { lost } = self.seq.accept(r.rdt_sequence) {
                             self.records += 1;
-                            self.superseded += u64::from(newest.is_some());
-                            newest = Some(r);
+                            any = true;
+                            let at = self.clock.time(t, u64::from(lost) + 1);
+                            out.next(at, 6).copy_from_slice(
+                                &r.wrench(self.counts_per_force, self.counts_per_torque),
+                            );
                         }
                     }
                     Err(_) => self.malformed += 1,
@@ -161,20 +164,17 @@ impl NetFt {
             }
         }
         self.log(t);
-        let Some(r) = newest else {
+        if !any {
             // Drained first: silence is decided on an empty socket, so a
             // stalled loop's backlog is not mistaken for a new stream.
             let silent = self.heard_t.is_none_or(|h| t - h >= self.rerequest_s);
             if silent && self.asked_t.is_none_or(|a| t - a >= self.rerequest_s) {
                 self.ask(t);
             }
-            return false;
-        };
+            return;
+        }
         self.heard_t = Some(t);
         self.status = describe_status(status);
-        out.clear();
-        out.extend_from_slice(&r.wrench(self.counts_per_force, self.counts_per_torque));
-        true
     }
 
     fn ask(&mut self, t: f64) {
@@ -182,6 +182,7 @@ impl NetFt {
         self.requests += 1;
         // The sensor numbers its records from 1 again for each request.
         self.seq.restart();
+        self.clock.restart();
         if let Err(e) = self.socket.send(&request(Command::Start, 0)) {
             tracing::debug!(sensor = %self.sensor, "Net F/T: asking to stream: {e}");
         }
@@ -208,12 +209,67 @@ impl NetFt {
                 late = now.late - was.late,
                 malformed = now.malformed - was.malformed,
                 restarts = now.restarts - was.restarts,
-                superseded = now.superseded - was.superseded,
                 records = now.records,
                 "Net F/T records since the last report"
             );
         }
         self.logged = (t, now);
+    }
+}
+
+/// Times a Net F/T's records by their RDT sequence numbers: each record
+/// is `1 / rate` after the one before it (a lost one's share too), the
+/// rate the sensor streams at as measured against the loop's clock since
+/// the stream started (`node.rate_hz` until 20 records over 50 ms were
+/// seen). The sensing core runs on these times (the loop's faults on
+/// its own clock), so the spacing is the sensor's, not the network's.
+#[derive(Debug, Clone)]
+pub struct RdtClock {
+    prior_hz: f64,
+    /// The stream's first record: its arrival and its count.
+    origin: Option<(f64, u64)>,
+    /// Records counted since, lost ones included, and the last one's time.
+    count: u64,
+    last_t: f64,
+}
+
+impl RdtClock {
+    pub fn new(prior_hz: f64) -> RdtClock {
+        RdtClock {
+            prior_hz,
+            origin: None,
+            count: 0,
+            last_t: 0.0,
+        }
+    }
+
+    /// The stream starts over (its numbering too).
+    pub fn restart(&mut self) {
+        self.origin = None;
+    }
+
+    /// The rate measured so far, Hz (the prior until enough of it).
+    pub fn rate_hz(&self, t: f64) -> f64 {
+        match self.origin {
+            Some((t0, n0)) if t - t0 >= 0.05 && self.count - n0 >= 20 => {
+                (self.count - n0) as f64 / (t - t0)
+            }
+            _ => self.prior_hz,
+        }
+    }
+
+    /// The time of a record arriving at loop time `t`, `steps` sequence
+    /// numbers after the previous one (1, or more after lost ones).
+    pub fn time(&mut self, t: f64, steps: u64) -> f64 {
+        let Some(_) = self.origin else {
+            self.origin = Some((t, self.count));
+            self.last_t = t;
+            return t;
+        };
+        self.count += steps;
+        let at = self.last_t + steps as f64 / self.rate_hz(t);
+        self.last_t = at;
+        at
     }
 }
 
@@ -273,7 +329,7 @@ mod tests {
         sensor
             .set_read_timeout(Some(std::time::Duration::from_secs(5)))
             .unwrap();
-        (NetFt::open(&c).unwrap(), sensor)
+        (NetFt::open(&c, 1000.0).unwrap(), sensor)
     }
 
     fn record(seq: u32, status: u32, fx: i32) -> [u8; 36] {
@@ -288,10 +344,12 @@ mod tests {
 
     /// Reads until a tick brings a record (datagrams on loopback take a
     /// moment; bounded).
-    fn read_some(d: &mut NetFt, t: &mut f64, out: &mut Vec<f64>) -> bool {
+    fn read_some(d: &mut NetFt, t: &mut f64, out: &mut Samples) -> bool {
         for _ in 0..2000 {
             *t += 1e-3;
-            if d.read(*t, out) {
+            out.clear();
+            d.read(*t, out);
+            if !out.is_empty() {
                 return true;
             }
             std::thread::sleep(std::time::Duration::from_micros(200));
@@ -302,21 +360,29 @@ mod tests {
     #[test]
     fn records_are_ordered_counted_converted_and_their_status_named() {
         let (mut d, sensor) = pair();
-        let mut out = Vec::new();
+        let mut out = Samples::default();
+        let last = |out: &Samples| out.iter().last().map(|(_, r)| r.to_vec()).unwrap();
         let mut t = 0.0;
-        assert!(!d.read(t, &mut out), "nothing before the sensor streams");
+        d.read(t, &mut out);
+        assert!(out.is_empty(), "nothing before the sensor streams");
         // The first tick asked the sensor to stream.
         let mut buf = [0u8; 16];
         let (n, driver) = sensor.recv_from(&mut buf).unwrap();
         assert_eq!(&buf[..n], &request(Command::Start, 0));
         // 1, 2, then 5 (3 and 4 lost), 5 again, 4 late, a short datagram.
+        let mut times = Vec::new();
         for seq in [1, 2, 5] {
             sensor
                 .send_to(&record(seq, 0, 1000 * seq as i32), driver)
                 .unwrap();
             assert!(read_some(&mut d, &mut t, &mut out), "record {seq}");
+            times.push(out.iter().last().unwrap().0);
         }
-        assert_eq!(out, vec![5.0, 0.0, -2.0, 0.0, 0.0, 0.5]);
+        assert_eq!(last(&out), vec![5.0, 0.0, -2.0, 0.0, 0.0, 0.5]);
+        // Timed by their numbers at 1 kHz (the prior, before enough came to
+        // measure), the two lost ones' share included.
+        assert!((times[1] - times[0] - 1e-3).abs() < 1e-12, "{times:?}");
+        assert!((times[2] - times[1] - 3e-3).abs() < 1e-12, "{times:?}");
         sensor.send_to(&record(5, 0, 0), driver).unwrap();
         sensor.send_to(&record(4, 0, 0), driver).unwrap();
         sensor.send_to(&[0u8; 12], driver).unwrap();
@@ -324,7 +390,8 @@ mod tests {
             .send_to(&record(6, 0x8002_0000, 6000), driver)
             .unwrap();
         assert!(read_some(&mut d, &mut t, &mut out));
-        assert_eq!(out[0], 6.0, "the late and repeated ones are dropped");
+        assert_eq!(out.len(), 1, "the late and repeated ones are dropped");
+        assert_eq!(last(&out)[0], 6.0);
         let c = d.counters();
         assert_eq!(
             (c.records, c.lost, c.duplicates, c.late, c.malformed),
@@ -341,13 +408,49 @@ mod tests {
         // Silent for `rerequest_s`: asked again, and a stream from 1 again
         // is accepted.
         t += 0.2;
+        out.clear();
         d.read(t, &mut out);
         let (n, _) = sensor.recv_from(&mut buf).unwrap();
         assert_eq!(&buf[..n], &request(Command::Start, 0));
         sensor.send_to(&record(1, 0, 1000), driver).unwrap();
         assert!(read_some(&mut d, &mut t, &mut out));
-        assert_eq!(out[0], 1.0);
+        assert_eq!(last(&out)[0], 1.0);
         assert_eq!(d.counters().requests, 2);
+    }
+
+    #[test]
+    fn records_are_timed_by_their_numbers_at_the_measured_rate() {
+        // A 7 kHz sensor told to a 1 kHz node: after 50 ms the rate is
+        // measured; records come in bursts of 7 a millisecond, one lost
+        // in 100.
+        let mut clock = RdtClock::new(1000.0);
+        let mut times = Vec::new();
+        let mut seq = 0u64;
+        for tick in 1..=1000u64 {
+            let t = tick as f64 * 1e-3;
+            for _ in 0..7 {
+                seq += 1;
+                if seq.is_multiple_of(100) {
+                    continue;
+                }
+                let steps = if seq % 100 == 1 && seq > 1 { 2 } else { 1 };
+                times.push((seq, clock.time(t, steps)));
+            }
+        }
+        let r = clock.rate_hz(1.0);
+        assert!((r / 7000.0 - 1.0).abs() < 0.01, "{r}");
+        // Past the first tenth of a second, spaced by their numbers.
+        let late: Vec<_> = times.iter().filter(|(s, _)| *s > 1000).collect();
+        for w in late.windows(2) {
+            let (ds, dt) = ((w[1].0 - w[0].0) as f64, w[1].1 - w[0].1);
+            assert!((dt * 7000.0 / ds - 1.0).abs() < 0.05, "{w:?}");
+        }
+        clock.restart();
+        assert_eq!(
+            clock.time(5.0, 1),
+            5.0,
+            "a new stream is timed from its arrival"
+        );
     }
 
     #[test]
@@ -378,9 +481,9 @@ mod tests {
             http_port,
             ..NetFtConfig::default()
         };
-        let d = NetFt::open(&c).unwrap();
+        let d = NetFt::open(&c, 1000.0).unwrap();
         assert_eq!((d.counts_per_force, d.counts_per_torque), (2000.0, 40000.0));
-        let e = NetFt::open(&c).unwrap_err().to_string();
+        let e = NetFt::open(&c, 1000.0).unwrap_err().to_string();
         assert!(e.contains("`lbf`") && e.contains("netftapi2.xml"), "{e}");
         serve.join().unwrap();
     }
@@ -391,7 +494,7 @@ mod tests {
             address: "no such host .invalid".into(),
             ..NetFtConfig::default()
         };
-        let e = NetFt::open(&c).unwrap_err().to_string();
+        let e = NetFt::open(&c, 1000.0).unwrap_err().to_string();
         assert!(e.contains("netft.address"), "{e}");
     }
 }

@@ -115,11 +115,12 @@ impl Recorder {
         let dropped = Arc::new(AtomicU64::new(0));
         let counted = dropped.clone();
         let frame = config.ros2.frame_id.clone();
+        let (node_name, robot_id) = (config.ros2.node_name.clone(), robot.to_owned());
         let shown = path.display().to_string();
         let thread = std::thread::Builder::new()
             .name("mcap".into())
             .spawn(move || {
-                let mut view = RosView::new(&frame);
+                let mut view = RosView::new(&frame, &node_name, &robot_id);
                 let mut msgs = Vec::new();
                 let mut said = 0u64;
                 let mut next_say = std::time::Instant::now();

@@ -34,6 +34,7 @@ impl Ros2 {
     pub fn topic_name(cfg: &Ros2Config, robot: &str, t: Topic) -> String {
         match t {
             Topic::Servo => cfg.servo_topic.clone(),
+            Topic::Diagnostics => "/diagnostics".into(),
             _ => format!("{}/{}", namespace(cfg, robot), t.leaf()),
         }
     }
@@ -56,7 +57,7 @@ impl Ros2 {
         Ok(Ros2 {
             node,
             publishers,
-            view: Mutex::new(RosView::new(&cfg.frame_id)),
+            view: Mutex::new(RosView::new(&cfg.frame_id, &cfg.node_name, robot)),
         })
     }
 

@@ -2,7 +2,7 @@
 //! the sensor source, running [`Control`], and handing events to the
 //! network tasks without ever waiting on them.
 
-use super::sources::Source;
+use super::sources::{Samples, Source};
 use crate::control::{Control, Event};
 use haptic_core::config::{NodeConfig, SensingConfig};
 use haptic_core::sim::scenario::{Touch, admit};
@@ -48,7 +48,11 @@ pub enum LoopInput {
     Heartbeat {
         id: String,
     },
-    Sensors(Vec<f64>),
+    /// An external driver's sample, with its own time when it gives one.
+    Sensors {
+        readings: Vec<f64>,
+        stamp_s: Option<f64>,
+    },
     /// An external sensor sample that could not be used, and why.
     SensorsRefused(String),
 }
@@ -137,7 +141,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     let mut deadline = start;
     let mut events = Vec::with_capacity(64);
     let mut telemetry = Vec::with_capacity(64);
-    let mut readings = Vec::with_capacity(16);
+    let mut samples = Samples::default();
     let mut timing = Timing {
         late: Vec::with_capacity(rate as usize),
         work: Vec::with_capacity(rate as usize),
@@ -147,7 +151,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
     };
     let window = (rate as usize).max(1);
     let batch_ticks = ((rate * TELEMETRY_BATCH_S).round() as u64).max(1);
-    let catch_up_after_overrun = !matches!(source, Source::Zenoh { .. });
+    let catch_up_after_overrun = !matches!(source, Source::Zenoh(_));
     let mut notes = Notes::default();
     let wall_start = haptic_runtime::wall_clock_s();
     let mut kept = KeptBias::default();
@@ -196,22 +200,24 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         {
             warn_throttled!(notes.pose_refused, "arm pose refused: {e}");
         }
-        // Sense and act.
+        // Sense and act: every sample that came, at its own time.
         let motion = control.arm().state().armor_motion();
-        let got = source.read(t, &motion, &mut readings);
-        if got
-            && let Some(rec) = io.record.as_mut()
-            && let Err(e) = rec.row(t, &readings)
-        {
-            tracing::error!("recording stopped: {e}");
-            io.record = None;
-        }
-        if got && let Some(m) = &io.mcap {
-            // Loop time on the wall clock: steady, as the samples came.
-            m.readings(wall_start + t, &readings);
+        source.read(t, &motion, &mut samples);
+        for (ts, readings) in samples.iter() {
+            if let Some(rec) = io.record.as_mut()
+                && let Err(e) = rec.row(ts, readings)
+            {
+                tracing::error!("recording stopped: {e}");
+                io.record = None;
+            }
+            if let Some(m) = &io.mcap {
+                // On the wall clock, spaced as the samples were taken.
+                m.readings(wall_start + ts, readings);
+            }
         }
         control.report_sensor(source.reported());
-        control.tick(t, stamp, got.then_some(readings.as_slice()), &mut events);
+        control.set_records_lost(source.records_lost());
+        control.tick_samples(t, stamp, samples.iter(), &mut events);
         if let Some(m) = &io.mcap {
             events.iter().for_each(|e| m.event(e));
         }
@@ -376,11 +382,14 @@ fn handle_input(
         }
         LoopInput::Gateway { id, alive } => control.gateway(&id, alive),
         LoopInput::Heartbeat { id } => control.heartbeat(&id, stamp),
-        LoopInput::Sensors(r) => match source {
-            Source::Zenoh { latest } => {
+        LoopInput::Sensors {
+            readings: r,
+            stamp_s,
+        } => match source {
+            Source::Zenoh(queue) => {
                 let channels = control.pipeline().channels();
                 if r.len() == channels {
-                    *latest = Some(r);
+                    queue.push(t, stamp_s, r);
                 } else {
                     let why = format!(
                         "a sample of {} readings, the layout has {channels}",
@@ -400,7 +409,7 @@ fn handle_input(
             _ => {}
         },
         LoopInput::SensorsRefused(why) => {
-            if matches!(source, Source::Zenoh { .. }) {
+            if matches!(source, Source::Zenoh(_)) {
                 control.sample_refused(t, why);
             }
         }

@@ -1,6 +1,14 @@
 //! The sensor sources of the live node: the simulated armor (touched over
 //! Zenoh, optionally playing a start-up scenario), a recorded trace played
-//! in real time, or the latest readings an external driver published.
+//! in real time, the samples an external driver published, or a Net F/T.
+//!
+//! Each tick, a source hands the loop every sample that came since the
+//! last one, in order, each at its own time on the loop's clock: a trace's
+//! rows at their times, a driver's samples at their stamps, a Net F/T's
+//! records by their sequence numbers at the sensor's measured rate. So the
+//! sensing core sees what a replay of the same samples would show it,
+//! whatever the network did to their arrival (bursts, jitter, a late
+//! datagram), and nothing is dropped for coming in the same tick.
 
 use super::NodeError;
 use haptic_core::config::{NodeConfig, NodeSetup, SourceKind};
@@ -32,8 +40,8 @@ pub enum Source {
         pending: Option<(f64, Vec<f64>)>,
         done: bool,
     },
-    /// The latest readings an external driver published.
-    Zenoh { latest: Option<Vec<f64>> },
+    /// The samples an external driver published.
+    Zenoh(DriverQueue),
     /// An ATI Net F/T sensor over UDP.
     NetFt(Box<super::netft::NetFt>),
 }
@@ -49,7 +57,7 @@ impl Source {
         match self {
             Source::Sim { .. } => "sim",
             Source::Replay { .. } => "replay",
-            Source::Zenoh { .. } => "zenoh",
+            Source::Zenoh(_) => "zenoh",
             Source::NetFt(_) => "netft",
         }
     }
@@ -63,8 +71,19 @@ impl Source {
         }
     }
 
-    /// The readings of the tick at loop time `t`, or `None`.
-    pub(super) fn read(&mut self, t: f64, motion: &Motion, out: &mut Vec<f64>) -> bool {
+    /// Records the source lost since start-up, when it can tell (a Net
+    /// F/T, from its sequence numbers; a driver's queue, what overflowed).
+    pub fn records_lost(&self) -> Option<u64> {
+        match self {
+            Source::NetFt(n) => Some(n.counters().lost),
+            Source::Zenoh(q) => Some(q.overflowed),
+            _ => None,
+        }
+    }
+
+    /// The samples of the tick at loop time `t` into `out` (emptied first).
+    pub(super) fn read(&mut self, t: f64, motion: &Motion, out: &mut Samples) {
+        out.clear();
         match self {
             Source::Sim {
                 armor,
@@ -77,9 +96,8 @@ impl Source {
                 for (t0, touch) in playing.iter() {
                     touch.contacts(t - t0, shell, &mut contacts);
                 }
-                out.resize(armor.channels(), 0.0);
-                armor.readings(t, &contacts, motion, out);
-                true
+                let r = out.next(t, armor.channels());
+                armor.readings(t, &contacts, motion, r);
             }
             Source::Replay {
                 reader,
@@ -87,41 +105,134 @@ impl Source {
                 pending,
                 done,
             } => {
-                // One row per tick, in order, once its time has come: when
-                // the loop runs late (a loaded machine) it catches up row by
-                // row instead of skipping any, so the recognizer sees every
-                // sample of a slap.
-                if pending.is_none() && !*done {
-                    let mut buf = vec![0.0; reader.channels()];
-                    match reader.next_sample(&mut buf) {
-                        Ok(Some(rt)) => *pending = Some((rt, buf)),
-                        Ok(None) => *done = true,
-                        Err(e) => {
-                            tracing::error!("replay stopped: {e}");
-                            *done = true;
+                // Every row whose time has come, at its own time (so a
+                // loop that ran late catches up with every sample of a
+                // slap), at most a second's worth a tick.
+                for _ in 0..MAX_PER_TICK {
+                    if pending.is_none() && !*done {
+                        let mut buf = vec![0.0; reader.channels()];
+                        match reader.next_sample(&mut buf) {
+                            Ok(Some(rt)) => *pending = Some((rt, buf)),
+                            Ok(None) => *done = true,
+                            Err(e) => {
+                                tracing::error!("replay stopped: {e}");
+                                *done = true;
+                            }
                         }
                     }
-                }
-                let due = pending.as_ref().is_some_and(|(rt, _)| {
-                    let off = *offset.get_or_insert(t - rt);
-                    rt + off <= t + 1e-9
-                });
-                match pending.take_if(|_| due) {
-                    Some((_, r)) => {
-                        *out = r;
-                        true
-                    }
-                    None => false,
+                    let due = pending.as_ref().is_some_and(|(rt, _)| {
+                        let off = *offset.get_or_insert(t - rt);
+                        rt + off <= t + 1e-9
+                    });
+                    let Some((rt, r)) = pending.take_if(|_| due) else {
+                        break;
+                    };
+                    let off = offset.unwrap_or(0.0);
+                    out.next(rt + off, r.len()).copy_from_slice(&r);
                 }
             }
             Source::NetFt(n) => n.read(t, out),
-            Source::Zenoh { latest } => match latest.take() {
-                Some(r) => {
-                    *out = r;
-                    true
+            Source::Zenoh(queue) => queue.drain(t, out),
+        }
+    }
+}
+
+/// At most this many samples are handed over in one tick (a second of a
+/// fast sensor; a backlog beyond it waits for the next tick).
+const MAX_PER_TICK: usize = 10_000;
+
+/// The samples of one tick: each one's time on the loop's clock and its
+/// readings, in order.
+#[derive(Debug, Default)]
+pub struct Samples {
+    times: Vec<f64>,
+    values: Vec<f64>,
+    channels: usize,
+}
+
+impl Samples {
+    pub fn clear(&mut self) {
+        self.times.clear();
+        self.values.clear();
+    }
+
+    /// Room for the next sample, taken at `t`, of `channels` readings.
+    pub fn next(&mut self, t: f64, channels: usize) -> &mut [f64] {
+        self.channels = channels;
+        self.times.push(t);
+        let start = self.values.len();
+        self.values.resize(start + channels, 0.0);
+        &mut self.values[start..]
+    }
+
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+
+    /// Each sample's time and readings.
+    pub fn iter(&self) -> impl Iterator<Item = (f64, &[f64])> + Clone {
+        self.times
+            .iter()
+            .copied()
+            .zip(self.values.chunks_exact(self.channels.max(1)))
+    }
+}
+
+/// An external driver's samples as they arrive, until the loop takes them.
+#[derive(Debug, Default)]
+pub struct DriverQueue {
+    queue: std::collections::VecDeque<(f64, Option<f64>, Vec<f64>)>,
+    /// The last sample handed over: its stamp, if it had one, and its
+    /// time.
+    last: Option<(Option<f64>, f64)>,
+    /// Samples dropped because the queue was full.
+    pub overflowed: u64,
+}
+
+/// Samples waiting for the loop: a quarter second at 8 kHz.
+const DRIVER_QUEUE: usize = 2048;
+
+/// A stamp this far after the last one starts the driver's clock over
+/// (a gap, a restarted driver), s.
+const STAMP_GAP_S: f64 = 1.0;
+
+impl DriverQueue {
+    /// A sample arrived at loop time `t`.
+    pub fn push(&mut self, t: f64, stamp_s: Option<f64>, readings: Vec<f64>) {
+        if self.queue.len() >= DRIVER_QUEUE {
+            self.queue.pop_front();
+            self.overflowed += 1;
+        }
+        self.queue.push_back((t, stamp_s, readings));
+    }
+
+    /// Hands every queued sample to `out`, in order: a stamped one as far
+    /// after the last one as its stamp says (the driver's own spacing; a
+    /// stamp not after the last one's is a late or repeated sample, and
+    /// dropped; one more than [`STAMP_GAP_S`] after it starts over at its
+    /// arrival), an unstamped one spread over the period before `t` with
+    /// the others of its tick.
+    fn drain(&mut self, t: f64, out: &mut Samples) {
+        let n = self.queue.len();
+        let base = self.last.map_or(t - 1e-3, |l| l.1).min(t);
+        for (k, (arrived, stamp, r)) in self.queue.drain(..).enumerate() {
+            let at = match (stamp, self.last) {
+                (Some(s), Some((Some(ls), lt))) if s - ls <= STAMP_GAP_S => {
+                    if s <= ls {
+                        continue;
+                    }
+                    lt + (s - ls)
                 }
-                None => false,
-            },
+                (Some(_), Some((_, lt))) => arrived.max(lt + 1e-6),
+                (Some(_), None) => arrived,
+                (None, _) => base + (t - base) * (k + 1) as f64 / n as f64,
+            };
+            self.last = Some((stamp, at));
+            out.next(at, r.len()).copy_from_slice(&r);
         }
     }
 }
@@ -179,7 +290,10 @@ pub fn make_source(config: &NodeConfig, setup: &NodeSetup) -> Result<Source, Nod
                 done: false,
             }
         }
-        SourceKind::Zenoh => Source::Zenoh { latest: None },
-        SourceKind::NetFt => Source::NetFt(Box::new(super::netft::NetFt::open(&config.netft)?)),
+        SourceKind::Zenoh => Source::Zenoh(DriverQueue::default()),
+        SourceKind::NetFt => Source::NetFt(Box::new(super::netft::NetFt::open(
+            &config.netft,
+            config.node.rate_hz,
+        )?)),
     })
 }

@@ -34,6 +34,12 @@ impl CdrWriter {
         self
     }
 
+    /// A `byte` (an octet).
+    pub fn byte(&mut self, v: u8) -> &mut Self {
+        self.buf.push(v);
+        self
+    }
+
     pub fn u32(&mut self, v: u32) -> &mut Self {
         self.align(4);
         self.buf.extend_from_slice(&v.to_le_bytes());

@@ -10,6 +10,7 @@
 //! | `geometry_msgs/msg/TwistStamped` | the following velocity (MoveIt Servo) |
 //! | `geometry_msgs/msg/PoseStamped` | a pose (read from a real arm's driver, written for goals) |
 //! | `std_msgs/msg/Bool` | the latched emergency state |
+//! | `diagnostic_msgs/msg/DiagnosticArray` | the [sensor health](crate::health::SensorHealth) (`/diagnostics`) |
 //! | `haptic_msgs/msg/Command` | [`CommandEvent`] |
 //! | `haptic_msgs/msg/ContactEvent` | [`ContactEvent`] |
 //! | `haptic_msgs/msg/Emergency` | [`EmergencyEvent`] |
@@ -34,7 +35,7 @@ macro_rules! sources {
 }
 
 /// Every definition, by type name, as the files in `ros2/` say.
-pub const SOURCES: [(&str, &str); 17] = sources![
+pub const SOURCES: [(&str, &str); 20] = sources![
     "builtin_interfaces/msg/Time" => "standard/builtin_interfaces/msg/Time.msg",
     "std_msgs/msg/Header" => "standard/std_msgs/msg/Header.msg",
     "std_msgs/msg/Bool" => "standard/std_msgs/msg/Bool.msg",
@@ -48,6 +49,9 @@ pub const SOURCES: [(&str, &str); 17] = sources![
     "geometry_msgs/msg/Twist" => "standard/geometry_msgs/msg/Twist.msg",
     "geometry_msgs/msg/TwistStamped" => "standard/geometry_msgs/msg/TwistStamped.msg",
     "geometry_msgs/msg/PointStamped" => "standard/geometry_msgs/msg/PointStamped.msg",
+    "diagnostic_msgs/msg/KeyValue" => "standard/diagnostic_msgs/msg/KeyValue.msg",
+    "diagnostic_msgs/msg/DiagnosticStatus" => "standard/diagnostic_msgs/msg/DiagnosticStatus.msg",
+    "diagnostic_msgs/msg/DiagnosticArray" => "standard/diagnostic_msgs/msg/DiagnosticArray.msg",
     "haptic_msgs/msg/Command" => "haptic_msgs/msg/Command.msg",
     "haptic_msgs/msg/ContactEvent" => "haptic_msgs/msg/ContactEvent.msg",
     "haptic_msgs/msg/Emergency" => "haptic_msgs/msg/Emergency.msg",
@@ -263,6 +267,122 @@ pub fn emergency(e: &EmergencyEvent, frame_id: &str) -> Vec<u8> {
         .string(e.reset_by.as_deref().unwrap_or(""))
         .string(e.reset_reason.as_deref().unwrap_or(""));
     w.finish()
+}
+
+/// One `diagnostic_msgs/msg/DiagnosticStatus`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiagnosticStatus {
+    /// OK 0, WARN 1, ERROR 2, STALE 3.
+    pub level: u8,
+    pub name: String,
+    pub message: String,
+    pub hardware_id: String,
+    pub values: Vec<(String, String)>,
+}
+
+/// `diagnostic_msgs/msg/DiagnosticArray`.
+pub fn diagnostic_array(stamp_s: f64, frame_id: &str, status: &[DiagnosticStatus]) -> Vec<u8> {
+    let mut w = CdrWriter::new();
+    header(&mut w, stamp_s, frame_id);
+    w.count(status.len());
+    for s in status {
+        w.byte(s.level)
+            .string(&s.name)
+            .string(&s.message)
+            .string(&s.hardware_id)
+            .count(s.values.len());
+        for (k, v) in &s.values {
+            w.string(k).string(v);
+        }
+    }
+    w.finish()
+}
+
+/// A robot's sensor health as ROS diagnostics, one status per concern as
+/// `diagnostic_updater` names them (`<node>: <task>`): the tare, the
+/// sensing as a whole (its level and why, the reflex's figures), and each
+/// sensor with its channels' figures as key-values (the
+/// numbers in SI, the unit in the key). `hardware_id` is the robot's id
+/// (a sensor's: `<id>/<sensor>`).
+pub fn diagnostics(
+    h: &crate::health::SensorHealth,
+    node: &str,
+    robot: &str,
+) -> Vec<DiagnosticStatus> {
+    let n = |x: f64| format!("{x}");
+    let opt = |x: Option<f64>| x.map_or_else(|| "unknown".to_owned(), |x| format!("{x}"));
+    let message = |level: crate::health::HealthLevel, m: &str| {
+        if m.is_empty() {
+            level.as_str().to_owned()
+        } else {
+            m.to_owned()
+        }
+    };
+    let t = &h.tare;
+    let r = &h.reflex;
+    let mut out = vec![
+        DiagnosticStatus {
+            level: t.level.ros_level(),
+            name: format!("{node}: {robot} tare"),
+            message: match (&t.alarm, t.tared) {
+                (Some(a), _) => a.clone(),
+                (None, true) => "tared".into(),
+                (None, false) => "not tared yet: the stops run on a provisional bias".into(),
+            },
+            hardware_id: robot.to_owned(),
+            values: vec![
+                ("tared".into(), t.tared.to_string()),
+                ("since last learned (s)".into(), opt(t.since_s)),
+                ("bias force x (N)".into(), n(t.bias_force_n[0])),
+                ("bias force y (N)".into(), n(t.bias_force_n[1])),
+                ("bias force z (N)".into(), n(t.bias_force_n[2])),
+                ("bias drift (N/s)".into(), opt(t.drift_n_per_s)),
+                ("sample rate (Hz)".into(), n(h.rate_hz)),
+                (
+                    "records lost".into(),
+                    h.records_lost
+                        .map_or_else(|| "unknown".to_owned(), |x| x.to_string()),
+                ),
+            ],
+        },
+        DiagnosticStatus {
+            level: h.level.ros_level(),
+            name: format!("{node}: {robot} sensing"),
+            message: message(h.level, &h.message),
+            hardware_id: robot.to_owned(),
+            values: vec![
+                ("force threshold (N)".into(), n(r.force_threshold_n)),
+                ("rate threshold (N/s)".into(), n(r.rate_threshold_n_per_s)),
+                ("rate window (s)".into(), n(r.rate_window_s)),
+                ("force noise (N)".into(), n(r.force_noise_n)),
+                ("rate noise (N/s)".into(), n(r.rate_noise_n_per_s)),
+                ("contact threshold (N)".into(), n(r.contact_threshold_n)),
+                ("release threshold (N)".into(), n(r.release_threshold_n)),
+            ],
+        },
+    ];
+    for s in &h.sensors {
+        let mut values = Vec::new();
+        for c in &s.channels {
+            let u = &c.unit;
+            values.push((format!("{} noise ({u})", c.name), n(c.noise)));
+            values.push((format!("{} noise floor ({u})", c.name), n(c.noise_floor)));
+            values.push((format!("{} at rest ({u})", c.name), opt(c.level_reading)));
+            values.push((format!("{} drift ({u}/s)", c.name), opt(c.drift_per_s)));
+            values.push((
+                format!("{} saturation margin ({u})", c.name),
+                n(c.saturation_margin),
+            ));
+        }
+        out.push(DiagnosticStatus {
+            level: s.level.ros_level(),
+            name: format!("{node}: {robot} {}", s.name),
+            message: message(s.level, &s.message),
+            hardware_id: format!("{robot}/{}", s.name),
+            values,
+        });
+    }
+    out
 }
 
 /// `haptic_msgs/msg/Readings`: one sample's raw readings.

@@ -3,11 +3,13 @@
 //! - [`procs`]: child processes of the built binaries;
 //! - [`node`]: a node in-process and a workstation session on it;
 //! - [`gateway`]: a gateway in-process, waiting on its events;
+//! - [`netft`]: a simulated Net F/T's lossy link;
 //! - [`sse`]: a Server-Sent-Events reader;
 //! - [`system`]: the deployed topology on loopback: a router, nodes and the
 //!   gateway as processes, a Zenoh and an HTTP workstation.
 
 pub mod gateway;
+pub mod netft;
 pub mod node;
 pub mod procs;
 pub mod scoring;

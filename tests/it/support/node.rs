@@ -48,8 +48,10 @@ impl Harness {
         // An untouched simulated armor tares in its first 0.3 s; the tests
         // start on a tared node (goals are refused before).
         // (A node waiting for a real arm's pose senses nothing before it.)
+        // (A node that needs more quiet than that is not waited for.)
         let wait_tared = config.node.source == haptic_core::config::SourceKind::Sim
             && config.sim.startup_scenario.is_none()
+            && config.tare.startup_s < 1.0
             && !(config.ros2.enabled && config.ros2.pose_topic.is_some());
         let zenoh = ZenohArgs {
             connect,
