@@ -93,16 +93,26 @@ pub struct ChannelStats {
     pub peak: f64,
 }
 
-/// One channel's running sums.
-#[derive(Debug, Clone)]
-struct Channel {
+/// One channel's per-sample state, kept apart from what only the window's
+/// end reads (the per-sample loop touches 48 bytes a channel).
+#[derive(Debug, Clone, Copy, Default)]
+struct Hot {
     /// The previous two readings, newest first.
-    x: [f64; 2],
+    x0: f64,
+    x1: f64,
     /// This window's clipped `|z|` sum and readings sum, its largest
     /// `|reading|`.
     abs_z: f64,
     sum: f64,
     peak: f64,
+    /// A `|z|` counts at most this much ([`CLIP`] times the noise; no
+    /// limit in the first window).
+    clip: f64,
+}
+
+/// One channel's measures.
+#[derive(Debug, Clone)]
+struct Channel {
     /// The last windows' noise estimates (a ring) and the last windows'
     /// peaks.
     estimates: [f64; WINDOWS],
@@ -117,7 +127,10 @@ struct Channel {
 #[derive(Debug, Clone)]
 pub struct SensorMonitor {
     window_s: f64,
+    hot: Vec<Hot>,
     channels: Vec<Channel>,
+    /// The last sample intervals and the difference's weights they give.
+    scale: ((f64, f64), (f64, f64)),
     /// The readings-to-wrench map of each block of three channels.
     maps: Vec<Mat6x3>,
     /// The previous two sample times, newest first, and how many of them
@@ -151,10 +164,6 @@ impl SensorMonitor {
         let channels = prior
             .iter()
             .map(|&p| Channel {
-                x: [0.0; 2],
-                abs_z: 0.0,
-                sum: 0.0,
-                peak: 0.0,
                 estimates: [p; WINDOWS],
                 peaks: [0.0; PEAK_WINDOWS],
                 stats: ChannelStats {
@@ -169,9 +178,18 @@ impl SensorMonitor {
                 slow: 0.0,
             })
             .collect();
+        let hot = vec![
+            Hot {
+                clip: f64::INFINITY,
+                ..Hot::default()
+            };
+            prior.len()
+        ];
         let mut m = SensorMonitor {
             window_s,
+            hot,
             channels,
+            scale: ((f64::NAN, f64::NAN), (0.0, 0.0)),
             maps,
             t: [0.0; 2],
             history: 0,
@@ -203,31 +221,37 @@ impl SensorMonitor {
             // (the window carries on).
             self.history = 0;
         }
-        let scale = (self.history == 2).then(|| {
+        let differenced = self.history == 2;
+        let (c1, c2) = self.scale.0;
+        // (A steady rate's intervals differ in their last bits: within a
+        // picosecond they are the same.)
+        if differenced && !((h1 - c1).abs() <= 1e-12 && (h2 - c2).abs() <= 1e-12) {
+            // The weights of the normalised difference (the same while the
+            // rate is steady).
             let (a, b) = (1.0 / h2, 1.0 / h1);
-            (a, b, 1.0 / (a * a + (a + b) * (a + b) + b * b).sqrt())
-        });
+            let norm = 1.0 / (a * a + (a + b) * (a + b) + b * b).sqrt();
+            self.scale = ((h1, h2), (a * norm, b * norm));
+        }
+        let (a, b) = self.scale.1;
         if self.n == 0 {
             self.start_t = t;
             self.untouched = true;
             self.gravity = *gravity;
         }
-        self.untouched &= untouched && (gravity - self.gravity).norm() <= SAME_ORIENTATION;
-        for (c, &x) in self.channels.iter_mut().zip(readings) {
-            if let Some((a, b, norm)) = scale {
-                let z = (((x - c.x[0]) * a - (c.x[0] - c.x[1]) * b) * norm).abs();
-                // The first window has no estimate of its own to clip by.
-                c.abs_z += if self.windows == 0 {
-                    z
-                } else {
-                    z.min(CLIP * c.stats.noise)
-                };
+        self.untouched = self.untouched
+            && untouched
+            && (gravity - self.gravity).norm_squared() <= SAME_ORIENTATION * SAME_ORIENTATION;
+        for (h, &x) in self.hot.iter_mut().zip(readings) {
+            if differenced {
+                let z = ((x - h.x0) * a - (h.x0 - h.x1) * b).abs();
+                h.abs_z += z.min(h.clip);
             }
-            c.x = [x, c.x[0]];
-            c.sum += x;
-            c.peak = c.peak.max(x.abs());
+            h.x1 = h.x0;
+            h.x0 = x;
+            h.sum += x;
+            h.peak = h.peak.max(x.abs());
         }
-        self.nz += u32::from(scale.is_some());
+        self.nz += u32::from(differenced);
         self.t = [t, self.t[0]];
         self.history = (self.history + 1).min(2);
         self.n += 1;
@@ -255,9 +279,9 @@ impl SensorMonitor {
             .level_gravity
             .is_some_and(|g| (g - self.gravity).norm() <= SAME_ORIENTATION);
         let dt = t - self.level_t;
-        for c in &mut self.channels {
+        for (c, h) in self.channels.iter_mut().zip(&mut self.hot) {
             if self.nz >= 2 {
-                let estimate = (c.abs_z / f64::from(self.nz) / MEAN_ABS).max(MIN_NOISE);
+                let estimate = (h.abs_z / f64::from(self.nz) / MEAN_ABS).max(MIN_NOISE);
                 c.estimates[slot] = estimate;
                 let mut recent = c.estimates;
                 let recent = &mut recent[..used];
@@ -270,10 +294,10 @@ impl SensorMonitor {
                     c.stats.floor + (noise - c.stats.floor) * (span / FLOOR_RISE_S).min(1.0)
                 };
             }
-            c.peaks[(self.windows % PEAK_WINDOWS as u64) as usize] = c.peak;
+            c.peaks[(self.windows % PEAK_WINDOWS as u64) as usize] = h.peak;
             c.stats.peak = c.peaks.iter().copied().fold(0.0, f64::max);
             if rest {
-                let mean = c.sum / n;
+                let mean = h.sum / n;
                 c.stats.level = Some(mean);
                 if same {
                     c.fast += (mean - c.fast) * (1.0 - (-dt / LEVEL_FAST_S).exp());
@@ -282,9 +306,10 @@ impl SensorMonitor {
                     (c.fast, c.slow) = (mean, mean);
                 }
             }
-            c.abs_z = 0.0;
-            c.sum = 0.0;
-            c.peak = 0.0;
+            h.abs_z = 0.0;
+            h.sum = 0.0;
+            h.peak = 0.0;
+            h.clip = CLIP * c.stats.noise;
         }
         if rest {
             if !same {

@@ -327,6 +327,12 @@ impl RobotBook {
             v.config.pending = false;
             v.config.refused = None;
         }
+        // The sensor health comes in a state a second (and on a change):
+        // the states between keep the last one.
+        let mut state = state;
+        if state.health.is_none() {
+            state.health = v.state.take().and_then(|s| s.health);
+        }
         v.state = Some(state);
         let mut out = Vec::new();
         if moved {

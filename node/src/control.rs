@@ -66,6 +66,9 @@ struct Seqs {
 /// cause of a no-data stop, s.
 const REFUSED_RECENT_S: f64 = 0.1;
 
+/// The sensor health rides in a state this often (and on a change), s.
+pub const HEALTH_EVERY_S: f64 = 1.0;
+
 /// A real arm's acceleration from its poses is smoothed over this, s.
 const POSE_SMOOTHING_S: f64 = 0.02;
 
@@ -109,6 +112,9 @@ pub struct Control {
     records_lost: Option<u64>,
     /// The tare's alarm was raised (and said).
     tare_alarmed: bool,
+    /// The sensor health last put in a state: when (the stamp) and its
+    /// level.
+    health_said: Option<(f64, haptic_proto::health::HealthLevel)>,
 }
 
 /// One pose of the armor from a real arm's driver (a PoseStamped), base
@@ -218,6 +224,7 @@ impl Control {
             sample_t: 0.0,
             records_lost: None,
             tare_alarmed: false,
+            health_said: None,
             arm_pose: config
                 .ros2
                 .pose_topic
@@ -831,8 +838,23 @@ impl Control {
             source: self.source_name.clone(),
             config_version: self.config_version,
             loop_stats: self.loop_stats,
-            health: Some(self.health()),
+            health: self.health_due(stamp),
         }
+    }
+
+    /// The sensor health for a state stamped `stamp`: in the first, then at
+    /// most every [`HEALTH_EVERY_S`] and whenever its level changes (the
+    /// states between carry none; the queryable and the gateway keep the
+    /// last).
+    fn health_due(&mut self, stamp: f64) -> Option<haptic_proto::health::SensorHealth> {
+        let h = self.health();
+        let due = self
+            .health_said
+            .is_none_or(|(at, level)| stamp - at >= HEALTH_EVERY_S || level != h.level);
+        due.then(|| {
+            self.health_said = Some((stamp, h.level));
+            h
+        })
     }
 
     /// What the node measures about its sensors and its tare now.
@@ -1003,6 +1025,29 @@ mod tests {
                 self.tick();
             }
             panic!("not tared: {}", self.control.pipeline.tare().status());
+        }
+    }
+
+    #[test]
+    fn the_sensor_health_rides_in_a_state_a_second_and_on_a_change() {
+        let mut rig = Rig::new();
+        let mut with = Vec::new();
+        for k in 0..3000 {
+            let events = rig.tick();
+            if events
+                .iter()
+                .any(|e| matches!(e, Event::State(s) if s.health.is_some()))
+            {
+                with.push(k);
+            }
+        }
+        // The first state, the change from `not tared yet` (warn) to ok at
+        // the tare, then a second apart.
+        assert_eq!(with[0], 0, "{with:?}");
+        let tared = with[1];
+        assert!((250..450).contains(&tared), "{with:?}");
+        for w in with[1..].windows(2) {
+            assert!((990..=1020).contains(&(w[1] - w[0])), "{with:?}");
         }
     }
 

@@ -10,10 +10,9 @@
 //! | `emergency` | haptic_msgs/msg/Emergency | every emergency raised or cleared |
 //! | `emergency_stop` | std_msgs/msg/Bool | the latched state, on change (transient local) |
 //! | `servo_topic` | geometry_msgs/msg/TwistStamped | while following: the velocity, m/s, with every contact (100 Hz); a zero twist when it ends |
-//! | `/diagnostics` (absolute) | diagnostic_msgs/msg/DiagnosticArray | the sensor health: once a second, and at once when its level changes |
+//! | `/diagnostics` (absolute) | diagnostic_msgs/msg/DiagnosticArray | the sensor health of every state that carries it: once a second, and at once when its level changes |
 
 use crate::control::Event;
-use haptic_proto::health::HealthLevel;
 use haptic_proto::msg::EmergencyState;
 use haptic_proto::ros2::{self, rmw::Qos};
 use haptic_proto::{CommandClass, ContactPhase};
@@ -30,10 +29,6 @@ pub enum Topic {
     Servo,
     Diagnostics,
 }
-
-/// The sensor health goes to `/diagnostics` this often (ROS's
-/// `diagnostic_updater` default), s.
-pub const DIAGNOSTICS_PERIOD_S: f64 = 1.0;
 
 impl Topic {
     pub const ALL: [Topic; 8] = [
@@ -100,9 +95,6 @@ pub struct RosView {
     /// The ROS node's name and the robot's id (the diagnostics' names).
     node: String,
     robot: String,
-    /// The sensor health last said on `/diagnostics`: when (the state's
-    /// stamp) and its level.
-    diagnosed: Option<(f64, HealthLevel)>,
     /// While following: its unit direction, armor frame.
     following: Option<[f64; 3]>,
     /// The emergency state last said on `emergency_stop`.
@@ -118,7 +110,6 @@ impl RosView {
             frame_id: frame_id.to_owned(),
             node: node.to_owned(),
             robot: robot.to_owned(),
-            diagnosed: None,
             following: None,
             latched: None,
             events_seen: false,
@@ -192,19 +183,14 @@ impl RosView {
                 if !self.events_seen {
                     self.latch(s.emergency.is_some(), out);
                 }
+                // The node puts its sensor health in a state once a second
+                // (`diagnostic_updater`'s period) and on a change.
                 if let Some(h) = &s.health {
-                    let stamp = s.header.stamp_s;
-                    let due = self.diagnosed.is_none_or(|(at, level)| {
-                        stamp - at >= DIAGNOSTICS_PERIOD_S || level != h.level
-                    });
-                    if due {
-                        self.diagnosed = Some((stamp, h.level));
-                        let status = ros2::diagnostics(h, &self.node, &self.robot);
-                        out.push((
-                            Topic::Diagnostics,
-                            ros2::diagnostic_array(stamp, "", &status),
-                        ));
-                    }
+                    let status = ros2::diagnostics(h, &self.node, &self.robot);
+                    out.push((
+                        Topic::Diagnostics,
+                        ros2::diagnostic_array(s.header.stamp_s, "", &status),
+                    ));
                 }
             }
             Event::GoalStatus(_) => {}
@@ -308,21 +294,16 @@ mod tests {
         let mut v = RosView::new("f", "haptic_node", "r");
         let mut said = Vec::new();
         for k in 0..150 {
-            // States at 50 Hz for 3 s; the level changes at 2.5 s.
-            let stamp = 100.0 + k as f64 * 0.02;
-            let mut s = control.state(stamp);
-            if k >= 125
-                && let Some(h) = &mut s.health
-            {
-                h.level = HealthLevel::Error;
-            }
+            // States at 50 Hz for 3 s, the node's own.
+            let stamp = 100.0 + f64::from(k) / 50.0;
+            let s = control.state(stamp);
             let mut out = Vec::new();
             v.map(&Event::State(Box::new(s)), &mut out);
             if out.iter().any(|(t, _)| *t == Topic::Diagnostics) {
                 said.push(k);
             }
         }
-        assert_eq!(said, [0, 50, 100, 125], "once a second, and at the change");
+        assert_eq!(said, [0, 50, 100], "once a second");
     }
 
     #[test]

@@ -326,8 +326,10 @@ pub struct RobotState {
     pub config_version: Option<u64>,
     #[serde(rename = "loop")]
     pub loop_stats: LoopStats,
-    /// What the node measures about its sensors and its tare (absent only
-    /// from nodes older than it).
+    /// What the node measures about its sensors and its tare: in a
+    /// published state at least once a second and whenever its level
+    /// changes, absent from the ones between (the state queryable and the
+    /// gateway's robot view always hold the last one).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub health: Option<crate::health::SensorHealth>,
 }

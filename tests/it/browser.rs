@@ -1047,24 +1047,7 @@ async fn fake_robots(
     let session = zenoh::open(zenoh).await.unwrap();
     // Their sensor health: a second of the simulated armor's; fake-02's
     // with the tare's alarm.
-    let health = {
-        let setup = crate::support::default_setup();
-        let mut armor = haptic_core::sim::SimArmor::new(
-            setup.solver.layout().clone(),
-            setup.mass,
-            haptic_core::sim::SensorErrors::default(),
-            2,
-        );
-        let mut p = haptic_core::pipeline::Pipeline::new(setup);
-        let mut r = vec![0.0; 9];
-        let motion = haptic_core::pipeline::Motion::at_rest();
-        for k in 0..1000 {
-            let t = k as f64 * 1e-3;
-            armor.readings(t, &[], &motion, &mut r);
-            p.process(t, &r, &motion);
-        }
-        haptic_core::health::assess(&p, 1.0, 200.0, None)
-    };
+    let health = crate::support::simulated_health(None);
     let mut alarmed = health.clone();
     alarmed.level = haptic_proto::health::HealthLevel::Error;
     alarmed.message = "not tared 12 s after start-up: shell touched during tare".into();

@@ -5,9 +5,8 @@
 //! status error, and a restart (it stops, and streams again only when
 //! asked).
 
-use crate::support::netft::{COUNTS, LossyLink};
+use crate::support::netft::{LossyLink, net_ft_node, six_axis};
 use crate::support::node::{Harness, next};
-use haptic_core::config::{NodeConfig, SixAxisConfig, SourceKind};
 use haptic_core::pipeline::Motion;
 use haptic_core::rng::Rng;
 use haptic_core::sim::scenario::Touch;
@@ -32,13 +31,6 @@ struct Controls {
     /// Start requests received.
     requests: AtomicU32,
     stop: AtomicBool,
-}
-
-fn six_axis() -> NodeConfig {
-    let mut c = NodeConfig::default();
-    c.sensors.three_axis.clear();
-    c.sensors.six_axis = Some(SixAxisConfig::default());
-    c
 }
 
 /// The simulated sensor: waits for a start request, then streams, with
@@ -123,18 +115,7 @@ async fn a_net_ft_sensor_streams_to_the_node_faults_are_named_and_a_restart_is_a
         let c = controls.clone();
         std::thread::spawn(move || sensor(socket, c))
     };
-    let h = Harness::start("arm-ft", |c| {
-        *c = NodeConfig {
-            node: c.node.clone(),
-            ..six_axis()
-        };
-        c.node.source = SourceKind::NetFt;
-        c.netft.address = "127.0.0.1".into();
-        c.netft.port = u32::from(port);
-        c.netft.counts_per_force = COUNTS;
-        c.netft.counts_per_torque = COUNTS;
-    })
-    .await;
+    let h = Harness::start("arm-ft", |c| net_ft_node(c, port)).await;
     h.tared().await;
     assert!(controls.requests.load(Ordering::Relaxed) >= 1);
     let commands = h.subscribe(keys::command(&h.robot)).await;

@@ -12,6 +12,15 @@ use haptic_proto::{Command, ContactFlag, ContactPhase, EmergencyCause};
 use serde_json::{Value, json};
 use std::time::Duration;
 
+/// The diagnostics statuses of robot-1 on the default armor.
+const STATUS_NAMES: [&str; 5] = [
+    "haptic_node: robot-1 tare",
+    "haptic_node: robot-1 sensing",
+    "haptic_node: robot-1 sensor 1",
+    "haptic_node: robot-1 sensor 2",
+    "haptic_node: robot-1 sensor 3",
+];
+
 fn hex(b: &[u8]) -> String {
     b.iter().map(|x| format!("{x:02x}")).collect()
 }
@@ -72,27 +81,7 @@ async fn rosbags_computes_the_same_hashes_and_reads_every_message() {
         reset_reason: Some("cable checked".into()),
     };
     let frame = "haptic_armor";
-    // A node's sensor health after a second on the simulated armor.
-    let health = {
-        let setup = haptic_core::config::NodeConfig::default()
-            .validate()
-            .unwrap();
-        let mut armor = haptic_core::sim::SimArmor::new(
-            setup.solver.layout().clone(),
-            setup.mass,
-            haptic_core::sim::SensorErrors::default(),
-            1,
-        );
-        let mut p = haptic_core::pipeline::Pipeline::new(setup);
-        let mut r = vec![0.0; 9];
-        let motion = haptic_core::pipeline::Motion::at_rest();
-        for k in 0..1000 {
-            let t = k as f64 * 1e-3;
-            armor.readings(t, &[], &motion, &mut r);
-            p.process(t, &r, &motion);
-        }
-        haptic_core::health::assess(&p, 1.0, 200.0, Some(3))
-    };
+    let health = crate::support::simulated_health(Some(3));
     let diagnostics = ros2::diagnostics(&health, "haptic_node", "robot-1");
     let messages = [
         (
@@ -287,16 +276,7 @@ async fn rosbags_computes_the_same_hashes_and_reads_every_message() {
     // levels as ROS's bytes, figures as key-values.
     let status = d[10]["status"].as_array().unwrap();
     let names: Vec<&str> = status.iter().map(|s| s["name"].as_str().unwrap()).collect();
-    assert_eq!(
-        names,
-        [
-            "haptic_node: robot-1 tare",
-            "haptic_node: robot-1 sensing",
-            "haptic_node: robot-1 sensor 1",
-            "haptic_node: robot-1 sensor 2",
-            "haptic_node: robot-1 sensor 3"
-        ]
-    );
+    assert_eq!(names, STATUS_NAMES);
     assert!(status.iter().all(|s| s["level"] == 0), "{status:?}");
     let value = |s: &Value, key: &str| {
         s["values"]
@@ -426,17 +406,7 @@ async fn a_ros_workstation_sees_the_node_and_a_push_drives_moveit_servo() {
     // one status per sensor with its channels' measured noise.
     let d = r["diagnostics"].as_array().unwrap();
     let names: Vec<&str> = d.iter().map(|s| s["name"].as_str().unwrap()).collect();
-    assert_eq!(
-        names,
-        [
-            "haptic_node: robot-1 tare",
-            "haptic_node: robot-1 sensing",
-            "haptic_node: robot-1 sensor 1",
-            "haptic_node: robot-1 sensor 2",
-            "haptic_node: robot-1 sensor 3"
-        ],
-        "{d:?}"
-    );
+    assert_eq!(names, STATUS_NAMES, "{d:?}");
     assert_eq!(d[0]["values"]["tared"], "true", "{d:?}");
     assert_eq!(d[0]["level"], 0, "{d:?}");
     let noise: f64 = d[2]["values"]["fz noise (N)"]

@@ -7,9 +7,9 @@
 //! the same commands in the same order. Both live nodes run side by side
 //! in real time (about 15 s).
 
-use crate::support::netft::{COUNTS, LossyLink};
+use crate::support::netft::{LossyLink, net_ft_node, six_axis};
 use crate::support::node::{Harness, WAIT};
-use haptic_core::config::{NodeConfig, SixAxisConfig, SourceKind};
+use haptic_core::config::{NodeConfig, SourceKind};
 use haptic_core::sim::scenario::Scenario;
 use haptic_core::trace::{TraceReader, TraceWriter};
 use haptic_proto::msg::{self, CommandEvent, SensorSample};
@@ -20,13 +20,6 @@ use std::time::{Duration, Instant};
 /// Samples are sent this many at a time (the network and the OS bunch
 /// them).
 const BURST: usize = 4;
-
-fn six_axis() -> NodeConfig {
-    let mut c = NodeConfig::default();
-    c.sensors.three_axis.clear();
-    c.sensors.six_axis = Some(SixAxisConfig::default());
-    c
-}
 
 const SCENARIO: &str = r#"
 seed = 2312
@@ -165,18 +158,7 @@ async fn a_trace_gives_the_same_commands_replayed_over_zenoh_and_from_a_net_ft()
 
     let socket = UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = socket.local_addr().unwrap().port();
-    let ft = Harness::start("src-netft", |c| {
-        *c = NodeConfig {
-            node: c.node.clone(),
-            ..six_axis()
-        };
-        c.node.source = SourceKind::NetFt;
-        c.netft.address = "127.0.0.1".into();
-        c.netft.port = u32::from(port);
-        c.netft.counts_per_force = COUNTS;
-        c.netft.counts_per_torque = COUNTS;
-    })
-    .await;
+    let ft = Harness::start("src-netft", |c| net_ft_node(c, port)).await;
     let driven = Harness::start("src-zenoh", |c| {
         *c = NodeConfig {
             node: c.node.clone(),

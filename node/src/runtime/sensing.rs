@@ -232,7 +232,13 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         if let Some(Event::State(s)) = events.iter().rev().find(|e| matches!(e, Event::State(_)))
             && let Ok(mut shared) = io.shared.lock()
         {
+            // (The sensor health comes in a state a second: the queryable
+            // keeps the last one.)
+            let health = shared.state.health.take();
             shared.state = (**s).clone();
+            if shared.state.health.is_none() {
+                shared.state.health = health;
+            }
         }
         // Hand out the events: safety ones at once, always; telemetry in
         // batches, if there is room -- and at once too in a tick with a

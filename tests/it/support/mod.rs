@@ -28,6 +28,27 @@ pub fn default_setup() -> NodeSetup {
     NodeConfig::default().validate().unwrap()
 }
 
+/// The sensor health a default node reports after a second on the
+/// simulated armor (0.02 N of noise), with `records_lost` as given.
+pub fn simulated_health(records_lost: Option<u64>) -> haptic_proto::health::SensorHealth {
+    use haptic_core::pipeline::{Motion, Pipeline};
+    let setup = default_setup();
+    let mut armor = haptic_core::sim::SimArmor::new(
+        setup.solver.layout().clone(),
+        setup.mass,
+        haptic_core::sim::SensorErrors::default(),
+        1,
+    );
+    let mut p = Pipeline::new(setup);
+    let mut r = vec![0.0; 9];
+    for k in 0..1000 {
+        let t = f64::from(k) * 1e-3;
+        armor.readings(t, &[], &Motion::at_rest(), &mut r);
+        p.process(t, &r, &Motion::at_rest());
+    }
+    haptic_core::health::assess(&p, 1.0, 200.0, records_lost)
+}
+
 /// Path of a workspace binary. The test command builds them first
 /// (`cargo build --workspace --bins`, see README.md).
 pub fn bin(name: &str) -> PathBuf {
