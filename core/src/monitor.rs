@@ -93,21 +93,22 @@ pub struct ChannelStats {
     pub peak: f64,
 }
 
-/// One channel's per-sample state, kept apart from what only the window's
-/// end reads (the per-sample loop touches 48 bytes a channel).
-#[derive(Debug, Clone, Copy, Default)]
+/// The channels' per-sample state, one array a quantity (the per-sample
+/// loop runs down them, vectorized), apart from what only the window's end
+/// reads.
+#[derive(Debug, Clone, Default)]
 struct Hot {
     /// The previous two readings, newest first.
-    x0: f64,
-    x1: f64,
-    /// This window's clipped `|z|` sum and readings sum, its largest
-    /// `|reading|`.
-    abs_z: f64,
-    sum: f64,
-    peak: f64,
+    x0: Vec<f64>,
+    x1: Vec<f64>,
+    /// This window's clipped `|z|` sums and readings sums, the largest
+    /// `|reading|`s.
+    abs_z: Vec<f64>,
+    sum: Vec<f64>,
+    peak: Vec<f64>,
     /// A `|z|` counts at most this much ([`CLIP`] times the noise; no
     /// limit in the first window).
-    clip: f64,
+    clip: Vec<f64>,
 }
 
 /// One channel's measures.
@@ -127,7 +128,7 @@ struct Channel {
 #[derive(Debug, Clone)]
 pub struct SensorMonitor {
     window_s: f64,
-    hot: Vec<Hot>,
+    hot: Hot,
     channels: Vec<Channel>,
     /// The last sample intervals and the difference's weights they give.
     scale: ((f64, f64), (f64, f64)),
@@ -178,13 +179,15 @@ impl SensorMonitor {
                 slow: 0.0,
             })
             .collect();
-        let hot = vec![
-            Hot {
-                clip: f64::INFINITY,
-                ..Hot::default()
-            };
-            prior.len()
-        ];
+        let zeros = vec![0.0; prior.len()];
+        let hot = Hot {
+            x0: zeros.clone(),
+            x1: zeros.clone(),
+            abs_z: zeros.clone(),
+            sum: zeros.clone(),
+            peak: zeros,
+            clip: vec![f64::INFINITY; prior.len()],
+        };
         let mut m = SensorMonitor {
             window_s,
             hot,
@@ -241,15 +244,23 @@ impl SensorMonitor {
         self.untouched = self.untouched
             && untouched
             && (gravity - self.gravity).norm_squared() <= SAME_ORIENTATION * SAME_ORIENTATION;
-        for (h, &x) in self.hot.iter_mut().zip(readings) {
-            if differenced {
-                let z = ((x - h.x0) * a - (h.x0 - h.x1) * b).abs();
-                h.abs_z += z.min(h.clip);
+        let h = &mut self.hot;
+        let n = readings.len().min(h.x0.len());
+        let r = &readings[..n];
+        let (x0, x1) = (&mut h.x0[..n], &mut h.x1[..n]);
+        if differenced {
+            let (abs_z, clip) = (&mut h.abs_z[..n], &h.clip[..n]);
+            for i in 0..n {
+                let z = ((r[i] - x0[i]) * a - (x0[i] - x1[i]) * b).abs();
+                abs_z[i] += z.min(clip[i]);
             }
-            h.x1 = h.x0;
-            h.x0 = x;
-            h.sum += x;
-            h.peak = h.peak.max(x.abs());
+        }
+        let (sum, peak) = (&mut h.sum[..n], &mut h.peak[..n]);
+        for i in 0..n {
+            x1[i] = x0[i];
+            x0[i] = r[i];
+            sum[i] += r[i];
+            peak[i] = peak[i].max(r[i].abs());
         }
         self.nz += u32::from(differenced);
         self.t = [t, self.t[0]];
@@ -279,9 +290,10 @@ impl SensorMonitor {
             .level_gravity
             .is_some_and(|g| (g - self.gravity).norm() <= SAME_ORIENTATION);
         let dt = t - self.level_t;
-        for (c, h) in self.channels.iter_mut().zip(&mut self.hot) {
+        for (k, c) in self.channels.iter_mut().enumerate() {
+            let h = &mut self.hot;
             if self.nz >= 2 {
-                let estimate = (h.abs_z / f64::from(self.nz) / MEAN_ABS).max(MIN_NOISE);
+                let estimate = (h.abs_z[k] / f64::from(self.nz) / MEAN_ABS).max(MIN_NOISE);
                 c.estimates[slot] = estimate;
                 let mut recent = c.estimates;
                 let recent = &mut recent[..used];
@@ -294,10 +306,10 @@ impl SensorMonitor {
                     c.stats.floor + (noise - c.stats.floor) * (span / FLOOR_RISE_S).min(1.0)
                 };
             }
-            c.peaks[(self.windows % PEAK_WINDOWS as u64) as usize] = h.peak;
+            c.peaks[(self.windows % PEAK_WINDOWS as u64) as usize] = h.peak[k];
             c.stats.peak = c.peaks.iter().copied().fold(0.0, f64::max);
             if rest {
-                let mean = h.sum / n;
+                let mean = h.sum[k] / n;
                 c.stats.level = Some(mean);
                 if same {
                     c.fast += (mean - c.fast) * (1.0 - (-dt / LEVEL_FAST_S).exp());
@@ -306,10 +318,10 @@ impl SensorMonitor {
                     (c.fast, c.slow) = (mean, mean);
                 }
             }
-            h.abs_z = 0.0;
-            h.sum = 0.0;
-            h.peak = 0.0;
-            h.clip = CLIP * c.stats.noise;
+            h.abs_z[k] = 0.0;
+            h.sum[k] = 0.0;
+            h.peak[k] = 0.0;
+            h.clip[k] = CLIP * c.stats.noise;
         }
         if rest {
             if !same {
