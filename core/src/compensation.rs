@@ -39,10 +39,12 @@
 //!   opposite force that never ends. So until one touch has come and gone
 //!   after the start-up tare, the bias is *provisional*: a touch quiet for
 //!   `phantom_s` is that error, and the bias is learned again from it --
-//!   only when that moves the bias back towards the prior (the last bias
-//!   kept, else zero) or by at most `provisional_max_n`, and never in a
-//!   touch that tripped the stops (a machine's steady overload is not a
-//!   phantom to tare away).
+//!   when that takes the bias back to within `provisional_max_n` of the
+//!   last bias kept across restarts, or moves it by at most
+//!   `provisional_max_n` in a touch that did not trip the stops (a
+//!   machine's steady overload is no phantom to tare away). Otherwise the
+//!   steady force is *unexplained*: following is held to the touch's end,
+//!   and the sensor health says so.
 //! - **re-zero**: after every touch, the first quiet window sets the bias
 //!   (strain gauges drift; F/T users re-zero before each interaction),
 //!   unless that moves it by more than `rezero_max_n` / `rezero_max_nm`
@@ -409,10 +411,14 @@ pub struct Tare {
     /// averages of its force (their difference is its drift), since when.
     changed_t: Option<f64>,
     drift: Option<BiasDrift>,
-    /// The last bias kept (or zero): a phantom moves the bias towards it.
-    prior: Wrench,
-    /// The touch in progress tripped the stops: it is no phantom.
+    /// The last bias kept across restarts, if any: a phantom may take the
+    /// bias back to it.
+    prior: Option<Wrench>,
+    /// The touch in progress tripped the stops.
     stopped_in_touch: bool,
+    /// The touch in progress was quiet for `phantom_s` and could not be
+    /// taken for a phantom: its force, N (following is held to its end).
+    unexplained: Option<f64>,
 }
 
 /// Two exponential averages of the bias's force, [`DRIFT_FAST_S`] and
@@ -453,14 +459,22 @@ impl Tare {
             touch: None,
             changed_t: None,
             drift: None,
-            prior: Wrench::default(),
+            prior: None,
             stopped_in_touch: false,
+            unexplained: None,
         }
     }
 
-    /// The last bias kept across restarts (zero without one).
+    /// The last bias kept across restarts.
     pub fn set_prior(&mut self, prior: Wrench) {
-        self.prior = prior;
+        self.prior = Some(prior);
+    }
+
+    /// A steady force the touch in progress holds that the tare could not
+    /// take for a phantom, N: a load rests on the shell (or rested there
+    /// when the node started, and is gone).
+    pub fn unexplained_n(&self) -> Option<f64> {
+        self.unexplained
     }
 
     /// The touch in progress tripped the stops: it is never taken for a
@@ -514,6 +528,7 @@ impl Tare {
     pub fn phantom_suspected(&self, t: f64) -> bool {
         self.touch.is_some_and(|(since, _, noisy)| {
             self.cleared_in_touch
+                || self.unexplained.is_some()
                 || (self.status == TareStatus::Provisional
                     && !noisy
                     && t - since <= self.params.phantom_s + 4.0 * self.params.window_s)
@@ -686,6 +701,7 @@ impl Tare {
                 }
                 self.cleared_in_touch = false;
                 self.stopped_in_touch = false;
+                self.unexplained = None;
             }
         }
         if touch_ended {
@@ -699,7 +715,7 @@ impl Tare {
         // started afresh when needed again, its band settling anew.
         let phantom_possible = self.status == TareStatus::Provisional
             && !self.cleared_in_touch
-            && !self.stopped_in_touch;
+            && self.unexplained.is_none();
         let needed = self.bias.is_none()
             || (!untouched && phantom_possible)
             || (untouched && self.rezero_pending);
@@ -717,21 +733,28 @@ impl Tare {
                 self.bias = Some(self.quiet.run.mean());
                 self.status = TareStatus::Provisional;
                 self.quiet = QuietRun::default();
+                self.stopped_in_touch = false;
                 self.moved(t, true);
                 return Some(TareEvent::Learned);
             }
             return None;
         };
         if !untouched {
-            let mean = self.quiet.run.mean();
-            let towards_prior =
-                (mean.force - self.prior.force).norm() < (bias.force - self.prior.force).norm();
-            let small = (mean.force - bias.force).norm() <= self.params.provisional_max_n;
-            if judged
-                && phantom_possible
-                && (towards_prior || small)
-                && self.quiet.run.covers(self.params.phantom_s)
-            {
+            if judged && phantom_possible && self.quiet.run.covers(self.params.phantom_s) {
+                let mean = self.quiet.run.mean();
+                // A phantom takes the bias back to within provisional_max_n
+                // of the one kept, or moves it by no more than that in a
+                // touch that did not trip the stops.
+                let max = self.params.provisional_max_n;
+                let to_prior = self
+                    .prior
+                    .is_some_and(|p| (mean.force - p.force).norm() <= max);
+                let moved_n = (mean.force - bias.force).norm();
+                if !(to_prior || (moved_n <= max && !self.stopped_in_touch)) {
+                    self.unexplained = Some(moved_n);
+                    self.quiet = QuietRun::default();
+                    return None;
+                }
                 self.bias = Some(mean);
                 self.cleared_in_touch = true;
                 self.quiet = QuietRun::default();
@@ -975,6 +998,78 @@ mod tests {
         let t = cleared.expect("cleared");
         assert!(t - 1.0 <= 0.85, "cleared {} s after the release", t - 1.0);
         assert!((tare.bias().unwrap().force - bias.force).norm() < 0.03);
+    }
+
+    /// A provisional tare learned on `bias` plus `start_load` (quiet,
+    /// 1 s at 1 kHz), then that load lifted at once and `touch` put on the
+    /// shell instead, held quiet (no tremor) for 1.5 s: what the tare did.
+    fn after_start_up(
+        tare: &mut Fed,
+        bias: Wrench,
+        start_load: Wrench,
+        touch: Wrench,
+        stopped: bool,
+    ) -> Vec<TareEvent> {
+        let mut rng = Rng::seed(8);
+        for i in 0..1000 {
+            tare.update(
+                i as f64 * 1e-3,
+                &noisy(&mut rng, &(bias + start_load), SD),
+                true,
+            );
+        }
+        assert_eq!(tare.status(), TareStatus::Provisional);
+        let mut events = Vec::new();
+        for i in 1000..2500 {
+            let t = i as f64 * 1e-3;
+            let w = noisy(&mut rng, &(bias + touch), SD);
+            if stopped && i == 1001 {
+                tare.tare.touch_stopped();
+            }
+            events.extend(tare.update(t, &w, false));
+        }
+        events
+    }
+
+    #[test]
+    fn a_steady_touch_far_from_the_bias_is_no_phantom_and_is_not_followed() {
+        // A machine pressing 15 N, quiet: not taken for a phantom (nothing
+        // kept to go back to, and more than provisional_max_n): following
+        // stays held to the touch's end, and the health can say why.
+        let mut tare = tare();
+        let bias = Wrench::new(Vec3::new(0.2, 0.0, 0.5), Vec3::zeros());
+        let press = Wrench::of_force_at(Vec3::new(0.0, 0.0, -15.0), Vec3::new(0.0, 0.0, 0.107));
+        let events = after_start_up(&mut tare, bias, Wrench::default(), press, false);
+        assert!(events.is_empty(), "{events:?}");
+        let n = tare.unexplained_n().expect("unexplained");
+        assert!((n - 15.0).abs() < 0.1, "{n}");
+        assert!(tare.phantom_suspected(2.5));
+        assert!((tare.bias().unwrap().force - bias.force).norm() < 0.02);
+        // Released: the touch ends, nothing is left of it.
+        tare.update(2.5, &bias, true);
+        assert_eq!(tare.unexplained_n(), None);
+        assert!(!tare.phantom_suspected(2.6));
+    }
+
+    #[test]
+    fn a_phantom_back_to_the_kept_bias_is_cleared_even_after_a_stop() {
+        // A 30 N object on the shell at start-up, learned; lifted, its
+        // phantom trips the stop. With the bias kept across restarts, the
+        // tare takes it back there; without, it cannot tell, and holds.
+        let bias = Wrench::new(Vec3::new(0.2, 0.0, 0.5), Vec3::zeros());
+        let object = Wrench::of_force_at(Vec3::new(0.0, 0.0, -30.0), Vec3::new(0.0, 0.0, 0.107));
+        let mut kept = tare();
+        kept.tare.set_prior(bias);
+        let events = after_start_up(&mut kept, bias, object, Wrench::default(), true);
+        assert!(
+            matches!(events.as_slice(), [TareEvent::PhantomCleared { moved_n }] if (moved_n - 30.0).abs() < 0.1),
+            "{events:?}"
+        );
+        assert!((kept.bias().unwrap().force - bias.force).norm() < 0.02);
+        let mut unkept = tare();
+        let events = after_start_up(&mut unkept, bias, object, Wrench::default(), true);
+        assert!(events.is_empty(), "{events:?}");
+        assert!(unkept.unexplained_n().is_some());
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! | level | when |
 //! |---|---|
 //! | warn | a channel's noise [`RISE_WARN`] times the floor it showed (a loose cable, interference), or [`BOUND_WARN`] times the configured noise (`sensors.noise_n`, `torque_noise_nm`); a reading within [`NEAR_SATURATION`] of `node.saturation_n`; the touch thresholds raised by the noise (light touches are not seen); not tared yet |
-//! | error | a reading at saturation; the noise of the stops' inputs within [`FORCE_SIGMAS`] (force) or [`RATE_SIGMAS`] (rate) of their thresholds (noise alone would trip them); not tared `tare.alarm_after_s` after start-up (the alarm) |
+//! | error | a reading at saturation; the noise of the stops' inputs within [`FORCE_SIGMAS`] (force) or [`RATE_SIGMAS`] (rate) of their thresholds (noise alone would trip them); not tared `tare.alarm_after_s` after start-up (the alarm); a steady force the provisional tare cannot explain |
 
 use crate::compensation::TareStatus;
 use crate::monitor::ChannelStats;
@@ -60,12 +60,14 @@ impl Findings {
 }
 
 /// The sensors' and the tare's health at loop time `t`, with
-/// `node.saturation_n` and the records the source lost (when it can tell).
+/// `node.saturation_n`, the records the source lost (when it can tell) and
+/// what is wrong with how it times its samples (a warning).
 pub fn assess(
     pipeline: &Pipeline,
     t: f64,
     saturation_n: f64,
     records_lost: Option<u64>,
+    source_note: Option<&str>,
 ) -> SensorHealth {
     let monitor = pipeline.monitor();
     let measured = monitor.windows() > 0;
@@ -113,10 +115,14 @@ pub fn assess(
     }
     let reflex = reflex(pipeline, &mut overall);
     let tare = tare(pipeline, t, &mut overall);
+    if let Some(note) = source_note {
+        overall.add(HealthLevel::Warn, clip(note.to_owned(), 300));
+    }
     SensorHealth {
         level: overall.level(),
         message: overall.message(),
-        rate_hz: monitor.rate_hz().unwrap_or(0.0),
+        // Within the documented range whatever the samples' times did.
+        rate_hz: monitor.rate_hz().unwrap_or(0.0).clamp(0.0, 1e6),
         reflex,
         tare,
         sensors,
@@ -221,12 +227,14 @@ fn reflex(pipeline: &Pipeline, overall: &mut Findings) -> ReflexHealth {
             );
         }
     }
+    // (Within their documented ranges whatever the samples did: a state
+    // that cannot be encoded would not be published at all.)
     ReflexHealth {
         force_threshold_n,
         rate_threshold_n_per_s,
         rate_window_s: r.window_s(),
-        force_noise_n,
-        rate_noise_n_per_s,
+        force_noise_n: force_noise_n.clamp(0.0, 1e6),
+        rate_noise_n_per_s: rate_noise_n_per_s.clamp(0.0, 1e9),
         contact_threshold_n: contact,
         release_threshold_n: release,
     }
@@ -238,6 +246,16 @@ fn tare(pipeline: &Pipeline, t: f64, overall: &mut Findings) -> TareHealth {
     let level = match (&alarm, tare.status()) {
         (Some(a), _) => {
             overall.add(HealthLevel::Error, a.clone());
+            HealthLevel::Error
+        }
+        (None, _) if tare.unexplained_n().is_some() => {
+            let n = tare.unexplained_n().unwrap_or_default();
+            overall.add(
+                HealthLevel::Error,
+                format!(
+                    "a steady {n:.1} N on the shell that the start-up tare cannot explain: a load rests on it, or rested on it when the node started and is gone (then restart the node with nothing on the shell; node.tare_file lets the tare tell); following is held meanwhile"
+                ),
+            );
             HealthLevel::Error
         }
         (None, TareStatus::Waiting | TareStatus::Touched { .. }) => {
@@ -279,5 +297,101 @@ fn channel_names(layout: &SensorLayout) -> Vec<(&'static str, &'static str)> {
             ("my", "N m"),
             ("mz", "N m"),
         ],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::NodeConfig;
+    use crate::pipeline::Motion;
+    use crate::sim::{SensorErrors, SimArmor};
+
+    /// A default pipeline fed `seconds` of an untouched armor whose
+    /// channels have the given noise (from `from` on), sampled at 1 kHz.
+    fn feed(p: &mut Pipeline, armor: &mut SimArmor, from: f64, seconds: f64) -> f64 {
+        let mut r = vec![0.0; p.channels()];
+        let mut t = from;
+        while t < from + seconds {
+            armor.readings(t, &[], &Motion::at_rest(), &mut r);
+            p.process(t, &r, &Motion::at_rest());
+            t += 1e-3;
+        }
+        t
+    }
+
+    fn armor(p: &Pipeline, noise_n: f64, seed: u64) -> SimArmor {
+        SimArmor::new(
+            p.solver().layout().clone(),
+            NodeConfig::default().validate().unwrap().mass,
+            SensorErrors {
+                noise_n,
+                ..SensorErrors::default()
+            },
+            seed,
+        )
+    }
+
+    #[test]
+    fn a_quiet_sensor_is_ok_a_rising_noise_a_warning_and_noise_the_stops_cannot_take_an_error() {
+        let mut p = Pipeline::new(NodeConfig::default().validate().unwrap());
+        let mut quiet = armor(&p, 0.02, 1);
+        let t = feed(&mut p, &mut quiet, 0.0, 2.0);
+        let h = assess(&p, t, 200.0, None, None);
+        assert_eq!(h.level, HealthLevel::Ok, "{}", h.message);
+        assert!(h.tare.tared && h.tare.alarm.is_none());
+        let fz = &h.sensors[0].channels[2];
+        assert!((fz.noise / 0.02 - 1.0).abs() < 0.15, "{}", fz.noise);
+        assert!(fz.saturation_margin > 190.0, "{}", fz.saturation_margin);
+        // A loose connector: five times the noise. A warning, naming the
+        // channels and their floor.
+        let mut loose = armor(&p, 0.1, 1);
+        let t = feed(&mut p, &mut loose, t, 1.5);
+        let h = assess(&p, t, 200.0, None, None);
+        assert_eq!(h.level, HealthLevel::Warn, "{}", h.message);
+        assert!(
+            h.sensors[0].message.contains("times the") && h.message.contains("sensor 1"),
+            "{}",
+            h.message
+        );
+        // Beyond what the stops take (the rate fit at its longest): an
+        // error, saying which stop.
+        let mut wild = armor(&p, 0.6, 1);
+        let t = feed(&mut p, &mut wild, t, 1.5);
+        let h = assess(&p, t, 200.0, None, None);
+        assert_eq!(h.level, HealthLevel::Error, "{}", h.message);
+        assert!(
+            h.message.contains("would trip the rate stop"),
+            "{}",
+            h.message
+        );
+        assert!(h.reflex.rate_window_s > 0.003, "{:?}", h.reflex);
+    }
+
+    #[test]
+    fn the_contacts_sigma_follows_the_noise_measured_not_the_noise_configured() {
+        // Told 0.2 N, the sensors have 0.02 N: once measured, a press is
+        // located with the sigma a node told 0.02 N gives.
+        let press = |noise_configured: f64| {
+            let mut config = NodeConfig::default();
+            config.sensors.noise_n = noise_configured;
+            let setup = config.validate().unwrap();
+            let mut p = Pipeline::new(setup);
+            let mut a = armor(&p, 0.02, 3);
+            let t = feed(&mut p, &mut a, 0.0, 1.0);
+            let force = crate::sim::PointForce {
+                point: crate::math::Vec3::new(0.03, 0.01, 0.107),
+                force: crate::math::Vec3::new(0.0, 0.0, -3.0),
+            };
+            let mut r = vec![0.0; p.channels()];
+            a.readings(t, &[force], &Motion::at_rest(), &mut r);
+            let o = p.process(t, &r, &Motion::at_rest());
+            o.contact.located.expect("located").sigma.norm()
+        };
+        let (told_right, told_wrong) = (press(0.02), press(0.2));
+        assert!(
+            (told_wrong / told_right - 1.0).abs() < 0.1,
+            "sigma {told_wrong} told 0.2 N, {told_right} told 0.02 N"
+        );
     }
 }

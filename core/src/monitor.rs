@@ -25,9 +25,10 @@
 //!
 //! Each window of `window_s` (the tare's) gives one estimate per channel:
 //! the mean of `|z|`, each value clipped at [`CLIP`] times the current
-//! estimate (a slap's few samples count no more than that each), divided by
-//! `sqrt(2/pi)` (the mean of `|z|` for Gaussian noise; the clipping costs
-//! under 0.1 %). The channel's noise is the median of the last [`WINDOWS`]
+//! estimate (a slap's few samples count no more than that each; in the
+//! first window 20 times the configured noise), divided by `sqrt(2/pi)`
+//! (the mean of `|z|` for Gaussian noise; the clipping costs under 0.1 %).
+//! The channel's noise is the (lower) median of the last [`WINDOWS`]
 //! windows' estimates: a touch's onset or release, which does pass the
 //! difference, spoils a window now and then, never most of them. A rise of
 //! the noise shows within about half a second.
@@ -55,6 +56,10 @@ pub const MIN_NOISE: f64 = 1e-6;
 
 /// A value of `|z|` counts at most this many current sigmas.
 pub const CLIP: f64 = 4.0;
+/// ... and in the first window, this many of the configured noise (a slap
+/// in the first 0.1 s must not pass for noise; a sensor 5 times noisier
+/// than configured is measured whole).
+const FIRST_CLIP: f64 = CLIP * 5.0;
 /// The channel's noise is the median of this many windows' estimates.
 pub const WINDOWS: usize = 9;
 /// The floor follows a rise of the noise with this time constant, s.
@@ -106,8 +111,8 @@ struct Hot {
     abs_z: Vec<f64>,
     sum: Vec<f64>,
     peak: Vec<f64>,
-    /// A `|z|` counts at most this much ([`CLIP`] times the noise; no
-    /// limit in the first window).
+    /// A `|z|` counts at most this much ([`CLIP`] times the noise measured;
+    /// in the first window [`FIRST_CLIP`] times the configured one).
     clip: Vec<f64>,
 }
 
@@ -186,7 +191,7 @@ impl SensorMonitor {
             abs_z: zeros.clone(),
             sum: zeros.clone(),
             peak: zeros,
-            clip: vec![f64::INFINITY; prior.len()],
+            clip: prior.iter().map(|p| FIRST_CLIP * p).collect(),
         };
         let mut m = SensorMonitor {
             window_s,
@@ -298,7 +303,9 @@ impl SensorMonitor {
                 let mut recent = c.estimates;
                 let recent = &mut recent[..used];
                 recent.sort_by(f64::total_cmp);
-                let noise = recent[used / 2];
+                // The lower median: of two, the smaller (one window
+                // spoiled by a touch does not double the noise).
+                let noise = recent[(used - 1) / 2];
                 c.stats.noise = noise;
                 c.stats.floor = if self.windows == 0 || noise < c.stats.floor {
                     noise

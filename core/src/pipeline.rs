@@ -174,8 +174,10 @@ pub struct Pipeline {
     /// provisional bias follows it on the next sample.
     reanchor: bool,
     last_load: Wrench,
-    /// The untared backstop may trip (see the module's doc).
+    /// The untared backstop may trip (see the module's doc); none after
+    /// new sensors were pushed (their first level is the exact bias then).
     backstop_armed: bool,
+    backstop: bool,
 }
 
 /// The backstop is armed again this far below `F_th`, N.
@@ -204,6 +206,7 @@ impl Pipeline {
             reanchor: false,
             last_load: Wrench::default(),
             backstop_armed: true,
+            backstop: true,
         }
     }
 
@@ -238,6 +241,7 @@ impl Pipeline {
             self.first_t = other.first_t;
         } else {
             self.provisional.max_n = None;
+            self.backstop = false;
         }
     }
 
@@ -350,7 +354,7 @@ impl Pipeline {
         };
         let external = unbiased - bias;
         let mut reflex = self.reflex.check(t, external.force);
-        if !tared {
+        if !tared && self.backstop {
             let against_prior = (unbiased.force - self.provisional.prior.force).norm();
             let (f_th, _) = self.reflex.thresholds();
             if against_prior > f_th && self.backstop_armed {
@@ -376,10 +380,11 @@ impl Pipeline {
             (Some(_), Some(l)) => self.last_located = Some(l),
             (Some(_), None) => contact.located = self.last_located,
         }
-        if step
-            .command
-            .as_ref()
-            .is_some_and(|c| c.command == Command::EmergencyStop)
+        if tared
+            && step
+                .command
+                .as_ref()
+                .is_some_and(|c| c.command == Command::EmergencyStop)
         {
             self.tare.touch_stopped();
         }

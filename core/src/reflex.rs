@@ -20,6 +20,11 @@
 //! 5 ms (a slap is then stopped about a millisecond later), where the 3 ms
 //! fit would stop light touches on noise alone (measured: 17 false stops
 //! in 120 touches).
+//!
+//! The rate needs samples over half the window: at a stream's start (and
+//! after a gap longer than the window) it is known from the second sample
+//! at 250 Hz to 1 kHz, from the 13th at 8 kHz (1.5 ms); the force's test
+//! needs only the sample.
 
 use crate::math::Vec3;
 use crate::recognition::{Fit, RecognitionConfig, Trend};

@@ -105,11 +105,15 @@ pub struct Control {
     calibration: Option<Calibration>,
     /// A real arm's pose, when its driver publishes one (`ros2.pose_topic`).
     arm_pose: Option<ArmPose>,
-    /// The latest tick's loop time, and the latest sample's time.
+    /// The latest tick's loop time, and the latest sample's time (once a
+    /// sample was sensed).
     now_t: f64,
     sample_t: f64,
+    sensed: bool,
     /// Records the source lost, when it can tell (a Net F/T).
     records_lost: Option<u64>,
+    /// What is wrong with how the source times its samples.
+    source_note: Option<String>,
     /// The tare's alarm was raised (and said).
     tare_alarmed: bool,
     /// The sensor health last put in a state: when (the stamp) and its
@@ -222,7 +226,9 @@ impl Control {
             calibration: None,
             now_t: 0.0,
             sample_t: 0.0,
+            sensed: false,
             records_lost: None,
+            source_note: None,
             tare_alarmed: false,
             health_said: None,
             arm_pose: config
@@ -337,6 +343,17 @@ impl Control {
         self.records_lost = lost;
     }
 
+    /// What is wrong with how the source times its samples (a driver's
+    /// stamps that are not seconds): a warning in the sensor health.
+    pub fn set_source_note(&mut self, note: Option<&str>) {
+        if self.source_note.as_deref() != note {
+            if let Some(n) = note {
+                tracing::warn!(robot = %self.robot, "{n}");
+            }
+            self.source_note = note.map(str::to_owned);
+        }
+    }
+
     fn header(robot: &str, seq: &mut u64, stamp: f64) -> Header {
         *seq += 1;
         Header::new(robot, *seq, stamp)
@@ -440,6 +457,13 @@ impl Control {
         let mut any = false;
         for (ts, r) in samples {
             any = true;
+            // The core's time only goes forward (a source's clock that
+            // went back gives the next microsecond).
+            let ts = if self.sensed {
+                ts.max(self.sample_t + 1e-6)
+            } else {
+                ts
+            };
             // A fault is an emergency; a sample that is not a number, or
             // that the sensor itself calls bad, is not sensed.
             let fault = self.faults.sample(t, r);
@@ -485,6 +509,7 @@ impl Control {
     /// following (in the tick at loop time `t`).
     fn sense(&mut self, ts: f64, t: f64, stamp: f64, r: &[f64], out: &mut Vec<Event>) {
         self.sample_t = ts;
+        self.sensed = true;
         let motion = self.armor_motion();
         let o = self.pipeline.process(ts, r, &motion);
         if let Some(e) = o.tare_event {
@@ -864,6 +889,7 @@ impl Control {
             self.sample_t,
             self.config.node.saturation_n,
             self.records_lost,
+            self.source_note.as_deref(),
         )
     }
 }

@@ -487,3 +487,81 @@ async fn a_node_started_under_a_press_tares_once_it_is_released() {
     assert_eq!(active.state, GoalState::Active, "{active:?}");
     h.stop().await;
 }
+
+/// `node.tare_file`: the bias is kept once a touch confirmed the tare (not
+/// before: a provisional one may hold a load), and the next start-up runs
+/// on it. Sensors whose own bias is over 25 N (here: 40 N a channel)
+/// stop at their first start-up (the untared backstop measures against
+/// zero), and not at the next one (against the bias kept); the sensor
+/// health shows the bias the stops run on before the tare.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_confirmed_bias_is_kept_across_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("tare.json");
+    let path = file.display().to_string();
+    let setup = |c: &mut NodeConfig| {
+        c.node.tare_file = Some(path.clone());
+        c.sim.bias_n = 40.0;
+    };
+    let h = Harness::start("arm-kept", setup).await;
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    let first = h.state().await;
+    let latched = first.emergency.expect("stopped at the first start-up");
+    assert!(latched.detail.contains("|F| reached"), "{}", latched.detail);
+    assert!(!file.exists(), "written before a touch confirmed the tare");
+    // (Reset once the tare has ended the touch the offset made.)
+    tokio::time::timeout(crate::support::node::WAIT, async {
+        while !h.reset().await.accepted {
+            let _: RobotState = next(&states, |_| true).await;
+        }
+    })
+    .await
+    .expect("the reset is accepted once tared");
+    h.touch(push(3.0, 0.2)).await;
+    state_until(&states, |s| s.tared && s.tare_note.is_none()).await;
+    let stopped = h.state().await;
+    h.stop().await;
+    let kept: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).expect("the tare file")).unwrap();
+    let saved: Vec<f64> = kept["bias_force_n"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let reported = stopped.health.as_ref().unwrap().tare.bias_force_n;
+    assert!(
+        saved.iter().map(|x| x * x).sum::<f64>().sqrt() > 25.0,
+        "{saved:?}"
+    );
+    for i in 0..3 {
+        assert!(
+            (saved[i] - reported[i]).abs() < 0.05,
+            "{saved:?} vs {reported:?}"
+        );
+    }
+    // Restarted (and held untared long enough to look): no stop, and the
+    // bias the stops run on is the one kept.
+    let h = Harness::launch(
+        "arm-kept",
+        |c| {
+            setup(c);
+            c.tare.startup_s = 5.0;
+        },
+        None,
+        Vec::new(),
+    )
+    .await;
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    let early = state_until(&states, |s| s.health.is_some()).await;
+    assert!(!early.tared);
+    assert!(early.emergency.is_none(), "{:?}", early.emergency);
+    let provisional = early.health.unwrap().tare.bias_force_n;
+    for i in 0..3 {
+        assert!(
+            (provisional[i] - saved[i]).abs() < 0.1,
+            "{provisional:?} vs the kept {saved:?}"
+        );
+    }
+    h.stop().await;
+}

@@ -150,11 +150,12 @@ haptic_proto::section! {
         /// node's own: it never comes from the network.
         pub calibration_file: Option<String> = None; chars(1, 4096),
         /// The last bias the tare learned is kept here across restarts
-        /// (JSON, this node's own): at start-up the stops' provisional bias
-        /// starts from it, so that a hand on the shell then moves the
-        /// untared force threshold by at most `tare.provisional_max_n`
-        /// plus the drift since. Absent: it starts from zero (the
-        /// threshold may then also move by the sensors' own bias).
+        /// (JSON, this node's own; written once a touch has confirmed the
+        /// tare): at start-up the stops' provisional bias starts from it,
+        /// so that a hand on the shell then moves the untared force
+        /// threshold by at most `tare.provisional_max_n` plus the drift
+        /// since. Absent: it starts from zero (the threshold may then also
+        /// move by the sensors' own bias).
         pub tare_file: Option<String> = None; chars(1, 4096),
         /// Sensor fault: saturated at this level, N.
         pub saturation_n: f64 = 200.0; above(0.0, 100_000.0),

@@ -262,9 +262,15 @@ impl RdtClock {
     /// numbers after the previous one (1, or more after lost ones).
     pub fn time(&mut self, t: f64, steps: u64) -> f64 {
         let Some(_) = self.origin else {
+            // A new stream: at its arrival, never before the last record.
+            let at = if self.count == 0 {
+                t
+            } else {
+                t.max(self.last_t + 1.0 / self.prior_hz)
+            };
             self.origin = Some((t, self.count));
-            self.last_t = t;
-            return t;
+            self.last_t = at;
+            return at;
         };
         self.count += steps;
         let at = self.last_t + steps as f64 / self.rate_hz(t);

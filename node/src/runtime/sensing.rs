@@ -217,6 +217,7 @@ pub fn run_loop(mut control: Control, mut source: Source, mut io: LoopIo) -> Con
         }
         control.report_sensor(source.reported());
         control.set_records_lost(source.records_lost());
+        control.set_source_note(source.note());
         control.tick_samples(t, stamp, samples.iter(), &mut events);
         if let Some(m) = &io.mcap {
             events.iter().for_each(|e| m.event(e));
@@ -291,8 +292,9 @@ struct KeptBias {
 }
 
 impl KeptBias {
-    /// Hands over the learned bias when it moved (by a millinewton) and
-    /// [`super::tare_file::SAVE_EVERY_S`] has passed, or at the end.
+    /// Hands over the learned bias, once confirmed, when it moved (by a
+    /// millinewton) and [`super::tare_file::SAVE_EVERY_S`] has passed, or
+    /// at the end.
     fn offer(
         &mut self,
         control: &Control,
@@ -304,7 +306,14 @@ impl KeptBias {
         if t < self.next_t && !last {
             return;
         }
-        let Some(bias) = control.pipeline().tare().bias() else {
+        // Only a confirmed tare (a touch came and went after it): a
+        // provisional one may hold a load that was on the shell at
+        // start-up.
+        let tare = control.pipeline().tare();
+        if tare.status() != haptic_core::compensation::TareStatus::Ready {
+            return;
+        }
+        let Some(bias) = tare.bias() else {
             return;
         };
         let moved = self.bias.is_none_or(|b| {

@@ -4,8 +4,10 @@
 //! untared force threshold by at most `tare.provisional_max_n` plus the
 //! drift since it was saved, whatever the sensors' own bias.
 //!
-//! The file is JSON, written after a tare, re-zero or phantom clearing
-//! (at most every [`SAVE_EVERY_S`], and at shutdown) on its own thread,
+//! The file is JSON, written once a touch has confirmed the tare (a
+//! provisional one may hold a load that was on the shell at start-up),
+//! then whenever the bias moved (re-zeros, drift; at most every
+//! [`SAVE_EVERY_S`], and at shutdown), on its own thread,
 //! atomically (a temporary file renamed over it). It holds what it was
 //! learned for (the sensors' section, the shell's mass and centre of mass,
 //! the calibration file): a file made for other sensors is ignored, said

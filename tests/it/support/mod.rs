@@ -46,7 +46,7 @@ pub fn simulated_health(records_lost: Option<u64>) -> haptic_proto::health::Sens
         armor.readings(t, &[], &Motion::at_rest(), &mut r);
         p.process(t, &r, &Motion::at_rest());
     }
-    haptic_core::health::assess(&p, 1.0, 200.0, records_lost)
+    haptic_core::health::assess(&p, 1.0, 200.0, records_lost, None)
 }
 
 /// Path of a workspace binary. The test command builds them first
