@@ -330,6 +330,22 @@ impl Pipeline {
         })
     }
 
+    /// The untared backstop: |F| against the prior alone past `F_th` trips
+    /// the stop too (once, armed again 1 N below).
+    fn backstop(&mut self, unbiased: &Wrench, reflex: &mut Verdict) {
+        let against_prior = (unbiased.force - self.provisional.prior.force).norm();
+        let (f_th, _) = self.reflex.thresholds();
+        if against_prior > f_th && self.backstop_armed {
+            self.backstop_armed = false;
+            if reflex.trip.is_none() {
+                reflex.trip = Some(haptic_proto::EmergencyCause::Force);
+                reflex.fit.magnitude = reflex.fit.magnitude.max(against_prior);
+            }
+        } else if against_prior < f_th - BACKSTOP_REARM_N {
+            self.backstop_armed = true;
+        }
+    }
+
     /// Processes one sample of `readings` (length [`Self::channels`]) taken
     /// at time `t`, seconds.
     pub fn process(&mut self, t: f64, readings: &[f64], motion: &Motion) -> Output {
@@ -355,17 +371,7 @@ impl Pipeline {
         let external = unbiased - bias;
         let mut reflex = self.reflex.check(t, external.force);
         if !tared && self.backstop {
-            let against_prior = (unbiased.force - self.provisional.prior.force).norm();
-            let (f_th, _) = self.reflex.thresholds();
-            if against_prior > f_th && self.backstop_armed {
-                self.backstop_armed = false;
-                if reflex.trip.is_none() {
-                    reflex.trip = Some(haptic_proto::EmergencyCause::Force);
-                    reflex.fit.magnitude = reflex.fit.magnitude.max(against_prior);
-                }
-            } else if against_prior < f_th - BACKSTOP_REARM_N {
-                self.backstop_armed = true;
-            }
+            self.backstop(&unbiased, &mut reflex);
         }
         let mut contact = self.estimator.estimate(&external);
         self.recognizer.recognize(tared);
