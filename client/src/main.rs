@@ -80,9 +80,9 @@ pub(crate) enum Cmd {
         /// Only this robot's.
         #[arg(long)]
         robot: Option<String>,
-        /// Only this kind.
-        #[arg(long)]
-        kind: Option<String>,
+        /// Only these kinds (comma-separated: command,goal,...).
+        #[arg(long, value_delimiter = ',')]
+        kind: Vec<String>,
     },
     /// Send a robot to a territory's level (default: its entry level).
     Goal {
@@ -313,7 +313,20 @@ fn line(e: &StoredEvent) -> String {
         _ => String::new(),
     };
     let robot = if e.robot.is_empty() { "-" } else { &e.robot };
-    format!("{:>14.3}  {robot:<12} {kind:<9} {words}", e.t_s)
+    format!("{}  {robot:<12} {kind:<9} {words}", local_time(e.t_s))
+}
+
+/// A stamp as people read it: this machine's local time, to the
+/// millisecond (`--json` keeps Unix seconds).
+fn local_time(t_s: f64) -> String {
+    let ms = (t_s * 1000.0).round();
+    match chrono::DateTime::from_timestamp_millis(ms as i64) {
+        Some(utc) if ms.is_finite() => utc
+            .with_timezone(&chrono::Local)
+            .format("%Y-%m-%d %H:%M:%S%.3f")
+            .to_string(),
+        _ => format!("{t_s:.3}"),
+    }
 }
 
 async fn run(cli: Cli) -> Result<(), Failure> {
@@ -382,8 +395,13 @@ async fn run(cli: Cli) -> Result<(), Failure> {
             if let Some(r) = robot {
                 query.push(("robot", r.clone()));
             }
-            if let Some(k) = kind {
-                kind_of(k)?;
+            let kinds = kind
+                .iter()
+                .map(|k| kind_of(k))
+                .collect::<Result<Vec<_>, _>>()?;
+            // One kind is the gateway's filter; several are this side's
+            // (over the same pages of every kind).
+            if let [k] = kind.as_slice() {
                 query.push(("kind", k.clone()));
             }
             let mut after: Option<i64> = None;
@@ -401,7 +419,9 @@ async fn run(cli: Cli) -> Result<(), Failure> {
                     .get::<haptic_proto::api::EventPage>(&format!("/api/v1/events?{qs}"))
                     .await?;
                 for e in &page.events {
-                    print_event(e, cli.json)?;
+                    if kinds.is_empty() || kinds.contains(&e.event.kind()) {
+                        print_event(e, cli.json)?;
+                    }
                 }
                 match page.next_after_id {
                     Some(a) => after = Some(a),

@@ -2,7 +2,7 @@
 //!
 //! `cargo bench -p haptic-core --bench pipeline`. Each benchmark counts
 //! samples, so divan reports the time per sample and samples per second.
-//! Figures and the machine they were measured on are in README.md.
+//! Figures and the machine they were measured on are in docs/performance.md.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 

@@ -424,25 +424,25 @@ fn steps() -> Vec<Step> {
         },
         Step {
             what: "push on the left side towards +x for 1.2 s (follow_right)",
-            action: Action::Touch(VirtualTouch::Press {
+            action: Action::Touch(VirtualTouch::Press(haptic_proto::touch::Press {
                 point_m: [-0.1, 0.0, 0.05],
                 direction: Some([1.0, 0.0, 0.0]),
                 force_n: 4.0,
                 ramp_s: 0.1,
                 hold_s: 1.2,
                 palm_radius_m: 0.0,
-                palm_points: 5,
-            }),
+                palm_points: haptic_proto::schema::Count(5),
+            })),
             expect: Expect::Command,
         },
         Step {
             what: "slap the right side (emergency stop)",
-            action: Action::Touch(VirtualTouch::Slap {
+            action: Action::Touch(VirtualTouch::Slap(haptic_proto::touch::Slap {
                 point_m: [0.1, 0.0, 0.05],
                 direction: None,
                 peak_n: 10.0,
                 duration_s: 0.012,
-            }),
+            })),
             expect: Expect::Emergency,
         },
         Step {

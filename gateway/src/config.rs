@@ -3,7 +3,7 @@
 
 use crate::workspace::Workspace;
 use haptic_proto::config::WorkspaceConfig;
-use haptic_proto::schema::{Problem, above, any, chars, check_doc, range};
+use haptic_proto::schema::{FieldProblem, above, any, chars, check_doc, range};
 
 haptic_proto::section! {
     /// The gateway's configuration.
@@ -118,7 +118,7 @@ pub enum GatewayConfigError {
     #[error("{origin}: {message}")]
     Parse { origin: String, message: String },
     #[error("{}", haptic_proto::schema::joined(.0))]
-    Invalid(Vec<Problem>),
+    Invalid(Vec<FieldProblem>),
 }
 
 /// Checks an HTTP listening address: an IP address and a port (host names
@@ -155,26 +155,26 @@ impl GatewayConfig {
         let mut problems = Vec::new();
         check_doc(self, "", &mut problems);
         if let Err(e) = haptic_proto::keys::check_id(&self.gateway_id) {
-            problems.push(Problem {
+            problems.push(FieldProblem {
                 field: "gateway_id".into(),
                 message: e.to_string(),
             });
         }
         if self.http.tls_certificate.is_some() != self.http.tls_private_key.is_some() {
-            problems.push(Problem {
+            problems.push(FieldProblem {
                 field: "http.tls_private_key".into(),
                 message: "HTTPS needs both tls_certificate and tls_private_key".into(),
             });
         }
         if let Err(m) = check_listen(&self.http.listen) {
-            problems.push(Problem {
+            problems.push(FieldProblem {
                 field: "http.listen".into(),
                 message: m,
             });
         }
         for (i, r) in self.ros2.robots.iter().enumerate() {
             if let Err(e) = haptic_proto::keys::check_id(r) {
-                problems.push(Problem {
+                problems.push(FieldProblem {
                     field: format!("ros2.robots[{i}]"),
                     message: e.to_string(),
                 });
@@ -182,12 +182,12 @@ impl GatewayConfig {
         }
         if let Some(addr) = &self.foxglove.listen {
             match check_listen(addr) {
-                Err(m) => problems.push(Problem {
+                Err(m) => problems.push(FieldProblem {
                     field: "foxglove.listen".into(),
                     message: m,
                 }),
                 Ok(a) if !a.ip().is_loopback() && !self.http.anonymous_reads => {
-                    problems.push(Problem {
+                    problems.push(FieldProblem {
                         field: "foxglove.listen".into(),
                         message: format!(
                             "`{addr}` is not loopback, and the Foxglove view has no authentication \
@@ -197,7 +197,7 @@ impl GatewayConfig {
                     });
                 }
                 Ok(a) if !a.ip().is_loopback() && self.http.tls_certificate.is_some() => {
-                    problems.push(Problem {
+                    problems.push(FieldProblem {
                         field: "foxglove.listen".into(),
                         message: format!(
                             "`{addr}` is not loopback, and the Foxglove view is not encrypted while \

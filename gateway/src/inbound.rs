@@ -8,15 +8,11 @@ use haptic_proto::msg::{
 };
 
 /// The leaves the gateway subscribes to on every robot, highest priority
-/// first (see [`Leaf::delivery`]).
-pub const SUBSCRIBED: [Leaf; 6] = [
-    Leaf::Emergency,
-    Leaf::Command,
-    Leaf::GoalStatus,
-    Leaf::State,
-    Leaf::Contact,
-    Leaf::Wrench,
-];
+/// first: what the key table says a gateway receives ([`decode`] reads
+/// each of them, a test checks).
+pub fn subscribed() -> Vec<Leaf> {
+    keys::Party::Gateway.receives()
+}
 
 /// One decoded message from a robot.
 #[derive(Debug, Clone, PartialEq)]
@@ -58,7 +54,7 @@ pub enum InboundError {
 
 /// Reads a `T` from `payload`, refused unless its header names the robot
 /// of its key.
-fn read<T: serde::de::DeserializeOwned + msg::Versioned + msg::Checked>(
+fn read<T: msg::Payload>(
     key: &str,
     id: &str,
     payload: &[u8],
@@ -117,8 +113,10 @@ mod tests {
     use haptic_proto::msg::{GoalState, Recognized};
     use haptic_proto::{Command, SCHEMA_VERSION};
 
+    /// A command's bytes as any publisher could put them (not checked on
+    /// the way out: the decoder under test does the checking).
     fn command(robot: &str) -> Vec<u8> {
-        msg::encode(&CommandEvent {
+        serde_json::to_vec(&CommandEvent {
             header: Header::new(robot, 1, 0.0),
             recognized: Recognized {
                 command: Command::MoveLeft,
@@ -135,6 +133,17 @@ mod tests {
             },
         })
         .unwrap()
+    }
+
+    #[test]
+    fn every_leaf_a_gateway_receives_is_decoded() {
+        for leaf in subscribed() {
+            // Not a key it does not read: a payload it could not parse.
+            let err = decode(&leaf.of("arm-1"), b"{}").unwrap_err();
+            assert!(!matches!(err, InboundError::Key(_)), "{leaf:?}: {err}");
+        }
+        let err = decode(&Leaf::Goal.of("arm-1"), b"{}").unwrap_err();
+        assert!(matches!(err, InboundError::Key(_)), "{err}");
     }
 
     #[test]

@@ -14,11 +14,17 @@
 //! - [`foxglove::view`]: what a robot looks like in Foxglove (JSON views with
 //!   their schemas, the scene of the shell, the contact and the force).
 //!
+//! The service core:
+//! - [`cell`]: what a goal, a reset, a touch and a configuration push do to
+//!   the cell, apart from how they arrive (HTTP, the dispatch) and how they
+//!   reach a robot (a [`cell::RobotLink`]).
+//!
 //! The shell around them:
 //! - [`inbound`]: every robot's messages decoded once into typed messages,
 //!   identity from the key.
-//! - [`outbound`]: goals, touches, resets and configuration pushes, each
-//!   request on its own with its own deadline.
+//! - [`outbound`]: the [`cell::RobotLink`] over Zenoh: goals, touches,
+//!   resets and configuration pushes, each request on its own with its own
+//!   deadline.
 //! - [`history`]: the event history in SQLite: one writer thread, reads off
 //!   the async workers, failures reported and survived.
 //! - [`store`]: the shared configuration, versioned and written atomically.
@@ -32,6 +38,7 @@
 //! - [`config`]: `config/gateway.toml`, declared and validated.
 //! - [`runtime`]: the wiring and the gateway's lifetime.
 
+pub mod cell;
 pub mod config;
 pub mod dashboard;
 pub mod foxglove;

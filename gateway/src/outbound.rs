@@ -12,6 +12,7 @@
 //! gateway waits by [`REPLY_MARGIN`], the time allowed for the answer to
 //! come back.
 
+use crate::cell::{AskError, LinkFuture, RobotLink, SendError};
 use haptic_proto::keys::Leaf;
 use haptic_proto::msg::{self, ConfigUpdate, Deadline, Goal, Reply, ResetRequest, TouchRequest};
 use haptic_proto::touch::VirtualTouch;
@@ -24,15 +25,6 @@ use zenoh::Session;
 /// Of a request's time, what is kept for its answer's way back.
 pub const REPLY_MARGIN: Duration = Duration::from_millis(500);
 
-/// Why a request got no answer.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum AskError {
-    #[error("robot `{robot}` did not answer within {waited:?}; the request expired unapplied")]
-    Timeout { robot: String, waited: Duration },
-    #[error("asking robot `{robot}`: {why}")]
-    Failed { robot: String, why: String },
-}
-
 /// Sends requests to the robots on the gateway's session.
 #[derive(Debug, Clone)]
 pub struct Outbound {
@@ -44,38 +36,25 @@ impl Outbound {
         Outbound { session }
     }
 
-    /// Puts a goal (the node answers on its goal status).
-    pub async fn goal(&self, robot: &str, goal: &Goal) -> Result<(), String> {
-        let bytes = msg::encode(goal).map_err(|e| e.to_string())?;
-        put(
-            &self.session,
-            Leaf::Goal.of(robot),
-            bytes,
-            Leaf::Goal.delivery(),
-        )
-        .await
-        .map_err(|e| e.to_string())
-    }
-
-    /// Puts a virtual touch for a simulated robot.
-    pub async fn touch(&self, robot: &str, touch: VirtualTouch) -> Result<(), String> {
-        let bytes = msg::encode(&TouchRequest {
-            schema: SCHEMA_VERSION,
-            touch,
-        })
-        .map_err(|e| e.to_string())?;
-        put(
-            &self.session,
-            Leaf::Touch.of(robot),
-            bytes,
-            Leaf::Touch.delivery(),
-        )
-        .await
-        .map_err(|e| e.to_string())
+    /// Puts `payload` on robot `robot`'s `leaf`.
+    async fn put(
+        &self,
+        robot: &str,
+        leaf: Leaf,
+        payload: Result<Vec<u8>, msg::EncodeError>,
+    ) -> Result<(), SendError> {
+        let failed = |why: String| SendError {
+            robot: robot.to_owned(),
+            why,
+        };
+        let bytes = payload.map_err(|e| failed(e.to_string()))?;
+        put(&self.session, leaf.of(robot), bytes, leaf.delivery())
+            .await
+            .map_err(|e| failed(e.to_string()))
     }
 
     /// Asks a robot to reset its emergency stop, waiting at most `wait`.
-    pub async fn reset(
+    async fn ask_reset(
         &self,
         robot: &str,
         by: String,
@@ -93,7 +72,7 @@ impl Outbound {
 
     /// Pushes a live sensing configuration to every robot in `robots` at
     /// once; each answers (or not) within `wait`, on its own.
-    pub async fn push_config(
+    async fn ask_config(
         &self,
         robots: Vec<String>,
         config: &SensingConfig,
@@ -179,6 +158,45 @@ impl Outbound {
                     waited: wait,
                 })
             })
+    }
+}
+
+impl RobotLink for Outbound {
+    fn goal<'a>(&'a self, robot: &'a str, goal: &'a Goal) -> LinkFuture<'a, Result<(), SendError>> {
+        Box::pin(self.put(robot, Leaf::Goal, msg::encode(goal)))
+    }
+
+    fn touch<'a>(
+        &'a self,
+        robot: &'a str,
+        touch: VirtualTouch,
+    ) -> LinkFuture<'a, Result<(), SendError>> {
+        let request = TouchRequest {
+            schema: SCHEMA_VERSION,
+            touch,
+        };
+        Box::pin(self.put(robot, Leaf::Touch, msg::encode(&request)))
+    }
+
+    fn reset<'a>(
+        &'a self,
+        robot: &'a str,
+        by: String,
+        reason: String,
+        wait: Duration,
+    ) -> LinkFuture<'a, Result<Reply, AskError>> {
+        Box::pin(self.ask_reset(robot, by, reason, wait))
+    }
+
+    fn push_config<'a>(
+        &'a self,
+        robots: Vec<String>,
+        config: &'a SensingConfig,
+        version: u64,
+        by: &'a str,
+        wait: Duration,
+    ) -> LinkFuture<'a, BTreeMap<String, Result<Reply, AskError>>> {
+        Box::pin(self.ask_config(robots, config, version, by, wait))
     }
 }
 

@@ -4,7 +4,7 @@
 //! pure [`RobotBook`].
 //!
 //! ```text
-//! zenoh subscribers (inbound::SUBSCRIBED) + robots' liveliness
+//! zenoh subscribers (inbound::subscribed()) + robots' liveliness
 //!   -> inbound::decode (once, identity from the key)
 //!   -> dispatch task: RobotBook::handle (pure) -> actions
 //!        Record   -> History (writer thread: append, then announce in id order
@@ -19,6 +19,7 @@
 //! dies loses its token as soon as its link closes); the gateway declares its
 //! own token, which the nodes watch as the deadman of the goals it sends.
 
+use crate::cell::Cell;
 use crate::config::GatewayConfig;
 use crate::history::History;
 use crate::http::AppState;
@@ -204,23 +205,26 @@ pub async fn run(
     let foxglove = foxglove.map(|(f, _)| f);
     let session = zenoh::open(opts.zenoh).await.map_err(zerr)?;
     let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
-    let state = AppState {
+    let cell = Cell {
         store,
-        closing: closing_rx,
         book: book.clone(),
         history: history.clone(),
-        events: events.clone(),
-        outbound: Outbound::new(session.clone()),
+        link: Arc::new(Outbound::new(session.clone())),
         goal_poses: crate::ros2::GoalPoses::declare(&session, &opts.config.ros2)
             .await
             .map_err(zerr)?
             .map(Arc::new),
+        touch_rates: Arc::default(),
+        robot_answer: Duration::from_secs_f64(opts.config.robot_answer_s),
+    };
+    let state = AppState {
+        cell,
+        closing: closing_rx,
+        events: events.clone(),
         people: Arc::new(people),
         anonymous_reads: opts.config.http.anonymous_reads,
-        touch_rates: Arc::default(),
         live: live.clone(),
         sse: sse.clone(),
-        robot_answer: Duration::from_secs_f64(opts.config.robot_answer_s),
     };
     let router = crate::http::app(
         state.clone(),
@@ -234,7 +238,7 @@ pub async fn run(
     let (urgent_tx, urgent_rx) = mpsc::unbounded_channel::<Inbound>();
     let (telemetry_tx, telemetry_rx) = mpsc::channel::<Inbound>(4096);
     let mut subscribers: Vec<Subscriber<()>> = Vec::new();
-    for leaf in inbound::SUBSCRIBED {
+    for leaf in inbound::subscribed() {
         let (urgent, telemetry) = (urgent_tx.clone(), telemetry_tx.clone());
         // A peer sending bad samples at 1 kHz gets one line a second.
         let refused = haptic_runtime::Throttle::default();
@@ -368,7 +372,7 @@ async fn heartbeat(session: &zenoh::Session, id: &str) -> Result<Beating, Gatewa
     let publisher = haptic_runtime::zenoh::publisher(
         session,
         keys::gateway_heartbeat(id),
-        haptic_proto::keys::Delivery::Safety,
+        keys::GATEWAY_HEARTBEAT.delivery,
     )
     .await
     .map_err(zerr)?;

@@ -5,7 +5,7 @@
 
 use crate::workspace::Workspace;
 use haptic_proto::config::SharedConfig;
-use haptic_proto::schema::{Problem, check_doc};
+use haptic_proto::schema::{FieldProblem, check_doc};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -31,7 +31,7 @@ pub enum StoreError {
     Corrupt { path: String, message: String },
     /// The problems of an invalid document, each with its dotted path.
     #[error("{}", haptic_proto::schema::joined(.0))]
-    Invalid(Vec<Problem>),
+    Invalid(Vec<FieldProblem>),
     #[error("encoding the configuration: {0}")]
     Encode(String),
 }
@@ -64,13 +64,13 @@ pub fn validate(c: &SharedConfig) -> Result<Workspace, StoreError> {
         let problems = e
             .problems()
             .iter()
-            .map(|p| Problem {
+            .map(|p| FieldProblem {
                 field: format!("node.{}", p.field),
                 message: p.message.clone(),
             })
             .collect::<Vec<_>>();
         if problems.is_empty() {
-            StoreError::Invalid(vec![Problem {
+            StoreError::Invalid(vec![FieldProblem {
                 field: "node".into(),
                 message: e.to_string(),
             }])
@@ -81,12 +81,12 @@ pub fn validate(c: &SharedConfig) -> Result<Workspace, StoreError> {
     // What is pushed to the nodes must fit a payload they accept (a few
     // hundred bytes of envelope besides the configuration).
     let pushed = serde_json::to_vec(&c.node).map_or(usize::MAX, |b| b.len());
-    if pushed + 1024 > haptic_proto::limits::MAX_PAYLOAD_BYTES {
-        return Err(StoreError::Invalid(vec![Problem {
+    if pushed + 1024 > haptic_proto::ranges::MAX_PAYLOAD_BYTES {
+        return Err(StoreError::Invalid(vec![FieldProblem {
             field: "node".into(),
             message: format!(
                 "is {pushed} bytes as JSON: a push to the nodes holds at most {} (fewer or shorter stroke templates)",
-                haptic_proto::limits::MAX_PAYLOAD_BYTES - 1024
+                haptic_proto::ranges::MAX_PAYLOAD_BYTES - 1024
             ),
         }]));
     }
@@ -94,7 +94,7 @@ pub fn validate(c: &SharedConfig) -> Result<Workspace, StoreError> {
     let taught = &c.node.recognition.stroke.taught;
     for (i, t) in taught.iter().enumerate() {
         if workspace.gesture(&t.name).is_none() {
-            problems.push(Problem {
+            problems.push(FieldProblem {
                 field: format!("node.recognition.stroke.taught[{i}].name"),
                 message: format!("gesture `{}` has no action in workspace.gestures", t.name),
             });
@@ -102,7 +102,7 @@ pub fn validate(c: &SharedConfig) -> Result<Workspace, StoreError> {
     }
     for (i, g) in c.workspace.gestures.iter().enumerate() {
         if !taught.iter().any(|t| t.name == g.name) {
-            problems.push(Problem {
+            problems.push(FieldProblem {
                 field: format!("workspace.gestures[{i}].name"),
                 message: format!(
                     "no taught template named `{}` in node.recognition.stroke.taught",

@@ -15,7 +15,7 @@
 use haptic_proto::Command;
 use haptic_proto::config::WorkspaceConfig;
 use haptic_proto::msg::Pose;
-use haptic_proto::schema::Problem;
+use haptic_proto::schema::FieldProblem;
 
 /// One approach level of a territory.
 #[derive(Debug, Clone, PartialEq)]
@@ -139,14 +139,14 @@ impl Workspace {
 
     /// The workspace a configuration describes (its values already within
     /// their documented ranges); a problem names its field.
-    pub fn from_config(c: &WorkspaceConfig) -> Result<Workspace, Problem> {
+    pub fn from_config(c: &WorkspaceConfig) -> Result<Workspace, FieldProblem> {
         let mut territories = Vec::new();
         for (i, t) in c.territories.iter().enumerate() {
             let entry = t
                 .levels
                 .iter()
                 .position(|l| l.name == t.entry_level)
-                .ok_or_else(|| Problem {
+                .ok_or_else(|| FieldProblem {
                     field: format!("workspace.territories[{i}].entry_level"),
                     message: format!(
                         "no level named `{}` in territory `{}`",
@@ -169,16 +169,18 @@ impl Workspace {
                     .collect(),
             });
         }
-        let mut ws = Workspace::new(territories).map_err(|e| Problem {
+        let mut ws = Workspace::new(territories).map_err(|e| FieldProblem {
             field: "workspace.territories".into(),
             message: e.to_string(),
         })?;
         for (i, g) in c.gestures.iter().enumerate() {
             let at = |k: &str| format!("workspace.gestures[{i}].{k}");
-            let ti = ws.territory_index(&g.territory).ok_or_else(|| Problem {
-                field: at("territory"),
-                message: format!("no territory named `{}`", g.territory),
-            })?;
+            let ti = ws
+                .territory_index(&g.territory)
+                .ok_or_else(|| FieldProblem {
+                    field: at("territory"),
+                    message: format!("no territory named `{}`", g.territory),
+                })?;
             let t = &ws.territories[ti];
             let level = match &g.level {
                 None => t.entry_level,
@@ -186,7 +188,7 @@ impl Workspace {
                     .levels
                     .iter()
                     .position(|l| &l.name == name)
-                    .ok_or_else(|| Problem {
+                    .ok_or_else(|| FieldProblem {
                         field: at("level"),
                         message: format!("no level named `{name}` in territory `{}`", t.name),
                     })?,
@@ -196,7 +198,7 @@ impl Workspace {
                 level,
             };
             if ws.gestures.insert(g.name.clone(), place).is_some() {
-                return Err(Problem {
+                return Err(FieldProblem {
                     field: at("name"),
                     message: format!("gesture `{}` has an action already", g.name),
                 });

@@ -2,7 +2,7 @@
 //! socket, drained, ordered, decoded, timed and converted by one `read`.
 //!
 //! `cargo bench -p haptic-node --bench netft`. Each benchmark counts
-//! records, so divan reports the time per record. Figures in README.md.
+//! records, so divan reports the time per record. Figures in docs/hardware.md ("An ATI Net F/T sensor").
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 

@@ -14,7 +14,7 @@
 //! - the slap's detection delay in samples, from the pipeline.
 //!
 //! Everything the node publishes is received here, as a gateway would.
-//! It prints a table; the figures are recorded in README.md. Linux only.
+//! It prints a table; the figures are recorded in docs/performance.md. Linux only.
 //! With `HAPTIC_BENCH_ROS2=1` a second node runs beside the first with its
 //! ROS 2 topics on (`[ros2]`), received here too (every `0/**` key): both
 //! are measured over the same seconds and slapped in turn, a column each
@@ -270,12 +270,12 @@ async fn slap_and_reset(
     >,
     i: usize,
 ) -> (f64, usize) {
-    let slap = VirtualTouch::Slap {
+    let slap = VirtualTouch::Slap(haptic_proto::touch::Slap {
         point_m: [0.0, 0.0, 0.107],
         direction: None,
         peak_n: 10.0,
         duration_s: 0.012,
-    };
+    });
     let touch = msg::encode(&TouchRequest {
         schema: SCHEMA_VERSION,
         touch: slap,

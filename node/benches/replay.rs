@@ -3,7 +3,7 @@
 //!
 //! `cargo bench -p haptic-node --bench replay`. Each benchmark counts
 //! samples, so divan reports samples per second. Figures and the machine
-//! they were measured on are in README.md.
+//! they were measured on are in docs/performance.md.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 

@@ -368,7 +368,7 @@ impl Control {
         out: &mut Vec<Event>,
     ) {
         // Within its documented length, so that the stop is always published.
-        let detail = haptic_proto::schema::clip(detail, haptic_proto::limits::DETAIL.chars.1);
+        let detail = haptic_proto::schema::clip(detail, haptic_proto::ranges::DETAIL.chars.1);
         self.arm.halt();
         self.following = None;
         if let Some(g) = self.goal.take() {
@@ -1079,12 +1079,12 @@ mod tests {
 
     /// A hard slap on the top of the shell (20 N, 10 ms).
     fn hard_slap() -> VirtualTouch {
-        VirtualTouch::Slap {
+        VirtualTouch::Slap(haptic_proto::touch::Slap {
             point_m: [0.0, 0.0, 0.107],
             direction: None,
             peak_n: 20.0,
             duration_s: 0.010,
-        }
+        })
     }
 
     /// The node in every state it can be in when a slap comes: the arm is
@@ -1099,15 +1099,15 @@ mod tests {
         type Setup = fn(&mut Rig);
         let cases: [(&str, Setup); 9] = [
             ("untared, a hand on the shell", |rig| {
-                rig.play(VirtualTouch::Press {
+                rig.play(VirtualTouch::Press(haptic_proto::touch::Press {
                     point_m: [0.06, 0.02, 0.107],
                     direction: None,
                     force_n: 5.0,
                     ramp_s: 0.02,
                     hold_s: 10.0,
                     palm_radius_m: 0.0,
-                    palm_points: 5,
-                });
+                    palm_points: haptic_proto::schema::Count(5),
+                }));
                 rig.run(300);
                 assert!(!rig.control.pipeline.tare().is_ready());
             }),
@@ -1215,15 +1215,15 @@ mod tests {
     }
 
     fn push(hold_s: f64) -> VirtualTouch {
-        VirtualTouch::Press {
+        VirtualTouch::Press(haptic_proto::touch::Press {
             point_m: [0.1, 0.0, 0.05],
             direction: Some([-1.0, 0.0, 0.0]),
             force_n: 6.0,
             ramp_s: 0.1,
             hold_s,
             palm_radius_m: 0.0,
-            palm_points: 5,
-        }
+            palm_points: haptic_proto::schema::Count(5),
+        })
     }
 
     #[test]
@@ -1233,12 +1233,12 @@ mod tests {
         rig.play(push(2.0));
         rig.run(400);
         assert!(rig.control.arm().state().velocity.x < -0.05, "following");
-        rig.play(VirtualTouch::Slap {
+        rig.play(VirtualTouch::Slap(haptic_proto::touch::Slap {
             point_m: [0.0, 0.0, 0.107],
             direction: None,
             peak_n: 8.0,
             duration_s: 0.012,
-        });
+        }));
         let mut ticks = 0;
         loop {
             let events = rig.tick();
@@ -1441,12 +1441,12 @@ mod tests {
     fn a_reset_past_its_deadline_is_refused_and_the_stop_stays_latched() {
         let mut rig = Rig::new();
         rig.tared();
-        rig.play(VirtualTouch::Slap {
+        rig.play(VirtualTouch::Slap(haptic_proto::touch::Slap {
             point_m: [0.0, 0.0, 0.107],
             direction: None,
             peak_n: 10.0,
             duration_s: 0.012,
-        });
+        }));
         rig.run(200);
         assert!(rig.control.latched().is_some());
         let req = ResetRequest {

@@ -156,7 +156,7 @@ pub fn read_readings(bytes: &[u8]) -> Result<Vec<Readings>, McapError> {
         let _frame = r.string().map_err(bad)?;
         let six_axis = r.bool().map_err(bad)?;
         let n = r.u32().map_err(bad)? as usize;
-        let most = haptic_proto::limits::READING.items.1;
+        let most = haptic_proto::ranges::READING.items.1;
         if n > most {
             return Err(McapError::Read(format!(
                 "message {} on {}: {n} readings (at most {most})",

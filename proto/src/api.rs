@@ -8,7 +8,8 @@
 //! with the field named.
 
 use crate::msg::{ContactEvent, Pose, Reply, RobotState};
-use crate::schema::{Problem as FieldProblem, Value, chars, check_doc};
+use crate::ranges::{ARMOR_M, BY, GESTURE_NAME, NAME, REASON};
+use crate::schema::{FieldProblem, Value, check_doc};
 use crate::touch::VirtualTouch;
 use crate::{Command, events::StoredEvent};
 use serde::{Deserialize, Serialize};
@@ -81,11 +82,6 @@ pub struct Status {
     pub status: String,
 }
 
-/// Who asks for something, kept in the history.
-const BY: crate::schema::Limit = chars(1, 64);
-/// A name of the workspace (territory, level).
-const NAME: crate::schema::Limit = chars(1, 64);
-
 crate::section! {
     required;
     /// A goal request: a territory and one of its levels.
@@ -113,7 +109,7 @@ crate::section! {
         /// Who (1 to 64 characters).
         pub by: String = String::new(); BY,
         /// Why (1 to 500 characters).
-        pub reason: String = String::new(); chars(1, 500),
+        pub reason: String = String::new(); REASON,
     }
 }
 
@@ -125,7 +121,7 @@ crate::section! {
         /// dashboard counts from the touch's first sample).
         pub t_s: f64 = 0.0; crate::schema::range(0.0, 60.0),
         /// The contact point, armor frame, m.
-        pub position_m: [f64; 3] = [0.0; 3]; crate::limits::ARMOR_M,
+        pub position_m: [f64; 3] = [0.0; 3]; ARMOR_M,
         /// Its 1-sigma per coordinate, m (0 to 1).
         pub sigma_m: [f64; 3] = [0.0; 3]; crate::schema::range(0.0, 1.0),
     }
@@ -149,7 +145,7 @@ crate::section! {
     pub struct TeachRequest {
         /// The gesture's name (1 to 48 letters, digits, `_` or `-`),
         /// recognised as `gesture:<name>`.
-        pub name: String = String::new(); crate::limits::GESTURE_NAME,
+        pub name: String = String::new(); GESTURE_NAME,
         /// The territory it sends the robot to (1 to 64 characters).
         pub territory: String = String::new(); NAME,
         /// The level there (1 to 64 characters).

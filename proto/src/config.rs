@@ -12,14 +12,10 @@
 //! equal.
 
 use crate::Command;
-use crate::schema::{Limit, Problem, Value, above, any, chars, direction, range};
+use crate::ranges::{ANGLE_RAD, GESTURE_NAME, NAME, SHELL_M, WORKSPACE_M};
+use crate::schema::{FieldProblem, Limit, Value, above, any, chars, direction, range};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
-
-/// Positions in the armor frame are within 2 m of its origin.
-const ARMOR_M: Limit = range(-2.0, 2.0);
-/// Angles, rad.
-pub const ANGLE_RAD: Limit = range(-7.0, 7.0);
 
 crate::section! {
     /// The live sensing configuration a gateway shares with every robot.
@@ -38,7 +34,7 @@ crate::section! {
         /// Mass of the shell, kg.
         pub mass_kg: f64 = 0.313; range(0.0, 50.0),
         /// Centre of mass, armor frame, m; also the shell's interior point.
-        pub center_of_mass_m: [f64; 3] = [0.0, 0.0, 0.0535]; ARMOR_M,
+        pub center_of_mass_m: [f64; 3] = [0.0, 0.0, 0.0535]; SHELL_M,
         /// The convex regions whose intersection is the shell (paper eq. 6).
         pub surfaces: Vec<SurfaceConfig> = vec![SurfaceConfig::Box(BoxSurface::default())]; any().items(1, 64),
     }
@@ -60,7 +56,7 @@ pub enum SurfaceConfig {
 }
 
 impl Value for SurfaceConfig {
-    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<Problem>) {
+    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<FieldProblem>) {
         match self {
             SurfaceConfig::Box(s) => s.check(path, limit, problems),
             SurfaceConfig::Plane(s) => s.check(path, limit, problems),
@@ -95,9 +91,9 @@ crate::section! {
     /// An axis-aligned box.
     pub struct BoxSurface {
         /// Lowest corner, armor frame, m.
-        pub min_m: [f64; 3] = [-0.100, -0.0505, 0.0]; ARMOR_M,
+        pub min_m: [f64; 3] = [-0.100, -0.0505, 0.0]; SHELL_M,
         /// Highest corner, armor frame, m.
-        pub max_m: [f64; 3] = [0.100, 0.0505, 0.107]; ARMOR_M,
+        pub max_m: [f64; 3] = [0.100, 0.0505, 0.107]; SHELL_M,
         /// Names of faces that cannot be touched.
         pub untouchable: Vec<String> = Vec::new(); chars(1, 16).items(0, 6),
     }
@@ -111,7 +107,7 @@ crate::section! {
         /// Outward normal (normalized when read).
         pub normal: [f64; 3] = [0.0, 0.0, 0.0]; direction(),
         /// Distance of the plane from the origin along the normal, m.
-        pub offset_m: f64 = 0.0; ARMOR_M,
+        pub offset_m: f64 = 0.0; SHELL_M,
         /// Whether a person may touch it (false: a contact located on it is
         /// flagged untouchable).
         pub touchable: bool = true; any(),
@@ -124,7 +120,7 @@ crate::section! {
         /// The surface's name (1 to 64 characters), as contacts report it.
         pub name: String = String::new(); chars(1, 64),
         /// Centre, armor frame, m.
-        pub center_m: [f64; 3] = [0.0, 0.0, 0.0]; ARMOR_M,
+        pub center_m: [f64; 3] = [0.0, 0.0, 0.0]; SHELL_M,
         /// Radius, m.
         pub radius_m: f64 = 0.0; above(0.0, 5.0),
         /// Whether a person may touch it (false: a contact located on it is
@@ -139,7 +135,7 @@ crate::section! {
         /// The surface's name (1 to 64 characters), as contacts report it.
         pub name: String = String::new(); chars(1, 64),
         /// A point of its axis, armor frame, m.
-        pub point_m: [f64; 3] = [0.0, 0.0, 0.0]; ARMOR_M,
+        pub point_m: [f64; 3] = [0.0, 0.0, 0.0]; SHELL_M,
         /// Direction of its axis.
         pub axis: [f64; 3] = [0.0, 0.0, 0.0]; direction(),
         /// Radius, m.
@@ -176,7 +172,7 @@ crate::section! {
     /// A three-axis force sensor under the shell.
     pub struct ThreeAxisConfig {
         /// Position, armor frame, m.
-        pub position_m: [f64; 3] = [0.0, 0.0, 0.0]; ARMOR_M,
+        pub position_m: [f64; 3] = [0.0, 0.0, 0.0]; SHELL_M,
         /// Sensor frame to armor frame, roll-pitch-yaw, rad.
         pub rotation_rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; ANGLE_RAD,
     }
@@ -197,7 +193,7 @@ crate::section! {
     /// frame, the moment about its origin.
     pub struct SixAxisConfig {
         /// Position, armor frame, m.
-        pub position_m: [f64; 3] = [0.0, 0.0, -0.03]; ARMOR_M,
+        pub position_m: [f64; 3] = [0.0, 0.0, -0.03]; SHELL_M,
         /// Sensor frame to armor frame, roll-pitch-yaw, rad.
         pub rotation_rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; ANGLE_RAD,
         /// The expected 1-sigma torque noise per axis, N m: like
@@ -339,7 +335,7 @@ crate::section! {
     /// The gesture ("definite") area: a disc on a face of the shell.
     pub struct DefiniteAreaConfig {
         /// Centre of the disc, armor frame, m (on the shell's surface).
-        pub center_m: [f64; 3] = [0.0, 0.0, 0.107]; ARMOR_M,
+        pub center_m: [f64; 3] = [0.0, 0.0, 0.107]; SHELL_M,
         /// Outward normal of the face it lies on.
         pub normal: [f64; 3] = [0.0, 0.0, 1.0]; direction(),
         /// The area's u axis, in the face (v = normal x u).
@@ -400,7 +396,7 @@ crate::section! {
     /// A taught gesture's template.
     pub struct TaughtConfig {
         /// Its name (1 to 48 letters, digits, `_` or `-`).
-        pub name: String = String::new(); crate::limits::GESTURE_NAME,
+        pub name: String = String::new(); GESTURE_NAME,
         /// Polyline in definite-area coordinates (u, v), m; only its shape
         /// matters, and it may be closed.
         pub path: Vec<[f64; 2]> = Vec::new(); range(-1000.0, 1000.0).items(2, 64),
@@ -438,11 +434,6 @@ crate::section! {
     }
 }
 
-/// Positions in the workspace frame are within 10 m of its origin.
-pub const WORKSPACE_M: Limit = range(-10.0, 10.0);
-/// A name of the workspace (territory, level).
-const NAME: Limit = chars(1, 64);
-
 crate::section! {
     /// The territories along the left-right axis, in any order (they are
     /// sorted by x): move_left goes to the next one on the left,
@@ -463,7 +454,7 @@ crate::section! {
     /// A taught gesture's action: a goal, the named level of a territory.
     pub struct GestureActionConfig {
         /// The taught gesture's name.
-        pub name: String = String::new(); crate::limits::GESTURE_NAME,
+        pub name: String = String::new(); GESTURE_NAME,
         /// The territory it sends the robot to.
         pub territory: String = String::new(); NAME,
         /// The level there (default: the territory's entry level).

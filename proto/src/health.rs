@@ -8,7 +8,8 @@
 //! check naming the dotted path (every state a node publishes or a gateway
 //! receives is checked) and the JSON Schema of the HTTP API.
 
-use crate::schema::{Limit, any, chars, range};
+use crate::ranges::{CHANNEL, DETAIL, SINCE_S};
+use crate::schema::{any, chars, range};
 use serde::{Deserialize, Serialize};
 
 /// How a sensor, the tare or the node's sensing as a whole is doing.
@@ -56,15 +57,6 @@ crate::unit_enum_value!(
     "How a sensor, the tare or the node's sensing is doing: ok, warn or error (ROS's diagnostic levels)."
 );
 
-/// A level or a margin, in the channel's unit (N, N m).
-const CHANNEL: Limit = range(-1e6, 1e6);
-/// A rate of drift, in the channel's unit per second.
-const DRIFT: Limit = range(-1e6, 1e6);
-/// Seconds since something happened.
-const SINCE_S: Limit = range(0.0, 1e10);
-/// A bias's force (N) or moment (N m).
-const BIAS: Limit = range(-1e6, 1e6);
-
 crate::section! {
     required;
     /// What the node measures about its sensors and its tare.
@@ -73,7 +65,7 @@ crate::section! {
         pub level: HealthLevel = HealthLevel::Ok; any(),
         /// What is wrong when the level is not ok, the most serious first
         /// (0 to 1000 characters).
-        pub message: String = String::new(); chars(0, 1000),
+        pub message: String = String::new(); DETAIL,
         /// The sample rate measured from the samples' own times, Hz (0
         /// until measured).
         pub rate_hz: f64 = 0.0; range(0.0, 1e6),
@@ -130,9 +122,9 @@ crate::section! {
         pub since_s: Option<f64> = None; SINCE_S,
         /// The bias the stops run on, its force, N (the provisional one
         /// until tared).
-        pub bias_force_n: [f64; 3] = [0.0; 3]; BIAS,
+        pub bias_force_n: [f64; 3] = [0.0; 3]; CHANNEL,
         /// ... its moment, N m.
-        pub bias_moment_nm: [f64; 3] = [0.0; 3]; BIAS,
+        pub bias_moment_nm: [f64; 3] = [0.0; 3]; CHANNEL,
         /// How fast the bias's force moves, N/s, over its re-zeros and
         /// drift tracking (absent until a minute of it).
         pub drift_n_per_s: Option<f64> = None; range(0.0, 1e6),
@@ -148,7 +140,7 @@ crate::section! {
         /// The worst level of its channels.
         pub level: HealthLevel = HealthLevel::Ok; any(),
         /// What is wrong when not ok (0 to 1000 characters).
-        pub message: String = String::new(); chars(0, 1000),
+        pub message: String = String::new(); DETAIL,
         /// Its channels, in the readings' order (3 or 6).
         pub channels: Vec<ChannelHealth> = Vec::new(); any().items(3, 6),
     }
@@ -174,7 +166,7 @@ crate::section! {
         pub level_reading: Option<f64> = None; CHANNEL,
         /// How fast that reading moves at a constant orientation, per
         /// second (absent until a minute of it).
-        pub drift_per_s: Option<f64> = None; DRIFT,
+        pub drift_per_s: Option<f64> = None; CHANNEL,
         /// `node.saturation_n` less the largest reading of the last
         /// second.
         pub saturation_margin: f64 = 0.0; CHANNEL,

@@ -1,29 +1,117 @@
-//! Every Zenoh key expression of the system, built by one function each.
+//! Every Zenoh key expression of the system, declared once as data: each
+//! robot key's leaf with how it is used (put, queryable, liveliness token),
+//! its payload, how its messages travel, who puts or serves it and who
+//! receives it, by [`Party`]. The node's publishers, the gateway's
+//! subscriptions and the router's access control rules are derived from
+//! it ([`Party::puts`], [`Party::receives`], ...), and so is the key table
+//! of `docs/deployment.md` ([`markdown_table`], kept equal by the tidy
+//! test).
 //!
 //! All keys live under [`PREFIX`] (`haptic/v1`); a robot's keys have its id
 //! as one chunk: `haptic/v1/robot/<id>/<leaf>`. Payloads are JSON (Zenoh
 //! encoding `application/json`) of the types in [`crate::msg`], each carrying
 //! [`crate::SCHEMA_VERSION`], so any Zenoh client in any language can use them.
 //!
-//! | key | kind | payload | publisher | consumers |
-//! |---|---|---|---|---|
-//! | `robot/<id>/contact` | put | [`ContactEvent`](crate::msg::ContactEvent), start/update/end, updates decimated (100 Hz default) | node | gateway, workstations |
-//! | `robot/<id>/command` | put | [`CommandEvent`](crate::msg::CommandEvent), once per recognized command | node | gateway, workstations |
-//! | `robot/<id>/emergency` | put, real-time priority, blocking, express | [`EmergencyEvent`](crate::msg::EmergencyEvent) raised / cleared | node | gateway, workstations |
-//! | `robot/<id>/state` | put (50 Hz) and queryable (current state) | [`RobotState`](crate::msg::RobotState) | node | gateway, workstations |
-//! | `robot/<id>/wrench` | put (100 Hz) | [`WrenchEvent`](crate::msg::WrenchEvent) | node | workstations |
-//! | `robot/<id>/goal` | put | [`Goal`](crate::msg::Goal) | gateway | node |
-//! | `robot/<id>/goal/status` | put | [`GoalStatus`](crate::msg::GoalStatus) | node | gateway |
-//! | `robot/<id>/touch` | put | [`VirtualTouch`](crate::touch::VirtualTouch) (with a [`Header`](crate::msg::Header)-less body) | gateway, workstations | simulated node |
-//! | `robot/<id>/reset` | queryable, query payload [`ResetRequest`](crate::msg::ResetRequest) | reply [`Reply`](crate::msg::Reply) | gateway, workstations | node |
-//! | `robot/<id>/config` | queryable: no payload answers the active [`NodeConfigDoc`](crate::msg::NodeConfigDoc); a payload [`ConfigUpdate`](crate::msg::ConfigUpdate) applies it | reply [`Reply`](crate::msg::Reply) or the config | gateway | node |
-//! | `robot/<id>/sensors` | put | [`SensorSample`](crate::msg::SensorSample), raw readings or a wrench | an external sensor driver | node (source `zenoh`) |
-//! | `robot/<id>/alive` | liveliness token | — | node | gateway, workstations |
-//! | `gateway/<id>/alive` | liveliness token | — | gateway | nodes (deadman of network goals) |
-//! | `gateway/<id>/heartbeat` | put every [`HEARTBEAT_S`], real-time priority, express | [`Heartbeat`](crate::msg::Heartbeat) | gateway | nodes (the deadman of a hung gateway, whose liveliness stays until its lease ends) |
+//! In a cell without access control (the demo) any session may put a
+//! robot's `touch` or query its `reset` (a workstation's `haptic touch`,
+//! say); a provisioned cell's router lets only the parties of the table.
 
 /// The version prefix of every key.
 pub const PREFIX: &str = "haptic/v1";
+
+/// Who takes part in a cell: the router's ACL subjects, and who each key
+/// is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Party {
+    /// A robot's node (`haptic-node run`): logs in as its robot's id.
+    Node,
+    /// A gateway (`haptic-gateway run`): logs in as its id.
+    Gateway,
+    /// A workstation: a viewer, `haptic` over Zenoh, any Zenoh client.
+    Workstation,
+    /// An external sensor driver for one robot (`sensor-<robot>`).
+    SensorDriver,
+}
+
+impl Party {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Party::Node => "node",
+            Party::Gateway => "gateway",
+            Party::Workstation => "workstation",
+            Party::SensorDriver => "sensor driver",
+        }
+    }
+
+    /// The robot leaves this party puts.
+    pub fn puts(self) -> Vec<Leaf> {
+        Leaf::matching(|s| s.uses.contains(&Use::Put) && s.from.contains(&self))
+    }
+
+    /// The robot leaves this party serves queries on.
+    pub fn serves(self) -> Vec<Leaf> {
+        Leaf::matching(|s| s.uses.contains(&Use::Queryable) && s.from.contains(&self))
+    }
+
+    /// The robot leaves whose puts this party subscribes to, highest
+    /// priority first (the order to declare them in).
+    pub fn receives(self) -> Vec<Leaf> {
+        let mut leaves = Leaf::matching(|s| s.uses.contains(&Use::Put) && s.to.contains(&self));
+        leaves.sort_by_key(|l| l.delivery());
+        leaves
+    }
+
+    /// The robot leaves whose liveliness token this party holds.
+    pub fn holds(self) -> Vec<Leaf> {
+        Leaf::matching(|s| s.uses.contains(&Use::Token) && s.from.contains(&self))
+    }
+
+    /// The robot leaves whose liveliness tokens this party watches.
+    pub fn watches(self) -> Vec<Leaf> {
+        Leaf::matching(|s| s.uses.contains(&Use::Token) && s.to.contains(&self))
+    }
+
+    /// The robot leaves this party queries.
+    pub fn queries(self) -> Vec<Leaf> {
+        Leaf::matching(|s| s.uses.contains(&Use::Queryable) && s.to.contains(&self))
+    }
+}
+
+/// How a key is used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Use {
+    /// Published (`put`), received by subscribers.
+    Put,
+    /// Served by a queryable, asked by queriers.
+    Queryable,
+    /// A liveliness token, watched by liveliness subscribers.
+    Token,
+}
+
+impl Use {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Use::Put => "put",
+            Use::Queryable => "queryable",
+            Use::Token => "liveliness token",
+        }
+    }
+}
+
+/// One key of the table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Spec {
+    /// The key under [`PREFIX`], with `<id>` for the robot or gateway.
+    pub key: &'static str,
+    pub uses: &'static [Use],
+    /// The payload and what it says.
+    pub payload: &'static str,
+    pub delivery: Delivery,
+    /// Who puts, serves or holds it.
+    pub from: &'static [Party],
+    /// Who receives, queries or watches it.
+    pub to: &'static [Party],
+}
 
 /// Why a robot or gateway id cannot be used in a key.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -33,22 +121,23 @@ impl std::fmt::Display for BadId {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "`{}` is not a valid id: use 1 to 64 characters among A-Z a-z 0-9 _ -",
-            self.0
+            "`{}` is not a valid id: use {} to {} characters among {}",
+            self.0,
+            crate::ranges::ID.chars.0,
+            crate::ranges::ID.chars.1,
+            crate::schema::KEY_CHARS
         )
     }
 }
 
 impl std::error::Error for BadId {}
 
-/// Checks that an id is one safe key chunk (no `/`, `*`, `$`, `#`, `?`).
+/// Checks that an id is one safe key chunk (no `/`, `*`, `$`, `#`, `?`):
+/// within [`ID`](crate::ranges::ID).
 pub fn check_id(id: &str) -> Result<(), BadId> {
-    let ok = !id.is_empty()
-        && id.len() <= 64
-        && id
-            .bytes()
-            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
-    if ok {
+    let mut problems = Vec::new();
+    crate::schema::Value::check(&id.to_owned(), "id", &crate::ranges::ID, &mut problems);
+    if problems.is_empty() {
         Ok(())
     } else {
         Err(BadId(id.to_owned()))
@@ -57,7 +146,8 @@ pub fn check_id(id: &str) -> Result<(), BadId> {
 
 /// How a key's messages travel: the Zenoh priority and congestion control
 /// of its publisher (`haptic-runtime` maps these onto Zenoh's settings).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Ordered by priority, highest first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Delivery {
     /// Emergencies: real-time priority, blocking (never dropped), express
     /// (never batched).
@@ -69,56 +159,183 @@ pub enum Delivery {
     Telemetry,
 }
 
-/// The leaves of a robot's keys, `haptic/v1/robot/<id>/<leaf>`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Leaf {
-    Contact,
-    Command,
-    Emergency,
-    State,
-    Wrench,
-    Goal,
-    GoalStatus,
-    Touch,
-    Reset,
-    Config,
-    Sensors,
-    Alive,
+impl Delivery {
+    /// In words, for the key table.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Delivery::Safety => "real-time priority, blocking, express",
+            Delivery::Event => "interactive priority, blocking, express",
+            Delivery::Telemetry => "data priority, dropped under congestion",
+        }
+    }
+}
+
+/// Declares the robot keys: each leaf with its row of the table, from which
+/// the enum, [`Leaf::ALL`] (so no leaf can be left out of a list) and
+/// [`Leaf::spec`] follow.
+macro_rules! robot_keys {
+    ($(
+        $(#[doc = $doc:literal])*
+        $leaf:ident = $path:literal: [$($use:ident),+], $payload:literal, $delivery:ident,
+            from [$($from:ident),*], to [$($to:ident),*];
+    )*) => {
+        /// The leaves of a robot's keys, `haptic/v1/robot/<id>/<leaf>`.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum Leaf {
+            $( $(#[doc = $doc])* $leaf, )*
+        }
+
+        impl Leaf {
+            /// Every leaf, in the table's order.
+            pub const ALL: &'static [Leaf] = &[$(Leaf::$leaf),*];
+
+            /// The leaf as it appears in a key.
+            pub fn as_str(self) -> &'static str {
+                match self {
+                    $( Leaf::$leaf => $path, )*
+                }
+            }
+
+            /// Its row of the key table.
+            pub fn spec(self) -> Spec {
+                match self {
+                    $( Leaf::$leaf => Spec {
+                        key: concat!("robot/<id>/", $path),
+                        uses: &[$(Use::$use),+],
+                        payload: $payload,
+                        delivery: Delivery::$delivery,
+                        from: &[$(Party::$from),*],
+                        to: &[$(Party::$to),*],
+                    }, )*
+                }
+            }
+        }
+    };
+}
+
+robot_keys! {
+    /// A touch's start, updates and end.
+    Contact = "contact": [Put], "[`ContactEvent`](crate::msg::ContactEvent): start, update (decimated, 100 Hz by default), end", Telemetry,
+        from [Node], to [Gateway, Workstation];
+    /// Each recognized command.
+    Command = "command": [Put], "[`CommandEvent`](crate::msg::CommandEvent), once per recognized command", Event,
+        from [Node], to [Gateway, Workstation];
+    /// Emergencies raised and cleared.
+    Emergency = "emergency": [Put], "[`EmergencyEvent`](crate::msg::EmergencyEvent): raised / cleared", Safety,
+        from [Node], to [Gateway, Workstation];
+    /// The robot's state.
+    State = "state": [Put, Queryable], "[`RobotState`](crate::msg::RobotState): put at 50 Hz, and the queryable answers the current one", Telemetry,
+        from [Node], to [Gateway, Workstation];
+    /// The external wrench.
+    Wrench = "wrench": [Put], "[`WrenchEvent`](crate::msg::WrenchEvent) at 100 Hz", Telemetry,
+        from [Node], to [Gateway, Workstation];
+    /// A motion goal.
+    Goal = "goal": [Put], "[`Goal`](crate::msg::Goal)", Event,
+        from [Gateway], to [Node];
+    /// What became of a goal.
+    GoalStatus = "goal/status": [Put], "[`GoalStatus`](crate::msg::GoalStatus)", Event,
+        from [Node], to [Gateway, Workstation];
+    /// A virtual touch for a simulated robot.
+    Touch = "touch": [Put], "[`TouchRequest`](crate::msg::TouchRequest): a virtual touch for a simulated node", Telemetry,
+        from [Gateway], to [Node];
+    /// Clears a latched emergency.
+    Reset = "reset": [Queryable], "query [`ResetRequest`](crate::msg::ResetRequest), reply [`Reply`](crate::msg::Reply)", Event,
+        from [Node], to [Gateway];
+    /// The live sensing configuration.
+    Config = "config": [Queryable], "no query payload: the active [`NodeConfigDoc`](crate::msg::NodeConfigDoc); a [`ConfigUpdate`](crate::msg::ConfigUpdate) applies it, reply [`Reply`](crate::msg::Reply)", Event,
+        from [Node], to [Gateway];
+    /// Raw readings from an external driver (source `zenoh`).
+    Sensors = "sensors": [Put], "[`SensorSample`](crate::msg::SensorSample): raw readings or a wrench", Telemetry,
+        from [SensorDriver], to [Node];
+    /// The node's liveliness.
+    Alive = "alive": [Token], "none: the node runs", Telemetry,
+        from [Node], to [Gateway, Workstation];
+}
+
+/// A gateway's keys, `haptic/v1/gateway/<id>/...`: its liveliness (the
+/// deadman of a node's network goals) and its heartbeat (the deadman of a
+/// hung gateway, whose liveliness stays until its lease ends).
+pub const GATEWAY_KEYS: [Spec; 2] = [GATEWAY_ALIVE, GATEWAY_HEARTBEAT];
+
+/// A gateway's liveliness token.
+pub const GATEWAY_ALIVE: Spec = Spec {
+    key: "gateway/<id>/alive",
+    uses: &[Use::Token],
+    payload: "none: the gateway runs",
+    delivery: Delivery::Telemetry,
+    from: &[Party::Gateway],
+    to: &[Party::Node, Party::Workstation],
+};
+
+/// A gateway's heartbeat.
+pub const GATEWAY_HEARTBEAT: Spec = Spec {
+    key: "gateway/<id>/heartbeat",
+    uses: &[Use::Put],
+    payload: "[`Heartbeat`](crate::msg::Heartbeat) every `HEARTBEAT_S` (0.05 s)",
+    delivery: Delivery::Safety,
+    from: &[Party::Gateway],
+    to: &[Party::Node],
+};
+
+/// The key table as Markdown (rendered into `docs/deployment.md`, checked
+/// by the tidy test): every robot key, then the gateway's.
+pub fn markdown_table() -> String {
+    let names = |parties: &[Party]| {
+        parties
+            .iter()
+            .map(|p| format!("{}s", p.as_str()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut out = String::from(
+        "| key | kind | payload | publisher | receivers | delivery |\n|---|---|---|---|---|---|\n",
+    );
+    let rows = Leaf::ALL.iter().map(|l| l.spec()).chain(GATEWAY_KEYS);
+    for s in rows {
+        let kind = s
+            .uses
+            .iter()
+            .map(|u| u.as_str())
+            .collect::<Vec<_>>()
+            .join(" and ");
+        out.push_str(&format!(
+            "| `{}` | {kind} | {} | {} | {} | {} |\n",
+            s.key,
+            plain(s.payload),
+            names(s.from),
+            names(s.to),
+            s.delivery.describe()
+        ));
+    }
+    out
+}
+
+/// Rustdoc's links as plain code: `` [`Goal`](crate::msg::Goal) `` is
+/// `` `Goal` ``.
+fn plain(text: &str) -> String {
+    let mut out = String::new();
+    let mut rest = text;
+    while let Some(at) = rest.find("](") {
+        out.push_str(&rest[..at].replace('[', ""));
+        rest = rest[at..].find(')').map_or("", |end| &rest[at + end + 1..]);
+    }
+    out.push_str(&rest.replace('[', ""));
+    out
 }
 
 impl Leaf {
-    /// The leaf as it appears in a key.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Leaf::Contact => "contact",
-            Leaf::Command => "command",
-            Leaf::Emergency => "emergency",
-            Leaf::State => "state",
-            Leaf::Wrench => "wrench",
-            Leaf::Goal => "goal",
-            Leaf::GoalStatus => "goal/status",
-            Leaf::Touch => "touch",
-            Leaf::Reset => "reset",
-            Leaf::Config => "config",
-            Leaf::Sensors => "sensors",
-            Leaf::Alive => "alive",
-        }
+    /// The leaves whose row passes `keep`, in the table's order.
+    fn matching(keep: impl Fn(&Spec) -> bool) -> Vec<Leaf> {
+        Leaf::ALL
+            .iter()
+            .copied()
+            .filter(|l| keep(&l.spec()))
+            .collect()
     }
 
-    /// How its messages travel (see the table above).
+    /// How its messages travel (see the table).
     pub fn delivery(self) -> Delivery {
-        match self {
-            Leaf::Emergency => Delivery::Safety,
-            Leaf::Command | Leaf::Goal | Leaf::GoalStatus | Leaf::Reset | Leaf::Config => {
-                Delivery::Event
-            }
-            Leaf::Contact
-            | Leaf::State
-            | Leaf::Wrench
-            | Leaf::Touch
-            | Leaf::Sensors
-            | Leaf::Alive => Delivery::Telemetry,
-        }
+        self.spec().delivery
     }
 
     /// This leaf of robot `id`.
@@ -137,25 +354,10 @@ impl Leaf {
         let rest = key.strip_prefix(PREFIX)?.strip_prefix("/robot/")?;
         let (id, leaf) = rest.split_once('/')?;
         check_id(id).ok()?;
-        let leaf = LEAVES.into_iter().find(|l| l.as_str() == leaf)?;
+        let leaf = Leaf::ALL.iter().copied().find(|l| l.as_str() == leaf)?;
         Some((id, leaf))
     }
 }
-
-const LEAVES: [Leaf; 12] = [
-    Leaf::Contact,
-    Leaf::Command,
-    Leaf::Emergency,
-    Leaf::State,
-    Leaf::Wrench,
-    Leaf::Goal,
-    Leaf::GoalStatus,
-    Leaf::Touch,
-    Leaf::Reset,
-    Leaf::Config,
-    Leaf::Sensors,
-    Leaf::Alive,
-];
 
 fn robot(id: &str, leaf: &str) -> String {
     format!("{PREFIX}/robot/{id}/{leaf}")
@@ -264,8 +466,50 @@ mod tests {
     }
 
     #[test]
+    fn who_does_what_follows_from_the_table() {
+        use Leaf::*;
+        assert_eq!(
+            Party::Node.puts(),
+            [Contact, Command, Emergency, State, Wrench, GoalStatus]
+        );
+        assert_eq!(Party::Node.serves(), [State, Reset, Config]);
+        assert_eq!(Party::Node.receives(), [Goal, Touch, Sensors]);
+        assert_eq!(Party::Gateway.puts(), [Goal, Touch]);
+        assert_eq!(Party::Gateway.queries(), [State, Reset, Config]);
+        // Highest priority first: the order a gateway subscribes in.
+        assert_eq!(
+            Party::Gateway.receives(),
+            [Emergency, Command, GoalStatus, Contact, State, Wrench]
+        );
+        assert_eq!(Party::Workstation.queries(), [State]);
+        assert_eq!(Party::Workstation.puts(), []);
+        assert_eq!(Party::SensorDriver.puts(), [Sensors]);
+        assert_eq!(Party::Node.holds(), [Alive]);
+        assert_eq!(Party::Gateway.watches(), [Alive]);
+        assert_eq!(Leaf::Emergency.delivery(), Delivery::Safety);
+        assert_eq!(Leaf::Reset.delivery(), Delivery::Event);
+        assert_eq!(Leaf::Alive.delivery(), Delivery::Telemetry);
+    }
+
+    #[test]
+    fn the_table_has_a_row_per_key_with_plain_names() {
+        let table = markdown_table();
+        assert_eq!(
+            table.lines().count(),
+            2 + Leaf::ALL.len() + GATEWAY_KEYS.len()
+        );
+        assert!(
+            table.contains(
+                "| `robot/<id>/goal/status` | put | `GoalStatus` | nodes | gateways, workstations |"
+            ),
+            "{table}"
+        );
+        assert!(!table.contains("crate::"), "{table}");
+    }
+
+    #[test]
     fn a_key_parses_back_into_its_robot_and_leaf() {
-        for leaf in LEAVES {
+        for &leaf in Leaf::ALL {
             assert_eq!(Leaf::parse(&leaf.of("arm-1")), Some(("arm-1", leaf)));
         }
         assert_eq!(Leaf::parse("haptic/v1/robot/a*b/state"), None);

@@ -8,9 +8,12 @@
 //! - [`SCHEMA_VERSION`]: carried by every payload so that clients in any
 //!   language can tell which shape they are reading.
 //!
+//! - [`ranges`]: the named ranges of the wire, one meaning per name (a leaf).
 //! - [`keys`]: every Zenoh key expression, with its payload, publisher and
-//!   consumers; [`msg`]: the JSON payloads and their one encode/decode entry
-//!   point; [`touch`]: virtual touches for simulated armor.
+//!   consumers; [`msg`]: the JSON payloads, declared with
+//!   [`payload!`](macro@crate::payload) ([`payload`](mod@crate::payload):
+//!   the macro, the one encode/decode entry point); [`touch`]: virtual touches for simulated
+//!   armor.
 //! - [`config`]: the live sensing configuration a gateway shares with every
 //!   robot, and the shared configuration document it serves; [`schema`]:
 //!   how such documents are declared, checked against their documented
@@ -22,13 +25,17 @@
 //! Everything here is plain serde data (JSON on the wire, snake_case names),
 //! with no I/O.
 
+// `haptic_proto::...` paths in macros' serde attributes resolve here too.
+extern crate self as haptic_proto;
+
 pub mod api;
 pub mod config;
 pub mod events;
 pub mod health;
 pub mod keys;
-pub mod limits;
 pub mod msg;
+pub mod payload;
+pub mod ranges;
 pub mod ros2;
 pub mod schema;
 pub mod touch;

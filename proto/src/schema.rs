@@ -28,19 +28,19 @@ use std::fmt;
 
 /// One thing wrong with a document, with the dotted path of the field.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Problem {
+pub struct FieldProblem {
     pub field: String,
     pub message: String,
 }
 
-impl fmt::Display for Problem {
+impl fmt::Display for FieldProblem {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}: {}", self.field, self.message)
     }
 }
 
 /// Problems on one line: `a.b: why; c: why`.
-pub fn joined(problems: &[Problem]) -> String {
+pub fn joined(problems: &[FieldProblem]) -> String {
     problems
         .iter()
         .map(ToString::to_string)
@@ -76,7 +76,19 @@ pub struct Limit {
     pub chars: (usize, usize),
     /// Said after the range when a value is outside it.
     pub why: Option<&'static str>,
+    /// A string of [`KEY_CHARS`] only (ids and names that become key
+    /// chunks, file names, URL segments).
+    pub key_chars: bool,
+    /// A [`payload!`](macro@crate::payload) field that is `#[serde(flatten)]`:
+    /// its own fields are named at the level of the struct holding it.
+    pub flat: bool,
+    /// The field's name on the wire, where `#[serde(rename)]` makes it
+    /// differ from the Rust one.
+    pub wire_name: Option<&'static str>,
 }
+
+/// What [`Limit::key_chars`] allows: ASCII letters, digits, `_` and `-`.
+pub const KEY_CHARS: &str = "A-Za-z0-9_-";
 
 /// No bound but finiteness (numbers) and sizes that fit any real document.
 pub const fn any() -> Limit {
@@ -88,6 +100,18 @@ pub const fn any() -> Limit {
         items: (0, 1024),
         chars: (0, 4096),
         why: None,
+        key_chars: false,
+        flat: false,
+        wire_name: None,
+    }
+}
+
+/// A `#[serde(flatten)]` field of a [`payload!`](macro@crate::payload): checked
+/// with its own limits, its fields named as the holder's.
+pub const fn flat() -> Limit {
+    Limit {
+        flat: true,
+        ..any()
     }
 }
 
@@ -142,6 +166,30 @@ impl Limit {
             why: Some(why),
             ..self
         }
+    }
+
+    /// The same, for a string of [`KEY_CHARS`] only.
+    pub const fn key_chars(self) -> Limit {
+        Limit {
+            key_chars: true,
+            ..self
+        }
+    }
+
+    /// The same, for a field renamed on the wire (`#[serde(rename)]`).
+    pub const fn wire_name(self, name: &'static str) -> Limit {
+        Limit {
+            wire_name: Some(name),
+            ..self
+        }
+    }
+
+    /// The JSON Schema `pattern` of a string within this limit:
+    /// `^[A-Za-z0-9_-]{1,64}$` for an id.
+    pub fn pattern(&self) -> String {
+        let (lo, hi) = self.chars;
+        let class = if self.key_chars { KEY_CHARS } else { "\\s\\S" };
+        format!("^[{class}]{{{lo},{hi}}}$")
     }
 
     fn bounded_below(&self) -> bool {
@@ -226,15 +274,15 @@ impl fmt::Display for Num {
 /// A value a configuration document may hold: how it is checked against its
 /// [`Limit`] and how it is described in JSON Schema.
 pub trait Value {
-    /// Adds a [`Problem`] naming `path` for each thing wrong with `self`.
-    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<Problem>);
+    /// Adds a [`FieldProblem`] naming `path` for each thing wrong with `self`.
+    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<FieldProblem>);
     /// The JSON Schema of values of this type within `limit`.
     fn schema(limit: &Limit) -> Json;
 }
 
 /// Checks a whole document (a [`section!`](crate::section) struct), naming
 /// fields under `path` (empty for the root).
-pub fn check_doc<T: Value>(doc: &T, path: &str, problems: &mut Vec<Problem>) {
+pub fn check_doc<T: Value>(doc: &T, path: &str, problems: &mut Vec<FieldProblem>) {
     doc.check(path, &any(), problems);
 }
 
@@ -252,15 +300,15 @@ pub fn join(path: &str, field: &str) -> String {
     }
 }
 
-fn problem(problems: &mut Vec<Problem>, path: &str, message: String) {
-    problems.push(Problem {
+fn problem(problems: &mut Vec<FieldProblem>, path: &str, message: String) {
+    problems.push(FieldProblem {
         field: path.to_owned(),
         message,
     });
 }
 
 impl Value for f64 {
-    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<Problem>) {
+    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<FieldProblem>) {
         if let Some(m) = limit.number_problem(*self) {
             problem(problems, path, m);
         }
@@ -273,7 +321,7 @@ impl Value for f64 {
 macro_rules! integer_value {
     ($($t:ty),*) => {$(
         impl Value for $t {
-            fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<Problem>) {
+            fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<FieldProblem>) {
                 // Integers are exact up to 2^53 as f64, far beyond any bound
                 // a document declares.
                 if let Some(m) = limit.number_problem(*self as f64) {
@@ -296,14 +344,14 @@ macro_rules! integer_value {
 integer_value!(u32, u64, usize);
 
 impl Value for bool {
-    fn check(&self, _: &str, _: &Limit, _: &mut Vec<Problem>) {}
+    fn check(&self, _: &str, _: &Limit, _: &mut Vec<FieldProblem>) {}
     fn schema(_: &Limit) -> Json {
         json!({ "type": "boolean" })
     }
 }
 
 impl Value for String {
-    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<Problem>) {
+    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<FieldProblem>) {
         let n = self.chars().count();
         let (lo, hi) = limit.chars;
         if n < lo || n > hi {
@@ -312,15 +360,30 @@ impl Value for String {
                 path,
                 format!("must have {lo} to {hi} characters, has {n}"),
             );
+        } else if limit.key_chars
+            && let Some(bad) = self
+                .chars()
+                .find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-'))
+        {
+            problem(
+                problems,
+                path,
+                format!("may hold only ASCII letters, digits, `_` and `-`, not {bad:?}"),
+            );
         }
     }
     fn schema(limit: &Limit) -> Json {
-        json!({ "type": "string", "minLength": limit.chars.0, "maxLength": limit.chars.1 })
+        let mut s =
+            json!({ "type": "string", "minLength": limit.chars.0, "maxLength": limit.chars.1 });
+        if limit.key_chars {
+            s["pattern"] = json!(limit.pattern());
+        }
+        s
     }
 }
 
 impl<const N: usize> Value for [f64; N] {
-    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<Problem>) {
+    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<FieldProblem>) {
         if let Some(m) = self.iter().find_map(|x| limit.number_problem(*x)) {
             problem(problems, path, format!("{m} (each component of {self:?})"));
         } else if limit.nonzero && self.iter().all(|x| x.abs() < 1e-9) {
@@ -347,7 +410,7 @@ impl<const N: usize> Value for [f64; N] {
 }
 
 impl<T: Value> Value for Vec<T> {
-    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<Problem>) {
+    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<FieldProblem>) {
         let (lo, hi) = limit.items;
         if self.len() < lo || self.len() > hi {
             problem(
@@ -371,7 +434,7 @@ impl<T: Value> Value for Vec<T> {
 }
 
 impl<T: Value> Value for Option<T> {
-    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<Problem>) {
+    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<FieldProblem>) {
         if let Some(v) = self {
             v.check(path, limit, problems);
         }
@@ -403,6 +466,9 @@ pub fn object_schema(
         // is not the zero vector, why a bound is where it is).
         let what = schema["description"].as_str().map(str::to_owned);
         let text = match (doc.is_empty(), what) {
+            // A section's own description as its field's doc: said once.
+            (false, Some(w)) if doc.contains(&w) => doc,
+            (false, Some(w)) if w.contains(&doc) => w,
             (false, Some(w)) => format!("{doc} ({w})"),
             (false, None) => doc,
             (true, Some(w)) => w,
@@ -474,7 +540,7 @@ macro_rules! section {
         $vis struct $name {
             $( $(#[doc = $doc])* $fvis $field: $ty, )*
         }
-        $crate::section!(@impl true, [$($sdoc),*], $name, { $( [$($doc),*] $field : $ty = $default ; $limit ),* });
+        $crate::section!(@impl [$($sdoc),*], $name, { $( [$($doc),*] $field : $ty = $default ; $limit ; true ),* });
     };
     (
         $(#[doc = $sdoc:literal])*
@@ -491,9 +557,10 @@ macro_rules! section {
         $vis struct $name {
             $( $(#[doc = $doc])* $fvis $field: $ty, )*
         }
-        $crate::section!(@impl false, [$($sdoc),*], $name, { $( [$($doc),*] $field : $ty = $default ; $limit ),* });
+        $crate::section!(@impl [$($sdoc),*], $name, { $( [$($doc),*] $field : $ty = $default ; $limit ; false ),* });
     };
-    (@impl $required:expr, [$($sdoc:literal),*], $name:ident, { $( [$($doc:literal),*] $field:ident : $ty:ty = $default:expr ; $limit:expr ),* }) => {
+    // The Default, the range check and the schema; `$required` per key.
+    (@impl [$($sdoc:literal),*], $name:ident, { $( [$($doc:literal),*] $field:ident : $ty:ty = $default:expr ; $limit:expr ; $required:expr ),* }) => {
         impl ::core::default::Default for $name {
             fn default() -> Self {
                 $name { $( $field: $default, )* }
@@ -505,7 +572,7 @@ macro_rules! section {
                 &self,
                 path: &str,
                 _limit: &$crate::schema::Limit,
-                problems: &mut ::std::vec::Vec<$crate::schema::Problem>,
+                problems: &mut ::std::vec::Vec<$crate::schema::FieldProblem>,
             ) {
                 $(
                     $crate::schema::Value::check(
@@ -519,6 +586,10 @@ macro_rules! section {
 
             fn schema(_limit: &$crate::schema::Limit) -> ::serde_json::Value {
                 let default = <$name as ::core::default::Default>::default();
+                let required: ::std::vec::Vec<&str> = [$( ($required, stringify!($field)) ),*]
+                    .into_iter()
+                    .filter_map(|(required, field)| required.then_some(field))
+                    .collect();
                 let mut s = $crate::schema::object_schema(
                     stringify!($name),
                     &$crate::schema::doc_text(&[$($sdoc),*]),
@@ -536,8 +607,8 @@ macro_rules! section {
                         ),
                     )*],
                 );
-                if $required {
-                    s["required"] = ::serde_json::json!([$(stringify!($field)),*]);
+                if !required.is_empty() {
+                    s["required"] = ::serde_json::json!(required);
                 }
                 s
             }
@@ -553,6 +624,107 @@ macro_rules! section {
     };
 }
 
+/// A key given, read as its own type (not as an `Option`, which would take
+/// `null` for absent): see [`partial_section!`](crate::partial_section).
+#[doc(hidden)]
+pub fn given_key<'de, D: serde::Deserializer<'de>, T: serde::Deserialize<'de>>(
+    d: D,
+) -> Result<Option<T>, D::Error> {
+    T::deserialize(d).map(Some)
+}
+
+/// A count, which JSON (and JSON Schema, whose integers include `12.0`) may
+/// write as a whole float: `12` and `12.0` are 12; `12.5` or `-1` is not a
+/// count.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize)]
+#[serde(transparent)]
+pub struct Count(pub usize);
+
+impl<'de> serde::Deserialize<'de> for Count {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let x = <f64 as serde::Deserialize>::deserialize(d)?;
+        if x.fract() == 0.0 && (0.0..=u32::MAX as f64).contains(&x) {
+            Ok(Count(x as usize))
+        } else {
+            Err(serde::de::Error::custom(format!(
+                "a count must be a whole number from 0, got {x}"
+            )))
+        }
+    }
+}
+
+impl Value for Count {
+    fn check(&self, path: &str, limit: &Limit, problems: &mut Vec<FieldProblem>) {
+        self.0.check(path, limit, problems);
+    }
+    fn schema(limit: &Limit) -> Json {
+        usize::schema(limit)
+    }
+}
+
+/// Declares a section some of whose keys must be given (a virtual touch's
+/// point, say) and the rest take their default: a key written without
+/// `= default` is required; a key given is read as its type, so `null` is
+/// refused where the type has none. Keys may carry `#[serde(...)]`
+/// attributes for their serialization after their doc comment
+/// (`skip_serializing_if`). Otherwise as [`section!`](crate::section): unknown keys
+/// refused, the range check of every key, the JSON Schema with the
+/// required keys and the defaults of the others.
+#[macro_export]
+macro_rules! partial_section {
+    (
+        $(#[doc = $sdoc:literal])*
+        $vis:vis struct $name:ident {
+            $(
+                $(#[doc = $doc:literal])*
+                $(#[serde($($fserde:tt)*)])*
+                $fvis:vis $field:ident : $ty:ty $(= $default:expr)? ; $limit:expr
+            ),* $(,)?
+        }
+    ) => {
+        $(#[doc = $sdoc])*
+        #[derive(Debug, Clone, PartialEq, ::serde::Serialize)]
+        $vis struct $name {
+            $( $(#[doc = $doc])* $(#[serde($($fserde)*)])* $fvis $field: $ty, )*
+        }
+
+        impl<'de> ::serde::Deserialize<'de> for $name {
+            fn deserialize<D: ::serde::Deserializer<'de>>(d: D) -> ::core::result::Result<Self, D::Error> {
+                // A key absent is `None`; a key given is read as its type
+                        // (so `null` is refused where the type has no null).
+                        #[derive(::serde::Deserialize)]
+                        #[serde(deny_unknown_fields)]
+                        struct Keys {
+                    $(
+                        #[serde(default, deserialize_with = "haptic_proto::schema::given_key")]
+                        $field: ::core::option::Option<$ty>,
+                    )*
+                }
+                let keys = <Keys as ::serde::Deserialize>::deserialize(d)?;
+                Ok($name {
+                    $( $field: match keys.$field {
+                        ::core::option::Option::Some(v) => v,
+                        ::core::option::Option::None => $crate::partial_section!(@missing D, $field $(, $default)?),
+                    }, )*
+                })
+            }
+        }
+
+        $crate::section!(@impl [$($sdoc),*], $name, { $(
+            [$($doc),*] $field : $ty = $crate::partial_section!(@default $($default)?) ; $limit ;
+                $crate::partial_section!(@required $($default)?)
+        ),* });
+    };
+    (@missing $d:ident, $field:ident) => {
+        return ::core::result::Result::Err(<$d::Error as ::serde::de::Error>::missing_field(stringify!($field)))
+    };
+    (@missing $d:ident, $field:ident, $default:expr) => { $default };
+    (@default) => { ::core::default::Default::default() };
+    (@default $default:expr) => { $default };
+    (@required) => { true };
+    (@required $default:expr) => { false };
+}
+
 /// Implements [`Value`] for a unit-variant enum: any variant is valid, the
 /// schema lists their wire names.
 #[macro_export]
@@ -563,7 +735,7 @@ macro_rules! unit_enum_value {
                 &self,
                 _: &str,
                 _: &$crate::schema::Limit,
-                _: &mut ::std::vec::Vec<$crate::schema::Problem>,
+                _: &mut ::std::vec::Vec<$crate::schema::FieldProblem>,
             ) {
             }
             fn schema(_: &$crate::schema::Limit) -> ::serde_json::Value {

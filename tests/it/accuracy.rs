@@ -81,15 +81,15 @@ fn measure_in(session: &Session, force_n: f64, errors: SensorErrors, seed: u64) 
         episodes: pts
             .iter()
             .map(|(p, d)| EpisodeSpec {
-                touch: VirtualTouch::Press {
+                touch: VirtualTouch::Press(haptic_proto::touch::Press {
                     point_m: *p,
                     direction: Some(*d),
                     force_n,
                     ramp_s: 0.1,
                     hold_s: 0.5,
                     palm_radius_m: 0.0,
-                    palm_points: 0,
-                },
+                    palm_points: haptic_proto::schema::Count(0),
+                }),
                 expect: None,
             })
             .collect(),

@@ -190,6 +190,33 @@ async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() 
         "{}",
         out(&o)
     );
+    // Several kinds at once, in local time as people read it (`--json`
+    // keeps Unix seconds, above).
+    let o = haptic(url, None, &["history", "--kind", "command,goal"]).await;
+    assert!(o.status.success(), "{}", err(&o));
+    let text = out(&o);
+    let lines: Vec<&str> = text.lines().collect();
+    let kind_of = |l: &str| l.split_whitespace().nth(3).unwrap_or("").to_owned();
+    assert!(
+        lines.iter().any(|l| kind_of(l) == "command") && lines.iter().any(|l| kind_of(l) == "goal"),
+        "{text}"
+    );
+    assert!(
+        lines
+            .iter()
+            .all(|l| ["command", "goal"].contains(&kind_of(l).as_str())),
+        "only the kinds asked: {text}"
+    );
+    for l in &lines {
+        // `2026-12-23 12:27:48.455  arm-a ...`
+        let stamp: Vec<char> = l.chars().take(23).collect();
+        let shape: String = stamp
+            .iter()
+            .map(|c| if c.is_ascii_digit() { '9' } else { *c })
+            .collect();
+        assert_eq!(shape, "9999-99-99 99:99:99.999", "a local time: {l}");
+    }
+
     // Nothing latched: the reset is refused, with the robot's reason.
     let o = haptic(
         url,

@@ -1,7 +1,7 @@
 //! The labelled corpus: every scenario in `tests/corpus/`, simulated and
 //! recognised, scored against its ground truth.
 //!
-//! Targets (README, "Accuracy"): at least 99.5 % of episodes
+//! Targets (docs/recognition.md, "Accuracy"): at least 99.5 % of episodes
 //! exactly right; no false emergency stop; no command outside a touch;
 //! every slap stopped within 2 samples or 2 ms of its onset, whichever is
 //! longer; every slow overload stopped before the force reaches 35 N.

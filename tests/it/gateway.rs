@@ -34,7 +34,7 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
             .as_deref(),
         Some("territory-1")
     );
-    h.touch(VirtualTouch::Stroke {
+    h.touch(VirtualTouch::Stroke(haptic_proto::touch::Stroke {
         from_m: [0.01, 0.0, 0.107],
         to_m: [-0.04, 0.0, 0.107],
         via_m: Vec::new(),
@@ -45,7 +45,7 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
         wobble_m: 0.0,
         friction: 0.3,
         presliding_m: 0.001,
-    })
+    }))
     .await;
     let sent = event(
         &mut events,
@@ -164,7 +164,7 @@ async fn a_killed_node_process_is_offline_within_a_second_and_recorded() {
 /// An L on the top face: 30 mm along +x then `second` m along +y, from
 /// `(x, y)`.
 fn ell_stroke(x: f64, y: f64, second: f64) -> VirtualTouch {
-    VirtualTouch::Stroke {
+    VirtualTouch::Stroke(haptic_proto::touch::Stroke {
         from_m: [x, y, 0.107],
         to_m: [x + 0.03, y + second, 0.107],
         via_m: vec![[x + 0.03, y, 0.107]],
@@ -175,7 +175,7 @@ fn ell_stroke(x: f64, y: f64, second: f64) -> VirtualTouch {
         wobble_m: 0.0,
         friction: 0.3,
         presliding_m: 0.001,
-    }
+    })
 }
 
 /// Touches the robot with `touch` and records its contact events until

@@ -49,7 +49,7 @@ fn circle(scale: f64, at: [f64; 2]) -> Vec<[f64; 2]> {
 fn stroke(corners: &[[f64; 2]], force_n: f64, speed_mps: f64, wobble_m: f64) -> EpisodeSpec {
     let p = |c: &[f64; 2]| [c[0], c[1], TOP_Z];
     EpisodeSpec {
-        touch: VirtualTouch::Stroke {
+        touch: VirtualTouch::Stroke(haptic_proto::touch::Stroke {
             from_m: p(&corners[0]),
             to_m: p(&corners[corners.len() - 1]),
             via_m: corners[1..corners.len() - 1].iter().map(p).collect(),
@@ -60,7 +60,7 @@ fn stroke(corners: &[[f64; 2]], force_n: f64, speed_mps: f64, wobble_m: f64) -> 
             wobble_m,
             friction: 0.3,
             presliding_m: 0.001,
-        },
+        }),
         expect: None,
     }
 }
@@ -212,15 +212,15 @@ fn taught_gestures_are_recognised_on_new_strokes_without_confusion() {
             for _ in 0..15 {
                 want.push(None);
                 episodes.push(EpisodeSpec {
-                    touch: VirtualTouch::Press {
+                    touch: VirtualTouch::Press(haptic_proto::touch::Press {
                         point_m: [rng.uniform(-0.02, 0.02), rng.uniform(-0.02, 0.02), TOP_Z],
                         direction: None,
                         force_n: rng.uniform(1.5, 4.0),
                         ramp_s: 0.1,
                         hold_s: rng.uniform(0.5, 3.0),
                         palm_radius_m: 0.0,
-                        palm_points: 0,
-                    },
+                        palm_points: haptic_proto::schema::Count(0),
+                    }),
                     expect: None,
                 });
             }

@@ -1,20 +1,7 @@
-//! The integration tests, as one binary (see ARCHITECTURE.md).
-//!
-//! - `corpus`: the labelled corpus in `tests/corpus/` scored end to end.
-//! - `accuracy`: contact accuracy on presses, as in the paper's Table I.
-//! - `roundtrip`: random contacts to sensor loads and back.
-//! - `cli`: the `haptic-node` binary, exactly as an outside tool drives it.
-//! - `browser`: the dashboard in headless chromium over WebDriver.
-//! - `node`, `gateway`, `http`: the node and the gateway in-process on real
-//!   Zenoh sessions and real HTTP.
-//! - `system`: the deployed topology, processes and all.
-//! - `foxglove`: the gateway's Foxglove view, by a plain WebSocket client.
-//! - `ros2`: the ROS 2 message hashes and CDR against Python's rosbags.
-//! - `schemathesis`: the HTTP API against its OpenAPI document, by
-//!   schemathesis.
-//!
-//! What they share is in `support` (the test modules never import each
-//! other).
+//! The integration tests, as one binary. What each module tests is listed
+//! once, in ARCHITECTURE.md's codemap (`tests/`), which the `tidy` test
+//! keeps complete; what they share is in `support` (the test modules never
+//! import each other).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -36,3 +23,4 @@ mod schemathesis;
 mod sources;
 mod support;
 mod system;
+mod tidy;

@@ -45,15 +45,15 @@ fn sensor(socket: UdpSocket, controls: Arc<Controls>) {
     };
     let mut armor = SimArmor::new(setup.solver.layout().clone(), setup.mass, errors, 3);
     let push = Touch::resolve(
-        &VirtualTouch::Press {
+        &VirtualTouch::Press(haptic_proto::touch::Press {
             point_m: [0.1, 0.0, 0.05],
             direction: None,
             force_n: 3.0,
             ramp_s: 0.1,
             hold_s: 30.0,
             palm_radius_m: 0.0,
-            palm_points: 0,
-        },
+            palm_points: haptic_proto::schema::Count(0),
+        }),
         &shell,
         &mut Rng::seed(5),
     )

@@ -14,15 +14,15 @@ use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
 fn push(force_n: f64, hold_s: f64) -> VirtualTouch {
-    VirtualTouch::Press {
+    VirtualTouch::Press(haptic_proto::touch::Press {
         point_m: [0.1, 0.0, 0.05],
         direction: Some([-1.0, 0.0, 0.0]),
         force_n,
         ramp_s: 0.1,
         hold_s,
         palm_radius_m: 0.0,
-        palm_points: 5,
-    }
+        palm_points: haptic_proto::schema::Count(5),
+    })
 }
 
 async fn tared(states: &Subscriber<FifoChannelHandler<Sample>>) {
@@ -245,7 +245,7 @@ async fn a_recorded_session_replays_offline_to_the_same_commands() {
     let states = h.subscribe(keys::state(&h.robot)).await;
     let commands = h.subscribe(keys::command(&h.robot)).await;
     tared(&states).await;
-    let stroke = VirtualTouch::Stroke {
+    let stroke = VirtualTouch::Stroke(haptic_proto::touch::Stroke {
         from_m: [0.01, 0.0, 0.107],
         to_m: [-0.04, 0.0, 0.107],
         via_m: Vec::new(),
@@ -256,7 +256,7 @@ async fn a_recorded_session_replays_offline_to_the_same_commands() {
         wobble_m: 0.0,
         friction: 0.3,
         presliding_m: 0.001,
-    };
+    });
     h.touch(stroke).await;
     let live: CommandEvent = next(&commands, |_| true).await;
     assert_eq!(live.recognized.command, Command::MoveLeft);

@@ -420,15 +420,15 @@ async fn a_ros_workstation_sees_the_node_and_a_push_drives_moveit_servo() {
     );
 
     // A push on the right face, leftwards: following, then released.
-    h.touch(VirtualTouch::Press {
+    h.touch(VirtualTouch::Press(haptic_proto::touch::Press {
         point_m: [0.1, 0.0, 0.05],
         direction: Some([-1.0, 0.0, 0.0]),
         force_n: 6.0,
         ramp_s: 0.1,
         hold_s: 0.6,
         palm_radius_m: 0.0,
-        palm_points: 5,
-    })
+        palm_points: haptic_proto::schema::Count(5),
+    }))
     .await;
     let mut twists = Vec::new();
     loop {

@@ -20,9 +20,9 @@ pub use haptic_proto::config::{
     PlaneSurface, RecognitionConfig, SensingConfig, SensorsConfig, SixAxisConfig, SphereSurface,
     StrokeConfig, SurfaceConfig, TareConfig, TemplateConfig, ThreeAxisConfig,
 };
-pub use haptic_proto::schema::Problem;
+pub use haptic_proto::schema::FieldProblem;
 
-use haptic_proto::config::{ANGLE_RAD, WORKSPACE_M};
+use haptic_proto::ranges::{ANGLE_RAD, WORKSPACE_M};
 pub use validate::{NodeSetup, validate_sensing};
 
 use haptic_proto::schema::{above, any, chars, range};
@@ -110,17 +110,17 @@ haptic_proto::unit_enum_value!(
         SourceKind::Zenoh,
         SourceKind::NetFt
     ],
-    "Where the sensor readings come from: the simulated armor, a recorded trace, or an external driver on Zenoh."
+    "Where the sensor readings come from: the simulated armor, a recorded trace, an external driver on Zenoh, or an ATI Net F/T sensor."
 );
 
 haptic_proto::section! {
     /// The live node (`haptic-node run`).
     pub struct RuntimeConfig {
-        /// The robot's id, one key chunk: A-Z a-z 0-9 _ -.
-        pub robot_id: String = "robot-1".into(); chars(1, 64),
+        /// The robot's id, one key chunk.
+        pub robot_id: String = "robot-1".into(); haptic_proto::ranges::ID,
         /// Sensing loop rate, Hz.
         pub rate_hz: f64 = 1000.0; range(10.0, 10_000.0),
-        /// Where the readings come from: sim, replay or zenoh.
+        /// Where the readings come from: sim, replay, zenoh or netft.
         pub source: SourceKind = SourceKind::Sim; any(),
         /// The trace for source `replay`.
         pub replay_file: Option<String> = None; chars(1, 4096),
@@ -196,6 +196,7 @@ haptic_proto::section! {
     /// machine sees them once its router (rmw_zenohd) and this node's
     /// session are connected. Off by default.
     pub struct Ros2Config {
+        /// Publish the ROS 2 topics (and read `pose_topic`).
         pub enabled: bool = false; any(),
         /// ROS_DOMAIN_ID, 0 to 232.
         pub domain_id: u32 = 0; range(0.0, 232.0),
@@ -211,8 +212,9 @@ haptic_proto::section! {
         pub servo_topic: String = "/servo_node/delta_twist_cmds".into(); chars(2, 255),
         /// A real arm's driver publishes the armor's pose here
         /// (geometry_msgs/msg/PoseStamped, in the robot's base frame, z up):
-        /// its orientation then gives the gravity compensation instead of
-        /// the simulated arm's. Absent: the simulated arm's pose.
+        /// its orientation then gives the gravity compensation, and the
+        /// second difference of its positions the inertia compensation,
+        /// instead of the simulated arm's. Absent: the simulated arm's pose.
         pub pose_topic: Option<String> = None; chars(2, 255),
         /// A pose older than this (by when it arrived) is a sensor fault,
         /// as a silent sensor is, s.
@@ -276,14 +278,14 @@ pub enum ConfigError {
     #[error("--set `{item}`: {message}")]
     Override { item: String, message: String },
     #[error("invalid configuration:\n{}", .0.iter().map(|p| format!("  - {p}")).collect::<Vec<_>>().join("\n"))]
-    Invalid(Vec<Problem>),
+    Invalid(Vec<FieldProblem>),
     #[error("writing the configuration as TOML: {0}")]
     Write(String),
 }
 
 impl ConfigError {
     /// The individual problems, for an invalid configuration.
-    pub fn problems(&self) -> &[Problem] {
+    pub fn problems(&self) -> &[FieldProblem] {
         match self {
             ConfigError::Invalid(p) => p,
             _ => &[],

@@ -10,7 +10,7 @@ use crate::recognition::{DefiniteArea, RecognitionParams, StrokeTemplate};
 use crate::sensors::{Mounting, SensorLayout, WrenchSolver};
 use crate::shell::{Shell, Surface, SurfaceShape, box_surfaces};
 use haptic_proto::config::{ContactConfig, TareConfig};
-use haptic_proto::schema::{Problem, check_doc};
+use haptic_proto::schema::{FieldProblem, check_doc};
 use haptic_proto::{Command, CommandClass, keys};
 
 /// A validated configuration, as the pipeline's parts.
@@ -48,7 +48,7 @@ impl NodeConfig {
 
 #[derive(Default)]
 struct Validator {
-    problems: Vec<Problem>,
+    problems: Vec<FieldProblem>,
 }
 
 impl Validator {
@@ -62,7 +62,7 @@ impl Validator {
         {
             return;
         }
-        self.problems.push(Problem {
+        self.problems.push(FieldProblem {
             field: field.to_owned(),
             message,
         });
@@ -504,10 +504,6 @@ fn recognition(
     }
     for (i, t) in r.stroke.taught.iter().enumerate() {
         let field = format!("recognition.stroke.taught[{i}]");
-        if let Some(message) = haptic_proto::limits::gesture_name_problem(&t.name) {
-            v.problem(&format!("{field}.name"), message);
-            continue;
-        }
         if r.stroke.taught[..i].iter().any(|o| o.name == t.name) {
             v.problem(
                 &format!("{field}.name"),

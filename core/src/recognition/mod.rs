@@ -116,7 +116,7 @@ impl std::ops::Deref for RecognitionParams {
 
 /// A recognised command.
 #[derive(Debug, Clone, PartialEq)]
-pub struct CommandEvent {
+pub struct Decision {
     pub command: Command,
     /// For an emergency: what tripped it.
     pub cause: Option<EmergencyCause>,
@@ -140,8 +140,8 @@ pub struct CommandEvent {
 /// The wire form of a recognized command (what a node publishes and
 /// `haptic-node replay` prints): the one conversion from the recognizer's
 /// own.
-impl From<&CommandEvent> for Recognized {
-    fn from(c: &CommandEvent) -> Recognized {
+impl From<&Decision> for Recognized {
+    fn from(c: &Decision) -> Recognized {
         Recognized {
             command: c.command,
             cause: c.cause,
@@ -166,7 +166,7 @@ impl From<&CommandEvent> for Recognized {
 pub struct Step {
     /// `Some` for every sample of a touch.
     pub phase: Option<ContactPhase>,
-    pub command: Option<CommandEvent>,
+    pub command: Option<Decision>,
     /// While following: the current speed, m/s.
     pub follow_speed_mps: Option<f64>,
     /// Smoothed |F| and d|F|/dt (the emergency test's inputs).
@@ -466,7 +466,7 @@ impl Recognizer {
         // 1. Emergency, at any time, once per touch.
         let stopped = matches!(self.touch, Some((_, Mode::Stopped)));
         if let Some(cause) = reflex.trip.filter(|_| !stopped) {
-            step.command = Some(CommandEvent {
+            step.command = Some(Decision {
                 command: Command::EmergencyStop,
                 cause: Some(cause),
                 force_norm_n: force_n,
@@ -711,7 +711,7 @@ impl Recognizer {
             return;
         }
         let speed = follow_speed(&p.following, mag, p.contact_threshold_n);
-        step.command = Some(CommandEvent {
+        step.command = Some(Decision {
             command,
             cause: None,
             force_norm_n: mag,
@@ -747,7 +747,7 @@ impl Recognizer {
             } else if inside {
                 match stroke::classify(&self.track, &p.stroke, &p.templates, &mut self.bins) {
                     Ok(s) => {
-                        step.command = Some(CommandEvent {
+                        step.command = Some(Decision {
                             command: s.command,
                             cause: None,
                             force_norm_n: step.force_n,

@@ -4,7 +4,7 @@ use crate::compensation::TareEvent;
 use crate::config::NodeConfig;
 use crate::math::{STANDARD_GRAVITY, Vec3, rotation_from_rpy};
 use crate::pipeline::{Motion, Pipeline};
-use crate::recognition::CommandEvent;
+use crate::recognition::Decision;
 use crate::rng::Rng;
 use crate::sim::scenario::{Scenario, Truth};
 use crate::sim::scenario::{Touch, VirtualTouch};
@@ -13,7 +13,7 @@ use haptic_proto::{Command, EmergencyCause};
 
 struct Run {
     truth: Truth,
-    commands: Vec<(f64, CommandEvent)>,
+    commands: Vec<(f64, Decision)>,
     contact_samples: usize,
 }
 
@@ -274,12 +274,7 @@ fn a_tilting_accelerating_arm_makes_no_phantom_contact() {
 /// What [`start_under`] saw: the tare's events and the commands, with
 /// their times, the largest |F| of the untouched shell at the end, and the
 /// pipeline.
-type StartUnder = (
-    Vec<(f64, TareEvent)>,
-    Vec<(f64, CommandEvent)>,
-    f64,
-    Pipeline,
-);
+type StartUnder = (Vec<(f64, TareEvent)>, Vec<(f64, Decision)>, f64, Pipeline);
 
 /// Plays `load` (point forces at a time) on the default armor from the
 /// first sample for 4 s, with a slap on the top at 3.0 s; returns the
@@ -294,12 +289,12 @@ fn start_under(load: impl Fn(f64, &mut Vec<PointForce>)) -> StartUnder {
     };
     let shell = setup.shell.clone();
     let slap = Touch::resolve(
-        &VirtualTouch::Slap {
+        &VirtualTouch::Slap(haptic_proto::touch::Slap {
             point_m: [0.0, 0.0, 0.107],
             direction: None,
             peak_n: 10.0,
             duration_s: 0.012,
-        },
+        }),
         &shell,
         &mut Rng::seed(1),
     )
@@ -329,15 +324,15 @@ fn start_under(load: impl Fn(f64, &mut Vec<PointForce>)) -> StartUnder {
 fn a_hand_on_the_shell_at_start_up_holds_the_tare_until_it_is_released() {
     // A person's press (with tremor) from the first sample, released at 2 s.
     let press = Touch::resolve(
-        &VirtualTouch::Press {
+        &VirtualTouch::Press(haptic_proto::touch::Press {
             point_m: [0.1, 0.0, 0.05],
             direction: None,
             force_n: 3.0,
             ramp_s: 0.05,
             hold_s: 1.9,
             palm_radius_m: 0.0,
-            palm_points: 0,
-        },
+            palm_points: haptic_proto::schema::Count(0),
+        }),
         &NodeConfig::default().validate().unwrap().shell,
         &mut Rng::seed(1),
     )
@@ -417,15 +412,15 @@ fn the_first_push_after_start_up_is_followed_after_its_tremor_shows() {
     // followed a little later than the next ones, never lost.
     let shell = NodeConfig::default().validate().unwrap().shell;
     let push = Touch::resolve(
-        &VirtualTouch::Press {
+        &VirtualTouch::Press(haptic_proto::touch::Press {
             point_m: [0.1, 0.0, 0.05],
             direction: None,
             force_n: 3.0,
             ramp_s: 0.1,
             hold_s: 1.0,
             palm_radius_m: 0.0,
-            palm_points: 0,
-        },
+            palm_points: haptic_proto::schema::Count(0),
+        }),
         &shell,
         &mut Rng::seed(2),
     )
@@ -458,15 +453,15 @@ fn presses_of_3_n_and_more_at_start_up_are_seen_as_touches() {
         let z = 0.02 + 0.002 * k as f64;
         let force_n = 3.0 + (k % 3) as f64;
         let press = Touch::resolve(
-            &VirtualTouch::Press {
+            &VirtualTouch::Press(haptic_proto::touch::Press {
                 point_m: [0.1, 0.0, z],
                 direction: None,
                 force_n,
                 ramp_s: 0.05,
                 hold_s: 1.9,
                 palm_radius_m: 0.0,
-                palm_points: 0,
-            },
+                palm_points: haptic_proto::schema::Count(0),
+            }),
             &shell,
             &mut Rng::seed(1),
         )

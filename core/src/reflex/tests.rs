@@ -36,15 +36,15 @@ use std::collections::BTreeSet;
 fn press(t0: f64, point: [f64; 3], force_n: f64, ramp_s: f64, hold_s: f64) -> (f64, VirtualTouch) {
     (
         t0,
-        VirtualTouch::Press {
+        VirtualTouch::Press(haptic_proto::touch::Press {
             point_m: point,
             direction: None,
             force_n,
             ramp_s,
             hold_s,
             palm_radius_m: 0.0,
-            palm_points: 5,
-        },
+            palm_points: haptic_proto::schema::Count(5),
+        }),
     )
 }
 

@@ -129,7 +129,7 @@ pub async fn patch_config(
 fn typed(doc: serde_json::Value) -> Result<SharedConfig, ApiError> {
     serde_path_to_error::deserialize(doc).map_err(|e| {
         let path = e.path().to_string();
-        let problem = haptic_proto::schema::Problem {
+        let problem = haptic_proto::schema::FieldProblem {
             field: if path == "." { String::new() } else { path },
             message: e.into_inner().to_string(),
         };
@@ -181,7 +181,7 @@ pub(super) async fn apply(
     };
     tracing::info!(person = %person.name, version, "shared configuration changed");
     let acknowledged = s
-        .sync_config(robots, &person.name, super::Push::Write)
+        .sync_config(robots, &person.name, crate::cell::Push::Write)
         .await;
     let tag = HeaderValue::from_str(&etag).map_err(ApiError::internal)?;
     Ok((

@@ -9,7 +9,7 @@ use axum::http::request::Parts;
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use haptic_proto::api::Problem;
-use haptic_proto::schema::Problem as FieldProblem;
+use haptic_proto::schema::FieldProblem;
 
 /// The media type of every error body.
 pub const PROBLEM_JSON: &str = "application/problem+json";

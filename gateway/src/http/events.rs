@@ -25,7 +25,6 @@ pub const MAX_BACKLOG: usize = 1000;
 #[serde(deny_unknown_fields)]
 pub struct EventQuery {
     /// Only this robot's events.
-    #[param(pattern = "^[A-Za-z0-9_-]{1,64}$")]
     robot: Option<String>,
     /// Only events of this kind.
     kind: Option<EventKind>,

@@ -19,7 +19,7 @@ use haptic_proto::api::{
     self, Demonstration, GestureList, GestureTaught, GestureView, TeachRequest,
 };
 use haptic_proto::config::{GestureActionConfig, SharedConfig, TaughtConfig};
-use haptic_proto::schema::Problem;
+use haptic_proto::schema::FieldProblem;
 
 /// A demonstration may start this far outside the gesture area, m (the
 /// recognizer's own edge band is a few millimetres).
@@ -78,15 +78,6 @@ pub async fn create(
     ApiJson(req): ApiJson<TeachRequest>,
 ) -> Result<Response, ApiError> {
     api::check(&req).map_err(|p| ApiError::invalid("invalid gesture", &p))?;
-    if let Some(message) = haptic_proto::limits::gesture_name_problem(&req.name) {
-        return Err(ApiError::invalid(
-            "invalid gesture",
-            &[Problem {
-                field: "name".into(),
-                message,
-            }],
-        ));
-    }
     let mut measured = None;
     let (etag, written) = apply(&s, &headers, IfMatch::WhenGiven, &person, |current| {
         let taught = learn(current, &req)?;
@@ -133,7 +124,7 @@ fn learn(
     req: &TeachRequest,
 ) -> Result<haptic_core::recognition::teach::Taught, ApiError> {
     let refused = |field: String, message: String| {
-        ApiError::invalid("gesture refused", &[Problem { field, message }])
+        ApiError::invalid("gesture refused", &[FieldProblem { field, message }])
     };
     if current
         .node
@@ -219,7 +210,7 @@ fn learn(
     delete,
     path = "/api/v1/gestures/{name}",
     params(
-        ("name" = String, Path, description = "the gesture's name", pattern = "^[A-Za-z0-9_-]{1,64}$"),
+        ("name" = String, Path, description = "the gesture's name"),
         ("If-Match" = Option<String>, Header, description = "optional: the configuration's ETag"),
     ),
     security(("bearer" = [])),

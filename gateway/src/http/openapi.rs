@@ -26,6 +26,7 @@ pub fn finish(doc: &utoipa::openapi::OpenApi) -> Value {
     declared_schemas(&mut v);
     common_responses(&mut v);
     no_null_parameters(&mut v);
+    id_parameters(&mut v);
     merge_patch_body(&mut v);
     v
 }
@@ -50,6 +51,27 @@ fn declared_schemas(v: &mut Value) {
     ];
     for (name, schema) in declared {
         v["components"]["schemas"][name] = schema;
+    }
+}
+
+/// Robot ids (path `id`, query `robot`) and gesture names (path `name`)
+/// as [`haptic_proto::ranges`] declares them: their lengths and alphabet,
+/// so the document's pattern is the rule the gateway and the nodes check.
+fn id_parameters(v: &mut Value) {
+    use haptic_proto::ranges::{GESTURE_NAME, ID};
+    use haptic_proto::schema::Value as _;
+    for op in operations(v) {
+        let Some(parameters) = op.get_mut("parameters").and_then(Value::as_array_mut) else {
+            continue;
+        };
+        for p in parameters {
+            let limit = match (p["in"].as_str(), p["name"].as_str()) {
+                (Some("path"), Some("id")) | (Some("query"), Some("robot")) => ID,
+                (Some("path"), Some("name")) => GESTURE_NAME,
+                _ => continue,
+            };
+            p["schema"] = String::schema(&limit);
+        }
     }
 }
 
@@ -251,6 +273,30 @@ mod tests {
             v["paths"]["/api/v1/config"]["patch"]["requestBody"]["content"]["application/merge-patch+json"]
                 ["schema"]["$ref"],
             "#/components/schemas/SharedConfigPatch"
+        );
+    }
+
+    #[test]
+    fn ids_and_names_in_paths_follow_the_declared_rule() {
+        use haptic_proto::ranges::{GESTURE_NAME, ID};
+        let mut v = super::super::openapi();
+        let mut seen = 0;
+        for op in super::operations(&mut v) {
+            // No operation without parameters grew a `null` list.
+            assert!(op.get("parameters").is_none_or(|p| p.is_array()), "{op}");
+            for p in op["parameters"].as_array().into_iter().flatten() {
+                let want = match (p["in"].as_str(), p["name"].as_str()) {
+                    (Some("path"), Some("id")) | (Some("query"), Some("robot")) => ID,
+                    (Some("path"), Some("name")) => GESTURE_NAME,
+                    _ => continue,
+                };
+                assert_eq!(p["schema"]["pattern"], want.pattern().as_str(), "{p}");
+                seen += 1;
+            }
+        }
+        assert!(
+            seen >= 7,
+            "robot ids and gesture names in {seen} parameters"
         );
     }
 }

@@ -2,6 +2,7 @@
 
 use super::AppState;
 use super::error::{ApiError, ApiJson};
+use crate::cell::{AskError, TouchError};
 use crate::people::Person;
 use axum::Json;
 use axum::extract::{Extension, Path, State};
@@ -28,7 +29,7 @@ pub async fn robots(State(s): State<AppState>) -> Result<Json<RobotList>, ApiErr
 #[utoipa::path(
     get,
     path = "/api/v1/robots/{id}",
-    params(("id" = String, Path, description = "robot id", pattern = "^[A-Za-z0-9_-]{1,64}$")),
+    params(("id" = String, Path, description = "robot id")),
     responses(
         (status = 200, description = "the robot", body = RobotView),
         (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
@@ -48,7 +49,7 @@ pub async fn robot(
 #[utoipa::path(
     post,
     path = "/api/v1/robots/{id}/goal",
-    params(("id" = String, Path, description = "robot id", pattern = "^[A-Za-z0-9_-]{1,64}$")),
+    params(("id" = String, Path, description = "robot id")),
     request_body = GoalRequest,
     security(("bearer" = [])),
     responses(
@@ -85,7 +86,7 @@ pub async fn goal(
     });
     s.carry_out(actions)
         .await
-        .map_err(|e| ApiError::new(StatusCode::BAD_GATEWAY, "not sent", e))?;
+        .map_err(|e| ApiError::new(StatusCode::BAD_GATEWAY, "not sent", e.to_string()))?;
     let goal_id = goal_id.ok_or_else(|| ApiError::internal("a goal request sent no goal"))?;
     Ok((StatusCode::ACCEPTED, Json(GoalAccepted { goal_id })).into_response())
 }
@@ -93,7 +94,7 @@ pub async fn goal(
 #[utoipa::path(
     post,
     path = "/api/v1/robots/{id}/reset",
-    params(("id" = String, Path, description = "robot id", pattern = "^[A-Za-z0-9_-]{1,64}$")),
+    params(("id" = String, Path, description = "robot id")),
     request_body = ResetBody,
     security(("bearer" = [])),
     responses(
@@ -114,14 +115,13 @@ pub async fn reset(
     s.known(&id)?;
     tracing::info!(robot = %id, person = %person.name, comment = %body.by, "reset requested");
     let reply = s
-        .outbound
-        .reset(&id, person.name, body.reason, s.robot_answer)
+        .reset(&id, person.name, body.reason)
         .await
         .map_err(|e| match e {
-            crate::outbound::AskError::Timeout { .. } => {
+            AskError::Timeout { .. } => {
                 ApiError::new(StatusCode::GATEWAY_TIMEOUT, "no answer", e.to_string())
             }
-            crate::outbound::AskError::Failed { .. } => {
+            AskError::Failed { .. } => {
                 ApiError::new(StatusCode::BAD_GATEWAY, "not asked", e.to_string())
             }
         })?;
@@ -139,7 +139,7 @@ pub async fn reset(
 #[utoipa::path(
     post,
     path = "/api/v1/robots/{id}/touch",
-    params(("id" = String, Path, description = "robot id", pattern = "^[A-Za-z0-9_-]{1,64}$")),
+    params(("id" = String, Path, description = "robot id")),
     request_body = TouchBody,
     security(("bearer" = [])),
     responses(
@@ -157,28 +157,19 @@ pub async fn touch(
 ) -> Result<StatusCode, ApiError> {
     api::check_at(&body.touch, "touch").map_err(|p| ApiError::invalid("invalid touch", &p))?;
     s.known(&id)?;
-    let admitted = s
-        .touch_rates
-        .lock()
-        .map_err(ApiError::internal)?
-        .entry(id.clone())
-        .or_default()
-        .admit(wall_clock_s());
-    if !admitted {
-        return Err(ApiError::new(
-            StatusCode::TOO_MANY_REQUESTS,
-            "too many touches",
-            format!(
-                "robot `{id}` takes at most {} virtual touches a second",
-                haptic_proto::touch::MAX_TOUCHES_PER_S
-            ),
-        ));
-    }
     tracing::debug!(robot = %id, person = %person.name, kind = body.touch.kind(), "virtual touch");
-    s.outbound
-        .touch(&id, body.touch)
+    s.touch(&id, body.touch, wall_clock_s())
         .await
-        .map_err(|e| ApiError::new(StatusCode::BAD_GATEWAY, "not sent", e))?;
+        .map_err(|e| match e {
+            TouchError::TooMany(_) => ApiError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                "too many touches",
+                e.to_string(),
+            ),
+            TouchError::Send(_) => {
+                ApiError::new(StatusCode::BAD_GATEWAY, "not sent", e.to_string())
+            }
+        })?;
     Ok(StatusCode::ACCEPTED)
 }
 
@@ -197,7 +188,7 @@ pub struct SseMessage {
 #[utoipa::path(
     get,
     path = "/api/v1/robots/{id}/live",
-    params(("id" = String, Path, description = "robot id", pattern = "^[A-Za-z0-9_-]{1,64}$")),
+    params(("id" = String, Path, description = "robot id")),
     responses(
         (status = 200, description = "text/event-stream, not stored and not resumable: `sample` (at most 50 Hz: the last force, the peak |F| and |d|F|/dt| of the window, its last contact), `command` (each recognized command with the recognizer's force and rate), `state` (10 Hz: position, motion, goal position), `lagged` (this client fell behind and skipped some); a `: keep-alive` comment every 15 s. `data` is a LiveMsg.", body = SseMessage, content_type = "text/event-stream"),
         (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),

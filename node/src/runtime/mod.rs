@@ -33,7 +33,7 @@ use crate::control::{Control, Event};
 use haptic_core::config::NodeConfig;
 use haptic_core::sensors::SensorLayout;
 use haptic_core::trace::TraceWriter;
-use haptic_proto::keys::{self, Leaf};
+use haptic_proto::keys::{self, Party};
 use haptic_runtime::zenoh::publisher;
 use sensing::{LoopInput, LoopIo, Shared};
 use std::future::Future;
@@ -148,16 +148,10 @@ pub async fn run(
         haptic_runtime::ros2::enable_timestamping(&mut zconfig).map_err(zerr)?;
     }
     let session = zenoh::open(zconfig).await.map_err(zerr)?;
-    // What the node publishes, each with its key's delivery class.
+    // What the key table says a node puts, each with its key's delivery
+    // class.
     let mut pubs = outbound::Publishers::default();
-    for leaf in [
-        Leaf::Emergency,
-        Leaf::Command,
-        Leaf::GoalStatus,
-        Leaf::Contact,
-        Leaf::State,
-        Leaf::Wrench,
-    ] {
+    for leaf in Party::Node.puts() {
         let p = publisher(&session, leaf.of(&robot), leaf.delivery())
             .await
             .map_err(zerr)?;

@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError, sync_channel};
 
 /// Readings per sample a record holds: the most a layout may have.
-pub const MAX_READINGS: usize = haptic_proto::limits::READING.items.1;
+pub const MAX_READINGS: usize = haptic_proto::ranges::READING.items.1;
 
 /// About 1.5 s of the loop's records at 1 kHz (readings and events).
 const QUEUE: usize = 2048;

@@ -15,6 +15,7 @@ pub mod procs;
 pub mod scoring;
 pub mod sse;
 pub mod system;
+pub mod webdriver;
 
 use haptic_core::config::{NodeConfig, NodeSetup};
 use std::path::PathBuf;

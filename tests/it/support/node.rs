@@ -8,7 +8,6 @@ use haptic_proto::msg::{self, Reply, ResetRequest, RobotState, TouchRequest};
 use haptic_proto::touch::VirtualTouch;
 use haptic_proto::{SCHEMA_VERSION, keys};
 use haptic_runtime::zenoh::ZenohArgs;
-use serde::de::DeserializeOwned;
 use std::time::Duration;
 use tokio::sync::oneshot;
 use tokio::time::timeout;
@@ -122,11 +121,7 @@ impl Harness {
             .unwrap();
     }
 
-    pub async fn query<T: DeserializeOwned + msg::Versioned + msg::Checked>(
-        &self,
-        key: String,
-        payload: Option<Vec<u8>>,
-    ) -> T {
+    pub async fn query<T: msg::Payload>(&self, key: String, payload: Option<Vec<u8>>) -> T {
         let mut get = self.ws.get(key).timeout(WAIT);
         if let Some(p) = payload {
             get = get.payload(p);
@@ -166,12 +161,12 @@ impl Harness {
 /// A client-side session connected to `locators`, no scouting, no listener.
 /// A slap on the top of the shell: 10 N for 12 ms, an emergency stop.
 pub fn slap() -> VirtualTouch {
-    VirtualTouch::Slap {
+    VirtualTouch::Slap(haptic_proto::touch::Slap {
         point_m: [0.0, 0.0, 0.107],
         direction: None,
         peak_n: 10.0,
         duration_s: 0.012,
-    }
+    })
 }
 
 pub async fn open_client(locators: &[String]) -> Session {
@@ -187,7 +182,7 @@ pub async fn open_client(locators: &[String]) -> Session {
 }
 
 /// Waits for the first message on `sub` that `pick` accepts.
-pub async fn next<T: DeserializeOwned + msg::Versioned + msg::Checked>(
+pub async fn next<T: msg::Payload>(
     sub: &Subscriber<FifoChannelHandler<Sample>>,
     mut pick: impl FnMut(&T) -> bool,
 ) -> T {

@@ -385,13 +385,13 @@ mod tests {
     #[test]
     fn a_touch_pushes_only_while_it_lasts() {
         let setup = NodeConfig::default().validate().unwrap();
-        let overload = VirtualTouch::Overload {
+        let overload = VirtualTouch::Overload(haptic_proto::touch::Overload {
             point_m: [0.0, 0.0, 0.107],
             direction: None,
             rate_n_per_s: 40.0,
             peak_n: 40.0,
             palm_radius_m: 0.0,
-        };
+        });
         let touch = Touch::resolve(&overload, &setup.shell, &mut Rng::seed(1)).unwrap();
         for t in [-5.0, -0.001, touch.duration() + 0.001, 100.0] {
             let mut out = Vec::new();

@@ -477,7 +477,7 @@ pub(super) fn resolve(
 ) -> Result<(Touch, Option<Vec<Command>>), ScenarioError> {
     let f = |k: &str| format!("{at}.{k}");
     Ok(match &spec.touch {
-        VirtualTouch::Press {
+        VirtualTouch::Press(haptic_proto::touch::Press {
             point_m,
             direction: d,
             force_n,
@@ -485,18 +485,11 @@ pub(super) fn resolve(
             hold_s,
             palm_radius_m,
             palm_points,
-        } => {
+        }) => {
             let point = on_shell(shell, *point_m, &f("point_m"))?;
             let dir = direction(shell, &point, *d, &f("direction"))?;
             let palm = if *palm_radius_m > 0.0 {
-                make_palm(
-                    shell,
-                    point,
-                    dir,
-                    *palm_radius_m,
-                    (*palm_points).max(2),
-                    rng,
-                )
+                make_palm(shell, point, dir, *palm_radius_m, palm_points.0.max(2), rng)
             } else {
                 Vec::new()
             };
@@ -512,12 +505,12 @@ pub(super) fn resolve(
                 spec.expect.clone(),
             )
         }
-        VirtualTouch::Slap {
+        VirtualTouch::Slap(haptic_proto::touch::Slap {
             point_m,
             direction: d,
             peak_n,
             duration_s,
-        } => {
+        }) => {
             let point = on_shell(shell, *point_m, &f("point_m"))?;
             (
                 Touch::Slap {
@@ -529,7 +522,7 @@ pub(super) fn resolve(
                 spec.expect.clone(),
             )
         }
-        VirtualTouch::Stroke {
+        VirtualTouch::Stroke(haptic_proto::touch::Stroke {
             from_m,
             to_m,
             via_m,
@@ -540,7 +533,7 @@ pub(super) fn resolve(
             wobble_m,
             friction,
             presliding_m,
-        } => {
+        }) => {
             let from = on_shell(shell, *from_m, &f("from_m"))?;
             let to = on_shell(shell, *to_m, &f("to_m"))?;
             let via = via_m
@@ -594,13 +587,13 @@ pub(super) fn resolve(
                 spec.expect.clone(),
             )
         }
-        VirtualTouch::Overload {
+        VirtualTouch::Overload(haptic_proto::touch::Overload {
             point_m,
             direction: d,
             rate_n_per_s,
             peak_n,
             palm_radius_m,
-        } => {
+        }) => {
             let point = on_shell(shell, *point_m, &f("point_m"))?;
             let dir = direction(shell, &point, *d, &f("direction"))?;
             let palm = if *palm_radius_m > 0.0 {

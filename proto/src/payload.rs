@@ -1,308 +1,236 @@
-//! The documented range of every field of every Zenoh payload, checked by
-//! [`decode`] on the way in and by
-//! [`encode`] on the way out: a string too long, a list
-//! too long, a number out of range or not finite is refused with the dotted
-//! path of the field, at every entry point (a node's subscribers and
-//! queryables, the gateway's subscribers), before it reaches a loop, a
-//! history or another message. A payload larger than
-//! [`MAX_PAYLOAD_BYTES`] is refused before it is parsed.
+//! Zenoh payloads declared once: [`payload!`](macro@crate::payload) takes a
+//! struct whose every field carries its documented range on its own line
+//! (a [`Limit`], usually a name of
+//! [`crate::ranges`]), and generates the serde struct, its OpenAPI schema,
+//! its range check naming the dotted path of each bad value, and, with
+//! `version = ...;`, its [`Payload`] implementation: the schema version it
+//! carries, which [`encode`] and [`decode`] need.
 //!
-//! | what | limit |
-//! |---|---|
-//! | robot, gateway and goal source ids | [`ID`]: 1 to 64 characters (and [`check_id`](crate::keys::check_id)'s alphabet where they become keys) |
-//! | goal ids | [`GOAL_ID`]: 1 to 128 characters |
-//! | `by` (who asks) | [`BY`]: 1 to 64 characters |
-//! | a reset's reason | [`REASON`]: 1 to 500 characters |
-//! | details and refusal reasons a node writes | [`DETAIL`]: 0 to 1000 characters |
-//! | stamps, Unix seconds | [`STAMP_S`]: 0 to 1e11 |
-//! | positions in the workspace, m | [`WORKSPACE_M`]: ±10 |
-//! | contact points and their sigma, armor frame, m | [`ARMOR_M`]: ±10 |
-//! | forces, N, and moments, N m | [`FORCE_N`]: ±1e9 (rates ±1e12 N/s) |
-//! | raw sensor readings | [`READING`]: ±1e5 each, 1 to 192 of them (64 three-axis sensors) |
-//! | speeds, m/s | [`SPEED_MPS`]: 0 to 10 (the arm caps them at its own limit) |
-//! | a deadline's timeout, s | (0, 60] |
+//! [`decode`] is the one way in (every subscriber and queryable of a node
+//! and a gateway): the size, the shape, the schema version, then every
+//! field against its range, before a value reaches a loop, a history or
+//! another message. [`encode`] is the one way out: a value out of its range
+//! (a non-finite number, say) is never put on the wire.
+//!
+//! ```
+//! use haptic_proto::{payload, ranges::{ID, STAMP_S}, schema::any};
+//! payload! {
+//!     version = schema;
+//!     /// A ping.
+//!     pub struct Ping {
+//!         pub schema: u32; any(),
+//!         /// Who pings.
+//!         pub from: String; ID,
+//!         pub sent_s: f64; STAMP_S,
+//!     }
+//! }
+//! let err = haptic_proto::payload::decode::<Ping>(br#"{"schema":2,"from":"a/b","sent_s":1}"#)
+//!     .unwrap_err();
+//! assert!(err.to_string().contains("from: may hold only"), "{err}");
+//! ```
 
-use crate::Command;
-use crate::config::{ANGLE_RAD, WORKSPACE_M};
-use crate::msg::*;
-#[cfg(doc)]
-use crate::msg::{decode, encode};
-use crate::schema::{Limit, Problem, Value, above, any, chars, range};
-use crate::touch::VirtualTouch;
+use crate::SCHEMA_VERSION;
+use crate::ranges::MAX_PAYLOAD_BYTES;
+use crate::schema::{FieldProblem, Limit, Value, join};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
 
-/// The largest payload any key accepts, bytes. A sensing configuration with
-/// its defaults is about 4 KiB; the gateway refuses to store one whose push
-/// would not fit (64 built-in templates of 256 points could).
-pub const MAX_PAYLOAD_BYTES: usize = 256 * 1024;
-/// Robot and gateway ids, a goal's source.
-pub const ID: Limit = chars(1, 64);
-/// A goal id: a gateway's id, its process nonce and a counter.
-pub const GOAL_ID: Limit = chars(1, 128);
-/// Who asks for something.
-pub const BY: Limit = chars(1, 64);
-/// Why a reset is asked.
-pub const REASON: Limit = chars(1, 500);
-/// What a node says: an emergency's detail, a refusal's reason.
-pub const DETAIL: Limit = chars(0, 1000);
-/// A taught gesture's name: 1 to 48 characters (`gesture:<name>` stays
-/// within [`BY`] where a goal records who asked), each an ASCII letter,
-/// digit, `_` or `-` ([`gesture_name_problem`] checks the characters).
-pub const GESTURE_NAME: Limit = chars(1, 48);
-
-/// What is wrong with the characters of a taught gesture's name, if
-/// anything ([`GESTURE_NAME`] bounds its length).
-pub fn gesture_name_problem(name: &str) -> Option<String> {
-    let bad = name
-        .chars()
-        .find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-'))?;
-    Some(format!(
-        "may hold only ASCII letters, digits, `_` and `-`, not {bad:?}"
-    ))
+/// A Zenoh payload: a [`payload!`](macro@crate::payload) struct that carries
+/// its schema version.
+pub trait Payload: Serialize + DeserializeOwned + Value {
+    /// The [`SCHEMA_VERSION`] it says it follows.
+    fn schema_version(&self) -> u32;
 }
 
-/// A wall-clock stamp, Unix seconds.
-pub const STAMP_S: Limit = range(0.0, 1e11);
-/// A point of the armor frame, m.
-pub const ARMOR_M: Limit = range(-10.0, 10.0);
-/// A force (N) or a moment (N m): far beyond what the readings' own limit
-/// ([`READING`], 192 of them) can sum to, so that a real stop's figures are
-/// never refused; the bound is what keeps them finite.
-pub const FORCE_N: Limit = range(-1e9, 1e9);
-/// A rate of force, N/s.
-pub const FORCE_RATE: Limit = range(-1e12, 1e12);
-/// One raw reading of a sensor driver (counts converted to N or N m).
-pub const READING: Limit = range(-1e5, 1e5).items(1, 192);
-/// A speed, m/s.
-pub const SPEED_MPS: Limit = range(0.0, 10.0);
-/// A goal's cruise speed, m/s.
-pub const CRUISE_MPS: Limit = above(0.0, 10.0);
-/// Durations a node reports about its loop, s.
-pub const LOOP_S: Limit = range(0.0, 1e6);
-
-/// A payload whose every field is within its documented range.
-pub trait Checked {
-    /// Adds a problem naming the field for each value out of its range.
-    fn check_fields(&self, p: &mut Vec<Problem>);
-}
-
-fn at<T: Value>(p: &mut Vec<Problem>, path: &str, v: &T, limit: Limit) {
-    v.check(path, &limit, p);
-}
-
-fn header(p: &mut Vec<Problem>, h: &Header) {
-    at(p, "robot", &h.robot, ID);
-    at(p, "stamp_s", &h.stamp_s, STAMP_S);
-}
-
-fn pose(p: &mut Vec<Problem>, path: &str, pose: &Pose) {
-    at(
-        p,
-        &format!("{path}.position_m"),
-        &pose.position_m,
-        WORKSPACE_M,
-    );
-    at(p, &format!("{path}.rpy_rad"), &pose.rpy_rad, ANGLE_RAD);
-}
-
-fn deadline(p: &mut Vec<Problem>, d: &Option<Deadline>) {
-    if let Some(d) = d {
-        at(p, "deadline.sent_s", &d.sent_s, STAMP_S);
-        at(
-            p,
-            "deadline.timeout_s",
-            &d.timeout_s,
-            above(0.0, Deadline::MAX_TIMEOUT_S),
-        );
+/// Where a field's problems are named: under its wire name, or at its
+/// holder's level for a `#[serde(flatten)]` one.
+pub fn field_path(path: &str, field: &str, limit: &Limit) -> String {
+    if limit.flat {
+        path.to_owned()
+    } else {
+        join(path, limit.wire_name.unwrap_or(field))
     }
 }
 
-fn contact(p: &mut Vec<Problem>, c: &ContactInfo) {
-    at(p, "position_m", &c.position_m, ARMOR_M);
-    at(p, "sigma_m", &c.sigma_m, ARMOR_M);
-    at(p, "force_n", &c.force_n, FORCE_N);
-    at(p, "force_norm_n", &c.force_norm_n, FORCE_N);
-    at(p, "face", &c.face, chars(0, 64));
-    if c.flags.len() > 16 {
-        p.push(Problem {
-            field: "flags".into(),
-            message: format!("must have 0 to 16 items, has {}", c.flags.len()),
-        });
-    }
-    at(p, "follow_speed_mps", &c.follow_speed_mps, SPEED_MPS);
+/// The JSON Schema of a type from its OpenAPI schema (what utoipa derives).
+pub fn openapi_json<T: utoipa::PartialSchema>() -> serde_json::Value {
+    serde_json::to_value(T::schema()).unwrap_or(serde_json::Value::Null)
 }
 
-fn recognized(p: &mut Vec<Problem>, r: &Recognized) {
-    at(p, "force_norm_n", &r.force_norm_n, FORCE_N);
-    at(p, "force_rate_n_per_s", &r.force_rate_n_per_s, FORCE_RATE);
-    // A unit vector; rounding may put a component a hair past 1.
-    at(p, "direction", &r.direction, range(-1.001, 1.001));
-    at(p, "speed_mps", &r.speed_mps, SPEED_MPS);
-    at(p, "start_m", &r.start_m, ARMOR_M);
-    at(p, "stroke_length_m", &r.stroke_length_m, range(0.0, 10.0));
-    at(p, "area_margin_m", &r.area_margin_m, ARMOR_M);
-    at(p, "area_margin_sigma_m", &r.area_margin_sigma_m, ARMOR_M);
-    match (&r.gesture, r.command) {
-        (Some(name), Command::Gesture) => {
-            at(p, "gesture", &r.gesture, GESTURE_NAME);
-            if let Some(message) = gesture_name_problem(name) {
-                p.push(Problem {
-                    field: "gesture".into(),
-                    message,
-                });
+/// Declares a payload (or a part of one): every field with its attributes,
+/// its doc comment and its [`Limit`] after a `;`. Generates the struct
+/// (serde, utoipa's `ToSchema`, and whatever the attributes add), its
+/// [`Value`] implementation (every field's range check, recursively; then
+/// `rules = path;`, a function `fn(&T, &str, &mut Vec<FieldProblem>)` for the
+/// rules between fields), and with `version = field;` (or
+/// `version = header.schema;`) its [`Payload`] implementation.
+///
+/// A `#[serde(flatten)]` field takes [`flat()`](crate::schema::flat), a
+/// `#[serde(rename = "x")]` one `limit.wire_name("x")`, so that problems
+/// name the field as it is on the wire.
+#[macro_export]
+macro_rules! payload {
+    (version = $($version:ident).+ ; rules = $rules:path ; $($rest:tt)*) => {
+        $crate::payload!(@declare [$($version).+] [$rules] $($rest)*);
+    };
+    (version = $($version:ident).+ ; $($rest:tt)*) => {
+        $crate::payload!(@declare [$($version).+] [] $($rest)*);
+    };
+    (rules = $rules:path ; $($rest:tt)*) => {
+        $crate::payload!(@declare [] [$rules] $($rest)*);
+    };
+    (
+        @declare [$($version:ident).*] [$($rules:path)?]
+        $(#[$sattr:meta])*
+        $vis:vis struct $name:ident {
+            $(
+                $(#[$fattr:meta])*
+                $fvis:vis $field:ident : $ty:ty ; $limit:expr
+            ),* $(,)?
+        }
+    ) => {
+        $(#[$sattr])*
+        #[derive(Debug, Clone, PartialEq, ::serde::Serialize, ::serde::Deserialize, $crate::__utoipa::ToSchema)]
+        $vis struct $name {
+            $( $(#[$fattr])* $fvis $field: $ty, )*
+        }
+
+        impl $crate::schema::Value for $name {
+            fn check(
+                &self,
+                path: &str,
+                _limit: &$crate::schema::Limit,
+                problems: &mut ::std::vec::Vec<$crate::schema::FieldProblem>,
+            ) {
+                $({
+                    let limit: $crate::schema::Limit = $limit;
+                    $crate::schema::Value::check(
+                        &self.$field,
+                        &$crate::payload::field_path(path, stringify!($field), &limit),
+                        &limit,
+                        problems,
+                    );
+                })*
+                $( $rules(self, path, problems); )?
+            }
+
+            fn schema(_limit: &$crate::schema::Limit) -> ::serde_json::Value {
+                $crate::payload::openapi_json::<$name>()
             }
         }
-        (None, Command::Gesture) => p.push(Problem {
-            field: "gesture".into(),
-            message: "a `gesture` command names its gesture".into(),
-        }),
-        (Some(_), c) => p.push(Problem {
-            field: "gesture".into(),
-            message: format!("only a `gesture` command names a gesture, not `{c}`"),
-        }),
-        (None, _) => {}
-    }
-}
 
-impl Checked for ContactEvent {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        header(p, &self.header);
-        contact(p, &self.contact);
-    }
-}
-
-impl Checked for CommandEvent {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        header(p, &self.header);
-        recognized(p, &self.recognized);
-    }
-}
-
-impl Checked for EmergencyEvent {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        header(p, &self.header);
-        at(p, "detail", &self.detail, DETAIL);
-        at(p, "reset_by", &self.reset_by, BY);
-        at(p, "reset_reason", &self.reset_reason, REASON);
-    }
-}
-
-impl Checked for WrenchEvent {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        header(p, &self.header);
-        at(p, "force_n", &self.force_n, FORCE_N);
-        at(p, "moment_nm", &self.moment_nm, FORCE_N);
-    }
-}
-
-impl Checked for Goal {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        at(p, "goal_id", &self.goal_id, GOAL_ID);
-        at(p, "source", &self.source, ID);
-        pose(p, "pose", &self.pose);
-        at(p, "max_speed_mps", &self.max_speed_mps, CRUISE_MPS);
-        deadline(p, &self.deadline);
-    }
-}
-
-impl Checked for GoalStatus {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        header(p, &self.header);
-        at(p, "goal_id", &self.goal_id, GOAL_ID);
-        at(p, "source", &self.source, ID);
-        at(p, "reason", &self.reason, DETAIL);
-    }
-}
-
-impl Checked for RobotState {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        header(p, &self.header);
-        pose(p, "pose", &self.pose);
-        at(p, "velocity_mps", &self.velocity_mps, range(-100.0, 100.0));
-        at(
-            p,
-            "acceleration_mps2",
-            &self.acceleration_mps2,
-            range(-1e4, 1e4),
-        );
-        if let Some(g) = &self.goal {
-            at(p, "goal.goal_id", &g.goal_id, GOAL_ID);
-            at(p, "goal.source", &g.source, ID);
-            pose(p, "goal.pose", &g.pose);
+        $crate::payload!(@version $name [$($version).*]);
+    };
+    (@version $name:ident []) => {};
+    (@version $name:ident [$($version:ident).+]) => {
+        impl $crate::payload::Payload for $name {
+            fn schema_version(&self) -> u32 {
+                self.$($version).+
+            }
         }
-        if let Some(e) = &self.emergency {
-            at(p, "emergency.detail", &e.detail, DETAIL);
-            at(p, "emergency.since_s", &e.since_s, STAMP_S);
+    };
+    ($($rest:tt)*) => {
+        $crate::payload!(@declare [] [] $($rest)*);
+    };
+}
+
+/// Implements [`Value`] for types whose every value serde accepts is
+/// valid (unit-variant enums): no check, the OpenAPI schema.
+#[macro_export]
+macro_rules! any_value {
+    ($($t:ty),* $(,)?) => {$(
+        impl $crate::schema::Value for $t {
+            fn check(
+                &self,
+                _: &str,
+                _: &$crate::schema::Limit,
+                _: &mut ::std::vec::Vec<$crate::schema::FieldProblem>,
+            ) {
+            }
+            fn schema(_: &$crate::schema::Limit) -> ::serde_json::Value {
+                $crate::payload::openapi_json::<$t>()
+            }
         }
-        at(p, "tare_note", &self.tare_note, DETAIL);
-        if let Some(h) = &self.health {
-            crate::schema::check_doc(h, "health", p);
-        }
-        at(p, "last_command_s", &self.last_command_s, STAMP_S);
-        at(p, "source", &self.source, chars(1, 16));
-        let l = &self.loop_stats;
-        at(p, "loop.rate_hz", &l.rate_hz, range(0.0, 1e5));
-        for (name, v) in [
-            ("loop.jitter_p50_s", l.jitter_p50_s),
-            ("loop.jitter_p99_s", l.jitter_p99_s),
-            ("loop.jitter_max_s", l.jitter_max_s),
-            ("loop.work_p50_s", l.work_p50_s),
-            ("loop.work_max_s", l.work_max_s),
-        ] {
-            at(p, name, &v, LOOP_S);
-        }
-    }
+    )*};
 }
 
-impl Checked for TouchRequest {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        crate::schema::check_doc::<VirtualTouch>(&self.touch, "touch", p);
-    }
+/// Why a payload could not be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct DecodeError(pub String);
+
+/// Why a payload could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum EncodeError {
+    #[error("encoding a {what} payload")]
+    Json {
+        what: &'static str,
+        source: serde_json::Error,
+    },
+    /// A field out of its documented range (a non-finite number, say):
+    /// never put on the wire.
+    #[error("a {what} payload with {problems}")]
+    OutOfRange {
+        what: &'static str,
+        problems: String,
+    },
 }
 
-impl Checked for ResetRequest {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        at(p, "by", &self.by, BY);
-        at(p, "reason", &self.reason, REASON);
-        deadline(p, &self.deadline);
+/// The JSON bytes of a payload, every field checked against its
+/// documented range first.
+pub fn encode<T: Serialize + Value>(msg: &T) -> Result<Vec<u8>, EncodeError> {
+    if let Some(problems) = problems_of(msg) {
+        return Err(EncodeError::OutOfRange {
+            what: short_name::<T>(),
+            problems,
+        });
     }
+    serde_json::to_vec(msg).map_err(|source| EncodeError::Json {
+        what: short_name::<T>(),
+        source,
+    })
 }
 
-impl Checked for ConfigUpdate {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        at(p, "by", &self.by, BY);
-        crate::schema::check_doc(&self.config, "config", p);
-        at(p, "version", &self.version, any());
-        deadline(p, &self.deadline);
-    }
+/// The problems of a payload, joined, if it has any.
+fn problems_of<T: Value>(msg: &T) -> Option<String> {
+    let mut problems: Vec<FieldProblem> = Vec::new();
+    crate::schema::check_doc(msg, "", &mut problems);
+    (!problems.is_empty()).then(|| crate::schema::joined(&problems))
 }
 
-impl Checked for NodeConfigDoc {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        header(p, &self.header);
-        crate::schema::check_doc(&self.config, "config", p);
-    }
+fn short_name<T>() -> &'static str {
+    std::any::type_name::<T>().rsplit("::").next().unwrap_or("")
 }
 
-impl Checked for Reply {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        at(p, "reason", &self.reason, DETAIL);
+/// Reads a payload: its size, its shape, its schema version, then every
+/// field against its documented range.
+pub fn decode<T: Payload>(bytes: &[u8]) -> Result<T, DecodeError> {
+    if bytes.len() > MAX_PAYLOAD_BYTES {
+        return Err(DecodeError(format!(
+            "a {} payload of {} bytes is larger than the {MAX_PAYLOAD_BYTES} bytes allowed",
+            short_name::<T>(),
+            bytes.len()
+        )));
     }
-}
-
-impl Checked for Heartbeat {
-    fn check_fields(&self, _: &mut Vec<Problem>) {}
-}
-
-impl Checked for SensorSample {
-    fn check_fields(&self, p: &mut Vec<Problem>) {
-        at(p, "readings", &self.readings, READING);
-        at(p, "stamp_s", &self.stamp_s, STAMP_S);
+    let msg: T = serde_json::from_slice(bytes)
+        .map_err(|e| DecodeError(format!("not a valid {} payload: {e}", short_name::<T>())))?;
+    if msg.schema_version() != SCHEMA_VERSION {
+        return Err(DecodeError(format!(
+            "schema version {} is not supported (this side speaks {SCHEMA_VERSION})",
+            msg.schema_version()
+        )));
     }
+    if let Some(problems) = problems_of(&msg) {
+        return Err(DecodeError(format!(
+            "a {} payload with {problems}",
+            short_name::<T>()
+        )));
+    }
+    Ok(msg)
 }
 
 #[cfg(test)]
 mod tests {
-    use super::gesture_name_problem;
     use crate::msg::{self, CommandEvent, Goal, ResetRequest, SensorSample};
 
     #[test]
@@ -372,7 +300,6 @@ mod tests {
                 "{c} {g}: {err}"
             );
         }
-        assert_eq!(gesture_name_problem("ell"), None);
         let long = command("gesture", &format!(r#","gesture":"{}""#, "x".repeat(49)));
         assert!(msg::decode::<CommandEvent>(long.as_bytes()).is_err());
     }
@@ -497,9 +424,7 @@ mod hostile {
 
     /// Decodes `bytes` as the input `kind`; a refusal's text.
     fn decode_as(kind: &str, bytes: &[u8]) -> Result<(), String> {
-        fn zenoh<T: serde::de::DeserializeOwned + Versioned + Checked>(
-            b: &[u8],
-        ) -> Result<(), String> {
+        fn zenoh<T: Payload>(b: &[u8]) -> Result<(), String> {
             decode::<T>(b).map(|_| ()).map_err(|e| e.0)
         }
         fn http<T: serde::de::DeserializeOwned + crate::schema::Value>(

@@ -21,6 +21,11 @@
 //!   services included, but no name under `/haptic`; workstations read
 //!   the domain.
 //!
+//! The rules are typed ([`Rule`], the shape of Zenoh's own
+//! `AclConfigRule`); the haptic ones (`haptic.rs`) are derived from the key
+//! table ([`haptic_proto::keys`]: who puts, serves, receives and queries
+//! each key), the ROS 2 ones (`ros.rs`) from rmw_zenoh's key layout.
+//!
 //! Denied messages are dropped by the router, silently (the sender's put
 //! still succeeds). Each allowed message must be allowed twice: on ingress
 //! from its sender's link and on egress to its receiver's; declared
@@ -35,10 +40,25 @@
 //! one of them breaks a check when removed: the gateway's own ROS node,
 //! services and robot-to-robot are not tried there).
 
-use haptic_proto::keys::{PREFIX, check_id};
+use haptic_proto::keys::{Leaf, check_id};
+use serde::Serialize;
 use serde_json::{Value, json};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+
+/// A [`Policy`] of string-likes: `policy!(id, [subjects], [rules])`.
+macro_rules! policy {
+    ($id:expr, [$($subject:expr),* $(,)?], [$($rule:expr),* $(,)?]) => {
+        $crate::acl::Policy {
+            id: $id.to_string(),
+            subjects: vec![$($subject.to_string()),*],
+            rules: vec![$($rule.to_string()),*],
+        }
+    };
+}
+
+mod haptic;
+mod ros;
 
 /// The identities of a cell.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -191,453 +211,131 @@ impl Cell {
     }
 }
 
-fn rule(id: &str, flow: &str, messages: &[&str], keys: Vec<String>) -> Value {
-    json!({ "id": id, "permission": "allow", "flows": [flow], "messages": messages, "key_exprs": keys })
+/// Whether a rule allows or denies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Permission {
+    Allow,
+    Deny,
 }
 
-fn robot_keys(robot: &str, leaves: &[&str]) -> Vec<String> {
-    leaves
-        .iter()
-        .map(|l| format!("{PREFIX}/robot/{robot}/{l}"))
-        .collect()
+/// Which way a message crosses the router: in from its sender's link, or
+/// out to its receiver's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Flow {
+    Ingress,
+    Egress,
 }
 
-fn any_robot(leaves: &[&str]) -> Vec<String> {
+/// The messages Zenoh's access control filters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Message {
+    Put,
+    Query,
+    Reply,
+    DeclareSubscriber,
+    DeclareQueryable,
+    LivelinessToken,
+    DeclareLivelinessSubscriber,
+    LivelinessQuery,
+}
+
+/// One rule, as Zenoh's `AclConfigRule`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Rule {
+    pub id: String,
+    pub permission: Permission,
+    pub flows: Vec<Flow>,
+    pub messages: Vec<Message>,
+    pub key_exprs: Vec<String>,
+}
+
+/// Who a policy is for: user names.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Subject {
+    pub id: String,
+    pub usernames: Vec<String>,
+}
+
+impl Subject {
+    fn new(id: &str, usernames: &[String]) -> Subject {
+        Subject {
+            id: id.to_owned(),
+            usernames: usernames.to_vec(),
+        }
+    }
+}
+
+/// Which rules apply to which subjects.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Policy {
+    pub id: String,
+    pub subjects: Vec<String>,
+    pub rules: Vec<String>,
+}
+
+/// The router's `access_control` section.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct AccessControl {
+    pub enabled: bool,
+    pub default_permission: Permission,
+    pub rules: Vec<Rule>,
+    pub subjects: Vec<Subject>,
+    pub policies: Vec<Policy>,
+}
+
+impl AccessControl {
+    /// As JSON, the router configuration's `access_control`.
+    pub fn to_json(&self) -> Value {
+        serde_json::to_value(self).unwrap_or(Value::Null)
+    }
+}
+
+fn rule(id: &str, flow: Flow, messages: &[Message], keys: Vec<String>) -> Rule {
+    Rule {
+        id: id.to_owned(),
+        permission: Permission::Allow,
+        flows: vec![flow],
+        messages: messages.to_vec(),
+        key_exprs: keys,
+    }
+}
+
+fn deny(id: &str, flow: Flow, messages: &[Message], keys: Vec<String>) -> Rule {
+    Rule {
+        permission: Permission::Deny,
+        ..rule(id, flow, messages, keys)
+    }
+}
+
+/// The keys of these leaves of `robot`.
+fn robot_keys(robot: &str, leaves: &[Leaf]) -> Vec<String> {
+    leaves.iter().map(|l| l.of(robot)).collect()
+}
+
+/// These leaves of every robot.
+fn any_robot(leaves: &[Leaf]) -> Vec<String> {
     robot_keys("*", leaves)
 }
 
-/// What a node publishes, queries it answers, what it receives.
-const NODE_PUTS: &[&str] = &[
-    "contact",
-    "command",
-    "emergency",
-    "state",
-    "wrench",
-    "goal/status",
-];
-const NODE_QUERYABLES: &[&str] = &["state", "reset", "config"];
-const NODE_RECEIVES: &[&str] = &["goal", "touch", "sensors"];
-
-/// The `access_control` section for `cell`.
-pub fn access_control(cell: &Cell) -> Result<Value, AclError> {
+/// The `access_control` section for `cell`: default deny, the haptic rules,
+/// and the ROS 2 ones when the cell speaks ROS 2.
+pub fn access_control(cell: &Cell) -> Result<AccessControl, AclError> {
     cell.users()?;
-    let all = format!("{PREFIX}/**");
-    let gateway_alive = format!("{PREFIX}/gateway/*/alive");
-    let gateway_heartbeats = format!("{PREFIX}/gateway/*/heartbeat");
-    let mut rules = vec![
-        // Gateways.
-        rule(
-            "gateway_in_subscribe",
-            "ingress",
-            &["declare_subscriber"],
-            vec![format!("{PREFIX}/robot/*/**")],
-        ),
-        rule(
-            "gateway_in_presence",
-            "ingress",
-            &["declare_liveliness_subscriber", "liveliness_query"],
-            any_robot(&["alive"]),
-        ),
-        rule(
-            "gateway_in_command",
-            "ingress",
-            &["put"],
-            any_robot(&["goal", "touch"]),
-        ),
-        rule(
-            "gateway_in_ask",
-            "ingress",
-            &["query"],
-            any_robot(NODE_QUERYABLES),
-        ),
-        rule(
-            "gateway_out_data",
-            "egress",
-            &["put"],
-            vec![format!("{PREFIX}/robot/*/**")],
-        ),
-        rule(
-            "gateway_out_answers",
-            "egress",
-            &["reply", "declare_queryable"],
-            any_robot(NODE_QUERYABLES),
-        ),
-        rule(
-            "gateway_out_presence",
-            "egress",
-            &["liveliness_token"],
-            any_robot(&["alive"]),
-        ),
-        // Anyone who publishes with a declared publisher learns of the
-        // subscribers it may send to (keys of haptic/v1 only).
-        rule(
-            "publisher_out_subscribers",
-            "egress",
-            &["declare_subscriber"],
-            vec![all.clone()],
-        ),
-        // Robots, shared: the gateways' presence, and the queries the router
-        // forwards to a robot's own queryables (a query keeps its sender's
-        // key, `robot/*/state` say; a robot's queryables are pinned to its
-        // own keys on ingress).
-        rule(
-            "robot_in_gateways",
-            "ingress",
-            &["declare_liveliness_subscriber", "liveliness_query"],
-            vec![gateway_alive.clone()],
-        ),
-        rule(
-            "robot_out_gateways",
-            "egress",
-            &["liveliness_token"],
-            vec![gateway_alive],
-        ),
-        rule(
-            "robot_in_heartbeats",
-            "ingress",
-            &["declare_subscriber"],
-            vec![gateway_heartbeats.clone()],
-        ),
-        rule(
-            "robot_out_heartbeats",
-            "egress",
-            &["put"],
-            vec![gateway_heartbeats],
-        ),
-        rule(
-            "robot_out_queries",
-            "egress",
-            &["query"],
-            any_robot(NODE_QUERYABLES),
-        ),
-        // Workstations: read-only.
-        rule(
-            "workstation_in_read",
-            "ingress",
-            &[
-                "declare_subscriber",
-                "declare_liveliness_subscriber",
-                "liveliness_query",
-            ],
-            vec![all.clone()],
-        ),
-        rule(
-            "workstation_in_state",
-            "ingress",
-            &["query"],
-            any_robot(&["state"]),
-        ),
-        rule(
-            "workstation_out_read",
-            "egress",
-            &["put", "liveliness_token"],
-            vec![all],
-        ),
-        rule(
-            "workstation_out_state",
-            "egress",
-            &["reply", "declare_queryable"],
-            any_robot(&["state"]),
-        ),
-    ];
-    let mut subjects = vec![
-        json!({ "id": "gateways", "usernames": cell.gateways }),
-        json!({ "id": "robots", "usernames": cell.robots }),
-    ];
-    let mut policies = vec![
-        json!({ "id": "gateways", "subjects": ["gateways"], "rules": [
-            "gateway_in_subscribe", "gateway_in_presence", "gateway_in_command", "gateway_in_ask",
-            "gateway_out_data", "gateway_out_answers", "gateway_out_presence",
-            "publisher_out_subscribers"] }),
-        json!({ "id": "robots", "subjects": ["robots"], "rules": [
-            "robot_in_gateways", "robot_out_gateways", "robot_in_heartbeats", "robot_out_heartbeats",
-            "robot_out_queries", "publisher_out_subscribers"] }),
-    ];
-    if !cell.workstations.is_empty() {
-        subjects.push(json!({ "id": "workstations", "usernames": cell.workstations }));
-        policies.push(json!({ "id": "workstations", "subjects": ["workstations"], "rules": [
-            "workstation_in_read", "workstation_in_state", "workstation_out_read", "workstation_out_state"] }));
-    }
-    // Each gateway declares its token and its heartbeat under its own id.
-    for g in &cell.gateways {
-        let id = format!("gateway_{g}");
-        rules.push(rule(
-            &format!("{id}_in_token"),
-            "ingress",
-            &["liveliness_token"],
-            vec![format!("{PREFIX}/gateway/{g}/alive")],
-        ));
-        rules.push(rule(
-            &format!("{id}_in_heartbeat"),
-            "ingress",
-            &["put"],
-            vec![format!("{PREFIX}/gateway/{g}/heartbeat")],
-        ));
-        subjects.push(json!({ "id": id, "usernames": [g] }));
-        policies.push(json!({ "id": id, "subjects": [id], "rules": [
-            format!("{id}_in_token"), format!("{id}_in_heartbeat")] }));
-    }
-    for r in &cell.robots {
-        let own = |suffix: &str| format!("robot_{r}_{suffix}");
-        rules.push(rule(
-            &own("in_publish"),
-            "ingress",
-            &["put"],
-            robot_keys(r, NODE_PUTS),
-        ));
-        rules.push(rule(
-            &own("in_answer"),
-            "ingress",
-            &["declare_queryable", "reply"],
-            robot_keys(r, NODE_QUERYABLES),
-        ));
-        rules.push(rule(
-            &own("in_token"),
-            "ingress",
-            &["liveliness_token"],
-            robot_keys(r, &["alive"]),
-        ));
-        rules.push(rule(
-            &own("in_subscribe"),
-            "ingress",
-            &["declare_subscriber"],
-            robot_keys(r, NODE_RECEIVES),
-        ));
-        rules.push(rule(
-            &own("out_receive"),
-            "egress",
-            &["put"],
-            robot_keys(r, NODE_RECEIVES),
-        ));
-        let subject = format!("robot_{r}");
-        subjects.push(json!({ "id": subject, "usernames": [r] }));
-        policies.push(json!({ "id": subject, "subjects": [subject], "rules": [
-            own("in_publish"), own("in_answer"), own("in_token"), own("in_subscribe"), own("out_receive")] }));
-    }
-    for r in &cell.sensor_drivers {
-        let id = format!("sensor_{r}");
-        rules.push(rule(
-            &format!("{id}_in_put"),
-            "ingress",
-            &["put"],
-            robot_keys(r, &["sensors"]),
-        ));
-        subjects.push(json!({ "id": id, "usernames": [sensor_user(r)] }));
-        policies.push(json!({ "id": id, "subjects": [id], "rules": [format!("{id}_in_put"), "publisher_out_subscribers"] }));
-    }
-    if let Some(ros) = &cell.ros2 {
-        ros2_rules(cell, ros, &mut rules, &mut subjects, &mut policies);
-    }
-    Ok(json!({
-        "enabled": true,
-        "default_permission": "deny",
-        "rules": rules,
-        "subjects": subjects,
-        "policies": policies,
-    }))
-}
-
-/// The ROS 2 rules (rmw_zenoh's keys: data under `<domain>/`, the graph's
-/// tokens under `@ros2_lv/<domain>/`, a transient-local publisher's cache
-/// and liveliness under `<data key>/@adv/`, a verbatim chunk no `**`
-/// crosses).
-///
-/// Zenoh's ACL applies a rule, allow or deny, only to keys it *includes*:
-/// a deny rule stops a concrete key under `/haptic`, but not a wildcard
-/// put such as `0/**`, which an allow rule of `0/**` includes. So the ROS
-/// users' writes are bounded by [`RosCell::user_topics`] when it is given
-/// (nothing they put can then reach a key outside it); the deny rule keeps
-/// haptic's names out of it.
-fn ros2_rules(
-    cell: &Cell,
-    ros: &RosCell,
-    rules: &mut Vec<Value>,
-    subjects: &mut Vec<Value>,
-    policies: &mut Vec<Value>,
-) {
-    use haptic_proto::ros2::{default_namespace, rmw::mangle};
-    let d = ros.domain_id;
-    let domain = format!("{d}/**");
-    let adv = format!("{d}/**/@adv/**");
-    let graph = format!("@ros2_lv/{d}/**");
-    // A name's data keys, and its graph tokens (node, publishers,
-    // subscriptions: the node's namespace in the 8th chunk, a topic in the
-    // 10th).
-    let data = |name: &str| format!("{d}/{}/**", name.trim_matches('/'));
-    let tokens = |ns: &str| format!("@ros2_lv/{d}/*/*/*/*/*/{}/**", mangle(ns));
-    let haptic = "/haptic";
-    let under_haptic = mangle("/haptic/");
-    // What the ROS users may write: their topics (and services) when
-    // listed, else the whole domain.
-    let mut user_writes: Vec<String> = match ros.user_topics.is_empty() {
-        true => vec![domain.clone(), adv.clone()],
-        false => ros
-            .user_topics
-            .iter()
-            .flat_map(|t| [data(t), format!("{}/@adv/**", data(t))])
-            .collect(),
+    let mut acl = AccessControl {
+        enabled: true,
+        default_permission: Permission::Deny,
+        rules: Vec::new(),
+        subjects: Vec::new(),
+        policies: Vec::new(),
     };
-    user_writes.push(graph.clone());
-    rules.extend([
-        // Readers: workstations, ROS users; robots read their arm's pose.
-        rule(
-            "ros2_in_subscribe",
-            "ingress",
-            &["declare_subscriber"],
-            vec![domain.clone(), adv.clone()],
-        ),
-        rule(
-            "ros2_in_graph",
-            "ingress",
-            &["declare_liveliness_subscriber", "liveliness_query"],
-            vec![graph.clone(), adv.clone()],
-        ),
-        rule("ros2_in_history", "ingress", &["query"], vec![adv.clone()]),
-        rule(
-            "ros2_out_read",
-            "egress",
-            &["put", "liveliness_token"],
-            vec![domain.clone(), adv.clone(), graph.clone()],
-        ),
-        // (A cache's replies carry the samples' own keys.)
-        rule(
-            "ros2_out_history",
-            "egress",
-            &["reply", "declare_queryable"],
-            vec![domain.clone(), adv.clone()],
-        ),
-        // Publishers learn of their subscribers.
-        rule(
-            "ros2_out_subscribers",
-            "egress",
-            &["declare_subscriber"],
-            vec![domain.clone(), adv.clone()],
-        ),
-        // A cache hears the queries for its history.
-        rule(
-            "ros2_out_history_queries",
-            "egress",
-            &["query"],
-            vec![adv.clone()],
-        ),
-        // The ROS stack's machines: their topics and services, their
-        // nodes in the graph...
-        rule(
-            "ros2_user_in",
-            "ingress",
-            &[
-                "put",
-                "query",
-                "reply",
-                "declare_queryable",
-                "liveliness_token",
-            ],
-            user_writes,
-        ),
-        rule(
-            "ros2_user_out",
-            "egress",
-            &[
-                "query",
-                "reply",
-                "declare_queryable",
-                "declare_liveliness_subscriber",
-            ],
-            vec![domain.clone(), adv.clone(), graph.clone()],
-        ),
-        // ...but nothing under haptic's names: data, caches, nodes in its
-        // namespace, publishers of its topics or servers of its services
-        // (subscribing to them is reading).
-        json!({ "id": "ros2_user_not_haptic", "permission": "deny", "flows": ["ingress"],
-            "messages": ["put", "reply", "declare_queryable", "liveliness_token"],
-            "key_exprs": [data(haptic), format!("{d}/haptic/**/@adv/pub/**"), tokens(haptic),
-                format!("@ros2_lv/{d}/*/*/*/*/*/{under_haptic}$*/**"),
-                format!("@ros2_lv/{d}/*/*/*/MP/*/*/*/{under_haptic}$*/**"),
-                format!("@ros2_lv/{d}/*/*/*/SS/*/*/*/{under_haptic}$*/**")] }),
-        // Gateways: goal poses, from their ROS node (namespace /haptic).
-        rule(
-            "ros2_gateway_in",
-            "ingress",
-            &["put"],
-            vec![format!("{d}/haptic/*/goal_pose/**")],
-        ),
-        rule(
-            "ros2_gateway_in_token",
-            "ingress",
-            &["liveliness_token"],
-            vec![tokens(haptic)],
-        ),
-    ]);
-    let readers = [
-        "ros2_in_subscribe",
-        "ros2_in_graph",
-        "ros2_in_history",
-        "ros2_out_read",
-        "ros2_out_history",
-    ];
-    policies.push(
-        json!({ "id": "ros2_gateways", "subjects": ["gateways"], "rules": [
-        "ros2_gateway_in", "ros2_gateway_in_token", "ros2_out_subscribers"] }),
-    );
-    policies.push(
-        json!({ "id": "ros2_robots", "subjects": ["robots"], "rules": [
-        "ros2_in_subscribe", "ros2_out_read", "ros2_out_subscribers",
-        "ros2_out_history_queries"] }),
-    );
-    if !cell.workstations.is_empty() {
-        policies.push(
-            json!({ "id": "ros2_workstations", "subjects": ["workstations"],
-            "rules": readers }),
-        );
+    haptic::rules(cell, &mut acl);
+    if let Some(ros) = &cell.ros2 {
+        ros::rules(cell, ros, &mut acl);
     }
-    if !ros.users.is_empty() {
-        subjects.push(json!({ "id": "ros2_users", "usernames": ros.users }));
-        policies.push(json!({ "id": "ros2_users", "subjects": ["ros2_users"],
-            "rules": readers.iter().chain(&["ros2_out_subscribers", "ros2_out_history_queries",
-                "ros2_user_in", "ros2_user_out", "ros2_user_not_haptic"]).collect::<Vec<_>>() }));
-    }
-    // Each robot: its namespace (but not its own goal pose, the gateway's),
-    // the servo topic and ROS's shared `/diagnostics` (every robot's
-    // statuses there are named by its id; ROS has no per-publisher topic
-    // for them).
-    for r in &cell.robots {
-        let ns = default_namespace(r);
-        let id = format!("ros2_robot_{r}");
-        rules.push(rule(
-            &format!("{id}_in_publish"),
-            "ingress",
-            &["put"],
-            vec![data(&ns), data(&ros.servo_topic), data("/diagnostics")],
-        ));
-        rules.push(
-            json!({ "id": format!("{id}_not_goal"), "permission": "deny",
-            "flows": ["ingress"], "messages": ["put"],
-            "key_exprs": [data(&format!("{ns}/goal_pose"))] }),
-        );
-        rules.push(rule(
-            &format!("{id}_in_token"),
-            "ingress",
-            &["liveliness_token"],
-            vec![tokens(&ns), format!("{}/@adv/pub/**", data(&ns))],
-        ));
-        rules.push(rule(
-            &format!("{id}_in_cache"),
-            "ingress",
-            &["declare_queryable"],
-            vec![format!("{}/@adv/**", data(&ns))],
-        ));
-        rules.push(rule(
-            &format!("{id}_in_reply"),
-            "ingress",
-            &["reply"],
-            vec![data(&ns), format!("{}/@adv/**", data(&ns))],
-        ));
-        policies.push(
-            json!({ "id": id, "subjects": [format!("robot_{r}")], "rules": [
-            format!("{id}_in_publish"), format!("{id}_not_goal"), format!("{id}_in_token"),
-            format!("{id}_in_cache"), format!("{id}_in_reply")] }),
-        );
-    }
+    Ok(acl)
 }
 
 /// What [`provision`] wrote.
@@ -718,7 +416,7 @@ pub fn provision(
             "link": { "tx": { "lease": 3000, "keep_alive": 4,
                 "queue": { "congestion_control": { "block": { "wait_before_close": 250000 } } } } },
         },
-        "access_control": acl,
+        "access_control": acl.to_json(),
     });
     let router_path = dir.join("router.json5");
     let text = format!(
@@ -774,7 +472,7 @@ mod tests {
 
     #[test]
     fn on_ros_2_each_robot_keeps_to_its_namespace_and_nobody_else_writes_there() {
-        let acl = access_control(&cell()).unwrap();
+        let acl = access_control(&cell()).unwrap().to_json();
         assert_eq!(
             rule(&acl, "ros2_robot_robot-1_in_publish")["key_exprs"],
             json!([
@@ -840,7 +538,7 @@ mod tests {
 
     #[test]
     fn each_robot_is_pinned_to_its_own_keys() {
-        let acl = access_control(&cell()).unwrap();
+        let acl = access_control(&cell()).unwrap().to_json();
         let rule = |id: &str| rule(&acl, id);
         let publish = rule("robot_robot-1_in_publish");
         assert!(
@@ -895,7 +593,10 @@ mod tests {
             sensor_drivers: vec!["robot-2".into()],
             ros2: None,
         };
-        assert_eq!(shipped["access_control"], access_control(&example).unwrap());
+        assert_eq!(
+            shipped["access_control"],
+            access_control(&example).unwrap().to_json()
+        );
         zenoh::Config::from_file(path).unwrap();
     }
 

@@ -1,0 +1,357 @@
+//! Handler tests: the router called with `oneshot`, the robots reached
+//! through an in-process [`RobotLink`] that records every request and
+//! answers as it is told to. No Zenoh session and no node: what is tested
+//! is what the API does with a request and with a robot's answer (the
+//! end-to-end tests in `tests/it` run the same requests against real
+//! nodes over Zenoh).
+
+use super::AppState;
+use crate::cell::{AskError, Cell, LinkFuture, RobotLink, SendError};
+use crate::history::History;
+use crate::inbound::Inbound;
+use crate::people::People;
+use crate::robots::RobotBook;
+use crate::store::ConfigStore;
+use axum::Router;
+use axum::body::Body;
+use axum::http::{Request, StatusCode, header};
+use haptic_proto::api::{ConfigWritten, Problem, Role};
+use haptic_proto::config::{SensingConfig, SharedConfig};
+use haptic_proto::msg::{Goal, Reply};
+use haptic_proto::touch::VirtualTouch;
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tower::ServiceExt;
+
+const OPERATOR: &str = "operator-token";
+const VIEWER: &str = "viewer-token";
+const ADMIN: &str = "admin-token";
+
+/// How the in-process robots answer a reset.
+#[derive(Debug, Clone, Default)]
+enum Answer {
+    #[default]
+    Accept,
+    Refuse(&'static str),
+    Silent,
+}
+
+/// The robots, in process: every request in words, and the reset's answer.
+#[derive(Debug, Default)]
+struct InProcess {
+    asked: Mutex<Vec<String>>,
+    reset: Mutex<Answer>,
+}
+
+impl InProcess {
+    fn note(&self, what: String) {
+        self.asked.lock().unwrap().push(what);
+    }
+
+    fn asked(&self) -> Vec<String> {
+        self.asked.lock().unwrap().clone()
+    }
+}
+
+impl RobotLink for InProcess {
+    fn goal<'a>(&'a self, robot: &'a str, goal: &'a Goal) -> LinkFuture<'a, Result<(), SendError>> {
+        self.note(format!("goal {robot} {}", goal.goal_id));
+        Box::pin(async { Ok(()) })
+    }
+
+    fn touch<'a>(
+        &'a self,
+        robot: &'a str,
+        touch: VirtualTouch,
+    ) -> LinkFuture<'a, Result<(), SendError>> {
+        self.note(format!("touch {robot} {}", touch.kind()));
+        Box::pin(async { Ok(()) })
+    }
+
+    fn reset<'a>(
+        &'a self,
+        robot: &'a str,
+        by: String,
+        reason: String,
+        wait: Duration,
+    ) -> LinkFuture<'a, Result<Reply, AskError>> {
+        self.note(format!("reset {robot} by {by}: {reason}"));
+        let answer = self.reset.lock().unwrap().clone();
+        Box::pin(async move {
+            match answer {
+                Answer::Accept => Ok(Reply::accepted()),
+                Answer::Refuse(why) => Ok(Reply::refused(why)),
+                Answer::Silent => Err(AskError::Timeout {
+                    robot: robot.to_owned(),
+                    waited: wait,
+                }),
+            }
+        })
+    }
+
+    fn push_config<'a>(
+        &'a self,
+        robots: Vec<String>,
+        _config: &'a SensingConfig,
+        version: u64,
+        by: &'a str,
+        _wait: Duration,
+    ) -> LinkFuture<'a, BTreeMap<String, Result<Reply, AskError>>> {
+        let answers = robots
+            .into_iter()
+            .map(|r| {
+                self.note(format!("config {r} v{version} by {by}"));
+                (r, Ok(Reply::accepted()))
+            })
+            .collect();
+        Box::pin(async move { answers })
+    }
+}
+
+/// A gateway's API with `online` robots, its robots in process.
+struct Gateway {
+    app: Router,
+    link: Arc<InProcess>,
+    _dir: tempfile::TempDir,
+}
+
+fn gateway(online: &[&str]) -> Gateway {
+    let dir = tempfile::tempdir().unwrap();
+    let history = History::open(&dir.path().join("history.db"), Box::new(|_| {})).unwrap();
+    let store =
+        ConfigStore::open(&dir.path().join("config.json"), SharedConfig::default()).unwrap();
+    let workspace = crate::store::validate(store.config()).unwrap();
+    let mut book = RobotBook::new("gw", 1, workspace, 0.2);
+    for robot in online {
+        let robot = (*robot).to_owned();
+        book.handle(
+            Inbound::Presence {
+                robot,
+                online: true,
+            },
+            1.0,
+        );
+    }
+    let link = Arc::new(InProcess::default());
+    let cell = Cell {
+        book: Arc::new(Mutex::new(book)),
+        history: Arc::new(history),
+        store: Arc::new(Mutex::new(store)),
+        link: link.clone(),
+        goal_poses: None,
+        touch_rates: Arc::default(),
+        robot_answer: Duration::from_millis(200),
+    };
+    let people = People::none()
+        .with_token(OPERATOR, "olga", Role::Operator)
+        .with_token(VIEWER, "vic", Role::Viewer)
+        .with_token(ADMIN, "ada", Role::Admin);
+    let state = AppState {
+        cell,
+        events: tokio::sync::broadcast::channel(16).0,
+        sse: tokio::sync::broadcast::channel(16).0,
+        live: tokio::sync::broadcast::channel(16).0,
+        people: Arc::new(people),
+        anonymous_reads: true,
+        closing: tokio::sync::watch::channel(false).1,
+    };
+    Gateway {
+        app: super::app(state, 64 * 1024, Duration::from_secs(5)),
+        link,
+        _dir: dir,
+    }
+}
+
+/// What the API answered: its status, headers and body.
+struct Answered {
+    status: StatusCode,
+    etag: Option<String>,
+    body: Vec<u8>,
+}
+
+impl Answered {
+    fn json<T: serde::de::DeserializeOwned>(&self) -> T {
+        serde_json::from_slice(&self.body)
+            .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&self.body)))
+    }
+}
+
+async fn call(
+    g: &Gateway,
+    method: &str,
+    uri: &str,
+    token: Option<&str>,
+    body: Option<Value>,
+) -> Answered {
+    let mut req = Request::builder().method(method).uri(uri);
+    if let Some(t) = token {
+        req = req.header(header::AUTHORIZATION, format!("Bearer {t}"));
+    }
+    let req = match body {
+        Some(b) => req
+            .header(header::CONTENT_TYPE, "application/json")
+            .body(Body::from(b.to_string())),
+        None => req.body(Body::empty()),
+    }
+    .unwrap();
+    let answer = tokio::time::timeout(Duration::from_secs(10), g.app.clone().oneshot(req))
+        .await
+        .expect("the API answers within 10 s")
+        .unwrap();
+    let status = answer.status();
+    let etag = answer
+        .headers()
+        .get(header::ETAG)
+        .map(|v| v.to_str().unwrap().to_owned());
+    let body = axum::body::to_bytes(answer.into_body(), usize::MAX)
+        .await
+        .unwrap()
+        .to_vec();
+    Answered { status, etag, body }
+}
+
+fn reset_body() -> Option<Value> {
+    Some(json!({ "by": "a comment", "reason": "checked the cell" }))
+}
+
+#[tokio::test]
+async fn a_reset_is_asked_for_the_tokens_holder_and_the_robots_answer_is_told() {
+    let g = gateway(&["robot-1"]);
+    let uri = "/api/v1/robots/robot-1/reset";
+    let a = call(&g, "POST", uri, Some(OPERATOR), reset_body()).await;
+    assert_eq!(a.status, StatusCode::OK);
+    assert!(a.json::<Reply>().accepted);
+    // Who asked is the token's holder, never the body's `by`.
+    assert_eq!(g.link.asked(), ["reset robot-1 by olga: checked the cell"]);
+
+    *g.link.reset.lock().unwrap() = Answer::Refuse("no emergency stop is latched");
+    let a = call(&g, "POST", uri, Some(OPERATOR), reset_body()).await;
+    assert_eq!(a.status, StatusCode::CONFLICT);
+    assert_eq!(a.json::<Problem>().detail, "no emergency stop is latched");
+
+    *g.link.reset.lock().unwrap() = Answer::Silent;
+    let a = call(&g, "POST", uri, Some(OPERATOR), reset_body()).await;
+    assert_eq!(a.status, StatusCode::GATEWAY_TIMEOUT);
+    assert!(a.json::<Problem>().detail.contains("expired unapplied"));
+    assert_eq!(g.link.asked().len(), 3);
+
+    // Refused before anything is asked: an unknown robot, no token, a
+    // viewer's token, a body out of its ranges.
+    for (uri, token, body, status) in [
+        (
+            "/api/v1/robots/robot-9/reset",
+            Some(OPERATOR),
+            reset_body(),
+            StatusCode::NOT_FOUND,
+        ),
+        (uri, None, reset_body(), StatusCode::UNAUTHORIZED),
+        (uri, Some(VIEWER), reset_body(), StatusCode::FORBIDDEN),
+        (
+            uri,
+            Some(OPERATOR),
+            Some(json!({ "by": "a", "reason": "" })),
+            StatusCode::UNPROCESSABLE_ENTITY,
+        ),
+    ] {
+        let a = call(&g, "POST", uri, token, body).await;
+        assert_eq!(
+            a.status,
+            status,
+            "{uri} {token:?}: {}",
+            String::from_utf8_lossy(&a.body)
+        );
+    }
+    assert_eq!(g.link.asked().len(), 3, "nothing more was asked");
+}
+
+#[tokio::test]
+async fn touches_reach_the_robot_and_a_flood_is_cut_at_twenty_a_second() {
+    let g = gateway(&["robot-1"]);
+    let touch = Some(json!({ "touch": { "kind": "slap", "point_m": [0.0, 0.0, 0.107] } }));
+    let mut statuses = Vec::new();
+    for _ in 0..haptic_proto::touch::MAX_TOUCHES_PER_S + 1 {
+        let a = call(
+            &g,
+            "POST",
+            "/api/v1/robots/robot-1/touch",
+            Some(OPERATOR),
+            touch.clone(),
+        )
+        .await;
+        statuses.push(a.status);
+    }
+    let accepted = statuses
+        .iter()
+        .filter(|s| **s == StatusCode::ACCEPTED)
+        .count();
+    assert_eq!(accepted, haptic_proto::touch::MAX_TOUCHES_PER_S);
+    assert_eq!(statuses.last(), Some(&StatusCode::TOO_MANY_REQUESTS));
+    assert_eq!(g.link.asked().len(), haptic_proto::touch::MAX_TOUCHES_PER_S);
+    assert!(g.link.asked().iter().all(|a| a == "touch robot-1 slap"));
+    // A touch out of its ranges is refused naming the field.
+    let bad = Some(json!({ "touch": { "kind": "slap", "point_m": [0.0, 0.0, 9.0] } }));
+    let a = call(
+        &g,
+        "POST",
+        "/api/v1/robots/robot-2/touch",
+        Some(OPERATOR),
+        bad,
+    )
+    .await;
+    assert_eq!(a.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(a.json::<Problem>().field.as_deref(), Some("touch.point_m"));
+}
+
+#[tokio::test]
+async fn a_configuration_write_is_pushed_to_every_online_robot_with_each_answer() {
+    let g = gateway(&["robot-1", "robot-2"]);
+    let got = call(&g, "GET", "/api/v1/config", None, None).await;
+    assert_eq!(got.status, StatusCode::OK);
+    let mut doc: Value = got.json();
+    doc["node"]["recognition"]["emergency_force_n"] = json!(20.0);
+    let etag = got.etag.clone().expect("an ETag");
+    let put = |token| {
+        let doc = doc.clone();
+        let etag = etag.clone();
+        let app = g.app.clone();
+        async move {
+            let req = Request::builder()
+                .method("PUT")
+                .uri("/api/v1/config")
+                .header(header::AUTHORIZATION, format!("Bearer {token}"))
+                .header(header::CONTENT_TYPE, "application/json")
+                .header(header::IF_MATCH, etag)
+                .body(Body::from(doc.to_string()))
+                .unwrap();
+            let a = app.oneshot(req).await.unwrap();
+            let status = a.status();
+            let body = axum::body::to_bytes(a.into_body(), usize::MAX)
+                .await
+                .unwrap();
+            (status, body)
+        }
+    };
+    let (status, _) = tokio::time::timeout(Duration::from_secs(10), put(OPERATOR))
+        .await
+        .unwrap();
+    assert_eq!(status, StatusCode::FORBIDDEN, "an operator may not");
+    let (status, body) = tokio::time::timeout(Duration::from_secs(10), put(ADMIN))
+        .await
+        .unwrap();
+    assert_eq!(status, StatusCode::OK, "{}", String::from_utf8_lossy(&body));
+    let written: ConfigWritten = serde_json::from_slice(&body).unwrap();
+    assert_eq!(written.version, 2);
+    assert_eq!(
+        written.acknowledged.keys().collect::<Vec<_>>(),
+        ["robot-1", "robot-2"]
+    );
+    assert!(written.acknowledged.values().all(|r| r.accepted));
+    let mut asked = g.link.asked();
+    asked.sort();
+    assert_eq!(
+        asked,
+        ["config robot-1 v2 by ada", "config robot-2 v2 by ada"]
+    );
+}
