@@ -176,7 +176,7 @@ async fn robots(session: &zenoh::Session, json_out: bool) -> Result<(), Failure>
                     .ok()
                     .and_then(|v| v.as_str().map(str::to_owned))
                     .unwrap_or_default();
-                let (sensors, why) = crate::sensors_and_why(Some(&s));
+                let (sensors, why) = crate::robots::sensors_and_why(Some(&s));
                 say!(
                     "{:<16} {:<8} {:<10} {:<22} {:<8} {sensors:<8} {why}",
                     id,

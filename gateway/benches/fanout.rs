@@ -323,7 +323,7 @@ async fn delays(clients: std::process::Child) -> Vec<f64> {
 /// broadcast channel and one write per frame, as in the gateway, but no
 /// HTTP, no Zenoh, no SQLite, no robots streaming contacts.
 async fn floor(s: Setup) -> Summary {
-    use haptic_gateway::sse::Frame;
+    use haptic_gateway::runtime::sse::Frame;
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();

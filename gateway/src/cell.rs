@@ -2,13 +2,13 @@
 //! configuration push do to the cell (the robot book, the history, the
 //! shared configuration), apart from how a request arrives (the HTTP API,
 //! the dispatch of what the robots say) and how it reaches a robot (a
-//! [`RobotLink`]: over Zenoh in a gateway, [`crate::outbound::Outbound`];
+//! [`RobotLink`]: over Zenoh in a gateway, [`crate::runtime::outbound::Outbound`];
 //! in process in the handler tests).
 
-use crate::history::History;
 use crate::robots::Record;
 use crate::robots::{Action, RobotBook};
-use crate::store::ConfigStore;
+use crate::runtime::history::History;
+use crate::runtime::store::ConfigStore;
 use haptic_proto::config::SensingConfig;
 use haptic_proto::events::{ConfigRecord, EventDetail};
 use haptic_proto::msg::{Goal, Reply};
@@ -90,7 +90,7 @@ pub struct Cell {
     pub store: Arc<Mutex<ConfigStore>>,
     pub link: Arc<dyn RobotLink>,
     /// Goals as ROS 2 poses, for the robots a ROS motion stack drives.
-    pub goal_poses: Option<Arc<crate::ros2::GoalPoses>>,
+    pub goal_poses: Option<Arc<crate::runtime::ros2::GoalPoses>>,
     /// Virtual touches of the last second, per robot.
     pub touch_rates: Arc<Mutex<HashMap<String, TouchRate>>>,
     /// How long a request to a robot waits for its answer.

@@ -20,37 +20,34 @@
 //!   reach a robot (a [`cell::RobotLink`]).
 //!
 //! The shell around them:
-//! - [`inbound`]: every robot's messages decoded once into typed messages,
-//!   identity from the key.
-//! - [`outbound`]: the [`cell::RobotLink`] over Zenoh: goals, touches,
-//!   resets and configuration pushes, each request on its own with its own
-//!   deadline.
-//! - [`history`]: the event history in SQLite: one writer thread, reads off
-//!   the async workers, failures reported and survived.
-//! - [`store`]: the shared configuration, versioned and written atomically.
-//! - [`people`]: people's tokens (hashed) and roles, for the HTTP API.
 //! - [`http`]: the HTTP API (axum), its one error type, its OpenAPI document.
-//! - [`sse`]: Server-Sent Events for many clients: frames formatted once,
-//!   a burst in one write, one keep-alive for all.
+//! - [`people`]: people's tokens (hashed) and roles, for the HTTP API.
 //! - [`dashboard`]: the workstation page, embedded, served at `/`.
 //! - [`foxglove`]: the live Foxglove view (WebSocket), when configured.
-//! - [`ros2`]: goals as ROS 2 poses, for robots a ROS motion stack drives.
 //! - [`config`]: `config/gateway.toml`, declared and validated.
-//! - [`runtime`]: the wiring and the gateway's lifetime.
+//! - [`runtime`]: the I/O and the gateway's lifetime
+//!   ([`runtime::Gateway::start`] then [`runtime::Gateway::serve`]):
+//!   - [`runtime::inbound`]: every robot's messages decoded once into typed
+//!     messages, identity from the key;
+//!   - [`runtime::outbound`]: the [`cell::RobotLink`] over Zenoh: goals,
+//!     touches, resets and configuration pushes, each request on its own
+//!     with its own deadline;
+//!   - [`runtime::history`]: the event history in SQLite: one writer
+//!     thread, reads off the async workers, failures reported and survived;
+//!   - [`runtime::store`]: the shared configuration, versioned and written
+//!     atomically;
+//!   - [`runtime::sse`]: Server-Sent Events for many clients: frames
+//!     formatted once, a burst in one write, one keep-alive for all;
+//!   - [`runtime::ros2`]: goals as ROS 2 poses, for robots a ROS motion
+//!     stack drives.
 
 pub mod cell;
 pub mod config;
 pub mod dashboard;
 pub mod foxglove;
-pub mod history;
 pub mod http;
-pub mod inbound;
 pub mod live;
-pub mod outbound;
 pub mod people;
 pub mod robots;
-pub mod ros2;
 pub mod runtime;
-pub mod sse;
-pub mod store;
 pub mod workspace;

@@ -10,7 +10,7 @@
 //! between two windows, plus the window's last contact. A touch's end is sent
 //! at once. States go out at [`STATE_PERIOD_S`]; commands all go out.
 
-use crate::inbound::Inbound;
+use crate::runtime::inbound::Inbound;
 use haptic_proto::msg::{CommandEvent, ContactEvent, MotionState, RobotState, WrenchEvent};
 use haptic_proto::{Command, ContactPhase, EmergencyCause};
 use serde::Serialize;

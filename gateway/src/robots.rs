@@ -7,7 +7,7 @@
 //! messages about any other id create nothing (they are counted and
 //! dropped), so a forged or stray sample cannot make a phantom robot.
 
-use crate::inbound::Inbound;
+use crate::runtime::inbound::Inbound;
 use crate::workspace::{Conditions, Denied, Place, Workspace, arbitrate_gesture, arbitrate_remote};
 use haptic_proto::api::{ConfigSync, PendingGoal, RobotView};
 use haptic_proto::events::{

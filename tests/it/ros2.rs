@@ -953,8 +953,8 @@ async fn a_provisioned_cell_carries_ros_2_and_keeps_haptics_names_to_the_robot()
             key(POSE, "geometry_msgs/msg/PoseStamped"),
             key(&format!("{ns}/emergency_stop"), "std_msgs/msg/Bool"),
             key(
-                &haptic_gateway::ros2::goal_topic(ROBOT),
-                haptic_gateway::ros2::TYPE,
+                &haptic_gateway::runtime::ros2::goal_topic(ROBOT),
+                haptic_gateway::runtime::ros2::TYPE,
             ),
         ],
     );

@@ -21,8 +21,8 @@
 
 pub mod view;
 
-use crate::inbound::Inbound;
-use crate::store::ConfigStore;
+use crate::runtime::inbound::Inbound;
+use crate::runtime::store::ConfigStore;
 use foxglove::messages::{FrameTransform, Log, SceneUpdate};
 use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{Channel, Context, PartialMetadata, RawChannel, Schema, WebSocketServerHandle};

@@ -7,7 +7,7 @@
 use super::AppState;
 use super::error::{ApiError, ApiJson};
 use crate::people::Person;
-use crate::store::StoreError;
+use crate::runtime::store::StoreError;
 use axum::Json;
 use axum::extract::{Extension, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
@@ -117,7 +117,7 @@ pub async fn patch_config(
     }
     apply(&s, &headers, IfMatch::Required, &person, |current| {
         let mut doc = serde_json::to_value(current).map_err(ApiError::internal)?;
-        crate::store::merge_patch(&mut doc, &patch);
+        crate::runtime::store::merge_patch(&mut doc, &patch);
         typed(doc)
     })
     .await
@@ -153,7 +153,7 @@ pub(super) async fn apply(
         // An invalid document is refused whatever version it was made
         // from (422); a valid one needs the current version (428, 412).
         let new = make(store.config())?;
-        let workspace = crate::store::validate(&new).map_err(|e| match &e {
+        let workspace = crate::runtime::store::validate(&new).map_err(|e| match &e {
             StoreError::Invalid(problems) => ApiError::invalid("invalid configuration", problems),
             e => ApiError::internal(e),
         })?;

@@ -3,7 +3,7 @@
 use super::AppState;
 use super::error::{ApiError, ApiQuery};
 use super::robots::SseMessage;
-use crate::history::Filter;
+use crate::runtime::history::Filter;
 use axum::Json;
 use axum::extract::State;
 use axum::http::HeaderMap;
@@ -105,7 +105,7 @@ pub async fn events(
     }))
 }
 
-fn unreadable(e: crate::history::HistoryError) -> ApiError {
+fn unreadable(e: crate::runtime::history::HistoryError) -> ApiError {
     tracing::error!("reading the history: {}", haptic_runtime::error_chain(&e));
     ApiError::new(
         axum::http::StatusCode::SERVICE_UNAVAILABLE,
@@ -116,9 +116,9 @@ fn unreadable(e: crate::history::HistoryError) -> ApiError {
 
 /// A history event as an event-stream frame: `id:` its id (none when it
 /// could not be stored), `event:` its kind.
-pub fn sse_frame(e: &StoredEvent) -> Result<crate::sse::Frame, serde_json::Error> {
+pub fn sse_frame(e: &StoredEvent) -> Result<crate::runtime::sse::Frame, serde_json::Error> {
     let json = serde_json::to_string(e)?;
-    Ok(crate::sse::Frame::new(
+    Ok(crate::runtime::sse::Frame::new(
         e.id,
         Some(&e.robot),
         e.kind().as_str(),
@@ -187,12 +187,14 @@ pub async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Res
     .map_err(ApiError::internal)?
     .map_err(ApiError::internal)?;
     if frames.len() == MAX_BACKLOG {
-        return Ok(crate::sse::response(crate::sse::behind(frames)));
+        return Ok(crate::runtime::sse::response(crate::runtime::sse::behind(
+            frames,
+        )));
     }
     // Live frames: those after the backlog, and those the history could not
     // store (no id), which only the live stream carries.
-    let stream = crate::sse::follow(frames, live, s.closing.clone(), move |f| {
+    let stream = crate::runtime::sse::follow(frames, live, s.closing.clone(), move |f| {
         f.id.is_none_or(|id| id > last)
     });
-    Ok(crate::sse::response(stream))
+    Ok(crate::runtime::sse::response(stream))
 }

@@ -2,7 +2,7 @@
 
 use super::AppState;
 use super::error::ApiError;
-use crate::history::{Filter, Health};
+use crate::runtime::history::{Filter, Health};
 use axum::Json;
 use axum::extract::State;
 use axum::http::{StatusCode, header};

@@ -37,7 +37,7 @@ mod tests;
 
 use crate::cell::Cell;
 use crate::people::People;
-use crate::sse::Frame;
+use crate::runtime::sse::Frame;
 use axum::http::StatusCode;
 use axum::routing::get;
 use axum::{Json, Router};

@@ -198,11 +198,11 @@ pub async fn live(State(s): State<AppState>, Path(id): Path<String>) -> Result<R
     s.known(&id)?;
     // A broadcast channel: a slow browser lags and skips, it never holds up
     // the gateway or the other clients.
-    let frames = crate::sse::follow(
+    let frames = crate::runtime::sse::follow(
         Vec::new(),
         s.live.subscribe(),
         s.closing.clone(),
         move |f| f.robot.as_deref() == Some(id.as_str()),
     );
-    Ok(crate::sse::response(frames))
+    Ok(crate::runtime::sse::response(frames))
 }

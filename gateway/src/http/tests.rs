@@ -7,11 +7,11 @@
 
 use super::AppState;
 use crate::cell::{AskError, Cell, LinkFuture, RobotLink, SendError};
-use crate::history::History;
-use crate::inbound::Inbound;
 use crate::people::People;
 use crate::robots::RobotBook;
-use crate::store::ConfigStore;
+use crate::runtime::history::History;
+use crate::runtime::inbound::Inbound;
+use crate::runtime::store::ConfigStore;
 use axum::Router;
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
@@ -122,7 +122,7 @@ fn gateway(online: &[&str]) -> Gateway {
     let history = History::open(&dir.path().join("history.db"), Box::new(|_| {})).unwrap();
     let store =
         ConfigStore::open(&dir.path().join("config.json"), SharedConfig::default()).unwrap();
-    let workspace = crate::store::validate(store.config()).unwrap();
+    let workspace = crate::runtime::store::validate(store.config()).unwrap();
     let mut book = RobotBook::new("gw", 1, workspace, 0.2);
     for robot in online {
         let robot = (*robot).to_owned();

@@ -1,0 +1,151 @@
+//! A goal's life at the node: whom it is trusted from (this node's
+//! gateways, the leading one online), the deadman that stops it when its
+//! gateway is gone or hung, and what became of it.
+
+use super::{Control, Event, expired};
+use haptic_proto::msg::{Goal, GoalState};
+use std::collections::HashMap;
+
+/// A goal being executed.
+#[derive(Debug, Clone)]
+pub(super) struct ActiveGoal {
+    pub(super) goal: Goal,
+    /// When the source was last seen missing (the deadman runs from then).
+    pub(super) missing_since: Option<f64>,
+}
+
+/// The goal running and what is known of the gateways.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Goals {
+    pub(super) active: Option<ActiveGoal>,
+    /// Gateways whose liveliness token is present.
+    pub(super) alive: HashMap<String, bool>,
+    /// Each gateway's last heartbeat, wall clock.
+    pub(super) heartbeats: HashMap<String, f64>,
+}
+
+impl Control {
+    pub(super) fn watch_goal(&mut self, t: f64, stamp: f64, out: &mut Vec<Event>) {
+        let Some(active) = &mut self.goals.active else {
+            return;
+        };
+        if self.arm.goal_reached() {
+            let g = active.goal.clone();
+            self.goals.active = None;
+            self.goal_status(stamp, &g, GoalState::Reached, None, out);
+            return;
+        }
+        let deadman = self.config.node.deadman_timeout_s;
+        let source = &active.goal.source;
+        let alive = self.goals.alive.get(source).copied().unwrap_or(false);
+        // Gone: its liveliness missing for the deadman time. Hung: its
+        // heartbeats (once it sent some) silent for that long.
+        let lost = if alive {
+            active.missing_since = None;
+            self.goals
+                .heartbeats
+                .get(source)
+                .map(|last| stamp - last)
+                .filter(|silent| *silent >= deadman)
+                .map(|silent| format!("lost the goal's source: no heartbeat for {silent:.2} s"))
+        } else {
+            let since = *active.missing_since.get_or_insert(t);
+            (t - since >= deadman).then(|| "lost the goal's source".to_owned())
+        };
+        if let Some(reason) = lost {
+            let g = active.goal.clone();
+            self.goals.active = None;
+            self.arm.stop();
+            self.goal_status(stamp, &g, GoalState::Aborted, Some(&reason), out);
+        }
+    }
+
+    /// Why a goal from `source` is not to be obeyed: not a gateway this
+    /// node trusts, not online (its liveliness unseen, so no deadman could
+    /// watch it), or not the leader among the trusted ones.
+    fn untrusted(&self, source: &str, stamp: f64) -> Option<String> {
+        let alive = |g: &str| self.gateway_there(g, stamp);
+        let trusted = &self.config.node.gateways;
+        if !trusted.is_empty() && !trusted.iter().any(|g| g == source) {
+            return Some(format!(
+                "`{source}` is not one of this node's gateways ({})",
+                trusted.join(", ")
+            ));
+        }
+        if !alive(source) {
+            return Some(format!(
+                "gateway `{source}` is not online here (its liveliness is not seen)"
+            ));
+        }
+        match trusted.iter().find(|g| alive(g)) {
+            Some(leader) if leader != source => {
+                Some(format!("gateway `{source}` is a standby: `{leader}` leads"))
+            }
+            _ => None,
+        }
+    }
+
+    /// A goal from the network.
+    pub fn goal(&mut self, stamp: f64, goal: Goal, expires_s: Option<f64>, out: &mut Vec<Event>) {
+        let refuse = if let Some(late) = expired(stamp, expires_s) {
+            late.reason
+        } else if let Some(why) = self.untrusted(&goal.source, stamp) {
+            Some(why)
+        } else if self.latched.is_some() {
+            Some("an emergency stop is latched".to_owned())
+        } else if !self.pipeline.tare().is_ready() {
+            // Without the tare nothing is recognised: no safety reflex.
+            Some(format!("not tared yet: {}", self.pipeline.tare().status()))
+        } else if self.pipeline.recognizer().in_touch() {
+            Some("the robot is being touched".to_owned())
+        } else {
+            self.arm.goal(goal.pose, goal.max_speed_mps).err()
+        };
+        if let Some(reason) = refuse {
+            self.goal_status(stamp, &goal, GoalState::Refused, Some(&reason), out);
+            return;
+        }
+        if let Some(old) = self.goals.active.take() {
+            self.goal_status(
+                stamp,
+                &old.goal,
+                GoalState::Aborted,
+                Some("replaced by a newer goal"),
+                out,
+            );
+        }
+        self.goal_status(stamp, &goal, GoalState::Active, None, out);
+        self.goals.active = Some(ActiveGoal {
+            goal,
+            missing_since: None,
+        });
+    }
+
+    /// A gateway's liveliness appeared or vanished.
+    pub fn gateway(&mut self, id: &str, alive: bool) {
+        self.goals.alive.insert(id.to_owned(), alive);
+        if !alive {
+            self.goals.heartbeats.remove(id);
+        }
+    }
+
+    /// A gateway's heartbeat, received at wall-clock `stamp` (not loop
+    /// time: a simulated source catching up after an overrun runs its loop
+    /// time ahead of the heartbeats).
+    pub fn heartbeat(&mut self, id: &str, stamp: f64) {
+        self.goals.heartbeats.insert(id.to_owned(), stamp);
+    }
+
+    /// A gateway counts as there while its liveliness is present and, once
+    /// it has sent heartbeats, while they keep coming (a hung gateway keeps
+    /// its liveliness until its link's lease ends).
+    fn gateway_there(&self, id: &str, stamp: f64) -> bool {
+        let alive = self.goals.alive.get(id).copied().unwrap_or(false);
+        let beating = self
+            .goals
+            .heartbeats
+            .get(id)
+            .is_none_or(|last| stamp - last < self.config.node.deadman_timeout_s);
+        alive && beating
+    }
+}
