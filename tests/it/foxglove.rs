@@ -292,9 +292,16 @@ async fn foxglove_shows_a_stroke_and_a_slap_on_a_simulated_robot() {
     }
     let first_x = located[0]["position"]["x"].as_f64().unwrap();
     let last_x = located.last().unwrap()["position"]["x"].as_f64().unwrap();
-    // The stroke is 5 cm; contacts are telemetry, which a loaded machine
-    // may drop at the end (the command, an event, overtakes them).
-    assert!(last_x < first_x - 0.02, "slid from {first_x} to {last_x}");
+    eprintln!(
+        "{} contacts located, slid from {first_x:.4} to {last_x:.4} m",
+        located.len()
+    );
+    // The stroke is 5 cm (its length is the command's, asserted above);
+    // the located contacts seen here span 2.7 cm on an idle machine, and
+    // contacts are telemetry, which a loaded machine drops (the gateway's
+    // bounded queue, the Foxglove server's per-client one): a CI run saw
+    // 1.75 cm. What is asserted is that they slide left.
+    assert!(last_x < first_x - 0.01, "slid from {first_x} to {last_x}");
     let drawn = seen
         .iter()
         .filter(|r| r.topic == "scene")
