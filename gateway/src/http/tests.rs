@@ -185,9 +185,24 @@ async fn call(
     token: Option<&str>,
     body: Option<Value>,
 ) -> Answered {
+    call_with(g, method, uri, token, &[], body).await
+}
+
+/// A request with these extra headers (`If-Match`, say).
+async fn call_with(
+    g: &Gateway,
+    method: &str,
+    uri: &str,
+    token: Option<&str>,
+    headers: &[(header::HeaderName, &str)],
+    body: Option<Value>,
+) -> Answered {
     let mut req = Request::builder().method(method).uri(uri);
     if let Some(t) = token {
         req = req.header(header::AUTHORIZATION, format!("Bearer {t}"));
+    }
+    for (name, value) in headers {
+        req = req.header(name, *value);
     }
     let req = match body {
         Some(b) => req
@@ -312,36 +327,30 @@ async fn a_configuration_write_is_pushed_to_every_online_robot_with_each_answer(
     let mut doc: Value = got.json();
     doc["node"]["recognition"]["emergency_force_n"] = json!(20.0);
     let etag = got.etag.clone().expect("an ETag");
+    let if_match = [(header::IF_MATCH, etag.as_str())];
     let put = |token| {
-        let doc = doc.clone();
-        let etag = etag.clone();
-        let app = g.app.clone();
-        async move {
-            let req = Request::builder()
-                .method("PUT")
-                .uri("/api/v1/config")
-                .header(header::AUTHORIZATION, format!("Bearer {token}"))
-                .header(header::CONTENT_TYPE, "application/json")
-                .header(header::IF_MATCH, etag)
-                .body(Body::from(doc.to_string()))
-                .unwrap();
-            let a = app.oneshot(req).await.unwrap();
-            let status = a.status();
-            let body = axum::body::to_bytes(a.into_body(), usize::MAX)
-                .await
-                .unwrap();
-            (status, body)
-        }
+        call_with(
+            &g,
+            "PUT",
+            "/api/v1/config",
+            Some(token),
+            &if_match,
+            Some(doc.clone()),
+        )
     };
-    let (status, _) = tokio::time::timeout(Duration::from_secs(10), put(OPERATOR))
-        .await
-        .unwrap();
-    assert_eq!(status, StatusCode::FORBIDDEN, "an operator may not");
-    let (status, body) = tokio::time::timeout(Duration::from_secs(10), put(ADMIN))
-        .await
-        .unwrap();
-    assert_eq!(status, StatusCode::OK, "{}", String::from_utf8_lossy(&body));
-    let written: ConfigWritten = serde_json::from_slice(&body).unwrap();
+    assert_eq!(
+        put(OPERATOR).await.status,
+        StatusCode::FORBIDDEN,
+        "an operator may not"
+    );
+    let a = put(ADMIN).await;
+    assert_eq!(
+        a.status,
+        StatusCode::OK,
+        "{}",
+        String::from_utf8_lossy(&a.body)
+    );
+    let written: ConfigWritten = a.json();
     assert_eq!(written.version, 2);
     assert_eq!(
         written.acknowledged.keys().collect::<Vec<_>>(),

@@ -5,14 +5,14 @@
 use super::Flow::{Egress, Ingress};
 use super::Message::*;
 use super::{AccessControl, Cell, Subject, any_robot, robot_keys, rule, sensor_user};
-use haptic_proto::keys::{PREFIX, Party};
+use haptic_proto::keys::{self, PREFIX, Party};
 
 /// The haptic rules of `cell` (its keys under `haptic/v1`), its subjects
 /// and their policies.
 pub(super) fn rules(cell: &Cell, acl: &mut AccessControl) {
     let all = format!("{PREFIX}/**");
-    let gateway_alive = format!("{PREFIX}/gateway/*/alive");
-    let gateway_heartbeats = format!("{PREFIX}/gateway/*/heartbeat");
+    let gateway_alive = keys::all_gateways_alive();
+    let gateway_heartbeats = keys::all_gateway_heartbeats();
     let mut rules = vec![
         // Gateways.
         rule(
@@ -181,13 +181,13 @@ pub(super) fn rules(cell: &Cell, acl: &mut AccessControl) {
             &format!("{id}_in_token"),
             Ingress,
             &[LivelinessToken],
-            vec![format!("{PREFIX}/gateway/{g}/alive")],
+            vec![keys::gateway_alive(g)],
         ));
         rules.push(rule(
             &format!("{id}_in_heartbeat"),
             Ingress,
             &[Put],
-            vec![format!("{PREFIX}/gateway/{g}/heartbeat")],
+            vec![keys::gateway_heartbeat(g)],
         ));
         subjects.push(Subject::new(&id, std::slice::from_ref(g)));
         policies.push(policy!(
