@@ -181,6 +181,12 @@ pub(crate) enum Failure {
     Other(#[from] anyhow::Error),
 }
 
+impl From<haptic_runtime::zenoh::ZenohError> for Failure {
+    fn from(e: haptic_runtime::zenoh::ZenohError) -> Failure {
+        Failure::Unreachable(e.to_string())
+    }
+}
+
 impl Failure {
     fn code(&self) -> u8 {
         match self {

@@ -9,7 +9,7 @@
 use crate::{Cmd, Failure, say};
 use haptic_proto::keys::{self, Leaf};
 use haptic_proto::msg::{self, CommandEvent, EmergencyEvent, GoalStatus, RobotState};
-use haptic_runtime::zenoh::{ZenohArgs, ZenohArgsError};
+use haptic_runtime::zenoh::{Doing, ZenohArgs, ZenohArgsError};
 use serde_json::{Value, json};
 use std::time::Duration;
 use zenoh::sample::SampleKind;
@@ -19,10 +19,6 @@ const WAIT: Duration = Duration::from_secs(5);
 
 /// The event kinds a robot publishes (the rest are the gateway's history).
 const KINDS: [&str; 4] = ["command", "emergency", "goal", "presence"];
-
-fn zerr(e: impl std::fmt::Display) -> String {
-    haptic_runtime::zenoh::tidy(&e)
-}
 
 /// What a subcommand needs that only the gateway has.
 fn gateway_only(cmd: &Cmd) -> Option<&'static str> {
@@ -81,7 +77,8 @@ pub async fn run(
     // A workstation listens nowhere.
     config
         .insert_json5("listen/endpoints", "[]")
-        .map_err(|e| Failure::Usage(zerr(e)))?;
+        .doing("listening nowhere")
+        .map_err(|e| Failure::Usage(e.to_string()))?;
     let session = tokio::time::timeout(WAIT, zenoh::open(config))
         .await
         .map_err(|_| Failure::Unreachable(format!("no Zenoh router answered at {endpoint}")))?
@@ -95,7 +92,7 @@ pub async fn run(
             };
             Failure::Unreachable(format!(
                 "the Zenoh router at {endpoint}: {}{hint}",
-                zerr(e)
+                haptic_runtime::zenoh::tidy(&e)
             ))
         })?;
     let result = match cmd {
@@ -116,7 +113,7 @@ async fn robots(session: &zenoh::Session, json_out: bool) -> Result<(), Failure>
         .get(keys::all_robots("alive"))
         .timeout(WAIT)
         .await
-        .map_err(|e| Failure::Unreachable(zerr(e)))?;
+        .doing("asking for the robots' liveliness tokens")?;
     let mut ids = Vec::new();
     while let Ok(reply) = tokens.recv_async().await {
         if let Ok(s) = reply.result()
@@ -198,7 +195,8 @@ async fn state(session: &zenoh::Session, id: &str) -> Result<RobotState, String>
         .get(keys::state(id))
         .timeout(WAIT)
         .await
-        .map_err(zerr)?;
+        .doing_with(|| format!("querying {}", keys::state(id)))
+        .map_err(|e| e.to_string())?;
     let reply = replies
         .recv_async()
         .await
@@ -335,7 +333,7 @@ async fn watch(
                 ));
             })
             .await
-            .map_err(|e| Failure::Unreachable(zerr(e)))?;
+            .doing("subscribing to the robots' events")?;
         subscribers.push(sub);
     }
     let mut presence = None;
@@ -353,7 +351,7 @@ async fn watch(
                     ));
                 })
                 .await
-                .map_err(|e| Failure::Unreachable(zerr(e)))?,
+                .doing("subscribing to the robots' liveliness")?,
         );
     }
     drop(tx);

@@ -181,6 +181,44 @@ pub async fn put(
         .await
 }
 
+/// A Zenoh operation that failed: what we were doing (with the key or
+/// topic) and Zenoh's reason, in words on one line (see [`tidy`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("zenoh: {doing}: {why}")]
+pub struct ZenohError {
+    /// What we were doing, e.g. `declaring the publisher on haptic/robot/r1/state`.
+    pub doing: String,
+    /// Zenoh's reason.
+    pub why: String,
+}
+
+impl ZenohError {
+    pub fn new(doing: impl Into<String>, e: &dyn std::fmt::Display) -> ZenohError {
+        ZenohError {
+            doing: doing.into(),
+            why: tidy(e),
+        }
+    }
+}
+
+/// `.doing("opening the session")?` on anything Zenoh returns.
+pub trait Doing<T> {
+    /// The error, said as what failed while doing `what`.
+    fn doing(self, what: impl Into<String>) -> Result<T, ZenohError>;
+    /// The same, `what` computed only on an error (for puts on a hot path).
+    fn doing_with(self, what: impl FnOnce() -> String) -> Result<T, ZenohError>;
+}
+
+impl<T, E: std::fmt::Display> Doing<T> for Result<T, E> {
+    fn doing(self, what: impl Into<String>) -> Result<T, ZenohError> {
+        self.map_err(|e| ZenohError::new(what, &e))
+    }
+
+    fn doing_with(self, what: impl FnOnce() -> String) -> Result<T, ZenohError> {
+        self.map_err(|e| ZenohError::new(what(), &e))
+    }
+}
+
 /// A Zenoh error in words: without the source locations of Zenoh's own
 /// code it carries (` at /…/zenoh-link-tcp-1.10.2/src/unicast.rs:338.`),
 /// and on one line.
@@ -267,6 +305,21 @@ mod tests {
             tidy(&raw),
             "Can not create a new TCP listener bound to tcp/127.0.0.1:17490: 127.0.0.1:17490: Address already in use (os error 98)"
         );
+    }
+
+    #[test]
+    fn a_zenoh_error_says_what_was_being_done_on_one_line() {
+        let failed: Result<(), &str> =
+            Err("Unable to connect to any of [tcp/127.0.0.1:9]!\n at /src/zenoh/src/net.rs:12.");
+        let e = failed
+            .doing_with(|| "declaring the token haptic/robot/r1/alive".into())
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "zenoh: declaring the token haptic/robot/r1/alive: Unable to connect to any of: tcp/127.0.0.1:9!"
+        );
+        let ok: Result<u8, &str> = Ok(7);
+        assert_eq!(ok.doing("anything"), Ok(7));
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The `haptic` terminal client against a running gateway and a simulated
 //! robot: every subcommand, its output, its errors and its exit codes.
 
-use crate::support::gateway::{Gateway, TOKEN, WAIT, event, gateway_with_robot};
+use crate::support::gateway::{Cell, Gateway, TOKEN, WAIT, event};
 use crate::support::node::Harness;
 use haptic_proto::events::{EventDetail, GoalPhase};
 use std::process::Output;
@@ -84,23 +84,15 @@ async fn watch_a_stroke(url: &str, watch_url: &str, watch_args: &[&str]) -> Outp
     w
 }
 
-/// [`gateway_with_robot`], the robot tared.
-async fn gateway_with_tared_robot(
-    dir: &std::path::Path,
-) -> (
-    Gateway,
-    tokio::sync::broadcast::Receiver<haptic_proto::events::StoredEvent>,
-    Harness,
-) {
-    let (gw, events, h) = gateway_with_robot(dir).await;
-    h.tared().await;
-    (gw, events, h)
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() {
     let dir = tempfile::tempdir().unwrap();
-    let (gw, mut events, h) = gateway_with_tared_robot(dir.path()).await;
+    let Cell {
+        gw,
+        mut events,
+        robot: h,
+        ..
+    } = Cell::with_tared_robot(dir.path(), "arm-a").await;
     let url = format!("http://{}", gw.running.http_addr);
     let url = url.as_str();
 
@@ -265,7 +257,7 @@ async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn over_zenoh_it_reads_the_robots_and_refuses_to_command_them() {
     let dir = tempfile::tempdir().unwrap();
-    let (gw, _events, h) = gateway_with_tared_robot(dir.path()).await;
+    let Cell { gw, robot: h, .. } = Cell::with_tared_robot(dir.path(), "arm-a").await;
     let url = format!("http://{}", gw.running.http_addr);
     let url = url.as_str();
     let z = gw.running.locators[0].as_str();

@@ -1,6 +1,6 @@
 //! The gateway with a live node on real Zenoh sessions over loopback.
 
-use crate::support::gateway::{Gateway, event, gateway_with_robot, url};
+use crate::support::gateway::{Cell, Gateway, event, url};
 use crate::support::node::{Harness, next};
 use crate::support::sse::{SseReader, wait_sse};
 use haptic_proto::events::{EventDetail, EventKind, GoalPhase};
@@ -12,7 +12,12 @@ use std::time::Duration;
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
     let dir = tempfile::tempdir().unwrap();
-    let (gw, mut events, h) = gateway_with_robot(dir.path()).await;
+    let Cell {
+        gw,
+        mut events,
+        robot: h,
+        ..
+    } = Cell::with_robot(dir.path(), "arm-a").await;
     let status = h.subscribe(keys::goal_status(&h.robot)).await;
     h.tared().await;
     // A workstation watching the HTTP event stream.
@@ -200,77 +205,63 @@ async fn demonstrate(h: &Harness, touch: VirtualTouch) -> serde_json::Value {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_gesture_taught_over_http_is_recognised_and_sends_its_goal() {
-    use crate::support::gateway::TOKEN;
     use reqwest::StatusCode;
     let dir = tempfile::tempdir().unwrap();
-    let (gw, mut events, h) = gateway_with_robot(dir.path()).await;
-    h.tared().await;
+    let Cell {
+        gw,
+        mut events,
+        robot: h,
+        api,
+    } = Cell::with_tared_robot(dir.path(), "arm-a").await;
     let mut demos = Vec::new();
     for (i, second) in [0.027, 0.03, 0.033].into_iter().enumerate() {
         demos.push(demonstrate(&h, ell_stroke(-0.012 + 0.001 * i as f64, -0.01, second)).await);
     }
-    let http = reqwest::Client::new();
-    let teach = |name: &str, token: &str| {
-        http.post(url(&gw, "/api/v1/gestures"))
-            .bearer_auth(token)
-            .json(&serde_json::json!({
-                "name": name,
-                "territory": "territory-2",
-                "level": "near",
-                "demonstrations": demos,
-            }))
-            .send()
+    let request = |name: &str, demonstrations: &[serde_json::Value]| {
+        serde_json::json!({
+            "name": name,
+            "territory": "territory-2",
+            "level": "near",
+            "demonstrations": demonstrations,
+        })
     };
     // An operator may not teach; only an admin.
-    assert_eq!(
-        teach("ell", &gw.alice).await.unwrap().status(),
-        StatusCode::FORBIDDEN
+    let refused = api
+        .as_holder(&gw.alice)
+        .teach(&request("ell", &demos))
+        .await;
+    assert_eq!(refused.unwrap_err().status, StatusCode::FORBIDDEN);
+    let taught = api.teach(&request("ell", &demos)).await.expect("taught");
+    eprintln!("taught: {taught:?}");
+    assert_eq!(taught.gesture.name, "ell");
+    assert!(taught.spread < 0.1, "{taught:?}");
+    assert!(
+        taught.nearest_distance.is_none_or(|d| d >= 0.15),
+        "{taught:?}"
     );
-    let r = teach("ell", TOKEN).await.unwrap();
-    assert_eq!(r.status(), StatusCode::CREATED);
-    assert!(r.headers().contains_key("etag"));
-    let body: serde_json::Value = r.json().await.unwrap();
-    eprintln!("taught: {body}");
-    assert_eq!(body["gesture"]["name"], "ell");
-    assert!(body["spread"].as_f64().unwrap() < 0.1, "{body}");
-    assert!(body["nearest_distance"].as_f64().unwrap() >= 0.15, "{body}");
-    assert_eq!(body["acknowledged"]["arm-a"]["accepted"], true, "{body}");
+    assert!(taught.written.acknowledged["arm-a"].accepted, "{taught:?}");
     // The same name again, and the same shape under another name.
-    let again = teach("ell", TOKEN).await.unwrap();
-    assert_eq!(again.status(), StatusCode::CONFLICT);
-    let twin = teach("ell-twin", TOKEN).await.unwrap();
-    assert_eq!(twin.status(), StatusCode::UNPROCESSABLE_ENTITY);
-    let problem: serde_json::Value = twin.json().await.unwrap();
-    let detail = problem["detail"].as_str().unwrap();
-    assert!(detail.contains("too close to `gesture:ell`"), "{problem}");
+    let again = api.teach(&request("ell", &demos)).await.unwrap_err();
+    assert_eq!(again.status, StatusCode::CONFLICT);
+    let twin = api.teach(&request("ell-twin", &demos)).await.unwrap_err();
+    assert_eq!(twin.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        twin.problem.detail.contains("too close to `gesture:ell`"),
+        "{twin:?}"
+    );
     // A demonstration that leaves the gesture area's face.
     let mut off = demos.clone();
     off[1]["samples"][2]["position_m"][2] = serde_json::json!(0.09);
-    let r = http
-        .post(url(&gw, "/api/v1/gestures"))
-        .bearer_auth(TOKEN)
-        .json(&serde_json::json!({
-            "name": "off", "territory": "territory-2", "level": "near", "demonstrations": off,
-        }))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
-    let problem: serde_json::Value = r.json().await.unwrap();
+    let r = api.teach(&request("off", &off)).await.unwrap_err();
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY);
     assert_eq!(
-        problem["field"], "demonstrations[1].samples[2].position_m",
-        "{problem}"
+        r.problem.field.as_deref(),
+        Some("demonstrations[1].samples[2].position_m"),
+        "{r:?}"
     );
-    let listed: serde_json::Value = http
-        .get(url(&gw, "/api/v1/gestures"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-    assert_eq!(listed["gestures"][0]["name"], "ell");
-    assert_eq!(listed["gestures"][0]["level"], "near");
+    let listed = api.gestures().await;
+    assert_eq!(listed.gestures[0].name, "ell");
+    assert_eq!(listed.gestures[0].level.as_deref(), Some("near"));
     // A new L, a little larger and elsewhere: the taught gesture, and its goal.
     h.touch(ell_stroke(-0.008, -0.012, 0.035)).await;
     let cmd = event(&mut events, |e| e.kind() == EventKind::Command).await;
@@ -292,28 +283,15 @@ async fn a_gesture_taught_over_http_is_recognised_and_sends_its_goal() {
     assert_eq!(sent.territory.as_deref(), Some("territory-2"));
     assert_eq!(sent.level.as_deref(), Some("near"));
     // Forgotten: removed from the configuration, and from the node.
-    let del = |name: &str| {
-        http.delete(url(&gw, &format!("/api/v1/gestures/{name}")))
-            .bearer_auth(TOKEN)
-            .send()
-    };
-    let gone = del("ell").await.unwrap();
-    assert_eq!(gone.status(), StatusCode::OK);
-    let gone: serde_json::Value = gone.json().await.unwrap();
-    assert_eq!(gone["acknowledged"]["arm-a"]["accepted"], true, "{gone}");
-    assert_eq!(del("ell").await.unwrap().status(), StatusCode::NOT_FOUND);
-    let config: serde_json::Value = http
-        .get(url(&gw, "/api/v1/config"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-    assert_eq!(config["workspace"]["gestures"], serde_json::json!([]));
-    assert_eq!(
-        config["node"]["recognition"]["stroke"]["taught"],
-        serde_json::json!([])
+    let gone = api.forget("ell").await.expect("forgotten");
+    assert!(gone.acknowledged["arm-a"].accepted, "{gone:?}");
+    let twice = api.forget("ell").await.unwrap_err();
+    assert_eq!(twice.status, StatusCode::NOT_FOUND);
+    let config = api.config().await;
+    assert!(config.workspace.gestures.is_empty(), "{config:?}");
+    assert!(
+        config.node.recognition.stroke.taught.is_empty(),
+        "{config:?}"
     );
     h.stop().await;
     gw.stop().await;

@@ -1,8 +1,10 @@
 //! The gateway's HTTP API, over real HTTP on loopback, with a live node.
 
+use crate::support::api::Api;
 use crate::support::gateway::{Gateway, TOKEN, url};
 use crate::support::node::Harness;
 use crate::support::sse::{SseReader, wait_sse};
+use haptic_proto::api::Role;
 use reqwest::{Client, StatusCode};
 use serde_json::{Value, json};
 use std::time::Duration;
@@ -107,16 +109,12 @@ async fn bad_requests_get_clear_4xx_problems() {
         .await
         .unwrap();
     assert_eq!(r.status(), StatusCode::FORBIDDEN);
-    let me: Value = c
-        .get(url(&gw, "/api/v1/whoami"))
-        .bearer_auth(&gw.alice)
-        .send()
+    let me = Api::new(url(&gw, ""))
+        .as_holder(&gw.alice)
+        .whoami()
         .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-    assert_eq!(me, json!({ "name": "alice", "role": "operator" }));
+        .expect("who alice is");
+    assert_eq!((me.name.as_str(), me.role), ("alice", Role::Operator));
     // A configuration patch with a value of the wrong type, or an unknown
     // key, is a 422 naming the field's path, once.
     for (patch, field) in [

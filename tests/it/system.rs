@@ -4,11 +4,14 @@
 //! `support::system`). Every wait is bounded and waits on something the
 //! system says, never on a sleep.
 
+use crate::support::api::Api;
 use crate::support::procs::Proc;
 use crate::support::root;
 use crate::support::system::*;
+use haptic_proto::api::ConfigWritten;
+use haptic_proto::events::{EventDetail, EventKind, GoalPhase};
 use haptic_proto::keys;
-use haptic_proto::msg::RobotState;
+use haptic_proto::msg::MotionState;
 use reqwest::{Client, StatusCode};
 use serde_json::{Value, json};
 use std::time::{Duration, Instant};
@@ -33,9 +36,9 @@ async fn two_robots_two_workstations_one_story() {
         h.at - t0
     );
     let a = sys.robot("arm-a").await;
-    assert_eq!(a["territory"], "territory-2", "{a}");
+    assert_eq!(a.territory.as_deref(), Some("territory-2"), "{a:?}");
     let b = sys.robot("arm-b").await;
-    assert_eq!(b["territory"], "territory-1", "{b}");
+    assert_eq!(b.territory.as_deref(), Some("territory-1"), "{b:?}");
     let b_after = sys.zws.state("arm-b").await;
     assert_eq!(b_after.pose, b_before.pose);
     assert!(sys.zws.log.all().iter().all(|s| s.robot != "arm-b"));
@@ -70,9 +73,11 @@ async fn two_robots_two_workstations_one_story() {
             "{log:#?}"
         );
     }
-    sys.rest_until("arm-b", |r| r["state"]["motion"] == "halted")
-        .await;
-    reset(&sys.http, &sys.gw, "arm-b").await;
+    sys.rest_until("arm-b", |r| {
+        r.state.as_ref().map(|s| s.motion) == Some(MotionState::Halted)
+    })
+    .await;
+    reset(&sys.api(), "arm-b").await;
     sys.both("B's emergency cleared", |s| {
         s.robot == "arm-b" && s.kind == "emergency" && s.what == "cleared"
     })
@@ -96,19 +101,14 @@ async fn two_robots_two_workstations_one_story() {
         .await
         .unwrap();
     let etag = r.headers()["etag"].to_str().unwrap().to_owned();
-    let r = sys
-        .http
-        .patch(sys.gw.url("/api/v1/config"))
-        .bearer_auth(TOKEN)
-        .header("If-Match", &etag)
-        .json(&json!({ "node": { "recognition": { "emergency_force_n": 12.0 } } }))
-        .send()
+    let patch = json!({ "node": { "recognition": { "emergency_force_n": 12.0 } } });
+    let done = sys
+        .api()
+        .patch_config(&patch, &etag)
         .await
-        .unwrap();
-    assert_eq!(r.status(), StatusCode::OK);
-    let done: Value = r.json().await.unwrap();
+        .expect("the change");
     for robot in ["arm-a", "arm-b"] {
-        assert_eq!(done["acknowledged"][robot]["accepted"], true, "{done}");
+        assert!(done.acknowledged[robot].accepted, "{done:?}");
     }
     for robot in ["arm-a", "arm-b"] {
         sys.zws.state_until(robot, |s| !s.touched).await;
@@ -124,7 +124,7 @@ async fn two_robots_two_workstations_one_story() {
             Some(haptic_proto::EmergencyCause::Force),
             "{st:?}"
         );
-        reset(&sys.http, &sys.gw, robot).await;
+        reset(&sys.api(), robot).await;
     }
     sys.both("A's second emergency cleared", |s| {
         s.robot == "arm-a" && s.kind == "emergency" && s.what == "cleared" && s.seq == Some(2)
@@ -139,8 +139,7 @@ async fn two_robots_two_workstations_one_story() {
     for robot in ["arm-a", "arm-b"] {
         let z = sys.zws.state_until(robot, |s| s.emergency.is_none()).await;
         let q = sys.zws.state(robot).await;
-        let h = sys.robot(robot).await;
-        let rest: RobotState = serde_json::from_value(h["state"].clone()).unwrap();
+        let rest = sys.robot(robot).await.state.expect("its state");
         for s in [&z, &rest] {
             assert_eq!(s.pose, q.pose, "{robot}");
             assert_eq!(s.emergency, q.emergency, "{robot}");
@@ -160,18 +159,9 @@ async fn two_robots_two_workstations_one_story() {
 }
 
 async fn send_goal(sys: &System, robot: &str, territory: &str) {
-    let (status, body) = post(
-        &sys.http,
-        sys.gw.url(&format!("/api/v1/robots/{robot}/goal")),
-        json!({ "territory": territory, "level": "home", "by": "dave" }),
-    )
-    .await;
-    assert_eq!(status, StatusCode::ACCEPTED, "{body}");
-}
-
-async fn history(sys: &System, query: &str) -> Vec<Value> {
-    let page = get(&sys.http, sys.gw.url(&format!("/api/v1/events?{query}"))).await;
-    page["events"].as_array().unwrap().clone()
+    let api = sys.api();
+    let sent = api.goal(robot, territory, "home").await;
+    sent.expect("the goal accepted");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -205,17 +195,22 @@ async fn a_killed_node_goes_offline_loses_its_goal_and_comes_back() {
         })
         .await;
     let a = sys.robot("arm-a").await;
-    assert_eq!(a["online"], false, "{a}");
-    assert!(a["goal"].is_null(), "{a}");
-    let events = history(&sys, "robot=arm-a").await;
-    let has = |kind: &str, key: &str, value: Value| {
+    assert!(!a.online, "{a:?}");
+    assert!(a.goal.is_none(), "{a:?}");
+    let events = sys.history("robot=arm-a").await;
+    let goal = |phase: GoalPhase| {
         events
             .iter()
-            .any(|e| e["kind"] == kind && e["detail"][key] == value)
+            .any(|e| matches!(&e.event, EventDetail::Goal(g) if g.state == phase))
     };
-    assert!(has("presence", "online", json!(false)), "{events:#?}");
-    assert!(has("goal", "state", json!("cancelled")), "{events:#?}");
-    assert!(has("goal", "state", json!("sent")), "{events:#?}");
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(&e.event, EventDetail::Presence(p) if !p.online)),
+        "{events:#?}"
+    );
+    assert!(goal(GoalPhase::Cancelled), "{events:#?}");
+    assert!(goal(GoalPhase::Sent), "{events:#?}");
 
     // Restarted, it comes back with its state.
     let restarted = Instant::now();
@@ -226,10 +221,14 @@ async fn a_killed_node_goes_offline_loses_its_goal_and_comes_back() {
         restarted.elapsed()
     );
     let a = sys.robot("arm-a").await;
-    assert_eq!(a["online"], true, "{a}");
-    assert_eq!(a["state"]["motion"], "idle", "{a}");
-    assert!(a["territory"].is_string(), "{a}");
-    let events = history(&sys, "robot=arm-a&kind=presence").await;
+    assert!(a.online, "{a:?}");
+    assert_eq!(
+        a.state.as_ref().map(|s| s.motion),
+        Some(MotionState::Idle),
+        "{a:?}"
+    );
+    assert!(a.territory.is_some(), "{a:?}");
+    let events = sys.history("robot=arm-a&kind=presence").await;
     assert_eq!(events.len(), 3, "online, offline, online: {events:#?}");
 }
 
@@ -261,17 +260,13 @@ async fn a_killed_gateway_stops_its_goal_by_deadman_and_the_reflex_needs_no_netw
     sys.ready("arm-a").await;
 
     // Something to keep: a configuration change.
-    let r = sys
-        .http
-        .patch(sys.gw.url("/api/v1/config"))
-        .bearer_auth(TOKEN)
-        .header("If-Match", "\"1\"")
-        .json(&json!({ "node": { "recognition": { "command_force_n": 0.9 } } }))
-        .send()
+    let patch = json!({ "node": { "recognition": { "command_force_n": 0.9 } } });
+    let written = sys
+        .api()
+        .patch_config(&patch, "\"1\"")
         .await
-        .unwrap();
-    assert_eq!(r.status(), StatusCode::OK);
-    let etag = r.headers()["etag"].to_str().unwrap().to_owned();
+        .expect("the change");
+    let etag = written.etag;
 
     send_goal(&sys, "arm-a", "territory-2").await;
     // Seen on the event stream too: announced once stored, so the goal's
@@ -331,14 +326,16 @@ async fn a_killed_gateway_stops_its_goal_by_deadman_and_the_reflex_needs_no_netw
     assert_eq!(r.headers()["etag"].to_str().unwrap(), etag);
     let doc: Value = r.json().await.unwrap();
     assert_eq!(doc["node"]["recognition"]["command_force_n"], 0.9);
-    let events = history(&sys, "robot=arm-a&kind=goal").await;
+    let events = sys.history("robot=arm-a&kind=goal").await;
     assert!(
-        events.iter().any(|e| e["detail"]["state"] == "sent"),
+        events
+            .iter()
+            .any(|e| matches!(&e.event, EventDetail::Goal(g) if g.state == GoalPhase::Sent)),
         "{events:#?}"
     );
     // And it learns the robot's latched emergency from its state.
     sys.rest_until("arm-a", |a| {
-        a["online"] == true && !a["state"]["emergency"].is_null()
+        a.online && a.state.as_ref().is_some_and(|s| s.emergency.is_some())
     })
     .await;
 }
@@ -400,10 +397,14 @@ async fn a_restarted_router_loses_and_duplicates_no_command() {
         let want: Vec<u64> = (1..=4).collect();
         assert_eq!(command_seqs(&sys.zws.log, robot), want, "zenoh workstation");
         assert_eq!(command_seqs(&sys.sse.log, robot), want, "http workstation");
-        let stored: Vec<u64> = history(&sys, &format!("robot={robot}&kind=command"))
+        let stored: Vec<u64> = sys
+            .history(&format!("robot={robot}&kind=command"))
             .await
             .iter()
-            .filter_map(|e| e["detail"]["seq"].as_u64())
+            .filter_map(|e| match &e.event {
+                EventDetail::Command(c) => Some(c.node.seq),
+                _ => None,
+            })
             .collect();
         let mut sorted = stored.clone();
         sorted.sort_unstable();
@@ -469,7 +470,7 @@ async fn a_workstation_that_stops_reading_slows_nobody() {
         z.at - t0,
         h.at - t0
     );
-    reset(&sys.http, &sys.gw, "arm-a").await;
+    reset(&sys.api(), "arm-a").await;
     sys.both("cleared", |s| s.kind == "emergency" && s.what == "cleared")
         .await;
     let want: Vec<u64> = (1..=4).collect();
@@ -582,12 +583,8 @@ async fn the_demo_runs_its_tour_and_stops_on_ctrl_c() {
         assert!(o.contains(e), "{o} should say {e}");
     }
     // Still running after the tour: both robots are there.
-    let robots = get(&Client::new(), format!("{base}/api/v1/robots")).await;
-    assert_eq!(
-        robots["robots"].as_array().map(Vec::len),
-        Some(2),
-        "{robots}"
-    );
+    let robots = Api::new(base).robots().await;
+    assert_eq!(robots.robots.len(), 2, "{robots:?}");
     let status = demo.interrupt(WAIT);
     assert!(status.success(), "{status:?}");
     demo.wait_line(WAIT, |l| l == "stopped").await;
@@ -616,11 +613,11 @@ async fn a_timed_out_reset_is_never_applied_and_a_slow_robot_delays_no_other() {
     }
     // The shells are released before anything is reset.
     for robot in ["arm-a", "arm-b"] {
-        sys.rest_until(robot, |v| v["state"]["touched"] == false)
+        sys.rest_until(robot, |v| v.state.as_ref().is_some_and(|s| !s.touched))
             .await;
     }
-    let before: Value = get(&sys.http, sys.gw.url("/api/v1/config")).await;
-    assert_eq!(before["node"]["recognition"]["command_force_n"], 0.8);
+    let before = sys.api().config().await;
+    assert_eq!(before.node.recognition.command_force_n, 0.8);
 
     // arm-b stalls.
     sys.nodes[1].signal("STOP");
@@ -637,35 +634,30 @@ async fn a_timed_out_reset_is_never_applied_and_a_slow_robot_delays_no_other() {
             .await
             .unwrap();
         let status = r.status();
-        let body: Value = r.json().await.unwrap();
+        let body: ConfigWritten = r.json().await.unwrap();
         (status, body, Instant::now())
     });
     // arm-a has taken the push; the push still waits for arm-b.
     sys.nodes[0]
         .wait_line(WAIT, |l| l.contains("configuration update"))
         .await;
-    let (status, body) = post(
-        &sys.http,
-        sys.gw.url("/api/v1/robots/arm-a/reset"),
-        json!({ "by": "erin", "reason": "checked" }),
-    )
-    .await;
+    let cleared = sys.api().reset("arm-a").await;
     let reset_answered = Instant::now();
-    assert_eq!(status, StatusCode::OK, "{body}");
+    cleared.expect("arm-a's reset");
     let (status, body, patch_answered) = timeout(WAIT, patch).await.unwrap().unwrap();
-    assert_eq!(status, StatusCode::OK, "{body}");
+    assert_eq!(status, StatusCode::OK, "{body:?}");
     assert!(
         reset_answered < patch_answered,
         "arm-a's reset waited for the push to the stalled arm-b"
     );
-    assert_eq!(body["acknowledged"]["arm-a"]["accepted"], true, "{body}");
-    assert_eq!(body["acknowledged"]["arm-b"]["accepted"], false, "{body}");
+    let (a, b) = (&body.acknowledged["arm-a"], &body.acknowledged["arm-b"]);
+    assert!(a.accepted, "{body:?}");
+    assert!(!b.accepted, "{body:?}");
     assert!(
-        body["acknowledged"]["arm-b"]["reason"]
-            .as_str()
-            .unwrap()
-            .contains("did not answer"),
-        "{body}"
+        b.reason
+            .as_deref()
+            .is_some_and(|r| r.contains("did not answer")),
+        "{body:?}"
     );
     sys.both("arm-a cleared", |s| {
         s.robot == "arm-a" && s.kind == "emergency" && s.what == "cleared"
@@ -673,19 +665,11 @@ async fn a_timed_out_reset_is_never_applied_and_a_slow_robot_delays_no_other() {
     .await;
 
     // The stalled robot's reset: no answer in time.
-    let (status, body) = post(
-        &sys.http,
-        sys.gw.url("/api/v1/robots/arm-b/reset"),
-        json!({ "by": "erin", "reason": "checked" }),
-    )
-    .await;
-    assert_eq!(status, StatusCode::GATEWAY_TIMEOUT, "{body}");
+    let late = sys.api().reset("arm-b").await.unwrap_err();
+    assert_eq!(late.status, StatusCode::GATEWAY_TIMEOUT, "{late:?}");
     assert!(
-        body["detail"]
-            .as_str()
-            .unwrap()
-            .contains("expired unapplied"),
-        "{body}"
+        late.problem.detail.contains("expired unapplied"),
+        "{late:?}"
     );
     // It runs again: both late requests arrive, past their deadlines.
     sys.nodes[1].signal("CONT");
@@ -719,10 +703,10 @@ async fn a_timed_out_reset_is_never_applied_and_a_slow_robot_delays_no_other() {
     assert!(state.emergency.is_some(), "{state:?}");
     let view = sys
         .rest_until("arm-b", |v| {
-            v["config"]["pending"] == false && v["config"]["version"] == v["config"]["current"]
+            !v.config.pending && v.config.version == Some(v.config.current)
         })
         .await;
-    assert_eq!(view["config"]["current"], 2, "{view}");
+    assert_eq!(view.config.current, 2, "{view:?}");
     let doc: Value = {
         let replies = sys
             .zws
@@ -738,10 +722,10 @@ async fn a_timed_out_reset_is_never_applied_and_a_slow_robot_delays_no_other() {
         doc["config"]["recognition"]["command_force_n"], 0.9,
         "{doc}"
     );
-    let resets = history(&sys, "robot=arm-b&kind=reset").await;
+    let resets = sys.history("robot=arm-b&kind=reset").await;
     assert!(resets.is_empty(), "{resets:?}");
     // The operator resets it for real now.
-    reset(&sys.http, &sys.gw, "arm-b").await;
+    reset(&sys.api(), "arm-b").await;
     sys.both("arm-b cleared", |s| {
         s.robot == "arm-b" && s.kind == "emergency" && s.what == "cleared"
     })
@@ -763,6 +747,7 @@ async fn a_full_disk_loses_no_safety_event_and_says_so() {
     let mut node = node("arm-a", &router.endpoint, &[]);
     let zws = ZenohWs::open(&router.endpoint).await;
     let http = Client::new();
+    let api = Api::new(gw.url("")).as_holder(TOKEN);
     let mut sse = crate::support::sse::SseReader::new(
         http.get(gw.url("/api/v1/events/stream"))
             .send()
@@ -783,8 +768,7 @@ async fn a_full_disk_loses_no_safety_event_and_says_so() {
     gw.proc.send_line("fill");
     gw.proc.wait_line(WAIT, |l| l == "filled").await;
     // A slap: the emergency is streamed though it cannot be stored.
-    let (status, b) = post(&http, gw.url("/api/v1/robots/arm-a/touch"), slap()).await;
-    assert_eq!(status, StatusCode::ACCEPTED, "{b}");
+    api.touch("arm-a", &slap()).await.expect("the slap sent");
     let emergency = loop {
         let e = timeout(WAIT, sse.next()).await.unwrap().unwrap();
         if e.event.as_deref() == Some("emergency") {
@@ -810,13 +794,13 @@ async fn a_full_disk_loses_no_safety_event_and_says_so() {
         .unwrap();
     assert_eq!(r.status(), StatusCode::INSUFFICIENT_STORAGE);
     assert_eq!(r.headers()["content-type"], "application/problem+json");
-    let config = get(&http, gw.url("/api/v1/config")).await;
-    assert_eq!(config["node"]["recognition"]["command_force_n"], 0.8);
+    let config = api.config().await;
+    assert_eq!(config.node.recognition.command_force_n, 0.8);
 
     // Space returns: the reset is stored after the gap.
     gw.proc.send_line("free");
     gw.proc.wait_line(WAIT, |l| l == "freed").await;
-    reset(&http, &gw, "arm-a").await;
+    reset(&api, "arm-a").await;
     let mut gap = None;
     let reset_event = loop {
         let e = timeout(WAIT, sse.next()).await.unwrap().unwrap();
@@ -832,8 +816,8 @@ async fn a_full_disk_loses_no_safety_event_and_says_so() {
     assert!(gap.id.is_some() && reset_event.id.is_some());
     let ready = http.get(gw.url("/readyz")).send().await.unwrap();
     assert_eq!(ready.status(), StatusCode::OK);
-    let page = get(&http, gw.url("/api/v1/events?kind=gap")).await;
-    assert_eq!(page["events"].as_array().unwrap().len(), 1, "{page}");
+    let page = api.events("kind=gap").await;
+    assert_eq!(page.events.len(), 1, "{page:?}");
     node.kill9();
     router.stop().await;
 }
@@ -875,48 +859,41 @@ async fn the_router_lets_only_the_gateway_command_and_each_robot_speak_for_itsel
     // so had the forged goal or slap got through, the node would have
     // answered them first (the slap would even have latched a stop and
     // refused this goal).
-    let (status, body) = post(
-        &sys.http,
-        sys.gw.url("/api/v1/robots/acl-a/goal"),
-        json!({ "territory": "territory-2", "level": "home", "by": "test" }),
-    )
-    .await;
-    assert_eq!(status, StatusCode::ACCEPTED, "{body}");
-    let goal_id = body["goal_id"].as_str().unwrap().to_owned();
+    let goal_id = sys
+        .api()
+        .goal("acl-a", "territory-2", "home")
+        .await
+        .expect("a's goal accepted")
+        .goal_id;
     sys.both("a's goal active", |s| {
         s.robot == "acl-a" && s.kind == "goal" && s.what == "active"
     })
     .await;
-    let history = get(
-        &sys.http,
-        sys.gw.url("/api/v1/events?robot=acl-a&limit=1000"),
-    )
-    .await;
-    let events = history["events"].as_array().unwrap();
+    let events = sys.history("robot=acl-a&limit=1000").await;
     assert!(
-        events.iter().all(|e| e["kind"] != "emergency"),
-        "a forged emergency or slap reached robot a: {history}"
+        events.iter().all(|e| e.kind() != EventKind::Emergency),
+        "a forged emergency or slap reached robot a: {events:#?}"
     );
     let goals: Vec<&str> = events
         .iter()
-        .filter(|e| e["kind"] == "goal")
-        .filter_map(|e| e["detail"]["goal_id"].as_str())
+        .filter_map(|e| match &e.event {
+            EventDetail::Goal(g) => Some(g.goal_id.as_str()),
+            _ => None,
+        })
         .collect();
     assert!(goals.iter().all(|g| *g == goal_id), "{goals:?}");
     // No robot was made up from a forged liveliness token.
-    let robots = get(&sys.http, sys.gw.url("/api/v1/robots")).await;
-    let ids: Vec<&str> = robots["robots"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|r| r["id"].as_str())
-        .collect();
-    assert_eq!(ids, ["acl-a", "acl-b"], "{robots}");
+    let robots = sys.api().robots().await;
+    let ids: Vec<&str> = robots.robots.iter().map(|r| r.id.as_str()).collect();
+    assert_eq!(ids, ["acl-a", "acl-b"], "{robots:?}");
     // Robot b's stop stayed latched through the forged resets; the
     // gateway's reset clears it.
     let b = sys.robot("acl-b").await;
-    assert!(b["state"]["emergency"].is_object(), "{b}");
-    reset(&sys.http, &sys.gw, "acl-b").await;
+    assert!(
+        b.state.as_ref().is_some_and(|s| s.emergency.is_some()),
+        "{b:?}"
+    );
+    reset(&sys.api(), "acl-b").await;
 }
 
 /// A hung gateway (SIGSTOP: its process frozen, its links open, so its

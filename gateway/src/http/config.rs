@@ -5,6 +5,7 @@
 //! acknowledgement.
 
 use super::AppState;
+use super::error::problems::{ConfigWrite, VersionNeeded};
 use super::error::{ApiError, ApiJson};
 use crate::people::Person;
 use crate::runtime::store::StoreError;
@@ -12,7 +13,7 @@ use axum::Json;
 use axum::extract::{Extension, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use haptic_proto::api::{self, ConfigWritten};
+use haptic_proto::api::ConfigWritten;
 use haptic_proto::config::SharedConfig;
 use haptic_runtime::error_chain;
 
@@ -69,10 +70,8 @@ fn precondition(headers: &HeaderMap, etag: &str, need: IfMatch) -> Result<(), Ap
     responses(
         (status = 200, description = "stored and pushed; the robots' acknowledgements", body = ConfigWritten,
             headers(("ETag" = String, description = "the new version"))),
-        (status = 412, description = "If-Match is not the current version", body = api::Problem, content_type = "application/problem+json"),
-        (status = 428, description = "If-Match is missing", body = api::Problem, content_type = "application/problem+json"),
-        (status = 503, description = "the configuration could not be stored", body = api::Problem, content_type = "application/problem+json"),
-        (status = 507, description = "the disk is full: the configuration was not stored", body = api::Problem, content_type = "application/problem+json"),
+        ConfigWrite,
+        VersionNeeded,
     )
 )]
 pub async fn put_config(
@@ -96,10 +95,8 @@ pub async fn put_config(
     responses(
         (status = 200, description = "stored and pushed; the robots' acknowledgements", body = ConfigWritten,
             headers(("ETag" = String, description = "the new version"))),
-        (status = 412, description = "If-Match is not the current version", body = api::Problem, content_type = "application/problem+json"),
-        (status = 428, description = "If-Match is missing", body = api::Problem, content_type = "application/problem+json"),
-        (status = 503, description = "the configuration could not be stored", body = api::Problem, content_type = "application/problem+json"),
-        (status = 507, description = "the disk is full: the configuration was not stored", body = api::Problem, content_type = "application/problem+json"),
+        ConfigWrite,
+        VersionNeeded,
     )
 )]
 pub async fn patch_config(

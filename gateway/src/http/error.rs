@@ -148,3 +148,62 @@ impl<S: Send + Sync, T: serde::de::DeserializeOwned> FromRequestParts<S> for Api
 fn query_rejection(r: &QueryRejection) -> ApiError {
     ApiError::bad_query(r.body_text())
 }
+
+/// The problems an operation can answer with, declared once per family of
+/// handlers and named in each one's `responses(...)`; what every
+/// operation can answer (400, 401, 403, 408, 413, 415, 422) is added to
+/// the document by `openapi::finish`. Only the document uses these types.
+pub mod problems {
+    use haptic_proto::api::Problem;
+    use utoipa::IntoResponses;
+
+    /// An operation on one robot, `/api/v1/robots/{id}…`.
+    #[derive(Debug, IntoResponses)]
+    pub enum OneRobot {
+        /// no such robot
+        #[response(status = 404, content_type = "application/problem+json")]
+        NotFound(Problem),
+    }
+
+    /// A request sent to a robot over Zenoh.
+    #[derive(Debug, IntoResponses)]
+    pub enum Sent {
+        #[response(
+            status = 502,
+            description = "the request could not be sent to the robot on Zenoh (or, for a question, its answer could not be read)",
+            content_type = "application/problem+json"
+        )]
+        Unsent(Problem),
+    }
+
+    /// A change of the shared configuration: stored, then pushed to the
+    /// robots.
+    #[derive(Debug, IntoResponses)]
+    pub enum ConfigWrite {
+        /// If-Match is not the current version
+        #[response(status = 412, content_type = "application/problem+json")]
+        Stale(Problem),
+        /// the configuration could not be stored
+        #[response(status = 503, content_type = "application/problem+json")]
+        Unstored(Problem),
+        /// the disk is full: nothing was stored
+        #[response(status = 507, content_type = "application/problem+json")]
+        DiskFull(Problem),
+    }
+
+    /// A write of a whole document, or a patch of one: made from a version.
+    #[derive(Debug, IntoResponses)]
+    pub enum VersionNeeded {
+        /// If-Match is missing
+        #[response(status = 428, content_type = "application/problem+json")]
+        Missing(Problem),
+    }
+
+    /// A read of the history.
+    #[derive(Debug, IntoResponses)]
+    pub enum HistoryRead {
+        /// the history cannot be read
+        #[response(status = 503, content_type = "application/problem+json")]
+        Unreadable(Problem),
+    }
+}

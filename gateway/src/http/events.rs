@@ -1,6 +1,7 @@
 //! The history: pages of it, and its live stream.
 
 use super::AppState;
+use super::error::problems::HistoryRead;
 use super::error::{ApiError, ApiQuery};
 use super::robots::SseMessage;
 use crate::runtime::history::Filter;
@@ -84,7 +85,7 @@ impl EventQuery {
     responses(
         (status = 200, description = "events oldest first, and `next_after_id` when there may be more", body = EventPage),
         (status = 400, description = "a filter out of its range", body = api::Problem, content_type = "application/problem+json"),
-        (status = 503, description = "the history cannot be read", body = api::Problem, content_type = "application/problem+json"),
+        HistoryRead,
     )
 )]
 pub async fn events(

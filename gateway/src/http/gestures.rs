@@ -5,6 +5,7 @@
 
 use super::AppState;
 use super::config::{IfMatch, apply};
+use super::error::problems::ConfigWrite;
 use super::error::{ApiError, ApiJson};
 use crate::people::Person;
 use axum::Json;
@@ -65,10 +66,8 @@ pub async fn list(State(s): State<AppState>) -> Result<Json<GestureList>, ApiErr
         (status = 201, description = "taught, stored and pushed; what teaching measured and the robots' acknowledgements", body = GestureTaught,
             headers(("ETag" = String, description = "the configuration's new version"))),
         (status = 409, description = "a gesture of that name exists", body = api::Problem, content_type = "application/problem+json"),
-        (status = 412, description = "If-Match is not the current version", body = api::Problem, content_type = "application/problem+json"),
         (status = 422, description = "refused: a bad field, an unknown place, inconsistent or too short demonstrations, or a template too close to another (with the distance)", body = api::Problem, content_type = "application/problem+json"),
-        (status = 503, description = "the configuration could not be stored", body = api::Problem, content_type = "application/problem+json"),
-        (status = 507, description = "the disk is full: nothing was stored", body = api::Problem, content_type = "application/problem+json"),
+        ConfigWrite,
     )
 )]
 pub async fn create(
@@ -218,9 +217,7 @@ fn learn(
         (status = 200, description = "deleted (template and action), stored and pushed", body = api::ConfigWritten,
             headers(("ETag" = String, description = "the configuration's new version"))),
         (status = 404, description = "no gesture of that name", body = api::Problem, content_type = "application/problem+json"),
-        (status = 412, description = "If-Match is not the current version", body = api::Problem, content_type = "application/problem+json"),
-        (status = 503, description = "the configuration could not be stored", body = api::Problem, content_type = "application/problem+json"),
-        (status = 507, description = "the disk is full: nothing was changed", body = api::Problem, content_type = "application/problem+json"),
+        ConfigWrite,
     )
 )]
 pub async fn delete(

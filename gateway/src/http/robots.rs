@@ -1,6 +1,7 @@
 //! Robots: their views, goals, resets, virtual touches and live streams.
 
 use super::AppState;
+use super::error::problems::{OneRobot, Sent};
 use super::error::{ApiError, ApiJson};
 use crate::cell::{AskError, TouchError};
 use crate::people::Person;
@@ -32,7 +33,7 @@ pub async fn robots(State(s): State<AppState>) -> Result<Json<RobotList>, ApiErr
     params(("id" = String, Path, description = "robot id")),
     responses(
         (status = 200, description = "the robot", body = RobotView),
-        (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+        OneRobot,
     )
 )]
 pub async fn robot(
@@ -54,9 +55,9 @@ pub async fn robot(
     security(("bearer" = [])),
     responses(
         (status = 202, description = "sent; its progress comes as goal events", body = GoalAccepted),
-        (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+        OneRobot,
         (status = 409, description = "refused: offline, emergency latched, touched, unknown place, or already there", body = api::Problem, content_type = "application/problem+json"),
-        (status = 502, description = "the goal could not be sent on Zenoh", body = api::Problem, content_type = "application/problem+json"),
+        Sent,
     )
 )]
 pub async fn goal(
@@ -99,9 +100,9 @@ pub async fn goal(
     security(("bearer" = [])),
     responses(
         (status = 200, description = "cleared", body = Reply),
-        (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+        OneRobot,
         (status = 409, description = "refused by the robot: no emergency latched, the shell is still pressed, the sensor still at fault", body = api::Problem, content_type = "application/problem+json"),
-        (status = 502, description = "the robot could not be asked, or its answer could not be read", body = api::Problem, content_type = "application/problem+json"),
+        Sent,
         (status = 504, description = "no answer within robot_answer_s (3 s by default): the request expires unapplied", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
@@ -144,9 +145,9 @@ pub async fn reset(
     security(("bearer" = [])),
     responses(
         (status = 202, description = "sent to the simulated armor"),
-        (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+        OneRobot,
         (status = 429, description = "more than 20 virtual touches in the last second for this robot", body = api::Problem, content_type = "application/problem+json"),
-        (status = 502, description = "the touch could not be sent on Zenoh", body = api::Problem, content_type = "application/problem+json"),
+        Sent,
     )
 )]
 pub async fn touch(
@@ -191,7 +192,7 @@ pub struct SseMessage {
     params(("id" = String, Path, description = "robot id")),
     responses(
         (status = 200, description = "text/event-stream, not stored and not resumable: `sample` (at most 50 Hz: the last force, the peak |F| and |d|F|/dt| of the window, its last contact), `command` (each recognized command with the recognizer's force and rate), `state` (10 Hz: position, motion, goal position), `lagged` (this client fell behind and skipped some); a `: keep-alive` comment every 15 s. `data` is a LiveMsg.", body = SseMessage, content_type = "text/event-stream"),
-        (status = 404, description = "no such robot", body = api::Problem, content_type = "application/problem+json"),
+        OneRobot,
     )
 )]
 pub async fn live(State(s): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {

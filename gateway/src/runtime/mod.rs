@@ -36,6 +36,7 @@ use haptic_proto::config::SharedConfig;
 use haptic_proto::events::StoredEvent;
 use haptic_proto::keys;
 use haptic_runtime::wall_clock_s;
+use haptic_runtime::zenoh::Doing;
 use history::History;
 use inbound::Inbound;
 use outbound::Outbound;
@@ -53,8 +54,8 @@ use zenoh::sample::{Sample, SampleKind};
 pub enum GatewayError {
     #[error(transparent)]
     Config(#[from] crate::config::GatewayConfigError),
-    #[error("zenoh: {0}")]
-    Zenoh(String),
+    #[error(transparent)]
+    Zenoh(#[from] haptic_runtime::zenoh::ZenohError),
     #[error(transparent)]
     History(#[from] crate::runtime::history::HistoryError),
     #[error(transparent)]
@@ -65,15 +66,13 @@ pub enum GatewayError {
     Tls(#[from] crate::http::serve::TlsError),
     #[error(transparent)]
     Foxglove(#[from] crate::foxglove::FoxgloveError),
+    #[error("starting the heartbeat thread")]
+    Heartbeat(#[source] std::io::Error),
     #[error("binding the HTTP API on {addr}")]
     Bind {
         addr: String,
         source: std::io::Error,
     },
-}
-
-fn zerr(e: impl std::fmt::Display) -> GatewayError {
-    GatewayError::Zenoh(haptic_runtime::zenoh::tidy(&e))
 }
 
 /// What a running gateway shares with its callers (tests, the demo).
@@ -255,7 +254,7 @@ impl Gateway {
         };
         let foxglove_addr = foxglove.as_ref().map(|(f, a)| f.addr(a.ip()));
         let foxglove = foxglove.map(|(f, _)| f);
-        let session = zenoh::open(opts.zenoh).await.map_err(zerr)?;
+        let session = zenoh::open(opts.zenoh).await.doing("opening the session")?;
         let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
         let cell = Cell {
             store,
@@ -264,7 +263,7 @@ impl Gateway {
             link: Arc::new(Outbound::new(session.clone())),
             goal_poses: crate::runtime::ros2::GoalPoses::declare(&session, &opts.config.ros2)
                 .await
-                .map_err(zerr)?
+                .doing("declaring the ROS 2 goal topics")?
                 .map(Arc::new),
             touch_rates: Arc::default(),
             robot_answer: Duration::from_secs_f64(opts.config.robot_answer_s),
@@ -308,7 +307,7 @@ impl Gateway {
                     }
                 })
                 .await
-                .map_err(zerr)?;
+                .doing_with(|| format!("subscribing to {}", leaf.of_all()))?;
             subscribers.push(sub);
         }
         let robots_alive: Subscriber<FifoChannelHandler<Sample>> = session
@@ -316,12 +315,12 @@ impl Gateway {
             .declare_subscriber(inbound::presence_key())
             .history(true)
             .await
-            .map_err(zerr)?;
+            .doing("subscribing to the robots' liveliness")?;
         let liveliness = session
             .liveliness()
             .declare_token(keys::gateway_alive(&id))
             .await
-            .map_err(zerr)?;
+            .doing_with(|| format!("declaring the token {}", keys::gateway_alive(&id)))?;
         let heartbeat = heartbeat(&session, &id).await?;
 
         let http_base = format!(
@@ -444,7 +443,7 @@ impl Gateway {
         drop(subscribers);
         drop(heartbeat);
         let _ = liveliness.undeclare().await;
-        session.close().await.map_err(zerr)?;
+        session.close().await.doing("closing the session")?;
         // Everything recorded is written before the gateway says it stopped.
         let closing_history = history.clone();
         let _ = tokio::task::spawn_blocking(move || closing_history.close()).await;
@@ -483,7 +482,7 @@ async fn heartbeat(session: &zenoh::Session, id: &str) -> Result<Beating, Gatewa
         keys::GATEWAY_HEARTBEAT.delivery,
     )
     .await
-    .map_err(zerr)?;
+    .doing_with(|| format!("declaring the publisher on {}", keys::gateway_heartbeat(id)))?;
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let stopping = stop.clone();
     let every = Duration::from_secs_f64(keys::HEARTBEAT_S);
@@ -503,7 +502,7 @@ async fn heartbeat(session: &zenoh::Session, id: &str) -> Result<Beating, Gatewa
                 std::thread::sleep(every);
             }
         })
-        .map_err(|e| GatewayError::Zenoh(format!("starting the heartbeat thread: {e}")))?;
+        .map_err(GatewayError::Heartbeat)?;
     Ok(Beating {
         stop,
         thread: Some(thread),

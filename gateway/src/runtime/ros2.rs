@@ -11,6 +11,7 @@ use crate::config::GatewayRos2Config;
 use haptic_proto::msg::{Goal, GoalState, GoalStatus};
 use haptic_proto::ros2::{self, rmw::Qos};
 use haptic_runtime::ros2::{RosNode, RosPublisher};
+use haptic_runtime::zenoh::{Doing, ZenohError};
 use std::collections::HashMap;
 use std::sync::Mutex;
 
@@ -89,7 +90,7 @@ impl GoalPoses {
 
     /// A node's goal status: an `active` goal of a listed robot is
     /// published on its goal_pose; any answer ends the wait.
-    pub async fn status(&self, s: &GoalStatus) -> Result<(), String> {
+    pub async fn status(&self, s: &GoalStatus) -> Result<(), ZenohError> {
         let taken = self.pending.lock().ok().and_then(|mut p| {
             p.iter()
                 .position(|(id, robot, _)| *id == s.goal_id && *robot == s.header.robot)
@@ -104,6 +105,6 @@ impl GoalPoses {
         let pose = goal_pose(&goal, &self.frame_id, haptic_runtime::wall_clock_s());
         p.put(pose.encode())
             .await
-            .map_err(|e| format!("ROS 2 {}: {e}", p.topic()))
+            .doing_with(|| format!("publishing on the ROS 2 topic {}", p.topic()))
     }
 }

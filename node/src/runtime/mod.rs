@@ -34,7 +34,7 @@ use haptic_core::config::NodeConfig;
 use haptic_core::sensors::SensorLayout;
 use haptic_core::trace::TraceWriter;
 use haptic_proto::keys::{self, Party};
-use haptic_runtime::zenoh::publisher;
+use haptic_runtime::zenoh::{Doing, publisher};
 use sensing::{LoopInput, LoopIo, Shared};
 use std::future::Future;
 use std::path::PathBuf;
@@ -48,8 +48,8 @@ use tokio::sync::{mpsc, oneshot};
 pub enum NodeError {
     #[error(transparent)]
     Config(#[from] haptic_core::config::ConfigError),
-    #[error("zenoh: {0}")]
-    Zenoh(String),
+    #[error(transparent)]
+    Zenoh(#[from] haptic_runtime::zenoh::ZenohError),
     #[error("{what}")]
     Io {
         what: String,
@@ -57,10 +57,6 @@ pub enum NodeError {
     },
     #[error("{0}")]
     Setup(String),
-}
-
-fn zerr(e: impl std::fmt::Display) -> NodeError {
-    NodeError::Zenoh(haptic_runtime::zenoh::tidy(&e))
 }
 
 /// Everything `run` needs.
@@ -145,23 +141,25 @@ pub async fn run(
     if config.ros2.enabled {
         // The latched emergency state's advanced publisher stamps its
         // samples (as rmw_zenoh's sessions do).
-        haptic_runtime::ros2::enable_timestamping(&mut zconfig).map_err(zerr)?;
+        haptic_runtime::ros2::enable_timestamping(&mut zconfig)
+            .doing("turning on the timestamps")?;
     }
-    let session = zenoh::open(zconfig).await.map_err(zerr)?;
+    let session = zenoh::open(zconfig).await.doing("opening the session")?;
     // What the key table says a node puts, each with its key's delivery
     // class.
     let mut pubs = outbound::Publishers::default();
     for leaf in Party::Node.puts() {
-        let p = publisher(&session, leaf.of(&robot), leaf.delivery())
+        let key = leaf.of(&robot);
+        let p = publisher(&session, key.clone(), leaf.delivery())
             .await
-            .map_err(zerr)?;
+            .doing_with(|| format!("declaring the publisher on {key}"))?;
         pubs.insert(leaf, p);
     }
     let ros = match config.ros2.enabled {
         true => Some(Arc::new(
             ros2::Ros2::declare(&session, &config.ros2, &robot)
                 .await
-                .map_err(zerr)?,
+                .doing("declaring the ROS 2 topics")?,
         )),
         false => None,
     };
@@ -170,12 +168,12 @@ pub async fn run(
     }
     let inputs = inbound::Inputs::declare(&session, &robot)
         .await
-        .map_err(zerr)?;
+        .doing("declaring the node's subscribers and queryables")?;
     let token = session
         .liveliness()
         .declare_token(keys::robot_alive(&robot))
         .await
-        .map_err(zerr)?;
+        .doing_with(|| format!("declaring the token {}", keys::robot_alive(&robot)))?;
 
     let (input_tx, input_rx) = std_mpsc::sync_channel::<LoopInput>(inbound::INPUT_QUEUE);
     let (safety_tx, safety_rx) = mpsc::unbounded_channel::<Event>();
@@ -189,7 +187,7 @@ pub async fn run(
         (Some(r), Some(topic)) => Some(
             r.pose_input(&session, topic, latest_pose.clone())
                 .await
-                .map_err(zerr)?,
+                .doing_with(|| format!("subscribing to the arm's pose on {topic}"))?,
         ),
         _ => None,
     };
@@ -263,7 +261,7 @@ pub async fn run(
     let _ = tokio::time::timeout(Duration::from_secs(2), safety_task).await;
     let _ = tokio::time::timeout(Duration::from_secs(2), telemetry_task).await;
     let _ = token.undeclare().await;
-    session.close().await.map_err(zerr)?;
+    session.close().await.doing("closing the session")?;
     tracing::info!(robot = %robot, "node stopped");
     Ok(())
 }

@@ -6,6 +6,7 @@
 use crate::control::Event;
 use haptic_proto::keys::Leaf;
 use haptic_proto::msg::{self, EmergencyState, GoalState};
+use haptic_runtime::zenoh::{Doing, ZenohError};
 use std::collections::HashMap;
 use std::sync::Arc;
 use tokio::sync::mpsc;
@@ -28,7 +29,7 @@ impl Publishers {
     }
 
     /// Publishes what `e` makes on ROS 2, if on.
-    async fn publish_ros(&self, e: &Event) -> Result<(), String> {
+    async fn publish_ros(&self, e: &Event) -> Result<(), ZenohError> {
         match &self.ros2 {
             Some(r) => r.publish(e).await,
             None => Ok(()),
@@ -36,7 +37,7 @@ impl Publishers {
     }
 
     /// Encodes and publishes one event on its key.
-    async fn publish_json(&self, e: &Event) -> Result<(), String> {
+    async fn publish_json(&self, e: &Event) -> Result<(), PublishError> {
         let (leaf, bytes) = match e {
             Event::Emergency(m) => (Leaf::Emergency, msg::encode(m)),
             Event::Command(m) => (Leaf::Command, msg::encode(m)),
@@ -45,13 +46,22 @@ impl Publishers {
             Event::State(m) => (Leaf::State, msg::encode(m.as_ref())),
             Event::Wrench(m) => (Leaf::Wrench, msg::encode(m)),
         };
-        let bytes = bytes.map_err(|e| e.to_string())?;
-        let p = self
-            .json
-            .get(&leaf)
-            .ok_or_else(|| format!("no publisher for {}", leaf.as_str()))?;
-        p.put(bytes).await.map_err(|e| e.to_string())
+        let p = self.json.get(&leaf).ok_or(PublishError::Undeclared(leaf))?;
+        Ok(p.put(bytes?)
+            .await
+            .doing_with(|| format!("putting on {}", p.key_expr()))?)
     }
+}
+
+/// Why one event did not go out.
+#[derive(Debug, thiserror::Error)]
+enum PublishError {
+    #[error(transparent)]
+    Encode(#[from] msg::EncodeError),
+    #[error(transparent)]
+    Zenoh(#[from] ZenohError),
+    #[error("no publisher was declared for {}", .0.as_str())]
+    Undeclared(Leaf),
 }
 
 /// Publishes the safety events, never dropping one: those waiting are

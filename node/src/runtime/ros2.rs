@@ -10,6 +10,7 @@ use crate::ros2::{RosView, Topic};
 use haptic_core::config::Ros2Config;
 use haptic_proto::ros2::{self, rmw};
 use haptic_runtime::ros2::{RosNode, RosPublisher};
+use haptic_runtime::zenoh::{Doing, ZenohError};
 use std::collections::HashMap;
 use std::sync::Mutex;
 use zenoh::liveliness::LivelinessToken;
@@ -62,7 +63,7 @@ impl Ros2 {
     }
 
     /// Publishes what `e` makes on ROS 2.
-    pub async fn publish(&self, e: &Event) -> Result<(), String> {
+    pub async fn publish(&self, e: &Event) -> Result<(), ZenohError> {
         let mut out = Vec::new();
         if let Ok(mut v) = self.view.lock() {
             v.map(e, &mut out);
@@ -71,7 +72,7 @@ impl Ros2 {
             if let Some(p) = self.publishers.get(&t) {
                 p.put(bytes)
                     .await
-                    .map_err(|err| format!("ROS 2 {}: {err}", p.topic()))?;
+                    .doing_with(|| format!("publishing on the ROS 2 topic {}", p.topic()))?;
             }
         }
         Ok(())

@@ -1,6 +1,8 @@
 //! A gateway in-process, HTTP on a free loopback port, and a wait on its
 //! events.
 
+use crate::support::api::Api;
+use crate::support::node::Harness;
 use haptic_gateway::config::GatewayConfig;
 use haptic_gateway::people;
 use haptic_gateway::runtime::{GatewayOptions, Running, run};
@@ -101,23 +103,40 @@ pub fn url(gw: &Gateway, path: &str) -> String {
     format!("http://{}{path}", gw.running.http_addr)
 }
 
-/// A gateway, its history events, and a live simulated robot `arm-a` it
-/// has seen come online.
-pub async fn gateway_with_robot(
-    dir: &std::path::Path,
-) -> (
-    Gateway,
-    tokio::sync::broadcast::Receiver<haptic_proto::events::StoredEvent>,
-    crate::support::node::Harness,
-) {
-    let gw = Gateway::start(dir).await;
-    let mut events = gw.running.events.subscribe();
-    let h =
-        crate::support::node::Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone())
-            .await;
-    event(&mut events, |e| {
-        e.kind() == haptic_proto::events::EventKind::Presence && e.robot == "arm-a"
-    })
-    .await;
-    (gw, events, h)
+/// A gateway in-process with one simulated robot it has seen come
+/// online: `let cell = Cell::with_tared_robot(dir.path(), "arm-a").await;`
+pub struct Cell {
+    pub gw: Gateway,
+    /// Its history events, from before the robot came online.
+    pub events: broadcast::Receiver<StoredEvent>,
+    pub robot: Harness,
+    /// Its HTTP API, as the holder of the gateway's own token.
+    pub api: Api,
+}
+
+impl Cell {
+    /// Robot `robot` online at the gateway (not yet tared).
+    pub async fn with_robot(dir: &std::path::Path, robot: &str) -> Cell {
+        let gw = Gateway::start(dir).await;
+        let mut events = gw.running.events.subscribe();
+        let h = Harness::launch(robot, |_| {}, None, gw.running.locators.clone()).await;
+        event(&mut events, |e| {
+            e.kind() == haptic_proto::events::EventKind::Presence && e.robot == robot
+        })
+        .await;
+        let api = Api::new(url(&gw, "")).as_holder(TOKEN);
+        Cell {
+            gw,
+            events,
+            robot: h,
+            api,
+        }
+    }
+
+    /// The same, the robot tared.
+    pub async fn with_tared_robot(dir: &std::path::Path, robot: &str) -> Cell {
+        let cell = Cell::with_robot(dir, robot).await;
+        cell.robot.tared().await;
+        cell
+    }
 }

@@ -2,12 +2,15 @@
 //! - [`scoring`]: simulate a scenario, run it through the pipeline, score it;
 //! - [`procs`]: child processes of the built binaries;
 //! - [`node`]: a node in-process and a workstation session on it;
-//! - [`gateway`]: a gateway in-process, waiting on its events;
+//! - [`gateway`]: a gateway in-process, waiting on its events, and the
+//!   one-line [`gateway::Cell`] of a gateway with a robot online;
+//! - [`api`]: a typed client of the HTTP API;
 //! - [`netft`]: a simulated Net F/T's lossy link;
 //! - [`sse`]: a Server-Sent-Events reader;
 //! - [`system`]: the deployed topology on loopback: a router, nodes and the
 //!   gateway as processes, a Zenoh and an HTTP workstation.
 
+pub mod api;
 pub mod gateway;
 pub mod netft;
 pub mod node;

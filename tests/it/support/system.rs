@@ -8,9 +8,12 @@
 //! Every wait is bounded and waits on something the system says (a line a
 //! process prints, liveliness, an event, a reply), never on a sleep.
 
+use super::api::Api;
 use super::procs::Proc;
 use super::root;
 use super::sse::SseReader;
+use haptic_proto::api::RobotView;
+use haptic_proto::events::StoredEvent;
 use haptic_proto::keys;
 use haptic_proto::msg::{self, RobotState};
 use reqwest::{Client, StatusCode};
@@ -454,30 +457,6 @@ pub fn shared_story(log: &Log) -> Vec<(String, &'static str, String, Option<u64>
     seen.iter().map(Seen::key).collect()
 }
 
-pub async fn post(c: &Client, url: String, body: Value) -> (StatusCode, Value) {
-    let r = c
-        .post(url)
-        .bearer_auth(TOKEN)
-        .json(&body)
-        .timeout(WAIT)
-        .send()
-        .await
-        .unwrap();
-    let status = r.status();
-    (status, r.json().await.unwrap_or(Value::Null))
-}
-
-pub async fn get(c: &Client, url: String) -> Value {
-    c.get(url)
-        .timeout(WAIT)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap()
-}
-
 pub fn stroke(from_x: f64, to_x: f64) -> Value {
     json!({ "touch": { "kind": "stroke", "from_m": [from_x, 0.0, 0.107], "to_m": [to_x, 0.0, 0.107] } })
 }
@@ -493,22 +472,17 @@ pub fn slap() -> Value {
     json!({ "touch": { "kind": "slap", "point_m": [0.1, 0.0, 0.05], "peak_n": 10.0 } })
 }
 
-/// Resets an emergency through REST; the node refuses while the shell is
-/// still pressed, so this asks again after each refusal (bounded).
-pub async fn reset(c: &Client, gw: &GatewayProc, robot: &str) {
+/// Resets `robot`'s emergency stop, asking again while the robot refuses
+/// it (409: the shell is still pressed).
+pub async fn reset(api: &Api, robot: &str) {
     let deadline = Instant::now() + WAIT;
     loop {
-        let (status, body) = post(
-            c,
-            gw.url(&format!("/api/v1/robots/{robot}/reset")),
-            json!({ "by": "carol", "reason": "checked" }),
-        )
-        .await;
-        if status == StatusCode::OK {
-            return;
-        }
-        assert_eq!(status, StatusCode::CONFLICT, "{body}");
-        assert!(Instant::now() < deadline, "reset refused: {body}");
+        let refused = match api.reset(robot).await {
+            Ok(_) => return,
+            Err(r) => r,
+        };
+        assert_eq!(refused.status, StatusCode::CONFLICT, "{refused:?}");
+        assert!(Instant::now() < deadline, "reset refused: {refused:?}");
         tokio::task::yield_now().await;
     }
 }
@@ -600,7 +574,7 @@ impl System {
         self.zws.alive(keys::robot_alive(robot)).await;
         self.zws.state_until(robot, |s| s.tared).await;
         self.rest_until(robot, |v| {
-            v["online"] == true && v["state"]["tared"] == true
+            v.online && v.state.as_ref().is_some_and(|s| s.tared)
         })
         .await;
     }
@@ -608,30 +582,40 @@ impl System {
     /// Waits until the gateway's view of `robot` satisfies `pick`: its copy
     /// of the state is refreshed as the node publishes it, so each miss
     /// waits for the next publication.
-    pub async fn rest_until(&self, robot: &str, pick: impl Fn(&Value) -> bool) -> Value {
+    pub async fn rest_until(&self, robot: &str, pick: impl Fn(&RobotView) -> bool) -> RobotView {
         let deadline = Instant::now() + WAIT;
         loop {
             let v = self.robot(robot).await;
             if pick(&v) {
                 return v;
             }
-            assert!(Instant::now() < deadline, "{robot} at the gateway: {v}");
+            assert!(Instant::now() < deadline, "{robot} at the gateway: {v:?}");
             self.zws.state_until(robot, |_| true).await;
         }
     }
 
-    pub async fn touch(&self, robot: &str, body: Value) {
-        let (status, b) = post(
-            &self.http,
-            self.gw.url(&format!("/api/v1/robots/{robot}/touch")),
-            body,
-        )
-        .await;
-        assert_eq!(status, StatusCode::ACCEPTED, "{b}");
+    /// The gateway's HTTP API, as the holder of its own token.
+    pub fn api(&self) -> Api {
+        Api::new(self.gw.url("")).as_holder(TOKEN)
     }
 
-    pub async fn robot(&self, robot: &str) -> Value {
-        get(&self.http, self.gw.url(&format!("/api/v1/robots/{robot}"))).await
+    pub async fn touch(&self, robot: &str, body: Value) {
+        self.api()
+            .touch(robot, &body)
+            .await
+            .expect("a virtual touch");
+    }
+
+    pub async fn robot(&self, robot: &str) -> RobotView {
+        self.api()
+            .robot(robot)
+            .await
+            .expect("a robot the gateway knows")
+    }
+
+    /// The history's events `query` picks (`robot=arm-a&kind=presence`).
+    pub async fn history(&self, query: &str) -> Vec<StoredEvent> {
+        self.api().events(query).await.events
     }
 
     /// Both workstations have seen the event.
