@@ -545,7 +545,7 @@ fn refusal(robot: &str, command: Option<Command>, reason: String, t: f64) -> Act
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::workspace::{Level, Territory};
     use haptic_proto::events::EventKind;
@@ -582,12 +582,24 @@ mod tests {
     }
 
     fn state(robot: &str, x: f64, y: f64, touched: bool, emergency: bool) -> Inbound {
-        Inbound::State(Box::new(RobotState {
+        let pose = Pose {
+            position_m: [x, y, 0.3],
+            rpy_rad: [0.0; 3],
+        };
+        Inbound::State(Box::new(robot_state(robot, pose, touched, emergency)))
+    }
+
+    /// A tared robot's state at rest at `pose` (touched, or with a latched
+    /// emergency, if asked), on configuration version 1.
+    pub(crate) fn robot_state(
+        robot: &str,
+        pose: Pose,
+        touched: bool,
+        emergency: bool,
+    ) -> RobotState {
+        RobotState {
             header: Header::new(robot, 1, 0.0),
-            pose: Pose {
-                position_m: [x, y, 0.3],
-                rpy_rad: [0.0; 3],
-            },
+            pose,
             velocity_mps: [0.0; 3],
             acceleration_mps2: [0.0; 3],
             motion: MotionState::Idle,
@@ -606,7 +618,7 @@ mod tests {
             config_version: Some(1),
             loop_stats: LoopStats::default(),
             health: None,
-        }))
+        }
     }
 
     fn command(robot: &str, c: Command) -> Inbound {

@@ -9,7 +9,8 @@
 //! figures printed (never asserted). Screenshots, of the viewport and of the
 //! whole page, go to `target/artifacts/`.
 
-use crate::support::gateway::{Gateway, TOKEN};
+use crate::support::api::Api;
+use crate::support::gateway::{Cell, Gateway, TOKEN};
 use crate::support::node::Harness;
 use crate::support::webdriver::{Driver, Session};
 use haptic_proto::events::{EventDetail, GapRecord, RefusalRecord, StoredEvent};
@@ -128,9 +129,9 @@ async fn open_on_live_robot(s: &Session<'_>, gw: &Gateway) {
 async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     let driver = Driver::start().await;
     let dir = tempfile::tempdir().unwrap();
-    let gw = Gateway::start(dir.path()).await;
-    let h = Harness::launch("arm-1", |_| {}, None, gw.running.locators.clone()).await;
-    h.tared().await;
+    let Cell {
+        gw, robot: h, api, ..
+    } = Cell::with_tared_robot(dir.path(), "arm-1").await;
     let s = driver.session(1400, 1000).await;
     open_on_live_robot(&s, &gw).await;
     fits(&s).await;
@@ -142,10 +143,33 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     )
     .await;
     check_layout(&s, "wide").await;
+    the_icon_is_served_and_linked(&s, &gw).await;
+    signs_in(&s).await;
+    a_stroke_moves_it_and_a_push_is_followed(&s).await;
+    its_sensor_health_is_shown(&s).await;
+    a_slap_is_one_line_and_a_reset_clears_it(&s, &api).await;
+    the_config_editor_checks_ranges_and_shows_the_apis_refusal(&s, &gw).await;
+    a_tablet_strokes_it_back_and_sends_a_goal(&s).await;
+    unstored_events_and_their_gap_are_told(&s, &gw).await;
+    a_phone_fits_even_a_long_territory_name(&s, &api).await;
 
+    let errors = s.js("return window.dashboardErrors").await;
+    assert_eq!(errors, json!([]), "errors on the page");
+    eprintln!(
+        "figures (ms): {}",
+        s.js("return window.dashboardStats()").await
+    );
+    s.quit().await;
+    h.stop().await;
+    gw.stop().await;
+}
+
+/// The icon: at /favicon.ico, where browsers look for it, and where the
+/// page links it.
+async fn the_icon_is_served_and_linked(s: &Session<'_>, gw: &Gateway) {
     // The icon: at /favicon.ico, where browsers look for it, and where the
     // page links it.
-    let icon = reqwest::get(crate::support::gateway::url(&gw, "/favicon.ico"))
+    let icon = reqwest::get(crate::support::gateway::url(gw, "/favicon.ico"))
         .await
         .unwrap();
     assert_eq!(icon.status(), 200);
@@ -159,7 +183,10 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         linked[1].as_str().unwrap_or("").starts_with("image/"),
         "{linked}"
     );
+}
 
+/// Sign in once; the token stays in the tab's session storage.
+async fn signs_in(s: &Session<'_>) {
     // Sign in once; the token stays in the tab's session storage.
     s.click("#token-button").await;
     s.until(
@@ -194,7 +221,11 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         )
         .await;
     assert_eq!(shown, "admin (admin) · sign out", "{shown}");
+}
 
+/// A stroke to the left on the top face (move_left, to territory 2), then
+/// a push that it follows.
+async fn a_stroke_moves_it_and_a_push_is_followed(s: &Session<'_>) {
     // A stroke to the left on the top face: move_left, territory 2.
     let from = s.at("top", [0.01, 0.0, 0.107]).await;
     let to = s.at("top", [-0.04, 0.0, 0.107]).await;
@@ -258,6 +289,10 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         "document.querySelector('#robot-motion').textContent === 'idle'",
     )
     .await;
+}
+
+/// The sensor health of the robot: ok, with its nine channels' noise.
+async fn its_sensor_health_is_shown(s: &Session<'_>) {
     // The sensor health of the robot: ok, with its nine channels' noise.
     let rows = s
         .until(
@@ -266,7 +301,11 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         )
         .await;
     assert_eq!(rows, json!(9));
+}
 
+/// A slap: the emergency banner with its cause, one line in the log; a
+/// reset clears it.
+async fn a_slap_is_one_line_and_a_reset_clears_it(s: &Session<'_>, api: &Api) {
     // A slap: the emergency banner with its cause; a reset clears it.
     let centre = s.at("top", [0.0, 0.0, 0.107]).await;
     s.shift_click(centre).await;
@@ -283,23 +322,20 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     // once the page has both.
     let mut ids = Vec::new();
     for kind in ["command", "emergency"] {
-        let page: Value = reqwest::get(crate::support::gateway::url(
-            &gw,
-            &format!("/api/v1/events?robot=arm-1&kind={kind}&limit=1000"),
-        ))
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-        let id = page["events"]
-            .as_array()
-            .unwrap()
+        let page = api
+            .events(&format!("robot=arm-1&kind={kind}&limit=1000"))
+            .await;
+        let id = page
+            .events
             .iter()
             .rev()
-            .find(|e| kind == "emergency" || e["detail"]["command"] == "emergency_stop")
-            .and_then(|e| e["id"].as_i64())
-            .unwrap_or_else(|| panic!("no {kind} event of the slap in the history: {page}"));
+            .find(|e| match &e.event {
+                EventDetail::Command(c) => c.command == haptic_proto::Command::EmergencyStop,
+                EventDetail::Emergency(_) => true,
+                _ => false,
+            })
+            .and_then(|e| e.id)
+            .unwrap_or_else(|| panic!("no {kind} event of the slap in the history: {page:?}"));
         ids.push(id);
     }
     s.until(
@@ -335,10 +371,15 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         "document.querySelector('#log').textContent.includes('emergency reset by admin')",
     )
     .await;
+}
 
+/// The configuration editor is built from the served schema; it refuses
+/// a value out of its range itself, and shows the API's refusal of one
+/// within it beside the field.
+async fn the_config_editor_checks_ranges_and_shows_the_apis_refusal(s: &Session<'_>, gw: &Gateway) {
     // The configuration editor is built from the served schema: its label
     // is the schema's description and its range the schema's bounds.
-    let schema: Value = reqwest::get(crate::support::gateway::url(&gw, "/api/v1/openapi.json"))
+    let schema: Value = reqwest::get(crate::support::gateway::url(gw, "/api/v1/openapi.json"))
         .await
         .unwrap()
         .json()
@@ -443,12 +484,16 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     s.screenshot("wide-config-refused").await;
     s.click("#config-reload").await;
     s.js("window.scrollTo(0, 0)").await;
+}
 
+/// A tablet-sized window: same page, one stroke back to territory 1, and
+/// the goal form.
+async fn a_tablet_strokes_it_back_and_sends_a_goal(s: &Session<'_>) {
     // A tablet-sized window: same page, one stroke back to territory 1.
     s.resize(800, 1100).await;
     s.until("the narrow window", "window.innerWidth <= 800")
         .await;
-    fits(&s).await;
+    fits(s).await;
     s.js("document.getElementById('top-view').scrollIntoView({ block: 'center' })")
         .await;
     let from = s.at("top", [-0.01, 0.0, 0.107]).await;
@@ -461,7 +506,7 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     .await;
     s.js("window.scrollTo(0, 0)").await;
     s.screenshot("narrow").await;
-    check_layout(&s, "tablet").await;
+    check_layout(s, "tablet").await;
 
     // The goal form: territory 2 and its first level, sent with the token.
     s.js("const t = document.querySelector('#goal-territory'); t.value = 'territory-2'; t.dispatchEvent(new Event('change'));")
@@ -489,7 +534,11 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         shown.as_str().unwrap_or("").starts_with("sent ("),
         "{shown}"
     );
+}
 
+/// Events the history could not store are streamed without an id, and a
+/// gap event says how many were missed once it works again.
+async fn unstored_events_and_their_gap_are_told(s: &Session<'_>, gw: &Gateway) {
     // Events the history could not store are streamed without an id, and a
     // gap event says how many were missed once it works again: the log
     // shows both (sent here as the gateway does, the disk being full).
@@ -533,33 +582,24 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         gap.contains("3 events") && gap.contains("disk is full") && !gap.contains("not stored"),
         "{gap}"
     );
+}
 
+/// A phone, and a territory named at length.
+async fn a_phone_fits_even_a_long_territory_name(s: &Session<'_>, api: &Api) {
     // A phone.
     s.viewport(390, 844).await;
-    fits(&s).await;
-    check_layout(&s, "phone").await;
+    fits(s).await;
+    check_layout(s, "phone").await;
 
     // A territory named at length (the schema allows 64 characters) still
     // has its name inside its box, smaller or shortened.
     let long = "the territory of the person by the window, on the right";
-    let config: Value = reqwest::get(crate::support::gateway::url(&gw, "/api/v1/config"))
+    let mut territories = api.config().await.workspace.territories;
+    territories[0].name = long.into();
+    let patch = json!({ "workspace": { "territories": territories } });
+    api.patch_config(&patch, "*")
         .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-    let mut territories = config["workspace"]["territories"].clone();
-    territories[0]["name"] = json!(long);
-    let r = reqwest::Client::new()
-        .patch(crate::support::gateway::url(&gw, "/api/v1/config"))
-        .bearer_auth(TOKEN)
-        .header("if-match", "*")
-        .header("content-type", "application/merge-patch+json")
-        .body(json!({ "workspace": { "territories": territories } }).to_string())
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 200, "{}", r.text().await.unwrap());
+        .expect("a long territory name");
     s.until(
         "the long name in the workspace view",
         &format!(
@@ -567,17 +607,7 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
         ),
     )
     .await;
-    check_layout(&s, "phone-long-name").await;
-
-    let errors = s.js("return window.dashboardErrors").await;
-    assert_eq!(errors, json!([]), "errors on the page");
-    eprintln!(
-        "figures (ms): {}",
-        s.js("return window.dashboardStats()").await
-    );
-    s.quit().await;
-    h.stop().await;
-    gw.stop().await;
+    check_layout(s, "phone-long-name").await;
 }
 
 /// Teach mode: an L drawn three times with the mouse on the top view is

@@ -8,16 +8,16 @@
 use super::AppState;
 use crate::cell::{AskError, Cell, LinkFuture, RobotLink, SendError};
 use crate::people::People;
-use crate::robots::RobotBook;
+use crate::robots::{Action, RobotBook};
 use crate::runtime::history::History;
 use crate::runtime::inbound::Inbound;
 use crate::runtime::store::ConfigStore;
 use axum::Router;
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
-use haptic_proto::api::{ConfigWritten, Problem, Role};
+use haptic_proto::api::{ConfigWritten, GoalAccepted, Problem, RobotView, Role};
 use haptic_proto::config::{SensingConfig, SharedConfig};
-use haptic_proto::msg::{Goal, Reply};
+use haptic_proto::msg::{Goal, Pose, Reply};
 use haptic_proto::touch::VirtualTouch;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
@@ -114,7 +114,40 @@ impl RobotLink for InProcess {
 struct Gateway {
     app: Router,
     link: Arc<InProcess>,
+    book: Arc<Mutex<RobotBook>>,
     _dir: tempfile::TempDir,
+}
+
+impl Gateway {
+    /// What `robot`'s node says: its state (tared, at rest at `pose`,
+    /// touched or stopped if asked), as the dispatcher hands it over.
+    fn robot_says(&self, robot: &str, pose: Pose, touched: bool, emergency: bool) {
+        let state = crate::robots::tests::robot_state(robot, pose, touched, emergency);
+        let actions = self
+            .book
+            .lock()
+            .unwrap()
+            .handle(Inbound::State(Box::new(state)), 2.0);
+        assert!(
+            actions
+                .iter()
+                .all(|a| !matches!(a, Action::SendGoal { .. }))
+        );
+    }
+
+    /// `robot` accepts the push of the gateway's current configuration.
+    fn robot_runs_the_configuration(&self, robot: &str) {
+        let mut book = self.book.lock().unwrap();
+        let current = book.robot(robot).unwrap().config.current;
+        book.config_answer(robot, current, Some(&Reply::accepted()), 1.5);
+    }
+
+    /// The pose of `territory`'s `level` in the gateway's workspace.
+    fn pose_of(&self, territory: &str, level: &str) -> Pose {
+        let book = self.book.lock().unwrap();
+        let place = book.place_named(territory, level).unwrap();
+        book.workspace().pose(place).unwrap()
+    }
 }
 
 fn gateway(online: &[&str]) -> Gateway {
@@ -135,8 +168,9 @@ fn gateway(online: &[&str]) -> Gateway {
         );
     }
     let link = Arc::new(InProcess::default());
+    let book = Arc::new(Mutex::new(book));
     let cell = Cell {
-        book: Arc::new(Mutex::new(book)),
+        book: book.clone(),
         history: Arc::new(history),
         store: Arc::new(Mutex::new(store)),
         link: link.clone(),
@@ -160,6 +194,7 @@ fn gateway(online: &[&str]) -> Gateway {
     Gateway {
         app: super::app(state, 64 * 1024, Duration::from_secs(5)),
         link,
+        book,
         _dir: dir,
     }
 }
@@ -279,6 +314,145 @@ async fn a_reset_is_asked_for_the_tokens_holder_and_the_robots_answer_is_told() 
         );
     }
     assert_eq!(g.link.asked().len(), 3, "nothing more was asked");
+}
+
+fn goal_body(territory: &str, level: &str) -> Option<Value> {
+    Some(json!({ "territory": territory, "level": level, "by": "a comment" }))
+}
+
+#[tokio::test]
+async fn a_goal_waits_for_the_configuration_and_is_refused_in_the_papers_order() {
+    let g = gateway(&["robot-1"]);
+    let uri = "/api/v1/robots/robot-1/goal";
+    let home_1 = g.pose_of("territory-1", "home");
+    g.robot_says("robot-1", home_1, false, false);
+    // The shared configuration changes (version 2) and is being pushed: no
+    // goal until the robot runs it.
+    g.book.lock().unwrap().set_config_version(2);
+    let a = call(
+        &g,
+        "POST",
+        uri,
+        Some(OPERATOR),
+        goal_body("territory-2", "home"),
+    )
+    .await;
+    assert_eq!(a.status, StatusCode::CONFLICT);
+    assert!(
+        a.json::<Problem>()
+            .detail
+            .contains("current shared configuration"),
+        "{}",
+        String::from_utf8_lossy(&a.body)
+    );
+    assert!(g.link.asked().is_empty());
+
+    g.robot_runs_the_configuration("robot-1");
+    let a = call(
+        &g,
+        "POST",
+        uri,
+        Some(OPERATOR),
+        goal_body("territory-2", "home"),
+    )
+    .await;
+    assert_eq!(a.status, StatusCode::ACCEPTED);
+    let goal_id = a.json::<GoalAccepted>().goal_id;
+    assert_eq!(g.link.asked(), [format!("goal robot-1 {goal_id}")]);
+    // The robot's view has it, asked by the token's holder.
+    let view = call(&g, "GET", "/api/v1/robots/robot-1", None, None).await;
+    let pending = view.json::<RobotView>().goal.expect("the goal pending");
+    assert_eq!(
+        (
+            pending.goal_id.as_str(),
+            pending.territory.as_str(),
+            pending.requested_by.as_str()
+        ),
+        (goal_id.as_str(), "territory-2", "olga")
+    );
+
+    // A person touching the robot, then a latched emergency: refused, the
+    // emergency named over the touch.
+    g.robot_says("robot-1", home_1, true, false);
+    let a = call(
+        &g,
+        "POST",
+        uri,
+        Some(OPERATOR),
+        goal_body("territory-1", "home"),
+    )
+    .await;
+    assert_eq!(a.status, StatusCode::CONFLICT);
+    assert_eq!(a.json::<Problem>().detail, "a person is touching the robot");
+    g.robot_says("robot-1", home_1, true, true);
+    let a = call(
+        &g,
+        "POST",
+        uri,
+        Some(OPERATOR),
+        goal_body("territory-1", "home"),
+    )
+    .await;
+    assert_eq!(a.status, StatusCode::CONFLICT);
+    assert!(
+        a.json::<Problem>()
+            .detail
+            .contains("emergency stop is latched")
+    );
+    g.robot_says("robot-1", home_1, false, false);
+
+    // Refused before anything is sent: an unknown place, an unknown robot,
+    // no token, a viewer, a body out of its ranges.
+    for (uri, token, body, status, says) in [
+        (
+            uri,
+            Some(OPERATOR),
+            goal_body("territory-9", "home"),
+            StatusCode::CONFLICT,
+            "territory-9/home",
+        ),
+        (
+            "/api/v1/robots/robot-9/goal",
+            Some(OPERATOR),
+            goal_body("territory-2", "home"),
+            StatusCode::NOT_FOUND,
+            "robot-9",
+        ),
+        (
+            uri,
+            None,
+            goal_body("territory-2", "home"),
+            StatusCode::UNAUTHORIZED,
+            "",
+        ),
+        (
+            uri,
+            Some(VIEWER),
+            goal_body("territory-2", "home"),
+            StatusCode::FORBIDDEN,
+            "viewer",
+        ),
+        (
+            uri,
+            Some(OPERATOR),
+            goal_body("", "home"),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "territory",
+        ),
+        (
+            uri,
+            Some(OPERATOR),
+            Some(json!({ "territory": "territory-2", "level": "home", "by": "x".repeat(65) })),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "by",
+        ),
+    ] {
+        let a = call(&g, "POST", uri, token, body).await;
+        let text = String::from_utf8_lossy(&a.body);
+        assert_eq!(a.status, status, "{uri} {token:?}: {text}");
+        assert!(text.contains(says), "{uri}: {text} should name {says}");
+    }
+    assert_eq!(g.link.asked().len(), 1, "nothing more was sent");
 }
 
 #[tokio::test]
