@@ -110,7 +110,7 @@ pub async fn run(
 async fn robots(session: &zenoh::Session, json_out: bool) -> Result<(), Failure> {
     let tokens = session
         .liveliness()
-        .get(keys::all_robots("alive"))
+        .get(Leaf::Alive.of_all())
         .timeout(WAIT)
         .await
         .doing("asking for the robots' liveliness tokens")?;

@@ -205,7 +205,7 @@ async fn measure(s: Setup) -> Figures {
             .unwrap();
         let d = zdelays.clone();
         let sub = ws
-            .declare_subscriber(keys::all_robots("command"))
+            .declare_subscriber(keys::Leaf::Command.of_all())
             .callback(move |sample| {
                 let received = now_s();
                 if let Ok(c) = msg::decode::<CommandEvent>(&sample.payload().to_bytes()) {

@@ -506,9 +506,8 @@ crate::section! {
     }
 }
 
-crate::unit_enum_value!(
-    Command,
-    Command::ALL,
+crate::any_value!(
+    Command = Command::ALL,
     "One of the nine touch commands, or `gesture` (a taught one)."
 );
 

@@ -51,9 +51,8 @@ impl std::fmt::Display for HealthLevel {
     }
 }
 
-crate::unit_enum_value!(
-    HealthLevel,
-    [HealthLevel::Ok, HealthLevel::Warn, HealthLevel::Error],
+crate::any_value!(
+    HealthLevel = [HealthLevel::Ok, HealthLevel::Warn, HealthLevel::Error],
     "How a sensor, the tare or the node's sensing is doing: ok, warn or error (ROS's diagnostic levels)."
 );
 

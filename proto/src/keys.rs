@@ -403,11 +403,6 @@ pub fn gateway_alive(gateway_id: &str) -> String {
     format!("{PREFIX}/gateway/{gateway_id}/alive")
 }
 
-/// `leaf` of every robot, e.g. `haptic/v1/robot/*/command`.
-pub fn all_robots(leaf: &str) -> String {
-    robot("*", leaf)
-}
-
 /// Every gateway's liveliness token.
 pub fn all_gateways_alive() -> String {
     format!("{PREFIX}/gateway/*/alive")
@@ -462,7 +457,7 @@ mod tests {
         assert_eq!(gateway_of(&gateway_alive("gw")), Some("gw"));
         assert_eq!(gateway_of_heartbeat(&gateway_heartbeat("gw")), Some("gw"));
         assert_eq!(gateway_of_heartbeat("haptic/v1/gateway/*/heartbeat"), None);
-        assert_eq!(all_robots("state"), "haptic/v1/robot/*/state");
+        assert_eq!(Leaf::State.of_all(), "haptic/v1/robot/*/state");
     }
 
     #[test]
@@ -515,7 +510,7 @@ mod tests {
         assert_eq!(Leaf::parse("haptic/v1/robot/a*b/state"), None);
         assert_eq!(Leaf::parse("haptic/v1/robot/a/nonsense"), None);
         assert_eq!(Leaf::parse("haptic/v2/robot/a/state"), None);
-        assert_eq!(Leaf::Command.of_all(), all_robots("command"));
+        assert_eq!(Leaf::Command.of_all(), "haptic/v1/robot/*/command");
     }
 
     #[test]

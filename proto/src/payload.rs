@@ -134,26 +134,6 @@ macro_rules! payload {
     };
 }
 
-/// Implements [`Value`] for types whose every value serde accepts is
-/// valid (unit-variant enums): no check, the OpenAPI schema.
-#[macro_export]
-macro_rules! any_value {
-    ($($t:ty),* $(,)?) => {$(
-        impl $crate::schema::Value for $t {
-            fn check(
-                &self,
-                _: &str,
-                _: &$crate::schema::Limit,
-                _: &mut ::std::vec::Vec<$crate::schema::FieldProblem>,
-            ) {
-            }
-            fn schema(_: &$crate::schema::Limit) -> ::serde_json::Value {
-                $crate::payload::openapi_json::<$t>()
-            }
-        }
-    )*};
-}
-
 /// Why a payload could not be read.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{0}")]

@@ -184,6 +184,30 @@ impl Limit {
         }
     }
 
+    /// The range in words, for the documentation: `[-2, 2]`, `(0, 150]`,
+    /// `1 to 64 characters of `A-Za-z0-9_-``, `[-100000, 100000], 1 to 192
+    /// items`.
+    pub fn in_words(&self) -> String {
+        let mut parts = Vec::new();
+        if self.bounded_below() || self.bounded_above() {
+            parts.push(self.describe());
+        }
+        if self.chars != any().chars {
+            let (lo, hi) = self.chars;
+            parts.push(match self.key_chars {
+                true => format!("{lo} to {hi} characters of `{KEY_CHARS}`"),
+                false => format!("{lo} to {hi} characters"),
+            });
+        }
+        if self.items != any().items {
+            parts.push(format!("{} to {} items", self.items.0, self.items.1));
+        }
+        match parts.is_empty() {
+            true => "any".into(),
+            false => parts.join(", "),
+        }
+    }
+
     /// The JSON Schema `pattern` of a string within this limit:
     /// `^[A-Za-z0-9_-]{1,64}$` for an id.
     pub fn pattern(&self) -> String {
@@ -725,11 +749,19 @@ macro_rules! partial_section {
     (@required $default:expr) => { false };
 }
 
-/// Implements [`Value`] for a unit-variant enum: any variant is valid, the
-/// schema lists their wire names.
+/// Implements [`Value`] for types whose every value serde accepts is
+/// valid (unit-variant enums): no check. The schema is the type's OpenAPI
+/// one (`any_value!(A, B)`, for `utoipa::ToSchema` types), or lists the
+/// variants' wire names (`any_value!(T = [T::A, T::B], "what it is")`).
 #[macro_export]
-macro_rules! unit_enum_value {
-    ($t:ty, $variants:expr, $description:literal) => {
+macro_rules! any_value {
+    ($t:ty = $variants:expr, $description:literal) => {
+        $crate::any_value!(@impl $t, $crate::schema::enum_schema(&$variants, $description));
+    };
+    ($($t:ty),* $(,)?) => {$(
+        $crate::any_value!(@impl $t, $crate::payload::openapi_json::<$t>());
+    )*};
+    (@impl $t:ty, $schema:expr) => {
         impl $crate::schema::Value for $t {
             fn check(
                 &self,
@@ -739,7 +771,7 @@ macro_rules! unit_enum_value {
             ) {
             }
             fn schema(_: &$crate::schema::Limit) -> ::serde_json::Value {
-                $crate::schema::enum_schema(&$variants, $description)
+                $schema
             }
         }
     };

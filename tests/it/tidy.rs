@@ -381,6 +381,19 @@ fn route_table(doc: &Value) -> String {
 }
 
 #[test]
+fn the_range_table_is_the_declared_ranges() {
+    let mut problems = Vec::new();
+    generated_block(
+        "docs/deployment.md",
+        "ranges",
+        &haptic_proto::ranges::markdown_table(),
+        "the range table (haptic_proto::ranges::markdown_table())",
+        &mut problems,
+    );
+    report("docs/deployment.md against the named ranges", &problems);
+}
+
+#[test]
 fn the_key_table_is_the_declared_keys() {
     let mut problems = Vec::new();
     generated_block(

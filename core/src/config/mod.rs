@@ -102,9 +102,8 @@ pub enum SourceKind {
     NetFt,
 }
 
-haptic_proto::unit_enum_value!(
-    SourceKind,
-    [
+haptic_proto::any_value!(
+    SourceKind = [
         SourceKind::Sim,
         SourceKind::Replay,
         SourceKind::Zenoh,

@@ -102,11 +102,6 @@ pub fn presence(key: &str, online: bool) -> Result<Inbound, InboundError> {
     }
 }
 
-/// Every robot's liveliness token.
-pub fn presence_key() -> String {
-    keys::all_robots("alive")
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -312,7 +312,7 @@ impl Gateway {
         }
         let robots_alive: Subscriber<FifoChannelHandler<Sample>> = session
             .liveliness()
-            .declare_subscriber(inbound::presence_key())
+            .declare_subscriber(keys::Leaf::Alive.of_all())
             .history(true)
             .await
             .doing("subscribing to the robots' liveliness")?;

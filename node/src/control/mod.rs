@@ -11,12 +11,14 @@
 mod arm_pose;
 mod cadence;
 mod goals;
+mod source;
 
 use arm_pose::ArmPose;
 pub use arm_pose::PoseSample;
 use cadence::Cadence;
 pub use cadence::HEALTH_EVERY_S;
 use goals::Goals;
+use source::Source;
 
 use crate::arm::Arm;
 use haptic_core::calibration::Calibration;
@@ -52,15 +54,13 @@ impl Event {
     }
 }
 
-/// A refused sample this recent (beyond the silence itself) names the
-/// cause of a no-data stop, s.
-const REFUSED_RECENT_S: f64 = 0.1;
-
 /// The node's state machine.
 pub struct Control {
     config: NodeConfig,
     robot: String,
-    source_name: String,
+    /// The sensor source: its name, its latest sample's time, what it lost
+    /// and why samples were refused.
+    source: Source,
     pipeline: Pipeline,
     arm: Box<dyn Arm>,
     faults: FaultDetector,
@@ -79,21 +79,10 @@ pub struct Control {
     period_s: f64,
     /// The gateway's version of the configuration running (None: the file's).
     config_version: Option<u64>,
-    /// The last external sensor sample refused, and why (loop time).
-    refused_sample: Option<(f64, String)>,
     /// This node's sensor calibration (`node.calibration_file`).
     calibration: Option<Calibration>,
     /// A real arm's pose, when its driver publishes one (`ros2.pose_topic`).
     arm_pose: Option<ArmPose>,
-    /// The latest tick's loop time, and the latest sample's time (once a
-    /// sample was sensed).
-    now_t: f64,
-    sample_t: f64,
-    sensed: bool,
-    /// Records the source lost, when it can tell (a Net F/T).
-    records_lost: Option<u64>,
-    /// What is wrong with how the source times its samples.
-    source_note: Option<String>,
     /// The tare's alarm was raised (and said).
     tare_alarmed: bool,
 }
@@ -126,7 +115,7 @@ impl Control {
         );
         Control {
             robot: n.robot_id.clone(),
-            source_name: source_name.to_owned(),
+            source: Source::named(source_name),
             period_s: 1.0 / n.rate_hz,
             pipeline: Pipeline::new(setup),
             arm,
@@ -138,14 +127,8 @@ impl Control {
             last_output: None,
             last_command: None,
             config_version: None,
-            refused_sample: None,
             loop_stats: LoopStats::default(),
             calibration: None,
-            now_t: 0.0,
-            sample_t: 0.0,
-            sensed: false,
-            records_lost: None,
-            source_note: None,
             tare_alarmed: false,
             arm_pose: ArmPose::configured(&config),
             config,
@@ -191,17 +174,17 @@ impl Control {
     /// How many records the source has lost since start-up, when it can
     /// tell (a Net F/T, from its sequence numbers).
     pub fn set_records_lost(&mut self, lost: Option<u64>) {
-        self.records_lost = lost;
+        self.source.records_lost = lost;
     }
 
     /// What is wrong with how the source times its samples (a driver's
     /// stamps that are not seconds): a warning in the sensor health.
     pub fn set_source_note(&mut self, note: Option<&str>) {
-        if self.source_note.as_deref() != note {
+        if self.source.note.as_deref() != note {
             if let Some(n) = note {
                 tracing::warn!(robot = %self.robot, "{n}");
             }
-            self.source_note = note.map(str::to_owned);
+            self.source.note = note.map(str::to_owned);
         }
     }
 
@@ -294,7 +277,6 @@ impl Control {
         out: &mut Vec<Event>,
     ) {
         let dt = self.period_s;
-        self.now_t = t;
         // A real arm's pose that stopped coming is a sensor fault.
         if let Some(detail) = self.arm_pose.as_mut().and_then(|p| p.judge(t)) {
             self.emergency(stamp, EmergencyCause::SensorFault, detail, out);
@@ -310,11 +292,7 @@ impl Control {
             any = true;
             // The core's time only goes forward (a source's clock that
             // went back gives the next microsecond).
-            let ts = if self.sensed {
-                ts.max(self.sample_t + 1e-6)
-            } else {
-                ts
-            };
+            let ts = self.source.forward(ts);
             // A fault is an emergency; a sample that is not a number, or
             // that the sensor itself calls bad, is not sensed.
             let fault = self.faults.sample(t, r);
@@ -346,12 +324,14 @@ impl Control {
         let Some(f) = fault else {
             return;
         };
-        let detail = match (f, &self.refused_sample) {
-            // Silent, but samples came and were refused: say why.
-            (Fault::NoData { for_s }, Some((at, why))) if t - at <= *for_s + REFUSED_RECENT_S => {
-                format!("{f}: the samples that arrived were refused ({why})")
-            }
-            _ => f.to_string(),
+        // Silent, but samples came and were refused: say why.
+        let refused = match f {
+            Fault::NoData { for_s } => self.source.refused_while_silent(t, *for_s),
+            _ => None,
+        };
+        let detail = match refused {
+            Some(why) => format!("{f}: the samples that arrived were refused ({why})"),
+            None => f.to_string(),
         };
         self.emergency(stamp, EmergencyCause::SensorFault, detail, out);
     }
@@ -359,8 +339,7 @@ impl Control {
     /// One sample taken at `ts` through the sensing core, the reflex and
     /// following (in the tick at loop time `t`).
     fn sense(&mut self, ts: f64, t: f64, stamp: f64, r: &[f64], out: &mut Vec<Event>) {
-        self.sample_t = ts;
-        self.sensed = true;
+        self.source.last_t = Some(ts);
         let motion = self.armor_motion();
         let o = self.pipeline.process(ts, r, &motion);
         if let Some(e) = o.tare_event {
@@ -445,7 +424,7 @@ impl Control {
     /// An external sensor sample arrived at `t` and was refused: if the
     /// sensor then counts as silent, the stop says why.
     pub fn sample_refused(&mut self, t: f64, why: String) {
-        self.refused_sample = Some((t, haptic_proto::schema::clip(why, 200)));
+        self.source.refused = Some((t, haptic_proto::schema::clip(why, 200)));
     }
 
     /// Clears a latched emergency, unless the shell is still pressed or the
@@ -567,7 +546,7 @@ impl Control {
             },
             last_command: self.last_command.map(|c| c.0),
             last_command_s: self.last_command.map(|c| c.1),
-            source: self.source_name.clone(),
+            source: self.source.name.clone(),
             config_version: self.config_version,
             loop_stats: self.loop_stats,
             health: self.health_due(stamp),
@@ -578,10 +557,10 @@ impl Control {
     pub fn health(&self) -> haptic_proto::health::SensorHealth {
         haptic_core::health::assess(
             &self.pipeline,
-            self.sample_t,
+            self.source.last_t.unwrap_or(0.0),
             self.config.node.saturation_n,
-            self.records_lost,
-            self.source_note.as_deref(),
+            self.source.records_lost,
+            self.source.note.as_deref(),
         )
     }
 }
