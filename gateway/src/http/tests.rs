@@ -320,6 +320,12 @@ fn goal_body(territory: &str, level: &str) -> Option<Value> {
     Some(json!({ "territory": territory, "level": level, "by": "a comment" }))
 }
 
+/// An operator asks robot-1 to go to `territory`'s home.
+async fn operator_goal(g: &Gateway, territory: &str) -> Answered {
+    let uri = "/api/v1/robots/robot-1/goal";
+    call(g, "POST", uri, Some(OPERATOR), goal_body(territory, "home")).await
+}
+
 #[tokio::test]
 async fn a_goal_waits_for_the_configuration_and_is_refused_in_the_papers_order() {
     let g = gateway(&["robot-1"]);
@@ -329,14 +335,7 @@ async fn a_goal_waits_for_the_configuration_and_is_refused_in_the_papers_order()
     // The shared configuration changes (version 2) and is being pushed: no
     // goal until the robot runs it.
     g.book.lock().unwrap().set_config_version(2);
-    let a = call(
-        &g,
-        "POST",
-        uri,
-        Some(OPERATOR),
-        goal_body("territory-2", "home"),
-    )
-    .await;
+    let a = operator_goal(&g, "territory-2").await;
     assert_eq!(a.status, StatusCode::CONFLICT);
     assert!(
         a.json::<Problem>()
@@ -348,14 +347,7 @@ async fn a_goal_waits_for_the_configuration_and_is_refused_in_the_papers_order()
     assert!(g.link.asked().is_empty());
 
     g.robot_runs_the_configuration("robot-1");
-    let a = call(
-        &g,
-        "POST",
-        uri,
-        Some(OPERATOR),
-        goal_body("territory-2", "home"),
-    )
-    .await;
+    let a = operator_goal(&g, "territory-2").await;
     assert_eq!(a.status, StatusCode::ACCEPTED);
     let goal_id = a.json::<GoalAccepted>().goal_id;
     assert_eq!(g.link.asked(), [format!("goal robot-1 {goal_id}")]);
@@ -374,25 +366,11 @@ async fn a_goal_waits_for_the_configuration_and_is_refused_in_the_papers_order()
     // A person touching the robot, then a latched emergency: refused, the
     // emergency named over the touch.
     g.robot_says("robot-1", home_1, true, false);
-    let a = call(
-        &g,
-        "POST",
-        uri,
-        Some(OPERATOR),
-        goal_body("territory-1", "home"),
-    )
-    .await;
+    let a = operator_goal(&g, "territory-1").await;
     assert_eq!(a.status, StatusCode::CONFLICT);
     assert_eq!(a.json::<Problem>().detail, "a person is touching the robot");
     g.robot_says("robot-1", home_1, true, true);
-    let a = call(
-        &g,
-        "POST",
-        uri,
-        Some(OPERATOR),
-        goal_body("territory-1", "home"),
-    )
-    .await;
+    let a = operator_goal(&g, "territory-1").await;
     assert_eq!(a.status, StatusCode::CONFLICT);
     assert!(
         a.json::<Problem>()
