@@ -11,7 +11,7 @@ use crate::runtime::history::History;
 use crate::runtime::store::ConfigStore;
 use haptic_proto::config::SensingConfig;
 use haptic_proto::events::{ConfigRecord, EventDetail};
-use haptic_proto::msg::{Goal, Reply};
+use haptic_proto::msg::{Fence, Goal, Reply};
 use haptic_proto::touch::{TouchRate, VirtualTouch};
 use std::collections::{BTreeMap, HashMap};
 use std::future::Future;
@@ -30,12 +30,14 @@ pub trait RobotLink: std::fmt::Debug + Send + Sync + 'static {
     /// Puts a virtual touch for a simulated robot.
     fn touch<'a>(
         &'a self,
+        fence: Fence,
         robot: &'a str,
         touch: VirtualTouch,
     ) -> LinkFuture<'a, Result<(), SendError>>;
     /// Asks a robot to reset its emergency stop.
     fn reset<'a>(
         &'a self,
+        fence: Fence,
         robot: &'a str,
         by: String,
         reason: String,
@@ -45,6 +47,7 @@ pub trait RobotLink: std::fmt::Debug + Send + Sync + 'static {
     /// once; each answers on its own.
     fn push_config<'a>(
         &'a self,
+        fence: Fence,
         robots: Vec<String>,
         config: &'a SensingConfig,
         version: u64,
@@ -157,7 +160,14 @@ impl Cell {
         };
         let answers = self
             .link
-            .push_config(robots, &sensing, version, by, self.robot_answer)
+            .push_config(
+                self.fence(),
+                robots,
+                &sensing,
+                version,
+                by,
+                self.robot_answer,
+            )
             .await;
         let now = haptic_runtime::wall_clock_s();
         let mut acknowledged = BTreeMap::new();
@@ -193,7 +203,7 @@ impl Cell {
         reason: String,
     ) -> Result<Reply, AskError> {
         self.link
-            .reset(robot, person, reason, self.robot_answer)
+            .reset(self.fence(), robot, person, reason, self.robot_answer)
             .await
     }
 
@@ -219,6 +229,14 @@ impl Cell {
         if !admitted {
             return Err(TouchError::TooMany(robot.to_owned()));
         }
-        Ok(self.link.touch(robot, touch).await?)
+        Ok(self.link.touch(self.fence(), robot, touch).await?)
+    }
+
+    /// This gateway's id and epoch, on every command it sends.
+    pub fn fence(&self) -> Fence {
+        self.book
+            .lock()
+            .map(|b| b.fence())
+            .unwrap_or_else(|poisoned| poisoned.into_inner().fence())
     }
 }

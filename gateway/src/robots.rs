@@ -15,7 +15,7 @@ use haptic_proto::events::{
     Presence, RefusalRecord, ResetRecord,
 };
 use haptic_proto::msg::{
-    CommandEvent, ContactEvent, Deadline, EmergencyEvent, EmergencyState, Goal, GoalState,
+    self, CommandEvent, ContactEvent, Deadline, EmergencyEvent, EmergencyState, Goal, GoalState,
     GoalStatus, Header, Reply, RobotState,
 };
 use haptic_proto::{Command, CommandClass, SCHEMA_VERSION};
@@ -58,8 +58,10 @@ const CONFIG_RETRY_S: f64 = 5.0;
 #[derive(Debug, Clone)]
 pub struct RobotBook {
     gateway_id: String,
-    /// Starts every goal id: the gateway id and this process's nonce, so
-    /// that ids never repeat across restarts.
+    /// The epoch this gateway commands with (see [`msg::Fence`]).
+    epoch: u64,
+    /// Starts every goal id: the gateway id and its epoch, so that ids
+    /// never repeat across restarts and tenures.
     goal_prefix: String,
     workspace: Workspace,
     robots: BTreeMap<String, RobotView>,
@@ -90,17 +92,19 @@ fn stamp(h: &Header) -> NodeStamp {
 }
 
 impl RobotBook {
-    /// `nonce` tells this gateway process from its earlier runs (the
-    /// runtime uses its start time): goal ids are `<gateway>-<nonce>-<n>`.
+    /// `epoch` is the gateway's, as the cell's active gateway (it grows
+    /// with every tenure and tells a restarted gateway from its earlier
+    /// runs): goal ids are `<gateway>-<epoch>-<n>`.
     pub fn new(
         gateway_id: &str,
-        nonce: u64,
+        epoch: u64,
         workspace: Workspace,
         goal_speed_mps: f64,
     ) -> RobotBook {
         RobotBook {
             gateway_id: gateway_id.to_owned(),
-            goal_prefix: format!("{gateway_id}-{nonce:x}"),
+            epoch,
+            goal_prefix: format!("{gateway_id}-{epoch:x}"),
             workspace,
             robots: BTreeMap::new(),
             goal_seq: 0,
@@ -168,6 +172,14 @@ impl RobotBook {
         }
         Action::PushConfig {
             robot: robot.to_owned(),
+        }
+    }
+
+    /// This gateway's id and epoch, on every command it sends.
+    pub fn fence(&self) -> msg::Fence {
+        msg::Fence {
+            source: self.gateway_id.clone(),
+            epoch: self.epoch,
         }
     }
 
@@ -443,7 +455,7 @@ impl RobotBook {
         let goal = Goal {
             schema: SCHEMA_VERSION,
             goal_id: goal_id.clone(),
-            source: self.gateway_id.clone(),
+            fence: self.fence(),
             pose,
             max_speed_mps: Some(self.goal_speed_mps),
             deadline: Some(Deadline {
@@ -575,10 +587,10 @@ pub(crate) mod tests {
         RobotBook::new("gw", 1, ws, 0.2)
     }
 
-    /// The same book, with another process nonce.
-    fn book_of(nonce: u64) -> RobotBook {
+    /// The same book, with another epoch.
+    fn book_of(epoch: u64) -> RobotBook {
         let b = book();
-        RobotBook::new("gw", nonce, b.workspace().clone(), 0.2)
+        RobotBook::new("gw", epoch, b.workspace().clone(), 0.2)
     }
 
     fn state(robot: &str, x: f64, y: f64, touched: bool, emergency: bool) -> Inbound {
@@ -616,6 +628,7 @@ pub(crate) mod tests {
             last_command_s: None,
             source: "sim".into(),
             config_version: Some(1),
+            commanded_by: None,
             loop_stats: LoopStats::default(),
             health: None,
         }
@@ -686,7 +699,7 @@ pub(crate) mod tests {
         let g = goals(&actions);
         assert_eq!(g.len(), 1);
         assert_eq!(g[0].pose.position_m, [-0.3, 0.4, 0.3]);
-        assert_eq!(g[0].source, "gw");
+        assert_eq!(g[0].fence.source, "gw");
         assert_eq!(kinds(&actions), [EventKind::Command, EventKind::Goal]);
         // Moving right again from there is allowed, further left is not.
         let pending = b.robot("a").unwrap().goal.clone().unwrap();
@@ -808,16 +821,28 @@ pub(crate) mod tests {
 
     #[test]
     fn goal_ids_never_repeat_across_gateway_restarts() {
-        let first = |nonce: u64| {
-            let mut b = book_of(nonce);
+        let first = |epoch: u64| {
+            let mut b = book_of(epoch);
             join(&mut b, "a", 0.0);
             b.handle(state("a", 0.3, 0.4, false, false), 0.1);
             let sent = b.request("a", "territory-2", "home", "alice", 0.2).unwrap();
             goals(&sent)[0].goal_id.clone()
         };
-        // Each process has its own nonce (its start time): the first goal
-        // of a restarted gateway is not the first goal of the old one.
+        // Each process has its own epoch (at least its start time): the
+        // first goal of a restarted gateway is not the first goal of the
+        // old one, and carries its epoch.
         assert_ne!(first(1), first(2));
         assert!(first(0x1a).starts_with("gw-1a-"), "{}", first(0x1a));
+        let mut b = book_of(0x1a);
+        join(&mut b, "a", 0.0);
+        b.handle(state("a", 0.3, 0.4, false, false), 0.1);
+        let sent = b.request("a", "territory-2", "home", "alice", 0.2).unwrap();
+        assert_eq!(
+            goals(&sent)[0].fence,
+            msg::Fence {
+                source: "gw".into(),
+                epoch: 0x1a
+            }
+        );
     }
 }

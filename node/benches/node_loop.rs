@@ -276,13 +276,20 @@ async fn slap_and_reset(
         peak_n: 10.0,
         duration_s: 0.012,
     });
+    // No gateway here: the bench commands as one.
+    let fence = || msg::Fence {
+        source: "bench".into(),
+        epoch: 1,
+    };
     let touch = msg::encode(&TouchRequest {
         schema: SCHEMA_VERSION,
+        fence: fence(),
         touch: slap,
     })
     .unwrap();
     let reset = msg::encode(&ResetRequest {
         schema: SCHEMA_VERSION,
+        fence: fence(),
         by: "bench".into(),
         reason: "next slap".into(),
         deadline: None,

@@ -48,7 +48,7 @@ pub use utoipa as __utoipa;
 
 /// Version of every JSON payload defined in this crate. Bumped on any change
 /// that a reader written against the previous version could misread.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// A command recognized from touches on the haptic armor, in the paper's
 /// priority order (emergency first, then force following, then strokes);

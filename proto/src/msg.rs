@@ -11,14 +11,29 @@
 use crate::config::SensingConfig;
 pub use crate::payload::{DecodeError, EncodeError, Payload, decode, encode};
 use crate::ranges::{
-    ANGLE_RAD, ARMOR_M, BY, CRUISE_MPS, DETAIL, FORCE_N, FORCE_RATE, GESTURE_NAME, GOAL_ID, ID,
-    LOOP_S, READING, REASON, SPEED_MPS, STAMP_S, WORKSPACE_M,
+    ANGLE_RAD, ARMOR_M, BY, CRUISE_MPS, DETAIL, EPOCH, FORCE_N, FORCE_RATE, GESTURE_NAME, GOAL_ID,
+    ID, LOOP_S, READING, REASON, SPEED_MPS, STAMP_S, WORKSPACE_M,
 };
 use crate::schema::{FieldProblem, above, any, chars, flat, join, range};
 use crate::touch::VirtualTouch;
 use crate::{Command, ContactFlag, ContactPhase, EmergencyCause, SCHEMA_VERSION};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
+
+crate::payload! {
+    /// Who sends a command to a robot, and with what right: every goal,
+    /// reset, virtual touch and configuration push carries the sending
+    /// gateway's id and its epoch. A node refuses a command whose epoch is
+    /// below the highest it has seen, or equal to it from another gateway
+    /// (the fencing that keeps a cell to one active gateway).
+    pub struct Fence {
+        /// The sending gateway's id.
+        pub source: String; ID,
+        /// Its epoch: when its tenure as the cell's active gateway began, ms
+        /// since 1970; every new holder's is higher.
+        pub epoch: u64; EPOCH,
+    }
+}
 
 crate::payload! {
     /// Common fields of every event a node publishes.
@@ -230,11 +245,13 @@ crate::payload! {
         pub schema: u32; any(),
         /// Chosen by the sender; echoed in [`GoalStatus`].
         pub goal_id: String; GOAL_ID,
-        /// Who sent it: the id of a gateway whose liveliness the node sees
-        /// (the deadman watches it) and, when the node lists its gateways
-        /// (`node.gateways`), the first of them online; any other goal is
+        /// Who sent it (`source`): the id of a gateway whose liveliness the
+        /// node sees (the deadman watches it), one of the node's gateways
+        /// when it lists them (`node.gateways`), and its epoch (`epoch`),
+        /// not below the highest the node has seen; any other goal is
         /// refused at once.
-        pub source: String; ID,
+        #[serde(flatten)]
+        pub fence: Fence; flat(),
         pub pose: Pose; any(),
         /// Cruise speed, capped by the arm's own limit.
         #[serde(default)]
@@ -344,6 +361,10 @@ crate::payload! {
         /// absent while it runs its own file's (before any gateway pushed one).
         #[serde(default)]
         pub config_version: Option<u64>; any(),
+        /// The gateway this node takes commands from: the one holding the
+        /// highest epoch it has seen (absent before any).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub commanded_by: Option<Fence>; any(),
         #[serde(rename = "loop")]
         pub loop_stats: LoopStats; any().wire_name("loop"),
         /// What the node measures about its sensors and its tare: in a
@@ -360,6 +381,9 @@ crate::payload! {
     /// A virtual touch for a simulated robot.
     pub struct TouchRequest {
         pub schema: u32; any(),
+        /// The sending gateway and its epoch.
+        #[serde(flatten)]
+        pub fence: Fence; flat(),
         pub touch: VirtualTouch; any(),
     }
 }
@@ -369,6 +393,9 @@ crate::payload! {
     /// Clears a latched emergency stop (refused while the shell is pressed).
     pub struct ResetRequest {
         pub schema: u32; any(),
+        /// The sending gateway and its epoch.
+        #[serde(flatten)]
+        pub fence: Fence; flat(),
         /// Who asks, kept in the history (1 to 64 characters).
         pub by: String; BY,
         /// Why (1 to 500 characters).
@@ -420,6 +447,9 @@ crate::payload! {
     /// own and never sent. Validated first; refused during a touch.
     pub struct ConfigUpdate {
         pub schema: u32; any(),
+        /// The sending gateway and its epoch.
+        #[serde(flatten)]
+        pub fence: Fence; flat(),
         /// Who changed it (1 to 64 characters).
         pub by: String; BY,
         #[schema(value_type = Object)]
@@ -486,6 +516,11 @@ crate::payload! {
         pub schema: u32; any(),
         /// +1 for every heartbeat.
         pub seq: u64; any(),
+        /// The epoch the gateway holds as the cell's active gateway; absent
+        /// for a standby. A node learns the highest epoch from these (the
+        /// key says which gateway) as well as from the commands it takes.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub epoch: Option<u64>; EPOCH,
     }
 }
 
@@ -541,19 +576,30 @@ mod tests {
     fn requests_of_another_schema_or_shape_are_refused_with_a_reason() {
         let err = decode::<ResetRequest>(br#"{"schema":1,"by":"x","reason":"y"}"#).unwrap_err();
         assert!(err.0.contains("schema version 1"), "{err}");
-        let err = decode::<ResetRequest>(br#"{"schema":2,"by":"x"}"#).unwrap_err();
+        let err = decode::<ResetRequest>(br#"{"schema":3,"source":"gw","epoch":1,"by":"x"}"#)
+            .unwrap_err();
         assert!(
             err.0.contains("ResetRequest") && err.0.contains("reason"),
             "{err}"
         );
         let err = decode::<Goal>(b"not json").unwrap_err();
         assert!(err.0.contains("Goal"), "{err}");
+        // A command without its sender's epoch, or with an epoch out of its
+        // range, is refused naming it.
+        let err = decode::<ResetRequest>(br#"{"schema":3,"source":"gw","by":"x","reason":"y"}"#)
+            .unwrap_err();
+        assert!(err.0.contains("epoch"), "{err}");
+        let err = decode::<ResetRequest>(
+            br#"{"schema":3,"source":"gw","epoch":0,"by":"x","reason":"y"}"#,
+        )
+        .unwrap_err();
+        assert!(err.0.contains("epoch: must be in [1, 1e14]"), "{err}");
     }
 
     #[test]
     fn a_touch_request_reads_like_a_scenario_episode() {
         let t: TouchRequest = decode(
-            br#"{"schema":2,"touch":{"kind":"slap","point_m":[0.0,0.0,0.107],"peak_n":12.0}}"#,
+            br#"{"schema":3,"source":"gw","epoch":1,"touch":{"kind":"slap","point_m":[0.0,0.0,0.107],"peak_n":12.0}}"#,
         )
         .unwrap();
         assert!(

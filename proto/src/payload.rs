@@ -24,7 +24,7 @@
 //!         pub sent_s: f64; STAMP_S,
 //!     }
 //! }
-//! let err = haptic_proto::payload::decode::<Ping>(br#"{"schema":2,"from":"a/b","sent_s":1}"#)
+//! let err = haptic_proto::payload::decode::<Ping>(br#"{"schema":3,"from":"a/b","sent_s":1}"#)
 //!     .unwrap_err();
 //! assert!(err.to_string().contains("from: may hold only"), "{err}");
 //! ```
@@ -192,13 +192,28 @@ pub fn decode<T: Payload>(bytes: &[u8]) -> Result<T, DecodeError> {
             bytes.len()
         )));
     }
-    let msg: T = serde_json::from_slice(bytes)
-        .map_err(|e| DecodeError(format!("not a valid {} payload: {e}", short_name::<T>())))?;
+    let unsupported = |version: u32| {
+        DecodeError(format!(
+            "a {} payload of schema version {version} is not supported (this side speaks {SCHEMA_VERSION})",
+            short_name::<T>()
+        ))
+    };
+    let msg: T = serde_json::from_slice(bytes).map_err(|e| {
+        // Another version's shape: said as its version, not as the field
+        // that version lacks.
+        #[derive(serde::Deserialize)]
+        struct Versioned {
+            schema: Option<u32>,
+        }
+        match serde_json::from_slice::<Versioned>(bytes) {
+            Ok(Versioned {
+                schema: Some(v), ..
+            }) if v != SCHEMA_VERSION => unsupported(v),
+            _ => DecodeError(format!("not a valid {} payload: {e}", short_name::<T>())),
+        }
+    })?;
     if msg.schema_version() != SCHEMA_VERSION {
-        return Err(DecodeError(format!(
-            "schema version {} is not supported (this side speaks {SCHEMA_VERSION})",
-            msg.schema_version()
-        )));
+        return Err(unsupported(msg.schema_version()));
     }
     if let Some(problems) = problems_of(&msg) {
         return Err(DecodeError(format!(
@@ -217,12 +232,12 @@ mod tests {
     fn an_oversized_string_is_refused_naming_its_field() {
         let goal_id = "g".repeat(5_000_000);
         let json = format!(
-            r#"{{"schema":2,"goal_id":"{goal_id}","source":"gw","pose":{{"position_m":[0,0,0]}}}}"#
+            r#"{{"schema":3,"goal_id":"{goal_id}","source":"gw","epoch":1,"pose":{{"position_m":[0,0,0]}}}}"#
         );
         let err = msg::decode::<Goal>(json.as_bytes()).unwrap_err();
         assert!(err.0.contains("larger than"), "{err}");
         let json = format!(
-            r#"{{"schema":2,"goal_id":"{}","source":"gw","pose":{{"position_m":[0,0,0]}}}}"#,
+            r#"{{"schema":3,"goal_id":"{}","source":"gw","epoch":1,"pose":{{"position_m":[0,0,0]}}}}"#,
             "g".repeat(129)
         );
         let err = msg::decode::<Goal>(json.as_bytes()).unwrap_err();
@@ -232,7 +247,7 @@ mod tests {
             "{err}"
         );
         let by = "b".repeat(65);
-        let json = format!(r#"{{"schema":2,"by":"{by}","reason":"r"}}"#);
+        let json = format!(r#"{{"schema":3,"source":"gw","epoch":1,"by":"{by}","reason":"r"}}"#);
         let err = msg::decode::<ResetRequest>(json.as_bytes()).unwrap_err();
         assert!(err.0.contains("by: must have 1 to 64"), "{err}");
     }
@@ -240,14 +255,14 @@ mod tests {
     #[test]
     fn numbers_out_of_range_or_not_finite_are_refused() {
         let err = msg::decode::<Goal>(
-            br#"{"schema":2,"goal_id":"g","source":"gw","pose":{"position_m":[0,0,1e308]}}"#,
+            br#"{"schema":3,"goal_id":"g","source":"gw","epoch":1,"pose":{"position_m":[0,0,1e308]}}"#,
         )
         .unwrap_err();
         assert!(err.0.contains("pose.position_m"), "{err}");
         let err =
-            msg::decode::<SensorSample>(br#"{"schema":2,"readings":[1e300,0,0]}"#).unwrap_err();
+            msg::decode::<SensorSample>(br#"{"schema":3,"readings":[1e300,0,0]}"#).unwrap_err();
         assert!(err.0.contains("readings[0]"), "{err}");
-        let err = msg::decode::<SensorSample>(br#"{"schema":2,"readings":[]}"#).unwrap_err();
+        let err = msg::decode::<SensorSample>(br#"{"schema":3,"readings":[]}"#).unwrap_err();
         assert!(err.0.contains("readings: must have 1 to 192"), "{err}");
         // A non-finite value never reaches the wire.
         let e = msg::WrenchEvent {
@@ -263,7 +278,7 @@ mod tests {
     fn a_gesture_command_names_its_gesture_and_only_it_does() {
         let command = |c: &str, gesture: &str| {
             format!(
-                r#"{{"schema":2,"robot":"a","seq":1,"stamp_s":1.0,"command":"{c}","force_norm_n":2.0,"force_rate_n_per_s":0.0{gesture}}}"#
+                r#"{{"schema":3,"robot":"a","seq":1,"stamp_s":1.0,"command":"{c}","force_norm_n":2.0,"force_rate_n_per_s":0.0{gesture}}}"#
             )
         };
         let ok = command("gesture", r#","gesture":"ell-2_b""#);
@@ -361,33 +376,36 @@ mod hostile {
         vec![
             (
                 "goal",
-                json!({ "schema": 2, "goal_id": "g-1", "source": "gw", "pose": { "position_m": [0.1, 0.4, 0.3], "rpy_rad": [0.0, 0.0, 0.0] }, "max_speed_mps": 0.1 }),
+                json!({ "schema": 3, "goal_id": "g-1", "source": "gw", "epoch": 1797874822455_u64, "pose": { "position_m": [0.1, 0.4, 0.3], "rpy_rad": [0.0, 0.0, 0.0] }, "max_speed_mps": 0.1 }),
             ),
-            ("touch", json!({ "schema": 2, "touch": touch })),
+            (
+                "touch",
+                json!({ "schema": 3, "source": "gw", "epoch": 1, "touch": touch }),
+            ),
             (
                 "reset",
-                json!({ "schema": 2, "by": "a", "reason": "r", "deadline": { "sent_s": 1.0e9, "timeout_s": 3.0 } }),
+                json!({ "schema": 3, "source": "gw", "epoch": 1, "by": "a", "reason": "r", "deadline": { "sent_s": 1.0e9, "timeout_s": 3.0 } }),
             ),
             (
                 "config",
-                json!({ "schema": 2, "by": "a", "config": { "recognition": { "emergency_force_n": 20.0 } }, "version": 3 }),
+                json!({ "schema": 3, "source": "gw", "epoch": 1, "by": "a", "config": { "recognition": { "emergency_force_n": 20.0 } }, "version": 3 }),
             ),
             (
                 "sensors",
-                json!({ "schema": 2, "readings": [0.1, 0.2, -1.0] }),
+                json!({ "schema": 3, "readings": [0.1, 0.2, -1.0] }),
             ),
-            ("heartbeat", json!({ "schema": 2, "seq": 1 })),
+            ("heartbeat", json!({ "schema": 3, "seq": 1, "epoch": 2 })),
             (
                 "contact",
-                json!({ "schema": 2, "robot": "a", "seq": 1, "stamp_s": 1.0e9, "phase": "start", "position_m": [0.0, 0.0, 0.1], "sigma_m": [0.001, 0.001, 0.001], "force_n": [0.0, 0.0, -1.0], "force_norm_n": 1.0, "face": "top", "flags": [] }),
+                json!({ "schema": 3, "robot": "a", "seq": 1, "stamp_s": 1.0e9, "phase": "start", "position_m": [0.0, 0.0, 0.1], "sigma_m": [0.001, 0.001, 0.001], "force_n": [0.0, 0.0, -1.0], "force_norm_n": 1.0, "face": "top", "flags": [] }),
             ),
             (
                 "emergency",
-                json!({ "schema": 2, "robot": "a", "seq": 1, "stamp_s": 1.0e9, "state": "raised", "cause": "force", "detail": "26 N" }),
+                json!({ "schema": 3, "robot": "a", "seq": 1, "stamp_s": 1.0e9, "state": "raised", "cause": "force", "detail": "26 N" }),
             ),
             (
                 "goal_status",
-                json!({ "schema": 2, "robot": "a", "seq": 1, "stamp_s": 1.0e9, "goal_id": "g", "source": "gw", "state": "active" }),
+                json!({ "schema": 3, "robot": "a", "seq": 1, "stamp_s": 1.0e9, "goal_id": "g", "source": "gw", "state": "active" }),
             ),
             (
                 "http_goal",

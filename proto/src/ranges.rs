@@ -79,6 +79,9 @@ named_ranges! {
     /// A sensor channel's level, margin, bias or drift rate, in the channel's
     /// unit (N, N m, or per second).
     CHANNEL = range(-1e6, 1e6), "a sensor channel's level or margin, N or N m";
+    /// A gateway's epoch: when its tenure as the cell's active gateway
+    /// began, ms since 1970, and always above the one before it.
+    EPOCH = range(1.0, 1e14), "a gateway's epoch (its tenure's start), ms since 1970";
     /// Seconds since something happened.
     SINCE_S = range(0.0, 1e10), "seconds since something happened";
 }

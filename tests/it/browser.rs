@@ -794,6 +794,7 @@ async fn fake_robots(
                         last_command_s: None,
                         source: "fake".into(),
                         config_version: None,
+                        commanded_by: None,
                         loop_stats: LoopStats::default(),
                         health: Some(if i == 2 {
                             alarmed.clone()

@@ -296,3 +296,58 @@ async fn a_gesture_taught_over_http_is_recognised_and_sends_its_goal() {
     h.stop().await;
     gw.stop().await;
 }
+
+/// The fence over real Zenoh: the gateway's heartbeats carry its epoch, the
+/// node takes commands from it, and a command from an earlier epoch (a
+/// gateway that lost its lead and came back) is refused, naming both.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_node_takes_commands_only_from_the_gateway_of_the_highest_epoch() {
+    use haptic_proto::msg::{self, Fence, Reply, ResetRequest};
+    let dir = tempfile::tempdir().unwrap();
+    let Cell {
+        gw, robot: h, api, ..
+    } = Cell::with_tared_robot(dir.path(), "arm-a").await;
+    let fence = gw.running.book.lock().unwrap().fence();
+    let states = h.subscribe(keys::state(&h.robot)).await;
+    let seen = crate::support::node::state_until(&states, |s| s.commanded_by.is_some()).await;
+    assert_eq!(
+        seen.commanded_by,
+        Some(fence.clone()),
+        "from its heartbeats"
+    );
+    let stale = ResetRequest {
+        schema: haptic_proto::SCHEMA_VERSION,
+        fence: Fence {
+            source: "gw-old".into(),
+            epoch: fence.epoch - 1,
+        },
+        by: "test".into(),
+        reason: "a stale gateway".into(),
+        deadline: None,
+    };
+    let r: Reply = h
+        .query(keys::reset(&h.robot), Some(msg::encode(&stale).unwrap()))
+        .await;
+    let why = r.reason.unwrap_or_default();
+    assert!(
+        !r.accepted
+            && why.contains(&format!(
+                "gateway `gw-old` sent epoch {}, below epoch {} of `{}`",
+                fence.epoch - 1,
+                fence.epoch,
+                fence.source
+            )),
+        "{why}"
+    );
+    // The gateway's own goal is taken.
+    let status = h.subscribe(keys::goal_status(&h.robot)).await;
+    let goal_id = api
+        .goal("arm-a", "territory-2", "home")
+        .await
+        .expect("the goal sent")
+        .goal_id;
+    let active: GoalStatus = next(&status, |g: &GoalStatus| g.goal_id == goal_id).await;
+    assert_eq!(active.state, GoalState::Active, "{active:?}");
+    h.stop().await;
+    gw.stop().await;
+}

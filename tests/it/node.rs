@@ -115,7 +115,10 @@ async fn a_tilting_arm_makes_no_phantom_contact() {
     let goal = Goal {
         schema: SCHEMA_VERSION,
         goal_id: "tilt-1".into(),
-        source: "gw-tilt".into(),
+        fence: haptic_proto::msg::Fence {
+            source: "gw-tilt".into(),
+            epoch: 1,
+        },
         pose: Pose {
             position_m: [0.0, 0.5, 0.4],
             rpy_rad: [0.6, -0.5, 0.3],
@@ -141,6 +144,10 @@ async fn a_tilting_arm_makes_no_phantom_contact() {
 async fn push_config(h: &Harness, cfg: &SensingConfig) -> Reply {
     let update = ConfigUpdate {
         version: None,
+        fence: haptic_proto::msg::Fence {
+            source: "gw-1".into(),
+            epoch: 1,
+        },
         schema: SCHEMA_VERSION,
         by: "test".into(),
         config: cfg.clone(),
@@ -181,7 +188,7 @@ async fn an_invalid_configuration_is_refused_and_the_old_one_stays() {
         !r.accepted && why.contains("envelope.max_emergency_force_n = 50"),
         "{why}"
     );
-    let raw = br#"{"schema":2,"by":"test","config":{"recognition":{"emergency_force_n":1e308}}}"#;
+    let raw = br#"{"schema":3,"source":"gw-1","epoch":1,"by":"test","config":{"recognition":{"emergency_force_n":1e308}}}"#;
     let r: Reply = h.query(keys::config(&h.robot), Some(raw.to_vec())).await;
     let why = r.reason.unwrap_or_default();
     assert!(
@@ -206,7 +213,10 @@ async fn losing_the_goal_source_stops_a_network_goal() {
     let goal = Goal {
         schema: SCHEMA_VERSION,
         goal_id: "far".into(),
-        source: "gw-1".into(),
+        fence: haptic_proto::msg::Fence {
+            source: "gw-1".into(),
+            epoch: 1,
+        },
         pose: Pose {
             position_m: [-0.5, 0.4, 0.3],
             rpy_rad: [0.0; 3],
@@ -449,7 +459,10 @@ async fn a_node_started_under_a_press_tares_once_it_is_released() {
     let goal = |id: &str| Goal {
         schema: SCHEMA_VERSION,
         goal_id: id.into(),
-        source: "gw-1".into(),
+        fence: haptic_proto::msg::Fence {
+            source: "gw-1".into(),
+            epoch: 1,
+        },
         pose: Pose {
             position_m: [0.1, 0.4, 0.3],
             rpy_rad: [0.0; 3],

@@ -72,29 +72,31 @@ def main():
     replies = [r for r in ws.get(f"{P}/{A}/state", timeout=5.0) if r.ok is not None]
     say("the workstation's state query is answered", len(replies) == 1, len(replies))
 
-    # It cannot command. The goal names the gateway as its source: the
-    # payload's word counts for nothing.
-    goal = {"schema": 2, "goal_id": "forged-goal", "source": "gateway-1",
+    # It cannot command. Each command names the gateway as its source, with
+    # an epoch above any the gateway holds: the payload's word counts for
+    # nothing (the router refuses the put or the query).
+    fence = {"source": "gateway-1", "epoch": int(time.time() * 1000) + 1000}
+    goal = {"schema": 3, "goal_id": "forged-goal", **fence,
             "pose": {"position_m": [-0.3, 0.4, 0.3], "rpy_rad": [0, 0, 0]}}
     ws.put(f"{P}/{A}/goal", json.dumps(goal), encoding=JSON)
-    slap = {"schema": 2, "touch": {"kind": "slap", "point_m": [0.1, 0.0, 0.05], "peak_n": 20.0}}
+    slap = {"schema": 3, **fence, "touch": {"kind": "slap", "point_m": [0.1, 0.0, 0.05], "peak_n": 20.0}}
     ws.put(f"{P}/{A}/touch", json.dumps(slap), encoding=JSON)
     ok, answers = no_reply(ws, f"{P}/{B}/reset",
-                           json.dumps({"schema": 2, "by": "ws", "reason": "forged"}))
+                           json.dumps({"schema": 3, **fence, "by": "ws", "reason": "forged"}))
     say("the workstation's reset query reaches no robot", ok, answers)
     ok, answers = no_reply(ws, f"{P}/{B}/config", json.dumps(
-        {"schema": 2, "by": "ws", "config": {"recognition": {"emergency_force_n": 12.0}}}))
+        {"schema": 3, **fence, "by": "ws", "config": {"recognition": {"emergency_force_n": 12.0}}}))
     say("the workstation's configuration push reaches no robot", ok, answers)
     ws.close()
 
     # A robot speaks only for itself.
     rb = zenoh.open(config(B))
-    forged = {"schema": 2, "robot": A, "seq": 1, "stamp_s": time.time(), "state": "raised",
+    forged = {"schema": 3, "robot": A, "seq": 1, "stamp_s": time.time(), "state": "raised",
               "cause": "force", "detail": "forged by another robot"}
     rb.put(f"{P}/{A}/emergency", json.dumps(forged), encoding=JSON)
     token = rb.liveliness().declare_token(f"{P}/ghost/alive")
     ok, answers = no_reply(rb, f"{P}/{A}/reset",
-                           json.dumps({"schema": 2, "by": B, "reason": "forged"}))
+                           json.dumps({"schema": 3, **fence, "by": B, "reason": "forged"}))
     say("another robot's reset query is not answered", ok, answers)
     token.undeclare()
     rb.close()

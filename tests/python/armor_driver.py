@@ -160,7 +160,7 @@ with zenoh.open(conf) as s:
         if crossed is None and np.linalg.norm(sum((f for _, f in forces(t)), np.zeros(3))) > THRESHOLD:
             crossed = t
         r = readings(t)
-        pub.put(json.dumps({"schema": 2, "readings": r.tolist(), "stamp_s": 1000.0 + t}))
+        pub.put(json.dumps({"schema": 3, "readings": r.tolist(), "stamp_s": 1000.0 + t}))
         k += 1
     time.sleep(0.3)
     states["after"] = state(s)

@@ -50,8 +50,12 @@ with zenoh.open(conf) as session:
     if state is None:
         sys.exit("no reply from the state queryable")
 
+    # A gateway's command: as the gateway the node takes commands from, if
+    # any, else as a first one.
+    fence = state.get("commanded_by") or {"source": "python", "epoch": 1}
     touch = {
-        "schema": 2,
+        "schema": 3,
+        **fence,
         "touch": {
             "kind": "press",
             "point_m": [0.1, 0.0, 0.05],

@@ -136,11 +136,11 @@ haptic_proto::section! {
         /// (1 m/s^2), the arm is at rest within 0.5 s of losing its goal's
         /// gateway, dead or hung.
         pub deadman_timeout_s: f64 = 0.25; above(0.0, 60.0),
-        /// The gateways whose goals this node obeys, in order of precedence:
-        /// the first one online leads, goals from the others are refused (a
-        /// hot standby waits its turn). Empty: any gateway online. Either
-        /// way a goal's source must be a gateway whose liveliness the node
-        /// sees (the deadman watches it).
+        /// The gateways whose commands (goals, resets, touches,
+        /// configuration pushes) this node takes; empty: any. Among them,
+        /// the node takes commands only from the one holding the highest
+        /// epoch it has seen (the fence), and a goal only from a gateway
+        /// whose liveliness it sees (the deadman watches it).
         pub gateways: Vec<String> = Vec::new(); chars(1, 64).items(0, 8),
         /// Follow along the full 3-D force instead of its main axis.
         pub follow_full_3d: bool = false; any(),

@@ -17,7 +17,7 @@ use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
 use haptic_proto::api::{ConfigWritten, GoalAccepted, Problem, RobotView, Role};
 use haptic_proto::config::{SensingConfig, SharedConfig};
-use haptic_proto::msg::{Goal, Pose, Reply};
+use haptic_proto::msg::{Fence, Goal, Pose, Reply};
 use haptic_proto::touch::VirtualTouch;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
@@ -42,6 +42,8 @@ enum Answer {
 #[derive(Debug, Default)]
 struct InProcess {
     asked: Mutex<Vec<String>>,
+    /// The fence of every request (a goal's is in the goal).
+    fences: Mutex<Vec<Fence>>,
     reset: Mutex<Answer>,
 }
 
@@ -53,31 +55,40 @@ impl InProcess {
     fn asked(&self) -> Vec<String> {
         self.asked.lock().unwrap().clone()
     }
+
+    fn fenced(&self, fence: Fence) {
+        self.fences.lock().unwrap().push(fence);
+    }
 }
 
 impl RobotLink for InProcess {
     fn goal<'a>(&'a self, robot: &'a str, goal: &'a Goal) -> LinkFuture<'a, Result<(), SendError>> {
         self.note(format!("goal {robot} {}", goal.goal_id));
+        self.fenced(goal.fence.clone());
         Box::pin(async { Ok(()) })
     }
 
     fn touch<'a>(
         &'a self,
+        fence: Fence,
         robot: &'a str,
         touch: VirtualTouch,
     ) -> LinkFuture<'a, Result<(), SendError>> {
         self.note(format!("touch {robot} {}", touch.kind()));
+        self.fenced(fence);
         Box::pin(async { Ok(()) })
     }
 
     fn reset<'a>(
         &'a self,
+        fence: Fence,
         robot: &'a str,
         by: String,
         reason: String,
         wait: Duration,
     ) -> LinkFuture<'a, Result<Reply, AskError>> {
         self.note(format!("reset {robot} by {by}: {reason}"));
+        self.fenced(fence);
         let answer = self.reset.lock().unwrap().clone();
         Box::pin(async move {
             match answer {
@@ -93,12 +104,14 @@ impl RobotLink for InProcess {
 
     fn push_config<'a>(
         &'a self,
+        fence: Fence,
         robots: Vec<String>,
         _config: &'a SensingConfig,
         version: u64,
         by: &'a str,
         _wait: Duration,
     ) -> LinkFuture<'a, BTreeMap<String, Result<Reply, AskError>>> {
+        self.fenced(fence);
         let answers = robots
             .into_iter()
             .map(|r| {
@@ -431,6 +444,9 @@ async fn a_goal_waits_for_the_configuration_and_is_refused_in_the_papers_order()
         assert!(text.contains(says), "{uri}: {text} should name {says}");
     }
     assert_eq!(g.link.asked().len(), 1, "nothing more was sent");
+    // Sent with the gateway's id and epoch.
+    let fence = g.book.lock().unwrap().fence();
+    assert_eq!(*g.link.fences.lock().unwrap(), [fence]);
 }
 
 #[tokio::test]

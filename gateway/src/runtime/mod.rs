@@ -215,10 +215,12 @@ impl Gateway {
         // A stored configuration (edited through the API) wins over the file's
         // (without one, the store starts from the file's workspace).
         let workspace = crate::runtime::store::validate(store.config())?;
-        // Microseconds since the epoch: a restarted gateway never reuses a goal
-        // id that a node may still hold from its previous run.
-        let nonce = (wall_clock_s() * 1e6) as u64;
-        let mut book = RobotBook::new(&id, nonce, workspace, opts.config.goal_speed_mps);
+        // The epoch this gateway commands with: its start, ms since 1970 (a
+        // single gateway leads its cell from its start; a restarted one
+        // never reuses a goal id a node may still hold from its earlier
+        // run, and the nodes' fence takes it over the old one).
+        let epoch = (wall_clock_s() * 1e3) as u64;
+        let mut book = RobotBook::new(&id, epoch, workspace, opts.config.goal_speed_mps);
         book.set_config_version(store.version());
         let book = Arc::new(Mutex::new(book));
         let bind_err = |source| GatewayError::Bind {
@@ -321,7 +323,7 @@ impl Gateway {
             .declare_token(keys::gateway_alive(&id))
             .await
             .doing_with(|| format!("declaring the token {}", keys::gateway_alive(&id)))?;
-        let heartbeat = heartbeat(&session, &id).await?;
+        let heartbeat = heartbeat(&session, &id, epoch).await?;
 
         let http_base = format!(
             "{}://{http_addr}",
@@ -474,7 +476,11 @@ impl Drop for Beating {
     }
 }
 
-async fn heartbeat(session: &zenoh::Session, id: &str) -> Result<Beating, GatewayError> {
+async fn heartbeat(
+    session: &zenoh::Session,
+    id: &str,
+    epoch: u64,
+) -> Result<Beating, GatewayError> {
     use zenoh::Wait;
     let publisher = haptic_runtime::zenoh::publisher(
         session,
@@ -495,6 +501,7 @@ async fn heartbeat(session: &zenoh::Session, id: &str) -> Result<Beating, Gatewa
                 let beat = haptic_proto::msg::Heartbeat {
                     schema: haptic_proto::SCHEMA_VERSION,
                     seq,
+                    epoch: Some(epoch),
                 };
                 if let Ok(bytes) = haptic_proto::msg::encode(&beat) {
                     let _ = publisher.put(bytes).wait();

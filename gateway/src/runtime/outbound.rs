@@ -14,7 +14,9 @@
 
 use crate::cell::{AskError, LinkFuture, RobotLink, SendError};
 use haptic_proto::keys::Leaf;
-use haptic_proto::msg::{self, ConfigUpdate, Deadline, Goal, Reply, ResetRequest, TouchRequest};
+use haptic_proto::msg::{
+    self, ConfigUpdate, Deadline, Fence, Goal, Reply, ResetRequest, TouchRequest,
+};
 use haptic_proto::touch::VirtualTouch;
 use haptic_proto::{SCHEMA_VERSION, config::SensingConfig};
 use haptic_runtime::{wall_clock_s, zenoh::put};
@@ -56,6 +58,7 @@ impl Outbound {
     /// Asks a robot to reset its emergency stop, waiting at most `wait`.
     async fn ask_reset(
         &self,
+        fence: Fence,
         robot: &str,
         by: String,
         reason: String,
@@ -63,6 +66,7 @@ impl Outbound {
     ) -> Result<Reply, AskError> {
         let req = ResetRequest {
             schema: SCHEMA_VERSION,
+            fence,
             by,
             reason,
             deadline: Some(deadline(wait)),
@@ -74,6 +78,7 @@ impl Outbound {
     /// once; each answers (or not) within `wait`, on its own.
     async fn ask_config(
         &self,
+        fence: Fence,
         robots: Vec<String>,
         config: &SensingConfig,
         version: u64,
@@ -82,6 +87,7 @@ impl Outbound {
     ) -> BTreeMap<String, Result<Reply, AskError>> {
         let update = ConfigUpdate {
             schema: SCHEMA_VERSION,
+            fence,
             by: by.to_owned(),
             config: config.clone(),
             version: Some(version),
@@ -168,11 +174,13 @@ impl RobotLink for Outbound {
 
     fn touch<'a>(
         &'a self,
+        fence: Fence,
         robot: &'a str,
         touch: VirtualTouch,
     ) -> LinkFuture<'a, Result<(), SendError>> {
         let request = TouchRequest {
             schema: SCHEMA_VERSION,
+            fence,
             touch,
         };
         Box::pin(self.put(robot, Leaf::Touch, msg::encode(&request)))
@@ -180,23 +188,25 @@ impl RobotLink for Outbound {
 
     fn reset<'a>(
         &'a self,
+        fence: Fence,
         robot: &'a str,
         by: String,
         reason: String,
         wait: Duration,
     ) -> LinkFuture<'a, Result<Reply, AskError>> {
-        Box::pin(self.ask_reset(robot, by, reason, wait))
+        Box::pin(self.ask_reset(fence, robot, by, reason, wait))
     }
 
     fn push_config<'a>(
         &'a self,
+        fence: Fence,
         robots: Vec<String>,
         config: &'a SensingConfig,
         version: u64,
         by: &'a str,
         wait: Duration,
     ) -> LinkFuture<'a, BTreeMap<String, Result<Reply, AskError>>> {
-        Box::pin(self.ask_config(robots, config, version, by, wait))
+        Box::pin(self.ask_config(fence, robots, config, version, by, wait))
     }
 }
 

@@ -1,9 +1,10 @@
 //! A goal's life at the node: whom it is trusted from (this node's
-//! gateways, the leading one online), the deadman that stops it when its
+//! gateways, online, not fenced off), the deadman that stops it when its
 //! gateway is gone or hung, and what became of it.
 
+use super::fence::Fence;
 use super::{Control, Event, expired};
-use haptic_proto::msg::{Goal, GoalState};
+use haptic_proto::msg::{self, Goal, GoalState};
 use std::collections::HashMap;
 
 /// A goal being executed.
@@ -22,6 +23,8 @@ pub(super) struct Goals {
     pub(super) alive: HashMap<String, bool>,
     /// Each gateway's last heartbeat, wall clock.
     pub(super) heartbeats: HashMap<String, f64>,
+    /// The highest epoch seen: who may command the node.
+    pub(super) fence: Fence,
 }
 
 impl Control {
@@ -36,7 +39,7 @@ impl Control {
             return;
         }
         let deadman = self.config.node.deadman_timeout_s;
-        let source = &active.goal.source;
+        let source = &active.goal.fence.source;
         let alive = self.goals.alive.get(source).copied().unwrap_or(false);
         // Gone: its liveliness missing for the deadman time. Hung: its
         // heartbeats (once it sent some) silent for that long.
@@ -60,28 +63,53 @@ impl Control {
         }
     }
 
-    /// Why a goal from `source` is not to be obeyed: not a gateway this
-    /// node trusts, not online (its liveliness unseen, so no deadman could
-    /// watch it), or not the leader among the trusted ones.
-    fn untrusted(&self, source: &str, stamp: f64) -> Option<String> {
-        let alive = |g: &str| self.gateway_there(g, stamp);
+    /// Why a command from `source` is not to be obeyed: not a gateway this
+    /// node lists (`node.gateways`, when it lists them).
+    fn unlisted(&self, source: &str) -> Option<String> {
         let trusted = &self.config.node.gateways;
-        if !trusted.is_empty() && !trusted.iter().any(|g| g == source) {
-            return Some(format!(
+        (!trusted.is_empty() && !trusted.iter().any(|g| g == source)).then(|| {
+            format!(
                 "`{source}` is not one of this node's gateways ({})",
                 trusted.join(", ")
-            ));
+            )
+        })
+    }
+
+    /// Why a command from `fence` is fenced off (an epoch below the highest
+    /// seen, or another gateway's): logged with both epochs.
+    fn fenced(&mut self, fence: &msg::Fence, stamp: f64) -> Option<String> {
+        let refused = self.goals.fence.admit(fence, stamp).err();
+        if let Some(why) = &refused {
+            tracing::warn!(robot = %self.robot, "{why}");
         }
-        if !alive(source) {
+        refused
+    }
+
+    /// Why a goal from `fence` is not to be obeyed: not from a listed
+    /// gateway, its gateway not online here (its liveliness unseen, so no
+    /// deadman could watch it), or fenced off.
+    fn untrusted(&mut self, fence: &msg::Fence, stamp: f64) -> Option<String> {
+        let source = &fence.source;
+        if let Some(why) = self.unlisted(source) {
+            return Some(why);
+        }
+        if !self.gateway_there(source, stamp) {
             return Some(format!(
                 "gateway `{source}` is not online here (its liveliness is not seen)"
             ));
         }
-        match trusted.iter().find(|g| alive(g)) {
-            Some(leader) if leader != source => {
-                Some(format!("gateway `{source}` is a standby: `{leader}` leads"))
-            }
-            _ => None,
+        self.fenced(fence, stamp)
+    }
+
+    /// A command other than a goal (a reset, a virtual touch, a
+    /// configuration push) from `fence`: refused, saying why, when fenced.
+    pub fn admit(&mut self, fence: &msg::Fence, stamp: f64) -> Result<(), String> {
+        match self
+            .unlisted(&fence.source)
+            .or_else(|| self.fenced(fence, stamp))
+        {
+            Some(why) => Err(why),
+            None => Ok(()),
         }
     }
 
@@ -89,7 +117,7 @@ impl Control {
     pub fn goal(&mut self, stamp: f64, goal: Goal, expires_s: Option<f64>, out: &mut Vec<Event>) {
         let refuse = if let Some(late) = expired(stamp, expires_s) {
             late.reason
-        } else if let Some(why) = self.untrusted(&goal.source, stamp) {
+        } else if let Some(why) = self.untrusted(&goal.fence, stamp) {
             Some(why)
         } else if self.latched.is_some() {
             Some("an emergency stop is latched".to_owned())
@@ -126,14 +154,18 @@ impl Control {
         self.goals.alive.insert(id.to_owned(), alive);
         if !alive {
             self.goals.heartbeats.remove(id);
+            self.goals.fence.gone(id);
         }
     }
 
     /// A gateway's heartbeat, received at wall-clock `stamp` (not loop
     /// time: a simulated source catching up after an overrun runs its loop
-    /// time ahead of the heartbeats).
-    pub fn heartbeat(&mut self, id: &str, stamp: f64) {
+    /// time ahead of the heartbeats), with the epoch it holds if active.
+    pub fn heartbeat(&mut self, id: &str, epoch: Option<u64>, stamp: f64) {
         self.goals.heartbeats.insert(id.to_owned(), stamp);
+        if let Some(said) = self.goals.fence.heard(id, epoch, stamp) {
+            tracing::info!(robot = %self.robot, "{said}");
+        }
     }
 
     /// A gateway counts as there while its liveliness is present and, once

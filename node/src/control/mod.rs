@@ -10,6 +10,7 @@
 
 mod arm_pose;
 mod cadence;
+mod fence;
 mod goals;
 mod source;
 
@@ -246,7 +247,7 @@ impl Control {
         out.push(Event::GoalStatus(GoalStatus {
             header: Self::header(&self.robot, &mut self.cadence.seq.goal_status, stamp),
             goal_id: goal.goal_id.clone(),
-            source: goal.source.clone(),
+            source: goal.fence.source.clone(),
             state,
             reason: reason.map(str::to_owned),
         }));
@@ -439,6 +440,9 @@ impl Control {
         if let Some(refused) = expired(stamp, expires_s) {
             return refused;
         }
+        if let Err(why) = self.admit(&req.fence, stamp) {
+            return Reply::refused(why);
+        }
         let Some(latched) = self.latched.clone() else {
             return Reply::refused("no emergency stop is latched");
         };
@@ -534,7 +538,7 @@ impl Control {
             motion: a.motion,
             goal: self.goals.active.as_ref().map(|g| CurrentGoal {
                 goal_id: g.goal.goal_id.clone(),
-                source: g.goal.source.clone(),
+                source: g.goal.fence.source.clone(),
                 pose: g.goal.pose,
             }),
             emergency: self.latched.clone(),
@@ -548,6 +552,7 @@ impl Control {
             last_command_s: self.last_command.map(|c| c.1),
             source: self.source.name.clone(),
             config_version: self.config_version,
+            commanded_by: self.goals.fence.leader(),
             loop_stats: self.loop_stats,
             health: self.health_due(stamp),
         }

@@ -209,7 +209,10 @@ fn the_node_stops_within_2_ticks_in_every_state() {
             let goal = Goal {
                 schema: SCHEMA_VERSION,
                 goal_id: "g".into(),
-                source: "gw".into(),
+                fence: haptic_proto::msg::Fence {
+                    source: "gw".into(),
+                    epoch: 1,
+                },
                 pose: haptic_proto::msg::Pose {
                     position_m: [0.1, 0.4, 0.3],
                     rpy_rad: [0.0; 3],
@@ -253,6 +256,10 @@ fn the_node_stops_within_2_ticks_in_every_state() {
             let mut out = Vec::new();
             let req = ResetRequest {
                 schema: SCHEMA_VERSION,
+                fence: haptic_proto::msg::Fence {
+                    source: "t".into(),
+                    epoch: 1,
+                },
                 by: "t".into(),
                 reason: "r".into(),
                 deadline: None,
@@ -340,7 +347,10 @@ fn an_emergency_halts_the_arm_in_the_tick_that_detects_it() {
         Goal {
             schema: SCHEMA_VERSION,
             goal_id: "g".into(),
-            source: "x".into(),
+            fence: haptic_proto::msg::Fence {
+                source: "x".into(),
+                epoch: 1,
+            },
             pose: rig.control.arm().state().pose(),
             max_speed_mps: None,
             deadline: None,
@@ -352,13 +362,16 @@ fn an_emergency_halts_the_arm_in_the_tick_that_detects_it() {
 }
 
 #[test]
-fn goals_are_obeyed_only_from_the_leading_trusted_gateway() {
+fn goals_are_obeyed_only_from_a_trusted_online_gateway_not_fenced_off() {
     let mut rig = Rig::new();
     rig.tared();
-    let goal = |source: &str| Goal {
+    let goal = |source: &str, epoch: u64| Goal {
         schema: SCHEMA_VERSION,
-        goal_id: format!("{source}-1"),
-        source: source.into(),
+        goal_id: format!("{source}-{epoch}"),
+        fence: haptic_proto::msg::Fence {
+            source: source.into(),
+            epoch,
+        },
         pose: haptic_proto::msg::Pose {
             position_m: [0.2, 0.4, 0.3],
             rpy_rad: [0.0; 3],
@@ -366,9 +379,10 @@ fn goals_are_obeyed_only_from_the_leading_trusted_gateway() {
         max_speed_mps: None,
         deadline: None,
     };
-    let answer = |rig: &mut Rig, source: &str, expires_s: Option<f64>| {
+    let answer = |rig: &mut Rig, source: &str, epoch: u64, expires_s: Option<f64>| {
         let mut out = Vec::new();
-        rig.control.goal(100.0, goal(source), expires_s, &mut out);
+        rig.control
+            .goal(100.0, goal(source, epoch), expires_s, &mut out);
         out.iter()
             .find_map(|e| match e {
                 Event::GoalStatus(g) if g.source == source => {
@@ -379,26 +393,78 @@ fn goals_are_obeyed_only_from_the_leading_trusted_gateway() {
             .unwrap_or_else(|| panic!("{out:?}"))
     };
     // Any gateway, but only one whose liveliness is seen.
-    let (state, why) = answer(&mut rig, "gw-a", None);
+    let (state, why) = answer(&mut rig, "gw-a", 10, None);
     assert_eq!(state, GoalState::Refused);
     assert!(why.contains("not online"), "{why}");
     rig.control.gateway("gw-a", true);
-    assert_eq!(answer(&mut rig, "gw-a", None).0, GoalState::Active);
-    // With a list: the first one online leads, the others wait.
+    assert_eq!(answer(&mut rig, "gw-a", 10, None).0, GoalState::Active);
+    // With a list: only those.
     rig.control.config.node.gateways = vec!["gw-a".into(), "gw-b".into()];
     rig.control.gateway("gw-b", true);
-    let (state, why) = answer(&mut rig, "gw-b", None);
-    assert_eq!(state, GoalState::Refused);
-    assert!(why.contains("standby: `gw-a` leads"), "{why}");
-    let (state, why) = answer(&mut rig, "intruder", None);
+    let (state, why) = answer(&mut rig, "intruder", 99, None);
     assert_eq!(state, GoalState::Refused);
     assert!(why.contains("not one of this node's gateways"), "{why}");
-    rig.control.gateway("gw-a", false);
-    assert_eq!(answer(&mut rig, "gw-b", None).0, GoalState::Active);
+    // The fence: gw-a holds epoch 10; gw-b cannot claim it, and takes over
+    // with a higher one; gw-a's late goal is refused, naming both epochs.
+    let (state, why) = answer(&mut rig, "gw-b", 10, None);
+    assert_eq!(state, GoalState::Refused);
+    assert!(why.contains("which `gw-a` holds"), "{why}");
+    assert_eq!(answer(&mut rig, "gw-b", 20, None).0, GoalState::Active);
+    let (state, why) = answer(&mut rig, "gw-a", 10, None);
+    assert_eq!(state, GoalState::Refused);
+    assert!(
+        why.contains("gateway `gw-a` sent epoch 10, below epoch 20 of `gw-b`"),
+        "{why}"
+    );
+    assert_eq!(
+        rig.control.state(100.0).commanded_by,
+        Some(haptic_proto::msg::Fence {
+            source: "gw-b".into(),
+            epoch: 20
+        })
+    );
+    // gw-b gone: what it held is forgotten, gw-a may lead again.
+    rig.control.gateway("gw-b", false);
+    assert_eq!(answer(&mut rig, "gw-a", 10, None).0, GoalState::Active);
+    // A heartbeat raises the fence before any command: gw-b back with a
+    // new tenure.
+    rig.control.gateway("gw-b", true);
+    rig.control.heartbeat("gw-b", Some(30), 100.0);
+    let (state, why) = answer(&mut rig, "gw-a", 10, None);
+    assert_eq!(state, GoalState::Refused);
+    assert!(why.contains("below epoch 30 of `gw-b`"), "{why}");
     // A goal arriving past its deadline is refused, not started late.
-    let (state, why) = answer(&mut rig, "gw-b", Some(99.0));
+    let (state, why) = answer(&mut rig, "gw-b", 30, Some(99.0));
     assert_eq!(state, GoalState::Refused);
     assert!(why.contains("expired"), "{why}");
+}
+
+#[test]
+fn resets_touches_and_configurations_are_fenced_too() {
+    let mut rig = Rig::new();
+    rig.tared();
+    rig.control.heartbeat("gw-b", Some(20), 100.0);
+    let stale = haptic_proto::msg::Fence {
+        source: "gw-a".into(),
+        epoch: 10,
+    };
+    let why = rig.control.admit(&stale, 100.0).unwrap_err();
+    assert!(why.contains("below epoch 20 of `gw-b`"), "{why}");
+    let mut out = Vec::new();
+    let req = ResetRequest {
+        schema: SCHEMA_VERSION,
+        fence: stale,
+        by: "t".into(),
+        reason: "r".into(),
+        deadline: None,
+    };
+    let r = rig.control.reset(100.0, &req, None, &mut out);
+    assert!(!r.accepted && r.reason.unwrap().contains("fenced"));
+    let current = haptic_proto::msg::Fence {
+        source: "gw-b".into(),
+        epoch: 20,
+    };
+    assert!(rig.control.admit(&current, 100.0).is_ok());
 }
 
 #[test]
@@ -487,6 +553,10 @@ fn a_sensor_fault_is_an_emergency_with_its_cause() {
     }
     let req = ResetRequest {
         schema: SCHEMA_VERSION,
+        fence: haptic_proto::msg::Fence {
+            source: "t".into(),
+            epoch: 1,
+        },
         by: "t".into(),
         reason: "r".into(),
         deadline: None,
@@ -525,6 +595,10 @@ fn a_reset_past_its_deadline_is_refused_and_the_stop_stays_latched() {
     assert!(rig.control.latched().is_some());
     let req = ResetRequest {
         schema: SCHEMA_VERSION,
+        fence: haptic_proto::msg::Fence {
+            source: "t".into(),
+            epoch: 1,
+        },
         by: "t".into(),
         reason: "r".into(),
         deadline: None,

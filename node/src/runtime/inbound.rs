@@ -136,11 +136,14 @@ impl Inputs {
                 Ok(s) = self.heartbeats.recv_async() => {
                     let key = s.key_expr().as_str();
                     if let Some(id) = keys::gateway_of_heartbeat(key)
-                        && msg::decode::<msg::Heartbeat>(&s.payload().to_bytes()).is_ok()
+                        && let Ok(beat) = msg::decode::<msg::Heartbeat>(&s.payload().to_bytes())
                     {
                         // Dropped when the queue is full: the next one
                         // comes 50 ms later, well within the deadman.
-                        let _ = loop_tx.try_send(LoopInput::Heartbeat { id: id.to_owned() });
+                        let _ = loop_tx.try_send(LoopInput::Heartbeat {
+                            id: id.to_owned(),
+                            epoch: beat.epoch,
+                        });
                     }
                 }
                 Ok(q) = self.state.recv_async() => {
@@ -189,9 +192,7 @@ fn goal(bytes: &[u8]) -> Result<LoopInput, msg::DecodeError> {
 
 /// A virtual touch, decoded and checked against its documented ranges.
 fn touch(bytes: &[u8]) -> Result<LoopInput, msg::DecodeError> {
-    Ok(LoopInput::Touch(
-        msg::decode::<msg::TouchRequest>(bytes)?.touch,
-    ))
+    Ok(LoopInput::Touch(msg::decode::<msg::TouchRequest>(bytes)?))
 }
 
 async fn reply(q: &Query, bytes: Result<Vec<u8>, msg::EncodeError>) {
@@ -265,6 +266,7 @@ async fn configure(bytes: &[u8], loop_tx: &std_mpsc::SyncSender<LoopInput>) -> R
     let expires_s = expiry(update.deadline);
     let by = update.by;
     let r = ask(loop_tx, |reply| LoopInput::Config {
+        fence: update.fence,
         sensing: Box::new(update.config),
         version: update.version,
         expires_s,

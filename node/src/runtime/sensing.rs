@@ -7,8 +7,7 @@ use crate::control::{Control, Event};
 use haptic_core::config::{NodeConfig, SensingConfig};
 use haptic_core::sim::scenario::{Touch, admit};
 use haptic_core::trace::TraceWriter;
-use haptic_proto::msg::{Goal, LoopStats, Reply, ResetRequest, RobotState};
-use haptic_proto::touch::VirtualTouch;
+use haptic_proto::msg::{self, Goal, LoopStats, Reply, ResetRequest, RobotState};
 use haptic_runtime::{Throttle, warn_throttled};
 use std::fs::File;
 use std::io::BufWriter;
@@ -21,7 +20,7 @@ use tokio::sync::{mpsc, oneshot};
 /// What the network sends into the loop.
 #[derive(Debug)]
 pub enum LoopInput {
-    Touch(VirtualTouch),
+    Touch(msg::TouchRequest),
     /// A goal, void after `expires_s` (the node's wall clock).
     Goal {
         goal: Goal,
@@ -35,6 +34,7 @@ pub enum LoopInput {
     },
     /// A new live sensing configuration, void after `expires_s`.
     Config {
+        fence: msg::Fence,
         sensing: Box<SensingConfig>,
         version: Option<u64>,
         expires_s: Option<f64>,
@@ -44,9 +44,10 @@ pub enum LoopInput {
         id: String,
         alive: bool,
     },
-    /// A gateway's heartbeat.
+    /// A gateway's heartbeat, with the epoch it holds when active.
     Heartbeat {
         id: String,
+        epoch: Option<u64>,
     },
     /// An external driver's sample, with its own time when it gives one.
     Sensors {
@@ -353,13 +354,16 @@ fn handle_input(
     events: &mut Vec<Event>,
 ) {
     match input {
-        LoopInput::Touch(vt) => match source {
+        LoopInput::Touch(request) => match source {
+            _ if let Err(why) = control.admit(&request.fence, stamp) => {
+                warn_throttled!(notes.touch_refused, "virtual touch refused: {why}")
+            }
             Source::Sim {
                 shell,
                 rng,
                 playing,
                 ..
-            } => match Touch::resolve(&vt, shell, rng)
+            } => match Touch::resolve(&request.touch, shell, rng)
                 .map_err(|e| e.to_string())
                 .and_then(|touch| admit(playing.iter().map(|p| &p.1), &touch).map(|()| touch))
             {
@@ -382,12 +386,16 @@ fn handle_input(
             let _ = reply.send(r);
         }
         LoopInput::Config {
+            fence,
             sensing,
             version,
             expires_s,
             reply,
         } => {
-            let r = control.configure(*sensing, version, stamp, expires_s);
+            let r = match control.admit(&fence, stamp) {
+                Ok(()) => control.configure(*sensing, version, stamp, expires_s),
+                Err(why) => Reply::refused(why),
+            };
             if r.accepted
                 && let Ok(mut s) = shared.lock()
             {
@@ -396,7 +404,7 @@ fn handle_input(
             let _ = reply.send(r);
         }
         LoopInput::Gateway { id, alive } => control.gateway(&id, alive),
-        LoopInput::Heartbeat { id } => control.heartbeat(&id, stamp),
+        LoopInput::Heartbeat { id, epoch } => control.heartbeat(&id, epoch, stamp),
         LoopInput::Sensors {
             readings: r,
             stamp_s,

@@ -104,7 +104,8 @@ pub fn url(gw: &Gateway, path: &str) -> String {
 }
 
 /// A gateway in-process with one simulated robot it has seen come
-/// online: `let cell = Cell::with_tared_robot(dir.path(), "arm-a").await;`
+/// online and take the shared configuration (so that it takes goals):
+/// `let cell = Cell::with_tared_robot(dir.path(), "arm-a").await;`
 pub struct Cell {
     pub gw: Gateway,
     /// Its history events, from before the robot came online.
@@ -122,6 +123,11 @@ impl Cell {
         let h = Harness::launch(robot, |_| {}, None, gw.running.locators.clone()).await;
         event(&mut events, |e| {
             e.kind() == haptic_proto::events::EventKind::Presence && e.robot == robot
+        })
+        .await;
+        event(&mut events, |e| {
+            matches!(&e.event, haptic_proto::events::EventDetail::Config(c)
+                if c.acknowledged.get(robot).is_some_and(|r| r.accepted))
         })
         .await;
         let api = Api::new(url(&gw, "")).as_holder(TOKEN);

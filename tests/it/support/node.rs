@@ -110,9 +110,20 @@ impl Harness {
         state_until(&states, |s| s.tared).await;
     }
 
+    /// Whom the test commands the node as: the gateway the node takes
+    /// commands from, if any (a test's own touch or reset is the person at
+    /// the robot, not a second gateway), else a gateway `harness` at epoch 1.
+    pub async fn fence(&self) -> msg::Fence {
+        self.state().await.commanded_by.unwrap_or(msg::Fence {
+            source: "harness".into(),
+            epoch: 1,
+        })
+    }
+
     pub async fn touch(&self, touch: VirtualTouch) {
         let req = TouchRequest {
             schema: SCHEMA_VERSION,
+            fence: self.fence().await,
             touch,
         };
         self.ws
@@ -139,6 +150,7 @@ impl Harness {
     pub async fn reset(&self) -> Reply {
         let req = ResetRequest {
             schema: SCHEMA_VERSION,
+            fence: self.fence().await,
             by: "test".into(),
             reason: "checking".into(),
             deadline: None,
@@ -233,5 +245,5 @@ pub async fn send_goal(
             return s;
         }
     }
-    panic!("the node never saw gateway {}", goal.source);
+    panic!("the node never saw gateway {}", goal.fence.source);
 }
