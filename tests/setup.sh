@@ -3,8 +3,9 @@
 # quick when everything is there):
 # - cargo-nextest, the test runner of the README's test command (from
 #   crates.io, built from source: about 4 minutes on 2 cores, once);
-# - Debian's chromium and chromium-driver, for the dashboard's browser test
-#   (with sudo only when not root);
+# - Debian's chromium and chromium-driver, for the dashboard's browser test,
+#   and postgresql, whose binaries the failover test starts a private
+#   cluster with (with sudo only when not root);
 # - target/pyenv, a Python with the official Zenoh client (`eclipse-zenoh`),
 #   schemathesis and rosbags, from PyPI (tests/python/requirements.txt), for
 #   the interoperability, API-conformance and ROS 2 message tests.
@@ -14,7 +15,7 @@ if ! cargo nextest --version >/dev/null 2>&1; then
   echo "installing cargo-nextest" >&2
   cargo install cargo-nextest --locked
 fi
-if [ ! -x /usr/bin/chromedriver ] || [ ! -x /usr/bin/chromium ]; then
+if [ ! -x /usr/bin/chromedriver ] || [ ! -x /usr/bin/chromium ] || ! ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1; then
   sudo=""
   if [ "$(id -u)" -ne 0 ]; then
     command -v sudo >/dev/null || { echo "installing chromium needs root or sudo" >&2; exit 1; }
@@ -22,7 +23,7 @@ if [ ! -x /usr/bin/chromedriver ] || [ ! -x /usr/bin/chromium ]; then
   fi
   export DEBIAN_FRONTEND=noninteractive
   $sudo apt-get update -q
-  $sudo apt-get install -y -q --no-install-recommends chromium chromium-driver
+  $sudo apt-get install -y -q --no-install-recommends chromium chromium-driver postgresql
 fi
 command -v python3 >/dev/null || { echo "python3 is needed for the interop tests" >&2; exit 1; }
 env=target/pyenv

@@ -98,6 +98,9 @@ pub struct Cell {
     pub touch_rates: Arc<Mutex<HashMap<String, TouchRate>>>,
     /// How long a request to a robot waits for its answer.
     pub robot_answer: Duration,
+    /// This gateway's role in the cell (active, or a standby), as its lease
+    /// says; always active without a shared store.
+    pub role: tokio::sync::watch::Receiver<crate::lease::Role>,
 }
 
 /// Who the gateway's own configuration pushes are by, in the history.

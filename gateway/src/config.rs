@@ -21,6 +21,7 @@ haptic_proto::section! {
         pub robot_answer_s: f64 = 3.0; range(0.6, 30.0),
         pub http: HttpConfig = HttpConfig::default(); any(),
         pub history: HistoryConfig = HistoryConfig::default(); any(),
+        pub store: StoreConfig = StoreConfig::default(); any(),
         pub foxglove: FoxgloveConfig = FoxgloveConfig::default(); any(),
         pub ros2: GatewayRos2Config = GatewayRos2Config::default(); any(),
         /// Where the shared configuration (workspace and node settings) is
@@ -106,6 +107,26 @@ haptic_proto::section! {
     }
 }
 
+haptic_proto::section! {
+    /// The store shared by the gateways of one cell (PostgreSQL). Without
+    /// it the gateway is the cell's only one, always active.
+    pub struct StoreConfig {
+        /// A PostgreSQL URL, e.g. `postgresql://haptic@db-host:5432/haptic`:
+        /// the gateways of the cell hold a lease in it, one active at a
+        /// time, the others hot standbys. Absent: no shared store.
+        pub postgres_url: Option<String> = None; chars(1, 4096),
+        /// The cell's name in the store (several cells may share one).
+        pub cell: String = "cell".into(); chars(1, 64).key_chars(),
+        /// How long the active gateway's claim holds, s: a standby takes
+        /// over at most this (plus `renew_s`) after the active gateway
+        /// was lost.
+        pub lease_s: f64 = 0.6; range(0.2, 30.0),
+        /// How often the lease is renewed (and a standby tries to take it),
+        /// s; at most a third of `lease_s`.
+        pub renew_s: f64 = 0.1; range(0.02, 10.0),
+    }
+}
+
 /// What is wrong with a gateway configuration.
 #[derive(Debug, thiserror::Error)]
 pub enum GatewayConfigError {
@@ -164,6 +185,15 @@ impl GatewayConfig {
             problems.push(FieldProblem {
                 field: "http.tls_private_key".into(),
                 message: "HTTPS needs both tls_certificate and tls_private_key".into(),
+            });
+        }
+        if self.store.renew_s * 3.0 > self.store.lease_s {
+            problems.push(FieldProblem {
+                field: "store.renew_s".into(),
+                message: format!(
+                    "{} s is more than a third of store.lease_s ({} s): two renewals could be lost without losing the lease",
+                    self.store.renew_s, self.store.lease_s
+                ),
             });
         }
         if let Err(m) = check_listen(&self.http.listen) {

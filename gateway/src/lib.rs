@@ -46,6 +46,7 @@ pub mod config;
 pub mod dashboard;
 pub mod foxglove;
 pub mod http;
+pub mod lease;
 pub mod live;
 pub mod people;
 pub mod robots;

@@ -58,8 +58,12 @@ const CONFIG_RETRY_S: f64 = 5.0;
 #[derive(Debug, Clone)]
 pub struct RobotBook {
     gateway_id: String,
-    /// The epoch this gateway commands with (see [`msg::Fence`]).
+    /// The epoch this gateway commands with (see [`msg::Fence`]): the one
+    /// it holds, or last held.
     epoch: u64,
+    /// Whether it is the cell's active gateway: a standby keeps its view
+    /// of every robot current and sends nothing (no goal, no push).
+    active: bool,
     /// Starts every goal id: the gateway id and its epoch, so that ids
     /// never repeat across restarts and tenures.
     goal_prefix: String,
@@ -104,6 +108,7 @@ impl RobotBook {
         RobotBook {
             gateway_id: gateway_id.to_owned(),
             epoch,
+            active: true,
             goal_prefix: format!("{gateway_id}-{epoch:x}"),
             workspace,
             robots: BTreeMap::new(),
@@ -173,6 +178,23 @@ impl RobotBook {
         Action::PushConfig {
             robot: robot.to_owned(),
         }
+    }
+
+    /// The cell's lease says this gateway is active with `epoch`, or (with
+    /// `None`) a standby.
+    pub fn set_role(&mut self, epoch: Option<u64>) {
+        self.active = epoch.is_some();
+        if let Some(e) = epoch
+            && e != self.epoch
+        {
+            self.epoch = e;
+            self.goal_prefix = format!("{}-{e:x}", self.gateway_id);
+            self.goal_seq = 0;
+        }
+    }
+
+    pub fn is_active(&self) -> bool {
+        self.active
     }
 
     /// This gateway's id and epoch, on every command it sends.
@@ -296,7 +318,7 @@ impl RobotBook {
             refused: None,
         };
         let mut out = vec![record(id, t, EventDetail::Presence(Presence { online }))];
-        if online {
+        if online && self.active {
             out.push(self.push_config(id, t));
         } else {
             if let Some(g) = v.goal.take() {
@@ -356,7 +378,7 @@ impl RobotBook {
                 EventDetail::Place(PlaceChanged { territory, level }),
             ));
         }
-        if stale {
+        if stale && self.active {
             let last = self.config_pushed_s.get(&id).copied();
             if last.is_none_or(|last| t - last >= CONFIG_RETRY_S) {
                 out.push(self.push_config(&id, t));
@@ -410,6 +432,10 @@ impl RobotBook {
             Some(name) => format!("gesture:{name}"),
             None => format!("gesture {command}"),
         };
+        if !self.active {
+            // The active gateway answers it.
+            return out;
+        }
         match arbitrate_gesture(&self.workspace, command, gesture, at, conditions) {
             Ok(dest) => out.extend(self.send_goal(&id, dest.place, &by, t)),
             Err(e) => out.push(refusal(&id, Some(command), e.to_string(), t)),
@@ -426,6 +452,9 @@ impl RobotBook {
         by: &str,
         t: f64,
     ) -> Result<Vec<Action>, Denied> {
+        if !self.active {
+            return Err(Denied::Standby);
+        }
         let v = self.robots.get(id).ok_or(Denied::Offline)?;
         let to = self
             .place_named(territory, level)

@@ -336,6 +336,8 @@ pub enum Denied {
     Touched,
     #[error("the robot is being sent the current shared configuration: try again in a moment")]
     ConfigPending,
+    #[error("this gateway is a standby: the cell's active gateway sends goals")]
+    Standby,
     #[error("no territory and level `{0}` in the workspace")]
     UnknownPlace(String),
     #[error(transparent)]

@@ -302,4 +302,22 @@ pub struct ConfigWritten {
 pub struct Readiness {
     /// `ready`.
     pub status: String,
+    /// `active` (it takes writes and commands the robots) or `standby`
+    /// (it serves reads; writes go to the active gateway).
+    pub role: String,
+    /// The epoch it holds, when active.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epoch: Option<u64>,
+    /// A standby: the cell's active gateway and its URL, when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active_gateway: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active_url: Option<String>,
+    /// With a shared store: seconds since this gateway last renewed or
+    /// took the lease (absent: never, or no shared store).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lease_age_s: Option<f64>,
+    /// Why it is a standby.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub why: Option<String>,
 }

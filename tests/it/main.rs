@@ -10,6 +10,7 @@ mod browser;
 mod cli;
 mod client;
 mod corpus;
+mod failover;
 mod foxglove;
 mod gateway;
 mod gestures;

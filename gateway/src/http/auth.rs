@@ -103,8 +103,44 @@ fn admit(s: &AppState, mut req: Request) -> Result<Request, Response> {
         };
         return Err(ApiError::new(status, title, detail).into_response());
     }
+    if need.is_some_and(|n| n > Role::Viewer)
+        && let Some(refusal) = standby(s)
+    {
+        return Err(refusal);
+    }
     req.extensions_mut().insert(person);
     Ok(req)
+}
+
+/// Names the cell's active gateway on a write a standby refuses.
+pub const ACTIVE_GATEWAY: &str = "haptic-active-gateway";
+
+/// A write on a standby: 503, `Retry-After`, and where the active gateway
+/// is when known.
+fn standby(s: &AppState) -> Option<Response> {
+    let (leader, why) = match s.role.borrow().clone() {
+        crate::lease::Role::Active { .. }
+            if s.lease_renewed.as_ref().is_some_and(|r| r.lapsed()) =>
+        {
+            (None, "its lease was not renewed in time".to_owned())
+        }
+        crate::lease::Role::Active { .. } => return None,
+        crate::lease::Role::Standby { leader, why } => (leader, why),
+    };
+    let detail = match &leader {
+        Some(l) => format!(
+            "this gateway is a standby: `{}` (epoch {}) is the cell's active gateway, at {}: send writes there",
+            l.id, l.epoch, l.url
+        ),
+        None => format!("this gateway is a standby ({why}): try again in a moment"),
+    };
+    let mut r = ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "standby", detail).into_response();
+    let h = r.headers_mut();
+    h.insert(header::RETRY_AFTER, header::HeaderValue::from_static("1"));
+    if let Some(url) = leader.and_then(|l| header::HeaderValue::from_str(&l.url).ok()) {
+        h.insert(ACTIVE_GATEWAY, url);
+    }
+    Some(r)
 }
 
 #[cfg(test)]

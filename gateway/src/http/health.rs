@@ -58,9 +58,33 @@ pub async fn readyz(State(s): State<AppState>) -> Result<Json<Readiness>, ApiErr
                 haptic_runtime::error_chain(&e)
             ))
         })?;
-    Ok(Json(Readiness {
-        status: "ready".into(),
-    }))
+    Ok(Json(readiness(&s)))
+}
+
+/// Ready: and as what (active or standby), with the lease.
+fn readiness(s: &AppState) -> Readiness {
+    let role = s.role.borrow().clone();
+    let lease_age_s = s.lease_renewed.as_ref().and_then(|r| r.age_s());
+    match role {
+        crate::lease::Role::Active { epoch } => Readiness {
+            status: "ready".into(),
+            role: "active".into(),
+            epoch: Some(epoch),
+            active_gateway: None,
+            active_url: None,
+            lease_age_s,
+            why: None,
+        },
+        crate::lease::Role::Standby { leader, why } => Readiness {
+            status: "ready".into(),
+            role: "standby".into(),
+            epoch: None,
+            active_gateway: leader.as_ref().map(|l| l.id.clone()),
+            active_url: leader.map(|l| l.url),
+            lease_age_s,
+            why: Some(why),
+        },
+    }
 }
 
 #[utoipa::path(
@@ -77,12 +101,21 @@ pub async fn metrics(State(s): State<AppState>) -> Result<impl IntoResponse, Api
         (on, all, book.strays(), sensor_metrics(book.robots()))
     };
     let failing = u8::from(matches!(s.history.health(), Health::Failing { .. }));
+    let ready = readiness(&s);
+    let active = u8::from(ready.role == "active");
+    let epoch = ready.epoch.unwrap_or(0);
+    let lease_age = ready
+        .lease_age_s
+        .map(|a| format!("# HELP haptic_lease_age_seconds Since this gateway last renewed or took the cell's lease.\n# TYPE haptic_lease_age_seconds gauge\nhaptic_lease_age_seconds {a:.3}\n"))
+        .unwrap_or_default();
     let body = format!(
         "# HELP haptic_robots Robots known to the gateway.\n# TYPE haptic_robots gauge\nhaptic_robots {total}\n\
          # HELP haptic_robots_online Robots whose node is online.\n# TYPE haptic_robots_online gauge\nhaptic_robots_online {online}\n\
          # HELP haptic_event_stream_clients Live event stream clients.\n# TYPE haptic_event_stream_clients gauge\nhaptic_event_stream_clients {}\n\
          # HELP haptic_stray_messages_total Messages about robots never seen online (dropped).\n# TYPE haptic_stray_messages_total counter\nhaptic_stray_messages_total {strays}\n\
-         # HELP haptic_history_failing Whether the history cannot be written.\n# TYPE haptic_history_failing gauge\nhaptic_history_failing {failing}\n{sensors}",
+         # HELP haptic_history_failing Whether the history cannot be written.\n# TYPE haptic_history_failing gauge\nhaptic_history_failing {failing}\n\
+         # HELP haptic_gateway_active Whether this gateway is the cell's active one (1) or a standby (0).\n# TYPE haptic_gateway_active gauge\nhaptic_gateway_active {active}\n\
+         # HELP haptic_gateway_epoch The epoch it holds while active (0: a standby).\n# TYPE haptic_gateway_epoch gauge\nhaptic_gateway_epoch {epoch}\n{lease_age}{sensors}",
         s.sse.receiver_count()
     );
     Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], body))

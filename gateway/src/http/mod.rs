@@ -65,6 +65,8 @@ pub struct AppState {
     pub anonymous_reads: bool,
     /// Turns true when the gateway shuts down: live streams end then.
     pub closing: watch::Receiver<bool>,
+    /// When the lease was last renewed (with a shared store).
+    pub lease_renewed: Option<crate::runtime::lease::Renewed>,
 }
 
 impl std::ops::Deref for AppState {

@@ -136,6 +136,18 @@ fn common_responses(v: &mut Value) {
                 "403",
                 "the token's holder does not have the role this needs",
             );
+            // A write sent to a standby (or, for those that store, a store
+            // that failed): merged into the operation's own 503.
+            let standby = "this gateway is a standby: the cell's active gateway takes writes (its URL in the Haptic-Active-Gateway header when known; Retry-After says when to try again)";
+            match responses.get_mut("503") {
+                Some(r) => {
+                    let own = r["description"].as_str().unwrap_or_default().to_owned();
+                    r["description"] = Value::String(format!("{own}; or {standby}"));
+                }
+                None => {
+                    responses.insert("503".into(), problem(standby));
+                }
+            }
         }
     }
     // Every /api/ read needs a viewer: anyone without a token unless

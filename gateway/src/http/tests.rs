@@ -190,6 +190,7 @@ fn gateway(online: &[&str]) -> Gateway {
         goal_poses: None,
         touch_rates: Arc::default(),
         robot_answer: Duration::from_millis(200),
+        role: tokio::sync::watch::channel(crate::lease::Role::Active { epoch: 1 }).1,
     };
     let people = People::none()
         .with_token(OPERATOR, "olga", Role::Operator)
@@ -203,6 +204,7 @@ fn gateway(online: &[&str]) -> Gateway {
         people: Arc::new(people),
         anonymous_reads: true,
         closing: tokio::sync::watch::channel(false).1,
+        lease_renewed: None,
     };
     Gateway {
         app: super::app(state, 64 * 1024, Duration::from_secs(5)),

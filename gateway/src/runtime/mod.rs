@@ -21,6 +21,7 @@
 
 pub mod history;
 pub mod inbound;
+pub mod lease;
 pub mod outbound;
 pub mod ros2;
 pub mod sse;
@@ -66,6 +67,8 @@ pub enum GatewayError {
     Tls(#[from] crate::http::serve::TlsError),
     #[error(transparent)]
     Foxglove(#[from] crate::foxglove::FoxgloveError),
+    #[error(transparent)]
+    Lease(#[from] crate::runtime::lease::LeaseError),
     #[error("starting the heartbeat thread")]
     Heartbeat(#[source] std::io::Error),
     #[error("binding the HTTP API on {addr}")]
@@ -156,6 +159,10 @@ pub struct Gateway {
     telemetry_rx: mpsc::Receiver<Inbound>,
     closing_tx: tokio::sync::watch::Sender<bool>,
     retention_s: f64,
+    /// The lease in the shared store, when there is one.
+    claiming: Option<crate::runtime::lease::Claiming>,
+    /// Without a shared store: the sender of the fixed role (active).
+    _fixed_role: Option<tokio::sync::watch::Sender<crate::lease::Role>>,
 }
 
 impl std::fmt::Debug for Gateway {
@@ -221,6 +228,11 @@ impl Gateway {
         // run, and the nodes' fence takes it over the old one).
         let epoch = (wall_clock_s() * 1e3) as u64;
         let mut book = RobotBook::new(&id, epoch, workspace, opts.config.goal_speed_mps);
+        let shared = opts.config.store.postgres_url.is_some();
+        if shared {
+            // A standby until the lease is won.
+            book.set_role(None);
+        }
         book.set_config_version(store.version());
         let book = Arc::new(Mutex::new(book));
         let bind_err = |source| GatewayError::Bind {
@@ -256,6 +268,34 @@ impl Gateway {
         };
         let foxglove_addr = foxglove.as_ref().map(|(f, a)| f.addr(a.ip()));
         let foxglove = foxglove.map(|(f, _)| f);
+        let http_base = format!(
+            "{}://{http_addr}",
+            if tls.is_some() { "https" } else { "http" }
+        );
+        // The role: from the lease in the shared store, or always active.
+        let claiming = match &opts.config.store.postgres_url {
+            Some(url) => Some(
+                crate::runtime::lease::start(crate::runtime::lease::Claimant {
+                    url: url.clone(),
+                    cell: opts.config.store.cell.clone(),
+                    gateway: id.clone(),
+                    http_base: http_base.clone(),
+                    params: crate::lease::LeaseParams {
+                        lease_s: opts.config.store.lease_s,
+                        renew_s: opts.config.store.renew_s,
+                    },
+                })
+                .await?,
+            ),
+            None => None,
+        };
+        let (fixed_role, role) = match &claiming {
+            Some(c) => (None, c.role.clone()),
+            None => {
+                let (tx, rx) = tokio::sync::watch::channel(crate::lease::Role::Active { epoch });
+                (Some(tx), rx)
+            }
+        };
         let session = zenoh::open(opts.zenoh).await.doing("opening the session")?;
         let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
         let cell = Cell {
@@ -269,6 +309,7 @@ impl Gateway {
                 .map(Arc::new),
             touch_rates: Arc::default(),
             robot_answer: Duration::from_secs_f64(opts.config.robot_answer_s),
+            role: role.clone(),
         };
         let state = AppState {
             cell,
@@ -278,6 +319,7 @@ impl Gateway {
             anonymous_reads: opts.config.http.anonymous_reads,
             live: live.clone(),
             sse: sse.clone(),
+            lease_renewed: claiming.as_ref().map(|c| c.renewed.clone()),
         };
         let router = crate::http::app(
             state.clone(),
@@ -323,12 +365,8 @@ impl Gateway {
             .declare_token(keys::gateway_alive(&id))
             .await
             .doing_with(|| format!("declaring the token {}", keys::gateway_alive(&id)))?;
-        let heartbeat = heartbeat(&session, &id, epoch).await?;
+        let heartbeat = heartbeat(&session, &id, role.clone()).await?;
 
-        let http_base = format!(
-            "{}://{http_addr}",
-            if tls.is_some() { "https" } else { "http" }
-        );
         let limits = crate::http::serve::Limits {
             header_read_timeout: Duration::from_secs_f64(opts.config.http.header_read_timeout_s),
             max_connections: opts.config.http.max_connections,
@@ -353,6 +391,8 @@ impl Gateway {
             telemetry_rx,
             closing_tx,
             retention_s,
+            claiming,
+            _fixed_role: fixed_role,
         })
     }
 
@@ -384,6 +424,8 @@ impl Gateway {
             telemetry_rx,
             closing_tx,
             retention_s,
+            claiming,
+            _fixed_role,
         } = self;
         let (http_stop_tx, http_stop_rx) = oneshot::channel::<()>();
         let http_task = tokio::spawn(crate::http::serve::serve(listener, router, limits, async {
@@ -401,6 +443,20 @@ impl Gateway {
             loop {
                 every.tick().await;
                 prune_history.prune(wall_clock_s() - retention_s);
+            }
+        });
+        // The book follows the role: a standby sends nothing.
+        let mut role_rx = state.role.clone();
+        let role_book = state.book.clone();
+        let role_task = tokio::spawn(async move {
+            loop {
+                let epoch = role_rx.borrow_and_update().epoch();
+                if let Ok(mut b) = role_book.lock() {
+                    b.set_role(epoch);
+                }
+                if role_rx.changed().await.is_err() {
+                    break;
+                }
             }
         });
         let dispatch_task = tokio::spawn(dispatch(
@@ -442,6 +498,10 @@ impl Gateway {
         }
         prune_task.abort();
         keep_alive_task.abort();
+        if let Some(c) = claiming {
+            c.stop().await;
+        }
+        role_task.abort();
         drop(subscribers);
         drop(heartbeat);
         let _ = liveliness.undeclare().await;
@@ -479,7 +539,7 @@ impl Drop for Beating {
 async fn heartbeat(
     session: &zenoh::Session,
     id: &str,
-    epoch: u64,
+    role: tokio::sync::watch::Receiver<crate::lease::Role>,
 ) -> Result<Beating, GatewayError> {
     use zenoh::Wait;
     let publisher = haptic_runtime::zenoh::publisher(
@@ -501,7 +561,7 @@ async fn heartbeat(
                 let beat = haptic_proto::msg::Heartbeat {
                     schema: haptic_proto::SCHEMA_VERSION,
                     seq,
-                    epoch: Some(epoch),
+                    epoch: role.borrow().epoch(),
                 };
                 if let Ok(bytes) = haptic_proto::msg::encode(&beat) {
                     let _ = publisher.put(bytes).wait();

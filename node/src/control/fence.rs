@@ -41,6 +41,13 @@ impl Fence {
     /// A command from `f`, at wall-clock `now_s`: taken (its epoch, if
     /// higher, becomes the highest), or refused saying both epochs.
     pub fn admit(&mut self, f: &msg::Fence, now_s: f64) -> Result<(), String> {
+        self.check(f, now_s)?;
+        self.hold(&f.source, f.epoch);
+        Ok(())
+    }
+
+    /// Whether a command from `f` would be taken, the fence unchanged.
+    pub fn check(&self, f: &msg::Fence, now_s: f64) -> Result<(), String> {
         not_in_the_future(f.epoch, now_s)
             .map_err(|why| format!("gateway `{}`: {why}: refused", f.source))?;
         match &self.highest {
@@ -52,10 +59,7 @@ impl Fence {
                 "fenced: gateway `{}` sent epoch {e}, which `{g}` holds",
                 f.source
             )),
-            _ => {
-                self.hold(&f.source, f.epoch);
-                Ok(())
-            }
+            _ => Ok(()),
         }
     }
 

@@ -86,11 +86,17 @@ impl Control {
     }
 
     /// Why a goal from `fence` is not to be obeyed: not from a listed
-    /// gateway, its gateway not online here (its liveliness unseen, so no
-    /// deadman could watch it), or fenced off.
+    /// gateway, fenced off, or its gateway not online here (its liveliness
+    /// unseen, so no deadman could watch it).
     fn untrusted(&mut self, fence: &msg::Fence, stamp: f64) -> Option<String> {
         let source = &fence.source;
         if let Some(why) = self.unlisted(source) {
+            return Some(why);
+        }
+        // Fenced off first: a gateway that lost its lead is told so, even
+        // while its heartbeats are still coming back.
+        if let Err(why) = self.goals.fence.check(fence, stamp) {
+            tracing::warn!(robot = %self.robot, "{why}");
             return Some(why);
         }
         if !self.gateway_there(source, stamp) {

@@ -5,6 +5,7 @@
 //! - [`gateway`]: a gateway in-process, waiting on its events, and the
 //!   one-line [`gateway::Cell`] of a gateway with a robot online;
 //! - [`api`]: a typed client of the HTTP API;
+//! - [`postgres`]: a private PostgreSQL cluster for a test;
 //! - [`netft`]: a simulated Net F/T's lossy link;
 //! - [`sse`]: a Server-Sent-Events reader;
 //! - [`system`]: the deployed topology on loopback: a router, nodes and the
@@ -14,6 +15,7 @@ pub mod api;
 pub mod gateway;
 pub mod netft;
 pub mod node;
+pub mod postgres;
 pub mod procs;
 pub mod scoring;
 pub mod sse;

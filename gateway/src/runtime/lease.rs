@@ -1,0 +1,268 @@
+//! The cell's lease in PostgreSQL: one row per cell (holder, its URL, its
+//! epoch, the expiry on the store's own clock), claimed in one statement
+//! every `renew_s` by every gateway of the cell. The holder renews its
+//! tenure (same epoch); once it has expired, the first gateway to claim it
+//! takes it with a new epoch: above the last one and at least the store's
+//! time in ms, so epochs only grow, across restarts of anything. What each
+//! claim gave goes to the pure [`crate::lease::Lease`], and every change of
+//! role to the rest of the gateway on a watch channel.
+
+use crate::lease::{Claim, Leader, Lease, LeaseParams, Role};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+use tokio_postgres::{Client, NoTls};
+
+/// Why the lease could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum LeaseError {
+    #[error("the store at {url}: {why}")]
+    Store { url: String, why: String },
+}
+
+const SCHEMA: &str = "CREATE TABLE IF NOT EXISTS haptic_lease (
+    cell text PRIMARY KEY,
+    holder text NOT NULL,
+    holder_url text NOT NULL,
+    epoch bigint NOT NULL,
+    expires_at timestamptz NOT NULL
+)";
+
+/// Renews the tenure held (`$5`, the epoch this gateway holds, or NULL), or
+/// takes an expired lease with a new epoch; no row back: another holds it.
+const CLAIM: &str = "INSERT INTO haptic_lease AS l (cell, holder, holder_url, epoch, expires_at)
+    VALUES ($1, $2, $3, (extract(epoch FROM clock_timestamp()) * 1000)::bigint,
+            clock_timestamp() + make_interval(secs => $4))
+    ON CONFLICT (cell) DO UPDATE SET
+        holder = EXCLUDED.holder,
+        holder_url = EXCLUDED.holder_url,
+        epoch = CASE WHEN l.holder = EXCLUDED.holder AND l.epoch = $5
+                          AND l.expires_at > clock_timestamp()
+                     THEN l.epoch
+                     ELSE GREATEST(l.epoch + 1, EXCLUDED.epoch) END,
+        expires_at = EXCLUDED.expires_at
+    WHERE (l.holder = EXCLUDED.holder AND l.epoch = $5 AND l.expires_at > clock_timestamp())
+       OR l.expires_at <= clock_timestamp()
+    RETURNING epoch";
+
+const HOLDER: &str = "SELECT holder, holder_url, epoch,
+        extract(epoch FROM expires_at - clock_timestamp())::float8
+    FROM haptic_lease WHERE cell = $1";
+
+/// Gives the lease up at once (a gateway stopping): a standby takes over
+/// at its next claim instead of waiting for the expiry.
+const RELEASE: &str = "UPDATE haptic_lease SET expires_at = clock_timestamp() WHERE cell = $1 AND holder = $2 AND epoch = $3";
+
+/// Who claims, for which cell, where.
+#[derive(Debug, Clone)]
+pub struct Claimant {
+    pub url: String,
+    pub cell: String,
+    pub gateway: String,
+    /// This gateway's HTTP API, for the standbys to send writes to.
+    pub http_base: String,
+    pub params: LeaseParams,
+}
+
+async fn connect(url: &str) -> Result<Client, String> {
+    let (client, connection) = tokio_postgres::connect(url, NoTls)
+        .await
+        .map_err(|e| e.to_string())?;
+    tokio::spawn(async move {
+        if let Err(e) = connection.await {
+            tracing::warn!("the store's connection ended: {e}");
+        }
+    });
+    client
+        .batch_execute(SCHEMA)
+        .await
+        .map_err(|e| e.to_string())?;
+    Ok(client)
+}
+
+async fn claim(client: &Client, c: &Claimant, held: Option<u64>) -> Result<Claim, String> {
+    let held = held.map(|e| e as i64);
+    let won = client
+        .query_opt(
+            CLAIM,
+            &[&c.cell, &c.gateway, &c.http_base, &c.params.lease_s, &held],
+        )
+        .await
+        .map_err(|e| e.to_string())?;
+    if let Some(row) = won {
+        let epoch: i64 = row.get(0);
+        return Ok(Claim::Won {
+            epoch: epoch as u64,
+        });
+    }
+    let row = client
+        .query_one(HOLDER, &[&c.cell])
+        .await
+        .map_err(|e| e.to_string())?;
+    Ok(Claim::Held(Leader {
+        id: row.get(0),
+        url: row.get(1),
+        epoch: row.get::<_, i64>(2) as u64,
+        expires_in_s: row.get(3),
+    }))
+}
+
+/// When the lease was last renewed or taken (for `/readyz`, `/metrics`,
+/// and for a write arriving before the claiming task saw the lease lapse:
+/// a gateway resumed after a hang).
+#[derive(Debug, Clone)]
+pub struct Renewed(Arc<Mutex<Option<Instant>>>, Duration);
+
+impl Renewed {
+    fn new(lease: Duration) -> Renewed {
+        Renewed(Arc::default(), lease)
+    }
+
+    /// The last renewal is older than the lease: whatever the role says,
+    /// this gateway may not be active any more.
+    pub fn lapsed(&self) -> bool {
+        self.age_s().is_none_or(|a| a >= self.1.as_secs_f64())
+    }
+
+    /// Seconds since, if ever.
+    pub fn age_s(&self) -> Option<f64> {
+        self.0
+            .lock()
+            .ok()
+            .and_then(|t| t.map(|t| t.elapsed().as_secs_f64()))
+    }
+
+    fn set(&self, at: Instant) {
+        if let Ok(mut t) = self.0.lock() {
+            *t = Some(at);
+        }
+    }
+}
+
+/// The running claimant: the role on a watch channel, and the task.
+#[derive(Debug)]
+pub struct Claiming {
+    pub role: watch::Receiver<Role>,
+    pub renewed: Renewed,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<()>,
+}
+
+impl Claiming {
+    /// Stops claiming and gives the lease up if held.
+    pub async fn stop(mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        let _ = tokio::time::timeout(Duration::from_secs(2), &mut self.task).await;
+    }
+}
+
+/// Connects to the store (a clear error if it cannot) and claims the lease
+/// every `renew_s` until stopped.
+pub async fn start(c: Claimant) -> Result<Claiming, LeaseError> {
+    let client = connect(&c.url).await.map_err(|why| LeaseError::Store {
+        url: redact(&c.url),
+        why,
+    })?;
+    let (role_tx, role_rx) = watch::channel(Lease::new(c.params).role().clone());
+    let (stop_tx, mut stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let renewed = Renewed::new(Duration::from_secs_f64(c.params.lease_s));
+    let renewing = renewed.clone();
+    let task = tokio::spawn(async move {
+        let origin = Instant::now();
+        let now = || origin.elapsed().as_secs_f64();
+        let mut lease = Lease::new(c.params);
+        let mut client = Some(client);
+        let every = Duration::from_secs_f64(c.params.renew_s);
+        let mut ticker = tokio::time::interval(every);
+        ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let refused = haptic_runtime::Throttle::default();
+        loop {
+            tokio::select! {
+                _ = &mut stop_rx => break,
+                _ = ticker.tick() => {}
+            }
+            let sent_at = Instant::now();
+            let sent = now();
+            let outcome = match &client {
+                Some(cl) => tokio::time::timeout(every * 2, claim(cl, &c, lease.held()))
+                    .await
+                    .unwrap_or_else(|_| Err("no answer within two renewal periods".into())),
+                None => Err("not connected".into()),
+            };
+            let outcome = match outcome {
+                Ok(claim) => claim,
+                Err(why) => {
+                    haptic_runtime::warn_throttled!(refused, "the lease: {why}");
+                    // A new connection for the next claim.
+                    client = match tokio::time::timeout(every * 2, connect(&c.url)).await {
+                        Ok(Ok(cl)) => Some(cl),
+                        _ => None,
+                    };
+                    Claim::Failed(why)
+                }
+            };
+            if matches!(outcome, Claim::Won { .. }) {
+                renewing.set(sent_at);
+            }
+            let mut changed = lease.claimed(sent, outcome);
+            if let Some(r) = lease.tick(now()) {
+                changed = Some(r);
+            }
+            if let Some(role) = changed {
+                match &role {
+                    Role::Active { epoch } => tracing::info!(epoch, "this gateway is active"),
+                    Role::Standby { why, .. } => tracing::info!("this gateway is a standby: {why}"),
+                }
+                let _ = role_tx.send(role);
+            }
+        }
+        if let (Some(cl), Some(epoch)) = (&client, lease.held()) {
+            let _ = role_tx.send(Role::Standby {
+                leader: None,
+                why: "stopping".into(),
+            });
+            let _ = tokio::time::timeout(
+                Duration::from_secs(1),
+                cl.execute(RELEASE, &[&c.cell, &c.gateway, &(epoch as i64)]),
+            )
+            .await;
+        }
+    });
+    Ok(Claiming {
+        role: role_rx,
+        renewed,
+        stop: Some(stop_tx),
+        task,
+    })
+}
+
+/// The store's URL without its password, for messages.
+fn redact(url: &str) -> String {
+    match (url.find("://"), url.rfind('@')) {
+        (Some(s), Some(at)) if at > s => {
+            let creds = &url[s + 3..at];
+            match creds.split_once(':') {
+                Some((user, _)) => format!("{}{user}:***{}", &url[..s + 3], &url[at..]),
+                None => url.to_owned(),
+            }
+        }
+        _ => url.to_owned(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_password_never_shows_in_a_message() {
+        assert_eq!(
+            super::redact("postgresql://haptic:s3cret@db:5432/haptic"),
+            "postgresql://haptic:***@db:5432/haptic"
+        );
+        assert_eq!(
+            super::redact("postgresql://postgres@127.0.0.1:5432/haptic"),
+            "postgresql://postgres@127.0.0.1:5432/haptic"
+        );
+    }
+}

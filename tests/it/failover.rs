@@ -1,0 +1,184 @@
+//! Two gateways of one cell sharing a PostgreSQL store (a private cluster
+//! of the test's own): one active, holding the lease, the other a hot
+//! standby that serves reads, refuses writes with 503 and the active one's
+//! URL, and takes over when the active one is hung (SIGSTOP) or killed
+//! (kill -9). The failover figures are printed, never asserted; what is
+//! asserted is who commands: the node obeys only the lease's holder, and a
+//! hung gateway's late command after it resumes is never obeyed.
+
+use crate::support::api::Api;
+use crate::support::postgres::Postgres;
+use crate::support::system::{GatewayProc, Router, TOKEN, WAIT, ZenohWs, node};
+use haptic_proto::keys;
+use haptic_proto::msg::{GoalState, GoalStatus};
+use reqwest::StatusCode;
+use std::time::Instant;
+
+/// A gateway `id` of the cell whose store is `pg`.
+async fn gateway(dir: &std::path::Path, router: &str, pg: &Postgres, id: &str) -> GatewayProc {
+    let dir = dir.join(id);
+    std::fs::create_dir_all(&dir).unwrap();
+    let extra = format!(
+        "gateway_id = {id:?}\ngoal_speed_mps = 0.2\nstore = {{ postgres_url = {:?}, lease_s = 0.6, renew_s = 0.1 }}",
+        pg.url
+    );
+    GatewayProc::start_with(&dir, router, &extra).await
+}
+
+/// Waits until `gw`'s `/readyz` says `role` (asked again each time it
+/// answers otherwise, bounded): its readiness as its lease has it.
+async fn role_is(gw: &GatewayProc, role: &str) -> serde_json::Value {
+    let deadline = Instant::now() + WAIT;
+    loop {
+        let ready: serde_json::Value = reqwest::get(gw.url("/readyz"))
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        if ready["role"] == role {
+            return ready;
+        }
+        assert!(Instant::now() < deadline, "not {role}: {ready}");
+        tokio::task::yield_now().await;
+    }
+}
+
+/// Asks `api` for a goal until it is taken: a standby (503) or a robot
+/// still being sent the configuration (409) is asked again (bounded). The
+/// goal's id, and when it was taken.
+async fn goal_taken(api: &Api, territory: &str) -> (String, Instant) {
+    let deadline = Instant::now() + WAIT;
+    loop {
+        match api.goal("arm-a", territory, "home").await {
+            Ok(g) => return (g.goal_id, Instant::now()),
+            Err(r) => {
+                assert!(
+                    matches!(
+                        r.status,
+                        StatusCode::SERVICE_UNAVAILABLE | StatusCode::CONFLICT
+                    ),
+                    "{r:?}"
+                );
+                assert!(Instant::now() < deadline, "no goal taken: {r:?}");
+                tokio::task::yield_now().await;
+            }
+        }
+    }
+}
+
+/// The node's status of goal `id`.
+async fn status_of(zws: &ZenohWs, id: &str) -> GoalStatus {
+    let sub = zws
+        .session
+        .declare_subscriber(keys::goal_status("arm-a"))
+        .await
+        .unwrap();
+    crate::support::node::next(&sub, |s: &GoalStatus| s.goal_id == id).await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_master() {
+    let dir = tempfile::tempdir().unwrap();
+    let pg = Postgres::start();
+    let mut router = Router::start().await;
+    let mut a = gateway(dir.path(), &router.endpoint, &pg, "gw-a").await;
+    role_is(&a, "active").await;
+    let mut b = gateway(dir.path(), &router.endpoint, &pg, "gw-b").await;
+    let zws = ZenohWs::open(&router.endpoint).await;
+    let mut robot = node("arm-a", &router.endpoint, &[]);
+    zws.alive(keys::robot_alive("arm-a")).await;
+    zws.state_until("arm-a", |s| s.tared).await;
+    let (api_a, api_b) = (
+        Api::new(&a.base).as_holder(TOKEN),
+        Api::new(&b.base).as_holder(TOKEN),
+    );
+
+    // The standby reads, and sends writes to the active gateway.
+    let ready = role_is(&b, "standby").await;
+    assert_eq!(ready["active_gateway"], "gw-a", "{ready}");
+    assert_eq!(ready["active_url"], a.base.as_str(), "{ready}");
+    assert!(api_b.robots().await.robots.iter().any(|r| r.id == "arm-a"));
+    let write = reqwest::Client::new()
+        .post(b.url("/api/v1/robots/arm-a/goal"))
+        .bearer_auth(TOKEN)
+        .json(&serde_json::json!({ "territory": "territory-2", "level": "home", "by": "t" }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(write.status(), StatusCode::SERVICE_UNAVAILABLE);
+    assert_eq!(write.headers()["retry-after"], "1");
+    assert_eq!(write.headers()["haptic-active-gateway"], a.base.as_str());
+
+    // The active gateway's goal is obeyed.
+    let (goal, _) = goal_taken(&api_a, "territory-2").await;
+    assert!(goal.starts_with("gw-a-"), "{goal}");
+    let s = status_of(&zws, &goal).await;
+    assert_eq!(s.state, GoalState::Active, "{s:?}");
+
+    // gw-a hangs: the standby takes over.
+    a.proc.signal("STOP");
+    let hung = Instant::now();
+    let (goal_b, taken) = goal_taken(&api_b, "territory-1").await;
+    eprintln!(
+        "gw-a hung (SIGSTOP) -> gw-b took a goal after {:?} (lease 0.6 s, renewed every 0.1 s)",
+        taken - hung
+    );
+    let s = status_of(&zws, &goal_b).await;
+    assert_eq!(s.state, GoalState::Active, "{s:?}");
+    // A write to the hung gateway waits in its socket; when it resumes,
+    // it is refused by gw-a (it has stepped down) or sent with gw-a's old
+    // epoch and refused by the node's fence: never obeyed.
+    let late = tokio::spawn({
+        let api_a = api_a.clone();
+        async move { api_a.goal("arm-a", "territory-2", "home").await }
+    });
+    tokio::task::yield_now().await;
+    a.proc.signal("CONT");
+    let late = tokio::time::timeout(WAIT, late).await.unwrap().unwrap();
+    match late {
+        Err(r) => {
+            assert_eq!(r.status, StatusCode::SERVICE_UNAVAILABLE, "{r:?}");
+            eprintln!(
+                "gw-a's late goal: refused by gw-a itself ({})",
+                r.problem.detail
+            );
+        }
+        Ok(g) => {
+            let s = status_of(&zws, &g.goal_id).await;
+            assert_eq!(s.state, GoalState::Refused, "{s:?}");
+            let why = s.reason.unwrap_or_default();
+            assert!(why.contains("fenced: gateway `gw-a`"), "{why}");
+            eprintln!("gw-a's late goal: refused by the node: {why}");
+        }
+    }
+    let ready = role_is(&a, "standby").await;
+    assert_eq!(ready["active_gateway"], "gw-b", "{ready}");
+    let state = zws.state("arm-a").await;
+    assert_eq!(
+        state.commanded_by.as_ref().map(|f| f.source.as_str()),
+        Some("gw-b"),
+        "{state:?}"
+    );
+
+    // gw-b killed: gw-a takes the lease back, with a higher epoch.
+    let epoch_b = state.commanded_by.unwrap().epoch;
+    b.proc.kill9();
+    let killed = Instant::now();
+    let (goal_a, taken) = goal_taken(&api_a, "territory-2").await;
+    eprintln!(
+        "gw-b killed (kill -9) -> gw-a took a goal after {:?}",
+        taken - killed
+    );
+    let s = status_of(&zws, &goal_a).await;
+    assert_eq!(s.state, GoalState::Active, "{s:?}");
+    let state = zws
+        .state_until("arm-a", |s| {
+            s.commanded_by.as_ref().is_some_and(|f| f.source == "gw-a")
+        })
+        .await;
+    assert!(state.commanded_by.unwrap().epoch > epoch_b);
+    robot.kill9();
+    a.proc.kill9();
+    router.stop().await;
+}

@@ -1,0 +1,98 @@
+//! A private PostgreSQL cluster for one test (Debian's `postgresql`
+//! package, installed by `tests/setup.sh`): its own data directory and
+//! socket directory, on a free loopback port, trust authentication for
+//! local connections, stopped (immediately) when dropped. `initdb` refuses
+//! to run as root: the cluster runs as the `postgres` user.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub struct Postgres {
+    dir: tempfile::TempDir,
+    bin: PathBuf,
+    /// `postgresql://postgres@127.0.0.1:<port>/haptic`
+    pub url: String,
+}
+
+/// The newest installed major version's binaries.
+fn bin_dir() -> PathBuf {
+    let root = Path::new("/usr/lib/postgresql");
+    let mut majors: Vec<u32> = std::fs::read_dir(root)
+        .unwrap_or_else(|e| panic!("{}: {e} (run tests/setup.sh)", root.display()))
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+        .collect();
+    majors.sort_unstable();
+    let major = majors.last().expect("a PostgreSQL version installed");
+    root.join(major.to_string()).join("bin")
+}
+
+fn as_postgres(bin: &Path, tool: &str, args: &[&str]) {
+    let out = Command::new("runuser")
+        .args(["-u", "postgres", "--"])
+        .arg(bin.join(tool))
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{tool}: {e}"));
+    assert!(
+        out.status.success(),
+        "{tool} {args:?}: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+impl Postgres {
+    pub fn start() -> Postgres {
+        let bin = bin_dir();
+        let dir = tempfile::Builder::new()
+            .prefix("haptic-pg-")
+            .tempdir()
+            .unwrap();
+        let path = dir.path().display().to_string();
+        let chown = Command::new("chown")
+            .args(["-R", "postgres:postgres", &path])
+            .status()
+            .unwrap();
+        assert!(chown.success());
+        let data = format!("{path}/data");
+        as_postgres(
+            &bin,
+            "initdb",
+            &["-D", &data, "-A", "trust", "-U", "postgres"],
+        );
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let options = format!("-p {port} -k {path} -c listen_addresses=127.0.0.1 -c fsync=off");
+        let log = format!("{path}/log");
+        as_postgres(
+            &bin,
+            "pg_ctl",
+            &["-D", &data, "-o", &options, "-l", &log, "-w", "start"],
+        );
+        let port_s = port.to_string();
+        as_postgres(
+            &bin,
+            "createdb",
+            &["-h", "127.0.0.1", "-p", &port_s, "-U", "postgres", "haptic"],
+        );
+        Postgres {
+            dir,
+            bin,
+            url: format!("postgresql://postgres@127.0.0.1:{port}/haptic"),
+        }
+    }
+}
+
+impl Drop for Postgres {
+    fn drop(&mut self) {
+        let data = self.dir.path().join("data").display().to_string();
+        let _ = Command::new("runuser")
+            .args(["-u", "postgres", "--"])
+            .arg(self.bin.join("pg_ctl"))
+            .args(["-D", &data, "-m", "immediate", "-w", "stop"])
+            .output();
+    }
+}
