@@ -17,6 +17,8 @@ impl Api {
         Failure::Unreachable(format!("the gateway at {} is unreachable: {e}", self.base))
     }
 
+    /// Sends `req`; a write a standby gateway refuses (503 naming the
+    /// cell's active gateway) is sent once more, to the active one.
     pub(crate) async fn send(
         &self,
         req: reqwest::RequestBuilder,
@@ -25,7 +27,29 @@ impl Api {
             Some(t) => req.bearer_auth(t),
             None => req,
         };
-        let r = req.send().await.map_err(|e| self.unreachable(e))?;
+        let again = req.try_clone();
+        let mut r = req.send().await.map_err(|e| self.unreachable(e))?;
+        if let (Some(active), Some(again)) = (active_gateway(&r), again) {
+            let mut request = again
+                .build()
+                .map_err(|e| Failure::Usage(format!("the request: {e}")))?;
+            let url = request.url_mut();
+            if url.set_scheme(active.scheme()).is_ok()
+                && url.set_host(active.host_str()).is_ok()
+                && url.set_port(active.port_or_known_default()).is_ok()
+            {
+                eprintln!(
+                    "{} is a standby: sending to the cell's active gateway, {}",
+                    self.base,
+                    active.as_str().trim_end_matches('/')
+                );
+                r = self
+                    .http
+                    .execute(request)
+                    .await
+                    .map_err(|e| self.unreachable(e))?;
+            }
+        }
         let status = r.status();
         if status.is_success() {
             return Ok(r);
@@ -79,6 +103,15 @@ impl Api {
 }
 
 /// A path segment or query value, percent-encoded.
+/// The cell's active gateway a standby's refusal names.
+fn active_gateway(r: &reqwest::Response) -> Option<reqwest::Url> {
+    if r.status() != reqwest::StatusCode::SERVICE_UNAVAILABLE {
+        return None;
+    }
+    let url = r.headers().get("haptic-active-gateway")?.to_str().ok()?;
+    reqwest::Url::parse(url).ok()
+}
+
 pub(crate) fn urlencode(s: &str) -> String {
     s.bytes()
         .map(|b| match b {

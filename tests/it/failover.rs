@@ -109,6 +109,31 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
     assert_eq!(write.status(), StatusCode::SERVICE_UNAVAILABLE);
     assert_eq!(write.headers()["retry-after"], "1");
     assert_eq!(write.headers()["haptic-active-gateway"], a.base.as_str());
+    // The `haptic` client follows it there.
+    let mut cmd = std::process::Command::new(crate::support::bin("haptic"));
+    cmd.args(["--url", &b.base, "goal", "arm-a", "territory-2", "home"])
+        .env("HAPTIC_TOKEN", TOKEN);
+    let o = tokio::time::timeout(
+        WAIT,
+        tokio::task::spawn_blocking(move || cmd.output().unwrap()),
+    )
+    .await
+    .unwrap()
+    .unwrap();
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    // (409 while the robot is still being sent the configuration is a
+    // refusal like any other: what is checked is where the write went.)
+    assert!(
+        err.contains(&format!(
+            "{} is a standby: sending to the cell's active gateway, {}",
+            b.base, a.base
+        )),
+        "{out}{err}"
+    );
+    assert!(!err.contains("standby (503)"), "{out}{err}");
 
     // The active gateway's goal is obeyed.
     let (goal, _) = goal_taken(&api_a, "territory-2").await;

@@ -148,6 +148,14 @@ pub struct Claiming {
     task: tokio::task::JoinHandle<()>,
 }
 
+/// A gateway that fails to start after its claiming began (or is dropped
+/// without [`Claiming::stop`]) stops claiming: its lease then expires.
+impl Drop for Claiming {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
 impl Claiming {
     /// Stops claiming and gives the lease up if held.
     pub async fn stop(mut self) {
