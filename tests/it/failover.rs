@@ -197,12 +197,18 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
     );
     let s = status_of(&zws, &goal_a).await;
     assert_eq!(s.state, GoalState::Active, "{s:?}");
-    let state = zws
-        .state_until("arm-a", |s| {
-            s.commanded_by.as_ref().is_some_and(|f| f.source == "gw-a")
-        })
-        .await;
-    assert!(state.commanded_by.unwrap().epoch > epoch_b);
+    // Its goal carries its new epoch (above gw-b's), and the node says so.
+    let epoch_a = u64::from_str_radix(goal_a.rsplit('-').nth(1).unwrap(), 16).unwrap();
+    assert!(
+        epoch_a > epoch_b,
+        "{goal_a}: epoch {epoch_a}, gw-b's {epoch_b}"
+    );
+    zws.state_until("arm-a", |s| {
+        s.commanded_by
+            .as_ref()
+            .is_some_and(|f| f.source == "gw-a" && f.epoch == epoch_a)
+    })
+    .await;
     robot.kill9();
     a.proc.kill9();
     router.stop().await;
