@@ -118,14 +118,8 @@ pub const ACTIVE_GATEWAY: &str = "haptic-active-gateway";
 /// A write on a standby: 503, `Retry-After`, and where the active gateway
 /// is when known.
 fn standby(s: &AppState) -> Option<Response> {
-    let (leader, why) = match s.role.borrow().clone() {
-        crate::lease::Role::Active { .. }
-            if s.lease_renewed.as_ref().is_some_and(|r| r.lapsed()) =>
-        {
-            (None, "its lease was not renewed in time".to_owned())
-        }
-        crate::lease::Role::Active { .. } => return None,
-        crate::lease::Role::Standby { leader, why } => (leader, why),
+    let crate::lease::Role::Standby { leader, why } = s.role_now() else {
+        return None;
     };
     let detail = match &leader {
         Some(l) => format!(

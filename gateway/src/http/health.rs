@@ -63,7 +63,7 @@ pub async fn readyz(State(s): State<AppState>) -> Result<Json<Readiness>, ApiErr
 
 /// Ready: and as what (active or standby), with the lease.
 fn readiness(s: &AppState) -> Readiness {
-    let role = s.role.borrow().clone();
+    let role = s.role_now();
     let lease_age_s = s.lease_renewed.as_ref().and_then(|r| r.age_s());
     match role {
         crate::lease::Role::Active { epoch } => Readiness {

@@ -78,6 +78,23 @@ impl std::ops::Deref for AppState {
 }
 
 impl AppState {
+    /// This gateway's role now: the lease's, except that an active one
+    /// whose last renewal is older than the lease (resumed after a hang,
+    /// before its claiming task ran) counts as a standby already.
+    pub fn role_now(&self) -> crate::lease::Role {
+        match self.role.borrow().clone() {
+            crate::lease::Role::Active { .. }
+                if self.lease_renewed.as_ref().is_some_and(|r| r.lapsed()) =>
+            {
+                crate::lease::Role::Standby {
+                    leader: None,
+                    why: "its lease was not renewed in time".into(),
+                }
+            }
+            role => role,
+        }
+    }
+
     /// 404 unless the gateway knows the robot.
     fn known(&self, id: &str) -> Result<(), ApiError> {
         let book = self.book.lock().map_err(ApiError::internal)?;

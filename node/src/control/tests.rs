@@ -152,6 +152,25 @@ fn the_sensor_health_rides_in_a_state_a_second_and_on_a_change() {
 }
 
 /// A hard slap on the top of the shell (20 N, 10 ms).
+/// A command's sender: gateway `source` at `epoch`.
+fn fence(source: &str, epoch: u64) -> haptic_proto::msg::Fence {
+    haptic_proto::msg::Fence {
+        source: source.into(),
+        epoch,
+    }
+}
+
+/// A reset request from `fence`.
+fn reset_from(fence: haptic_proto::msg::Fence) -> ResetRequest {
+    ResetRequest {
+        schema: SCHEMA_VERSION,
+        fence,
+        by: "t".into(),
+        reason: "r".into(),
+        deadline: None,
+    }
+}
+
 fn hard_slap() -> VirtualTouch {
     VirtualTouch::Slap(haptic_proto::touch::Slap {
         point_m: [0.0, 0.0, 0.107],
@@ -209,10 +228,7 @@ fn the_node_stops_within_2_ticks_in_every_state() {
             let goal = Goal {
                 schema: SCHEMA_VERSION,
                 goal_id: "g".into(),
-                fence: haptic_proto::msg::Fence {
-                    source: "gw".into(),
-                    epoch: 1,
-                },
+                fence: fence("gw", 1),
                 pose: haptic_proto::msg::Pose {
                     position_m: [0.1, 0.4, 0.3],
                     rpy_rad: [0.0; 3],
@@ -254,16 +270,7 @@ fn the_node_stops_within_2_ticks_in_every_state() {
             rig.play(hard_slap());
             rig.run(100);
             let mut out = Vec::new();
-            let req = ResetRequest {
-                schema: SCHEMA_VERSION,
-                fence: haptic_proto::msg::Fence {
-                    source: "t".into(),
-                    epoch: 1,
-                },
-                by: "t".into(),
-                reason: "r".into(),
-                deadline: None,
-            };
+            let req = reset_from(fence("t", 1));
             let stamp = rig.t();
             assert!(rig.control.reset(stamp, &req, None, &mut out).accepted);
         }),
@@ -347,10 +354,7 @@ fn an_emergency_halts_the_arm_in_the_tick_that_detects_it() {
         Goal {
             schema: SCHEMA_VERSION,
             goal_id: "g".into(),
-            fence: haptic_proto::msg::Fence {
-                source: "x".into(),
-                epoch: 1,
-            },
+            fence: fence("x", 1),
             pose: rig.control.arm().state().pose(),
             max_speed_mps: None,
             deadline: None,
@@ -368,10 +372,7 @@ fn goals_are_obeyed_only_from_a_trusted_online_gateway_not_fenced_off() {
     let goal = |source: &str, epoch: u64| Goal {
         schema: SCHEMA_VERSION,
         goal_id: format!("{source}-{epoch}"),
-        fence: haptic_proto::msg::Fence {
-            source: source.into(),
-            epoch,
-        },
+        fence: fence(source, epoch),
         pose: haptic_proto::msg::Pose {
             position_m: [0.2, 0.4, 0.3],
             rpy_rad: [0.0; 3],
@@ -418,10 +419,7 @@ fn goals_are_obeyed_only_from_a_trusted_online_gateway_not_fenced_off() {
     );
     assert_eq!(
         rig.control.state(100.0).commanded_by,
-        Some(haptic_proto::msg::Fence {
-            source: "gw-b".into(),
-            epoch: 20
-        })
+        Some(fence("gw-b", 20))
     );
     // gw-b gone: what it held is forgotten, gw-a may lead again.
     rig.control.gateway("gw-b", false);
@@ -444,27 +442,13 @@ fn resets_touches_and_configurations_are_fenced_too() {
     let mut rig = Rig::new();
     rig.tared();
     rig.control.heartbeat("gw-b", Some(20), 100.0);
-    let stale = haptic_proto::msg::Fence {
-        source: "gw-a".into(),
-        epoch: 10,
-    };
-    let why = rig.control.admit(&stale, 100.0).unwrap_err();
+    let why = rig.control.admit(&fence("gw-a", 10), 100.0).unwrap_err();
     assert!(why.contains("below epoch 20 of `gw-b`"), "{why}");
     let mut out = Vec::new();
-    let req = ResetRequest {
-        schema: SCHEMA_VERSION,
-        fence: stale,
-        by: "t".into(),
-        reason: "r".into(),
-        deadline: None,
-    };
+    let req = reset_from(fence("gw-a", 10));
     let r = rig.control.reset(100.0, &req, None, &mut out);
     assert!(!r.accepted && r.reason.unwrap().contains("fenced"));
-    let current = haptic_proto::msg::Fence {
-        source: "gw-b".into(),
-        epoch: 20,
-    };
-    assert!(rig.control.admit(&current, 100.0).is_ok());
+    assert!(rig.control.admit(&fence("gw-b", 20), 100.0).is_ok());
 }
 
 #[test]
@@ -551,16 +535,7 @@ fn a_sensor_fault_is_an_emergency_with_its_cause() {
         rig.control
             .tick(rig.t() + k as f64 * 1e-3, 0.0, None, &mut out);
     }
-    let req = ResetRequest {
-        schema: SCHEMA_VERSION,
-        fence: haptic_proto::msg::Fence {
-            source: "t".into(),
-            epoch: 1,
-        },
-        by: "t".into(),
-        reason: "r".into(),
-        deadline: None,
-    };
+    let req = reset_from(fence("t", 1));
     let r = rig.control.reset(0.0, &req, None, &mut out);
     let why = r.reason.unwrap();
     assert!(
@@ -593,16 +568,7 @@ fn a_reset_past_its_deadline_is_refused_and_the_stop_stays_latched() {
     }));
     rig.run(200);
     assert!(rig.control.latched().is_some());
-    let req = ResetRequest {
-        schema: SCHEMA_VERSION,
-        fence: haptic_proto::msg::Fence {
-            source: "t".into(),
-            epoch: 1,
-        },
-        by: "t".into(),
-        reason: "r".into(),
-        deadline: None,
-    };
+    let req = reset_from(fence("t", 1));
     let mut out = Vec::new();
     // The tick's wall clock is past the request's expiry: refused.
     let r = rig.control.reset(100.5, &req, Some(100.0), &mut out);
