@@ -25,9 +25,10 @@ async fn gateway(dir: &std::path::Path, router: &str, pg: &Postgres, id: &str) -
     GatewayProc::start_with(&dir, router, &extra).await
 }
 
-/// Waits until `gw`'s `/readyz` says `role` (asked again each time it
-/// answers otherwise, bounded): its readiness as its lease has it.
-async fn role_is(gw: &GatewayProc, role: &str) -> serde_json::Value {
+/// Waits until `gw`'s `/readyz` says `role` and names `leader` as the
+/// active gateway (asked again each time it answers otherwise, bounded):
+/// its readiness as its lease has it.
+async fn role_is(gw: &GatewayProc, role: &str, leader: Option<&str>) -> serde_json::Value {
     let deadline = Instant::now() + WAIT;
     loop {
         let ready: serde_json::Value = reqwest::get(gw.url("/readyz"))
@@ -36,10 +37,13 @@ async fn role_is(gw: &GatewayProc, role: &str) -> serde_json::Value {
             .json()
             .await
             .unwrap();
-        if ready["role"] == role {
+        if ready["role"] == role && ready["active_gateway"].as_str() == leader {
             return ready;
         }
-        assert!(Instant::now() < deadline, "not {role}: {ready}");
+        assert!(
+            Instant::now() < deadline,
+            "not {role} led by {leader:?}: {ready}"
+        );
         tokio::task::yield_now().await;
     }
 }
@@ -83,7 +87,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
     let pg = Postgres::start();
     let mut router = Router::start().await;
     let mut a = gateway(dir.path(), &router.endpoint, &pg, "gw-a").await;
-    role_is(&a, "active").await;
+    role_is(&a, "active", None).await;
     let mut b = gateway(dir.path(), &router.endpoint, &pg, "gw-b").await;
     let zws = ZenohWs::open(&router.endpoint).await;
     let mut robot = node("arm-a", &router.endpoint, &[]);
@@ -95,8 +99,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
     );
 
     // The standby reads, and sends writes to the active gateway.
-    let ready = role_is(&b, "standby").await;
-    assert_eq!(ready["active_gateway"], "gw-a", "{ready}");
+    let ready = role_is(&b, "standby", Some("gw-a")).await;
     assert_eq!(ready["active_url"], a.base.as_str(), "{ready}");
     assert!(api_b.robots().await.robots.iter().any(|r| r.id == "arm-a"));
     let write = reqwest::Client::new()
@@ -177,8 +180,9 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
             eprintln!("gw-a's late goal: refused by the node: {why}");
         }
     }
-    let ready = role_is(&a, "standby").await;
-    assert_eq!(ready["active_gateway"], "gw-b", "{ready}");
+    // A gateway whose lease lapsed is a standby at once; it names the
+    // active gateway once its next claim has read the lease's holder.
+    role_is(&a, "standby", Some("gw-b")).await;
     let state = zws.state("arm-a").await;
     assert_eq!(
         state.commanded_by.as_ref().map(|f| f.source.as_str()),
