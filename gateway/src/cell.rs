@@ -8,8 +8,8 @@
 use crate::robots::Record;
 use crate::robots::{Action, RobotBook};
 use crate::runtime::history::History;
-use crate::runtime::store::ConfigStore;
-use haptic_proto::config::SensingConfig;
+use crate::runtime::store::{ConfigStore, StoreError};
+use haptic_proto::config::{SensingConfig, SharedConfig};
 use haptic_proto::events::{ConfigRecord, EventDetail};
 use haptic_proto::msg::{Fence, Goal, Reply};
 use haptic_proto::touch::{TouchRate, VirtualTouch};
@@ -101,6 +101,11 @@ pub struct Cell {
     /// This gateway's role in the cell (active, or a standby), as its lease
     /// says; always active without a shared store.
     pub role: tokio::sync::watch::Receiver<crate::lease::Role>,
+    /// The configuration in the shared store, when there is one (`store`
+    /// then keeps its latest version read or written).
+    pub shared: Option<Arc<crate::runtime::store::Shared>>,
+    /// One configuration write at a time on this gateway.
+    pub config_writes: Arc<tokio::sync::Mutex<()>>,
 }
 
 /// Who the gateway's own configuration pushes are by, in the history.
@@ -117,6 +122,33 @@ pub enum Push {
 }
 
 impl Cell {
+    /// Takes the shared store's configuration when it is newer than this
+    /// gateway's (another gateway wrote it): the workspace and the version
+    /// the robots are brought to follow. Whether it changed.
+    pub async fn refresh_config(&self) -> Result<bool, StoreError> {
+        let Some(shared) = &self.shared else {
+            return Ok(false);
+        };
+        let (version, config) = shared.read().await?;
+        self.adopt_config(version, config)
+    }
+
+    /// Keeps `config` (valid, from the shared store) as version `version`
+    /// if it is newer than what this gateway has.
+    pub fn adopt_config(&self, version: u64, config: SharedConfig) -> Result<bool, StoreError> {
+        let poisoned = |e: String| StoreError::Shared(format!("the gateway's state: {e}"));
+        let workspace = crate::runtime::store::validate(&config)?;
+        let mut store = self.store.lock().map_err(|e| poisoned(e.to_string()))?;
+        if !store.adopt(version, config) {
+            return Ok(false);
+        }
+        let mut book = self.book.lock().map_err(|e| poisoned(e.to_string()))?;
+        book.set_workspace(workspace);
+        book.set_config_version(version);
+        tracing::info!(version, "shared configuration changed by another gateway");
+        Ok(true)
+    }
+
     /// Carries out the book's actions: events are recorded first, then
     /// goals sent, so that a goal's `sent` precedes its node's answer in the
     /// history.
@@ -192,6 +224,7 @@ impl Cell {
                     version,
                     acknowledged: acknowledged.clone(),
                 }),
+                origin: None,
             });
         }
         acknowledged

@@ -49,6 +49,18 @@ enum Cmd {
         after_help = "Examples:\n  haptic-gateway token add alice --role operator --file /etc/haptic/tokens.toml\n  haptic-gateway token list --file /etc/haptic/tokens.toml\n  haptic-gateway token remove alice --file /etc/haptic/tokens.toml"
     )]
     Token(TokenCmd),
+    /// Copies a SQLite history (the `history.database` of a gateway that
+    /// ran alone) into the cell's shared store: `[store] postgres_url` and
+    /// `cell` of `--config`. The file is only read; an event imported
+    /// before is not imported again.
+    #[command(
+        after_help = "Example:\n  haptic-gateway --config /etc/haptic/gateway.toml import-history /var/lib/haptic/history.sqlite"
+    )]
+    ImportHistory {
+        /// The SQLite history file.
+        #[arg(value_name = "FILE")]
+        file: PathBuf,
+    },
     /// Writes a cell's Zenoh files: the router's configuration with
     /// user/password authentication and a default-deny access control list
     /// (only gateways command robots, each robot speaks only for itself,
@@ -229,6 +241,23 @@ fn start(cli: Cli) -> Result<()> {
             for (user, path) in done.clients {
                 writeln!(o, "{user:<w$}  {}", path.display())?;
             }
+            return Ok(());
+        }
+        Some(Cmd::ImportHistory { file }) => {
+            let config = GatewayConfig::load(cli.config.as_deref())?;
+            config.validate()?;
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .context("starting the async runtime")?;
+            let (read, new) =
+                rt.block_on(haptic_gateway::runtime::history::import(&config, &file))?;
+            writeln!(
+                std::io::stdout(),
+                "{read} events read from {}, {new} new in cell `{}`",
+                file.display(),
+                config.store.cell
+            )?;
             return Ok(());
         }
         None => {}

@@ -14,6 +14,7 @@ use haptic_proto::events::{
     CommandRecord, EmergencyRecord, EventDetail, GoalPhase, GoalRecord, NodeStamp, PlaceChanged,
     Presence, RefusalRecord, ResetRecord,
 };
+use haptic_proto::keys::Leaf;
 use haptic_proto::msg::{
     self, CommandEvent, ContactEvent, Deadline, EmergencyEvent, EmergencyState, Goal, GoalState,
     GoalStatus, Header, Reply, RobotState,
@@ -29,6 +30,11 @@ pub struct Record {
     /// When the gateway saw it, Unix seconds.
     pub t_s: f64,
     pub event: EventDetail,
+    /// For an event a node published: `robot/boot/key/seq`, the same
+    /// whichever gateway heard it (a shared history keeps it once). None
+    /// for what the gateway itself saw or did, or a node that does not say
+    /// its boot.
+    pub origin: Option<String>,
 }
 
 /// What the runtime must do.
@@ -85,6 +91,18 @@ fn record(robot: &str, t_s: f64, event: EventDetail) -> Action {
         robot: robot.to_owned(),
         t_s,
         event,
+        origin: None,
+    })
+}
+
+/// The record of what a node published on `leaf`, under its origin.
+fn published(h: &Header, leaf: Leaf, t_s: f64, event: EventDetail) -> Action {
+    Action::Record(Record {
+        robot: h.robot.clone(),
+        t_s,
+        event,
+        origin: (h.boot != 0)
+            .then(|| format!("{}/{}/{}/{}", h.robot, h.boot, leaf.as_str(), h.seq)),
     })
 }
 
@@ -317,7 +335,12 @@ impl RobotBook {
             pending: online,
             refused: None,
         };
-        let mut out = vec![record(id, t, EventDetail::Presence(Presence { online }))];
+        // What the gateway itself saw goes into the (shared) history from
+        // the active gateway only: once, not once per gateway.
+        let mut out = Vec::new();
+        if self.active {
+            out.push(record(id, t, EventDetail::Presence(Presence { online })));
+        }
         if online && self.active {
             out.push(self.push_config(id, t));
         } else {
@@ -372,6 +395,8 @@ impl RobotBook {
         if moved {
             v.territory = Some(territory.clone());
             v.level = Some(level.clone());
+        }
+        if moved && self.active {
             out.push(record(
                 &id,
                 t,
@@ -396,8 +421,9 @@ impl RobotBook {
         };
         v.last_command = Some(command);
         v.last_command_s = Some(cmd.header.stamp_s);
-        let mut out = vec![record(
-            &id,
+        let mut out = vec![published(
+            &cmd.header,
+            Leaf::Command,
             t,
             EventDetail::Command(CommandRecord {
                 command,
@@ -534,8 +560,9 @@ impl RobotBook {
         if ours && st.state != GoalState::Active {
             v.goal = None;
         }
-        vec![record(
-            &id,
+        vec![published(
+            &st.header,
+            Leaf::GoalStatus,
             t,
             EventDetail::Goal(GoalRecord {
                 goal_id: st.goal_id.clone(),
@@ -573,7 +600,7 @@ impl RobotBook {
                 node: stamp(&e.header),
             }),
         };
-        vec![record(&id, t, event)]
+        vec![published(&e.header, Leaf::Emergency, t, event)]
     }
 }
 

@@ -48,6 +48,12 @@ crate::payload! {
         /// Wall-clock time of the sample the event is about, seconds since the
         /// Unix epoch.
         pub stamp_s: f64; STAMP_S,
+        /// The publisher's start, ms since the Unix epoch: a restarted node
+        /// counts `seq` from 1 again, and (robot, boot, key, seq) names one
+        /// event whichever gateway heard it. 0 (or absent): a publisher
+        /// that does not say.
+        #[serde(default)]
+        pub boot: u64; any(),
     }
 }
 
@@ -58,7 +64,13 @@ impl Header {
             robot: robot.to_owned(),
             seq,
             stamp_s,
+            boot: 0,
         }
+    }
+
+    /// The same header from a publisher that started at `boot` (ms).
+    pub fn with_boot(self, boot: u64) -> Header {
+        Header { boot, ..self }
     }
 }
 

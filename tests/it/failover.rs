@@ -4,11 +4,16 @@
 //! URL, and takes over when the active one is hung (SIGSTOP) or killed
 //! (kill -9). The failover figures are printed, never asserted; what is
 //! asserted is who commands: the node obeys only the lease's holder, and a
-//! hung gateway's late command after it resumes is never obeyed.
+//! hung gateway's late command after it resumes is never obeyed. And what
+//! they share: one history (every event once, the same ids on both
+//! streams, a stream resumed on the other gateway without a gap or a
+//! repeat) and one configuration whose versions only grow.
 
 use crate::support::api::Api;
 use crate::support::postgres::Postgres;
+use crate::support::sse::SseReader;
 use crate::support::system::{GatewayProc, Router, TOKEN, WAIT, ZenohWs, node};
+use haptic_proto::events::{EventDetail, GoalPhase, StoredEvent};
 use haptic_proto::keys;
 use haptic_proto::msg::{GoalState, GoalStatus};
 use reqwest::StatusCode;
@@ -215,5 +220,283 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
     .await;
     robot.kill9();
     a.proc.kill9();
+    router.stop().await;
+}
+
+/// The event stream of `gw`, resumed after `last` if given.
+async fn stream(gw: &GatewayProc, last: Option<i64>) -> SseReader {
+    let mut r = reqwest::Client::new().get(gw.url("/api/v1/events/stream"));
+    if let Some(id) = last {
+        r = r.header("Last-Event-ID", id.to_string());
+    }
+    let resp = r.send().await.unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    SseReader::new(resp)
+}
+
+/// The ids `sse` streams up to and including `until` (every event there
+/// has one: the store answers).
+async fn ids_until(sse: &mut SseReader, until: i64) -> Vec<i64> {
+    tokio::time::timeout(WAIT, async {
+        let mut ids = Vec::new();
+        loop {
+            let e = sse.next().await.expect("the stream ended");
+            let id: i64 =
+                e.id.as_deref()
+                    .unwrap_or_else(|| panic!("an event without an id: {e:?}"))
+                    .parse()
+                    .unwrap();
+            ids.push(id);
+            if id >= until {
+                return ids;
+            }
+        }
+    })
+    .await
+    .expect("the stream reached the history's last event")
+}
+
+/// The whole history as `api` reads it.
+async fn history(api: &Api) -> Vec<StoredEvent> {
+    api.events("limit=1000").await.events
+}
+
+/// The ids of `events`.
+fn ids(events: &[StoredEvent]) -> Vec<i64> {
+    events
+        .iter()
+        .map(|e| e.id.expect("a stored event"))
+        .collect()
+}
+
+/// Every event a node published is in `events` once: no (kind, seq) twice
+/// among the node's goal reports.
+fn each_node_report_once(events: &[StoredEvent]) {
+    let mut seen = std::collections::BTreeSet::new();
+    for e in events {
+        if let EventDetail::Goal(g) = &e.event
+            && let Some(seq) = g.seq
+        {
+            assert!(
+                seen.insert((e.robot.clone(), seq)),
+                "the node's goal report {seq} twice: {events:#?}"
+            );
+        }
+    }
+    assert!(!seen.is_empty(), "no goal report of the node: {events:#?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_cells_gateways_share_one_history_and_one_configuration_across_a_failover() {
+    let dir = tempfile::tempdir().unwrap();
+    let pg = Postgres::start();
+    let mut router = Router::start().await;
+    let mut a = gateway(dir.path(), &router.endpoint, &pg, "gw-a").await;
+    role_is(&a, "active", None).await;
+    let mut b = gateway(dir.path(), &router.endpoint, &pg, "gw-b").await;
+    role_is(&b, "standby", Some("gw-a")).await;
+    let zws = ZenohWs::open(&router.endpoint).await;
+    let mut robot = node("arm-a", &router.endpoint, &[]);
+    zws.alive(keys::robot_alive("arm-a")).await;
+    zws.state_until("arm-a", |s| s.tared).await;
+    let (api_a, api_b) = (
+        Api::new(&a.base).as_holder(TOKEN),
+        Api::new(&b.base).as_holder(TOKEN),
+    );
+    let mut sse_a = stream(&a, None).await;
+    let mut sse_b = stream(&b, None).await;
+
+    // A goal on gw-a: its `sent` is gw-a's, its reports are the node's,
+    // heard by both gateways and stored once.
+    let (goal, _) = goal_taken(&api_a, "territory-1").await;
+    zws.state_until("arm-a", |s| s.goal.is_none()).await;
+    let deadline = Instant::now() + WAIT;
+    let events = loop {
+        let (ea, eb) = (history(&api_a).await, history(&api_b).await);
+        let ended = ea.iter().any(|e| {
+            matches!(&e.event, EventDetail::Goal(g)
+                if g.goal_id == goal && g.state != GoalPhase::Active && g.seq.is_some())
+        });
+        if ended && ea == eb {
+            break ea;
+        }
+        assert!(Instant::now() < deadline, "gw-a: {ea:#?}\ngw-b: {eb:#?}");
+        tokio::task::yield_now().await;
+    };
+    each_node_report_once(&events);
+    // Both streams carried the same events under the same ids, those of
+    // the history: no gap, no repeat.
+    let last = *ids(&events).last().unwrap();
+    let (from_a, from_b) = (
+        ids_until(&mut sse_a, last).await,
+        ids_until(&mut sse_b, last).await,
+    );
+    let first = from_a[0];
+    let stored: Vec<i64> = ids(&events).into_iter().filter(|i| *i >= first).collect();
+    assert_eq!(from_a, stored, "gw-a's stream against the history");
+    assert_eq!(from_b, from_a, "gw-b's stream against gw-a's");
+
+    // One configuration: written on gw-a, served by gw-b.
+    let before = api_b.config_version().await;
+    let written = api_a
+        .patch_config(
+            &serde_json::json!({ "node": { "recognition": { "emergency_force_n": 40.0 } } }),
+            &format!("\"{before}\""),
+        )
+        .await
+        .expect("the change on the active gateway");
+    assert_eq!(written.version, before + 1, "{written:?}");
+    assert!(written.acknowledged["arm-a"].accepted, "{written:?}");
+    let deadline = Instant::now() + WAIT;
+    while api_b.config_version().await != written.version {
+        assert!(
+            Instant::now() < deadline,
+            "gw-b never read version {}",
+            written.version
+        );
+        tokio::task::yield_now().await;
+    }
+    assert_eq!(
+        api_b.config().await.node.recognition.emergency_force_n,
+        40.0
+    );
+
+    // gw-a killed: gw-b serves, and the history and configuration go on.
+    drop(sse_a);
+    a.proc.kill9();
+    let killed = Instant::now();
+    let (goal_b, taken) = goal_taken(&api_b, "territory-2").await;
+    eprintln!(
+        "gw-a killed (kill -9) -> gw-b took a goal after {:?}",
+        taken - killed
+    );
+    // A stream client of gw-a resumes on gw-b where it was.
+    let mut resumed = stream(&b, Some(last)).await;
+    zws.state_until("arm-a", |s| s.goal.is_none()).await;
+    let deadline = Instant::now() + WAIT;
+    let events = loop {
+        let eb = history(&api_b).await;
+        if eb.iter().any(|e| {
+            matches!(&e.event, EventDetail::Goal(g)
+                if g.goal_id == goal_b && g.state != GoalPhase::Active && g.seq.is_some())
+        }) {
+            break eb;
+        }
+        assert!(Instant::now() < deadline, "{eb:#?}");
+        tokio::task::yield_now().await;
+    };
+    each_node_report_once(&events);
+    let after: Vec<i64> = ids(&events).into_iter().filter(|i| *i > last).collect();
+    let got = ids_until(&mut resumed, *after.last().unwrap()).await;
+    assert_eq!(got, after, "the stream resumed on gw-b");
+    // Versions only grow: gw-b writes the one after gw-a's; gw-a's stale
+    // version is refused.
+    let stale = api_b
+        .patch_config(
+            &serde_json::json!({ "node": { "recognition": { "emergency_force_n": 30.0 } } }),
+            &format!("\"{before}\""),
+        )
+        .await
+        .unwrap_err();
+    assert_eq!(stale.status, StatusCode::PRECONDITION_FAILED, "{stale:?}");
+    let next = api_b
+        .patch_config(
+            &serde_json::json!({ "node": { "recognition": { "emergency_force_n": 35.0 } } }),
+            &written.etag,
+        )
+        .await
+        .expect("the change on the new active gateway");
+    assert_eq!(next.version, written.version + 1, "{next:?}");
+    assert!(next.acknowledged["arm-a"].accepted, "{next:?}");
+    robot.kill9();
+    b.proc.kill9();
+    router.stop().await;
+}
+
+/// Whichever of `gws` says it is active, once one does (asked again until
+/// then, bounded).
+async fn active_of<'g>(gws: &[&'g GatewayProc]) -> &'g GatewayProc {
+    let deadline = Instant::now() + WAIT;
+    loop {
+        for gw in gws {
+            let ready = reqwest::get(gw.url("/readyz")).await.unwrap();
+            let ready: serde_json::Value = ready.json().await.unwrap_or_default();
+            if ready["role"] == "active" {
+                return gw;
+            }
+        }
+        assert!(Instant::now() < deadline, "no gateway became active");
+        tokio::task::yield_now().await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restarted_store_loses_and_doubles_no_event_and_the_robots_stop_meanwhile() {
+    let dir = tempfile::tempdir().unwrap();
+    let pg = Postgres::start();
+    let mut router = Router::start().await;
+    let mut a = gateway(dir.path(), &router.endpoint, &pg, "gw-a").await;
+    role_is(&a, "active", None).await;
+    let mut b = gateway(dir.path(), &router.endpoint, &pg, "gw-b").await;
+    role_is(&b, "standby", Some("gw-a")).await;
+    let zws = ZenohWs::open(&router.endpoint).await;
+    let mut robot = node("arm-a", &router.endpoint, &[]);
+    zws.alive(keys::robot_alive("arm-a")).await;
+    zws.state_until("arm-a", |s| s.tared).await;
+    let api_a = Api::new(&a.base).as_holder(TOKEN);
+    let (goal, _) = goal_taken(&api_a, "territory-2").await;
+    zws.state_until("arm-a", |s| {
+        s.goal.as_ref().is_some_and(|g| g.goal_id == goal)
+    })
+    .await;
+
+    // The store goes away: no gateway can hold the lease, so none is
+    // active, and the robot's goal stops by itself. What the node said
+    // meanwhile waits in both gateways.
+    pg.stop();
+    let stopped = Instant::now();
+    zws.state_until("arm-a", |s| s.goal.is_none()).await;
+    eprintln!(
+        "store stopped -> the robot's goal stopped after {:?}",
+        stopped.elapsed()
+    );
+    let ready: serde_json::Value = reqwest::get(a.url("/readyz"))
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    eprintln!("gw-a's readiness without its store: {ready}");
+
+    pg.start_again();
+    let restarted = Instant::now();
+    let active = active_of(&[&a, &b]).await;
+    let api = Api::new(&active.base).as_holder(TOKEN);
+    let (_, taken) = goal_taken(&api, "territory-1").await;
+    eprintln!(
+        "store restarted -> {} took a goal after {:?}",
+        active.base,
+        taken - restarted
+    );
+    // The goal's end, which the node published while the store was away,
+    // is in the history once, and both gateways read the same history.
+    let api_b = Api::new(&b.base).as_holder(TOKEN);
+    let deadline = Instant::now() + WAIT;
+    let events = loop {
+        let (ea, eb) = (history(&api_a).await, history(&api_b).await);
+        let ended = ea.iter().any(|e| {
+            matches!(&e.event, EventDetail::Goal(g)
+                if g.goal_id == goal && g.state == GoalPhase::Aborted && g.seq.is_some())
+        });
+        if ended && ea == eb {
+            break ea;
+        }
+        assert!(Instant::now() < deadline, "gw-a: {ea:#?}\ngw-b: {eb:#?}");
+        tokio::task::yield_now().await;
+    };
+    each_node_report_once(&events);
+    robot.kill9();
+    a.proc.kill9();
+    b.proc.kill9();
     router.stop().await;
 }

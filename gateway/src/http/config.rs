@@ -134,6 +134,25 @@ fn typed(doc: serde_json::Value) -> Result<SharedConfig, ApiError> {
     })
 }
 
+/// A configuration that could not be stored: nothing was changed (507 for
+/// a full disk, else 503).
+fn not_stored(e: &StoreError) -> ApiError {
+    let why = error_chain(e);
+    if e.is_out_of_space() {
+        return ApiError::new(
+            StatusCode::INSUFFICIENT_STORAGE,
+            "disk full",
+            format!("{why}: nothing was changed"),
+        );
+    }
+    tracing::error!("storing the configuration: {why}");
+    ApiError::new(
+        StatusCode::SERVICE_UNAVAILABLE,
+        "not stored",
+        format!("{why}: nothing was changed"),
+    )
+}
+
 /// The common path of every configuration write (PUT, PATCH, taught
 /// gestures): precondition, validation, persistence, the new workspace,
 /// and the push to the robots. Answers the new ETag header and what was
@@ -145,8 +164,16 @@ pub(super) async fn apply(
     person: &Person,
     make: impl FnOnce(&SharedConfig) -> Result<SharedConfig, ApiError>,
 ) -> Result<([(header::HeaderName, HeaderValue); 1], ConfigWritten), ApiError> {
-    let (etag, version, robots) = {
-        let mut store = s.store.lock().map_err(ApiError::internal)?;
+    // One write at a time; with a shared store, from its current version
+    // (another gateway may have written since this one last read it).
+    let _one = s.config_writes.lock().await;
+    if let Some(shared) = &s.shared {
+        let (version, config) = shared.read().await.map_err(|e| not_stored(&e))?;
+        s.adopt_config(version, config)
+            .map_err(|e| not_stored(&e))?;
+    }
+    let (new, workspace, from) = {
+        let store = s.store.lock().map_err(ApiError::internal)?;
         // An invalid document is refused whatever version it was made
         // from (422); a valid one needs the current version (428, 412).
         let new = make(store.config())?;
@@ -155,26 +182,39 @@ pub(super) async fn apply(
             e => ApiError::internal(e),
         })?;
         precondition(headers, &store.etag(), need)?;
-        store.commit(new).map_err(|e| match &e {
-            e if e.is_out_of_space() => ApiError::new(
-                StatusCode::INSUFFICIENT_STORAGE,
-                "disk full",
-                format!("{}: nothing was changed", error_chain(e)),
-            ),
-            e => {
-                let why = error_chain(e);
-                tracing::error!("storing the configuration: {why}");
-                ApiError::new(
-                    StatusCode::SERVICE_UNAVAILABLE,
-                    "not stored",
-                    format!("{why}: nothing was changed"),
-                )
-            }
-        })?;
+        (new, workspace, store.version())
+    };
+    let version = match &s.shared {
+        Some(shared) => {
+            let version = shared
+                .put(from, &new, &person.name)
+                .await
+                .map_err(|e| not_stored(&e))?
+                .ok_or_else(|| {
+                    ApiError::new(
+                        StatusCode::PRECONDITION_FAILED,
+                        "stale configuration",
+                        format!(
+                            "another gateway stored a version after {from} meanwhile: reload it and apply your edit again"
+                        ),
+                    )
+                })?;
+            let mut store = s.store.lock().map_err(ApiError::internal)?;
+            store.adopt(version, new);
+            version
+        }
+        None => {
+            let mut store = s.store.lock().map_err(ApiError::internal)?;
+            store.commit(new).map_err(|e| not_stored(&e))?;
+            store.version()
+        }
+    };
+    let (etag, robots) = {
+        let store = s.store.lock().map_err(ApiError::internal)?;
         let mut book = s.book.lock().map_err(ApiError::internal)?;
         book.set_workspace(workspace);
-        book.set_config_version(store.version());
-        (store.etag(), store.version(), book.online())
+        book.set_config_version(version);
+        (store.etag(), book.online())
     };
     tracing::info!(person = %person.name, version, "shared configuration changed");
     let acknowledged = s

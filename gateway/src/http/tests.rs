@@ -191,6 +191,8 @@ fn gateway(online: &[&str]) -> Gateway {
         touch_rates: Arc::default(),
         robot_answer: Duration::from_millis(200),
         role: tokio::sync::watch::channel(crate::lease::Role::Active { epoch: 1 }).1,
+        shared: None,
+        config_writes: Arc::default(),
     };
     let people = People::none()
         .with_token(OPERATOR, "olga", Role::Operator)

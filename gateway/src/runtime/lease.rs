@@ -8,10 +8,11 @@
 //! role to the rest of the gateway on a watch channel.
 
 use crate::lease::{Claim, Leader, Lease, LeaseParams, Role};
+use crate::runtime::pg::{connect, redact};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
-use tokio_postgres::{Client, NoTls};
+use tokio_postgres::Client;
 
 /// Why the lease could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -62,22 +63,6 @@ pub struct Claimant {
     /// This gateway's HTTP API, for the standbys to send writes to.
     pub http_base: String,
     pub params: LeaseParams,
-}
-
-async fn connect(url: &str) -> Result<Client, String> {
-    let (client, connection) = tokio_postgres::connect(url, NoTls)
-        .await
-        .map_err(|e| e.to_string())?;
-    tokio::spawn(async move {
-        if let Err(e) = connection.await {
-            tracing::warn!("the store's connection ended: {e}");
-        }
-    });
-    client
-        .batch_execute(SCHEMA)
-        .await
-        .map_err(|e| e.to_string())?;
-    Ok(client)
 }
 
 async fn claim(client: &Client, c: &Claimant, held: Option<u64>) -> Result<Claim, String> {
@@ -169,10 +154,12 @@ impl Claiming {
 /// Connects to the store (a clear error if it cannot) and claims the lease
 /// every `renew_s` until stopped.
 pub async fn start(c: Claimant) -> Result<Claiming, LeaseError> {
-    let client = connect(&c.url).await.map_err(|why| LeaseError::Store {
-        url: redact(&c.url),
-        why,
-    })?;
+    let client = connect(&c.url, SCHEMA)
+        .await
+        .map_err(|why| LeaseError::Store {
+            url: redact(&c.url),
+            why,
+        })?;
     let (role_tx, role_rx) = watch::channel(Lease::new(c.params).role().clone());
     let (stop_tx, mut stop_rx) = tokio::sync::oneshot::channel::<()>();
     let renewed = Renewed::new(Duration::from_secs_f64(c.params.lease_s));
@@ -204,7 +191,7 @@ pub async fn start(c: Claimant) -> Result<Claiming, LeaseError> {
                 Err(why) => {
                     haptic_runtime::warn_throttled!(refused, "the lease: {why}");
                     // A new connection for the next claim.
-                    client = match tokio::time::timeout(every * 2, connect(&c.url)).await {
+                    client = match tokio::time::timeout(every * 2, connect(&c.url, SCHEMA)).await {
                         Ok(Ok(cl)) => Some(cl),
                         _ => None,
                     };
@@ -244,33 +231,4 @@ pub async fn start(c: Claimant) -> Result<Claiming, LeaseError> {
         stop: Some(stop_tx),
         task,
     })
-}
-
-/// The store's URL without its password, for messages.
-fn redact(url: &str) -> String {
-    match (url.find("://"), url.rfind('@')) {
-        (Some(s), Some(at)) if at > s => {
-            let creds = &url[s + 3..at];
-            match creds.split_once(':') {
-                Some((user, _)) => format!("{}{user}:***{}", &url[..s + 3], &url[at..]),
-                None => url.to_owned(),
-            }
-        }
-        _ => url.to_owned(),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn a_password_never_shows_in_a_message() {
-        assert_eq!(
-            super::redact("postgresql://haptic:s3cret@db:5432/haptic"),
-            "postgresql://haptic:***@db:5432/haptic"
-        );
-        assert_eq!(
-            super::redact("postgresql://postgres@127.0.0.1:5432/haptic"),
-            "postgresql://postgres@127.0.0.1:5432/haptic"
-        );
-    }
 }

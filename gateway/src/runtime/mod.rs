@@ -23,6 +23,7 @@ pub mod history;
 pub mod inbound;
 pub mod lease;
 pub mod outbound;
+pub mod pg;
 pub mod ros2;
 pub mod sse;
 pub mod store;
@@ -108,6 +109,9 @@ pub struct GatewayOptions {
 /// How often old events are deleted.
 const PRUNE_EVERY: Duration = Duration::from_secs(3600);
 
+/// How often a gateway with a shared store reads its configuration.
+const CONFIG_REFRESH: Duration = Duration::from_millis(500);
+
 /// What the history announces: the typed event to in-process listeners,
 /// its frame to the stream clients, a line to the log.
 fn announcer(
@@ -189,10 +193,22 @@ impl Gateway {
         let (sse, _) = broadcast::channel::<Frame>(4096);
         // About 2 s of 10 robots' live views: a browser further behind skips.
         let (live, _) = broadcast::channel::<Frame>(1024);
-        let history = Arc::new(History::open(
-            std::path::Path::new(&opts.config.history.database),
-            announcer(events.clone(), sse.clone()),
-        )?);
+        let announce = announcer(events.clone(), sse.clone());
+        let history = Arc::new(match &opts.config.store.postgres_url {
+            Some(url) => History::Postgres(
+                crate::runtime::history::postgres::Postgres::open(
+                    url,
+                    &opts.config.store.cell,
+                    &id,
+                    announce,
+                )
+                .await?,
+            ),
+            None => History::open(
+                std::path::Path::new(&opts.config.history.database),
+                announce,
+            )?,
+        });
         let retention_s = opts.config.history.retention_days * 86_400.0;
         history.prune(wall_clock_s() - retention_s);
         let token = opts
@@ -212,13 +228,32 @@ impl Gateway {
         } else {
             tracing::info!(people = people.len(), "API tokens loaded");
         }
-        let store = crate::runtime::store::ConfigStore::open(
+        let mut store = crate::runtime::store::ConfigStore::open(
             std::path::Path::new(&opts.config.config_store),
             SharedConfig {
                 workspace: opts.config.workspace.clone(),
                 ..SharedConfig::default()
             },
         )?;
+        // With a shared store, its configuration is the cell's (the file's
+        // only seeds a cell the store does not know yet).
+        let shared = match &opts.config.store.postgres_url {
+            Some(url) => {
+                let (shared, version, config) =
+                    crate::runtime::store::Shared::open(url, &opts.config.store.cell, &store, &id)
+                        .await?;
+                if store.version() > version {
+                    tracing::warn!(
+                        file = store.version(),
+                        shared = version,
+                        "the configuration file's version is newer than the shared store's: the store's is the cell's"
+                    );
+                }
+                store.follow(version, config);
+                Some(Arc::new(shared))
+            }
+            None => None,
+        };
         // A stored configuration (edited through the API) wins over the file's
         // (without one, the store starts from the file's workspace).
         let workspace = crate::runtime::store::validate(store.config())?;
@@ -228,8 +263,8 @@ impl Gateway {
         // run, and the nodes' fence takes it over the old one).
         let epoch = (wall_clock_s() * 1e3) as u64;
         let mut book = RobotBook::new(&id, epoch, workspace, opts.config.goal_speed_mps);
-        let shared = opts.config.store.postgres_url.is_some();
-        if shared {
+        let standby_first = shared.is_some();
+        if standby_first {
             // A standby until the lease is won.
             book.set_role(None);
         }
@@ -310,6 +345,8 @@ impl Gateway {
             touch_rates: Arc::default(),
             robot_answer: Duration::from_secs_f64(opts.config.robot_answer_s),
             role: role.clone(),
+            shared,
+            config_writes: Arc::default(),
         };
         let state = AppState {
             cell,
@@ -445,17 +482,46 @@ impl Gateway {
                 prune_history.prune(wall_clock_s() - retention_s);
             }
         });
-        // The book follows the role: a standby sends nothing.
+        // The book follows the role: a standby sends nothing. A gateway
+        // taking the lease first reads the shared configuration, so that it
+        // never brings a robot back to an older version.
         let mut role_rx = state.role.clone();
-        let role_book = state.book.clone();
+        let role_cell = state.cell.clone();
         let role_task = tokio::spawn(async move {
+            let mut every = tokio::time::interval(CONFIG_REFRESH);
+            every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            let failing = haptic_runtime::Throttle::default();
             loop {
                 let epoch = role_rx.borrow_and_update().epoch();
-                if let Ok(mut b) = role_book.lock() {
+                if epoch.is_some()
+                    && let Err(e) = role_cell.refresh_config().await
+                {
+                    haptic_runtime::warn_throttled!(
+                        failing,
+                        "reading the shared configuration: {}",
+                        haptic_runtime::error_chain(&e)
+                    );
+                }
+                if let Ok(mut b) = role_cell.book.lock() {
                     b.set_role(epoch);
                 }
-                if role_rx.changed().await.is_err() {
-                    break;
+                // Meanwhile, what another gateway stored is read every
+                // CONFIG_REFRESH (a standby serves it; an active one
+                // learns of a write from before its tenure).
+                loop {
+                    tokio::select! {
+                        changed = role_rx.changed() => {
+                            if changed.is_err() {
+                                return;
+                            }
+                            break;
+                        }
+                        _ = every.tick(), if role_cell.shared.is_some() => {
+                            if let Err(e) = role_cell.refresh_config().await {
+                                haptic_runtime::warn_throttled!(failing, "reading the shared configuration: {}", haptic_runtime::error_chain(&e));
+                            }
+                        }
+                    }
                 }
             }
         });

@@ -34,6 +34,9 @@ pub enum StoreError {
     Invalid(Vec<FieldProblem>),
     #[error("encoding the configuration: {0}")]
     Encode(String),
+    /// The shared store (its URL without the password, and why).
+    #[error("the shared configuration: {0}")]
+    Shared(String),
 }
 
 impl StoreError {
@@ -173,6 +176,23 @@ impl ConfigStore {
         format!("\"{}\"", self.version)
     }
 
+    /// Takes a version read from the shared store (already validated):
+    /// only a newer one, since versions only grow. Whether it was newer.
+    pub fn adopt(&mut self, version: u64, config: SharedConfig) -> bool {
+        if version <= self.version {
+            return false;
+        }
+        self.follow(version, config);
+        true
+    }
+
+    /// Takes the shared store's version whatever this one was: at
+    /// start-up, the store's configuration is the cell's.
+    pub fn follow(&mut self, version: u64, config: SharedConfig) {
+        self.version = version;
+        self.config = config;
+    }
+
     /// Replaces the configuration: validated, then [`ConfigStore::commit`]ted.
     pub fn replace(&mut self, new: SharedConfig) -> Result<Workspace, StoreError> {
         let workspace = validate(&new)?;
@@ -214,6 +234,117 @@ impl ConfigStore {
         self.version = stored.version;
         self.config = stored.config;
         Ok(())
+    }
+}
+
+/// The configuration in the shared store (`[store] postgres_url`): one row
+/// per cell, the version and the document. Every write is a compare and
+/// set on the version it was made from, so two gateways can never both
+/// write version `n + 1`, and versions only grow.
+#[derive(Debug)]
+pub struct Shared {
+    store: crate::runtime::pg::Reconnecting,
+    cell: String,
+}
+
+const SHARED_SCHEMA: &str = "CREATE TABLE IF NOT EXISTS haptic_config (
+        cell text PRIMARY KEY,
+        version bigint NOT NULL,
+        config text NOT NULL,
+        changed_by text NOT NULL,
+        changed_at timestamptz NOT NULL DEFAULT clock_timestamp()
+    )";
+
+impl Shared {
+    /// Connects; a cell without a row yet gets `seed`'s (the first gateway
+    /// brings its file's configuration, and its version, into the store).
+    /// Answers the store's current version and configuration.
+    pub async fn open(
+        url: &str,
+        cell: &str,
+        seed: &ConfigStore,
+        by: &str,
+    ) -> Result<(Shared, u64, SharedConfig), StoreError> {
+        let store = crate::runtime::pg::Reconnecting::open(
+            url,
+            SHARED_SCHEMA,
+            std::time::Duration::from_secs(2),
+        )
+        .await
+        .map_err(StoreError::Shared)?;
+        let shared = Shared {
+            store,
+            cell: cell.to_owned(),
+        };
+        let text =
+            serde_json::to_string(seed.config()).map_err(|e| StoreError::Encode(e.to_string()))?;
+        let version = i64::try_from(seed.version()).unwrap_or(i64::MAX);
+        shared
+            .store
+            .run(async |c| {
+                c.execute(
+                    "INSERT INTO haptic_config (cell, version, config, changed_by) VALUES ($1, $2, $3, $4)
+                     ON CONFLICT (cell) DO NOTHING",
+                    &[&shared.cell, &version, &text, &by],
+                )
+                .await
+            })
+            .await
+            .map_err(StoreError::Shared)?;
+        let (version, config) = shared.read().await?;
+        Ok((shared, version, config))
+    }
+
+    /// The current version and configuration, validated (a row that is not
+    /// a valid configuration is an error naming the cell, never taken).
+    pub async fn read(&self) -> Result<(u64, SharedConfig), StoreError> {
+        let (version, text): (i64, String) = self
+            .store
+            .run(async |c| {
+                c.query_one(
+                    "SELECT version, config FROM haptic_config WHERE cell = $1",
+                    &[&self.cell],
+                )
+                .await
+                .map(|r| (r.get(0), r.get(1)))
+            })
+            .await
+            .map_err(StoreError::Shared)?;
+        let corrupt = |message: String| StoreError::Corrupt {
+            path: format!("the shared store's configuration of cell `{}`", self.cell),
+            message,
+        };
+        let config: SharedConfig =
+            serde_json::from_str(&text).map_err(|e| corrupt(e.to_string()))?;
+        validate(&config).map_err(|e| corrupt(e.to_string()))?;
+        Ok((u64::try_from(version).unwrap_or(0), config))
+    }
+
+    /// Writes `new` as the version after `from` (already validated): the
+    /// new version, or None when the store is past `from` (another gateway
+    /// wrote meanwhile; nothing was changed).
+    pub async fn put(
+        &self,
+        from: u64,
+        new: &SharedConfig,
+        by: &str,
+    ) -> Result<Option<u64>, StoreError> {
+        let text = serde_json::to_string(new).map_err(|e| StoreError::Encode(e.to_string()))?;
+        let from = i64::try_from(from).unwrap_or(i64::MAX);
+        let row = self
+            .store
+            .run(async |c| {
+                c.query_opt(
+                    "UPDATE haptic_config SET version = version + 1, config = $3, changed_by = $4,
+                         changed_at = clock_timestamp()
+                     WHERE cell = $1 AND version = $2 RETURNING version",
+                    &[&self.cell, &from, &text, &by],
+                )
+                .await
+            })
+            .await
+            .map_err(StoreError::Shared)?;
+        Ok(row.map(|r| u64::try_from(r.get::<_, i64>(0)).unwrap_or(0)))
     }
 }
 

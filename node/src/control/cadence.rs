@@ -41,7 +41,12 @@ impl Control {
                 self.cadence.next_contact_t = t + 1.0 / self.config.node.contact_rate_hz;
                 let shell = self.pipeline.estimator().shell();
                 out.push(Event::Contact(ContactEvent {
-                    header: Self::header(&self.robot, &mut self.cadence.seq.contact, stamp),
+                    header: Self::header(
+                        &self.robot,
+                        self.boot,
+                        &mut self.cadence.seq.contact,
+                        stamp,
+                    ),
                     contact: sample.info(shell),
                 }));
             }
@@ -49,7 +54,7 @@ impl Control {
         if o.tared && t >= self.cadence.next_wrench_t {
             self.cadence.next_wrench_t = t + 1.0 / self.config.node.wrench_rate_hz;
             out.push(Event::Wrench(WrenchEvent {
-                header: Self::header(&self.robot, &mut self.cadence.seq.wrench, stamp),
+                header: Self::header(&self.robot, self.boot, &mut self.cadence.seq.wrench, stamp),
                 force_n: o.external.force.into(),
                 moment_nm: o.external.moment.into(),
             }));

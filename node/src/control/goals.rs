@@ -23,6 +23,9 @@ pub(super) struct Goals {
     pub(super) alive: HashMap<String, bool>,
     /// Each gateway's last heartbeat, wall clock.
     pub(super) heartbeats: HashMap<String, f64>,
+    /// The epoch each gateway's last heartbeat said it holds (None: a
+    /// standby).
+    pub(super) said: HashMap<String, Option<u64>>,
     /// The highest epoch seen: who may command the node.
     pub(super) fence: Fence,
 }
@@ -55,6 +58,33 @@ impl Control {
             let since = *active.missing_since.get_or_insert(t);
             (t - since >= deadman).then(|| "lost the goal's source".to_owned())
         };
+        // Stepped down: its gateway's heartbeat no longer says the goal's
+        // epoch (a standby now, or a new tenure). Overruled: another
+        // gateway leads with a higher epoch. Either way nobody stands
+        // behind the goal any more.
+        let epoch = active.goal.fence.epoch;
+        let stepped_down = || match self.goals.said.get(source) {
+            Some(None) => Some(format!(
+                "its gateway `{source}` stepped down (a standby now)"
+            )),
+            Some(Some(e)) if *e != epoch => Some(format!(
+                "its gateway `{source}` holds epoch {e} now, not the goal's {epoch}"
+            )),
+            _ => None,
+        };
+        let overruled = || {
+            self.goals
+                .fence
+                .leader()
+                .filter(|l| l.epoch > epoch)
+                .map(|l| {
+                    format!(
+                        "gateway `{}` leads with epoch {}, above the goal's {epoch}",
+                        l.source, l.epoch
+                    )
+                })
+        };
+        let lost = lost.or_else(stepped_down).or_else(overruled);
         if let Some(reason) = lost {
             let g = active.goal.clone();
             self.goals.active = None;
@@ -160,6 +190,7 @@ impl Control {
         self.goals.alive.insert(id.to_owned(), alive);
         if !alive {
             self.goals.heartbeats.remove(id);
+            self.goals.said.remove(id);
             self.goals.fence.gone(id);
         }
     }
@@ -169,6 +200,7 @@ impl Control {
     /// time ahead of the heartbeats), with the epoch it holds if active.
     pub fn heartbeat(&mut self, id: &str, epoch: Option<u64>, stamp: f64) {
         self.goals.heartbeats.insert(id.to_owned(), stamp);
+        self.goals.said.insert(id.to_owned(), epoch);
         if let Some(said) = self.goals.fence.heard(id, epoch, stamp) {
             tracing::info!(robot = %self.robot, "{said}");
         }

@@ -59,6 +59,8 @@ impl Event {
 pub struct Control {
     config: NodeConfig,
     robot: String,
+    /// This run's start, ms since the Unix epoch (in every header).
+    boot: u64,
     /// The sensor source: its name, its latest sample's time, what it lost
     /// and why samples were refused.
     source: Source,
@@ -116,6 +118,7 @@ impl Control {
         );
         Control {
             robot: n.robot_id.clone(),
+            boot: 0,
             source: Source::named(source_name),
             period_s: 1.0 / n.rate_hz,
             pipeline: Pipeline::new(setup),
@@ -142,6 +145,13 @@ impl Control {
         if let Some(b) = bias {
             self.pipeline.set_prior_bias(b);
         }
+        self
+    }
+
+    /// The run's start (ms since the Unix epoch), said in every header so
+    /// that a restarted node's events are told from its earlier run's.
+    pub fn with_boot(mut self, boot: u64) -> Control {
+        self.boot = boot;
         self
     }
 
@@ -189,9 +199,9 @@ impl Control {
         }
     }
 
-    fn header(robot: &str, seq: &mut u64, stamp: f64) -> Header {
+    fn header(robot: &str, boot: u64, seq: &mut u64, stamp: f64) -> Header {
         *seq += 1;
-        Header::new(robot, *seq, stamp)
+        Header::new(robot, *seq, stamp).with_boot(boot)
     }
 
     /// Halts the arm and latches the stop, once.
@@ -224,7 +234,12 @@ impl Control {
             since_s: stamp,
         });
         out.push(Event::Emergency(EmergencyEvent {
-            header: Self::header(&self.robot, &mut self.cadence.seq.emergency, stamp),
+            header: Self::header(
+                &self.robot,
+                self.boot,
+                &mut self.cadence.seq.emergency,
+                stamp,
+            ),
             state: EmergencyState::Raised,
             cause,
             detail,
@@ -245,7 +260,12 @@ impl Control {
         out: &mut Vec<Event>,
     ) {
         out.push(Event::GoalStatus(GoalStatus {
-            header: Self::header(&self.robot, &mut self.cadence.seq.goal_status, stamp),
+            header: Self::header(
+                &self.robot,
+                self.boot,
+                &mut self.cadence.seq.goal_status,
+                stamp,
+            ),
             goal_id: goal.goal_id.clone(),
             source: goal.fence.source.clone(),
             state,
@@ -364,7 +384,7 @@ impl Control {
         if let Some(c) = &o.step.command {
             self.last_command = Some((c.command, stamp));
             let mut command = Some(Event::Command(CommandEvent {
-                header: Self::header(&self.robot, &mut self.cadence.seq.command, stamp),
+                header: Self::header(&self.robot, self.boot, &mut self.cadence.seq.command, stamp),
                 recognized: c.into(),
             }));
             // A stop's emergency event goes out before the emergency_stop
@@ -458,7 +478,12 @@ impl Control {
         self.latched = None;
         self.arm.release();
         out.push(Event::Emergency(EmergencyEvent {
-            header: Self::header(&self.robot, &mut self.cadence.seq.emergency, stamp),
+            header: Self::header(
+                &self.robot,
+                self.boot,
+                &mut self.cadence.seq.emergency,
+                stamp,
+            ),
             state: EmergencyState::Cleared,
             cause: latched.cause,
             detail: latched.detail,
@@ -531,7 +556,7 @@ impl Control {
     pub fn state(&mut self, stamp: f64) -> RobotState {
         let a = self.arm.state();
         RobotState {
-            header: Self::header(&self.robot, &mut self.cadence.seq.state, stamp),
+            header: Self::header(&self.robot, self.boot, &mut self.cadence.seq.state, stamp),
             pose: a.pose(),
             velocity_mps: a.velocity.into(),
             acceleration_mps2: a.acceleration.into(),

@@ -153,6 +153,21 @@ fn the_sensor_health_rides_in_a_state_a_second_and_on_a_change() {
 
 /// A hard slap on the top of the shell (20 N, 10 ms).
 /// A command's sender: gateway `source` at `epoch`.
+/// A goal from `source` in its tenure `epoch`, to a place within reach.
+fn goal(source: &str, epoch: u64) -> Goal {
+    Goal {
+        schema: SCHEMA_VERSION,
+        goal_id: format!("{source}-{epoch}"),
+        fence: fence(source, epoch),
+        pose: haptic_proto::msg::Pose {
+            position_m: [0.2, 0.4, 0.3],
+            rpy_rad: [0.0; 3],
+        },
+        max_speed_mps: None,
+        deadline: None,
+    }
+}
+
 fn fence(source: &str, epoch: u64) -> haptic_proto::msg::Fence {
     haptic_proto::msg::Fence {
         source: source.into(),
@@ -369,17 +384,6 @@ fn an_emergency_halts_the_arm_in_the_tick_that_detects_it() {
 fn goals_are_obeyed_only_from_a_trusted_online_gateway_not_fenced_off() {
     let mut rig = Rig::new();
     rig.tared();
-    let goal = |source: &str, epoch: u64| Goal {
-        schema: SCHEMA_VERSION,
-        goal_id: format!("{source}-{epoch}"),
-        fence: fence(source, epoch),
-        pose: haptic_proto::msg::Pose {
-            position_m: [0.2, 0.4, 0.3],
-            rpy_rad: [0.0; 3],
-        },
-        max_speed_mps: None,
-        deadline: None,
-    };
     let answer = |rig: &mut Rig, source: &str, epoch: u64, expires_s: Option<f64>| {
         let mut out = Vec::new();
         rig.control
@@ -435,6 +439,56 @@ fn goals_are_obeyed_only_from_a_trusted_online_gateway_not_fenced_off() {
     let (state, why) = answer(&mut rig, "gw-b", 30, Some(99.0));
     assert_eq!(state, GoalState::Refused);
     assert!(why.contains("expired"), "{why}");
+}
+
+#[test]
+fn a_goal_stops_when_its_gateway_steps_down_or_another_leads() {
+    for (by, epoch, why) in [
+        (
+            "gw-a",
+            None,
+            "its gateway `gw-a` stepped down (a standby now)",
+        ),
+        (
+            "gw-a",
+            Some(11),
+            "`gw-a` holds epoch 11 now, not the goal's 10",
+        ),
+        (
+            "gw-b",
+            Some(20),
+            "gateway `gw-b` leads with epoch 20, above the goal's 10",
+        ),
+    ] {
+        let mut rig = Rig::new();
+        rig.tared();
+        rig.control.gateway("gw-a", true);
+        rig.control.gateway("gw-b", true);
+        let mut out = Vec::new();
+        rig.control.goal(rig.t(), goal("gw-a", 10), None, &mut out);
+        assert!(rig.control.goals.active.is_some(), "{out:?}");
+        // Its gateway still holding its epoch: it goes on.
+        rig.control.heartbeat("gw-a", Some(10), rig.t());
+        rig.control.heartbeat("gw-b", None, rig.t());
+        rig.run(5);
+        assert!(rig.control.goals.active.is_some());
+        rig.control.heartbeat(by, epoch, rig.t());
+        let out = rig.run(2);
+        let stopped = out.iter().find_map(|e| match e {
+            Event::GoalStatus(g) if g.state == GoalState::Aborted => g.reason.clone(),
+            _ => None,
+        });
+        assert!(
+            stopped.as_deref().is_some_and(|r| r.contains(why)),
+            "{by} said {epoch:?}: {stopped:?}"
+        );
+        let motion = rig.control.arm().state().motion;
+        assert_ne!(
+            motion,
+            haptic_proto::msg::MotionState::ToGoal,
+            "{by} said {epoch:?}"
+        );
+    }
 }
 
 #[test]

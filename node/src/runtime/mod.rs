@@ -119,6 +119,7 @@ pub async fn run(
         Box::new(SimArm::from_config(&config.arm)),
         source.name(),
     )
+    .with_boot((haptic_runtime::wall_clock_s() * 1e3) as u64)
     .with_calibration(calibration);
     let tare_path = config.node.tare_file.as_ref().map(PathBuf::from);
     let mut control = control.with_prior_bias(

@@ -123,6 +123,19 @@ impl Api {
             .expect("the shared configuration")
     }
 
+    /// The version in `GET /api/v1/config`'s ETag.
+    pub async fn config_version(&self) -> u64 {
+        let r = self
+            .request(reqwest::Method::GET, "/api/v1/config")
+            .send()
+            .await
+            .expect("GET /api/v1/config");
+        let etag = r.headers()["etag"].to_str().expect("an ETag").to_owned();
+        etag.trim_matches('"')
+            .parse()
+            .unwrap_or_else(|e| panic!("the ETag {etag} is not a version: {e}"))
+    }
+
     /// `GET /api/v1/whoami`.
     pub async fn whoami(&self) -> Result<WhoAmI, Refused> {
         self.get("/api/v1/whoami").await

@@ -10,6 +10,8 @@ use std::process::Command;
 pub struct Postgres {
     dir: tempfile::TempDir,
     bin: PathBuf,
+    /// The server's options (port, socket directory, listen address).
+    options: String,
     /// `postgresql://postgres@127.0.0.1:<port>/haptic`
     pub url: String,
 }
@@ -81,8 +83,44 @@ impl Postgres {
         Postgres {
             dir,
             bin,
+            options,
             url: format!("postgresql://postgres@127.0.0.1:{port}/haptic"),
         }
+    }
+}
+
+impl Postgres {
+    fn data(&self) -> String {
+        self.dir.path().join("data").display().to_string()
+    }
+
+    /// Stops the server at once (clients' connections are cut, as a crash
+    /// of its host would).
+    pub fn stop(&self) {
+        as_postgres(
+            &self.bin,
+            "pg_ctl",
+            &["-D", &self.data(), "-m", "immediate", "-w", "stop"],
+        );
+    }
+
+    /// Starts it again, same port, same data (after [`Postgres::stop`]).
+    pub fn start_again(&self) {
+        let log = self.dir.path().join("log").display().to_string();
+        as_postgres(
+            &self.bin,
+            "pg_ctl",
+            &[
+                "-D",
+                &self.data(),
+                "-o",
+                &self.options,
+                "-l",
+                &log,
+                "-w",
+                "start",
+            ],
+        );
     }
 }
 

@@ -1,15 +1,14 @@
-//! The event history in an embedded SQLite database: every presence change,
-//! command, emergency, reset, goal and refusal, queryable across restarts.
+//! The history in an embedded SQLite database (one gateway: the default).
 //!
 //! One writer thread owns the writing connection: events are appended in
 //! the order they are recorded and announced (to the event streams) in the
 //! order of their ids, each once it is committed, so an event a client has
 //! seen is never lost by a crash and its id resumes the stream. Reads go
 //! through a second, read-only connection, off the async workers
-//! ([`History::query`] runs on tokio's blocking pool).
+//! ([`Sqlite::query`] runs on tokio's blocking pool).
 //!
 //! When a write fails (a full disk, a broken file), the history is
-//! unhealthy ([`History::health`], which `/readyz` reports with the cause):
+//! unhealthy ([`Sqlite::health`], which `/readyz` reports with the cause):
 //! events are still announced, marked as not stored (no id), and counted;
 //! once a write succeeds again a `gap` event records how many were missed
 //! and when. The write-ahead log is checkpointed and kept under
@@ -19,6 +18,7 @@
 //! is written to it: a damaged history is refused with its path and left
 //! untouched.
 
+use super::{Announce, Filter, Health, HistoryError, columns, parse};
 use crate::robots::Record;
 use haptic_proto::events::{EventDetail, EventKind, GapRecord, StoredEvent};
 use rusqlite::{Connection, OpenFlags, params};
@@ -35,51 +35,8 @@ pub const WAL_LIMIT_BYTES: i64 = 1 << 20;
 const RETRY: Duration = Duration::from_secs(1);
 const CHECKPOINT: Duration = Duration::from_secs(30);
 
-/// Which events to read.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Filter {
-    pub robot: Option<String>,
-    pub kind: Option<EventKind>,
-    pub since_s: Option<f64>,
-    pub until_s: Option<f64>,
-    /// Only events after this id (paging, resumption).
-    pub after_id: Option<i64>,
-    pub limit: usize,
-}
-
-#[derive(Debug, thiserror::Error)]
-pub enum HistoryError {
-    #[error("history database {path}")]
-    Sqlite {
-        path: String,
-        source: rusqlite::Error,
-    },
-    #[error(
-        "history database {path} is damaged ({check}); it is left untouched: move it aside or restore it from a backup"
-    )]
-    Damaged { path: String, check: String },
-    #[error("the history's reader is unavailable: {0}")]
-    Unavailable(String),
-}
-
-/// Whether the last write worked.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Health {
-    Ok,
-    /// Writes fail since `since_s`: `cause` says why; `missed` events were
-    /// announced but not stored.
-    Failing {
-        since_s: f64,
-        cause: String,
-        missed: u64,
-    },
-}
-
-/// What the writer thread announces: each event once, in id order.
-pub type Announce = Box<dyn Fn(&StoredEvent) + Send>;
-
 enum Job {
-    Record(Record),
+    Record(Box<Record>),
     Prune(f64),
     #[cfg(test)]
     Sql(String, std::sync::mpsc::Sender<()>),
@@ -87,7 +44,7 @@ enum Job {
 
 /// The history: a writer thread and a reader.
 #[derive(Debug)]
-pub struct History {
+pub struct Sqlite {
     jobs: Mutex<Option<Sender<Job>>>,
     reader: Arc<Mutex<Connection>>,
     health: Arc<Mutex<Health>>,
@@ -102,11 +59,11 @@ fn sqlite(path: &str) -> impl Fn(rusqlite::Error) -> HistoryError + '_ {
     }
 }
 
-impl History {
+impl Sqlite {
     /// Opens (or creates) the database at `path` and starts its writer;
     /// `announce` is called for every event as it is stored (or, while the
     /// history fails, as it would have been).
-    pub fn open(path: &Path, announce: Announce) -> Result<History, HistoryError> {
+    pub fn open(path: &Path, announce: Announce) -> Result<Sqlite, HistoryError> {
         let shown = path.display().to_string();
         let err = sqlite(&shown);
         if path.exists() {
@@ -145,7 +102,7 @@ impl History {
             .name("history".into())
             .spawn(move || writer.run(rx))
             .map_err(|e| HistoryError::Unavailable(e.to_string()))?;
-        Ok(History {
+        Ok(Sqlite {
             jobs: Mutex::new(Some(tx)),
             reader: Arc::new(Mutex::new(reader)),
             health,
@@ -165,7 +122,7 @@ impl History {
     /// Records an event: stored and announced by the writer, in order. Never
     /// blocks on the database.
     pub fn record(&self, r: Record) {
-        self.send(Job::Record(r));
+        self.send(Job::Record(Box::new(r)));
     }
 
     /// Deletes events older than `before_s` (on the writer).
@@ -218,7 +175,7 @@ impl History {
     }
 }
 
-impl Drop for History {
+impl Drop for Sqlite {
     fn drop(&mut self) {
         self.close();
     }
@@ -245,7 +202,7 @@ fn check(path: &Path, shown: &str) -> Result<(), HistoryError> {
     }
 }
 
-fn read(db: &Connection, f: &Filter) -> Result<Vec<StoredEvent>, rusqlite::Error> {
+pub(super) fn read(db: &Connection, f: &Filter) -> Result<Vec<StoredEvent>, rusqlite::Error> {
     let mut stmt = db.prepare_cached(
         "SELECT id, t_s, robot, kind, detail FROM events
          WHERE (?1 IS NULL OR robot = ?1) AND (?2 IS NULL OR kind = ?2)
@@ -290,17 +247,6 @@ fn read(db: &Connection, f: &Filter) -> Result<Vec<StoredEvent>, rusqlite::Error
     Ok(out)
 }
 
-fn parse(kind: &str, detail: &str) -> Result<EventDetail, serde_json::Error> {
-    let detail: serde_json::Value = serde_json::from_str(detail)?;
-    serde_json::from_value(serde_json::json!({ "kind": kind, "detail": detail }))
-}
-
-/// The `kind` and `detail` columns of an event.
-fn columns(e: &EventDetail) -> Result<(&'static str, String), serde_json::Error> {
-    let v = serde_json::to_value(e)?;
-    Ok((e.kind().as_str(), v["detail"].to_string()))
-}
-
 struct Writer {
     db: Connection,
     health: Arc<Mutex<Health>>,
@@ -320,10 +266,10 @@ impl Writer {
                 Some(Job::Record(r)) => {
                     // Everything already waiting goes in the same
                     // transaction.
-                    let mut batch = vec![r];
+                    let mut batch = vec![*r];
                     while batch.len() < 512 {
                         match jobs.try_recv() {
-                            Ok(Job::Record(r)) => batch.push(r),
+                            Ok(Job::Record(r)) => batch.push(*r),
                             Ok(other) => {
                                 self.write(batch);
                                 batch = Vec::new();
@@ -350,7 +296,7 @@ impl Writer {
 
     fn other(&mut self, job: Job) {
         match job {
-            Job::Record(r) => self.write(vec![r]),
+            Job::Record(r) => self.write(vec![*r]),
             Job::Prune(before_s) => {
                 match self
                     .db
@@ -469,6 +415,7 @@ impl Writer {
                 until_s: now,
                 cause,
             }),
+            origin: None,
         };
         match self.append(std::slice::from_ref(&gap)) {
             Ok(stored) => {
@@ -529,13 +476,14 @@ mod tests {
             robot: robot.into(),
             t_s: t,
             event,
+            origin: None,
         }
     }
 
     /// A history whose announcements arrive on a channel.
-    fn open(path: &Path) -> (History, mpsc::Receiver<StoredEvent>) {
+    fn open(path: &Path) -> (Sqlite, mpsc::Receiver<StoredEvent>) {
         let (tx, rx) = mpsc::channel();
-        let h = History::open(
+        let h = Sqlite::open(
             path,
             Box::new(move |e| {
                 let _ = tx.send(e.clone());
@@ -550,7 +498,7 @@ mod tests {
             .expect("an announcement")
     }
 
-    fn all(h: &History) -> Vec<StoredEvent> {
+    fn all(h: &Sqlite) -> Vec<StoredEvent> {
         let rt = tokio::runtime::Builder::new_current_thread()
             .build()
             .unwrap();
@@ -684,7 +632,7 @@ mod tests {
             *b = (i * 7 + 13) as u8;
         }
         std::fs::write(&path, &bytes).unwrap();
-        let err = History::open(&path, Box::new(|_| {})).unwrap_err();
+        let err = Sqlite::open(&path, Box::new(|_| {})).unwrap_err();
         let msg = err.to_string();
         assert!(
             msg.contains(&path.display().to_string()) && msg.contains("damaged"),
