@@ -10,6 +10,7 @@
 use crate::runtime::inbound::Inbound;
 use crate::workspace::{Conditions, Denied, Place, Workspace, arbitrate_gesture, arbitrate_remote};
 use haptic_proto::api::{ConfigSync, PendingGoal, RobotView};
+use haptic_proto::config::SensingConfig;
 use haptic_proto::events::{
     CommandRecord, EmergencyRecord, EventDetail, GoalPhase, GoalRecord, NodeStamp, PlaceChanged,
     Presence, RefusalRecord, ResetRecord,
@@ -19,6 +20,7 @@ use haptic_proto::msg::{
     self, CommandEvent, ContactEvent, Deadline, EmergencyEvent, EmergencyState, Goal, GoalState,
     GoalStatus, Header, Reply, RobotState,
 };
+use haptic_proto::schema::FieldProblem;
 use haptic_proto::{Command, CommandClass, SCHEMA_VERSION};
 use std::collections::BTreeMap;
 
@@ -157,6 +159,25 @@ impl RobotBook {
             .filter(|v| v.online)
             .map(|v| v.id.clone())
             .collect()
+    }
+
+    /// Where `node` (a live sensing configuration to push) is outside the
+    /// safety envelope an online robot published: each problem names the
+    /// field (under `node.`), the robot, its value and the bound.
+    pub fn envelope_breaches(&self, node: &SensingConfig) -> Vec<FieldProblem> {
+        let mut out = Vec::new();
+        for v in self.robots.values().filter(|v| v.online) {
+            let Some(envelope) = v.state.as_ref().and_then(|s| s.envelope.as_ref()) else {
+                continue;
+            };
+            let mut problems = Vec::new();
+            envelope.breaches(&node.recognition, "node", &mut problems);
+            out.extend(problems.into_iter().map(|p| FieldProblem {
+                field: p.field,
+                message: format!("robot `{}`: {}", v.id, p.message),
+            }));
+        }
+        out
     }
 
     /// A robot's answer to a push of `version`: `None` when it did not
@@ -387,8 +408,11 @@ impl RobotBook {
         // The sensor health comes in a state a second (and on a change):
         // the states between keep the last one.
         let mut state = state;
-        if state.health.is_none() {
-            state.health = v.state.take().and_then(|s| s.health);
+        if state.health.is_none()
+            && let Some(last) = v.state.take()
+        {
+            state.health = last.health;
+            state.envelope = last.envelope;
         }
         v.state = Some(state);
         let mut out = Vec::new();
@@ -687,6 +711,7 @@ pub(crate) mod tests {
             commanded_by: None,
             loop_stats: LoopStats::default(),
             health: None,
+            envelope: None,
         }
     }
 

@@ -424,6 +424,141 @@ impl TemplateConfig {
 }
 
 crate::section! {
+    /// The node's safety envelope. A configuration pushed over the network
+    /// outside it is refused with the bound it breaks; the file's own
+    /// sensing sections must be inside it too. Upper bounds keep the
+    /// overload stop armed and following slow; lower bounds keep the robot
+    /// usable (an emergency threshold near zero stops on every touch, a
+    /// contact threshold near zero takes noise for a touch that never ends).
+    pub struct EnvelopeConfig {
+        /// Highest recognition.emergency_force_n allowed, N.
+        pub max_emergency_force_n: f64 = 50.0; above(0.0, 150.0),
+        /// Lowest recognition.emergency_force_n allowed, N.
+        pub min_emergency_force_n: f64 = 10.0; above(0.0, 150.0),
+        /// Highest recognition.emergency_force_rate_n_per_s allowed, N/s.
+        pub max_emergency_force_rate_n_per_s: f64 = 1000.0; above(0.0, 10_000.0),
+        /// Lowest recognition.emergency_force_rate_n_per_s allowed, N/s.
+        pub min_emergency_force_rate_n_per_s: f64 = 100.0; above(0.0, 10_000.0),
+        /// Longest recognition.force_rate_window_s allowed, s.
+        pub max_force_rate_window_s: f64 = 0.01; above(0.0, 0.05),
+        /// Highest recognition.following.max_speed_mps allowed, m/s.
+        pub max_follow_speed_mps: f64 = 0.25; above(0.0, 0.25),
+        /// Highest recognition.following.gain_mps_per_n allowed, (m/s)/N.
+        pub max_follow_gain_mps_per_n: f64 = 0.05; above(0.0, 1.0),
+        /// Lowest recognition.contact_threshold_n allowed, N.
+        pub min_contact_threshold_n: f64 = 0.2; above(0.0, 20.0),
+        /// Highest recognition.contact_threshold_n allowed, N.
+        pub max_contact_threshold_n: f64 = 5.0; above(0.0, 20.0),
+        /// A pushed configuration may change the armor and sensors sections.
+        /// Off by default: their geometry and calibration scale every force
+        /// the node measures (a sensor turned round would halve the
+        /// overload stop's reach), so only this file sets them.
+        pub armor_and_sensors_from_network: bool = false; any(),
+    }
+}
+
+impl EnvelopeConfig {
+    /// Where `r` (a live recognition configuration) is outside the
+    /// envelope: each problem names the field under `path`, its value and
+    /// the bound it breaks, with the bound's name in the envelope.
+    pub fn breaches(&self, r: &RecognitionConfig, path: &str, problems: &mut Vec<FieldProblem>) {
+        for (field, value, lo, (hi_name, hi)) in self.bounds(r) {
+            let field = crate::schema::join(path, field);
+            if value > hi {
+                problems.push(FieldProblem {
+                    field,
+                    message: format!(
+                        "{value} is above this node's safety envelope (envelope.{hi_name} = {hi})"
+                    ),
+                });
+            } else if let Some((lo_name, lo)) = lo
+                && value < lo
+            {
+                problems.push(FieldProblem {
+                    field,
+                    message: format!(
+                        "{value} is below this node's safety envelope (envelope.{lo_name} = {lo})"
+                    ),
+                });
+            }
+        }
+    }
+
+    /// Where the envelope's own bounds are out of order (a lower bound
+    /// above its upper one), each named under `path`.
+    pub fn disorder(&self, path: &str, problems: &mut Vec<FieldProblem>) {
+        for (_, _, lo, (hi_name, hi)) in self.bounds(&RecognitionConfig::default()) {
+            if let Some((lo_name, lo)) = lo
+                && lo > hi
+            {
+                problems.push(FieldProblem {
+                    field: crate::schema::join(path, lo_name),
+                    message: format!("must not be above envelope.{hi_name} ({hi})"),
+                });
+            }
+        }
+    }
+
+    /// (field of the recognition section, its value, its lower bound if it
+    /// has one, its upper bound), each bound with its name here.
+    #[allow(clippy::type_complexity)]
+    fn bounds(
+        &self,
+        r: &RecognitionConfig,
+    ) -> [(
+        &'static str,
+        f64,
+        Option<(&'static str, f64)>,
+        (&'static str, f64),
+    ); 6] {
+        [
+            (
+                "recognition.emergency_force_n",
+                r.emergency_force_n,
+                Some(("min_emergency_force_n", self.min_emergency_force_n)),
+                ("max_emergency_force_n", self.max_emergency_force_n),
+            ),
+            (
+                "recognition.emergency_force_rate_n_per_s",
+                r.emergency_force_rate_n_per_s,
+                Some((
+                    "min_emergency_force_rate_n_per_s",
+                    self.min_emergency_force_rate_n_per_s,
+                )),
+                (
+                    "max_emergency_force_rate_n_per_s",
+                    self.max_emergency_force_rate_n_per_s,
+                ),
+            ),
+            (
+                "recognition.contact_threshold_n",
+                r.contact_threshold_n,
+                Some(("min_contact_threshold_n", self.min_contact_threshold_n)),
+                ("max_contact_threshold_n", self.max_contact_threshold_n),
+            ),
+            (
+                "recognition.force_rate_window_s",
+                r.force_rate_window_s,
+                None,
+                ("max_force_rate_window_s", self.max_force_rate_window_s),
+            ),
+            (
+                "recognition.following.max_speed_mps",
+                r.following.max_speed_mps,
+                None,
+                ("max_follow_speed_mps", self.max_follow_speed_mps),
+            ),
+            (
+                "recognition.following.gain_mps_per_n",
+                r.following.gain_mps_per_n,
+                None,
+                ("max_follow_gain_mps_per_n", self.max_follow_gain_mps_per_n),
+            ),
+        ]
+    }
+}
+
+crate::section! {
     /// The shared configuration a gateway serves (`/api/v1/config`) and
     /// keeps: the workspace and the live sensing configuration it pushes to
     /// every robot.

@@ -385,6 +385,11 @@ crate::payload! {
         /// gateway's robot view always hold the last one).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         pub health: Option<crate::health::SensorHealth>; any(),
+        /// The node's safety envelope (its file's): with the health, at
+        /// least once a second. A gateway refuses a configuration outside
+        /// it before storing it.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub envelope: Option<crate::config::EnvelopeConfig>; any(),
     }
 }
 

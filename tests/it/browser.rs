@@ -801,6 +801,7 @@ async fn fake_robots(
                         } else {
                             health.clone()
                         }),
+                        envelope: None,
                     };
                     state.put(msg::encode(&st).unwrap()).await.unwrap();
                 }

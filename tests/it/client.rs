@@ -145,6 +145,44 @@ async fn every_subcommand_works_against_a_gateway_and_says_why_when_it_cannot() 
     let o = haptic(url, Some(TOKEN), &["config", "set", "node.no_such=1"]).await;
     assert_eq!(o.status.code(), Some(2));
     assert!(err(&o).contains("no key `node.no_such`"), "{}", err(&o));
+    // Outside the robot's safety envelope (it published it): refused by
+    // the gateway before anything is stored, naming robot, key and bound.
+    let o = haptic(
+        url,
+        Some(TOKEN),
+        &["config", "set", "node.recognition.emergency_force_n=80"],
+    )
+    .await;
+    assert_eq!(o.status.code(), Some(1), "{}", out(&o));
+    assert!(
+        err(&o).contains("node.recognition.emergency_force_n")
+            && err(&o).contains("robot `arm-a`")
+            && err(&o).contains("envelope.max_emergency_force_n = 50"),
+        "{}",
+        err(&o)
+    );
+    let o = haptic(
+        url,
+        None,
+        &["config", "get", "node.recognition.emergency_force_n"],
+    )
+    .await;
+    assert_eq!(out(&o).trim(), "30.0", "the refused value was stored");
+    // Stored, but refused by the robot (its armor is its file's): said
+    // per robot, exit 1.
+    let o = haptic(
+        url,
+        Some(TOKEN),
+        &["config", "set", "node.armor.mass_kg=0.4"],
+    )
+    .await;
+    assert_eq!(o.status.code(), Some(1), "{}", out(&o));
+    assert!(
+        err(&o).contains("robot `arm-a` refused it")
+            && err(&o).contains("armor_and_sensors_from_network"),
+        "{}",
+        err(&o)
+    );
 
     // A stroke on the robot, seen live by `watch` and kept by `history`.
     let w = watch_a_stroke(

@@ -500,3 +500,89 @@ async fn a_restarted_store_loses_and_doubles_no_event_and_the_robots_stop_meanwh
     b.proc.kill9();
     router.stop().await;
 }
+
+/// `haptic-gateway --config <config> import-history <file>`: its exit
+/// status and its output.
+fn import_history(config: &std::path::Path, file: &std::path::Path) -> (bool, String) {
+    let out = std::process::Command::new(crate::support::bin("haptic-gateway"))
+        .arg("--config")
+        .arg(config)
+        .arg("import-history")
+        .arg(file)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.success(), text)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_single_gateways_history_is_imported_into_the_shared_store_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let pg = Postgres::start();
+    let mut router = Router::start().await;
+    // A gateway alone, with its SQLite history, and a goal to remember.
+    let solo_dir = dir.path().join("solo");
+    std::fs::create_dir_all(&solo_dir).unwrap();
+    let mut solo =
+        GatewayProc::start_with(&solo_dir, &router.endpoint, "goal_speed_mps = 0.2").await;
+    let zws = ZenohWs::open(&router.endpoint).await;
+    let mut robot = node("arm-a", &router.endpoint, &[]);
+    zws.alive(keys::robot_alive("arm-a")).await;
+    zws.state_until("arm-a", |s| s.tared).await;
+    let solo_api = Api::new(&solo.base).as_holder(TOKEN);
+    goal_taken(&solo_api, "territory-1").await;
+    zws.state_until("arm-a", |s| s.goal.is_none()).await;
+    let kept = history(&solo_api).await;
+    solo.proc.signal("INT");
+    solo.proc
+        .wait_line(WAIT, |l| l.contains("gateway stopped"))
+        .await;
+    robot.kill9();
+    let file = solo_dir.join("history.sqlite");
+
+    // Without a shared store there is nothing to import into: said.
+    let (ok, said) = import_history(&solo_dir.join("gateway.toml"), &file);
+    assert!(!ok && said.contains("no `store.postgres_url`"), "{said}");
+    // Into the cell's store: every event once, however often.
+    let shared_toml = dir.path().join("shared.toml");
+    std::fs::write(
+        &shared_toml,
+        format!(
+            "gateway_id = \"gw-a\"\nstore = {{ postgres_url = {:?} }}\n",
+            pg.url
+        ),
+    )
+    .unwrap();
+    let n = kept.len();
+    let (ok, said) = import_history(&shared_toml, &file);
+    assert!(ok, "{said}");
+    assert!(
+        said.contains(&format!("{n} events read")) && said.contains(&format!("{n} new")),
+        "{said}"
+    );
+    let (ok, said) = import_history(&shared_toml, &file);
+    assert!(ok && said.contains(", 0 new"), "{said}");
+    let (ok, said) = import_history(&shared_toml, &dir.path().join("nothing.sqlite"));
+    assert!(
+        !ok && said.contains("nothing.sqlite: no such file"),
+        "{said}"
+    );
+
+    // A gateway of the cell serves them, in their order, under new ids.
+    let a = gateway(dir.path(), &router.endpoint, &pg, "gw-a").await;
+    let imported = history(&Api::new(&a.base)).await;
+    let strip = |events: &[StoredEvent]| -> Vec<(String, u64, EventDetail)> {
+        events
+            .iter()
+            .map(|e| (e.robot.clone(), e.t_s.to_bits(), e.event.clone()))
+            .collect()
+    };
+    assert_eq!(strip(&imported[..n]), strip(&kept));
+    let mut a = a;
+    a.proc.kill9();
+    router.stop().await;
+}

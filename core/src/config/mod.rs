@@ -16,9 +16,9 @@ pub mod overrides;
 pub mod validate;
 
 pub use haptic_proto::config::{
-    ArmorConfig, BoxSurface, ContactConfig, CylinderSurface, DefiniteAreaConfig, FollowingConfig,
-    PlaneSurface, RecognitionConfig, SensingConfig, SensorsConfig, SixAxisConfig, SphereSurface,
-    StrokeConfig, SurfaceConfig, TareConfig, TemplateConfig, ThreeAxisConfig,
+    ArmorConfig, BoxSurface, ContactConfig, CylinderSurface, DefiniteAreaConfig, EnvelopeConfig,
+    FollowingConfig, PlaneSurface, RecognitionConfig, SensingConfig, SensorsConfig, SixAxisConfig,
+    SphereSurface, StrokeConfig, SurfaceConfig, TareConfig, TemplateConfig, ThreeAxisConfig,
 };
 pub use haptic_proto::schema::FieldProblem;
 
@@ -50,40 +50,6 @@ haptic_proto::section! {
         /// The safety envelope: bounds the live sensing configuration must
         /// stay within whoever sends it. Only this file sets it.
         pub envelope: EnvelopeConfig = EnvelopeConfig::default(); any(),
-    }
-}
-
-haptic_proto::section! {
-    /// The node's safety envelope. A configuration pushed over the network
-    /// outside it is refused with the bound it breaks; the file's own
-    /// sensing sections must be inside it too. Upper bounds keep the
-    /// overload stop armed and following slow; lower bounds keep the robot
-    /// usable (an emergency threshold near zero stops on every touch, a
-    /// contact threshold near zero takes noise for a touch that never ends).
-    pub struct EnvelopeConfig {
-        /// Highest recognition.emergency_force_n allowed, N.
-        pub max_emergency_force_n: f64 = 50.0; above(0.0, 150.0),
-        /// Lowest recognition.emergency_force_n allowed, N.
-        pub min_emergency_force_n: f64 = 10.0; above(0.0, 150.0),
-        /// Highest recognition.emergency_force_rate_n_per_s allowed, N/s.
-        pub max_emergency_force_rate_n_per_s: f64 = 1000.0; above(0.0, 10_000.0),
-        /// Lowest recognition.emergency_force_rate_n_per_s allowed, N/s.
-        pub min_emergency_force_rate_n_per_s: f64 = 100.0; above(0.0, 10_000.0),
-        /// Longest recognition.force_rate_window_s allowed, s.
-        pub max_force_rate_window_s: f64 = 0.01; above(0.0, 0.05),
-        /// Highest recognition.following.max_speed_mps allowed, m/s.
-        pub max_follow_speed_mps: f64 = 0.25; above(0.0, 0.25),
-        /// Highest recognition.following.gain_mps_per_n allowed, (m/s)/N.
-        pub max_follow_gain_mps_per_n: f64 = 0.05; above(0.0, 1.0),
-        /// Lowest recognition.contact_threshold_n allowed, N.
-        pub min_contact_threshold_n: f64 = 0.2; above(0.0, 20.0),
-        /// Highest recognition.contact_threshold_n allowed, N.
-        pub max_contact_threshold_n: f64 = 5.0; above(0.0, 20.0),
-        /// A pushed configuration may change the armor and sensors sections.
-        /// Off by default: their geometry and calibration scale every force
-        /// the node measures (a sensor turned round would halve the
-        /// overload stop's reach), so only this file sets them.
-        pub armor_and_sensors_from_network: bool = false; any(),
     }
 }
 

@@ -209,70 +209,13 @@ fn runtime_checks(c: &NodeConfig, v: &mut Validator) {
 /// The sensing sections within the node's safety envelope, and the
 /// envelope's own bounds in order.
 fn envelope_checks(c: &NodeConfig, v: &mut Validator) {
-    let e = &c.envelope;
-    let r = &c.recognition;
-    // (field, its value, its lower bound if it has one, its upper bound),
-    // each bound with its name in the envelope.
-    let bounds = [
-        (
-            "recognition.emergency_force_n",
-            r.emergency_force_n,
-            Some(("min_emergency_force_n", e.min_emergency_force_n)),
-            ("max_emergency_force_n", e.max_emergency_force_n),
-        ),
-        (
-            "recognition.emergency_force_rate_n_per_s",
-            r.emergency_force_rate_n_per_s,
-            Some((
-                "min_emergency_force_rate_n_per_s",
-                e.min_emergency_force_rate_n_per_s,
-            )),
-            (
-                "max_emergency_force_rate_n_per_s",
-                e.max_emergency_force_rate_n_per_s,
-            ),
-        ),
-        (
-            "recognition.contact_threshold_n",
-            r.contact_threshold_n,
-            Some(("min_contact_threshold_n", e.min_contact_threshold_n)),
-            ("max_contact_threshold_n", e.max_contact_threshold_n),
-        ),
-        (
-            "recognition.force_rate_window_s",
-            r.force_rate_window_s,
-            None,
-            ("max_force_rate_window_s", e.max_force_rate_window_s),
-        ),
-        (
-            "recognition.following.max_speed_mps",
-            r.following.max_speed_mps,
-            None,
-            ("max_follow_speed_mps", e.max_follow_speed_mps),
-        ),
-        (
-            "recognition.following.gain_mps_per_n",
-            r.following.gain_mps_per_n,
-            None,
-            ("max_follow_gain_mps_per_n", e.max_follow_gain_mps_per_n),
-        ),
-    ];
-    for (field, value, lo, (hi_name, hi)) in bounds {
-        match lo {
-            Some((lo_name, lo)) if lo > hi => v.problem(
-                &format!("envelope.{lo_name}"),
-                format!("must not be above envelope.{hi_name} ({hi})"),
-            ),
-            _ if value > hi => v.problem(
-                field,
-                format!("{value} is above this node's safety envelope (envelope.{hi_name} = {hi})"),
-            ),
-            Some((lo_name, lo)) if value < lo => v.problem(
-                field,
-                format!("{value} is below this node's safety envelope (envelope.{lo_name} = {lo})"),
-            ),
-            _ => {}
-        }
+    let mut problems = Vec::new();
+    c.envelope.disorder("envelope", &mut problems);
+    if problems.is_empty() {
+        c.envelope.breaches(&c.recognition, "", &mut problems);
+    }
+    for p in problems {
+        v.problem(&p.field, p.message);
     }
 }
 

@@ -181,6 +181,19 @@ pub(super) async fn apply(
             StoreError::Invalid(problems) => ApiError::invalid("invalid configuration", problems),
             e => ApiError::internal(e),
         })?;
+        // Outside an online robot's safety envelope: it would refuse it,
+        // so it is not stored (422 naming the robot, the field, the bound).
+        let breaches = s
+            .book
+            .lock()
+            .map_err(ApiError::internal)?
+            .envelope_breaches(&new.node);
+        if !breaches.is_empty() {
+            return Err(ApiError::invalid(
+                "outside a robot's safety envelope",
+                &breaches,
+            ));
+        }
         precondition(headers, &store.etag(), need)?;
         (new, workspace, store.version())
     };

@@ -536,3 +536,73 @@ async fn a_configuration_write_is_pushed_to_every_online_robot_with_each_answer(
         ["config robot-1 v2 by ada", "config robot-2 v2 by ada"]
     );
 }
+
+#[tokio::test]
+async fn a_configuration_outside_a_robots_envelope_is_refused_before_it_is_stored() {
+    let g = gateway(&["robot-1", "robot-2"]);
+    // robot-2 publishes its envelope (its file's: the overload stop at
+    // most 30 N); robot-1 has not said one yet.
+    let mut state = crate::robots::tests::robot_state(
+        "robot-2",
+        g.pose_of("territory-1", "home"),
+        false,
+        false,
+    );
+    state.envelope = Some(haptic_proto::config::EnvelopeConfig {
+        max_emergency_force_n: 30.0,
+        ..Default::default()
+    });
+    g.book
+        .lock()
+        .unwrap()
+        .handle(Inbound::State(Box::new(state)), 2.0);
+    let got = call(&g, "GET", "/api/v1/config", None, None).await;
+    let etag = got.etag.clone().expect("an ETag");
+    let mut doc: Value = got.json();
+    doc["node"]["recognition"]["emergency_force_n"] = json!(40.0);
+    let if_match = [(header::IF_MATCH, etag.as_str())];
+    let put = call_with(
+        &g,
+        "PUT",
+        "/api/v1/config",
+        Some(ADMIN),
+        &if_match,
+        Some(doc.clone()),
+    )
+    .await;
+    assert_eq!(put.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let problem: Value = put.json();
+    assert_eq!(
+        problem["field"], "node.recognition.emergency_force_n",
+        "{problem}"
+    );
+    let message = problem["detail"].as_str().unwrap_or_default();
+    assert!(
+        message.contains("robot `robot-2`")
+            && message.contains(
+                "40 is above this node's safety envelope (envelope.max_emergency_force_n = 30)"
+            ),
+        "{problem}"
+    );
+    // Nothing stored, nothing pushed.
+    let after = call(&g, "GET", "/api/v1/config", None, None).await;
+    assert_eq!(after.etag, got.etag);
+    assert!(g.link.asked().is_empty(), "{:?}", g.link.asked());
+    // Inside it: stored and pushed.
+    doc["node"]["recognition"]["emergency_force_n"] = json!(25.0);
+    let put = call_with(
+        &g,
+        "PUT",
+        "/api/v1/config",
+        Some(ADMIN),
+        &if_match,
+        Some(doc),
+    )
+    .await;
+    assert_eq!(
+        put.status,
+        StatusCode::OK,
+        "{}",
+        String::from_utf8_lossy(&put.body)
+    );
+}

@@ -555,6 +555,7 @@ impl Control {
     /// The state, as published and queried.
     pub fn state(&mut self, stamp: f64) -> RobotState {
         let a = self.arm.state();
+        let health = self.health_due(stamp);
         RobotState {
             header: Self::header(&self.robot, self.boot, &mut self.cadence.seq.state, stamp),
             pose: a.pose(),
@@ -579,7 +580,8 @@ impl Control {
             config_version: self.config_version,
             commanded_by: self.goals.fence.leader(),
             loop_stats: self.loop_stats,
-            health: self.health_due(stamp),
+            envelope: health.is_some().then(|| self.config.envelope.clone()),
+            health,
         }
     }
 
