@@ -125,6 +125,10 @@ export async function write(method, path, body, headers = {}) {
     body: JSON.stringify(body),
   });
   if (response.status === 401) signOut();
+  // A standby's refusal: the dashboard says where the active gateway is.
+  if (response.status === 503 && response.headers.has('haptic-active-gateway')) {
+    document.dispatchEvent(new Event('haptic-role'));
+  }
   if (!response.ok) throw new ApiProblem(response.status, await problemOf(response));
   const text = await response.text();
   return { body: text ? JSON.parse(text) : null, etag: response.headers.get('etag') };

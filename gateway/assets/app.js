@@ -14,6 +14,7 @@ import { Teacher } from './teach.js';
 const $ = (id) => document.getElementById(id);
 const LOG_MAX = 200;
 const POLL_MS = 1000; // other robots' positions; presence and places are pushed
+const ROLE_POLL_MS = 1000; // whether this gateway is the cell's active one (its /readyz)
 
 const app = {
   config: null,
@@ -516,6 +517,32 @@ $('token-button').addEventListener('click', () => {
 });
 document.addEventListener('haptic-auth', authChanged);
 
+// ---- the gateway's role in its cell: a standby says so, and links to the
+// active gateway (its dashboard), where writes go.
+
+async function followRole() {
+  let ready;
+  try {
+    const r = await fetch('/readyz', { headers: { accept: 'application/json' } });
+    if (!r.ok) return; // not ready: its problem is not a role
+    ready = await r.json();
+  } catch {
+    return;
+  }
+  const standby = ready.role === 'standby';
+  $('standby').hidden = !standby;
+  const link = $('standby-link');
+  if (standby && ready.active_url) {
+    link.href = `${ready.active_url}/`;
+    link.textContent = `${ready.active_gateway} (${ready.active_url})`;
+  } else {
+    link.removeAttribute('href');
+    link.textContent = standby ? 'not known yet' : '';
+  }
+}
+// A write refused by a standby: asked again at once.
+document.addEventListener('haptic-role', () => followRole());
+
 // ---- drawing: at most once per frame
 
 function record(list, v) {
@@ -563,6 +590,8 @@ window.dashboard = {
 };
 
 setInterval(() => loadRobots().catch(() => {}), POLL_MS);
+setInterval(followRole, ROLE_POLL_MS);
+followRole();
 authChanged();
 requestAnimationFrame(frame);
 (async () => {

@@ -7,7 +7,10 @@
 //! hung gateway's late command after it resumes is never obeyed. And what
 //! they share: one history (every event once, the same ids on both
 //! streams, a stream resumed on the other gateway without a gap or a
-//! repeat) and one configuration whose versions only grow.
+//! repeat) and one configuration whose versions only grow; a restarted
+//! store, after which nothing is lost or doubled; a SQLite history
+//! imported once; and a standby's dashboard (in chromium) that says so and
+//! links to the active gateway.
 
 use crate::support::api::Api;
 use crate::support::postgres::Postgres;
@@ -584,5 +587,48 @@ async fn a_single_gateways_history_is_imported_into_the_shared_store_once() {
     assert_eq!(strip(&imported[..n]), strip(&kept));
     let mut a = a;
     a.proc.kill9();
+    router.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_standbys_dashboard_says_so_links_to_the_active_gateway_and_clears_once_it_leads() {
+    let dir = tempfile::tempdir().unwrap();
+    let pg = Postgres::start();
+    let mut router = Router::start().await;
+    let mut a = gateway(dir.path(), &router.endpoint, &pg, "gw-a").await;
+    role_is(&a, "active", None).await;
+    let mut b = gateway(dir.path(), &router.endpoint, &pg, "gw-b").await;
+    role_is(&b, "standby", Some("gw-a")).await;
+    let driver = crate::support::webdriver::Driver::start().await;
+    let s = driver.session(1200, 900).await;
+    // The active gateway's dashboard says nothing of it.
+    s.goto(&a.url("/")).await;
+    s.until("the dashboard", "document.body.dataset.ready === 'true'")
+        .await;
+    s.until("the role read", "document.getElementById('standby').hidden")
+        .await;
+    // The standby's says so, and links to the active one's.
+    s.goto(&b.url("/")).await;
+    let href = s
+        .until(
+            "the standby banner with the active gateway's link",
+            "!document.getElementById('standby').hidden && document.getElementById('standby-link').href",
+        )
+        .await;
+    assert_eq!(href, format!("{}/", a.base));
+    let text = s
+        .js("return document.getElementById('standby-link').textContent")
+        .await;
+    assert!(text.as_str().is_some_and(|t| t.contains("gw-a")), "{text}");
+    // gw-a killed: gw-b leads, and its dashboard's banner goes.
+    a.proc.kill9();
+    s.until(
+        "the banner gone once gw-b leads",
+        "document.getElementById('standby').hidden",
+    )
+    .await;
+    role_is(&b, "active", None).await;
+    s.quit().await;
+    b.proc.kill9();
     router.stop().await;
 }
