@@ -38,6 +38,9 @@ pub enum Claim {
     Won { epoch: u64 },
     /// Another holds it.
     Held(Leader),
+    /// Another gateway of the cell sees more robots online than this one
+    /// (this one is cut off from some): it may not renew or take the lease.
+    Outseen { by: String, theirs: u64, mine: u64 },
     /// The store could not be asked (unreachable, too slow): why.
     Failed(String),
 }
@@ -119,6 +122,15 @@ impl Lease {
                 Role::Standby {
                     leader: Some(leader),
                     why,
+                }
+            }
+            Claim::Outseen { by, theirs, mine } => {
+                self.valid_until = f64::NEG_INFINITY;
+                Role::Standby {
+                    leader: None,
+                    why: format!(
+                        "`{by}` reaches {theirs} robot(s), this gateway {mine}: the better connected one leads"
+                    ),
                 }
             }
             // Still active until the lease it had runs out (`tick`).

@@ -86,6 +86,8 @@ pub struct RobotBook {
     config_version: u64,
     /// When each robot was last sent it.
     config_pushed_s: BTreeMap<String, f64>,
+    /// When each robot's last state came (this gateway's clock).
+    heard_s: BTreeMap<String, f64>,
 }
 
 fn record(robot: &str, t_s: f64, event: EventDetail) -> Action {
@@ -137,7 +139,20 @@ impl RobotBook {
             strays: 0,
             config_version: 1,
             config_pushed_s: BTreeMap::new(),
+            heard_s: BTreeMap::new(),
         }
+    }
+
+    /// How many robots this gateway reaches at `now`: online, and a state
+    /// from each within `within_s` (a link that is cut keeps a robot's
+    /// liveliness until the transport's lease ends; its states stop at
+    /// once).
+    pub fn reached(&self, now: f64, within_s: f64) -> u64 {
+        self.robots
+            .values()
+            .filter(|v| v.online)
+            .filter(|v| self.heard_s.get(&v.id).is_some_and(|t| now - t <= within_s))
+            .count() as u64
     }
 
     /// The shared configuration changed to `version` (or, at start, is at
@@ -389,6 +404,9 @@ impl RobotBook {
     /// or level changed.
     fn state(&mut self, state: RobotState, t: f64) -> Vec<Action> {
         let id = state.header.robot.clone();
+        if self.robots.contains_key(&id) {
+            self.heard_s.insert(id.clone(), t);
+        }
         let place = self.workspace.locate(state.pose.position_m);
         let (territory, level) = self.names(place);
         let current = self.config_version;

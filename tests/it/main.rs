@@ -14,6 +14,7 @@ mod failover;
 mod foxglove;
 mod gateway;
 mod gestures;
+mod hosts;
 mod http;
 mod netft;
 mod node;

@@ -27,7 +27,28 @@ const SCHEMA: &str = "CREATE TABLE IF NOT EXISTS haptic_lease (
     holder_url text NOT NULL,
     epoch bigint NOT NULL,
     expires_at timestamptz NOT NULL
+);
+CREATE TABLE IF NOT EXISTS haptic_gateways (
+    cell text NOT NULL,
+    gateway text NOT NULL,
+    robots_online bigint NOT NULL,
+    seen_at timestamptz NOT NULL,
+    PRIMARY KEY (cell, gateway)
 )";
+
+/// What each gateway sees, said at every claim: how many robots it has
+/// online. A gateway may renew or take the lease only while no other one
+/// that claimed within the lease sees more (a gateway cut off from the
+/// robots but not from the store gives way to one that reaches both).
+const SEEN: &str = "INSERT INTO haptic_gateways (cell, gateway, robots_online, seen_at)
+    VALUES ($1, $2, $3, clock_timestamp())
+    ON CONFLICT (cell, gateway) DO UPDATE SET
+        robots_online = EXCLUDED.robots_online, seen_at = EXCLUDED.seen_at";
+
+const BETTER: &str = "SELECT gateway, robots_online FROM haptic_gateways
+    WHERE cell = $1 AND gateway <> $2 AND robots_online > $3
+      AND seen_at > clock_timestamp() - make_interval(secs => $4)
+    ORDER BY robots_online DESC, gateway LIMIT 1";
 
 /// Renews the tenure held (`$5`, the epoch this gateway holds, or NULL), or
 /// takes an expired lease with a new epoch; no row back: another holds it.
@@ -55,7 +76,7 @@ const HOLDER: &str = "SELECT holder, holder_url, epoch,
 const RELEASE: &str = "UPDATE haptic_lease SET expires_at = clock_timestamp() WHERE cell = $1 AND holder = $2 AND epoch = $3";
 
 /// Who claims, for which cell, where.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct Claimant {
     pub url: String,
     pub cell: String,
@@ -63,10 +84,40 @@ pub struct Claimant {
     /// This gateway's HTTP API, for the standbys to send writes to.
     pub http_base: String,
     pub params: LeaseParams,
+    /// How many robots this gateway has online now.
+    pub robots_online: Arc<dyn Fn() -> u64 + Send + Sync>,
+}
+
+impl std::fmt::Debug for Claimant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Claimant")
+            .field("cell", &self.cell)
+            .field("gateway", &self.gateway)
+            .field("http_base", &self.http_base)
+            .field("params", &self.params)
+            .finish_non_exhaustive()
+    }
 }
 
 async fn claim(client: &Client, c: &Claimant, held: Option<u64>) -> Result<Claim, String> {
     let held = held.map(|e| e as i64);
+    let mine = (c.robots_online)();
+    let seen = i64::try_from(mine).unwrap_or(i64::MAX);
+    client
+        .execute(SEEN, &[&c.cell, &c.gateway, &seen])
+        .await
+        .map_err(|e| e.to_string())?;
+    if let Some(row) = client
+        .query_opt(BETTER, &[&c.cell, &c.gateway, &seen, &c.params.lease_s])
+        .await
+        .map_err(|e| e.to_string())?
+    {
+        return Ok(Claim::Outseen {
+            by: row.get(0),
+            theirs: u64::try_from(row.get::<_, i64>(1)).unwrap_or(0),
+            mine,
+        });
+    }
     let won = client
         .query_opt(
             CLAIM,

@@ -109,6 +109,10 @@ pub struct GatewayOptions {
 /// How often old events are deleted.
 const PRUNE_EVERY: Duration = Duration::from_secs(3600);
 
+/// A robot counts as reached (for the lease: the better connected gateway
+/// leads) while its states come within this (they come at 50 Hz).
+const REACHED_WITHIN_S: f64 = 1.0;
+
 /// How often a gateway with a shared store reads its configuration.
 const CONFIG_REFRESH: Duration = Duration::from_millis(500);
 
@@ -318,6 +322,13 @@ impl Gateway {
                     params: crate::lease::LeaseParams {
                         lease_s: opts.config.store.lease_s,
                         renew_s: opts.config.store.renew_s,
+                    },
+                    robots_online: {
+                        let book = book.clone();
+                        Arc::new(move || {
+                            book.lock()
+                                .map_or(0, |b| b.reached(wall_clock_s(), REACHED_WITHIN_S))
+                        })
                     },
                 })
                 .await?,

@@ -13,6 +13,8 @@ pub(super) struct ActiveGoal {
     pub(super) goal: Goal,
     /// When the source was last seen missing (the deadman runs from then).
     pub(super) missing_since: Option<f64>,
+    /// When it was taken (wall clock, as heartbeats are stamped).
+    pub(super) taken_s: f64,
 }
 
 /// The goal running and what is known of the gateways.
@@ -24,8 +26,8 @@ pub(super) struct Goals {
     /// Each gateway's last heartbeat, wall clock.
     pub(super) heartbeats: HashMap<String, f64>,
     /// The epoch each gateway's last heartbeat said it holds (None: a
-    /// standby).
-    pub(super) said: HashMap<String, Option<u64>>,
+    /// standby), and when it came.
+    pub(super) said: HashMap<String, (f64, Option<u64>)>,
     /// The highest epoch seen: who may command the node.
     pub(super) fence: Fence,
 }
@@ -63,11 +65,16 @@ impl Control {
         // gateway leads with a higher epoch. Either way nobody stands
         // behind the goal any more.
         let epoch = active.goal.fence.epoch;
+        // Only a heartbeat sent after the goal counts (one sent before it
+        // may still be on its way when the goal comes): one that came a
+        // heartbeat period after it.
+        let taken_s = active.taken_s;
         let stepped_down = || match self.goals.said.get(source) {
-            Some(None) => Some(format!(
+            Some((at, _)) if *at < taken_s + haptic_proto::keys::HEARTBEAT_S => None,
+            Some((_, None)) => Some(format!(
                 "its gateway `{source}` stepped down (a standby now)"
             )),
-            Some(Some(e)) if *e != epoch => Some(format!(
+            Some((_, Some(e))) if *e != epoch => Some(format!(
                 "its gateway `{source}` holds epoch {e} now, not the goal's {epoch}"
             )),
             _ => None,
@@ -182,6 +189,7 @@ impl Control {
         self.goals.active = Some(ActiveGoal {
             goal,
             missing_since: None,
+            taken_s: stamp,
         });
     }
 
@@ -200,7 +208,7 @@ impl Control {
     /// time ahead of the heartbeats), with the epoch it holds if active.
     pub fn heartbeat(&mut self, id: &str, epoch: Option<u64>, stamp: f64) {
         self.goals.heartbeats.insert(id.to_owned(), stamp);
-        self.goals.said.insert(id.to_owned(), epoch);
+        self.goals.said.insert(id.to_owned(), (stamp, epoch));
         if let Some(said) = self.goals.fence.heard(id, epoch, stamp) {
             tracing::info!(robot = %self.robot, "{said}");
         }

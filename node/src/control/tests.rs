@@ -452,7 +452,7 @@ fn a_goal_stops_when_its_gateway_steps_down_or_another_leads() {
         (
             "gw-a",
             Some(11),
-            "`gw-a` holds epoch 11 now, not the goal's 10",
+            "gateway `gw-a` leads with epoch 11, above the goal's 10",
         ),
         (
             "gw-b",
@@ -472,6 +472,18 @@ fn a_goal_stops_when_its_gateway_steps_down_or_another_leads() {
         rig.control.heartbeat("gw-b", None, rig.t());
         rig.run(5);
         assert!(rig.control.goals.active.is_some());
+        if epoch.is_none() {
+            // A standby's heartbeat right after the goal (sent before
+            // it, still on its way): not counted.
+            rig.control.heartbeat(by, epoch, rig.t());
+            rig.run(2);
+            assert!(
+                rig.control.goals.active.is_some(),
+                "{by} said {epoch:?} too early"
+            );
+            rig.run(60);
+            rig.control.heartbeat("gw-a", Some(10), rig.t());
+        }
         rig.control.heartbeat(by, epoch, rig.t());
         let out = rig.run(2);
         let stopped = out.iter().find_map(|e| match e {

@@ -14,6 +14,7 @@
 pub mod api;
 pub mod gateway;
 pub mod netft;
+pub mod netns;
 pub mod node;
 pub mod postgres;
 pub mod procs;

@@ -10,6 +10,8 @@ use std::process::Command;
 pub struct Postgres {
     dir: tempfile::TempDir,
     bin: PathBuf,
+    /// The network namespace (a test's host) it runs in, if not here.
+    ns: Option<String>,
     /// The server's options (port, socket directory, listen address).
     options: String,
     /// `postgresql://postgres@127.0.0.1:<port>/haptic`
@@ -28,8 +30,17 @@ fn bin_dir() -> PathBuf {
     root.join(major.to_string()).join("bin")
 }
 
-fn as_postgres(bin: &Path, tool: &str, args: &[&str]) {
-    let out = Command::new("runuser")
+/// Runs `tool` as the `postgres` user, on host `ns` if given.
+fn as_postgres(ns: Option<&str>, bin: &Path, tool: &str, args: &[&str]) {
+    let mut c = match ns {
+        Some(ns) => {
+            let mut c = Command::new("ip");
+            c.args(["netns", "exec", ns, "runuser"]);
+            c
+        }
+        None => Command::new("runuser"),
+    };
+    let out = c
         .args(["-u", "postgres", "--"])
         .arg(bin.join(tool))
         .args(args)
@@ -44,7 +55,15 @@ fn as_postgres(bin: &Path, tool: &str, args: &[&str]) {
 }
 
 impl Postgres {
+    /// On loopback, here.
     pub fn start() -> Postgres {
+        Postgres::start_in(None, "127.0.0.1", None)
+    }
+
+    /// On host `ns` (a network namespace), listening on `addr`, and
+    /// trusting clients from `clients` (a CIDR such as `10.77.2.0/24`)
+    /// besides loopback.
+    pub fn start_in(ns: Option<&str>, addr: &str, clients: Option<&str>) -> Postgres {
         let bin = bin_dir();
         let dir = tempfile::Builder::new()
             .prefix("haptic-pg-")
@@ -58,33 +77,44 @@ impl Postgres {
         assert!(chown.success());
         let data = format!("{path}/data");
         as_postgres(
+            ns,
             &bin,
             "initdb",
             &["-D", &data, "-A", "trust", "-U", "postgres"],
         );
+        if let Some(cidr) = clients {
+            let hba = format!("{data}/pg_hba.conf");
+            let mut rules = std::fs::read_to_string(&hba).unwrap();
+            rules.push_str(&format!("host all all {cidr} trust\n"));
+            std::fs::write(&hba, rules).unwrap();
+        }
+        // A free port here is free on a host of the test's own too.
         let port = std::net::TcpListener::bind("127.0.0.1:0")
             .unwrap()
             .local_addr()
             .unwrap()
             .port();
-        let options = format!("-p {port} -k {path} -c listen_addresses=127.0.0.1 -c fsync=off");
+        let options = format!("-p {port} -k {path} -c listen_addresses={addr} -c fsync=off");
         let log = format!("{path}/log");
         as_postgres(
+            ns,
             &bin,
             "pg_ctl",
             &["-D", &data, "-o", &options, "-l", &log, "-w", "start"],
         );
         let port_s = port.to_string();
         as_postgres(
+            ns,
             &bin,
             "createdb",
-            &["-h", "127.0.0.1", "-p", &port_s, "-U", "postgres", "haptic"],
+            &["-h", addr, "-p", &port_s, "-U", "postgres", "haptic"],
         );
         Postgres {
             dir,
             bin,
+            ns: ns.map(str::to_owned),
             options,
-            url: format!("postgresql://postgres@127.0.0.1:{port}/haptic"),
+            url: format!("postgresql://postgres@{addr}:{port}/haptic"),
         }
     }
 }
@@ -98,6 +128,7 @@ impl Postgres {
     /// of its host would).
     pub fn stop(&self) {
         as_postgres(
+            self.ns.as_deref(),
             &self.bin,
             "pg_ctl",
             &["-D", &self.data(), "-m", "immediate", "-w", "stop"],
@@ -108,6 +139,7 @@ impl Postgres {
     pub fn start_again(&self) {
         let log = self.dir.path().join("log").display().to_string();
         as_postgres(
+            self.ns.as_deref(),
             &self.bin,
             "pg_ctl",
             &[
@@ -127,7 +159,15 @@ impl Postgres {
 impl Drop for Postgres {
     fn drop(&mut self) {
         let data = self.dir.path().join("data").display().to_string();
-        let _ = Command::new("runuser")
+        let mut c = match &self.ns {
+            Some(ns) => {
+                let mut c = Command::new("ip");
+                c.args(["netns", "exec", ns, "runuser"]);
+                c
+            }
+            None => Command::new("runuser"),
+        };
+        let _ = c
             .args(["-u", "postgres", "--"])
             .arg(self.bin.join("pg_ctl"))
             .args(["-D", &data, "-m", "immediate", "-w", "stop"])

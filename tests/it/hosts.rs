@@ -1,0 +1,379 @@
+//! A cell across hosts of the test's own (network namespaces, veth pairs
+//! on bridges, see `support::netns`): two robot hosts, two gateway hosts
+//! and a store host. Each host runs its own Zenoh router (a robot's in its
+//! node, a gateway's in the gateway), the gateways connected to both robot
+//! routers and to each other, so losing a gateway's host leaves the robots'
+//! routers up. Three networks: the cell's (robots and gateways), the
+//! store's (gateways and PostgreSQL) and a management one (the test's HTTP
+//! to the gateways), so that a gateway can be cut off from the robots but
+//! not from the store, and the other way round.
+//!
+//! The drills, one after the other on one cell, each with its figure
+//! printed (never asserted): the active gateway's host cut off from the
+//! robots (it gives way to the gateway that sees them); the active one cut
+//! off from the store (it steps down, the other takes over); 5 % loss on
+//! every link between the robots' and the gateways' hosts; the standby
+//! restarted while the active one serves. Asserted throughout: the robot
+//! stops a goal nobody stands behind, the new active gateway's goals are
+//! obeyed under its epoch, and at the end both gateways read the same
+//! history, in which every event a node published is once.
+
+use crate::support::api::Api;
+use crate::support::netns::Net;
+use crate::support::postgres::Postgres;
+use crate::support::procs::Proc;
+use crate::support::system::{TOKEN, WAIT, config_file, http_base};
+use haptic_proto::events::{EventDetail, GoalPhase, StoredEvent};
+use std::time::{Duration, Instant};
+
+const CELL: &str = "10.77.1";
+const STORE: &str = "10.77.2";
+
+/// The management network's /24, this test process's own (the root
+/// namespace joins it, so two test processes must not share one).
+fn mgmt() -> String {
+    format!("10.78.{}", std::process::id() % 250)
+}
+
+/// A node on robot host `host`, its session the host's Zenoh router.
+fn robot(net: &Net, host: &str, robot: &str, addr: &str) -> Proc {
+    let mut c = net.command(host, &crate::support::bin("haptic-node"));
+    c.args([
+        "run",
+        "--robot-id",
+        robot,
+        "--zenoh-config",
+        &config_file("router.json5"),
+        "--listen",
+        &format!("tcp/{addr}:7447"),
+    ]);
+    Proc::spawn_command(robot, &mut c, false)
+}
+
+struct Gw {
+    proc: Proc,
+    api: Api,
+    base: String,
+}
+
+/// Gateway `id` on host `host` (cell address `.{n}`), its session a router
+/// connected to both robot routers and to `peers`.
+async fn gateway(
+    net: &Net,
+    dir: &std::path::Path,
+    pg: &Postgres,
+    id: &str,
+    n: u8,
+    peers: &[u8],
+) -> Gw {
+    let dir = dir.join(id);
+    std::fs::create_dir_all(&dir).unwrap();
+    let toml = format!(
+        "gateway_id = {id:?}\ngoal_speed_mps = 0.2\nconfig_store = {:?}\n\
+         store = {{ postgres_url = {:?}, lease_s = 0.6, renew_s = 0.1 }}\n\n\
+         [http]\nlisten = \"{}.{n}:8080\"\ntoken = {TOKEN:?}\n\n[history]\ndatabase = {:?}\n",
+        dir.join("config.json").display().to_string(),
+        pg.url,
+        mgmt(),
+        dir.join("history.sqlite").display().to_string(),
+    );
+    let path = dir.join("gateway.toml");
+    std::fs::write(&path, toml).unwrap();
+    let mut c = net.command(id, &crate::support::bin("haptic-gateway"));
+    c.arg("--config").arg(&path).args([
+        "--zenoh-config",
+        &config_file("router.json5"),
+        "--listen",
+        &format!("tcp/{CELL}.{n}:7447"),
+        "--connect",
+        &format!("tcp/{CELL}.11:7447"),
+        "--connect",
+        &format!("tcp/{CELL}.12:7447"),
+    ]);
+    for p in peers {
+        c.args(["--connect", &format!("tcp/{CELL}.{p}:7447")]);
+    }
+    let mut proc = Proc::spawn_command(id, &mut c, false);
+    let base = http_base(&mut proc).await;
+    Gw {
+        proc,
+        api: Api::new(&base).as_holder(TOKEN),
+        base,
+    }
+}
+
+/// `gw`'s readiness (a gateway that is not ready answers its problem).
+async fn ready(gw: &Gw) -> serde_json::Value {
+    let r = reqwest::Client::new()
+        .get(format!("{}/readyz", gw.base))
+        .timeout(Duration::from_secs(2))
+        .send()
+        .await;
+    match r {
+        Ok(r) => r.json().await.unwrap_or_default(),
+        Err(_) => serde_json::Value::Null,
+    }
+}
+
+/// Waits until `gw` is `role` (asked again until then, bounded).
+async fn role_is(gw: &Gw, role: &str, within: Duration) {
+    let deadline = Instant::now() + within;
+    loop {
+        let r = ready(gw).await;
+        if r["role"] == role {
+            return;
+        }
+        assert!(Instant::now() < deadline, "{} not {role}: {r}", gw.base);
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+/// Waits until `gw` sees `robots` online.
+async fn sees(gw: &Gw, robots: &[&str]) {
+    sees_within(gw, robots, WAIT).await;
+}
+
+async fn sees_within(gw: &Gw, robots: &[&str], within: Duration) {
+    let deadline = Instant::now() + within;
+    loop {
+        let list = gw.api.robots().await.robots;
+        if robots.iter().all(|id| {
+            list.iter()
+                .any(|r| r.id == *id && r.online && r.state.as_ref().is_some_and(|s| s.tared))
+        }) {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{} does not see {robots:?}: {:?}",
+            gw.base,
+            list.iter()
+                .map(|r| (&r.id, r.online, r.state.as_ref().map(|s| s.tared)))
+                .collect::<Vec<_>>()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+/// Asks `gw` for a goal of `robot` until it takes one (a standby, or a
+/// robot still being brought up to date, is asked again): its id and when.
+async fn goal_taken(gw: &Gw, robot: &str, territory: &str, within: Duration) -> (String, Instant) {
+    let deadline = Instant::now() + within;
+    loop {
+        match gw.api.goal(robot, territory, "home").await {
+            Ok(g) => return (g.goal_id, Instant::now()),
+            Err(r) => assert!(
+                Instant::now() < deadline,
+                "{robot}'s goal on {}: {r:?}",
+                gw.base
+            ),
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+/// Waits until `robot`, as `gw` sees it, has no goal or another than
+/// `goal`: the node stopped it (or ended it).
+async fn goal_over(gw: &Gw, robot: &str, goal: &str, within: Duration) {
+    let deadline = Instant::now() + within;
+    loop {
+        if let Ok(v) = gw.api.robot(robot).await
+            && v.state
+                .as_ref()
+                .is_some_and(|s| s.goal.as_ref().is_none_or(|g| g.goal_id != goal))
+        {
+            return;
+        }
+        assert!(Instant::now() < deadline, "{robot} still runs {goal}");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+/// Waits until `robot` runs `goal` (as `gw` sees it): obeyed.
+async fn obeyed(gw: &Gw, robot: &str, goal: &str) {
+    let deadline = Instant::now() + WAIT;
+    loop {
+        if let Ok(v) = gw.api.robot(robot).await
+            && v.state
+                .as_ref()
+                .is_some_and(|s| s.goal.as_ref().is_some_and(|g| g.goal_id == goal))
+        {
+            return;
+        }
+        assert!(Instant::now() < deadline, "{robot} never ran {goal}");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+/// How `goal` of `robot` ended, as the node said (read from `gw`'s
+/// history, once stored there).
+async fn ended(gw: &Gw, robot: &str, goal: &str) -> String {
+    let deadline = Instant::now() + WAIT;
+    loop {
+        let events = gw
+            .api
+            .events(&format!("robot={robot}&kind=goal&limit=1000"))
+            .await
+            .events;
+        if let Some(why) = events.iter().find_map(|e| match &e.event {
+            EventDetail::Goal(g)
+                if g.goal_id == goal && g.seq.is_some() && g.state != GoalPhase::Active =>
+            {
+                Some(format!(
+                    "{:?}: {}",
+                    g.state,
+                    g.reason.clone().unwrap_or_default()
+                ))
+            }
+            _ => None,
+        }) {
+            return why;
+        }
+        assert!(Instant::now() < deadline, "{goal}'s end never stored");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+fn history_once(events: &[StoredEvent]) {
+    let mut seen = std::collections::BTreeSet::new();
+    for e in events {
+        if let EventDetail::Goal(g) = &e.event
+            && let Some(seq) = g.seq
+        {
+            assert!(
+                seen.insert((e.robot.clone(), seq)),
+                "{}'s goal report {seq} twice",
+                e.robot
+            );
+        }
+    }
+    assert!(!seen.is_empty(), "no goal report in the history");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = mgmt();
+    let mut net = Net::new(&["cell", "store", "mgmt"]);
+    for h in ["r1", "r2", "g1", "g2", "db"] {
+        net.host(h);
+    }
+    net.join("r1", "cell", &format!("{CELL}.11/24"));
+    net.join("r2", "cell", &format!("{CELL}.12/24"));
+    for (g, n) in [("g1", 21), ("g2", 22)] {
+        net.join(g, "cell", &format!("{CELL}.{n}/24"));
+        net.join(g, "store", &format!("{STORE}.{n}/24"));
+        net.join(g, "mgmt", &format!("{m}.{n}/24"));
+    }
+    net.join("db", "store", &format!("{STORE}.30/24"));
+    net.join_here("mgmt", &format!("{m}.100/24"));
+    let pg = Postgres::start_in(
+        Some(&net.ns("db")),
+        &format!("{STORE}.30"),
+        Some(&format!("{STORE}.0/24")),
+    );
+    let mut arm_a = robot(&net, "r1", "arm-a", &format!("{CELL}.11"));
+    let mut arm_b = robot(&net, "r2", "arm-b", &format!("{CELL}.12"));
+    let mut g1 = gateway(&net, dir.path(), &pg, "g1", 21, &[]).await;
+    role_is(&g1, "active", WAIT).await;
+    let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
+    role_is(&g2, "standby", WAIT).await;
+    for gw in [&g1, &g2] {
+        sees(gw, &["arm-a", "arm-b"]).await;
+    }
+    let (goal, _) = goal_taken(&g1, "arm-a", "territory-2", WAIT).await;
+    obeyed(&g2, "arm-a", &goal).await;
+
+    // 1. The active gateway's host cut off from the robots, not from the
+    // store: the robot stops its goal (no heartbeat), and g1, seeing no
+    // robot while g2 sees both, gives way.
+    net.link("g1", "cell", false);
+    let cut = Instant::now();
+    goal_over(&g2, "arm-a", &goal, WAIT).await;
+    let stopped = cut.elapsed();
+    let why = ended(&g2, "arm-a", &goal).await;
+    let (goal, taken) = goal_taken(&g2, "arm-a", "territory-1", Duration::from_secs(20)).await;
+    obeyed(&g2, "arm-a", &goal).await;
+    eprintln!(
+        "g1 cut from the robots -> the robot stopped g1's goal after {stopped:?} ({why}); g2 took a goal after {:?}",
+        taken - cut
+    );
+    net.link("g1", "cell", true);
+    sees(&g1, &["arm-a", "arm-b"]).await;
+    role_is(&g1, "standby", WAIT).await;
+
+    // 2. The active one (g2) cut off from the store, not from the robots:
+    // it steps down, its goal is stopped, g1 takes over.
+    goal_over(&g2, "arm-a", &goal, Duration::from_secs(20)).await;
+    let (goal, _) = goal_taken(&g2, "arm-a", "territory-2", WAIT).await;
+    obeyed(&g2, "arm-a", &goal).await;
+    net.link("g2", "store", false);
+    let cut = Instant::now();
+    goal_over(&g1, "arm-a", &goal, WAIT).await;
+    let stopped = cut.elapsed();
+    let why = ended(&g1, "arm-a", &goal).await;
+    let (goal, taken) = goal_taken(&g1, "arm-a", "territory-1", WAIT).await;
+    obeyed(&g1, "arm-a", &goal).await;
+    eprintln!(
+        "g2 cut from the store -> the robot stopped g2's goal after {stopped:?} ({why}); g1 took a goal after {:?}",
+        taken - cut
+    );
+    net.link("g2", "store", true);
+    role_is(&g2, "standby", WAIT).await;
+    goal_over(&g1, "arm-a", &goal, Duration::from_secs(20)).await;
+
+    // 3. 5 % of every packet between the robots' and the gateways' hosts
+    // lost: goals still go and come back.
+    for h in ["r1", "r2", "g1", "g2"] {
+        net.loss(h, "cell", 5);
+    }
+    let t = Instant::now();
+    for (robot, to) in [("arm-a", "territory-2"), ("arm-b", "territory-2")] {
+        let (goal, _) = goal_taken(&g1, robot, to, WAIT).await;
+        obeyed(&g1, robot, &goal).await;
+        goal_over(&g1, robot, &goal, Duration::from_secs(20)).await;
+    }
+    eprintln!(
+        "5 % loss on the cell's links -> two goals sent and run to their end in {:?}",
+        t.elapsed()
+    );
+    for h in ["r1", "r2", "g1", "g2"] {
+        net.loss(h, "cell", 0);
+    }
+
+    // 4. The standby restarted while the active one serves: the active
+    // keeps taking goals, and the standby comes back a standby.
+    g2.proc.kill9();
+    let (goal, _) = goal_taken(&g1, "arm-b", "territory-1", WAIT).await;
+    obeyed(&g1, "arm-b", &goal).await;
+    let restarted = Instant::now();
+    g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
+    role_is(&g2, "standby", WAIT).await;
+    sees_within(&g2, &["arm-a", "arm-b"], Duration::from_secs(30)).await;
+    eprintln!(
+        "g2 restarted -> a standby seeing both robots after {:?}; g1 active throughout",
+        restarted.elapsed()
+    );
+    role_is(&g1, "active", Duration::from_millis(1)).await;
+
+    // One history, each node report once, read alike from both.
+    goal_over(&g1, "arm-b", &goal, Duration::from_secs(20)).await;
+    let deadline = Instant::now() + WAIT;
+    let events = loop {
+        let (e1, e2) = (
+            g1.api.events("limit=1000").await.events,
+            g2.api.events("limit=1000").await.events,
+        );
+        if e1 == e2 && e1.iter().any(|e| matches!(&e.event, EventDetail::Goal(g) if g.goal_id == goal && g.seq.is_some() && g.state != GoalPhase::Active)) {
+            break e1;
+        }
+        assert!(Instant::now() < deadline, "the gateways' histories differ");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    history_once(&events);
+    for p in [&mut g1.proc, &mut g2.proc, &mut arm_a, &mut arm_b] {
+        p.kill9();
+    }
+    drop(pg);
+    drop(net);
+}
