@@ -89,25 +89,61 @@ async fn status_of(zws: &ZenohWs, id: &str) -> GoalStatus {
     crate::support::node::next(&sub, |s: &GoalStatus| s.goal_id == id).await
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_master() {
+/// The cell most tests start from: gw-a active, gw-b its standby, both on
+/// one private store, and robot arm-a online and tared.
+struct Pair {
+    _dir: tempfile::TempDir,
+    pg: Postgres,
+    router: Router,
+    a: GatewayProc,
+    b: GatewayProc,
+    zws: ZenohWs,
+    robot: crate::support::procs::Proc,
+}
+
+async fn pair() -> Pair {
     let dir = tempfile::tempdir().unwrap();
     let pg = Postgres::start();
-    let mut router = Router::start().await;
-    let mut a = gateway(dir.path(), &router.endpoint, &pg, "gw-a").await;
+    let router = Router::start().await;
+    let a = gateway(dir.path(), &router.endpoint, &pg, "gw-a").await;
     role_is(&a, "active", None).await;
-    let mut b = gateway(dir.path(), &router.endpoint, &pg, "gw-b").await;
+    let b = gateway(dir.path(), &router.endpoint, &pg, "gw-b").await;
     let zws = ZenohWs::open(&router.endpoint).await;
-    let mut robot = node("arm-a", &router.endpoint, &[]);
+    let robot = node("arm-a", &router.endpoint, &[]);
     zws.alive(keys::robot_alive("arm-a")).await;
     zws.state_until("arm-a", |s| s.tared).await;
+    Pair {
+        _dir: dir,
+        pg,
+        router,
+        a,
+        b,
+        zws,
+        robot,
+    }
+}
+
+impl Pair {
+    /// Everything stopped (whatever is still running).
+    async fn stop(mut self) {
+        self.robot.kill9();
+        self.a.proc.kill9();
+        self.b.proc.kill9();
+        self.router.stop().await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_master() {
+    let mut cell = pair().await;
+    let (a, b, zws) = (&mut cell.a, &mut cell.b, &cell.zws);
     let (api_a, api_b) = (
         Api::new(&a.base).as_holder(TOKEN),
         Api::new(&b.base).as_holder(TOKEN),
     );
 
     // The standby reads, and sends writes to the active gateway.
-    let ready = role_is(&b, "standby", Some("gw-a")).await;
+    let ready = role_is(b, "standby", Some("gw-a")).await;
     assert_eq!(ready["active_url"], a.base.as_str(), "{ready}");
     assert!(api_b.robots().await.robots.iter().any(|r| r.id == "arm-a"));
     let write = reqwest::Client::new()
@@ -149,7 +185,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
     // The active gateway's goal is obeyed.
     let (goal, _) = goal_taken(&api_a, "territory-2").await;
     assert!(goal.starts_with("gw-a-"), "{goal}");
-    let s = status_of(&zws, &goal).await;
+    let s = status_of(zws, &goal).await;
     assert_eq!(s.state, GoalState::Active, "{s:?}");
 
     // gw-a hangs: the standby takes over.
@@ -160,7 +196,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
         "gw-a hung (SIGSTOP) -> gw-b took a goal after {:?} (lease 0.6 s, renewed every 0.1 s)",
         taken - hung
     );
-    let s = status_of(&zws, &goal_b).await;
+    let s = status_of(zws, &goal_b).await;
     assert_eq!(s.state, GoalState::Active, "{s:?}");
     // A write to the hung gateway waits in its socket; when it resumes,
     // it is refused by gw-a (it has stepped down) or sent with gw-a's old
@@ -181,7 +217,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
             );
         }
         Ok(g) => {
-            let s = status_of(&zws, &g.goal_id).await;
+            let s = status_of(zws, &g.goal_id).await;
             assert_eq!(s.state, GoalState::Refused, "{s:?}");
             let why = s.reason.unwrap_or_default();
             assert!(why.contains("fenced: gateway `gw-a`"), "{why}");
@@ -190,7 +226,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
     }
     // A gateway whose lease lapsed is a standby at once; it names the
     // active gateway once its next claim has read the lease's holder.
-    role_is(&a, "standby", Some("gw-b")).await;
+    role_is(a, "standby", Some("gw-b")).await;
     let state = zws.state("arm-a").await;
     assert_eq!(
         state.commanded_by.as_ref().map(|f| f.source.as_str()),
@@ -207,7 +243,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
         "gw-b killed (kill -9) -> gw-a took a goal after {:?}",
         taken - killed
     );
-    let s = status_of(&zws, &goal_a).await;
+    let s = status_of(zws, &goal_a).await;
     assert_eq!(s.state, GoalState::Active, "{s:?}");
     // Its goal carries its new epoch (above gw-b's), and the node says so.
     let epoch_a = u64::from_str_radix(goal_a.rsplit('-').nth(1).unwrap(), 16).unwrap();
@@ -221,9 +257,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
             .is_some_and(|f| f.source == "gw-a" && f.epoch == epoch_a)
     })
     .await;
-    robot.kill9();
-    a.proc.kill9();
-    router.stop().await;
+    cell.stop().await;
 }
 
 /// The event stream of `gw`, resumed after `last` if given.
@@ -272,42 +306,17 @@ fn ids(events: &[StoredEvent]) -> Vec<i64> {
         .collect()
 }
 
-/// Every event a node published is in `events` once: no (kind, seq) twice
-/// among the node's goal reports.
-fn each_node_report_once(events: &[StoredEvent]) {
-    let mut seen = std::collections::BTreeSet::new();
-    for e in events {
-        if let EventDetail::Goal(g) = &e.event
-            && let Some(seq) = g.seq
-        {
-            assert!(
-                seen.insert((e.robot.clone(), seq)),
-                "the node's goal report {seq} twice: {events:#?}"
-            );
-        }
-    }
-    assert!(!seen.is_empty(), "no goal report of the node: {events:#?}");
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_cells_gateways_share_one_history_and_one_configuration_across_a_failover() {
-    let dir = tempfile::tempdir().unwrap();
-    let pg = Postgres::start();
-    let mut router = Router::start().await;
-    let mut a = gateway(dir.path(), &router.endpoint, &pg, "gw-a").await;
-    role_is(&a, "active", None).await;
-    let mut b = gateway(dir.path(), &router.endpoint, &pg, "gw-b").await;
-    role_is(&b, "standby", Some("gw-a")).await;
-    let zws = ZenohWs::open(&router.endpoint).await;
-    let mut robot = node("arm-a", &router.endpoint, &[]);
-    zws.alive(keys::robot_alive("arm-a")).await;
-    zws.state_until("arm-a", |s| s.tared).await;
+    let mut cell = pair().await;
+    role_is(&cell.b, "standby", Some("gw-a")).await;
+    let (a, b, zws) = (&mut cell.a, &cell.b, &cell.zws);
     let (api_a, api_b) = (
         Api::new(&a.base).as_holder(TOKEN),
         Api::new(&b.base).as_holder(TOKEN),
     );
-    let mut sse_a = stream(&a, None).await;
-    let mut sse_b = stream(&b, None).await;
+    let mut sse_a = stream(a, None).await;
+    let mut sse_b = stream(b, None).await;
 
     // A goal on gw-a: its `sent` is gw-a's, its reports are the node's,
     // heard by both gateways and stored once.
@@ -326,7 +335,7 @@ async fn the_cells_gateways_share_one_history_and_one_configuration_across_a_fai
         assert!(Instant::now() < deadline, "gw-a: {ea:#?}\ngw-b: {eb:#?}");
         tokio::task::yield_now().await;
     };
-    each_node_report_once(&events);
+    crate::support::each_node_report_once(&events);
     // Both streams carried the same events under the same ids, those of
     // the history: no gap, no repeat.
     let last = *ids(&events).last().unwrap();
@@ -374,7 +383,7 @@ async fn the_cells_gateways_share_one_history_and_one_configuration_across_a_fai
         taken - killed
     );
     // A stream client of gw-a resumes on gw-b where it was.
-    let mut resumed = stream(&b, Some(last)).await;
+    let mut resumed = stream(b, Some(last)).await;
     zws.state_until("arm-a", |s| s.goal.is_none()).await;
     let deadline = Instant::now() + WAIT;
     let events = loop {
@@ -388,7 +397,7 @@ async fn the_cells_gateways_share_one_history_and_one_configuration_across_a_fai
         assert!(Instant::now() < deadline, "{eb:#?}");
         tokio::task::yield_now().await;
     };
-    each_node_report_once(&events);
+    crate::support::each_node_report_once(&events);
     let after: Vec<i64> = ids(&events).into_iter().filter(|i| *i > last).collect();
     let got = ids_until(&mut resumed, *after.last().unwrap()).await;
     assert_eq!(got, after, "the stream resumed on gw-b");
@@ -411,9 +420,7 @@ async fn the_cells_gateways_share_one_history_and_one_configuration_across_a_fai
         .expect("the change on the new active gateway");
     assert_eq!(next.version, written.version + 1, "{next:?}");
     assert!(next.acknowledged["arm-a"].accepted, "{next:?}");
-    robot.kill9();
-    b.proc.kill9();
-    router.stop().await;
+    cell.stop().await;
 }
 
 /// Whichever of `gws` says it is active, once one does (asked again until
@@ -435,17 +442,9 @@ async fn active_of<'g>(gws: &[&'g GatewayProc]) -> &'g GatewayProc {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_restarted_store_loses_and_doubles_no_event_and_the_robots_stop_meanwhile() {
-    let dir = tempfile::tempdir().unwrap();
-    let pg = Postgres::start();
-    let mut router = Router::start().await;
-    let mut a = gateway(dir.path(), &router.endpoint, &pg, "gw-a").await;
-    role_is(&a, "active", None).await;
-    let mut b = gateway(dir.path(), &router.endpoint, &pg, "gw-b").await;
-    role_is(&b, "standby", Some("gw-a")).await;
-    let zws = ZenohWs::open(&router.endpoint).await;
-    let mut robot = node("arm-a", &router.endpoint, &[]);
-    zws.alive(keys::robot_alive("arm-a")).await;
-    zws.state_until("arm-a", |s| s.tared).await;
+    let cell = pair().await;
+    role_is(&cell.b, "standby", Some("gw-a")).await;
+    let (a, b, zws, pg) = (&cell.a, &cell.b, &cell.zws, &cell.pg);
     let api_a = Api::new(&a.base).as_holder(TOKEN);
     let (goal, _) = goal_taken(&api_a, "territory-2").await;
     zws.state_until("arm-a", |s| {
@@ -473,7 +472,7 @@ async fn a_restarted_store_loses_and_doubles_no_event_and_the_robots_stop_meanwh
 
     pg.start_again();
     let restarted = Instant::now();
-    let active = active_of(&[&a, &b]).await;
+    let active = active_of(&[a, b]).await;
     let api = Api::new(&active.base).as_holder(TOKEN);
     let (_, taken) = goal_taken(&api, "territory-1").await;
     eprintln!(
@@ -497,11 +496,8 @@ async fn a_restarted_store_loses_and_doubles_no_event_and_the_robots_stop_meanwh
         assert!(Instant::now() < deadline, "gw-a: {ea:#?}\ngw-b: {eb:#?}");
         tokio::task::yield_now().await;
     };
-    each_node_report_once(&events);
-    robot.kill9();
-    a.proc.kill9();
-    b.proc.kill9();
-    router.stop().await;
+    crate::support::each_node_report_once(&events);
+    cell.stop().await;
 }
 
 /// `haptic-gateway --config <config> import-history <file>`: its exit

@@ -23,7 +23,7 @@ use crate::support::netns::Net;
 use crate::support::postgres::Postgres;
 use crate::support::procs::Proc;
 use crate::support::system::{TOKEN, WAIT, config_file, http_base};
-use haptic_proto::events::{EventDetail, GoalPhase, StoredEvent};
+use haptic_proto::events::{EventDetail, GoalPhase};
 use std::time::{Duration, Instant};
 
 const CELL: &str = "10.77.1";
@@ -234,22 +234,6 @@ async fn ended(gw: &Gw, robot: &str, goal: &str) -> String {
     }
 }
 
-fn history_once(events: &[StoredEvent]) {
-    let mut seen = std::collections::BTreeSet::new();
-    for e in events {
-        if let EventDetail::Goal(g) = &e.event
-            && let Some(seq) = g.seq
-        {
-            assert!(
-                seen.insert((e.robot.clone(), seq)),
-                "{}'s goal report {seq} twice",
-                e.robot
-            );
-        }
-    }
-    assert!(!seen.is_empty(), "no goal report in the history");
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
     let dir = tempfile::tempdir().unwrap();
@@ -370,7 +354,7 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
         assert!(Instant::now() < deadline, "the gateways' histories differ");
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
-    history_once(&events);
+    crate::support::each_node_report_once(&events);
     for p in [&mut g1.proc, &mut g2.proc, &mut arm_a, &mut arm_b] {
         p.kill9();
     }

@@ -94,3 +94,21 @@ pub fn python() -> PathBuf {
     );
     path
 }
+
+/// Every event a node published is in `events` once: no (robot, seq) twice
+/// among the nodes' goal reports (each node running once in the test), and
+/// some there.
+pub fn each_node_report_once(events: &[haptic_proto::events::StoredEvent]) {
+    let mut seen = std::collections::BTreeSet::new();
+    for e in events {
+        if let haptic_proto::events::EventDetail::Goal(g) = &e.event
+            && let Some(seq) = g.seq
+        {
+            assert!(
+                seen.insert((e.robot.clone(), seq)),
+                "the node's goal report {seq} twice: {events:#?}"
+            );
+        }
+    }
+    assert!(!seen.is_empty(), "no goal report of the node: {events:#?}");
+}

@@ -75,52 +75,40 @@ impl Net {
     /// Joins `host` to `network` with address `cidr` (e.g. `10.77.1.21/24`)
     /// on its interface named after the network.
     pub fn join(&self, host: &str, network: &str, cidr: &str) {
-        let ns = self.ns(host);
-        let port = format!("{host}-{network}");
-        ip(&[
-            "link",
-            "add",
-            "name",
+        self.plug(
             network,
-            "netns",
-            &ns,
-            "type",
-            "veth",
-            "peer",
-            "name",
-            &port,
-            "netns",
-            &self.switch,
-        ]);
-        ip(&["-n", &self.switch, "link", "set", &port, "master", network]);
-        ip(&["-n", &self.switch, "link", "set", &port, "up"]);
-        ip(&["-n", &ns, "addr", "add", cidr, "dev", network]);
-        ip(&["-n", &ns, "link", "set", network, "up"]);
+            Some(&self.ns(host)),
+            &format!("{host}-{network}"),
+            network,
+            cidr,
+        );
     }
 
     /// Joins the test process itself (the root namespace) to `network`.
     pub fn join_here(&mut self, network: &str, cidr: &str) {
         let here = format!("{}{network}", self.tag);
         let here = here[..here.len().min(15)].to_owned();
-        let port = format!("here-{network}");
-        ip(&[
-            "link",
-            "add",
-            "name",
-            &here,
-            "type",
-            "veth",
-            "peer",
-            "name",
-            &port,
-            "netns",
-            &self.switch,
-        ]);
-        self.root_links.push(here.clone());
-        ip(&["-n", &self.switch, "link", "set", &port, "master", network]);
-        ip(&["-n", &self.switch, "link", "set", &port, "up"]);
-        ip(&["addr", "add", cidr, "dev", &here]);
-        ip(&["link", "set", &here, "up"]);
+        self.plug(&here, None, &format!("here-{network}"), network, cidr);
+        self.root_links.push(here);
+    }
+
+    /// A veth pair: `end` (in namespace `ns`, or here) with address `cidr`,
+    /// `port` on `network`'s bridge; both up.
+    fn plug(&self, end: &str, ns: Option<&str>, port: &str, network: &str, cidr: &str) {
+        let mut add = vec!["link", "add", "name", end];
+        if let Some(ns) = ns {
+            add.extend(["netns", ns]);
+        }
+        add.extend(["type", "veth", "peer", "name", port, "netns", &self.switch]);
+        ip(&add);
+        ip(&["-n", &self.switch, "link", "set", port, "master", network]);
+        ip(&["-n", &self.switch, "link", "set", port, "up"]);
+        let on = |args: &[&str]| match ns {
+            Some(ns) => ip(&[&["-n", ns], args].concat()),
+            None => ip(args),
+        };
+        on(&["addr", "add", cidr, "dev", end]);
+        on(&["link", "set", end, "up"]);
     }
 
     /// Cuts `host` off `network` (its interface down), or mends the link.

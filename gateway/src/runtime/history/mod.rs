@@ -62,6 +62,17 @@ pub enum Health {
     },
 }
 
+impl Health {
+    /// What `shared` says (a poisoned lock: failing, said so).
+    fn of(shared: &std::sync::Mutex<Health>) -> Health {
+        shared.lock().map(|h| h.clone()).unwrap_or(Health::Failing {
+            since_s: 0.0,
+            cause: "the history's state is poisoned".into(),
+            missed: 0,
+        })
+    }
+}
+
 /// What the history announces: each event once, in id order.
 pub type Announce = Box<dyn Fn(&StoredEvent) + Send>;
 

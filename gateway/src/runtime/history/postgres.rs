@@ -227,14 +227,7 @@ impl Postgres {
     }
 
     pub fn health(&self) -> Health {
-        self.health
-            .lock()
-            .map(|h| h.clone())
-            .unwrap_or(Health::Failing {
-                since_s: 0.0,
-                cause: "the history's state is poisoned".into(),
-                missed: 0,
-            })
+        Health::of(&self.health)
     }
 
     pub async fn query(&self, f: Filter) -> Result<Vec<StoredEvent>, HistoryError> {

@@ -132,14 +132,7 @@ impl Sqlite {
 
     /// Whether the last write worked.
     pub fn health(&self) -> Health {
-        self.health
-            .lock()
-            .map(|h| h.clone())
-            .unwrap_or(Health::Failing {
-                since_s: 0.0,
-                cause: "the history's state is poisoned".into(),
-                missed: 0,
-            })
+        Health::of(&self.health)
     }
 
     /// Events matching `f`, oldest first, read off the async workers.
