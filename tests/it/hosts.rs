@@ -11,9 +11,12 @@
 //! The drills, one after the other on one cell, each with its figure
 //! printed (never asserted): the active gateway's host cut off from the
 //! robots (it gives way to the gateway that sees them); the active one cut
-//! off from the store (it steps down, the other takes over); 5 % loss on
-//! every link between the robots' and the gateways' hosts; the standby
-//! restarted while the active one serves. Asserted throughout: the robot
+//! off from the store (it steps down, the other takes over); 50 ms of delay
+//! (a relay of the test's own in front of each robot's router, since this
+//! kernel has no netem) and 5 % loss (nftables) on every link between the
+//! robots' and the gateways' hosts; the standby restarted while the active
+//! one serves; the active one hung (SIGSTOP) and killed (kill -9) mid-goal;
+//! the store restarted mid-goal. Asserted throughout: the robot
 //! stops a goal nobody stands behind, the new active gateway's goals are
 //! obeyed under its epoch, and at the end both gateways read the same
 //! history, in which every event a node published is once.
@@ -48,6 +51,26 @@ fn robot(net: &Net, host: &str, robot: &str, addr: &str) -> Proc {
         &format!("tcp/{addr}:7447"),
     ]);
     Proc::spawn_command(robot, &mut c, false)
+}
+
+/// A relay on robot host `host` in front of its router (port 7448 to
+/// 7447), holding each chunk for a delay set on its standard input: the
+/// gateways reach the robots through it.
+async fn relay(net: &Net, host: &str, addr: &str) -> Proc {
+    let mut c = net.command(host, &crate::support::python());
+    c.arg(crate::support::root().join("tests/python/delay_relay.py"))
+        .args([&format!("{addr}:7448"), &format!("{addr}:7447"), "0"]);
+    let mut p = Proc::spawn_command(&format!("relay-{host}"), &mut c, true);
+    p.wait_line(WAIT, |l| l == "relaying").await;
+    p
+}
+
+/// Sets every relay's delay.
+async fn delay(relays: &mut [Proc], ms: u32) {
+    for r in relays.iter_mut() {
+        r.send_line(&ms.to_string());
+        r.wait_line(WAIT, |l| l == format!("delay {ms}")).await;
+    }
 }
 
 struct Gw {
@@ -86,9 +109,9 @@ async fn gateway(
         "--listen",
         &format!("tcp/{CELL}.{n}:7447"),
         "--connect",
-        &format!("tcp/{CELL}.11:7447"),
+        &format!("tcp/{CELL}.11:7448"),
         "--connect",
-        &format!("tcp/{CELL}.12:7447"),
+        &format!("tcp/{CELL}.12:7448"),
     ]);
     for p in peers {
         c.args(["--connect", &format!("tcp/{CELL}.{p}:7447")]);
@@ -258,6 +281,10 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
     );
     let mut arm_a = robot(&net, "r1", "arm-a", &format!("{CELL}.11"));
     let mut arm_b = robot(&net, "r2", "arm-b", &format!("{CELL}.12"));
+    let mut relays = vec![
+        relay(&net, "r1", &format!("{CELL}.11")).await,
+        relay(&net, "r2", &format!("{CELL}.12")).await,
+    ];
     let mut g1 = gateway(&net, dir.path(), &pg, "g1", 21, &[]).await;
     role_is(&g1, "active", WAIT).await;
     let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
@@ -306,8 +333,9 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
     role_is(&g2, "standby", WAIT).await;
     goal_over(&g1, "arm-a", &goal, Duration::from_secs(20)).await;
 
-    // 3. 5 % of every packet between the robots' and the gateways' hosts
-    // lost: goals still go and come back.
+    // 3. 50 ms of delay each way and 5 % of every packet lost between the
+    // robots' and the gateways' hosts: goals still go and come back.
+    delay(&mut relays, 50).await;
     for h in ["r1", "r2", "g1", "g2"] {
         net.loss(h, "cell", 5);
     }
@@ -318,12 +346,13 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
         goal_over(&g1, robot, &goal, Duration::from_secs(20)).await;
     }
     eprintln!(
-        "5 % loss on the cell's links -> two goals sent and run to their end in {:?}",
+        "50 ms delay and 5 % loss on the cell's links -> two goals sent and run to their end in {:?}",
         t.elapsed()
     );
     for h in ["r1", "r2", "g1", "g2"] {
         net.loss(h, "cell", 0);
     }
+    delay(&mut relays, 0).await;
 
     // 4. The standby restarted while the active one serves: the active
     // keeps taking goals, and the standby comes back a standby.
@@ -339,9 +368,81 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
         restarted.elapsed()
     );
     role_is(&g1, "active", Duration::from_millis(1)).await;
+    goal_over(&g1, "arm-b", &goal, Duration::from_secs(20)).await;
+
+    // 5. The active one (g1) hung mid-goal: the robot stops the goal (its
+    // heartbeat falls silent), g2 takes over; g1 resumed steps down.
+    let (goal, _) = goal_taken(&g1, "arm-a", "territory-1", WAIT).await;
+    obeyed(&g2, "arm-a", &goal).await;
+    g1.proc.signal("STOP");
+    let hung = Instant::now();
+    goal_over(&g2, "arm-a", &goal, WAIT).await;
+    let stopped = hung.elapsed();
+    let why = ended(&g2, "arm-a", &goal).await;
+    let (goal, taken) = goal_taken(&g2, "arm-a", "territory-2", WAIT).await;
+    obeyed(&g2, "arm-a", &goal).await;
+    eprintln!(
+        "g1 hung (SIGSTOP) -> the robot stopped its goal after {stopped:?} ({why}); g2 took a goal after {:?}",
+        taken - hung
+    );
+    g1.proc.signal("CONT");
+    role_is(&g1, "standby", WAIT).await;
+
+    // 6. The active one (g2) killed mid-goal: the same, g1 takes over.
+    goal_over(&g2, "arm-a", &goal, Duration::from_secs(20)).await;
+    let (goal, _) = goal_taken(&g2, "arm-a", "territory-1", WAIT).await;
+    obeyed(&g1, "arm-a", &goal).await;
+    g2.proc.kill9();
+    let killed = Instant::now();
+    goal_over(&g1, "arm-a", &goal, WAIT).await;
+    let stopped = killed.elapsed();
+    let why = ended(&g1, "arm-a", &goal).await;
+    let (goal, taken) = goal_taken(&g1, "arm-a", "territory-2", WAIT).await;
+    obeyed(&g1, "arm-a", &goal).await;
+    eprintln!(
+        "g2 killed (kill -9) -> the robot stopped its goal after {stopped:?} ({why}); g1 took a goal after {:?}",
+        taken - killed
+    );
+    g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
+    role_is(&g2, "standby", WAIT).await;
+    sees_within(&g2, &["arm-a", "arm-b"], Duration::from_secs(30)).await;
+
+    // 7. The store restarted mid-goal: nobody can hold the lease, the
+    // robot stops its goal; once the store is back a gateway takes goals.
+    goal_over(&g1, "arm-a", &goal, Duration::from_secs(20)).await;
+    let (goal, _) = goal_taken(&g1, "arm-a", "territory-1", WAIT).await;
+    obeyed(&g2, "arm-a", &goal).await;
+    pg.stop();
+    let stopped_at = Instant::now();
+    goal_over(&g2, "arm-a", &goal, WAIT).await;
+    let stopped = stopped_at.elapsed();
+    let stopped_goal = goal.clone();
+    pg.start_again();
+    let back = Instant::now();
+    let active = loop {
+        if ready(&g1).await["role"] == "active" {
+            break &g1;
+        }
+        if ready(&g2).await["role"] == "active" {
+            break &g2;
+        }
+        assert!(
+            back.elapsed() < WAIT,
+            "no gateway active after the store came back"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    };
+    let (goal, taken) = goal_taken(active, "arm-b", "territory-2", WAIT).await;
+    obeyed(active, "arm-b", &goal).await;
+    let why = ended(active, "arm-a", &stopped_goal).await;
+    eprintln!(
+        "store stopped -> the robot stopped its goal after {stopped:?} ({why}); restarted -> {} took a goal after {:?}",
+        active.base,
+        taken - back
+    );
 
     // One history, each node report once, read alike from both.
-    goal_over(&g1, "arm-b", &goal, Duration::from_secs(20)).await;
+    goal_over(active, "arm-b", &goal, Duration::from_secs(20)).await;
     let deadline = Instant::now() + WAIT;
     let events = loop {
         let (e1, e2) = (
@@ -355,7 +456,10 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
     crate::support::each_node_report_once(&events);
-    for p in [&mut g1.proc, &mut g2.proc, &mut arm_a, &mut arm_b] {
+    for p in [&mut g1.proc, &mut g2.proc, &mut arm_a, &mut arm_b]
+        .into_iter()
+        .chain(relays.iter_mut())
+    {
         p.kill9();
     }
     drop(pg);
