@@ -107,15 +107,20 @@ async fn claim(client: &Client, c: &Claimant, held: Option<u64>) -> Result<Claim
         .execute(SEEN, &[&c.cell, &c.gateway, &seen])
         .await
         .map_err(|e| e.to_string())?;
-    if let Some(row) = client
+    let better = client
         .query_opt(BETTER, &[&c.cell, &c.gateway, &seen, &c.params.lease_s])
         .await
-        .map_err(|e| e.to_string())?
-    {
-        return Ok(Claim::Outseen {
-            by: row.get(0),
-            theirs: u64::try_from(row.get::<_, i64>(1)).unwrap_or(0),
-            mine,
+        .map_err(|e| e.to_string())?;
+    if let Some(row) = better {
+        // A standby says who leads (for its clients to follow); the
+        // holder itself steps down, saying why.
+        return Ok(match holder(client, c).await? {
+            Some(leader) if leader.id != c.gateway => Claim::Held(leader),
+            _ => Claim::Outseen {
+                by: row.get(0),
+                theirs: u64::try_from(row.get::<_, i64>(1)).unwrap_or(0),
+                mine,
+            },
         });
     }
     let won = client
@@ -131,11 +136,19 @@ async fn claim(client: &Client, c: &Claimant, held: Option<u64>) -> Result<Claim
             epoch: epoch as u64,
         });
     }
+    let leader = holder(client, c)
+        .await?
+        .ok_or("the lease row is missing right after it was claimed")?;
+    Ok(Claim::Held(leader))
+}
+
+/// Who holds the cell's lease, if anyone ever did.
+async fn holder(client: &Client, c: &Claimant) -> Result<Option<Leader>, String> {
     let row = client
-        .query_one(HOLDER, &[&c.cell])
+        .query_opt(HOLDER, &[&c.cell])
         .await
         .map_err(|e| e.to_string())?;
-    Ok(Claim::Held(Leader {
+    Ok(row.map(|row| Leader {
         id: row.get(0),
         url: row.get(1),
         epoch: row.get::<_, i64>(2) as u64,
