@@ -235,4 +235,24 @@ mod tests {
         ));
         assert_eq!(l.held(), None);
     }
+
+    #[test]
+    fn a_holder_that_reaches_fewer_robots_than_another_gateway_steps_down_at_once() {
+        let mut l = Lease::new(P);
+        l.claimed(0.0, Claim::Won { epoch: 7 });
+        let outseen = Claim::Outseen {
+            by: "gw-b".into(),
+            theirs: 2,
+            mine: 0,
+        };
+        let down = l.claimed(0.1, outseen).unwrap();
+        assert!(
+            matches!(&down, Role::Standby { leader: None, why }
+                if why.contains("`gw-b` reaches 2 robot(s), this gateway 0")),
+            "{down:?}"
+        );
+        // Not active for what remains of its last renewal either.
+        assert_eq!(l.tick(0.2), None);
+        assert_eq!(l.held(), None);
+    }
 }

@@ -786,6 +786,41 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_robot_is_reached_while_it_is_online_and_its_states_come() {
+        let mut b = book();
+        join(&mut b, "a", 0.0);
+        join(&mut b, "b", 0.0);
+        assert_eq!(b.reached(0.0, 1.0), 0, "no state yet");
+        b.handle(state("a", 0.3, 0.4, false, false), 0.1);
+        b.handle(state("b", 0.3, 0.4, false, false), 0.1);
+        assert_eq!(b.reached(0.5, 1.0), 2);
+        // a's states stop (its link cut: its liveliness stays a while).
+        b.handle(state("b", 0.3, 0.4, false, false), 1.0);
+        assert_eq!(b.reached(1.5, 1.0), 1);
+        b.handle(
+            Inbound::Presence {
+                robot: "b".into(),
+                online: false,
+            },
+            1.6,
+        );
+        assert_eq!(b.reached(1.7, 1.0), 0, "offline");
+    }
+
+    #[test]
+    fn a_standby_records_no_presence_nor_place_only_what_nodes_said() {
+        let mut b = book();
+        b.set_role(None);
+        let actions = b.handle(online("a"), 0.0);
+        assert!(kinds(&actions).is_empty(), "{actions:?}");
+        let actions = b.handle(state("a", 0.3, 0.4, false, false), 0.1);
+        assert!(kinds(&actions).is_empty(), "{actions:?}");
+        let actions = b.handle(command("a", Command::MoveLeft), 0.2);
+        assert_eq!(kinds(&actions), [EventKind::Command], "{actions:?}");
+        assert!(goals(&actions).is_empty(), "a standby sends no goal");
+    }
+
+    #[test]
     fn a_stroke_sends_the_robot_to_the_other_territory() {
         let mut b = book();
         join(&mut b, "a", 0.0);
