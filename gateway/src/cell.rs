@@ -9,7 +9,7 @@ use crate::robots::Record;
 use crate::robots::{Action, RobotBook};
 use crate::runtime::history::History;
 use crate::runtime::store::{ConfigStore, StoreError};
-use haptic_proto::config::{SensingConfig, SharedConfig};
+use haptic_proto::config::SensingConfig;
 use haptic_proto::events::{ConfigRecord, EventDetail};
 use haptic_proto::msg::{Fence, Goal, Reply};
 use haptic_proto::touch::{TouchRate, VirtualTouch};
@@ -129,15 +129,15 @@ impl Cell {
         let Some(shared) = &self.shared else {
             return Ok(false);
         };
-        let (version, config) = shared.read().await?;
-        self.adopt_config(version, config)
-    }
-
-    /// Keeps `config` (valid, from the shared store) as version `version`
-    /// if it is newer than what this gateway has.
-    pub fn adopt_config(&self, version: u64, config: SharedConfig) -> Result<bool, StoreError> {
         let poisoned = |e: String| StoreError::Shared(format!("the gateway's state: {e}"));
-        let workspace = crate::runtime::store::validate(&config)?;
+        let known = self
+            .store
+            .lock()
+            .map_err(|e| poisoned(e.to_string()))?
+            .version();
+        let Some((version, config, workspace)) = shared.newer_than(known).await? else {
+            return Ok(false);
+        };
         let mut store = self.store.lock().map_err(|e| poisoned(e.to_string()))?;
         if !store.adopt(version, config) {
             return Ok(false);

@@ -167,11 +167,7 @@ pub(super) async fn apply(
     // One write at a time; with a shared store, from its current version
     // (another gateway may have written since this one last read it).
     let _one = s.config_writes.lock().await;
-    if let Some(shared) = &s.shared {
-        let (version, config) = shared.read().await.map_err(|e| not_stored(&e))?;
-        s.adopt_config(version, config)
-            .map_err(|e| not_stored(&e))?;
-    }
+    s.refresh_config().await.map_err(|e| not_stored(&e))?;
     let (new, workspace, from) = {
         let store = s.store.lock().map_err(ApiError::internal)?;
         // An invalid document is refused whatever version it was made

@@ -84,8 +84,8 @@ pub struct Claimant {
     /// This gateway's HTTP API, for the standbys to send writes to.
     pub http_base: String,
     pub params: LeaseParams,
-    /// How many robots this gateway has online now.
-    pub robots_online: Arc<dyn Fn() -> u64 + Send + Sync>,
+    /// How many robots this gateway reaches now (online, states coming).
+    pub robots_reached: Arc<dyn Fn() -> u64 + Send + Sync>,
 }
 
 impl std::fmt::Debug for Claimant {
@@ -101,7 +101,7 @@ impl std::fmt::Debug for Claimant {
 
 async fn claim(client: &Client, c: &Claimant, held: Option<u64>) -> Result<Claim, String> {
     let held = held.map(|e| e as i64);
-    let mine = (c.robots_online)();
+    let mine = (c.robots_reached)();
     let seen = i64::try_from(mine).unwrap_or(i64::MAX);
     client
         .execute(SEEN, &[&c.cell, &c.gateway, &seen])

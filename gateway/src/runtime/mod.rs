@@ -267,8 +267,7 @@ impl Gateway {
         // run, and the nodes' fence takes it over the old one).
         let epoch = (wall_clock_s() * 1e3) as u64;
         let mut book = RobotBook::new(&id, epoch, workspace, opts.config.goal_speed_mps);
-        let standby_first = shared.is_some();
-        if standby_first {
+        if shared.is_some() {
             // A standby until the lease is won.
             book.set_role(None);
         }
@@ -323,7 +322,7 @@ impl Gateway {
                         lease_s: opts.config.store.lease_s,
                         renew_s: opts.config.store.renew_s,
                     },
-                    robots_online: {
+                    robots_reached: {
                         let book = book.clone();
                         Arc::new(move || {
                             book.lock()
@@ -502,16 +501,19 @@ impl Gateway {
             let mut every = tokio::time::interval(CONFIG_REFRESH);
             every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
             let failing = haptic_runtime::Throttle::default();
-            loop {
-                let epoch = role_rx.borrow_and_update().epoch();
-                if epoch.is_some()
-                    && let Err(e) = role_cell.refresh_config().await
-                {
+            let refresh = async || {
+                if let Err(e) = role_cell.refresh_config().await {
                     haptic_runtime::warn_throttled!(
                         failing,
                         "reading the shared configuration: {}",
                         haptic_runtime::error_chain(&e)
                     );
+                }
+            };
+            loop {
+                let epoch = role_rx.borrow_and_update().epoch();
+                if epoch.is_some() {
+                    refresh().await;
                 }
                 if let Ok(mut b) = role_cell.book.lock() {
                     b.set_role(epoch);
@@ -527,11 +529,7 @@ impl Gateway {
                             }
                             break;
                         }
-                        _ = every.tick(), if role_cell.shared.is_some() => {
-                            if let Err(e) = role_cell.refresh_config().await {
-                                haptic_runtime::warn_throttled!(failing, "reading the shared configuration: {}", haptic_runtime::error_chain(&e));
-                            }
-                        }
+                        _ = every.tick(), if role_cell.shared.is_some() => refresh().await,
                     }
                 }
             }

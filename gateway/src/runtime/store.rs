@@ -291,33 +291,50 @@ impl Shared {
             })
             .await
             .map_err(StoreError::Shared)?;
-        let (version, config) = shared.read().await?;
+        let (version, config, _) = shared.newer_than(0).await?.ok_or_else(|| {
+            StoreError::Shared(format!(
+                "cell `{cell}` has no configuration row after its seed"
+            ))
+        })?;
         Ok((shared, version, config))
     }
 
-    /// The current version and configuration, validated (a row that is not
-    /// a valid configuration is an error naming the cell, never taken).
-    pub async fn read(&self) -> Result<(u64, SharedConfig), StoreError> {
-        let (version, text): (i64, String) = self
+    /// The stored version, its configuration and workspace, when it is newer
+    /// than `known` (only then is the document read and validated: a row
+    /// that is not a valid configuration is an error naming the cell, never
+    /// taken).
+    pub async fn newer_than(
+        &self,
+        known: u64,
+    ) -> Result<Option<(u64, SharedConfig, Workspace)>, StoreError> {
+        let known = i64::try_from(known).unwrap_or(i64::MAX);
+        let row: Option<(i64, String)> = self
             .store
             .run(async |c| {
-                c.query_one(
-                    "SELECT version, config FROM haptic_config WHERE cell = $1",
-                    &[&self.cell],
+                c.query_opt(
+                    "SELECT version, config FROM haptic_config WHERE cell = $1 AND version > $2",
+                    &[&self.cell, &known],
                 )
                 .await
-                .map(|r| (r.get(0), r.get(1)))
+                .map(|r| r.map(|r| (r.get(0), r.get(1))))
             })
             .await
             .map_err(StoreError::Shared)?;
+        let Some((version, text)) = row else {
+            return Ok(None);
+        };
         let corrupt = |message: String| StoreError::Corrupt {
             path: format!("the shared store's configuration of cell `{}`", self.cell),
             message,
         };
         let config: SharedConfig =
             serde_json::from_str(&text).map_err(|e| corrupt(e.to_string()))?;
-        validate(&config).map_err(|e| corrupt(e.to_string()))?;
-        Ok((u64::try_from(version).unwrap_or(0), config))
+        let workspace = validate(&config).map_err(|e| corrupt(e.to_string()))?;
+        Ok(Some((
+            u64::try_from(version).unwrap_or(0),
+            config,
+            workspace,
+        )))
     }
 
     /// Writes `new` as the version after `from` (already validated): the

@@ -23,11 +23,9 @@ pub(super) struct Goals {
     pub(super) active: Option<ActiveGoal>,
     /// Gateways whose liveliness token is present.
     pub(super) alive: HashMap<String, bool>,
-    /// Each gateway's last heartbeat, wall clock.
-    pub(super) heartbeats: HashMap<String, f64>,
-    /// The epoch each gateway's last heartbeat said it holds (None: a
-    /// standby), and when it came.
-    pub(super) said: HashMap<String, (f64, Option<u64>)>,
+    /// Each gateway's last heartbeat: when it came (wall clock) and the
+    /// epoch it said the gateway holds (None: a standby).
+    pub(super) heartbeats: HashMap<String, (f64, Option<u64>)>,
     /// The highest epoch seen: who may command the node.
     pub(super) fence: Fence,
 }
@@ -53,7 +51,7 @@ impl Control {
             self.goals
                 .heartbeats
                 .get(source)
-                .map(|last| stamp - last)
+                .map(|(last, _)| stamp - last)
                 .filter(|silent| *silent >= deadman)
                 .map(|silent| format!("lost the goal's source: no heartbeat for {silent:.2} s"))
         } else {
@@ -69,7 +67,7 @@ impl Control {
         // may still be on its way when the goal comes): one that came a
         // heartbeat period after it.
         let taken_s = active.taken_s;
-        let stepped_down = || match self.goals.said.get(source) {
+        let stepped_down = || match self.goals.heartbeats.get(source) {
             Some((at, _)) if *at < taken_s + haptic_proto::keys::HEARTBEAT_S => None,
             Some((_, None)) => Some(format!(
                 "its gateway `{source}` stepped down (a standby now)"
@@ -198,7 +196,6 @@ impl Control {
         self.goals.alive.insert(id.to_owned(), alive);
         if !alive {
             self.goals.heartbeats.remove(id);
-            self.goals.said.remove(id);
             self.goals.fence.gone(id);
         }
     }
@@ -207,8 +204,7 @@ impl Control {
     /// time: a simulated source catching up after an overrun runs its loop
     /// time ahead of the heartbeats), with the epoch it holds if active.
     pub fn heartbeat(&mut self, id: &str, epoch: Option<u64>, stamp: f64) {
-        self.goals.heartbeats.insert(id.to_owned(), stamp);
-        self.goals.said.insert(id.to_owned(), (stamp, epoch));
+        self.goals.heartbeats.insert(id.to_owned(), (stamp, epoch));
         if let Some(said) = self.goals.fence.heard(id, epoch, stamp) {
             tracing::info!(robot = %self.robot, "{said}");
         }
@@ -223,7 +219,7 @@ impl Control {
             .goals
             .heartbeats
             .get(id)
-            .is_none_or(|last| stamp - last < self.config.node.deadman_timeout_s);
+            .is_none_or(|(last, _)| stamp - last < self.config.node.deadman_timeout_s);
         alive && beating
     }
 }

@@ -86,8 +86,6 @@ const PRUNE: &str = "DELETE FROM haptic_events WHERE cell = $1 AND t_s < $2";
 enum Job {
     Record(Box<Record>),
     Prune(f64),
-    /// Nothing came before the next try.
-    Nothing,
 }
 
 /// The shared history of one cell, as one gateway sees it.
@@ -437,17 +435,16 @@ impl Writer {
         let mut tries_closing = 0;
         loop {
             if open {
-                let job = if self.pending.is_empty() {
-                    jobs.recv().await
+                // Something to do, or (with records waiting) the next try.
+                let got = if self.pending.is_empty() {
+                    Ok(jobs.recv().await)
                 } else {
-                    match tokio::time::timeout_at(next_try.into(), jobs.recv()).await {
-                        Ok(job) => job,
-                        Err(_) => Some(Job::Nothing),
-                    }
+                    tokio::time::timeout_at(next_try.into(), jobs.recv()).await
                 };
-                match job {
-                    Some(job) => self.take(job).await,
-                    None => open = false,
+                match got {
+                    Ok(Some(job)) => self.take(job).await,
+                    Ok(None) => open = false,
+                    Err(_) => {}
                 }
                 while open && self.pending.len() < BATCH {
                     match jobs.try_recv() {
@@ -481,6 +478,12 @@ impl Writer {
         }
     }
 
+    /// The origin of the next record this gateway makes itself.
+    fn next_origin(&mut self) -> String {
+        self.next += 1;
+        format!("{}/{}", self.origin, self.next)
+    }
+
     fn failing(&self) -> bool {
         matches!(
             self.health.lock().map(|h| h.clone()),
@@ -490,7 +493,6 @@ impl Writer {
 
     async fn take(&mut self, job: Job) {
         match job {
-            Job::Nothing => {}
             Job::Prune(before_s) => {
                 let cell = self.cell.clone();
                 match self
@@ -504,10 +506,10 @@ impl Writer {
                 }
             }
             Job::Record(r) => {
-                let origin = r.origin.clone().unwrap_or_else(|| {
-                    self.next += 1;
-                    format!("{}/{}", self.origin, self.next)
-                });
+                let origin = match &r.origin {
+                    Some(o) => o.clone(),
+                    None => self.next_origin(),
+                };
                 let mut p = Pending {
                     record: *r,
                     origin,
@@ -604,7 +606,7 @@ impl Writer {
         tracing::warn!("the shared history works again");
         if let Some((missed, since_s, cause)) = self.lost.take() {
             let now = haptic_runtime::wall_clock_s();
-            self.next += 1;
+            let origin = self.next_origin();
             self.pending.push_front(Pending {
                 record: Record {
                     robot: String::new(),
@@ -617,7 +619,7 @@ impl Writer {
                     }),
                     origin: None,
                 },
-                origin: format!("{}/{}", self.origin, self.next),
+                origin,
                 announced: false,
             });
         }
