@@ -69,15 +69,25 @@ async fn next(ws: &mut Ws, subs: &HashMap<u32, &'static str>) -> Received {
     }
 }
 
-/// Collects messages until `done` says the last one completes the set.
+/// Collects messages until `done` says the last one completes the set,
+/// within [`WAIT`] (the other topics keep streaming meanwhile, so each
+/// message's own timeout alone would never end the wait).
 async fn until(
     ws: &mut Ws,
     subs: &HashMap<u32, &'static str>,
     seen: &mut Vec<Received>,
     done: impl Fn(&Received) -> bool,
 ) {
+    let deadline = tokio::time::Instant::now() + WAIT;
     loop {
-        let r = next(ws, subs).await;
+        let r = tokio::time::timeout_at(deadline, next(ws, subs))
+            .await
+            .unwrap_or_else(|_| {
+                let topics: Vec<&str> = seen.iter().map(|r| r.topic).collect();
+                panic!(
+                    "the awaited message did not come within {WAIT:?}; seen meanwhile: {topics:?}"
+                )
+            });
         let stop = done(&r);
         seen.push(r);
         if stop {
