@@ -83,7 +83,10 @@ async fn until(
         let r = tokio::time::timeout_at(deadline, next(ws, subs))
             .await
             .unwrap_or_else(|_| {
-                let topics: Vec<&str> = seen.iter().map(|r| r.topic).collect();
+                let mut topics = std::collections::BTreeMap::<&str, usize>::new();
+                for r in seen.iter() {
+                    *topics.entry(r.topic).or_default() += 1;
+                }
                 panic!(
                     "the awaited message did not come within {WAIT:?}; seen meanwhile: {topics:?}"
                 )
@@ -260,17 +263,19 @@ async fn foxglove_shows_a_stroke_and_a_slap_on_a_simulated_robot() {
         "INFO: {log:?}"
     );
     assert!(log.message.starts_with("move_left: |F| "), "{log:?}");
-    // The touch ends (commands are sent ahead of telemetry): the contact
-    // is removed from the scene.
-    until(&mut ws, &subs, &mut seen, |r| {
+    // The touch ends: the contact is removed from the scene (the command,
+    // recognized when the stroke ends, may come before or after it).
+    let contact_removed = |r: &Received| {
         r.topic == "scene"
             && SceneUpdate::decode(r.payload.as_slice())
                 .unwrap()
                 .deletions
                 .iter()
                 .any(|d| d.id == "contact")
-    })
-    .await;
+    };
+    if !seen.iter().any(contact_removed) {
+        until(&mut ws, &subs, &mut seen, contact_removed).await;
+    }
     // The touch's contacts: located on the top, with their 1-sigma, sliding
     // left; the scene draws each.
     let contacts: Vec<Value> = seen
