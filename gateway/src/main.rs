@@ -61,6 +61,14 @@ enum Cmd {
         #[arg(value_name = "FILE")]
         file: PathBuf,
     },
+    /// Runs one of the cell's Zenoh routers until SIGINT or SIGTERM, from
+    /// `--zenoh-config` (the provisioned `router.json5`) and `--listen`
+    /// (this host's address): for a host with no `zenohd`, such as each
+    /// robot host of a cell whose hosts each have a router.
+    #[command(
+        after_help = "Example (on each robot host):\n  haptic-gateway --zenoh-config /etc/haptic/zenoh/router.json5 --listen tcp/0.0.0.0:7447 router"
+    )]
+    Router,
     /// Writes a cell's Zenoh files: the router's configuration with
     /// user/password authentication and a default-deny access control list
     /// (only gateways command robots, each robot speaks only for itself,
@@ -113,7 +121,9 @@ enum Cmd {
         /// Where the router listens (repeatable).
         #[arg(long, value_name = "ENDPOINT", default_value = "tcp/0.0.0.0:7447")]
         listen: Vec<String>,
-        /// Where the clients find the router (repeatable).
+        /// Where the clients find the router (repeatable). Several are the
+        /// cell's routers, one per host: gateways and workstations then
+        /// log in to every one, the others to the first that answers.
         #[arg(long, value_name = "ENDPOINT", default_value = "tcp/127.0.0.1:7447")]
         connect: Vec<String>,
     },
@@ -241,6 +251,26 @@ fn start(cli: Cli) -> Result<()> {
             for (user, path) in done.clients {
                 writeln!(o, "{user:<w$}  {}", path.display())?;
             }
+            return Ok(());
+        }
+        Some(Cmd::Router) => {
+            let config = cli.zenoh.to_config(DEFAULT_LISTEN)?;
+            // Zenoh needs tokio's multi-thread scheduler.
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(1)
+                .enable_all()
+                .build()
+                .context("starting the async runtime")?;
+            let ready = |zid: String, at: Vec<String>| {
+                let mut o = std::io::stdout().lock();
+                let _ = writeln!(o, "Zenoh router {zid} listening on {}", at.join(" "));
+                let _ = o.flush();
+            };
+            rt.block_on(haptic_runtime::zenoh::router(
+                config,
+                ready,
+                haptic_runtime::shutdown_signal(),
+            ))?;
             return Ok(());
         }
         Some(Cmd::ImportHistory { file }) => {

@@ -138,6 +138,35 @@ impl ZenohArgs {
     }
 }
 
+/// Runs a Zenoh router with `config` until `shutdown`: one of a cell's
+/// routers on a host with no `zenohd` (`haptic-gateway router`). `ready`
+/// is told its id and where it listens once it does. A configuration whose
+/// mode is not `router` is refused, naming the mode.
+pub async fn router(
+    config: zenoh::Config,
+    ready: impl FnOnce(String, Vec<String>),
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), ZenohError> {
+    let mode = config.get_json("mode").unwrap_or_default();
+    if mode.trim_matches('"') != "router" {
+        return Err(ZenohError {
+            doing: "starting a router".into(),
+            why: format!(
+                "the configuration's mode is {mode}: a router's is \"router\" \
+                 (the provisioned router.json5, or --mode router)"
+            ),
+        });
+    }
+    let session = zenoh::open(config).await.doing("opening the router")?;
+    let locators = session.info().locators().await;
+    ready(
+        session.info().zid().await.to_string(),
+        locators.iter().map(|l| l.to_string()).collect(),
+    );
+    shutdown.await;
+    session.close().await.doing("closing the router")
+}
+
 /// The Zenoh settings of a delivery class: priority, congestion control,
 /// express.
 pub fn qos(d: Delivery) -> (Priority, CongestionControl, bool) {
@@ -332,5 +361,26 @@ mod tests {
         assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
         let c = args("tcp/127.0.0.1:0#iface=lo").to_config("x").unwrap();
         assert!(c.get_json("listen/endpoints").unwrap().contains("iface=lo"));
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 1)]
+    async fn a_router_runs_until_shutdown_and_a_client_configuration_is_refused() {
+        let client = ZenohArgs {
+            mode: Some("client".into()),
+            ..args("tcp/127.0.0.1:0")
+        };
+        let e = router(client.to_config("x").unwrap(), |_, _| {}, async {})
+            .await
+            .unwrap_err();
+        assert!(e.to_string().contains("mode is \"client\""), "{e}");
+        let routed = ZenohArgs {
+            mode: Some("router".into()),
+            ..args("tcp/127.0.0.1:0")
+        };
+        let mut heard = Vec::new();
+        router(routed.to_config("x").unwrap(), |_, at| heard = at, async {})
+            .await
+            .unwrap();
+        assert!(heard[0].starts_with("tcp/127.0.0.1:"), "{heard:?}");
     }
 }

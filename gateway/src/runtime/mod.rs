@@ -727,10 +727,15 @@ pub fn where_to_look(
         format!(
             "  events     curl -N {http}/api/v1/events/stream   (history: {http}/api/v1/events)"
         ),
-        format!(
-            "  zenoh      {}   (key expressions haptic/v1/**)",
-            zenoh.join(" ")
-        ),
+        if zenoh.is_empty() {
+            "  zenoh      listening nowhere: it dials the cell's routers (key expressions haptic/v1/**)"
+                .to_owned()
+        } else {
+            format!(
+                "  zenoh      {}   (key expressions haptic/v1/**)",
+                zenoh.join(" ")
+            )
+        },
     ];
     if let Some(a) = foxglove {
         lines.push(format!(

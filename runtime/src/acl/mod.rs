@@ -359,10 +359,16 @@ impl Provisioned {
 
 /// Writes a cell's Zenoh files into `dir`: `router.json5` (listening on
 /// `listen`, authentication and the ACL), `users.txt` (one `user:password`
-/// per line, read only by the router) and one `<user>.json5` per user (a
-/// client of `connect` with its own credentials). Passwords are random (24
-/// bytes, hex); the files holding them are mode 0600. Run again to rotate
-/// every password.
+/// per line, read only by the router) and one `<user>.json5` per user with
+/// its own credentials. Passwords are random (24 bytes, hex); the files
+/// holding them are mode 0600. Run again to rotate every password.
+///
+/// With one `connect` endpoint every user is a client of that router. With
+/// several, they are the cell's routers (each host its own, say, running
+/// `router.json5`): gateways and workstations, who need every robot, dial
+/// all of them (no router dials another: see `dials_every_router`); robots, sensor drivers and ROS
+/// users stay clients of the first that answers (give a host's own with
+/// `--connect`).
 pub fn provision(
     dir: &Path,
     cell: &Cell,
@@ -383,8 +389,9 @@ pub fn provision(
         getrandom::fill(&mut raw).map_err(|e| AclError::Random(e.to_string()))?;
         let password: String = raw.iter().map(|b| format!("{b:02x}")).collect();
         dictionary.push_str(&format!("{user}:{password}\n"));
-        let client = json!({
-            "mode": "client",
+        let dials = connect.len() > 1 && dials_every_router(kind);
+        let mut client = json!({
+            "mode": if dials { "router" } else { "client" },
             "connect": {
                 "endpoints": connect,
                 "timeout_ms": -1,
@@ -397,9 +404,17 @@ pub fn provision(
                 "link": { "tx": { "lease": 3000, "keep_alive": 4 } },
             },
         });
+        let how = if dials {
+            // A router of its own that nobody can reach: it has no
+            // dictionary and no access control, so it must not listen.
+            client["listen"] = json!({ "endpoints": [] });
+            "a router of its own that listens nowhere and logs in to every router of the cell"
+        } else {
+            "a client of the cell's router"
+        };
         let path = dir.join(format!("{user}.json5"));
         let text = format!(
-            "// The Zenoh client of {kind} `{user}` (haptic-gateway provision): keep it private.\n{}\n",
+            "// The Zenoh session of {kind} `{user}` (haptic-gateway provision), {how}: keep it private.\n{}\n",
             serde_json::to_string_pretty(&client).unwrap_or_default()
         );
         write_private(&path, &text).map_err(werr(&path))?;
@@ -429,6 +444,19 @@ pub fn provision(
         router: router_path,
         clients,
     })
+}
+
+/// Whether a user of this kind ([`Cell::users`]) reaches every robot of a
+/// cell with several routers by dialing each of them: gateways and
+/// workstations do. Authentication is one-way (the router that accepts a
+/// link learns who opened it; the opener learns nothing), so a router can
+/// enforce the ACL only on links it accepted: the cell's routers never dial
+/// each other, and whoever needs all of them logs in to each, under its own
+/// rules. Traffic between two routers through such a user's router is
+/// checked under that user's rules too, so it carries only what that user
+/// may send (a robot's data does not cross from one router to another).
+fn dials_every_router(kind: &str) -> bool {
+    matches!(kind, "gateway" | "workstation")
 }
 
 fn write_private(path: &Path, text: &str) -> std::io::Result<()> {
@@ -616,6 +644,47 @@ mod tests {
                 .to_string()
                 .contains("robot-9")
         );
+    }
+
+    #[test]
+    fn with_several_routers_gateways_and_workstations_dial_every_one_and_listen_nowhere() {
+        let dir = tempfile::tempdir().unwrap();
+        let routers = [
+            "tcp/10.0.0.1:7447".to_owned(),
+            "tcp/10.0.0.2:7447".to_owned(),
+        ];
+        let p = provision(dir.path(), &cell(), &["tcp/0.0.0.0:7447".into()], &routers).unwrap();
+        let session = |user: &str| {
+            let c = zenoh::Config::from_file(p.client(user).unwrap()).unwrap();
+            let get =
+                |key: &str| -> Value { serde_json::from_str(&c.get_json(key).unwrap()).unwrap() };
+            (
+                get("mode"),
+                get("listen/endpoints"),
+                get("connect/endpoints"),
+            )
+        };
+        for user in ["gateway-1", "ws-1"] {
+            assert_eq!(
+                session(user),
+                (json!("router"), json!([]), json!(routers)),
+                "{user}"
+            );
+        }
+        for user in ["robot-1", "sensor-robot-2", "ros-pc"] {
+            let (mode, _, connect) = session(user);
+            assert_eq!((mode, connect), (json!("client"), json!(routers)), "{user}");
+        }
+        // With one router, everyone is its client.
+        let one = provision(
+            dir.path(),
+            &cell(),
+            &["tcp/0.0.0.0:7447".into()],
+            &routers[..1],
+        )
+        .unwrap();
+        let c = zenoh::Config::from_file(one.client("gateway-1").unwrap()).unwrap();
+        assert_eq!(c.get_json("mode").unwrap(), "\"client\"");
     }
 
     #[test]
