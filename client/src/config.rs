@@ -55,26 +55,32 @@ pub(crate) async fn config(api: &Api, op: &ConfigOp, json: bool) -> Result<(), F
             } else {
                 say!("configuration version {}", written["version"]);
             }
-            // Stored, but what a robot refused it does not run: said per
-            // robot, and exit 1.
-            let refused: Vec<String> = written["acknowledged"]
-                .as_object()
-                .into_iter()
-                .flatten()
-                .filter(|(_, a)| a["accepted"] != true)
-                .map(|(robot, a)| {
-                    format!(
-                        "robot `{robot}` refused it: {}",
-                        a["reason"].as_str().unwrap_or("no reason given")
-                    )
-                })
-                .collect();
-            if !refused.is_empty() {
-                return Err(Failure::Refused(refused.join("; ")));
-            }
+            refusals(&written)?;
         }
     }
     Ok(())
+}
+
+/// A configuration write stored, but what a robot refused it does not
+/// run: said per robot, and exit 1.
+pub(crate) fn refusals(written: &Value) -> Result<(), Failure> {
+    let refused: Vec<String> = written["acknowledged"]
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(_, a)| a["accepted"] != true)
+        .map(|(robot, a)| {
+            format!(
+                "robot `{robot}` refused it: {}",
+                a["reason"].as_str().unwrap_or("no reason given")
+            )
+        })
+        .collect();
+    if refused.is_empty() {
+        Ok(())
+    } else {
+        Err(Failure::Refused(refused.join("; ")))
+    }
 }
 
 fn at_key<'a>(v: &'a Value, key: &str) -> Option<&'a Value> {

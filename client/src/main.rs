@@ -12,6 +12,7 @@ mod api;
 mod config;
 mod events;
 mod robots;
+mod workspace;
 mod zenoh;
 
 use api::Api;
@@ -90,6 +91,30 @@ pub(crate) enum Cmd {
         robot: String,
         territory: String,
         level: Option<String>,
+        /// A slower cruise speed, m/s (above 0; the gateway's goal speed
+        /// caps it): to try a newly taught place. Any touch stops it.
+        #[arg(long, value_name = "MPS")]
+        max_speed: Option<f64>,
+    },
+    /// Save where a robot is as a territory's level (admin): push the robot
+    /// there first (it follows), then teach. A new territory is created
+    /// with it; an existing level is taught again.
+    Teach {
+        robot: String,
+        territory: String,
+        level: String,
+        /// For a new level: the level it is farther from the person than
+        /// (default: the new level is the nearest).
+        #[arg(long, value_name = "LEVEL")]
+        farther_than: Option<String>,
+        /// Make it the territory's entry level.
+        #[arg(long)]
+        entry: bool,
+    },
+    /// The workspace (territories, levels, gesture actions) as a file.
+    Workspace {
+        #[command(subcommand)]
+        op: WorkspaceOp,
     },
     /// Reset a robot's latched emergency stop.
     Reset {
@@ -125,6 +150,21 @@ enum TouchKind {
 }
 
 #[derive(Debug, Subcommand)]
+enum WorkspaceOp {
+    /// Write the workspace to FILE (JSON; `-` for stdout).
+    Export { file: std::path::PathBuf },
+    /// Replace the workspace with FILE's (admin), with the ETag of what was
+    /// read; the rest of the configuration is left as it is.
+    Import {
+        file: std::path::PathBuf,
+        /// Add this to every place's position, m (x,y,z): a twin cell
+        /// whose robot stands elsewhere.
+        #[arg(long, value_name = "X,Y,Z", value_parser = triple, allow_hyphen_values = true)]
+        offset_m: Option<[f64; 3]>,
+    },
+}
+
+#[derive(Debug, Subcommand)]
 enum ConfigOp {
     /// Print it, or one dotted key of it (workspace.territories, node.recognition.stroke).
     Get { key: Option<String> },
@@ -153,6 +193,19 @@ fn pair(s: &str) -> Result<[f64; 2], String> {
             })
     };
     Ok([num(a)?, num(b)?])
+}
+
+fn triple(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    let [x, y, z] = parts[..] else {
+        return Err(format!("`{s}`: give x,y,z in metres, e.g. 0.5,0,0"));
+    };
+    let num = |v: &str| match v.trim().parse::<f64>() {
+        Ok(n) if n.is_finite() && n.abs() <= 10.0 => Ok(n),
+        Ok(n) => Err(format!("`{v}`: {n} is not within -10 to 10 m")),
+        Err(e) => Err(format!("`{v}`: {e}")),
+    };
+    Ok([num(x)?, num(y)?, num(z)?])
 }
 
 fn assignment(s: &str) -> Result<(String, String), String> {
@@ -235,7 +288,25 @@ async fn run(cli: Cli) -> Result<(), Failure> {
             robot,
             territory,
             level,
-        } => robots::goal(&api, robot, territory, level, cli.json).await,
+            max_speed,
+        } => robots::goal(&api, robot, territory, level, *max_speed, cli.json).await,
+        Cmd::Teach {
+            robot,
+            territory,
+            level,
+            farther_than,
+            entry,
+        } => {
+            let req = haptic_proto::api::PlaceRequest {
+                robot: robot.clone(),
+                territory: territory.clone(),
+                level: level.clone(),
+                farther_than: farther_than.clone(),
+                entry: *entry,
+            };
+            workspace::teach(&api, &req, cli.json).await
+        }
+        Cmd::Workspace { op } => workspace::workspace(&api, op, cli.json).await,
         Cmd::Reset { robot, reason } => robots::reset(&api, robot, reason).await,
         Cmd::Touch { robot, kind } => robots::touch(&api, robot, kind).await,
         Cmd::Config { op } => config::config(&api, op, cli.json).await,

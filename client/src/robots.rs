@@ -51,6 +51,7 @@ pub(crate) async fn goal(
     robot: &str,
     territory: &str,
     level: &Option<String>,
+    max_speed_mps: Option<f64>,
     json: bool,
 ) -> Result<(), Failure> {
     let level = match level {
@@ -72,6 +73,7 @@ pub(crate) async fn goal(
         territory: territory.to_owned(),
         level: level.clone(),
         by: "haptic".into(),
+        max_speed_mps,
     };
     let answer = api
         .post(&format!("/api/v1/robots/{}/goal", urlencode(robot)), &body)

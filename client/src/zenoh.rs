@@ -28,7 +28,9 @@ fn gateway_only(cmd: &Cmd) -> Option<&'static str> {
         Cmd::Goal { .. } | Cmd::Reset { .. } | Cmd::Touch { .. } => Some(
             "only the gateway commands robots (it arbitrates and records; a provisioned cell's router refuses workstations)",
         ),
-        Cmd::Config { .. } => Some("the shared configuration is the gateway's"),
+        Cmd::Config { .. } | Cmd::Teach { .. } | Cmd::Workspace { .. } => {
+            Some("the shared configuration is the gateway's")
+        }
     }
 }
 

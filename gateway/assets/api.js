@@ -139,8 +139,16 @@ export function touch(robot, t) {
   return write('POST', `/api/v1/robots/${encodeURIComponent(robot)}/touch`, { touch: t });
 }
 
-export function goal(robot, territory, level) {
-  return write('POST', `/api/v1/robots/${encodeURIComponent(robot)}/goal`, { territory, level, by: operator() });
+/** A goal; `maxSpeed` (m/s), when given, slower than the gateway's. */
+export function goal(robot, territory, level, maxSpeed) {
+  const body = { territory, level, by: operator() };
+  if (maxSpeed !== undefined) body.max_speed_mps = maxSpeed;
+  return write('POST', `/api/v1/robots/${encodeURIComponent(robot)}/goal`, body);
+}
+
+/** Saves where `robot` stands as `territory`'s `level` (an admin's token). */
+export function teachPlace(robot, territory, level) {
+  return write('POST', '/api/v1/workspace/places', { robot, territory, level });
 }
 
 export function reset(robot) {

@@ -94,9 +94,12 @@ function fillLevels() {
   const t = app.config.workspace.territories.find((x) => x.name === $('goal-territory').value);
   const sel = $('goal-level');
   const keep = sel.value;
-  sel.replaceChildren(...(t ? t.levels : []).map((l) => new Option(l.name, l.name)));
+  // A taught level says who taught it and when.
+  const label = (l) => (l.taught ? `${l.name} (taught by ${l.taught.by}, ${clock(l.taught.at_s)})` : l.name);
+  sel.replaceChildren(...(t ? t.levels : []).map((l) => new Option(label(l), l.name)));
   if ([...sel.options].some((o) => o.value === keep)) sel.value = keep;
   else if (t) sel.value = t.entry_level;
+  $('place-territories').replaceChildren(...app.config.workspace.territories.map((x) => new Option(x.name)));
 }
 $('goal-territory').addEventListener('change', fillLevels);
 
@@ -238,6 +241,7 @@ function select(id) {
   plots.clear();
   workspace.select(id);
   teacher.robotChanged(id);
+  showPose(app.robots.get(id));
   openLive(id);
   robotsChanged();
 }
@@ -266,6 +270,7 @@ function openLive(id) {
       r.state.motion = s.motion;
       r.state.goal = s.goal_position_m ? { ...(r.state.goal || {}), pose: { position_m: s.goal_position_m } } : null;
       $('robot-motion').textContent = motionLabel(r);
+      showPose(r);
     }
     workspace.state(s);
     workspace.setRobots(app.robots);
@@ -304,7 +309,8 @@ function logLine(e) {
       const acks = Object.entries(d.acknowledged || {});
       const refused = acks.filter(([, r]) => !r.accepted);
       const applied = acks.length ? `${acks.length - refused.length} of ${acks.length} robots applied it` : 'no robot online';
-      return [`configuration version ${d.version}: ${applied}${refused.map(([id, r]) => `; ${id} refused: ${r.reason ?? 'no reason given'}`).join('')}`, refused.length ? 'refusal' : ''];
+      const what = d.change ? ` (${d.change}${d.by ? `, by ${d.by}` : ''})` : d.by ? ` (by ${d.by})` : '';
+      return [`configuration version ${d.version}${what}: ${applied}${refused.map(([id, r]) => `; ${id} refused: ${r.reason ?? 'no reason given'}`).join('')}`, refused.length ? 'refusal' : ''];
     }
     case 'gap':
       return [`${d.missed} event${d.missed === 1 ? '' : 's'} between ${clock(d.since_s)} and ${clock(d.until_s)} could not be stored (${d.cause}): the history misses them`, 'gap'];
@@ -500,6 +506,48 @@ $('goal-form').addEventListener('submit', async (e) => {
   try {
     const { body } = await api.goal(app.selected, $('goal-territory').value, $('goal-level').value);
     msg.textContent = `sent (${body.goal_id})`;
+    msg.classList.add('ok');
+  } catch (err) {
+    msg.textContent = err.message;
+    msg.classList.add('error');
+  }
+});
+
+// A try: the goal's place at a reduced speed (any touch stops it).
+const TRY_SPEED_MPS = 0.05;
+$('goal-try').addEventListener('click', async () => {
+  const msg = $('goal-msg');
+  msg.className = 'msg';
+  msg.textContent = 'sending…';
+  try {
+    const { body } = await api.goal(app.selected, $('goal-territory').value, $('goal-level').value, TRY_SPEED_MPS);
+    msg.textContent = `trying at ${TRY_SPEED_MPS} m/s (${body.goal_id}); touch the robot to stop it`;
+    msg.classList.add('ok');
+  } catch (err) {
+    msg.textContent = err.message;
+    msg.classList.add('error');
+  }
+});
+
+// ---- teaching a place: where the selected robot stands, after a push
+
+function showPose(r) {
+  const p = r && r.state && r.state.pose && r.state.pose.position_m;
+  $('place-pose').textContent = p ? p.map((v) => v.toFixed(3)).join(', ') + ' m' : '–';
+}
+
+$('place-form').addEventListener('submit', async (e) => {
+  e.preventDefault();
+  const msg = $('place-msg');
+  msg.className = 'msg';
+  msg.textContent = 'saving…';
+  const territory = $('place-territory').value.trim();
+  const level = $('place-level').value.trim();
+  try {
+    const { body } = await api.teachPlace(app.selected, territory, level);
+    const p = body.pose.position_m.map((v) => v.toFixed(3)).join(', ');
+    const what = body.new_territory ? 'a new territory' : body.new_level ? 'a new level' : 'taught again';
+    msg.textContent = `${territory}/${level} saved (${what}) at ${p} m: configuration version ${body.written.version}`;
     msg.classList.add('ok');
   } catch (err) {
     msg.textContent = err.message;

@@ -112,10 +112,11 @@ pub struct Cell {
 pub const GATEWAY_PUSH: &str = "gateway";
 
 /// Why the configuration is pushed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Push {
-    /// A person wrote it through the API: always recorded.
-    Write,
+    /// A person wrote it through the API: always recorded, with who (the
+    /// `by` of the push) and what the write did, when said.
+    Write { change: Option<String> },
     /// The gateway brings a robot up to date by itself: recorded only when
     /// taken.
     Own,
@@ -216,13 +217,20 @@ impl Cell {
         // A write is always recorded; the gateway's own pushes (to robots
         // coming online, or retried) only when they were taken, so that a
         // robot refusing every retry does not fill the history.
-        if push == Push::Write || acknowledged.values().any(|r| r.accepted) {
+        let written = matches!(push, Push::Write { .. });
+        if written || acknowledged.values().any(|r| r.accepted) {
+            let change = match push {
+                Push::Write { change } => change,
+                Push::Own => None,
+            };
             self.history.record(Record {
                 robot: String::new(),
                 t_s: now,
                 event: EventDetail::Config(ConfigRecord {
                     version,
                     acknowledged: acknowledged.clone(),
+                    by: written.then(|| by.to_owned()),
+                    change,
                 }),
                 origin: None,
             });

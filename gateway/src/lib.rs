@@ -9,6 +9,8 @@
 //! - [`robots`]: every robot's state machine (presence, place, goal):
 //!   [`robots::RobotBook::handle`] takes one decoded message and the time and
 //!   returns the actions it calls for.
+//! - [`places`]: places taught by guiding a robot there, and what every
+//!   configuration write does to them (records kept, reach checked).
 //! - [`live`]: a robot's live view (force, contacts, commands, pose),
 //!   decimated for browsers.
 //! - [`foxglove::view`]: what a robot looks like in Foxglove (JSON views with
@@ -49,6 +51,7 @@ pub mod http;
 pub mod lease;
 pub mod live;
 pub mod people;
+pub mod places;
 pub mod robots;
 pub mod runtime;
 pub mod workspace;

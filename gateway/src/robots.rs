@@ -88,6 +88,9 @@ pub struct RobotBook {
     config_pushed_s: BTreeMap<String, f64>,
     /// When each robot's last state came (this gateway's clock).
     heard_s: BTreeMap<String, f64>,
+    /// The robots whose last motion was a person's push (following, and
+    /// standing where it left them since): a place may be taught there.
+    guided: std::collections::BTreeSet<String>,
 }
 
 fn record(robot: &str, t_s: f64, event: EventDetail) -> Action {
@@ -140,6 +143,7 @@ impl RobotBook {
             config_version: 1,
             config_pushed_s: BTreeMap::new(),
             heard_s: BTreeMap::new(),
+            guided: Default::default(),
         }
     }
 
@@ -193,6 +197,55 @@ impl RobotBook {
             }));
         }
         out
+    }
+
+    /// Each online robot's reach (as its last state said), by id.
+    pub fn reaches(&self) -> Vec<(String, msg::Reach)> {
+        self.robots
+            .values()
+            .filter(|v| v.online)
+            .filter_map(|v| Some((v.id.clone(), v.state.as_ref()?.reach?)))
+            .collect()
+    }
+
+    /// The pose of robot `id` to teach a place with, at `now`: it must be
+    /// online, its state fresh, no emergency latched, and following a
+    /// person's push or standing where one left it. Why not, otherwise.
+    pub fn teach_pose(&self, id: &str, now: f64) -> Result<msg::Pose, String> {
+        let v = self
+            .robots
+            .get(id)
+            .ok_or_else(|| format!("no robot `{id}`"))?;
+        if !v.online {
+            return Err(format!("robot `{id}` is offline"));
+        }
+        let Some(s) = v.state.as_ref() else {
+            return Err(format!("robot `{id}` has not said where it is yet"));
+        };
+        let age = self.heard_s.get(id).map_or(f64::INFINITY, |t| now - t);
+        if age > 1.0 {
+            return Err(format!(
+                "robot `{id}`'s last state is {age:.1} s old: its pose is not known now"
+            ));
+        }
+        if s.emergency.is_some() {
+            return Err(format!(
+                "robot `{id}` is stopped (emergency latched): reset it, guide it to the place, then save"
+            ));
+        }
+        match s.motion {
+            msg::MotionState::Following => Ok(s.pose),
+            msg::MotionState::Idle if self.guided.contains(id) => Ok(s.pose),
+            msg::MotionState::Stopping => Err(format!(
+                "robot `{id}` is still stopping: save once it stands still"
+            )),
+            msg::MotionState::ToGoal => Err(format!(
+                "robot `{id}` is moving to a goal, not following: guide it to the place first"
+            )),
+            _ => Err(format!(
+                "robot `{id}` is not following: push it to the place (it follows), then save"
+            )),
+        }
     }
 
     /// A robot's answer to a push of `version`: `None` when it did not
@@ -406,6 +459,15 @@ impl RobotBook {
         let id = state.header.robot.clone();
         if self.robots.contains_key(&id) {
             self.heard_s.insert(id.clone(), t);
+            match state.motion {
+                msg::MotionState::Following => {
+                    self.guided.insert(id.clone());
+                }
+                msg::MotionState::ToGoal | msg::MotionState::Halted => {
+                    self.guided.remove(&id);
+                }
+                msg::MotionState::Idle | msg::MotionState::Stopping => {}
+            }
         }
         let place = self.workspace.locate(state.pose.position_m);
         let (territory, level) = self.names(place);
@@ -431,6 +493,7 @@ impl RobotBook {
         {
             state.health = last.health;
             state.envelope = last.envelope;
+            state.reach = last.reach;
         }
         v.state = Some(state);
         let mut out = Vec::new();
@@ -505,7 +568,7 @@ impl RobotBook {
             return out;
         }
         match arbitrate_gesture(&self.workspace, command, gesture, at, conditions) {
-            Ok(dest) => out.extend(self.send_goal(&id, dest.place, &by, t)),
+            Ok(dest) => out.extend(self.send_goal(&id, dest.place, &by, self.goal_speed_mps, t)),
             Err(e) => out.push(refusal(&id, Some(command), e.to_string(), t)),
         }
         out
@@ -518,6 +581,7 @@ impl RobotBook {
         territory: &str,
         level: &str,
         by: &str,
+        max_speed_mps: Option<f64>,
         t: f64,
     ) -> Result<Vec<Action>, Denied> {
         if !self.active {
@@ -528,7 +592,8 @@ impl RobotBook {
             .place_named(territory, level)
             .ok_or_else(|| Denied::UnknownPlace(format!("{territory}/{level}")))?;
         arbitrate_remote(&self.workspace, to, Self::conditions(v))?;
-        Ok(self.send_goal(id, to, by, t))
+        let speed = max_speed_mps.map_or(self.goal_speed_mps, |s| s.min(self.goal_speed_mps));
+        Ok(self.send_goal(id, to, by, speed, t))
     }
 
     /// Indices of a territory and level given by name.
@@ -544,7 +609,14 @@ impl RobotBook {
         })
     }
 
-    fn send_goal(&mut self, id: &str, place: Place, by: &str, t: f64) -> Vec<Action> {
+    fn send_goal(
+        &mut self,
+        id: &str,
+        place: Place,
+        by: &str,
+        speed_mps: f64,
+        t: f64,
+    ) -> Vec<Action> {
         self.goal_seq += 1;
         let goal_id = format!("{}-{}", self.goal_prefix, self.goal_seq);
         let (territory, level) = self.names(place);
@@ -554,7 +626,7 @@ impl RobotBook {
             goal_id: goal_id.clone(),
             fence: self.fence(),
             pose,
-            max_speed_mps: Some(self.goal_speed_mps),
+            max_speed_mps: Some(speed_mps),
             deadline: Some(Deadline {
                 sent_s: t,
                 timeout_s: GOAL_TIMEOUT_S,
@@ -730,6 +802,7 @@ pub(crate) mod tests {
             loop_stats: LoopStats::default(),
             health: None,
             envelope: None,
+            reach: None,
         }
     }
 
@@ -852,11 +925,13 @@ pub(crate) mod tests {
         assert!(goals(&actions).is_empty());
         b.handle(state("a", 0.3, 0.4, true, false), 0.3);
         assert!(matches!(
-            b.request("a", "territory-2", "home", "alice", 0.4),
+            b.request("a", "territory-2", "home", "alice", None, 0.4),
             Err(Denied::Touched)
         ));
         b.handle(state("a", 0.3, 0.4, false, false), 0.5);
-        let sent = b.request("a", "territory-2", "near", "alice", 0.6).unwrap();
+        let sent = b
+            .request("a", "territory-2", "near", "alice", None, 0.6)
+            .unwrap();
         assert_eq!(goals(&sent)[0].pose.position_m, [-0.3, 0.25, 0.3]);
         let gone = b.handle(
             Inbound::Presence {
@@ -868,7 +943,7 @@ pub(crate) mod tests {
         assert!(b.robot("a").unwrap().goal.is_none());
         assert_eq!(kinds(&gone), [EventKind::Presence, EventKind::Goal]);
         assert!(matches!(
-            b.request("a", "territory-1", "home", "alice", 0.8),
+            b.request("a", "territory-1", "home", "alice", None, 0.8),
             Err(Denied::Offline)
         ));
     }
@@ -885,6 +960,79 @@ pub(crate) mod tests {
         );
         let actions = b.handle(command("a", Command::GoForward), 0.2);
         assert!(goals(&actions).is_empty(), "already nearest");
+    }
+
+    #[test]
+    fn a_place_is_taught_only_from_a_robot_a_person_guided_there() {
+        let mut b = book();
+        join(&mut b, "a", 0.0);
+        let moving = |motion: MotionState, emergency: bool| {
+            let mut s = robot_state(
+                "a",
+                Pose {
+                    position_m: [0.1, 0.5, 0.3],
+                    rpy_rad: [0.0; 3],
+                },
+                false,
+                emergency,
+            );
+            s.motion = motion;
+            Inbound::State(Box::new(s))
+        };
+        let why = |b: &RobotBook, now: f64| b.teach_pose("a", now).unwrap_err();
+        // Standing where it started: nobody guided it.
+        b.handle(moving(MotionState::Idle, false), 0.1);
+        assert!(
+            why(&b, 0.1).contains("not following: push it"),
+            "{}",
+            why(&b, 0.1)
+        );
+        // Following: its pose now; still once it stands where it was left.
+        b.handle(moving(MotionState::Following, false), 0.2);
+        assert_eq!(b.teach_pose("a", 0.2).unwrap().position_m, [0.1, 0.5, 0.3]);
+        b.handle(moving(MotionState::Stopping, false), 0.3);
+        assert!(why(&b, 0.3).contains("still stopping"));
+        b.handle(moving(MotionState::Idle, false), 0.4);
+        assert!(b.teach_pose("a", 0.4).is_ok());
+        // An old state says nothing of where it is now.
+        assert!(why(&b, 2.0).contains("s old"), "{}", why(&b, 2.0));
+        // A goal moved it since: not where a person left it.
+        b.handle(moving(MotionState::ToGoal, false), 0.5);
+        assert!(why(&b, 0.5).contains("moving to a goal"));
+        b.handle(moving(MotionState::Idle, false), 0.6);
+        assert!(why(&b, 0.6).contains("not following"));
+        // Stopped by an emergency, or offline: said so.
+        b.handle(moving(MotionState::Following, false), 0.7);
+        b.handle(moving(MotionState::Halted, true), 0.8);
+        assert!(
+            why(&b, 0.8).contains("emergency latched"),
+            "{}",
+            why(&b, 0.8)
+        );
+        b.handle(
+            Inbound::Presence {
+                robot: "a".into(),
+                online: false,
+            },
+            0.9,
+        );
+        assert!(why(&b, 0.9).contains("offline"));
+    }
+
+    #[test]
+    fn a_slower_goal_is_asked_for_and_the_gateways_speed_caps_it() {
+        let mut b = book();
+        join(&mut b, "a", 0.0);
+        b.handle(state("a", 0.3, 0.4, false, false), 0.1);
+        let sent = b
+            .request("a", "territory-2", "home", "alice", Some(0.05), 0.2)
+            .unwrap();
+        assert_eq!(goals(&sent)[0].max_speed_mps, Some(0.05));
+        b.handle(state("a", 0.3, 0.4, false, false), 0.3);
+        let sent = b
+            .request("a", "territory-2", "near", "alice", Some(5.0), 0.4)
+            .unwrap();
+        assert_eq!(goals(&sent)[0].max_speed_mps, Some(0.2), "capped");
     }
 
     #[test]
@@ -912,7 +1060,7 @@ pub(crate) mod tests {
         b.handle(state_on("a", None), 0.1);
         assert!(b.robot("a").unwrap().config.pending);
         assert!(matches!(
-            b.request("a", "territory-2", "home", "alice", 0.2),
+            b.request("a", "territory-2", "home", "alice", None, 0.2),
             Err(Denied::ConfigPending)
         ));
         let gesture = b.handle(command("a", Command::MoveLeft), 0.2);
@@ -930,7 +1078,10 @@ pub(crate) mod tests {
         let v = b.robot("a").unwrap();
         assert!(!v.config.pending);
         assert_eq!((v.config.version, v.config.current), (Some(3), 3));
-        assert!(b.request("a", "territory-2", "home", "alice", 5.9).is_ok());
+        assert!(
+            b.request("a", "territory-2", "home", "alice", None, 5.9)
+                .is_ok()
+        );
         // A new version: pending again until answered; a refusal is shown
         // and does not hold the robot (it runs its own file's).
         b.set_config_version(4);
@@ -959,7 +1110,9 @@ pub(crate) mod tests {
             let mut b = book_of(epoch);
             join(&mut b, "a", 0.0);
             b.handle(state("a", 0.3, 0.4, false, false), 0.1);
-            let sent = b.request("a", "territory-2", "home", "alice", 0.2).unwrap();
+            let sent = b
+                .request("a", "territory-2", "home", "alice", None, 0.2)
+                .unwrap();
             goals(&sent)[0].goal_id.clone()
         };
         // Each process has its own epoch (at least its start time): the
@@ -970,7 +1123,9 @@ pub(crate) mod tests {
         let mut b = book_of(0x1a);
         join(&mut b, "a", 0.0);
         b.handle(state("a", 0.3, 0.4, false, false), 0.1);
-        let sent = b.request("a", "territory-2", "home", "alice", 0.2).unwrap();
+        let sent = b
+            .request("a", "territory-2", "home", "alice", None, 0.2)
+            .unwrap();
         assert_eq!(
             goals(&sent)[0].fence,
             msg::Fence {

@@ -8,7 +8,7 @@
 //! with the field named.
 
 use crate::msg::{ContactEvent, Pose, Reply, RobotState};
-use crate::ranges::{ARMOR_M, BY, GESTURE_NAME, NAME, REASON};
+use crate::ranges::{ARMOR_M, BY, CRUISE_MPS, GESTURE_NAME, ID, NAME, REASON};
 use crate::schema::{FieldProblem, Value, check_doc};
 use crate::touch::VirtualTouch;
 use crate::{Command, events::StoredEvent};
@@ -82,17 +82,59 @@ pub struct Status {
     pub status: String,
 }
 
-crate::section! {
-    required;
+crate::partial_section! {
     /// A goal request: a territory and one of its levels.
     pub struct GoalRequest {
         /// The territory's name (1 to 64 characters).
-        pub territory: String = String::new(); NAME,
+        pub territory: String; NAME,
         /// One of its levels (1 to 64 characters).
-        pub level: String = String::new(); NAME,
+        pub level: String; NAME,
         /// Who asks (1 to 64 characters), kept in the history.
-        pub by: String = String::new(); BY,
+        pub by: String; BY,
+        /// A slower cruise speed than the gateway's `goal_speed_mps`, m/s
+        /// (above 0, at most 10; capped by the gateway's speed): to try a
+        /// newly taught place. Any touch stops the goal, as any goal.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        pub max_speed_mps: Option<f64> = None; CRUISE_MPS,
     }
+}
+
+crate::partial_section! {
+    /// Teach a place: the robot's pose now becomes a territory's level.
+    pub struct PlaceRequest {
+        /// The robot whose pose is taken (1 to 64 key characters): it must
+        /// be following a person's push, or standing where one left it.
+        pub robot: String; ID,
+        /// The territory (1 to 64 characters); a new name creates it, with
+        /// this level as its only one and its entry level.
+        pub territory: String; NAME,
+        /// The level (1 to 64 characters); an existing one is taught again.
+        pub level: String; NAME,
+        /// For a new level of an existing territory: the level it is
+        /// farther from the person than (it goes just before it in the
+        /// list); without it, the new level is the nearest.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        pub farther_than: Option<String> = None; NAME,
+        /// Make it the territory's entry level.
+        pub entry: bool = false; crate::schema::any(),
+    }
+}
+
+/// A place was taught.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct PlaceTaught {
+    pub territory: String,
+    pub level: String,
+    /// The pose taken from the robot.
+    pub pose: Pose,
+    /// Who taught it and when (the token's holder).
+    pub taught: crate::config::TaughtPlace,
+    /// The territory did not exist before.
+    pub new_territory: bool,
+    /// The level did not exist before (otherwise it was taught again).
+    pub new_level: bool,
+    /// The configuration write: its version and the robots' answers.
+    pub written: ConfigWritten,
 }
 
 /// A goal was sent.

@@ -12,7 +12,7 @@
 //! equal.
 
 use crate::Command;
-use crate::ranges::{ANGLE_RAD, GESTURE_NAME, NAME, SHELL_M, WORKSPACE_M};
+use crate::ranges::{ANGLE_RAD, BY, GESTURE_NAME, ID, NAME, SHELL_M, STAMP_S, WORKSPACE_M};
 use crate::schema::{FieldProblem, Limit, Value, above, any, chars, direction, range};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as Json, json};
@@ -623,6 +623,7 @@ impl TerritoryConfig {
                     name: n.into(),
                     position_m: [x, y, 0.3],
                     rpy_rad: [0.0; 3],
+                    taught: None,
                 })
                 .collect(),
         }
@@ -638,6 +639,23 @@ crate::section! {
         pub position_m: [f64; 3] = [0.0, 0.0, 0.0]; WORKSPACE_M,
         /// The armor frame's orientation there, roll-pitch-yaw, rad.
         pub rpy_rad: [f64; 3] = [0.0, 0.0, 0.0]; ANGLE_RAD,
+        /// Who taught it by guiding a robot there, and when: written by the
+        /// gateway when a place is taught (`POST /api/v1/workspace/places`),
+        /// kept by later writes that leave the pose alone, dropped by one
+        /// that moves it.
+        pub taught: Option<TaughtPlace> = None; any(),
+    }
+}
+
+crate::section! {
+    /// Who taught a place, and when.
+    pub struct TaughtPlace {
+        /// The token's holder who saved it (1 to 64 characters).
+        pub by: String = String::new(); BY,
+        /// When, Unix seconds.
+        pub at_s: f64 = 0.0; STAMP_S,
+        /// The robot it was taken from (1 to 64 key characters).
+        pub robot: String = String::new(); ID,
     }
 }
 

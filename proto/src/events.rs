@@ -260,6 +260,14 @@ pub struct ConfigRecord {
     pub version: u64,
     /// Each online robot's answer to the push.
     pub acknowledged: BTreeMap<String, Reply>,
+    /// Who wrote this version (the token's holder); absent when the
+    /// gateway brought a robot up to date by itself.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub by: Option<String>,
+    /// What the write did, when it says (`place bench/home taught from
+    /// robot-1 at ...`, `gesture ell taught`, `workspace imported`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub change: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]

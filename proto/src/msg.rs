@@ -235,6 +235,24 @@ crate::payload! {
     }
 }
 
+crate::payload! {
+    /// The box the arm's armor frame stays in, workspace frame (a node's
+    /// `[arm] bounds_min_m` and `bounds_max_m`): goals outside it are
+    /// refused by the node, places outside it by the gateway.
+    #[derive(Copy)]
+    pub struct Reach {
+        pub min_m: [f64; 3]; WORKSPACE_M,
+        pub max_m: [f64; 3]; WORKSPACE_M,
+    }
+}
+
+impl Reach {
+    /// Whether `p` is inside (1 µm of rounding allowed).
+    pub fn contains(&self, p: &[f64; 3]) -> bool {
+        (0..3).all(|i| p[i] >= self.min_m[i] - 1e-6 && p[i] <= self.max_m[i] + 1e-6)
+    }
+}
+
 /// What the arm is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -390,6 +408,10 @@ crate::payload! {
         /// it before storing it.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         pub envelope: Option<crate::config::EnvelopeConfig>; any(),
+        /// Where its arm reaches: with the envelope. A gateway refuses a
+        /// place outside it.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub reach: Option<Reach>; any(),
     }
 }
 

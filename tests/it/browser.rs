@@ -151,6 +151,7 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     the_config_editor_checks_ranges_and_shows_the_apis_refusal(&s, &gw).await;
     a_tablet_strokes_it_back_and_sends_a_goal(&s).await;
     unstored_events_and_their_gap_are_told(&s, &gw).await;
+    a_place_is_taught_with_the_mouse_and_tried(&s, &api).await;
     a_phone_fits_even_a_long_territory_name(&s, &api).await;
 
     let errors = s.js("return window.dashboardErrors").await;
@@ -585,6 +586,125 @@ async fn unstored_events_and_their_gap_are_told(s: &Session<'_>, gw: &Gateway) {
 }
 
 /// A phone, and a territory named at length.
+/// Teaching a place with the mouse: a push on the front view moves the
+/// arm, "Save here" saves where it stands as a new territory, the goal
+/// form's level says who taught it, and "Try slowly" sends the robot there
+/// from elsewhere.
+async fn a_place_is_taught_with_the_mouse_and_tried(s: &Session<'_>, api: &Api) {
+    s.js("document.getElementById('side-view').scrollIntoView({ block: 'center' })")
+        .await;
+    let from = s.at("side", [0.05, 0.0, 0.05]).await;
+    let to = s.at("side", [0.0, 0.0, 0.05]).await;
+    s.drag(from, to).await;
+    s.until(
+        "the arm following the push",
+        "document.querySelector('#robot-motion').textContent === 'following'",
+    )
+    .await;
+    s.until(
+        "the arm standing where the push left it",
+        "document.querySelector('#robot-motion').textContent === 'idle'",
+    )
+    .await;
+    s.js("document.getElementById('place-form').scrollIntoView({ block: 'center' })")
+        .await;
+    s.type_into("#place-territory", "bench").await;
+    s.type_into("#place-level", "home").await;
+    let mut said = Value::Null;
+    for _ in 0..50 {
+        s.click("#place-save").await;
+        said = s
+            .until(
+                "the place saved",
+                "(t => t && t !== 'saving…' ? t : null)(document.querySelector('#place-msg').textContent)",
+            )
+            .await;
+        if !said.as_str().unwrap_or("").contains("still stopping") {
+            break;
+        }
+    }
+    let said = said.as_str().unwrap_or("").to_owned();
+    assert!(
+        said.starts_with("bench/home saved (a new territory) at "),
+        "{said}"
+    );
+    let (ws, _) = api.workspace().await;
+    let bench = ws
+        .territories
+        .iter()
+        .find(|t| t.name == "bench")
+        .expect("bench");
+    let taught = bench.levels[0].taught.as_ref().expect("who taught it");
+    assert_eq!(
+        (taught.by.as_str(), taught.robot.as_str()),
+        ("admin", "arm-1")
+    );
+    let at = api
+        .robot("arm-1")
+        .await
+        .unwrap()
+        .state
+        .unwrap()
+        .pose
+        .position_m;
+    assert_eq!(bench.levels[0].position_m, at);
+    s.screenshot("place-saved").await;
+    // Elsewhere first (the goal form, to territory 2's home), then the
+    // taught place tried slowly: the level says who taught it.
+    s.until(
+        "the new territory in the goal form",
+        "[...document.querySelector('#goal-territory').options].some((o) => o.value === 'bench')",
+    )
+    .await;
+    s.js("const t = document.querySelector('#goal-territory'); t.value = 'territory-2'; t.dispatchEvent(new Event('change')); document.querySelector('#goal-level').value = 'home';")
+        .await;
+    s.click("#goal-form button[type='submit']").await;
+    s.until(
+        "territory 2 again",
+        "document.querySelector('#place').textContent.includes('territory-2') && document.querySelector('#goal').textContent === 'none'",
+    )
+    .await;
+    s.js("const t = document.querySelector('#goal-territory'); t.value = 'bench'; t.dispatchEvent(new Event('change'));")
+        .await;
+    let label = s
+        .until(
+            "the taught level's label",
+            "document.querySelector('#goal-level').selectedOptions[0].textContent",
+        )
+        .await;
+    assert!(
+        label
+            .as_str()
+            .unwrap_or("")
+            .starts_with("home (taught by admin, "),
+        "{label}"
+    );
+    s.click("#goal-try").await;
+    let trying = s
+        .until(
+            "the try sent",
+            "document.querySelector('#goal-msg').textContent.startsWith('trying') && document.querySelector('#goal-msg').textContent",
+        )
+        .await;
+    assert!(trying.as_str().unwrap().contains("0.05 m/s"), "{trying}");
+    s.until(
+        "the robot at the taught place",
+        "document.querySelector('#place').textContent.includes('bench') && document.querySelector('#goal').textContent === 'none'",
+    )
+    .await;
+    let back = api
+        .robot("arm-1")
+        .await
+        .unwrap()
+        .state
+        .unwrap()
+        .pose
+        .position_m;
+    for i in 0..3 {
+        assert!((back[i] - at[i]).abs() < 1e-3, "{back:?} vs {at:?}");
+    }
+}
+
 async fn a_phone_fits_even_a_long_territory_name(s: &Session<'_>, api: &Api) {
     // A phone.
     s.viewport(390, 844).await;
@@ -802,6 +922,7 @@ async fn fake_robots(
                             health.clone()
                         }),
                         envelope: None,
+                        reach: None,
                     };
                     state.put(msg::encode(&st).unwrap()).await.unwrap();
                 }

@@ -485,3 +485,179 @@ async fn a_robot_that_cannot_tare_raises_an_alarm_everyone_sees() {
     assert!(line.contains("not tared"), "{line}");
     h.stop().await;
 }
+
+/// `haptic teach` and `haptic workspace export|import`: a place taught
+/// from where a person pushed the robot, the workspace written to a file
+/// and read into a twin cell's gateway, equal (and moved by an offset on
+/// request); a slower goal to try the place.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_place_is_taught_exported_and_imported_into_a_twin_cell_from_the_terminal() {
+    use crate::support::node::state_until;
+    use haptic_proto::config::WorkspaceConfig;
+    use haptic_proto::msg::MotionState;
+    let dir = tempfile::tempdir().unwrap();
+    let Cell {
+        gw, robot: h, api, ..
+    } = Cell::with_tared_robot(dir.path(), "arm-a").await;
+    let url = format!("http://{}", gw.running.http_addr);
+    let url = url.as_str();
+    let states = h.subscribe(haptic_proto::keys::state("arm-a")).await;
+    // Not guided yet: refused with the reason, exit 1.
+    let o = haptic(url, Some(TOKEN), &["teach", "arm-a", "bench", "home"]).await;
+    assert_eq!(o.status.code(), Some(1), "{}", out(&o));
+    assert!(err(&o).contains("not following"), "{}", err(&o));
+    // Pushed towards -x and left there; taught once the gateway saw it
+    // stand (asked again at each state while it was still stopping).
+    h.touch(haptic_proto::touch::VirtualTouch::Press(
+        haptic_proto::touch::Press {
+            point_m: [0.1, 0.0, 0.05],
+            direction: Some([-1.0, 0.0, 0.0]),
+            force_n: 6.0,
+            ramp_s: 0.1,
+            hold_s: 1.0,
+            palm_radius_m: 0.0,
+            palm_points: haptic_proto::schema::Count(5),
+        },
+    ))
+    .await;
+    state_until(&states, |s| s.motion == MotionState::Following).await;
+    let at = state_until(&states, |s| s.motion == MotionState::Idle)
+        .await
+        .pose;
+    let mut taught = None;
+    for _ in 0..100 {
+        let o = haptic(url, Some(TOKEN), &["teach", "arm-a", "bench", "home"]).await;
+        if o.status.success() {
+            taught = Some(out(&o));
+            break;
+        }
+        assert!(err(&o).contains("still stopping"), "{}", err(&o));
+        state_until(&states, |_| true).await;
+    }
+    let taught = taught.expect("taught once the robot stood");
+    assert!(
+        taught.contains("bench/home (a new territory) at x ")
+            && taught.contains("from arm-a; configuration version"),
+        "{taught}"
+    );
+    // Exported: the file is the workspace, the place with who taught it.
+    let file = dir.path().join("cell.json");
+    let o = haptic(url, None, &["workspace", "export", file.to_str().unwrap()]).await;
+    assert!(o.status.success(), "{}", err(&o));
+    assert!(
+        err(&o).contains("3 territories, 7 places written"),
+        "{}",
+        err(&o)
+    );
+    let exported: WorkspaceConfig =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert_eq!(exported, api.workspace().await.0);
+    let bench = exported
+        .territories
+        .iter()
+        .find(|t| t.name == "bench")
+        .unwrap();
+    assert_eq!(bench.levels[0].position_m, at.position_m);
+    assert_eq!(bench.levels[0].taught.as_ref().unwrap().robot, "arm-a");
+    // A twin cell's gateway (another directory, no robot yet): imported
+    // equal; then again moved by an offset (its robot stands 5 cm further
+    // right).
+    let twin_dir = tempfile::tempdir().unwrap();
+    let twin = Gateway::start(twin_dir.path()).await;
+    let twin_url = format!("http://{}", twin.running.http_addr);
+    let twin_api = crate::support::api::Api::new(twin_url.clone()).as_holder(TOKEN);
+    let o = haptic(
+        &twin_url,
+        Some(TOKEN),
+        &["workspace", "import", file.to_str().unwrap()],
+    )
+    .await;
+    assert!(o.status.success(), "{}", err(&o));
+    assert!(
+        out(&o).contains("imported: configuration version 2"),
+        "{}",
+        out(&o)
+    );
+    assert_eq!(
+        twin_api.workspace().await.0,
+        exported,
+        "the round trip is equal"
+    );
+    let o = haptic(
+        &twin_url,
+        Some(TOKEN),
+        &[
+            "workspace",
+            "import",
+            file.to_str().unwrap(),
+            "--offset-m",
+            "0.05,0,0",
+        ],
+    )
+    .await;
+    assert!(o.status.success(), "{}", err(&o));
+    let moved = twin_api.workspace().await.0;
+    for (a, b) in moved
+        .territories
+        .iter()
+        .flat_map(|t| &t.levels)
+        .zip(exported.territories.iter().flat_map(|t| &t.levels))
+    {
+        assert!(
+            (a.position_m[0] - b.position_m[0] - 0.05).abs() < 1e-12,
+            "{a:?} {b:?}"
+        );
+        assert_eq!(a.position_m[1..], b.position_m[1..]);
+    }
+    // Bad input: a file that is not a workspace, an offset that is not x,y,z.
+    std::fs::write(dir.path().join("bad.json"), "{\"territories\": 3}").unwrap();
+    let bad = dir.path().join("bad.json");
+    let o = haptic(
+        &twin_url,
+        Some(TOKEN),
+        &["workspace", "import", bad.to_str().unwrap()],
+    )
+    .await;
+    assert_eq!(o.status.code(), Some(2), "{}", err(&o));
+    assert!(err(&o).contains("bad.json: not a workspace"), "{}", err(&o));
+    let o = haptic(
+        &twin_url,
+        Some(TOKEN),
+        &[
+            "workspace",
+            "import",
+            file.to_str().unwrap(),
+            "--offset-m",
+            "1,2",
+        ],
+    )
+    .await;
+    assert_eq!(o.status.code(), Some(2), "{}", err(&o));
+    // Trying the place slower than the gateway's goals: from territory 1.
+    let o = haptic(url, Some(TOKEN), &["goal", "arm-a", "territory-1", "home"]).await;
+    assert!(o.status.success(), "{}", err(&o));
+    state_until(&states, |s| s.motion == MotionState::ToGoal).await;
+    state_until(&states, |s| {
+        s.motion == MotionState::Idle && s.goal.is_none()
+    })
+    .await;
+    let o = haptic(
+        url,
+        Some(TOKEN),
+        &["goal", "arm-a", "bench", "home", "--max-speed", "0.04"],
+    )
+    .await;
+    assert!(o.status.success(), "{}", err(&o));
+    state_until(&states, |s| s.motion == MotionState::ToGoal).await;
+    let mut fastest: f64 = 0.0;
+    state_until(&states, |s| {
+        let v = s.velocity_mps;
+        fastest = fastest.max((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
+        s.motion == MotionState::Idle
+    })
+    .await;
+    assert!(fastest > 0.0 && fastest <= 0.04 + 1e-9, "{fastest}");
+    twin.stop().await;
+    h.stop().await;
+    gw.stop().await;
+}

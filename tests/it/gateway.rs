@@ -351,3 +351,284 @@ async fn the_node_takes_commands_only_from_the_gateway_of_the_highest_epoch() {
     h.stop().await;
     gw.stop().await;
 }
+
+/// A person's push on the shell's +x face towards -x, `hold_s` long (the
+/// paper's force following moves the arm along x and z only).
+fn push_left(hold_s: f64) -> VirtualTouch {
+    VirtualTouch::Press(haptic_proto::touch::Press {
+        point_m: [0.1, 0.0, 0.05],
+        direction: Some([-1.0, 0.0, 0.0]),
+        force_n: 6.0,
+        ramp_s: 0.1,
+        hold_s,
+        palm_radius_m: 0.0,
+        palm_points: haptic_proto::schema::Count(5),
+    })
+}
+
+type States = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// Guides the robot with `push`: it follows, then stands where the push
+/// left it (its pose).
+async fn guide(h: &Harness, states: &States, push: VirtualTouch) -> haptic_proto::msg::Pose {
+    use crate::support::node::state_until;
+    use haptic_proto::msg::MotionState;
+    h.touch(push).await;
+    state_until(states, |s| s.motion == MotionState::Following).await;
+    state_until(states, |s| s.motion == MotionState::Idle)
+        .await
+        .pose
+}
+
+/// Teaches `place` once the gateway, too, has seen the robot stand still
+/// (asked again at each of the robot's states while it answers "still
+/// stopping", bounded by the states' wait).
+async fn teach_here(
+    api: &crate::support::api::Api,
+    states: &States,
+    place: &serde_json::Value,
+) -> haptic_proto::api::PlaceTaught {
+    for _ in 0..100 {
+        match api.teach_place(place).await {
+            Ok(t) => return t,
+            Err(r) if r.problem.detail.contains("still stopping") => {
+                crate::support::node::state_until(states, |_| true).await;
+            }
+            Err(r) => panic!("{place}: {r:?}"),
+        }
+    }
+    panic!("{place}: the gateway never saw the robot stand still");
+}
+
+/// Setting up a cell by touch, over Zenoh with the simulated robot: a
+/// person pushes the arm somewhere and an admin saves it as a new
+/// territory, then its levels one by one, one taught again; a workspace
+/// write outside the robot's reach and a request that cannot apply are
+/// refused naming the field; the place is tried at a reduced speed (never
+/// faster) and any touch stops the try; and a stroke sends the robot to
+/// the taught place.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_place_taught_by_guiding_the_robot_is_stored_tried_and_reached_by_a_stroke() {
+    use crate::support::node::state_until;
+    use haptic_proto::msg::MotionState;
+    use reqwest::StatusCode;
+    let dir = tempfile::tempdir().unwrap();
+    let Cell {
+        gw,
+        mut events,
+        robot: h,
+        api,
+    } = Cell::with_tared_robot(dir.path(), "arm-a").await;
+    let states = h.subscribe(keys::state("arm-a")).await;
+    let status = h.subscribe(keys::goal_status("arm-a")).await;
+    let place = |territory: &str, level: &str| serde_json::json!({ "robot": "arm-a", "territory": territory, "level": level });
+    // Nobody guided it yet; an operator may not teach; no such robot.
+    let r = api.teach_place(&place("bench", "home")).await.unwrap_err();
+    assert_eq!(r.status, StatusCode::CONFLICT, "{r:?}");
+    assert!(r.problem.detail.contains("not following: push it"), "{r:?}");
+    let r = api
+        .as_holder(&gw.alice)
+        .teach_place(&place("bench", "home"))
+        .await
+        .unwrap_err();
+    assert_eq!(r.status, StatusCode::FORBIDDEN, "{r:?}");
+    let r = api
+        .teach_place(&serde_json::json!({ "robot": "ghost", "territory": "t", "level": "l" }))
+        .await
+        .unwrap_err();
+    assert_eq!(r.status, StatusCode::NOT_FOUND, "{r:?}");
+
+    // Pushed towards -x, left there: a new territory, its entry level.
+    let start = state_until(&states, |_| true).await.pose;
+    let home = guide(&h, &states, push_left(1.2)).await;
+    eprintln!(
+        "guided from {:?} to {:?}",
+        start.position_m, home.position_m
+    );
+    assert!(home.position_m[0] < start.position_m[0] - 0.1, "{home:?}");
+    let taught = teach_here(&api, &states, &place("bench", "home")).await;
+    assert!(taught.new_territory && taught.new_level, "{taught:?}");
+    assert_eq!(taught.pose, home);
+    let me = api.whoami().await.unwrap().name;
+    assert_eq!(
+        (taught.taught.by.as_str(), taught.taught.robot.as_str()),
+        (me.as_str(), "arm-a")
+    );
+    assert!(taught.written.acknowledged["arm-a"].accepted, "{taught:?}");
+    // Nearer the people: following moves the arm along x and z only, so
+    // the robot goes to territory 1's near level first and is guided
+    // along from there; its next level. Then home taught again, further.
+    let to = |territory: &'static str, level: &'static str| {
+        let (api, status) = (&api, &status);
+        async move {
+            let g = api.goal("arm-a", territory, level).await.unwrap();
+            let done: GoalStatus = next(status, |s: &GoalStatus| {
+                s.goal_id == g.goal_id && s.state != GoalState::Active
+            })
+            .await;
+            assert_eq!(done.state, GoalState::Reached, "{done:?}");
+        }
+    };
+    to("territory-1", "near").await;
+    let near = guide(&h, &states, push_left(1.2)).await;
+    eprintln!("guided to {:?}", near.position_m);
+    let t = teach_here(&api, &states, &place("bench", "near")).await;
+    assert!(!t.new_territory && t.new_level, "{t:?}");
+    to("territory-1", "home").await;
+    let home = guide(&h, &states, push_left(1.4)).await;
+    let again = teach_here(&api, &states, &place("bench", "home")).await;
+    assert!(!again.new_territory && !again.new_level, "{again:?}");
+    let (ws, etag) = api.workspace().await;
+    let bench = ws.territories.iter().find(|t| t.name == "bench").unwrap();
+    let levels: Vec<(&str, [f64; 3])> = bench
+        .levels
+        .iter()
+        .map(|l| (l.name.as_str(), l.position_m))
+        .collect();
+    assert_eq!(
+        levels,
+        [("home", home.position_m), ("near", near.position_m)]
+    );
+    assert_eq!(bench.entry_level, "home");
+    assert!(
+        bench
+            .levels
+            .iter()
+            .all(|l| l.taught.as_ref().is_some_and(|t| t.by == me))
+    );
+    assert!(bench.levels[0].taught.as_ref().unwrap().at_s > taught.taught.at_s);
+    // In the history, each write by the person who taught.
+    let configs = api.events("kind=config&limit=100").await.events;
+    let mut taught_by = Vec::new();
+    for e in &configs {
+        if let EventDetail::Config(c) = &e.event
+            && c.change
+                .as_deref()
+                .is_some_and(|w| w.starts_with("place bench/"))
+        {
+            taught_by.push((c.by.as_deref(), c.change.as_deref()));
+        }
+    }
+    assert_eq!(taught_by.len(), 3, "{configs:#?}");
+    assert!(
+        taught_by.iter().all(|(by, change)| *by == Some(me.as_str())
+            && change.is_some_and(|c| c.contains("taught from arm-a at x"))),
+        "{taught_by:?}"
+    );
+
+    // Refused, naming what: a new level farther than one that is not
+    // there; a workspace moving a place out of the robot's reach.
+    let mut bad = place("bench", "far");
+    bad["farther_than"] = "nowhere".into();
+    let r = api.teach_place(&bad).await.unwrap_err();
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{r:?}");
+    assert_eq!(r.problem.field.as_deref(), Some("farther_than"), "{r:?}");
+    let mut far_out = serde_json::to_value(&ws).unwrap();
+    let i = ws
+        .territories
+        .iter()
+        .position(|t| t.name == "bench")
+        .unwrap();
+    far_out["territories"][i]["levels"][1]["position_m"] = serde_json::json!([0.1, 0.95, 0.3]);
+    let r = api.put_workspace(&far_out, &etag).await.unwrap_err();
+    assert_eq!(r.status, StatusCode::UNPROCESSABLE_ENTITY, "{r:?}");
+    assert_eq!(
+        r.problem.field.as_deref(),
+        Some(format!("workspace.territories[{i}].levels[1].position_m").as_str()),
+        "{r:?}"
+    );
+    assert!(
+        r.problem.detail.contains("outside robot `arm-a`'s reach"),
+        "{r:?}"
+    );
+    assert_eq!(api.workspace().await.0, ws, "nothing stored");
+
+    // Tried at 0.05 m/s: never faster on the way, and reached.
+    let g = api.goal_at("arm-a", "bench", "near", 0.05).await.unwrap();
+    let mut fastest: f64 = 0.0;
+    let mut track = |s: &haptic_proto::msg::RobotState| {
+        let v = s.velocity_mps;
+        fastest = fastest.max((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
+    };
+    state_until(&states, |s| {
+        track(s);
+        s.motion == MotionState::ToGoal
+    })
+    .await;
+    state_until(&states, |s| {
+        track(s);
+        s.motion == MotionState::Idle
+    })
+    .await;
+    let done: GoalStatus = next(&status, |g2: &GoalStatus| {
+        g2.goal_id == g.goal_id && g2.state != GoalState::Active
+    })
+    .await;
+    assert_eq!(done.state, GoalState::Reached, "{done:?}");
+    eprintln!("the try at 0.05 m/s moved at most {fastest:.4} m/s");
+    assert!(fastest <= 0.05 + 1e-9 && fastest > 0.0, "{fastest}");
+    // A try is stopped by any touch, as any goal: a person outranks it.
+    let g = api.goal_at("arm-a", "bench", "home", 0.05).await.unwrap();
+    state_until(&states, |s| s.motion == MotionState::ToGoal).await;
+    h.touch(push_left(0.2)).await;
+    let stopped: GoalStatus = next(&status, |g2: &GoalStatus| {
+        g2.goal_id == g.goal_id && g2.state != GoalState::Active
+    })
+    .await;
+    assert_eq!(stopped.state, GoalState::Aborted, "{stopped:?}");
+    eprintln!("the try stopped by a touch: {:?}", stopped.reason);
+    state_until(&states, |s| s.motion == MotionState::Idle && !s.touched).await;
+
+    // A stroke to it: from territory 1, the next territory on the left is
+    // the bench (its x between the paper's two), at its entry level.
+    let g = api.goal("arm-a", "territory-1", "home").await.unwrap();
+    let done: GoalStatus = next(&status, |g2: &GoalStatus| {
+        g2.goal_id == g.goal_id && g2.state != GoalState::Active
+    })
+    .await;
+    assert_eq!(done.state, GoalState::Reached, "{done:?}");
+    h.touch(VirtualTouch::Stroke(haptic_proto::touch::Stroke {
+        from_m: [0.01, 0.0, 0.107],
+        to_m: [-0.04, 0.0, 0.107],
+        via_m: Vec::new(),
+        force_n: 2.5,
+        speed_mps: 0.12,
+        dwell_s: 0.05,
+        ramp_s: 0.04,
+        wobble_m: 0.0,
+        friction: 0.3,
+        presliding_m: 0.001,
+    }))
+    .await;
+    let sent = event(
+        &mut events,
+        |e| matches!(&e.event, EventDetail::Goal(g) if g.state == GoalPhase::Sent && g.by.as_deref() == Some("gesture move_left")),
+    )
+    .await;
+    let EventDetail::Goal(sent) = sent.event else {
+        unreachable!()
+    };
+    assert_eq!(
+        (sent.territory.as_deref(), sent.level.as_deref()),
+        (Some("bench"), Some("home"))
+    );
+    let reached: GoalStatus = next(&status, |g2: &GoalStatus| {
+        g2.goal_id == sent.goal_id && g2.state != GoalState::Active
+    })
+    .await;
+    assert_eq!(reached.state, GoalState::Reached, "{reached:?}");
+    // The node's state after it said so.
+    let at = state_until(&states, |s| {
+        s.header.stamp_s >= reached.header.stamp_s && s.motion == MotionState::Idle
+    })
+    .await
+    .pose;
+    for i in 0..3 {
+        assert!(
+            (at.position_m[i] - home.position_m[i]).abs() < 1e-3,
+            "{at:?} vs {home:?}"
+        );
+    }
+    h.stop().await;
+    gw.stop().await;
+}

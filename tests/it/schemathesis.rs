@@ -68,10 +68,23 @@ async fn the_api_keeps_every_promise_of_its_openapi_document() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     eprintln!("{stdout}\n{stderr}");
-    // Its summary: every operation tested, no failure.
+    // Its summary: every operation of the document tested, no failure.
+    let operations: usize = haptic_gateway::http::openapi()["paths"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|item| {
+            ["get", "put", "post", "patch", "delete"]
+                .iter()
+                .filter(|m| item.get(**m).is_some())
+                .count()
+        })
+        .sum();
+    let total = format!("Selected: {operations}/{operations}");
+    let tested = format!("Tested: {operations}");
     assert!(
-        stdout.contains("Selected: 18/18") && stdout.contains("Tested: 18"),
-        "not every operation was tested"
+        stdout.contains(&total) && stdout.contains(&tested),
+        "not every operation was tested ({operations} in the document)"
     );
     assert!(
         out.status.success(),

@@ -155,6 +155,18 @@ mod tests {
         }
         assert_eq!(required(&Method::PUT, "/api/v1/config"), Some(Role::Admin));
         assert_eq!(
+            required(&Method::POST, "/api/v1/workspace/places"),
+            Some(Role::Admin)
+        );
+        assert_eq!(
+            required(&Method::PUT, "/api/v1/workspace"),
+            Some(Role::Admin)
+        );
+        assert_eq!(
+            required(&Method::GET, "/api/v1/workspace"),
+            Some(Role::Viewer)
+        );
+        assert_eq!(
             required(&Method::PATCH, "/api/v1/config"),
             Some(Role::Admin)
         );

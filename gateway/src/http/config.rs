@@ -81,7 +81,7 @@ pub async fn put_config(
     ApiJson(new): ApiJson<serde_json::Value>,
 ) -> Result<Response, ApiError> {
     let new = typed(new)?;
-    apply(&s, &headers, IfMatch::Required, &person, |_| Ok(new))
+    apply(&s, &headers, IfMatch::Required, &person, None, |_| Ok(new))
         .await
         .map(|(headers, written)| (headers, Json(written)).into_response())
 }
@@ -112,7 +112,7 @@ pub async fn patch_config(
             "a merge patch of the configuration is a JSON object",
         ));
     }
-    apply(&s, &headers, IfMatch::Required, &person, |current| {
+    apply(&s, &headers, IfMatch::Required, &person, None, |current| {
         let mut doc = serde_json::to_value(current).map_err(ApiError::internal)?;
         crate::runtime::store::merge_patch(&mut doc, &patch);
         typed(doc)
@@ -154,14 +154,16 @@ fn not_stored(e: &StoreError) -> ApiError {
 }
 
 /// The common path of every configuration write (PUT, PATCH, taught
-/// gestures): precondition, validation, persistence, the new workspace,
-/// and the push to the robots. Answers the new ETag header and what was
-/// written.
+/// gestures and places, the workspace): precondition, validation (the
+/// places' reach and records too), persistence, the new workspace, and
+/// the push to the robots; in the history with who wrote it and `change`,
+/// what the write did. Answers the new ETag header and what was written.
 pub(super) async fn apply(
     s: &AppState,
     headers: &HeaderMap,
     need: IfMatch,
     person: &Person,
+    change: Option<String>,
     make: impl FnOnce(&SharedConfig) -> Result<SharedConfig, ApiError>,
 ) -> Result<([(header::HeaderName, HeaderValue); 1], ConfigWritten), ApiError> {
     // One write at a time; with a shared store, from its current version
@@ -172,23 +174,31 @@ pub(super) async fn apply(
         let store = s.store.lock().map_err(ApiError::internal)?;
         // An invalid document is refused whatever version it was made
         // from (422); a valid one needs the current version (428, 412).
-        let new = make(store.config())?;
+        let mut new = make(store.config())?;
+        crate::places::carry_records(&store.config().workspace, &mut new.workspace);
         let workspace = crate::runtime::store::validate(&new).map_err(|e| match &e {
             StoreError::Invalid(problems) => ApiError::invalid("invalid configuration", problems),
             e => ApiError::internal(e),
         })?;
         // Outside an online robot's safety envelope: it would refuse it,
         // so it is not stored (422 naming the robot, the field, the bound).
-        let breaches = s
-            .book
-            .lock()
-            .map_err(ApiError::internal)?
-            .envelope_breaches(&new.node);
+        let (breaches, unreachable) = {
+            let book = s.book.lock().map_err(ApiError::internal)?;
+            let reaches = book.reaches();
+            (
+                book.envelope_breaches(&new.node),
+                crate::places::outside_reach(&store.config().workspace, &new.workspace, &reaches),
+            )
+        };
         if !breaches.is_empty() {
             return Err(ApiError::invalid(
                 "outside a robot's safety envelope",
                 &breaches,
             ));
+        }
+        // A place new or moved that an online robot cannot reach.
+        if !unreachable.is_empty() {
+            return Err(ApiError::invalid("outside a robot's reach", &unreachable));
         }
         precondition(headers, &store.etag(), need)?;
         (new, workspace, store.version())
@@ -227,7 +237,7 @@ pub(super) async fn apply(
     };
     tracing::info!(person = %person.name, version, "shared configuration changed");
     let acknowledged = s
-        .sync_config(robots, &person.name, crate::cell::Push::Write)
+        .sync_config(robots, &person.name, crate::cell::Push::Write { change })
         .await;
     let tag = HeaderValue::from_str(&etag).map_err(ApiError::internal)?;
     Ok((

@@ -78,21 +78,29 @@ pub async fn create(
 ) -> Result<Response, ApiError> {
     api::check(&req).map_err(|p| ApiError::invalid("invalid gesture", &p))?;
     let mut measured = None;
-    let (etag, written) = apply(&s, &headers, IfMatch::WhenGiven, &person, |current| {
-        let taught = learn(current, &req)?;
-        let mut new = current.clone();
-        new.node.recognition.stroke.taught.push(TaughtConfig {
-            name: req.name.clone(),
-            path: taught.template.path.clone(),
-        });
-        new.workspace.gestures.push(GestureActionConfig {
-            name: req.name.clone(),
-            territory: req.territory.clone(),
-            level: Some(req.level.clone()),
-        });
-        measured = Some(taught);
-        Ok(new)
-    })
+    let change = Some(format!("gesture {} taught", req.name));
+    let (etag, written) = apply(
+        &s,
+        &headers,
+        IfMatch::WhenGiven,
+        &person,
+        change,
+        |current| {
+            let taught = learn(current, &req)?;
+            let mut new = current.clone();
+            new.node.recognition.stroke.taught.push(TaughtConfig {
+                name: req.name.clone(),
+                path: taught.template.path.clone(),
+            });
+            new.workspace.gestures.push(GestureActionConfig {
+                name: req.name.clone(),
+                territory: req.territory.clone(),
+                level: Some(req.level.clone()),
+            });
+            measured = Some(taught);
+            Ok(new)
+        },
+    )
     .await?;
     let taught = measured.ok_or_else(|| ApiError::internal("no template"))?;
     tracing::info!(person = %person.name, gesture = %req.name, spread = taught.spread, "gesture taught");
@@ -226,20 +234,28 @@ pub async fn delete(
     Extension(person): Extension<Person>,
     Path(name): Path<String>,
 ) -> Result<Response, ApiError> {
-    let (etag, written) = apply(&s, &headers, IfMatch::WhenGiven, &person, |current| {
-        let mut new = current.clone();
-        let before = new.node.recognition.stroke.taught.len();
-        new.node
-            .recognition
-            .stroke
-            .taught
-            .retain(|t| t.name != name);
-        if new.node.recognition.stroke.taught.len() == before {
-            return Err(ApiError::not_found(format!("no gesture `{name}`")));
-        }
-        new.workspace.gestures.retain(|g| g.name != name);
-        Ok(new)
-    })
+    let change = Some(format!("gesture {name} forgotten"));
+    let (etag, written) = apply(
+        &s,
+        &headers,
+        IfMatch::WhenGiven,
+        &person,
+        change,
+        |current| {
+            let mut new = current.clone();
+            let before = new.node.recognition.stroke.taught.len();
+            new.node
+                .recognition
+                .stroke
+                .taught
+                .retain(|t| t.name != name);
+            if new.node.recognition.stroke.taught.len() == before {
+                return Err(ApiError::not_found(format!("no gesture `{name}`")));
+            }
+            new.workspace.gestures.retain(|g| g.name != name);
+            Ok(new)
+        },
+    )
     .await?;
     tracing::info!(person = %person.name, gesture = %name, "gesture deleted");
     Ok((etag, Json(written)).into_response())

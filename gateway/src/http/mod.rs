@@ -19,8 +19,8 @@
 //! ```
 //!
 //! - [`error`]: the one error type and the extractors that reject with it;
-//! - `robots`, `events`, `config`, `gestures`, `health`: the handlers, by
-//!   concern.
+//! - `robots`, `events`, `config`, `gestures`, `workspace`, `health`: the
+//!   handlers, by concern.
 
 pub mod auth;
 mod config;
@@ -34,6 +34,7 @@ mod robots;
 pub mod serve;
 #[cfg(test)]
 mod tests;
+mod workspace;
 
 use crate::cell::Cell;
 use crate::people::People;
@@ -159,6 +160,8 @@ fn api() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         ))
         .routes(routes!(gestures::list, gestures::create))
         .routes(routes!(gestures::delete))
+        .routes(routes!(workspace::get_workspace, workspace::put_workspace))
+        .routes(routes!(workspace::teach_place))
         .routes(routes!(events::events))
         .routes(routes!(events::stream))
         .split_for_parts()

@@ -48,6 +48,18 @@ fn declared_schemas(v: &mut Value) {
             doc_schema::<haptic_proto::api::GoalRequest>(),
         ),
         ("ResetBody", doc_schema::<haptic_proto::api::ResetBody>()),
+        (
+            "WorkspaceConfig",
+            doc_schema::<haptic_proto::config::WorkspaceConfig>(),
+        ),
+        (
+            "PlaceRequest",
+            doc_schema::<haptic_proto::api::PlaceRequest>(),
+        ),
+        (
+            "TaughtPlace",
+            doc_schema::<haptic_proto::config::TaughtPlace>(),
+        ),
     ];
     for (name, schema) in declared {
         v["components"]["schemas"][name] = schema;

@@ -77,6 +77,7 @@ pub async fn goal(
             &req.territory,
             &req.level,
             &person.name,
+            req.max_speed_mps,
             wall_clock_s(),
         )
         .map_err(|e| ApiError::new(StatusCode::CONFLICT, "goal refused", e.to_string()))?

@@ -581,6 +581,10 @@ impl Control {
             commanded_by: self.goals.fence.leader(),
             loop_stats: self.loop_stats,
             envelope: health.is_some().then(|| self.config.envelope.clone()),
+            reach: health.is_some().then_some(haptic_proto::msg::Reach {
+                min_m: self.config.arm.bounds_min_m,
+                max_m: self.config.arm.bounds_max_m,
+            }),
             health,
         }
     }

@@ -684,3 +684,69 @@ fn following_stops_promptly_on_release() {
     assert_eq!(rig.control.arm().state().motion, MotionState::Idle);
     assert_eq!(rig.control.arm().state().velocity, Vec3::zeros());
 }
+
+/// No jump after guiding: a goal sent when a person's push ends starts
+/// from where the arm is and how fast it moves (still braking, or standing
+/// still), never from a stale target. Tick by tick, across following,
+/// the stop and the goal, the arm's position moves at most its speed limit
+/// and its velocity changes at most its acceleration limit; a goal sent
+/// once the arm stands starts at zero velocity.
+#[test]
+fn the_commanded_position_is_continuous_from_following_to_a_goal() {
+    for goal_when_idle in [false, true] {
+        let mut rig = Rig::new();
+        rig.tared();
+        rig.control.gateway("gw", true);
+        let limits = NodeConfig::default().arm;
+        let dt = 1e-3;
+        rig.play(push(0.4));
+        let mut path = vec![rig.control.arm().state()];
+        let (mut followed, mut sent, mut goal_start) = (false, false, None);
+        for _ in 0..4000 {
+            let events = rig.tick();
+            let arm = rig.control.arm().state();
+            followed |= arm.motion == MotionState::Following;
+            let released = events
+                .iter()
+                .any(|e| matches!(e, Event::Contact(c) if c.contact.phase == ContactPhase::End));
+            let ready = if goal_when_idle {
+                followed && arm.motion == MotionState::Idle
+            } else {
+                released
+            };
+            if ready && !sent {
+                let mut out = Vec::new();
+                rig.control.goal(rig.t(), goal("gw", 1), None, &mut out);
+                assert!(
+                    out.iter()
+                        .any(|e| matches!(e, Event::GoalStatus(g) if g.state == GoalState::Active)),
+                    "{out:?}"
+                );
+                sent = true;
+                goal_start = Some((path.len(), arm.velocity));
+            }
+            path.push(arm);
+        }
+        assert!(followed && sent, "the push was followed and the goal sent");
+        let (at, v0) = goal_start.unwrap();
+        if goal_when_idle {
+            assert_eq!(v0, Vec3::zeros(), "a goal after the stop starts from rest");
+        } else {
+            assert!(v0.norm() > 0.0, "the goal came while the arm still braked");
+        }
+        for (k, w) in path.windows(2).enumerate() {
+            let step = (w[1].position - w[0].position).norm();
+            let dv = (w[1].velocity - w[0].velocity).norm();
+            assert!(
+                step <= limits.max_speed_mps * dt + 1e-9,
+                "tick {k}: the arm jumped {step} m (goal sent at tick {at})"
+            );
+            assert!(
+                dv <= limits.max_accel_mps2 * dt * 3f64.sqrt() + 1e-9,
+                "tick {k}: the velocity jumped {dv} m/s (goal sent at tick {at})"
+            );
+        }
+        let moving_to_goal = path[at..].iter().any(|a| a.motion == MotionState::ToGoal);
+        assert!(moving_to_goal, "the goal moved the arm");
+    }
+}

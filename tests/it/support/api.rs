@@ -4,10 +4,10 @@
 //! the gateway refused it with.
 
 use haptic_proto::api::{
-    ConfigWritten, EventPage, GestureList, GestureTaught, GoalAccepted, Problem, RobotList,
-    RobotView, WhoAmI,
+    ConfigWritten, EventPage, GestureList, GestureTaught, GoalAccepted, PlaceTaught, Problem,
+    RobotList, RobotView, WhoAmI,
 };
-use haptic_proto::config::SharedConfig;
+use haptic_proto::config::{SharedConfig, WorkspaceConfig};
 use haptic_proto::msg::Reply;
 use reqwest::{Client, RequestBuilder, StatusCode};
 use serde::de::DeserializeOwned;
@@ -196,5 +196,47 @@ impl Api {
             .header("content-type", "application/merge-patch+json")
             .body(patch.to_string());
         self.call("PATCH /api/v1/config", r).await
+    }
+
+    /// `POST /api/v1/workspace/places`: teaches the place `request` names
+    /// from its robot's pose.
+    pub async fn teach_place(&self, request: &Value) -> Result<PlaceTaught, Refused> {
+        self.post("/api/v1/workspace/places", request).await
+    }
+
+    /// `GET /api/v1/workspace`, with its ETag.
+    pub async fn workspace(&self) -> (WorkspaceConfig, String) {
+        let r = self
+            .request(reqwest::Method::GET, "/api/v1/workspace")
+            .send()
+            .await
+            .expect("GET /api/v1/workspace");
+        let etag = r.headers()["etag"].to_str().expect("an ETag").to_owned();
+        (r.json().await.expect("the workspace"), etag)
+    }
+
+    /// `PUT /api/v1/workspace` on version `if_match`.
+    pub async fn put_workspace(
+        &self,
+        workspace: &Value,
+        if_match: &str,
+    ) -> Result<ConfigWritten, Refused> {
+        let r = self
+            .request(reqwest::Method::PUT, "/api/v1/workspace")
+            .header("If-Match", if_match)
+            .json(workspace);
+        self.call("PUT /api/v1/workspace", r).await
+    }
+
+    /// `POST /api/v1/robots/{id}/goal` at a cruise speed of `max_speed_mps`.
+    pub async fn goal_at(
+        &self,
+        id: &str,
+        territory: &str,
+        level: &str,
+        max_speed_mps: f64,
+    ) -> Result<GoalAccepted, Refused> {
+        let body = json!({ "territory": territory, "level": level, "by": "dave", "max_speed_mps": max_speed_mps });
+        self.post(&format!("/api/v1/robots/{id}/goal"), &body).await
     }
 }
