@@ -508,18 +508,7 @@ async fn a_place_is_taught_exported_and_imported_into_a_twin_cell_from_the_termi
     assert!(err(&o).contains("not following"), "{}", err(&o));
     // Pushed towards -x and left there; taught once the gateway saw it
     // stand (asked again at each state while it was still stopping).
-    h.touch(haptic_proto::touch::VirtualTouch::Press(
-        haptic_proto::touch::Press {
-            point_m: [0.1, 0.0, 0.05],
-            direction: Some([-1.0, 0.0, 0.0]),
-            force_n: 6.0,
-            ramp_s: 0.1,
-            hold_s: 1.0,
-            palm_radius_m: 0.0,
-            palm_points: haptic_proto::schema::Count(5),
-        },
-    ))
-    .await;
+    h.touch(crate::support::node::push_left(1.0)).await;
     state_until(&states, |s| s.motion == MotionState::Following).await;
     let at = state_until(&states, |s| s.motion == MotionState::Idle)
         .await

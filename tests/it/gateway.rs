@@ -39,19 +39,7 @@ async fn a_stroke_becomes_a_goal_and_the_robot_moves_to_the_other_territory() {
             .as_deref(),
         Some("territory-1")
     );
-    h.touch(VirtualTouch::Stroke(haptic_proto::touch::Stroke {
-        from_m: [0.01, 0.0, 0.107],
-        to_m: [-0.04, 0.0, 0.107],
-        via_m: Vec::new(),
-        force_n: 2.5,
-        speed_mps: 0.12,
-        dwell_s: 0.05,
-        ramp_s: 0.04,
-        wobble_m: 0.0,
-        friction: 0.3,
-        presliding_m: 0.001,
-    }))
-    .await;
+    h.touch(crate::support::node::stroke_left()).await;
     let sent = event(
         &mut events,
         |e| matches!(&e.event, EventDetail::Goal(g) if g.state == GoalPhase::Sent),
@@ -352,20 +340,6 @@ async fn the_node_takes_commands_only_from_the_gateway_of_the_highest_epoch() {
     gw.stop().await;
 }
 
-/// A person's push on the shell's +x face towards -x, `hold_s` long (the
-/// paper's force following moves the arm along x and z only).
-fn push_left(hold_s: f64) -> VirtualTouch {
-    VirtualTouch::Press(haptic_proto::touch::Press {
-        point_m: [0.1, 0.0, 0.05],
-        direction: Some([-1.0, 0.0, 0.0]),
-        force_n: 6.0,
-        ramp_s: 0.1,
-        hold_s,
-        palm_radius_m: 0.0,
-        palm_points: haptic_proto::schema::Count(5),
-    })
-}
-
 type States = zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
 
 /// Guides the robot with `push`: it follows, then stands where the push
@@ -440,7 +414,7 @@ async fn a_place_taught_by_guiding_the_robot_is_stored_tried_and_reached_by_a_st
 
     // Pushed towards -x, left there: a new territory, its entry level.
     let start = state_until(&states, |_| true).await.pose;
-    let home = guide(&h, &states, push_left(1.2)).await;
+    let home = guide(&h, &states, crate::support::node::push_left(1.2)).await;
     eprintln!(
         "guided from {:?} to {:?}",
         start.position_m, home.position_m
@@ -470,12 +444,12 @@ async fn a_place_taught_by_guiding_the_robot_is_stored_tried_and_reached_by_a_st
         }
     };
     to("territory-1", "near").await;
-    let near = guide(&h, &states, push_left(1.2)).await;
+    let near = guide(&h, &states, crate::support::node::push_left(1.2)).await;
     eprintln!("guided to {:?}", near.position_m);
     let t = teach_here(&api, &states, &place("bench", "near")).await;
     assert!(!t.new_territory && t.new_level, "{t:?}");
     to("territory-1", "home").await;
-    let home = guide(&h, &states, push_left(1.4)).await;
+    let home = guide(&h, &states, crate::support::node::push_left(1.4)).await;
     let again = teach_here(&api, &states, &place("bench", "home")).await;
     assert!(!again.new_territory && !again.new_level, "{again:?}");
     let (ws, etag) = api.workspace().await;
@@ -570,7 +544,7 @@ async fn a_place_taught_by_guiding_the_robot_is_stored_tried_and_reached_by_a_st
     // A try is stopped by any touch, as any goal: a person outranks it.
     let g = api.goal_at("arm-a", "bench", "home", 0.05).await.unwrap();
     state_until(&states, |s| s.motion == MotionState::ToGoal).await;
-    h.touch(push_left(0.2)).await;
+    h.touch(crate::support::node::push_left(0.2)).await;
     let stopped: GoalStatus = next(&status, |g2: &GoalStatus| {
         g2.goal_id == g.goal_id && g2.state != GoalState::Active
     })
@@ -587,19 +561,7 @@ async fn a_place_taught_by_guiding_the_robot_is_stored_tried_and_reached_by_a_st
     })
     .await;
     assert_eq!(done.state, GoalState::Reached, "{done:?}");
-    h.touch(VirtualTouch::Stroke(haptic_proto::touch::Stroke {
-        from_m: [0.01, 0.0, 0.107],
-        to_m: [-0.04, 0.0, 0.107],
-        via_m: Vec::new(),
-        force_n: 2.5,
-        speed_mps: 0.12,
-        dwell_s: 0.05,
-        ramp_s: 0.04,
-        wobble_m: 0.0,
-        friction: 0.3,
-        presliding_m: 0.001,
-    }))
-    .await;
+    h.touch(crate::support::node::stroke_left()).await;
     let sent = event(
         &mut events,
         |e| matches!(&e.event, EventDetail::Goal(g) if g.state == GoalPhase::Sent && g.by.as_deref() == Some("gesture move_left")),

@@ -255,18 +255,7 @@ async fn a_recorded_session_replays_offline_to_the_same_commands() {
     let states = h.subscribe(keys::state(&h.robot)).await;
     let commands = h.subscribe(keys::command(&h.robot)).await;
     tared(&states).await;
-    let stroke = VirtualTouch::Stroke(haptic_proto::touch::Stroke {
-        from_m: [0.01, 0.0, 0.107],
-        to_m: [-0.04, 0.0, 0.107],
-        via_m: Vec::new(),
-        force_n: 2.5,
-        speed_mps: 0.12,
-        dwell_s: 0.05,
-        ramp_s: 0.04,
-        wobble_m: 0.0,
-        friction: 0.3,
-        presliding_m: 0.001,
-    });
+    let stroke = crate::support::node::stroke_left();
     h.touch(stroke).await;
     let live: CommandEvent = next(&commands, |_| true).await;
     assert_eq!(live.recognized.command, Command::MoveLeft);

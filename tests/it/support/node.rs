@@ -247,3 +247,35 @@ pub async fn send_goal(
     }
     panic!("the node never saw gateway {}", goal.fence.source);
 }
+
+/// A stroke to the left across the gesture area, as a person draws it
+/// (`move_left`).
+pub fn stroke_left() -> haptic_proto::touch::VirtualTouch {
+    haptic_proto::touch::VirtualTouch::Stroke(haptic_proto::touch::Stroke {
+        from_m: [0.01, 0.0, 0.107],
+        to_m: [-0.04, 0.0, 0.107],
+        via_m: Vec::new(),
+        force_n: 2.5,
+        speed_mps: 0.12,
+        dwell_s: 0.05,
+        ramp_s: 0.04,
+        wobble_m: 0.0,
+        friction: 0.3,
+        presliding_m: 0.001,
+    })
+}
+
+/// A person's push on the shell's +x face towards -x, `hold_s` long (6 N:
+/// the arm follows it; the paper's force following moves along x and z
+/// only).
+pub fn push_left(hold_s: f64) -> haptic_proto::touch::VirtualTouch {
+    haptic_proto::touch::VirtualTouch::Press(haptic_proto::touch::Press {
+        point_m: [0.1, 0.0, 0.05],
+        direction: Some([-1.0, 0.0, 0.0]),
+        force_n: 6.0,
+        ramp_s: 0.1,
+        hold_s,
+        palm_radius_m: 0.0,
+        palm_points: haptic_proto::schema::Count(5),
+    })
+}
