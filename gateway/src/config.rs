@@ -43,8 +43,10 @@ haptic_proto::section! {
         /// Environment variable holding the bearer token for write requests.
         pub token_env: String = "HAPTIC_TOKEN".into(); chars(1, 256),
         /// People's own tokens, hashed, with their roles (viewer, operator,
-        /// admin): `haptic-gateway token add NAME --role ROLE`. The single
-        /// token above, when set, is an admin's named `admin`.
+        /// admin): `haptic-gateway token add NAME --role ROLE`. Read again
+        /// every 0.25 s while the gateway runs: a change takes effect within
+        /// a second. The single token above, when set, is an admin's named
+        /// `admin`.
         pub tokens_file: Option<String> = None; chars(1, 4096),
         /// Requests without a token may read (the viewer role); false: every
         /// request but /healthz, /readyz, /metrics and the dashboard's files

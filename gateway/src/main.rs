@@ -162,7 +162,7 @@ fn token(cmd: TokenCmd) -> Result<()> {
         TokenCmd::Add { name, role, file } => {
             let token = people::add(&file, &name, role)?;
             eprintln!(
-                "{name} ({role}) added to {}; their token (shown only now):",
+                "{name} ({role}) added to {} (a running gateway takes it within a second); their token (shown only now):",
                 file.display()
             );
             writeln!(std::io::stdout(), "{token}")?;
@@ -171,7 +171,10 @@ fn token(cmd: TokenCmd) -> Result<()> {
             if !people::remove(&file, &name)? {
                 anyhow::bail!("no `{name}` in {}", file.display());
             }
-            eprintln!("{name} removed from {}", file.display());
+            eprintln!(
+                "{name} removed from {} (a running gateway refuses the token and ends its streams within a second)",
+                file.display()
+            );
         }
         TokenCmd::List { file } => {
             for (name, role) in people::list(&file)? {

@@ -64,9 +64,21 @@ struct Entry {
 }
 
 /// The people who may use the API, by the hash of their token.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct People {
     by_hash: BTreeMap<[u8; 32], Person>,
+}
+
+/// A token as the gateway keeps it: its SHA-256, never the token. A
+/// request's key rides with it, so that a stream it opened ends when the
+/// token is taken away.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Key([u8; 32]);
+
+impl Key {
+    pub fn of(token: &str) -> Key {
+        Key(hash(token))
+    }
 }
 
 fn hash(token: &str) -> [u8; 32] {
@@ -107,10 +119,25 @@ impl People {
         self
     }
 
+    /// These people and `others` (theirs wins for a token in both).
+    pub fn and(mut self, others: &People) -> People {
+        self.by_hash
+            .extend(others.by_hash.iter().map(|(k, p)| (*k, p.clone())));
+        self
+    }
+
     /// Reads a tokens file: each entry's name (1 to 64 characters among
     /// A-Z a-z 0-9 _ - . @), role and 64-hex-digit hash checked.
     pub fn load(path: &Path) -> Result<People, PeopleError> {
-        let file = read(path)?;
+        People::from_file(path, read(path)?)
+    }
+
+    /// The same, from the file's text (read by whoever watches it).
+    pub fn parse(path: &Path, text: &str) -> Result<People, PeopleError> {
+        People::from_file(path, parse(path, text)?)
+    }
+
+    fn from_file(path: &Path, file: File) -> Result<People, PeopleError> {
         let mut people = People::none();
         for (i, e) in file.person.into_iter().enumerate() {
             let bad = |why: String| PeopleError::Invalid {
@@ -137,6 +164,11 @@ impl People {
     /// Whose token this is.
     pub fn who(&self, token: &str) -> Option<&Person> {
         self.by_hash.get(&hash(token))
+    }
+
+    /// Whether the token of `key` is still someone's.
+    pub fn holds(&self, key: &Key) -> bool {
+        self.by_hash.contains_key(&key.0)
     }
 
     pub fn is_empty(&self) -> bool {
@@ -187,7 +219,11 @@ fn read(path: &Path) -> Result<File, PeopleError> {
             });
         }
     };
-    toml::from_str(&text).map_err(|e| PeopleError::Invalid {
+    parse(path, &text)
+}
+
+fn parse(path: &Path, text: &str) -> Result<File, PeopleError> {
+    toml::from_str(text).map_err(|e| PeopleError::Invalid {
         path: path.display().to_string(),
         why: e.to_string().trim().to_owned(),
     })

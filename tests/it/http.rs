@@ -684,3 +684,64 @@ async fn idle_and_excess_connections_are_closed_and_the_api_serves_on() {
     assert_eq!(r.status(), StatusCode::OK);
     gw.stop().await;
 }
+
+/// Tokens change without a restart: a person added to the tokens file
+/// (`haptic-gateway token add`) is let in within a second, one removed is
+/// refused within a second and the event stream they had open is cut.
+/// The delays are printed; what is asserted is the cause (admitted,
+/// refused, the stream's end).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_token_added_or_removed_takes_effect_on_a_running_gateway_and_cuts_its_streams() {
+    use std::time::Instant;
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let tokens = dir.path().join("tokens.toml");
+    let api = Api::new(url(&gw, ""));
+    let c = Client::new();
+    // Alice's stream, open.
+    let mut alice_stream = SseReader::new(
+        c.get(url(&gw, "/api/v1/events/stream"))
+            .bearer_auth(&gw.alice)
+            .send()
+            .await
+            .unwrap(),
+    );
+    // Bob added while it runs.
+    let added = Instant::now();
+    let bob = haptic_gateway::people::add(&tokens, "bob", Role::Operator).unwrap();
+    loop {
+        match api.as_holder(&bob).whoami().await {
+            Ok(me) => {
+                assert_eq!((me.name.as_str(), me.role), ("bob", Role::Operator));
+                break;
+            }
+            Err(r) => assert_eq!(r.status, StatusCode::UNAUTHORIZED, "{r:?}"),
+        }
+        assert!(added.elapsed() < Duration::from_secs(5), "bob never let in");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    eprintln!("a token added was taken after {:?}", added.elapsed());
+    // Alice removed: her stream ends, her token is refused; vic's stays.
+    let removed = Instant::now();
+    assert!(haptic_gateway::people::remove(&tokens, "alice").unwrap());
+    let ended = timeout(Duration::from_secs(5), async {
+        while alice_stream.next().await.is_some() {}
+    })
+    .await;
+    assert!(ended.is_ok(), "alice's stream still open");
+    eprintln!(
+        "a removed token's stream ended after {:?}",
+        removed.elapsed()
+    );
+    let r = api.as_holder(&gw.alice).whoami().await.unwrap_err();
+    assert_eq!(r.status, StatusCode::UNAUTHORIZED, "{r:?}");
+    assert_eq!(api.as_holder(&gw.vic).whoami().await.unwrap().name, "vic");
+    // A broken edit locks nobody out: the tokens before it are kept.
+    std::fs::write(&tokens, "[[person]]\nname = ").unwrap();
+    let broken = Instant::now();
+    while broken.elapsed() < crate::support::gateway::WAIT / 10 {
+        assert_eq!(api.as_holder(&bob).whoami().await.unwrap().name, "bob");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    gw.stop().await;
+}

@@ -6,7 +6,7 @@
 
 use super::AppState;
 use super::error::ApiError;
-use crate::people::{ANONYMOUS, Person};
+use crate::people::{ANONYMOUS, Key, Person};
 use axum::extract::{Request, State};
 use axum::http::{Method, StatusCode, header};
 use axum::middleware::Next;
@@ -53,10 +53,16 @@ fn admit(s: &AppState, mut req: Request) -> Result<Request, Response> {
         .headers()
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "));
-    let person = match given {
-        Some(token) => match s.people.who(token) {
-            Some(p) => p.clone(),
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .map(str::to_owned);
+    let people = s.people.borrow().clone();
+    let person = match given.as_deref() {
+        Some(token) => match people.who(token) {
+            Some(p) => {
+                // Its streams end when the token is taken away.
+                req.extensions_mut().insert(Key::of(token));
+                p.clone()
+            }
             None => {
                 return Err(ApiError::new(
                     StatusCode::UNAUTHORIZED,
@@ -91,7 +97,7 @@ fn admit(s: &AppState, mut req: Request) -> Result<Request, Response> {
         } else {
             (StatusCode::FORBIDDEN, "forbidden")
         };
-        let detail = if s.people.is_empty() {
+        let detail = if people.is_empty() {
             "no API token is configured: write requests are disabled".to_owned()
         } else if anonymous {
             format!("a bearer token with the {need} role is required")

@@ -155,7 +155,11 @@ fn last_event_id(headers: &HeaderMap) -> Result<Option<i64>, ApiError> {
         (status = 503, description = "the history cannot be read for the backlog", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
-pub async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Response, ApiError> {
+pub async fn stream(
+    State(s): State<AppState>,
+    key: Option<axum::Extension<crate::people::Key>>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
     let after = last_event_id(&headers)?;
     // Subscribe first, then read the backlog: nothing falls in between; the
     // live part skips what the backlog already gave.
@@ -194,8 +198,8 @@ pub async fn stream(State(s): State<AppState>, headers: HeaderMap) -> Result<Res
     }
     // Live frames: those after the backlog, and those the history could not
     // store (no id), which only the live stream carries.
-    let stream = crate::runtime::sse::follow(frames, live, s.closing.clone(), move |f| {
-        f.id.is_none_or(|id| id > last)
-    });
+    let ends = s.stream_ends(key.map(|k| k.0));
+    let stream =
+        crate::runtime::sse::follow(frames, live, ends, move |f| f.id.is_none_or(|id| id > last));
     Ok(crate::runtime::sse::response(stream))
 }

@@ -60,8 +60,9 @@ pub struct AppState {
     /// Every robot's live view, decimated, as event-stream frames; lagging
     /// clients skip.
     pub live: broadcast::Sender<Frame>,
-    /// Whose bearer token is which (see `auth`).
-    pub people: Arc<People>,
+    /// Whose bearer token is which (see `auth`), as the tokens file says
+    /// now (`runtime::tokens` reads it again while the gateway runs).
+    pub people: watch::Receiver<Arc<People>>,
     /// Requests without a token may read.
     pub anonymous_reads: bool,
     /// Turns true when the gateway shuts down: live streams end then.
@@ -93,6 +94,14 @@ impl AppState {
                 }
             }
             role => role,
+        }
+    }
+
+    /// What ends a stream opened with `key` (the request's token, if any).
+    fn stream_ends(&self, key: Option<crate::people::Key>) -> crate::runtime::sse::Ends {
+        crate::runtime::sse::Ends {
+            closing: self.closing.clone(),
+            access: key.map(|k| (self.people.clone(), k)),
         }
     }
 

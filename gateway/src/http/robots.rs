@@ -196,14 +196,18 @@ pub struct SseMessage {
         OneRobot,
     )
 )]
-pub async fn live(State(s): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+pub async fn live(
+    State(s): State<AppState>,
+    key: Option<Extension<crate::people::Key>>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
     s.known(&id)?;
     // A broadcast channel: a slow browser lags and skips, it never holds up
     // the gateway or the other clients.
     let frames = crate::runtime::sse::follow(
         Vec::new(),
         s.live.subscribe(),
-        s.closing.clone(),
+        s.stream_ends(key.map(|k| k.0)),
         move |f| f.robot.as_deref() == Some(id.as_str()),
     );
     Ok(crate::runtime::sse::response(frames))

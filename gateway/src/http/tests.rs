@@ -203,7 +203,7 @@ fn gateway(online: &[&str]) -> Gateway {
         events: tokio::sync::broadcast::channel(16).0,
         sse: tokio::sync::broadcast::channel(16).0,
         live: tokio::sync::broadcast::channel(16).0,
-        people: Arc::new(people),
+        people: tokio::sync::watch::channel(Arc::new(people)).1,
         anonymous_reads: true,
         closing: tokio::sync::watch::channel(false).1,
         lease_renewed: None,

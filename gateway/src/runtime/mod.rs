@@ -27,6 +27,7 @@ pub mod pg;
 pub mod ros2;
 pub mod sse;
 pub mod store;
+pub mod tokens;
 
 use crate::cell::Cell;
 use crate::config::GatewayConfig;
@@ -166,11 +167,21 @@ pub struct Gateway {
     urgent_rx: mpsc::UnboundedReceiver<Inbound>,
     telemetry_rx: mpsc::Receiver<Inbound>,
     closing_tx: tokio::sync::watch::Sender<bool>,
+    /// The tokens file to watch, when there is one.
+    tokens: Option<Tokens>,
     retention_s: f64,
     /// The lease in the shared store, when there is one.
     claiming: Option<crate::runtime::lease::Claiming>,
     /// Without a shared store: the sender of the fixed role (active).
     _fixed_role: Option<tokio::sync::watch::Sender<crate::lease::Role>>,
+}
+
+/// What the tokens file's watcher needs.
+struct Tokens {
+    file: std::path::PathBuf,
+    /// The holder of the single `HAPTIC_TOKEN`, admin whatever the file says.
+    admin: People,
+    tx: tokio::sync::watch::Sender<Arc<People>>,
 }
 
 impl std::fmt::Debug for Gateway {
@@ -220,13 +231,17 @@ impl Gateway {
             .or_else(|| opts.config.http.token.clone())
             .or_else(|| std::env::var(&opts.config.http.token_env).ok())
             .filter(|t| !t.is_empty());
-        let mut people = match &opts.config.http.tokens_file {
-            Some(path) => People::load(std::path::Path::new(path))?,
+        let tokens_file = opts
+            .config
+            .http
+            .tokens_file
+            .as_ref()
+            .map(std::path::PathBuf::from);
+        let admin = match &token {
+            Some(t) => People::none().with_token(t, crate::people::ADMIN, Role::Admin),
             None => People::none(),
         };
-        if let Some(t) = &token {
-            people = people.with_token(t, crate::people::ADMIN, Role::Admin);
-        }
+        let people = tokens::people(tokens_file.as_deref(), &admin)?;
         if people.is_empty() {
             tracing::warn!(var = %opts.config.http.token_env, "no API token and no tokens file: write requests will be refused");
         } else {
@@ -343,6 +358,13 @@ impl Gateway {
         };
         let session = zenoh::open(opts.zenoh).await.doing("opening the session")?;
         let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
+        let (people_tx, people_rx) = tokio::sync::watch::channel(Arc::new(people));
+        // The tokens file, read again while the gateway runs.
+        let tokens = tokens_file.map(|file| Tokens {
+            file,
+            admin,
+            tx: people_tx,
+        });
         let cell = Cell {
             store,
             book: book.clone(),
@@ -362,7 +384,7 @@ impl Gateway {
             cell,
             closing: closing_rx,
             events: events.clone(),
-            people: Arc::new(people),
+            people: people_rx,
             anonymous_reads: opts.config.http.anonymous_reads,
             live: live.clone(),
             sse: sse.clone(),
@@ -437,6 +459,7 @@ impl Gateway {
             urgent_rx,
             telemetry_rx,
             closing_tx,
+            tokens,
             retention_s,
             claiming,
             _fixed_role: fixed_role,
@@ -470,10 +493,13 @@ impl Gateway {
             urgent_rx,
             telemetry_rx,
             closing_tx,
+            tokens,
             retention_s,
             claiming,
             _fixed_role,
         } = self;
+        let tokens_task = tokens
+            .map(|t| tokio::spawn(tokens::watch(t.file, t.admin, t.tx, closing_tx.subscribe())));
         let (http_stop_tx, http_stop_rx) = oneshot::channel::<()>();
         let http_task = tokio::spawn(crate::http::serve::serve(listener, router, limits, async {
             let _ = http_stop_rx.await;
@@ -573,6 +599,10 @@ impl Gateway {
         }
         prune_task.abort();
         keep_alive_task.abort();
+        if let Some(t) = tokens_task {
+            // It ends on `closing`.
+            let _ = tokio::time::timeout(Duration::from_secs(1), t).await;
+        }
         if let Some(c) = claiming {
             c.stop().await;
         }

@@ -87,13 +87,27 @@ pub async fn keep_alive(channels: Vec<broadcast::Sender<Frame>>) {
     }
 }
 
+/// What ends a client's stream, besides the client going: the gateway
+/// closing, and the token it was opened with taken away (a token removed
+/// from the tokens file, or replaced: `runtime::tokens`).
+#[derive(Debug, Clone)]
+pub struct Ends {
+    pub closing: watch::Receiver<bool>,
+    /// The people now, and the key the stream was opened with (none for a
+    /// stream opened without a token).
+    pub access: Option<(
+        watch::Receiver<Arc<crate::people::People>>,
+        crate::people::Key,
+    )>,
+}
+
 /// A client's stream: `first` (a backlog, say), then the channel's frames
-/// that `keep` accepts (and every keep-alive), until the gateway closes.
+/// that `keep` accepts (and every keep-alive), until `ends` says so.
 /// A client that lags is told so and goes on with what is still there.
 pub fn follow(
     first: Vec<Bytes>,
     rx: broadcast::Receiver<Frame>,
-    closing: watch::Receiver<bool>,
+    ends: Ends,
     mut keep: impl FnMut(&Frame) -> bool + Send + 'static,
 ) -> impl Stream<Item = Bytes> + Send + Unpin + 'static {
     let live = BroadcastStream::new(rx).filter_map(move |r| match r {
@@ -103,10 +117,20 @@ pub fn follow(
     });
     // The stream ends when the gateway closes, so that shutting down does
     // not wait on clients that would listen forever.
-    let closing = WatchStream::new(closing).filter(|c| *c).map(|_| None);
+    let closing = WatchStream::new(ends.closing).filter(|c| *c).map(|_| None);
+    // A revoked token's stream ends at the next change of the people.
+    let revoked: Pin<Box<dyn Stream<Item = Option<Bytes>> + Send>> = match ends.access {
+        Some((people, key)) => Box::pin(
+            WatchStream::new(people)
+                .filter(move |p| !p.holds(&key))
+                .map(|_| None),
+        ),
+        None => Box::pin(tokio_stream::pending()),
+    };
     let frames = tokio_stream::iter(first.into_iter().map(Some))
         .chain(live)
         .merge(closing)
+        .merge(revoked)
         .map_while(|f| f);
     Coalesce {
         inner: Box::pin(frames),
@@ -207,7 +231,10 @@ mod tests {
         let mut s = follow(
             vec![Bytes::from_static(b"backlog\n\n")],
             rx,
-            close_rx,
+            Ends {
+                closing: close_rx,
+                access: None,
+            },
             |f: &Frame| f.robot.as_deref() == Some("a"),
         );
         for (i, robot) in ["a", "b", "a"].into_iter().enumerate() {
@@ -231,5 +258,35 @@ mod tests {
         assert!(chunk.ends_with(": keep-alive\n\n"), "{chunk}");
         close_tx.send(true).unwrap();
         assert_eq!(next(&mut s).await, None);
+    }
+
+    #[tokio::test]
+    async fn a_stream_ends_when_the_token_it_was_opened_with_is_taken_away() {
+        use crate::people::{Key, People};
+        use haptic_proto::api::Role;
+        let (tx, rx) = broadcast::channel(4);
+        let (_close_tx, close_rx) = watch::channel(false);
+        let both = People::none()
+            .with_token("alice-token", "alice", Role::Operator)
+            .with_token("bob-token", "bob", Role::Viewer);
+        let (people_tx, people_rx) = watch::channel(Arc::new(both.clone()));
+        let ends = |token| Ends {
+            closing: close_rx.clone(),
+            access: Some((people_rx.clone(), Key::of(token))),
+        };
+        let mut alice = follow(Vec::new(), tx.subscribe(), ends("alice-token"), |_| true);
+        let mut bob = follow(Vec::new(), rx, ends("bob-token"), |_| true);
+        tx.send(Frame::new(Some(1), None, "e", "{}")).unwrap();
+        assert!(next(&mut alice).await.is_some());
+        assert!(next(&mut bob).await.is_some());
+        // Alice's token is taken away: her stream ends, bob's goes on.
+        people_tx.send_replace(Arc::new(People::none().with_token(
+            "bob-token",
+            "bob",
+            Role::Viewer,
+        )));
+        assert_eq!(next(&mut alice).await, None);
+        tx.send(Frame::new(Some(2), None, "e", "{}")).unwrap();
+        assert!(next(&mut bob).await.is_some());
     }
 }
