@@ -1,6 +1,7 @@
 // The gateway's HTTP API: JSON in and out, problem documents as errors,
 // and the bearer token for write requests (asked once, kept in this tab's
-// session storage, never put in a URL).
+// session storage, never put in a URL); the event streams carry a session
+// cookie opened with it (HttpOnly: this script never sees it).
 
 const TOKEN_KEY = 'haptic.token';
 const NAME_KEY = 'haptic.name';
@@ -50,7 +51,41 @@ export function signOut() {
   sessionStorage.removeItem(TOKEN_KEY);
   sessionStorage.removeItem(NAME_KEY);
   sessionStorage.removeItem(ROLE_KEY);
+  // The session cookie the streams carried goes too.
+  fetch('/api/v1/session', { method: 'DELETE' }).catch(() => {});
   document.dispatchEvent(new Event('haptic-auth'));
+}
+
+/**
+ * Opens a browser session with the token (POST /api/v1/session): its
+ * HttpOnly cookie is what the page's event streams carry, since an
+ * EventSource cannot send a token. Whether it was opened.
+ */
+export async function openSession() {
+  const t = sessionStorage.getItem(TOKEN_KEY);
+  if (t === null) return false;
+  const response = await fetch('/api/v1/session', {
+    method: 'POST',
+    headers: { accept: 'application/json', authorization: `Bearer ${t}` },
+  });
+  if (response.status === 401) signOut();
+  return response.ok;
+}
+
+/**
+ * Whether this page may read: with `anonymous_reads = false` a person signs
+ * in first (asked until they do), and a session is opened for the streams.
+ */
+export async function canRead() {
+  for (;;) {
+    if (signedIn()) await openSession();
+    const response = await fetch('/api/v1/whoami', {
+      headers: signedIn() ? { authorization: `Bearer ${sessionStorage.getItem(TOKEN_KEY)}` } : {},
+    });
+    if (response.status !== 401) return;
+    if (signedIn()) signOut();
+    await askToken();
+  }
 }
 
 let pending = null;
@@ -91,6 +126,7 @@ export function askToken() {
       sessionStorage.setItem(TOKEN_KEY, input.value);
       sessionStorage.setItem(NAME_KEY, who.name);
       sessionStorage.setItem(ROLE_KEY, who.role);
+      await openSession();
       done(input.value);
     };
     const cancel = document.getElementById('token-cancel');

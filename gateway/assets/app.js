@@ -643,6 +643,9 @@ followRole();
 authChanged();
 requestAnimationFrame(frame);
 (async () => {
+  // With reads closed, sign in first: the session opened then lets the
+  // streams in.
+  await api.canRead();
   await loadConfig();
   await loadRobots();
   openEvents();

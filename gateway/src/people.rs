@@ -171,6 +171,11 @@ impl People {
         self.by_hash.contains_key(&key.0)
     }
 
+    /// Whose token `key` is.
+    pub fn holder(&self, key: &Key) -> Option<&Person> {
+        self.by_hash.get(&key.0)
+    }
+
     pub fn is_empty(&self) -> bool {
         self.by_hash.is_empty()
     }
@@ -178,6 +183,71 @@ impl People {
     pub fn len(&self) -> usize {
         self.by_hash.len()
     }
+}
+
+/// Browser sessions: what a dashboard's event streams carry instead of a
+/// token (a browser's EventSource cannot send one). `POST /api/v1/session`
+/// with a bearer token opens one and sets its id in an HttpOnly,
+/// SameSite=Strict cookie; the cookie is then taken for the token on reads
+/// only (never on a write, so that no other site can make a browser write),
+/// for [`SESSION_S`] at most, and only while the token it was opened with
+/// is someone's. Ids are 32 random bytes, kept hashed; at most
+/// [`MAX_SESSIONS`] (the oldest go first).
+#[derive(Debug, Default)]
+pub struct Sessions {
+    /// By the SHA-256 of the id: the token's key and when it ends.
+    open: BTreeMap<[u8; 32], (Key, f64)>,
+}
+
+/// How long a session lasts, s (12 h: a shift).
+pub const SESSION_S: f64 = 12.0 * 3600.0;
+/// The most sessions kept at once.
+pub const MAX_SESSIONS: usize = 4096;
+/// The session cookie's name.
+pub const SESSION_COOKIE: &str = "haptic_session";
+
+impl Sessions {
+    /// A new session for the token of `key`, at `now` (Unix seconds): its id.
+    pub fn open(&mut self, key: Key, now: f64) -> Result<String, PeopleError> {
+        self.open.retain(|_, (_, ends)| *ends > now);
+        while self.open.len() >= MAX_SESSIONS {
+            let oldest = self
+                .open
+                .iter()
+                .min_by(|a, b| a.1.1.total_cmp(&b.1.1))
+                .map(|(h, _)| *h);
+            match oldest {
+                Some(h) => self.open.remove(&h),
+                None => break,
+            };
+        }
+        let mut raw = [0u8; 32];
+        getrandom::fill(&mut raw).map_err(|e| PeopleError::Random(e.to_string()))?;
+        let id = hex(&raw);
+        self.open.insert(hash(&id), (key, now + SESSION_S));
+        Ok(id)
+    }
+
+    /// The key of session `id` at `now`, if it is open.
+    pub fn key(&self, id: &str, now: f64) -> Option<Key> {
+        self.open
+            .get(&hash(id))
+            .filter(|(_, ends)| *ends > now)
+            .map(|(k, _)| *k)
+    }
+
+    /// Ends session `id`.
+    pub fn close(&mut self, id: &str) {
+        self.open.remove(&hash(id));
+    }
+}
+
+/// The value of cookie `name` in a `Cookie` header.
+pub fn cookie<'a>(header: &'a str, name: &str) -> Option<&'a str> {
+    header.split(';').find_map(|c| {
+        let (k, v) = c.trim().split_once('=')?;
+        (k == name).then_some(v)
+    })
 }
 
 /// Who a request without a token is.
@@ -319,6 +389,31 @@ mod tests {
         assert_eq!(people.who(&again).unwrap().role, Role::Viewer);
         assert!(remove(&path, "bob").unwrap());
         assert_eq!(list(&path).unwrap(), [("alice".into(), Role::Viewer)]);
+    }
+
+    #[test]
+    fn a_session_stands_for_its_token_until_it_ends() {
+        let key = Key::of("alice-token");
+        let mut s = Sessions::default();
+        let id = s.open(key, 100.0).unwrap();
+        assert_eq!(id.len(), 64);
+        assert_eq!(s.key(&id, 100.0 + SESSION_S - 1.0), Some(key));
+        assert_eq!(s.key(&id, 100.0 + SESSION_S), None, "ended");
+        assert_eq!(s.key("guess", 100.0), None);
+        s.close(&id);
+        assert_eq!(s.key(&id, 101.0), None);
+        // Never more than the cap: the oldest go.
+        let first = s.open(key, 0.0).unwrap();
+        for i in 0..MAX_SESSIONS {
+            s.open(key, 1.0 + i as f64).unwrap();
+        }
+        assert_eq!(s.open.len(), MAX_SESSIONS);
+        assert_eq!(s.key(&first, 2.0), None);
+        assert_eq!(
+            cookie("a=1; haptic_session=abc; b=2", SESSION_COOKIE),
+            Some("abc")
+        );
+        assert_eq!(cookie("a=1", SESSION_COOKIE), None);
     }
 
     #[test]

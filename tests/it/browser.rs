@@ -165,6 +165,85 @@ async fn the_dashboard_strokes_slaps_and_resets_a_live_robot_in_a_browser() {
     gw.stop().await;
 }
 
+/// With reads closed (`http.anonymous_reads = false`) the dashboard asks
+/// for a token first, opens a browser session with it (an HttpOnly cookie
+/// its event streams carry: an EventSource cannot send a token), and works:
+/// the robot in its place, its live stream, the event log of a stroke. No
+/// URL the page asked for holds the token; without the cookie a stream is
+/// refused; signing out ends the session.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_works_with_reads_closed() {
+    let driver = Driver::start().await;
+    let dir = tempfile::tempdir().unwrap();
+    let cell =
+        Cell::with_robot_where(dir.path(), "arm-1", |c| c.http.anonymous_reads = false).await;
+    cell.robot.tared().await;
+    let Cell { gw, robot: h, .. } = cell;
+    let stream = crate::support::gateway::url(&gw, "/api/v1/events/stream");
+    let r = reqwest::get(&stream).await.unwrap();
+    assert_eq!(
+        r.status(),
+        reqwest::StatusCode::UNAUTHORIZED,
+        "a stream without a token or session"
+    );
+    let s = driver.session(1400, 1000).await;
+    s.goto(&crate::support::gateway::url(&gw, "/")).await;
+    s.until(
+        "the sign-in dialog before anything is read",
+        "document.querySelector('#token-dialog').open",
+    )
+    .await;
+    s.type_into("#token-input", TOKEN).await;
+    s.click("#token-ok").await;
+    s.until(
+        "the robot in territory 1",
+        "document.body.dataset.ready === 'true' && document.querySelector('#place').textContent.includes('territory-1')",
+    )
+    .await;
+    s.until("the live stream", "window.dashboardStats().samples > 5")
+        .await;
+    s.until(
+        "the event stream open",
+        "document.querySelector('#link').textContent === 'live'",
+    )
+    .await;
+    let from = s.at("top", [0.01, 0.0, 0.107]).await;
+    let to = s.at("top", [-0.04, 0.0, 0.107]).await;
+    s.drag(from, to).await;
+    s.until(
+        "the stroke's command in the log, from the event stream",
+        "document.querySelector('#log').textContent.includes('move left')",
+    )
+    .await;
+    let urls = s
+        .js("return performance.getEntriesByType('resource').map((e) => e.name).concat([location.href])")
+        .await;
+    let urls: Vec<String> = serde_json::from_value(urls).unwrap();
+    assert!(
+        urls.iter().any(|u| u.contains("/api/v1/session")),
+        "{urls:?}"
+    );
+    assert!(
+        urls.iter().all(|u| !u.contains(TOKEN)),
+        "a token in a URL: {urls:?}"
+    );
+    let cookie = s.js("return document.cookie").await;
+    assert_eq!(cookie, json!(""), "the session cookie is HttpOnly");
+    s.screenshot("reads-closed").await;
+    // Signing out ends the session: the page's next stream is refused.
+    s.click("#token-button").await;
+    s.until(
+        "the session ended",
+        "(() => { const x = new XMLHttpRequest(); x.open('GET', '/api/v1/events?limit=1', false); x.send(); return x.status === 401 || null; })()",
+    )
+    .await;
+    let errors = s.js("return window.dashboardErrors").await;
+    assert_eq!(errors, json!([]), "errors on the page");
+    s.quit().await;
+    h.stop().await;
+    gw.stop().await;
+}
+
 /// The icon: at /favicon.ico, where browsers look for it, and where the
 /// page links it.
 async fn the_icon_is_served_and_linked(s: &Session<'_>, gw: &Gateway) {

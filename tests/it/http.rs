@@ -721,6 +721,39 @@ async fn a_token_added_or_removed_takes_effect_on_a_running_gateway_and_cuts_its
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     eprintln!("a token added was taken after {:?}", added.elapsed());
+    // Alice's browser session: its cookie stands for her token on reads,
+    // never on a write.
+    let r = c
+        .post(url(&gw, "/api/v1/session"))
+        .bearer_auth(&gw.alice)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::CREATED);
+    let set = r.headers()["set-cookie"].to_str().unwrap().to_owned();
+    assert!(
+        set.contains("HttpOnly") && set.contains("SameSite=Strict"),
+        "{set}"
+    );
+    let session = set.split(';').next().unwrap().to_owned();
+    let with_cookie = |method: reqwest::Method, path: &str| {
+        c.request(method, url(&gw, path))
+            .header("cookie", session.clone())
+    };
+    let me: Value = with_cookie(reqwest::Method::GET, "/api/v1/whoami")
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(me["name"], "alice");
+    let r = with_cookie(reqwest::Method::POST, "/api/v1/robots/any/reset")
+        .json(&json!({ "by": "x", "reason": "y" }))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::UNAUTHORIZED, "a write on a cookie");
     // Alice removed: her stream ends, her token is refused; vic's stays.
     let removed = Instant::now();
     assert!(haptic_gateway::people::remove(&tokens, "alice").unwrap());
@@ -736,6 +769,17 @@ async fn a_token_added_or_removed_takes_effect_on_a_running_gateway_and_cuts_its
     let r = api.as_holder(&gw.alice).whoami().await.unwrap_err();
     assert_eq!(r.status, StatusCode::UNAUTHORIZED, "{r:?}");
     assert_eq!(api.as_holder(&gw.vic).whoami().await.unwrap().name, "vic");
+    // Her session went with her token.
+    let r = with_cookie(reqwest::Method::GET, "/api/v1/whoami")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::OK, "reads are open here");
+    let me: Value = r.json().await.unwrap();
+    assert_eq!(
+        me["name"], "anonymous",
+        "the session no longer stands for alice"
+    );
     // A broken edit locks nobody out: the tokens before it are kept.
     std::fs::write(&tokens, "[[person]]\nname = ").unwrap();
     let broken = Instant::now();

@@ -20,6 +20,10 @@ pub fn required(method: &Method, path: &str) -> Option<Role> {
     match path {
         "/healthz" | "/readyz" | "/metrics" | "/api/v1/openapi.json" => None,
         p if read && !p.starts_with("/api/") => None,
+        // Anyone may end the session their cookie names; a session is
+        // opened with any valid token.
+        "/api/v1/session" if method == Method::DELETE => None,
+        "/api/v1/session" => Some(Role::Viewer),
         _ if read => Some(Role::Viewer),
         p if method == Method::POST && p.starts_with("/api/v1/robots/") => Some(Role::Operator),
         _ => Some(Role::Admin),
@@ -72,21 +76,28 @@ fn admit(s: &AppState, mut req: Request) -> Result<Request, Response> {
                 .into_response());
             }
         },
-        None if s.anonymous_reads => Person {
-            name: ANONYMOUS.into(),
-            role: Role::Viewer,
-        },
-        None => {
-            if need.is_none() {
-                return Ok(req);
+        // No token: a browser session's cookie stands for one, on reads.
+        None => match session(s, &req, &people) {
+            Some((key, p)) => {
+                req.extensions_mut().insert(key);
+                p
             }
-            return Err(ApiError::new(
-                StatusCode::UNAUTHORIZED,
-                "unauthorized",
-                "a bearer token is required",
-            )
-            .into_response());
-        }
+            None if s.anonymous_reads => Person {
+                name: ANONYMOUS.into(),
+                role: Role::Viewer,
+            },
+            None => {
+                if need.is_none() {
+                    return Ok(req);
+                }
+                return Err(ApiError::new(
+                    StatusCode::UNAUTHORIZED,
+                    "unauthorized",
+                    "a bearer token (or, on reads, a session opened with one: POST /api/v1/session) is required",
+                )
+                .into_response());
+            }
+        },
     };
     if let Some(need) = need
         && person.role < need
@@ -116,6 +127,22 @@ fn admit(s: &AppState, mut req: Request) -> Result<Request, Response> {
     }
     req.extensions_mut().insert(person);
     Ok(req)
+}
+
+/// The person and key of the browser session a read's cookie names, while
+/// it is open and its token is someone's.
+fn session(s: &AppState, req: &Request, people: &crate::people::People) -> Option<(Key, Person)> {
+    if req.method() != Method::GET && req.method() != Method::HEAD {
+        return None;
+    }
+    let header = req.headers().get(header::COOKIE)?.to_str().ok()?;
+    let id = crate::people::cookie(header, crate::people::SESSION_COOKIE)?;
+    let key = s
+        .sessions
+        .lock()
+        .ok()?
+        .key(id, haptic_runtime::wall_clock_s())?;
+    Some((key, people.holder(&key)?.clone()))
 }
 
 /// Names the cell's active gateway on a write a standby refuses.
@@ -172,6 +199,11 @@ mod tests {
             required(&Method::GET, "/api/v1/workspace"),
             Some(Role::Viewer)
         );
+        assert_eq!(
+            required(&Method::POST, "/api/v1/session"),
+            Some(Role::Viewer)
+        );
+        assert_eq!(required(&Method::DELETE, "/api/v1/session"), None);
         assert_eq!(
             required(&Method::PATCH, "/api/v1/config"),
             Some(Role::Admin)

@@ -19,8 +19,8 @@
 //! ```
 //!
 //! - [`error`]: the one error type and the extractors that reject with it;
-//! - `robots`, `events`, `config`, `gestures`, `workspace`, `health`: the
-//!   handlers, by concern.
+//! - `robots`, `events`, `config`, `gestures`, `workspace`, `session`,
+//!   `health`: the handlers, by concern.
 
 pub mod auth;
 mod config;
@@ -32,6 +32,7 @@ mod health;
 mod openapi;
 mod robots;
 pub mod serve;
+mod session;
 #[cfg(test)]
 mod tests;
 mod workspace;
@@ -65,6 +66,10 @@ pub struct AppState {
     pub people: watch::Receiver<Arc<People>>,
     /// Requests without a token may read.
     pub anonymous_reads: bool,
+    /// Browser sessions, taken for their token on reads (see `session`).
+    pub sessions: Arc<std::sync::Mutex<crate::people::Sessions>>,
+    /// The session cookie is `Secure` (the listener serves HTTPS).
+    pub secure_cookies: bool,
     /// Turns true when the gateway shuts down: live streams end then.
     pub closing: watch::Receiver<bool>,
     /// When the lease was last renewed (with a shared store).
@@ -156,6 +161,7 @@ fn api() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(health::readyz))
         .routes(routes!(health::metrics))
         .routes(routes!(health::whoami))
+        .routes(routes!(session::open, session::close))
         .routes(routes!(robots::robots))
         .routes(routes!(robots::robot))
         .routes(routes!(robots::goal))

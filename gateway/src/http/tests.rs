@@ -205,6 +205,8 @@ fn gateway(online: &[&str]) -> Gateway {
         live: tokio::sync::broadcast::channel(16).0,
         people: tokio::sync::watch::channel(Arc::new(people)).1,
         anonymous_reads: true,
+        sessions: Arc::default(),
+        secure_cookies: false,
         closing: tokio::sync::watch::channel(false).1,
         lease_renewed: None,
     };

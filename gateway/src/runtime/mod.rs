@@ -386,6 +386,8 @@ impl Gateway {
             events: events.clone(),
             people: people_rx,
             anonymous_reads: opts.config.http.anonymous_reads,
+            sessions: Arc::default(),
+            secure_cookies: opts.config.http.tls_certificate.is_some(),
             live: live.clone(),
             sse: sse.clone(),
             lease_renewed: claiming.as_ref().map(|c| c.renewed.clone()),

@@ -118,7 +118,16 @@ pub struct Cell {
 impl Cell {
     /// Robot `robot` online at the gateway (not yet tared).
     pub async fn with_robot(dir: &std::path::Path, robot: &str) -> Cell {
-        let gw = Gateway::start(dir).await;
+        Cell::with_robot_where(dir, robot, |_| {}).await
+    }
+
+    /// The same, the gateway's configuration changed by `edit` first.
+    pub async fn with_robot_where(
+        dir: &std::path::Path,
+        robot: &str,
+        edit: impl FnOnce(&mut GatewayConfig),
+    ) -> Cell {
+        let gw = Gateway::start_with(dir, edit).await;
         let mut events = gw.running.events.subscribe();
         let h = Harness::launch(robot, |_| {}, None, gw.running.locators.clone()).await;
         event(&mut events, |e| {
