@@ -546,7 +546,13 @@ async fn a_place_is_taught_exported_and_imported_into_a_twin_cell_from_the_termi
         .iter()
         .find(|t| t.name == "bench")
         .unwrap();
-    assert_eq!(bench.levels[0].position_m, at.position_m);
+    // Where the push left it, give or take the push's last millimetre (the
+    // gateway may take the place from its last `following` state).
+    let d = (0..3)
+        .map(|i| (bench.levels[0].position_m[i] - at.position_m[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(d < 0.005, "{:?} vs {at:?}", bench.levels[0]);
     assert_eq!(bench.levels[0].taught.as_ref().unwrap().robot, "arm-a");
     // A twin cell's gateway (another directory, no robot yet): imported
     // equal; then again moved by an offset (its robot stands 5 cm further

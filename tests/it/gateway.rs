@@ -354,6 +354,18 @@ async fn guide(h: &Harness, states: &States, push: VirtualTouch) -> haptic_proto
         .pose
 }
 
+/// The pose the gateway took is where the robot stood once the push left
+/// it, give or take the last millimetre of the push (a place taught while
+/// the gateway still saw the arm following takes the pose of that state).
+fn taken_where_left(taken: &haptic_proto::msg::Pose, left: &haptic_proto::msg::Pose) {
+    let d = (0..3)
+        .map(|i| (taken.position_m[i] - left.position_m[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    eprintln!("taught {:.2} mm from where the push left the arm", d * 1e3);
+    assert!(d < 0.005, "{taken:?} vs {left:?}");
+}
+
 /// Teaches `place` once the gateway, too, has seen the robot stand still
 /// (asked again at each of the robot's states while it answers "still
 /// stopping", bounded by the states' wait).
@@ -422,7 +434,7 @@ async fn a_place_taught_by_guiding_the_robot_is_stored_tried_and_reached_by_a_st
     assert!(home.position_m[0] < start.position_m[0] - 0.1, "{home:?}");
     let taught = teach_here(&api, &states, &place("bench", "home")).await;
     assert!(taught.new_territory && taught.new_level, "{taught:?}");
-    assert_eq!(taught.pose, home);
+    taken_where_left(&taught.pose, &home);
     let me = api.whoami().await.unwrap().name;
     assert_eq!(
         (taught.taught.by.as_str(), taught.taught.robot.as_str()),
@@ -447,10 +459,14 @@ async fn a_place_taught_by_guiding_the_robot_is_stored_tried_and_reached_by_a_st
     let near = guide(&h, &states, crate::support::node::push_left(1.2)).await;
     eprintln!("guided to {:?}", near.position_m);
     let t = teach_here(&api, &states, &place("bench", "near")).await;
+    taken_where_left(&t.pose, &near);
+    let near = t.pose;
     assert!(!t.new_territory && t.new_level, "{t:?}");
     to("territory-1", "home").await;
     let home = guide(&h, &states, crate::support::node::push_left(1.4)).await;
     let again = teach_here(&api, &states, &place("bench", "home")).await;
+    taken_where_left(&again.pose, &home);
+    let home = again.pose;
     assert!(!again.new_territory && !again.new_level, "{again:?}");
     let (ws, etag) = api.workspace().await;
     let bench = ws.territories.iter().find(|t| t.name == "bench").unwrap();
