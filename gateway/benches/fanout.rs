@@ -143,6 +143,11 @@ async fn measure(s: Setup) -> Figures {
     config.http.listen = "127.0.0.1:0".into();
     config.history.database = dir.join("history.sqlite").display().to_string();
     config.config_store = dir.join("config.json").display().to_string();
+    // Every SSE client comes from 127.0.0.1: the bench raises the stream
+    // caps above its own clients (a deployment's are 512, 32 per address).
+    config.http.max_streams = 2048;
+    config.http.max_streams_per_client = 2048;
+    config.http.max_connections = 4096;
     let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let gw = tokio::spawn(run(

@@ -61,8 +61,17 @@ haptic_proto::section! {
         pub header_read_timeout_s: f64 = 10.0; range(0.1, 300.0),
         /// HTTP connections open at once at most; one more is answered 503
         /// and closed (idle sockets cannot use up the file descriptors the
-        /// Zenoh session needs).
-        pub max_connections: usize = 512; range(1.0, 65_536.0),
+        /// Zenoh session needs). Above `max_streams`: the rest is for
+        /// requests, so that a goal or a reset finds a connection while
+        /// every stream slot is taken (the gateway raises its open-files
+        /// limit to the system's hard limit at start).
+        pub max_connections: usize = 4096; range(2.0, 65_536.0),
+        /// Event and live streams open at once at most (each holds its
+        /// connection); one more is answered 503 with `Retry-After`.
+        pub max_streams: usize = 512; range(1.0, 65_535.0),
+        /// Streams open at once from one client address at most: one
+        /// machine cannot take every slot.
+        pub max_streams_per_client: usize = 32; range(1.0, 65_535.0),
         /// HTTPS: the certificate chain (PEM) the listener presents; with
         /// `tls_private_key`, the API is served over TLS only (for a
         /// listener that is not on loopback).
@@ -181,6 +190,15 @@ impl GatewayConfig {
             problems.push(FieldProblem {
                 field: "gateway_id".into(),
                 message: e.to_string(),
+            });
+        }
+        if self.http.max_streams >= self.http.max_connections {
+            problems.push(FieldProblem {
+                field: "http.max_streams".into(),
+                message: format!(
+                    "{} leaves no connection for requests: keep it below http.max_connections ({})",
+                    self.http.max_streams, self.http.max_connections
+                ),
             });
         }
         if self.http.tls_certificate.is_some() != self.http.tls_private_key.is_some() {

@@ -307,6 +307,10 @@ fn start(cli: Cli) -> Result<()> {
         config.foxglove.listen = Some(addr.clone());
     }
     config.validate()?;
+    // Clients' sockets and the Zenoh session share the open-files limit.
+    if let Some(n) = haptic_runtime::raise_open_files_limit() {
+        tracing::info!(open_files = n, "open-files limit");
+    }
     let opts = GatewayOptions {
         config,
         zenoh: cli.zenoh.to_config(DEFAULT_LISTEN)?,

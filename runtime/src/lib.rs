@@ -81,3 +81,20 @@ pub fn wall_clock_s() -> f64 {
         .duration_since(UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64())
 }
+
+/// Raises this process's limit of open files to its hard limit (at most
+/// 65 536): a gateway's clients (streams, idle sockets) and its Zenoh
+/// session share it, and the usual soft limit (1 024) is far below what
+/// the connection caps allow. The limit now.
+pub fn raise_open_files_limit() -> Option<u64> {
+    use rustix::process::{Resource, getrlimit, setrlimit};
+    let mut limit = getrlimit(Resource::Nofile);
+    let hard = limit.maximum.unwrap_or(65_536).min(65_536);
+    if limit.current.is_some_and(|c| c < hard) {
+        limit.current = Some(hard);
+        if setrlimit(Resource::Nofile, limit).is_err() {
+            return getrlimit(Resource::Nofile).current;
+        }
+    }
+    getrlimit(Resource::Nofile).current
+}

@@ -643,6 +643,7 @@ async fn idle_and_excess_connections_are_closed_and_the_api_serves_on() {
     let dir = tempfile::tempdir().unwrap();
     let gw = Gateway::start_with(dir.path(), |c| {
         c.http.max_connections = 4;
+        c.http.max_streams = 2;
         c.http.header_read_timeout_s = 2.0;
     })
     .await;
@@ -787,5 +788,110 @@ async fn a_token_added_or_removed_takes_effect_on_a_running_gateway_and_cuts_its
         assert_eq!(api.as_holder(&bob).whoami().await.unwrap().name, "bob");
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
+    gw.stop().await;
+}
+
+/// Writes are never starved by reads: with every stream slot taken (40,
+/// from four client addresses) and 1 000 idle sockets open, an operator's
+/// reset still finds a connection and the robot's answer; one stream more
+/// is 503 with `Retry-After`, and one address cannot take more than its
+/// share. The reset's delay is printed; what is asserted is its answer.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_stream_slot_taken_and_idle_sockets_leave_the_reset_path_open() {
+    use crate::support::gateway::Cell;
+    use std::net::IpAddr;
+    use std::time::Instant;
+    let dir = tempfile::tempdir().unwrap();
+    let cell = Cell::with_robot_where(dir.path(), "arm-r", |c| {
+        c.http.max_streams = 40;
+        c.http.max_streams_per_client = 10;
+        c.http.max_connections = 2048;
+    })
+    .await;
+    let gw = &cell.gw;
+    let stream = url(gw, "/api/v1/events/stream");
+    let from = |last: u8| {
+        Client::builder()
+            .local_address(IpAddr::from([127, 0, 0, last]))
+            .timeout(Duration::from_secs(30))
+            .build()
+            .unwrap()
+    };
+    let mut open = Vec::new();
+    for last in 2..=5 {
+        let c = from(last);
+        for _ in 0..10 {
+            let r = c.get(&stream).send().await.unwrap();
+            assert_eq!(r.status(), StatusCode::OK);
+            open.push(r);
+        }
+        // Its eleventh: over its share.
+        let r = c.get(&stream).send().await.unwrap();
+        assert_eq!(r.status(), StatusCode::SERVICE_UNAVAILABLE);
+        let p: Value = r.json().await.unwrap();
+        assert!(
+            p["detail"]
+                .as_str()
+                .unwrap()
+                .contains("the most one client may"),
+            "{p}"
+        );
+    }
+    // Every slot taken: a fifth address is refused too, told to retry.
+    let r = from(6).get(&stream).send().await.unwrap();
+    assert_eq!(r.status(), StatusCode::SERVICE_UNAVAILABLE);
+    assert_eq!(r.headers()["retry-after"], "1");
+    let p: Value = r.json().await.unwrap();
+    assert!(
+        p["detail"].as_str().unwrap().contains("40 streams open"),
+        "{p}"
+    );
+    // And a thousand idle sockets on top.
+    let mut idle = Vec::new();
+    for _ in 0..1000 {
+        idle.push(
+            tokio::net::TcpStream::connect(gw.running.http_addr)
+                .await
+                .unwrap(),
+        );
+    }
+    let asked = Instant::now();
+    let r = Client::new()
+        .post(url(gw, "/api/v1/robots/arm-r/reset"))
+        .bearer_auth(&gw.alice)
+        .json(&json!({ "by": "alice", "reason": "checking" }))
+        .timeout(Duration::from_secs(5))
+        .send()
+        .await
+        .expect("the reset found a connection");
+    let took = asked.elapsed();
+    let p: Value = r.json().await.unwrap();
+    eprintln!(
+        "with 40 streams and 1000 idle sockets open, the reset was answered after {took:?}: {p}"
+    );
+    // The robot's own answer: nothing is latched.
+    assert!(
+        p["detail"]
+            .as_str()
+            .unwrap()
+            .contains("no emergency stop is latched"),
+        "{p}"
+    );
+    // A stream closed gives its slot back.
+    drop(open.pop());
+    let mut again = None;
+    for _ in 0..100 {
+        let r = from(6).get(&stream).send().await.unwrap();
+        if r.status() == StatusCode::OK {
+            again = Some(r);
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert!(again.is_some(), "the freed slot was never given back");
+    drop(idle);
+    drop(open);
+    let Cell { gw, robot, .. } = cell;
+    robot.stop().await;
     gw.stop().await;
 }

@@ -22,6 +22,8 @@ pub struct ApiError {
     detail: String,
     /// For an invalid request or configuration: the dotted path of the field.
     field: Option<String>,
+    /// `Retry-After`, s: for a 503 that passes.
+    retry_after_s: Option<u32>,
 }
 
 impl ApiError {
@@ -31,7 +33,14 @@ impl ApiError {
             title,
             detail: detail.into(),
             field: None,
+            retry_after_s: None,
         }
+    }
+
+    /// Says when to try again (`Retry-After`).
+    pub fn with_retry_after(mut self, seconds: u32) -> ApiError {
+        self.retry_after_s = Some(seconds);
+        self
     }
 
     /// Names the field a validation problem is about.
@@ -96,7 +105,12 @@ pub fn problem_response(
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        problem_response(self.status, self.title, self.detail, self.field)
+        let mut r = problem_response(self.status, self.title, self.detail, self.field);
+        if let Some(s) = self.retry_after_s {
+            r.headers_mut()
+                .insert(header::RETRY_AFTER, header::HeaderValue::from(s));
+        }
+        r
     }
 }
 

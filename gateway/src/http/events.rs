@@ -152,15 +152,17 @@ fn last_event_id(headers: &HeaderMap) -> Result<Option<i64>, ApiError> {
     responses(
         (status = 200, description = "text/event-stream of history events: `id:` is the event id (absent for an event the history could not store), `event:` its kind, `data:` the event (a StoredEvent) as in /api/v1/events; `lagged` if this client fell more than 4096 events behind (it may resume with Last-Event-ID); a `: keep-alive` comment every 15 s", body = SseMessage, content_type = "text/event-stream"),
         (status = 400, description = "Last-Event-ID is not an event id", body = api::Problem, content_type = "application/problem+json"),
-        (status = 503, description = "the history cannot be read for the backlog", body = api::Problem, content_type = "application/problem+json"),
+        (status = 503, description = "the history cannot be read for the backlog, or every stream slot is taken (`http.max_streams`, or `http.max_streams_per_client` from this address; with Retry-After)", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn stream(
     State(s): State<AppState>,
     key: Option<axum::Extension<crate::people::Key>>,
+    client: Option<axum::Extension<super::serve::ClientAddr>>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let after = last_event_id(&headers)?;
+    let slot = s.stream_slot(client)?;
     // Subscribe first, then read the backlog: nothing falls in between; the
     // live part skips what the backlog already gave.
     let live = s.sse.subscribe();
@@ -199,7 +201,10 @@ pub async fn stream(
     // Live frames: those after the backlog, and those the history could not
     // store (no id), which only the live stream carries.
     let ends = s.stream_ends(key.map(|k| k.0));
-    let stream =
-        crate::runtime::sse::follow(frames, live, ends, move |f| f.id.is_none_or(|id| id > last));
+    // The stream holds its slot until it ends.
+    let stream = crate::runtime::sse::follow(frames, live, ends, move |f| {
+        let _slot = &slot;
+        f.id.is_none_or(|id| id > last)
+    });
     Ok(crate::runtime::sse::response(stream))
 }

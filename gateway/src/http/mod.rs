@@ -70,6 +70,8 @@ pub struct AppState {
     pub sessions: Arc<std::sync::Mutex<crate::people::Sessions>>,
     /// The session cookie is `Secure` (the listener serves HTTPS).
     pub secure_cookies: bool,
+    /// The streams' own budget, apart from the connections'.
+    pub streams: Arc<serve::StreamBudget>,
     /// Turns true when the gateway shuts down: live streams end then.
     pub closing: watch::Receiver<bool>,
     /// When the lease was last renewed (with a shared store).
@@ -100,6 +102,16 @@ impl AppState {
             }
             role => role,
         }
+    }
+
+    /// A slot for a stream from `client` (a request that came another way
+    /// than the listener, a handler test's, counts as unspecified).
+    fn stream_slot(
+        &self,
+        client: Option<axum::Extension<serve::ClientAddr>>,
+    ) -> Result<serve::StreamSlot, ApiError> {
+        let ip = client.map_or(std::net::IpAddr::from([0, 0, 0, 0]), |c| c.0.0);
+        self.streams.take(ip)
     }
 
     /// What ends a stream opened with `key` (the request's token, if any).

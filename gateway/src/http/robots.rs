@@ -194,21 +194,28 @@ pub struct SseMessage {
     responses(
         (status = 200, description = "text/event-stream, not stored and not resumable: `sample` (at most 50 Hz: the last force, the peak |F| and |d|F|/dt| of the window, its last contact), `command` (each recognized command with the recognizer's force and rate), `state` (10 Hz: position, motion, goal position), `lagged` (this client fell behind and skipped some); a `: keep-alive` comment every 15 s. `data` is a LiveMsg.", body = SseMessage, content_type = "text/event-stream"),
         OneRobot,
+        (status = 503, description = "every stream slot is taken (`http.max_streams`, or `http.max_streams_per_client` from this address; with Retry-After)", body = api::Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn live(
     State(s): State<AppState>,
     key: Option<Extension<crate::people::Key>>,
+    client: Option<Extension<super::serve::ClientAddr>>,
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
     s.known(&id)?;
+    let slot = s.stream_slot(client)?;
     // A broadcast channel: a slow browser lags and skips, it never holds up
     // the gateway or the other clients.
     let frames = crate::runtime::sse::follow(
         Vec::new(),
         s.live.subscribe(),
         s.stream_ends(key.map(|k| k.0)),
-        move |f| f.robot.as_deref() == Some(id.as_str()),
+        // The stream holds its slot until it ends.
+        move |f| {
+            let _slot = &slot;
+            f.robot.as_deref() == Some(id.as_str())
+        },
     );
     Ok(crate::runtime::sse::response(frames))
 }

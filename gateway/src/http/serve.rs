@@ -71,6 +71,82 @@ pub fn tls_config(certificate: &str, key: &str) -> Result<Arc<rustls::ServerConf
     Ok(Arc::new(config))
 }
 
+/// The address a request came from (its connection's peer): set by
+/// [`serve`] on every request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ClientAddr(pub std::net::IpAddr);
+
+/// The streams' own budget (`http.max_streams`, and
+/// `http.max_streams_per_client` from one address), apart from the
+/// connections' (`http.max_connections`), so that passive streams cannot
+/// take the connections that goals and resets need.
+#[derive(Debug)]
+pub struct StreamBudget {
+    total: Arc<Semaphore>,
+    max: usize,
+    per_client: usize,
+    open: Arc<std::sync::Mutex<std::collections::HashMap<std::net::IpAddr, usize>>>,
+}
+
+/// One open stream's place in the budget, given back when it is dropped.
+#[derive(Debug)]
+pub struct StreamSlot {
+    _total: tokio::sync::OwnedSemaphorePermit,
+    client: std::net::IpAddr,
+    open: Arc<std::sync::Mutex<std::collections::HashMap<std::net::IpAddr, usize>>>,
+}
+
+impl Drop for StreamSlot {
+    fn drop(&mut self) {
+        if let Ok(mut open) = self.open.lock()
+            && let Some(n) = open.get_mut(&self.client)
+        {
+            *n -= 1;
+            if *n == 0 {
+                open.remove(&self.client);
+            }
+        }
+    }
+}
+
+impl StreamBudget {
+    pub fn new(max: usize, per_client: usize) -> StreamBudget {
+        StreamBudget {
+            total: Arc::new(Semaphore::new(max)),
+            max,
+            per_client,
+            open: Arc::default(),
+        }
+    }
+
+    /// A slot for a stream of `client`, or why not (503).
+    pub fn take(&self, client: std::net::IpAddr) -> Result<StreamSlot, ApiError> {
+        let full = |detail: String| {
+            ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "too many streams", detail)
+                .with_retry_after(1)
+        };
+        let mut open = self.open.lock().map_err(ApiError::internal)?;
+        let mine = open.get(&client).copied().unwrap_or(0);
+        if mine >= self.per_client {
+            return Err(full(format!(
+                "{client} has {mine} streams open, the most one client may: close one first"
+            )));
+        }
+        let Ok(total) = self.total.clone().try_acquire_owned() else {
+            return Err(full(format!(
+                "the gateway has {} streams open, the most it serves: try again shortly (goals, resets and every other request are still served)",
+                self.max
+            )));
+        };
+        *open.entry(client).or_default() += 1;
+        Ok(StreamSlot {
+            _total: total,
+            client,
+            open: self.open.clone(),
+        })
+    }
+}
+
 /// How long the connections still open get to finish at shutdown.
 const DRAIN: Duration = Duration::from_secs(5);
 
@@ -117,7 +193,8 @@ pub async fn serve(
             }
             continue;
         };
-        let service = TowerToHyperService::new(router.clone());
+        let client = ClientAddr(peer.ip());
+        let service = TowerToHyperService::new(router.clone().layer(axum::Extension(client)));
         match &limits.tls {
             None => {
                 let conn = graceful.watch(http.serve_connection(TokioIo::new(stream), service));

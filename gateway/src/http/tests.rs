@@ -207,6 +207,7 @@ fn gateway(online: &[&str]) -> Gateway {
         anonymous_reads: true,
         sessions: Arc::default(),
         secure_cookies: false,
+        streams: Arc::new(crate::http::serve::StreamBudget::new(64, 64)),
         closing: tokio::sync::watch::channel(false).1,
         lease_renewed: None,
     };

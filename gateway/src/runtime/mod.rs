@@ -388,6 +388,10 @@ impl Gateway {
             anonymous_reads: opts.config.http.anonymous_reads,
             sessions: Arc::default(),
             secure_cookies: opts.config.http.tls_certificate.is_some(),
+            streams: Arc::new(crate::http::serve::StreamBudget::new(
+                opts.config.http.max_streams,
+                opts.config.http.max_streams_per_client,
+            )),
             live: live.clone(),
             sse: sse.clone(),
             lease_renewed: claiming.as_ref().map(|c| c.renewed.clone()),
