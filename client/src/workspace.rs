@@ -15,7 +15,13 @@ pub(crate) async fn teach(api: &Api, req: &PlaceRequest, json: bool) -> Result<(
     if json {
         say!("{taught}");
     } else {
-        let p = &taught["pose"]["position_m"];
+        let p: Vec<String> = (0..3)
+            .map(|i| {
+                taught["pose"]["position_m"][i]
+                    .as_f64()
+                    .map_or("?".into(), |v| format!("{v:.3}"))
+            })
+            .collect();
         let what = if taught["new_territory"] == true {
             "a new territory"
         } else if taught["new_level"] == true {
