@@ -1,17 +1,12 @@
 //! A cell across hosts of the test's own (network namespaces, veth pairs
 //! on bridges, see `support::netns`): two robot hosts, two gateway hosts
-//! and a store host. The cell is provisioned (`haptic_runtime::acl::
-//! provision`, as `haptic-gateway provision` does) and every process logs
-//! in with its own credentials: each robot host runs the cell's router
-//! (`haptic-gateway router`, authentication and the default-deny ACL), its
-//! node a client of it; each gateway is a router of its own that listens
-//! nowhere and logs in to both robot routers as itself (what `provision`
-//! writes for a gateway of a cell with several routers), so losing a
-//! gateway's host leaves the robots' routers up. Three networks: the
-//! cell's (robots and gateways), the store's (gateways and PostgreSQL) and
-//! a management one (the test's HTTP to the gateways), so that a gateway
-//! can be cut off from the robots but not from the store, and the other
-//! way round.
+//! and a store host. Each host runs its own Zenoh router (a robot's in its
+//! node, a gateway's in the gateway), the gateways connected to both robot
+//! routers and to each other, so losing a gateway's host leaves the robots'
+//! routers up. Three networks: the cell's (robots and gateways), the
+//! store's (gateways and PostgreSQL) and a management one (the test's HTTP
+//! to the gateways), so that a gateway can be cut off from the robots but
+//! not from the store, and the other way round.
 //!
 //! The drills, one after the other on one cell, each with its figure
 //! printed (never asserted): the active gateway's host cut off from the
@@ -30,7 +25,7 @@ use crate::support::api::Api;
 use crate::support::netns::Net;
 use crate::support::postgres::Postgres;
 use crate::support::procs::Proc;
-use crate::support::system::{TOKEN, WAIT, http_base};
+use crate::support::system::{TOKEN, WAIT, config_file, http_base};
 use haptic_proto::events::{EventDetail, GoalPhase};
 use std::time::{Duration, Instant};
 
@@ -43,25 +38,18 @@ fn mgmt() -> String {
     format!("10.78.{}", std::process::id() % 250)
 }
 
-/// The cell's router on robot host `host` (the provisioned
-/// `router.json5`, listening on every address of the host).
-async fn router(net: &Net, host: &str, zenoh: &std::path::Path) -> Proc {
-    let mut c = net.command(host, &crate::support::bin("haptic-gateway"));
-    c.arg("--zenoh-config")
-        .arg(zenoh.join("router.json5"))
-        .arg("router");
-    let mut p = Proc::spawn_command(&format!("router-{host}"), &mut c, false);
-    p.wait_line(WAIT, |l| l.starts_with("Zenoh router")).await;
-    p
-}
-
-/// The node of `robot` on robot host `host`, logged in as itself to the
-/// host's router.
-fn robot(net: &Net, host: &str, robot: &str, zenoh: &std::path::Path) -> Proc {
+/// A node on robot host `host`, its session the host's Zenoh router.
+fn robot(net: &Net, host: &str, robot: &str, addr: &str) -> Proc {
     let mut c = net.command(host, &crate::support::bin("haptic-node"));
-    c.args(["run", "--robot-id", robot, "--zenoh-config"])
-        .arg(zenoh.join(format!("{robot}.json5")))
-        .args(["--connect", "tcp/127.0.0.1:7447"]);
+    c.args([
+        "run",
+        "--robot-id",
+        robot,
+        "--zenoh-config",
+        &config_file("router.json5"),
+        "--listen",
+        &format!("tcp/{addr}:7447"),
+    ]);
     Proc::spawn_command(robot, &mut c, false)
 }
 
@@ -91,11 +79,16 @@ struct Gw {
     base: String,
 }
 
-/// Gateway `id` on host `host` (management address `.{n}`), logged in as
-/// itself to both robot routers (through their relays: its provisioned
-/// file).
-async fn gateway(net: &Net, dir: &std::path::Path, pg: &Postgres, id: &str, n: u8) -> Gw {
-    let zenoh = dir.join("zenoh").join(format!("{id}.json5"));
+/// Gateway `id` on host `host` (cell address `.{n}`), its session a router
+/// connected to both robot routers and to `peers`.
+async fn gateway(
+    net: &Net,
+    dir: &std::path::Path,
+    pg: &Postgres,
+    id: &str,
+    n: u8,
+    peers: &[u8],
+) -> Gw {
     let dir = dir.join(id);
     std::fs::create_dir_all(&dir).unwrap();
     let toml = format!(
@@ -110,10 +103,19 @@ async fn gateway(net: &Net, dir: &std::path::Path, pg: &Postgres, id: &str, n: u
     let path = dir.join("gateway.toml");
     std::fs::write(&path, toml).unwrap();
     let mut c = net.command(id, &crate::support::bin("haptic-gateway"));
-    c.arg("--config")
-        .arg(&path)
-        .arg("--zenoh-config")
-        .arg(&zenoh);
+    c.arg("--config").arg(&path).args([
+        "--zenoh-config",
+        &config_file("router.json5"),
+        "--listen",
+        &format!("tcp/{CELL}.{n}:7447"),
+        "--connect",
+        &format!("tcp/{CELL}.11:7448"),
+        "--connect",
+        &format!("tcp/{CELL}.12:7448"),
+    ]);
+    for p in peers {
+        c.args(["--connect", &format!("tcp/{CELL}.{p}:7447")]);
+    }
     let mut proc = Proc::spawn_command(id, &mut c, false);
     let base = http_base(&mut proc).await;
     Gw {
@@ -277,78 +279,21 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
         &format!("{STORE}.30"),
         Some(&format!("{STORE}.0/24")),
     );
-    // The cell's Zenoh files: the gateways dial both robot routers (each
-    // through its relay), the nodes are clients of their host's.
-    let zenoh = dir.path().join("zenoh");
-    let cell = haptic_runtime::acl::Cell {
-        gateways: vec!["g1".into(), "g2".into()],
-        robots: vec!["arm-a".into(), "arm-b".into()],
-        workstations: vec!["ws".into()],
-        ..Default::default()
-    };
-    haptic_runtime::acl::provision(
-        &zenoh,
-        &cell,
-        &["tcp/0.0.0.0:7447".into()],
-        &[format!("tcp/{CELL}.11:7448"), format!("tcp/{CELL}.12:7448")],
-    )
-    .unwrap();
-    let mut routers = [
-        router(&net, "r1", &zenoh).await,
-        router(&net, "r2", &zenoh).await,
-    ];
-    let mut arm_a = robot(&net, "r1", "arm-a", &zenoh);
-    let mut arm_b = robot(&net, "r2", "arm-b", &zenoh);
+    let mut arm_a = robot(&net, "r1", "arm-a", &format!("{CELL}.11"));
+    let mut arm_b = robot(&net, "r2", "arm-b", &format!("{CELL}.12"));
     let mut relays = vec![
         relay(&net, "r1", &format!("{CELL}.11")).await,
         relay(&net, "r2", &format!("{CELL}.12")).await,
     ];
-    let mut g1 = gateway(&net, dir.path(), &pg, "g1", 21).await;
+    let mut g1 = gateway(&net, dir.path(), &pg, "g1", 21, &[]).await;
     role_is(&g1, "active", WAIT).await;
-    let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
+    let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
     role_is(&g2, "standby", WAIT).await;
     for gw in [&g1, &g2] {
         sees(gw, &["arm-a", "arm-b"]).await;
     }
-
-    // 0. Between hosts the credentials and the access control hold: from a
-    // gateway's host, the official Python client cannot connect to a
-    // robot's router without a password or with a wrong one, a
-    // workstation's login reads but cannot command, a robot's cannot speak
-    // for the other (tests/python/acl_attack.py, as on loopback in
-    // system.rs); and nothing it forged reached the robots.
-    let mut c = net.command("g2", &crate::support::python());
-    c.arg(crate::support::root().join("tests/python/acl_attack.py"))
-        .arg(format!("tcp/{CELL}.11:7447"))
-        .arg(&zenoh)
-        .args(["arm-a", "arm-b"]);
-    Proc::spawn_command("python attacker on g2", &mut c, false)
-        .checks(Duration::from_secs(60), 7)
-        .await;
     let (goal, _) = goal_taken(&g1, "arm-a", "territory-2", WAIT).await;
     obeyed(&g2, "arm-a", &goal).await;
-    let forged = g1.api.events("robot=arm-a&limit=1000").await.events;
-    assert!(
-        forged.iter().all(|e| match &e.event {
-            EventDetail::Goal(g) => g.goal_id == goal,
-            EventDetail::Emergency(_) => false,
-            _ => true,
-        }),
-        "something forged reached arm-a: {forged:#?}"
-    );
-    let ids: Vec<String> = g1
-        .api
-        .robots()
-        .await
-        .robots
-        .into_iter()
-        .map(|r| r.id)
-        .collect();
-    assert_eq!(
-        ids,
-        ["arm-a", "arm-b"],
-        "a forged liveliness token made up a robot"
-    );
 
     // 1. The active gateway's host cut off from the robots, not from the
     // store: the robot stops its goal (no heartbeat), and g1, seeing no
@@ -415,7 +360,7 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
     let (goal, _) = goal_taken(&g1, "arm-b", "territory-1", WAIT).await;
     obeyed(&g1, "arm-b", &goal).await;
     let restarted = Instant::now();
-    g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
+    g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
     role_is(&g2, "standby", WAIT).await;
     sees_within(&g2, &["arm-a", "arm-b"], Duration::from_secs(30)).await;
     eprintln!(
@@ -458,7 +403,7 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
         "g2 killed (kill -9) -> the robot stopped its goal after {stopped:?} ({why}); g1 took a goal after {:?}",
         taken - killed
     );
-    g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
+    g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
     role_is(&g2, "standby", WAIT).await;
     sees_within(&g2, &["arm-a", "arm-b"], Duration::from_secs(30)).await;
 
@@ -514,7 +459,6 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
     for p in [&mut g1.proc, &mut g2.proc, &mut arm_a, &mut arm_b]
         .into_iter()
         .chain(relays.iter_mut())
-        .chain(routers.iter_mut())
     {
         p.kill9();
     }
