@@ -571,7 +571,21 @@ async fn a_place_taught_by_guiding_the_robot_is_stored_tried_and_reached_by_a_st
 
     // A stroke to it: from territory 1, the next territory on the left is
     // the bench (its x between the paper's two), at its entry level.
-    let g = api.goal("arm-a", "territory-1", "home").await.unwrap();
+    // (Asked again at each state while the gateway still sees the touch.)
+    let mut g = None;
+    for _ in 0..100 {
+        match api.goal("arm-a", "territory-1", "home").await {
+            Ok(a) => {
+                g = Some(a);
+                break;
+            }
+            Err(r) if r.problem.detail.contains("touching") => {
+                state_until(&states, |_| true).await;
+            }
+            Err(r) => panic!("{r:?}"),
+        }
+    }
+    let g = g.expect("the gateway saw the touch end");
     let done: GoalStatus = next(&status, |g2: &GoalStatus| {
         g2.goal_id == g.goal_id && g2.state != GoalState::Active
     })
