@@ -11,6 +11,9 @@
 //!   returns the actions it calls for.
 //! - [`places`]: places taught by guiding a robot there, and what every
 //!   configuration write does to them (records kept, reach checked).
+//! - [`witness`]: a robot's presence from its own states, when its
+//!   liveliness token does not reach this gateway (a gap in Zenoh's
+//!   routing after a quick restart).
 //! - [`live`]: a robot's live view (force, contacts, commands, pose),
 //!   decimated for browsers.
 //! - [`foxglove::view`]: what a robot looks like in Foxglove (JSON views with
@@ -54,4 +57,5 @@ pub mod people;
 pub mod places;
 pub mod robots;
 pub mod runtime;
+pub mod witness;
 pub mod workspace;

@@ -3,9 +3,11 @@
 //! message. Pure: the runtime passes each decoded message and the time in
 //! ([`RobotBook::handle`]) and carries the actions out.
 //!
-//! A robot exists for the gateway once its node's liveliness has been seen:
-//! messages about any other id create nothing (they are counted and
-//! dropped), so a forged or stray sample cannot make a phantom robot.
+//! A robot exists for the gateway once its node's liveliness has been seen
+//! (or, when its token does not reach this gateway, a second of its states:
+//! [`crate::witness`] gives the presence): messages about any other id
+//! create nothing (they are counted and dropped), so a forged or stray
+//! sample cannot make a phantom robot.
 
 use crate::runtime::inbound::Inbound;
 use crate::workspace::{Conditions, Denied, Place, Workspace, arbitrate_gesture, arbitrate_remote};

@@ -151,6 +151,21 @@ async fn role_is(gw: &Gw, role: &str, within: Duration) {
     }
 }
 
+/// A counter of `gw`'s `/metrics`, if it answers.
+async fn metric(gw: &Gw, name: &str) -> Option<f64> {
+    let text = reqwest::Client::new()
+        .get(format!("{}/metrics", gw.base))
+        .timeout(Duration::from_secs(2))
+        .send()
+        .await
+        .ok()?
+        .text()
+        .await
+        .ok()?;
+    text.lines()
+        .find_map(|l| l.strip_prefix(name)?.trim().parse().ok())
+}
+
 /// Waits until `gw` sees `robots` online.
 async fn sees(gw: &Gw, robots: &[&str]) {
     sees_within(gw, robots, WAIT).await;
@@ -166,14 +181,17 @@ async fn sees_within(gw: &Gw, robots: &[&str], within: Duration) {
         }) {
             return;
         }
-        assert!(
-            Instant::now() < deadline,
-            "{} does not see {robots:?}: {:?}",
-            gw.base,
-            list.iter()
-                .map(|r| (&r.id, r.online, r.state.as_ref().map(|s| s.tared)))
-                .collect::<Vec<_>>()
-        );
+        if Instant::now() >= deadline {
+            // What reached it without a liveliness token (counted, dropped).
+            let strays = metric(gw, "haptic_stray_messages_total").await;
+            panic!(
+                "{} does not see {robots:?}: {:?} (messages about robots never seen online: {strays:?})",
+                gw.base,
+                list.iter()
+                    .map(|r| (&r.id, r.online, r.state.as_ref().map(|s| s.tared)))
+                    .collect::<Vec<_>>()
+            );
+        }
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 }
@@ -257,8 +275,18 @@ async fn ended(gw: &Gw, robot: &str, goal: &str) -> String {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
+/// The cell's hosts, networks, store, robots and relays, before any
+/// gateway.
+struct Hosts {
+    dir: tempfile::TempDir,
+    net: Net,
+    pg: Postgres,
+    arm_a: Proc,
+    arm_b: Proc,
+    relays: Vec<Proc>,
+}
+
+async fn hosts() -> Hosts {
     let dir = tempfile::tempdir().unwrap();
     let m = mgmt();
     let mut net = Net::new(&["cell", "store", "mgmt"]);
@@ -279,12 +307,32 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
         &format!("{STORE}.30"),
         Some(&format!("{STORE}.0/24")),
     );
-    let mut arm_a = robot(&net, "r1", "arm-a", &format!("{CELL}.11"));
-    let mut arm_b = robot(&net, "r2", "arm-b", &format!("{CELL}.12"));
-    let mut relays = vec![
+    let arm_a = robot(&net, "r1", "arm-a", &format!("{CELL}.11"));
+    let arm_b = robot(&net, "r2", "arm-b", &format!("{CELL}.12"));
+    let relays = vec![
         relay(&net, "r1", &format!("{CELL}.11")).await,
         relay(&net, "r2", &format!("{CELL}.12")).await,
     ];
+    Hosts {
+        dir,
+        net,
+        pg,
+        arm_a,
+        arm_b,
+        relays,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
+    let Hosts {
+        dir,
+        net,
+        pg,
+        mut arm_a,
+        mut arm_b,
+        mut relays,
+    } = hosts().await;
     let mut g1 = gateway(&net, dir.path(), &pg, "g1", 21, &[]).await;
     role_is(&g1, "active", WAIT).await;
     let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
@@ -464,4 +512,39 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
     }
     drop(pg);
     drop(net);
+}
+
+/// A gateway killed and started again at once, several times: each time it
+/// sees both robots (the robots' liveliness tokens may not reach it: Zenoh
+/// does not always push them to a router that comes back that quickly, and
+/// the gateway then takes them as online by their states, see
+/// `gateway/src/witness.rs`). How long each took is printed.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gateway_restarted_at_once_sees_every_robot() {
+    // The robots and relays run until the end (a field left out here
+    // would be dropped, and its process killed, at once).
+    let Hosts {
+        dir,
+        net,
+        pg,
+        arm_a: _arm_a,
+        arm_b: _arm_b,
+        relays: _relays,
+    } = hosts().await;
+    let g1 = gateway(&net, dir.path(), &pg, "g1", 21, &[]).await;
+    role_is(&g1, "active", WAIT).await;
+    sees(&g1, &["arm-a", "arm-b"]).await;
+    let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
+    sees(&g2, &["arm-a", "arm-b"]).await;
+    let mut took = Vec::new();
+    for _ in 0..6 {
+        g2.proc.kill9();
+        let t = Instant::now();
+        g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
+        sees_within(&g2, &["arm-a", "arm-b"], Duration::from_secs(10)).await;
+        took.push(t.elapsed());
+    }
+    eprintln!("killed and started again at once, 6 times -> both robots seen after {took:?}");
+    // The active one was never disturbed.
+    role_is(&g1, "active", Duration::from_millis(1)).await;
 }

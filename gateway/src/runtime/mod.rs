@@ -16,8 +16,10 @@
 //! ```
 //!
 //! Presence comes from the nodes' liveliness tokens (a node whose process
-//! dies loses its token as soon as its link closes); the gateway declares its
-//! own token, which the nodes watch as the deadman of the goals it sends.
+//! dies loses its token as soon as its link closes), or, for a robot whose
+//! token does not reach this gateway while its states do, from its states
+//! ([`crate::witness`]); the gateway declares its own token, which the
+//! nodes watch as the deadman of the goals it sends.
 
 pub mod history;
 pub mod inbound;
@@ -688,7 +690,9 @@ async fn heartbeat(
 }
 
 /// The one task that touches the book for the network's messages (and the
-/// live view's decimator): events before telemetry.
+/// live view's decimator): events before telemetry. Robots whose token
+/// does not reach this gateway are given their presence by their states
+/// ([`crate::witness`]).
 async fn dispatch(
     state: AppState,
     alive: Subscriber<FifoChannelHandler<Sample>>,
@@ -697,6 +701,9 @@ async fn dispatch(
     foxglove: Option<Arc<crate::foxglove::Foxglove>>,
 ) {
     let mut decimator = crate::live::Decimator::new();
+    let mut witness = crate::witness::Witness::new();
+    let mut every = tokio::time::interval(Duration::from_millis(500));
+    every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         let msg = tokio::select! {
             biased;
@@ -711,43 +718,79 @@ async fn dispatch(
             }
             Some(m) = urgent.recv() => m,
             Some(m) = telemetry.recv() => m,
+            _ = every.tick() => {
+                for gone in witness.tick(wall_clock_s()) {
+                    if let Inbound::Presence { robot, .. } = &gone {
+                        tracing::warn!(%robot, "offline: its states stopped (its liveliness token never reached this gateway)");
+                    }
+                    if !handle(&state, &mut decimator, foxglove.as_deref(), gone).await {
+                        return;
+                    }
+                }
+                continue;
+            }
             else => break,
         };
-        if let Inbound::Presence {
-            robot,
-            online: false,
-        } = &msg
-        {
-            decimator.forget(robot);
-        }
-        // The live view, formatted only when a browser is watching.
-        let watched = state.live.receiver_count() > 0;
-        if let Some(m) = decimator.feed(&msg).filter(|_| watched) {
-            match serde_json::to_string(&m) {
-                Ok(json) => {
-                    let _ = state
-                        .live
-                        .send(Frame::new(None, Some(m.robot()), m.kind(), &json));
-                }
-                Err(e) => tracing::error!("formatting a live message: {e}"),
+        if let Some(given) = witness.feed(&msg, wall_clock_s()) {
+            if let Inbound::Presence { robot, .. } = &given {
+                tracing::warn!(
+                    %robot,
+                    "online by its states: they arrive but its liveliness token has not reached this gateway (Zenoh did not push it after a restart; see the witness module)"
+                );
+            }
+            if !handle(&state, &mut decimator, foxglove.as_deref(), given).await {
+                break;
             }
         }
-        if let Some(f) = &foxglove {
-            f.feed(&msg);
-        }
-        if let (Some(g), Inbound::GoalStatus(s)) = (&state.goal_poses, &msg)
-            && let Err(e) = g.status(s).await
-        {
-            tracing::warn!("{e}");
-        }
-        let actions = match state.book.lock() {
-            Ok(mut b) => b.handle(msg, wall_clock_s()),
-            Err(_) => break,
-        };
-        if let Err(e) = state.carry_out(actions).await {
-            tracing::warn!("sending a goal: {e}");
+        if !handle(&state, &mut decimator, foxglove.as_deref(), msg).await {
+            break;
         }
     }
+}
+
+/// One message through the live view, Foxglove, the goal poses and the
+/// book, and the book's actions carried out. False once the book is gone.
+async fn handle(
+    state: &AppState,
+    decimator: &mut crate::live::Decimator,
+    foxglove: Option<&crate::foxglove::Foxglove>,
+    msg: Inbound,
+) -> bool {
+    if let Inbound::Presence {
+        robot,
+        online: false,
+    } = &msg
+    {
+        decimator.forget(robot);
+    }
+    // The live view, formatted only when a browser is watching.
+    let watched = state.live.receiver_count() > 0;
+    if let Some(m) = decimator.feed(&msg).filter(|_| watched) {
+        match serde_json::to_string(&m) {
+            Ok(json) => {
+                let _ = state
+                    .live
+                    .send(Frame::new(None, Some(m.robot()), m.kind(), &json));
+            }
+            Err(e) => tracing::error!("formatting a live message: {e}"),
+        }
+    }
+    if let Some(f) = foxglove {
+        f.feed(&msg);
+    }
+    if let (Some(g), Inbound::GoalStatus(s)) = (&state.goal_poses, &msg)
+        && let Err(e) = g.status(s).await
+    {
+        tracing::warn!("{e}");
+    }
+    let actions = match state.book.lock() {
+        Ok(mut b) => b.handle(msg, wall_clock_s()),
+        Err(_) => return false,
+    };
+    if let Err(e) = state.carry_out(actions).await {
+        tracing::warn!("sending a goal: {e}");
+    }
+    true
 }
 
 /// Where the gateway's API and Zenoh session are, and how to watch them:
