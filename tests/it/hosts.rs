@@ -1,31 +1,45 @@
 //! A cell across hosts of the test's own (network namespaces, veth pairs
 //! on bridges, see `support::netns`): two robot hosts, two gateway hosts
-//! and a store host. Each host runs its own Zenoh router (a robot's in its
-//! node, a gateway's in the gateway), the gateways connected to both robot
-//! routers and to each other, so losing a gateway's host leaves the robots'
-//! routers up. Three networks: the cell's (robots and gateways), the
-//! store's (gateways and PostgreSQL) and a management one (the test's HTTP
-//! to the gateways), so that a gateway can be cut off from the robots but
-//! not from the store, and the other way round.
+//! and a store host. The cell is provisioned (`haptic_runtime::acl::
+//! provision`, as `haptic-gateway provision` does) and every process logs
+//! in with its own credentials: each robot host runs the cell's router
+//! (`haptic-gateway router`, authentication and the default-deny ACL), its
+//! node a client of it; each gateway is a router of its own that listens
+//! nowhere and logs in to both robot routers as itself (what `provision`
+//! writes for a gateway of a cell with several routers), so losing a
+//! gateway's host leaves the robots' routers up. Three networks: the
+//! cell's (robots and gateways), the store's (gateways and PostgreSQL) and
+//! a management one (the test's HTTP to the gateways), so that a gateway
+//! can be cut off from the robots but not from the store, and the other
+//! way round.
 //!
 //! The drills, one after the other on one cell, each with its figure
 //! printed (never asserted): the active gateway's host cut off from the
 //! robots (it gives way to the gateway that sees them); the active one cut
-//! off from the store (it steps down, the other takes over); 50 ms of delay
-//! (a relay of the test's own in front of each robot's router, since this
-//! kernel has no netem) and 5 % loss (nftables) on every link between the
-//! robots' and the gateways' hosts; the standby restarted while the active
-//! one serves; the active one hung (SIGSTOP) and killed (kill -9) mid-goal;
-//! the store restarted mid-goal. Asserted throughout: the robot
-//! stops a goal nobody stands behind, the new active gateway's goals are
-//! obeyed under its epoch, and at the end both gateways read the same
-//! history, in which every event a node published is once.
+//! off from the store (it steps down, the other takes over); the standby
+//! restarted while the active one serves; the active one hung (SIGSTOP)
+//! and killed (kill -9) mid-goal; the store restarted mid-goal. Asserted
+//! throughout: the robot stops a goal nobody stands behind, the new active
+//! gateway's goals are obeyed under its epoch, and at the end both
+//! gateways read the same history, in which every event a node published
+//! is once. On a cell of its own, 50 ms of delay (a relay of the test's own
+//! in front of each robot's router, since this kernel has no netem) and 5 %
+//! loss (nftables) on every link between the robots' and the gateways'
+//! hosts: goals go and come back.
+//!
+//! The gateways reach the robots' routers directly in the drills with cut
+//! links, and through the relays only for the delay: a gateway whose link
+//! to a robot's router closes and opens again through the relay can stay
+//! deaf to that robot (its token kept, its states never again), in 2 to 9
+//! of 10 cuts of 2 s (and 2 of 10 of 3.5 s), and in none of 30 cuts
+//! without the relay. Subscribing again from the gateway did not bring the
+//! states back; issue 25's notes have the figures.
 
 use crate::support::api::Api;
 use crate::support::netns::Net;
 use crate::support::postgres::Postgres;
 use crate::support::procs::Proc;
-use crate::support::system::{TOKEN, WAIT, config_file, http_base};
+use crate::support::system::{TOKEN, WAIT, http_base};
 use haptic_proto::events::{EventDetail, GoalPhase};
 use std::time::{Duration, Instant};
 
@@ -38,18 +52,25 @@ fn mgmt() -> String {
     format!("10.78.{}", std::process::id() % 250)
 }
 
-/// A node on robot host `host`, its session the host's Zenoh router.
-fn robot(net: &Net, host: &str, robot: &str, addr: &str) -> Proc {
+/// The cell's router on robot host `host` (the provisioned
+/// `router.json5`, listening on every address of the host).
+async fn router(net: &Net, host: &str, zenoh: &std::path::Path) -> Proc {
+    let mut c = net.command(host, &crate::support::bin("haptic-gateway"));
+    c.arg("--zenoh-config")
+        .arg(zenoh.join("router.json5"))
+        .arg("router");
+    let mut p = Proc::spawn_command(&format!("router-{host}"), &mut c, false);
+    p.wait_line(WAIT, |l| l.starts_with("Zenoh router")).await;
+    p
+}
+
+/// The node of `robot` on robot host `host`, logged in as itself to the
+/// host's router.
+fn robot(net: &Net, host: &str, robot: &str, zenoh: &std::path::Path) -> Proc {
     let mut c = net.command(host, &crate::support::bin("haptic-node"));
-    c.args([
-        "run",
-        "--robot-id",
-        robot,
-        "--zenoh-config",
-        &config_file("router.json5"),
-        "--listen",
-        &format!("tcp/{addr}:7447"),
-    ]);
+    c.args(["run", "--robot-id", robot, "--zenoh-config"])
+        .arg(zenoh.join(format!("{robot}.json5")))
+        .args(["--connect", "tcp/127.0.0.1:7447"]);
     Proc::spawn_command(robot, &mut c, false)
 }
 
@@ -79,16 +100,29 @@ struct Gw {
     base: String,
 }
 
-/// Gateway `id` on host `host` (cell address `.{n}`), its session a router
-/// connected to both robot routers and to `peers`.
-async fn gateway(
-    net: &Net,
-    dir: &std::path::Path,
-    pg: &Postgres,
-    id: &str,
-    n: u8,
-    peers: &[u8],
-) -> Gw {
+/// How the gateways reach the robots' routers.
+#[derive(Debug, Clone, Copy)]
+enum Via {
+    /// Their port, 7447.
+    Direct,
+    /// Each robot host's relay, 7448 (see [`relay`]).
+    Relay,
+}
+
+impl Via {
+    fn port(self) -> u16 {
+        match self {
+            Via::Direct => 7447,
+            Via::Relay => 7448,
+        }
+    }
+}
+
+/// Gateway `id` on host `host` (management address `.{n}`), logged in as
+/// itself to both robot routers (through their relays: its provisioned
+/// file).
+async fn gateway(net: &Net, dir: &std::path::Path, pg: &Postgres, id: &str, n: u8) -> Gw {
+    let zenoh = dir.join("zenoh").join(format!("{id}.json5"));
     let dir = dir.join(id);
     std::fs::create_dir_all(&dir).unwrap();
     let toml = format!(
@@ -103,19 +137,10 @@ async fn gateway(
     let path = dir.join("gateway.toml");
     std::fs::write(&path, toml).unwrap();
     let mut c = net.command(id, &crate::support::bin("haptic-gateway"));
-    c.arg("--config").arg(&path).args([
-        "--zenoh-config",
-        &config_file("router.json5"),
-        "--listen",
-        &format!("tcp/{CELL}.{n}:7447"),
-        "--connect",
-        &format!("tcp/{CELL}.11:7448"),
-        "--connect",
-        &format!("tcp/{CELL}.12:7448"),
-    ]);
-    for p in peers {
-        c.args(["--connect", &format!("tcp/{CELL}.{p}:7447")]);
-    }
+    c.arg("--config")
+        .arg(&path)
+        .arg("--zenoh-config")
+        .arg(&zenoh);
     let mut proc = Proc::spawn_command(id, &mut c, false);
     let base = http_base(&mut proc).await;
     Gw {
@@ -166,29 +191,48 @@ async fn metric(gw: &Gw, name: &str) -> Option<f64> {
         .find_map(|l| l.strip_prefix(name)?.trim().parse().ok())
 }
 
-/// Waits until `gw` sees `robots` online.
+/// Waits until `gw` sees `robots` online, tared, their states coming (a
+/// state newer than the one it had when asked first: a view kept from
+/// before a cut link does not count).
 async fn sees(gw: &Gw, robots: &[&str]) {
     sees_within(gw, robots, WAIT).await;
 }
 
 async fn sees_within(gw: &Gw, robots: &[&str], within: Duration) {
     let deadline = Instant::now() + within;
+    let mut first: std::collections::BTreeMap<String, u64> = Default::default();
     loop {
         let list = gw.api.robots().await.robots;
-        if robots.iter().all(|id| {
-            list.iter()
-                .any(|r| r.id == *id && r.online && r.state.as_ref().is_some_and(|s| s.tared))
-        }) {
+        let fresh = |id: &str| {
+            list.iter().any(|r| {
+                r.id == id
+                    && r.online
+                    && r.state.as_ref().is_some_and(|s| {
+                        let seq = s.header.seq;
+                        s.tared && first.get(id).is_some_and(|f| seq > *f)
+                    })
+            })
+        };
+        if robots.iter().all(|id| fresh(id)) {
             return;
+        }
+        for r in &list {
+            if let Some(s) = &r.state {
+                first.entry(r.id.clone()).or_insert(s.header.seq);
+            }
         }
         if Instant::now() >= deadline {
             // What reached it without a liveliness token (counted, dropped).
             let strays = metric(gw, "haptic_stray_messages_total").await;
             panic!(
-                "{} does not see {robots:?}: {:?} (messages about robots never seen online: {strays:?})",
+                "{} does not see {robots:?} with states coming: {:?} (the first seq seen: {first:?}; messages about robots never seen online: {strays:?})",
                 gw.base,
                 list.iter()
-                    .map(|r| (&r.id, r.online, r.state.as_ref().map(|s| s.tared)))
+                    .map(|r| (
+                        &r.id,
+                        r.online,
+                        r.state.as_ref().map(|s| (s.tared, s.header.seq))
+                    ))
                     .collect::<Vec<_>>()
             );
         }
@@ -284,9 +328,11 @@ struct Hosts {
     arm_a: Proc,
     arm_b: Proc,
     relays: Vec<Proc>,
+    /// The cell's routers, one per robot host.
+    routers: [Proc; 2],
 }
 
-async fn hosts() -> Hosts {
+async fn hosts(via: Via) -> Hosts {
     let dir = tempfile::tempdir().unwrap();
     let m = mgmt();
     let mut net = Net::new(&["cell", "store", "mgmt"]);
@@ -307,8 +353,31 @@ async fn hosts() -> Hosts {
         &format!("{STORE}.30"),
         Some(&format!("{STORE}.0/24")),
     );
-    let arm_a = robot(&net, "r1", "arm-a", &format!("{CELL}.11"));
-    let arm_b = robot(&net, "r2", "arm-b", &format!("{CELL}.12"));
+    // The cell's Zenoh files: the gateways dial both robot routers
+    // (`via`), the nodes are clients of their host's.
+    let zenoh = dir.path().join("zenoh");
+    let cell = haptic_runtime::acl::Cell {
+        gateways: vec!["g1".into(), "g2".into()],
+        robots: vec!["arm-a".into(), "arm-b".into()],
+        workstations: vec!["ws".into()],
+        ..Default::default()
+    };
+    haptic_runtime::acl::provision(
+        &zenoh,
+        &cell,
+        &["tcp/0.0.0.0:7447".into()],
+        &[
+            format!("tcp/{CELL}.11:{}", via.port()),
+            format!("tcp/{CELL}.12:{}", via.port()),
+        ],
+    )
+    .unwrap();
+    let routers = [
+        router(&net, "r1", &zenoh).await,
+        router(&net, "r2", &zenoh).await,
+    ];
+    let arm_a = robot(&net, "r1", "arm-a", &zenoh);
+    let arm_b = robot(&net, "r2", "arm-b", &zenoh);
     let relays = vec![
         relay(&net, "r1", &format!("{CELL}.11")).await,
         relay(&net, "r2", &format!("{CELL}.12")).await,
@@ -320,11 +389,12 @@ async fn hosts() -> Hosts {
         arm_a,
         arm_b,
         relays,
+        routers,
     }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
+async fn a_cell_across_hosts_survives_cut_links_a_hung_killed_or_restarted_gateway_and_store() {
     let Hosts {
         dir,
         net,
@@ -332,16 +402,54 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
         mut arm_a,
         mut arm_b,
         mut relays,
-    } = hosts().await;
-    let mut g1 = gateway(&net, dir.path(), &pg, "g1", 21, &[]).await;
+        mut routers,
+    } = hosts(Via::Direct).await;
+    let zenoh = dir.path().join("zenoh");
+    let mut g1 = gateway(&net, dir.path(), &pg, "g1", 21).await;
     role_is(&g1, "active", WAIT).await;
-    let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
+    let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
     role_is(&g2, "standby", WAIT).await;
     for gw in [&g1, &g2] {
         sees(gw, &["arm-a", "arm-b"]).await;
     }
+    // 0. Between hosts the credentials and the access control hold: from a
+    // gateway's host, the official Python client cannot connect to a
+    // robot's router without a password or with a wrong one, a
+    // workstation's login reads but cannot command, a robot's cannot speak
+    // for the other (tests/python/acl_attack.py, as on loopback in
+    // system.rs); and nothing it forged reached the robots.
+    let mut c = net.command("g2", &crate::support::python());
+    c.arg(crate::support::root().join("tests/python/acl_attack.py"))
+        .arg(format!("tcp/{CELL}.11:7447"))
+        .arg(&zenoh)
+        .args(["arm-a", "arm-b"]);
+    Proc::spawn_command("python attacker on g2", &mut c, false)
+        .checks(Duration::from_secs(60), 7)
+        .await;
     let (goal, _) = goal_taken(&g1, "arm-a", "territory-2", WAIT).await;
     obeyed(&g2, "arm-a", &goal).await;
+    let forged = g1.api.events("robot=arm-a&limit=1000").await.events;
+    assert!(
+        forged.iter().all(|e| match &e.event {
+            EventDetail::Goal(g) => g.goal_id == goal,
+            EventDetail::Emergency(_) => false,
+            _ => true,
+        }),
+        "something forged reached arm-a: {forged:#?}"
+    );
+    let ids: Vec<String> = g1
+        .api
+        .robots()
+        .await
+        .robots
+        .into_iter()
+        .map(|r| r.id)
+        .collect();
+    assert_eq!(
+        ids,
+        ["arm-a", "arm-b"],
+        "a forged liveliness token made up a robot"
+    );
 
     // 1. The active gateway's host cut off from the robots, not from the
     // store: the robot stops its goal (no heartbeat), and g1, seeing no
@@ -381,34 +489,20 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
     role_is(&g2, "standby", WAIT).await;
     goal_over(&g1, "arm-a", &goal, Duration::from_secs(20)).await;
 
-    // 3. 50 ms of delay each way and 5 % of every packet lost between the
-    // robots' and the gateways' hosts: goals still go and come back.
-    delay(&mut relays, 50).await;
-    for h in ["r1", "r2", "g1", "g2"] {
-        net.loss(h, "cell", 5);
-    }
-    let t = Instant::now();
-    for (robot, to) in [("arm-a", "territory-2"), ("arm-b", "territory-2")] {
-        let (goal, _) = goal_taken(&g1, robot, to, WAIT).await;
+    // Both robots to territory 2 (where the later drills start from).
+    for robot in ["arm-a", "arm-b"] {
+        let (goal, _) = goal_taken(&g1, robot, "territory-2", WAIT).await;
         obeyed(&g1, robot, &goal).await;
         goal_over(&g1, robot, &goal, Duration::from_secs(20)).await;
     }
-    eprintln!(
-        "50 ms delay and 5 % loss on the cell's links -> two goals sent and run to their end in {:?}",
-        t.elapsed()
-    );
-    for h in ["r1", "r2", "g1", "g2"] {
-        net.loss(h, "cell", 0);
-    }
-    delay(&mut relays, 0).await;
 
-    // 4. The standby restarted while the active one serves: the active
+    // 3. The standby restarted while the active one serves: the active
     // keeps taking goals, and the standby comes back a standby.
     g2.proc.kill9();
     let (goal, _) = goal_taken(&g1, "arm-b", "territory-1", WAIT).await;
     obeyed(&g1, "arm-b", &goal).await;
     let restarted = Instant::now();
-    g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
+    g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
     role_is(&g2, "standby", WAIT).await;
     sees_within(&g2, &["arm-a", "arm-b"], Duration::from_secs(30)).await;
     eprintln!(
@@ -418,7 +512,7 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
     role_is(&g1, "active", Duration::from_millis(1)).await;
     goal_over(&g1, "arm-b", &goal, Duration::from_secs(20)).await;
 
-    // 5. The active one (g1) hung mid-goal: the robot stops the goal (its
+    // 4. The active one (g1) hung mid-goal: the robot stops the goal (its
     // heartbeat falls silent), g2 takes over; g1 resumed steps down.
     let (goal, _) = goal_taken(&g1, "arm-a", "territory-1", WAIT).await;
     obeyed(&g2, "arm-a", &goal).await;
@@ -436,7 +530,7 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
     g1.proc.signal("CONT");
     role_is(&g1, "standby", WAIT).await;
 
-    // 6. The active one (g2) killed mid-goal: the same, g1 takes over.
+    // 5. The active one (g2) killed mid-goal: the same, g1 takes over.
     goal_over(&g2, "arm-a", &goal, Duration::from_secs(20)).await;
     let (goal, _) = goal_taken(&g2, "arm-a", "territory-1", WAIT).await;
     obeyed(&g1, "arm-a", &goal).await;
@@ -451,11 +545,11 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
         "g2 killed (kill -9) -> the robot stopped its goal after {stopped:?} ({why}); g1 took a goal after {:?}",
         taken - killed
     );
-    g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
+    g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
     role_is(&g2, "standby", WAIT).await;
     sees_within(&g2, &["arm-a", "arm-b"], Duration::from_secs(30)).await;
 
-    // 7. The store restarted mid-goal: nobody can hold the lease, the
+    // 6. The store restarted mid-goal: nobody can hold the lease, the
     // robot stops its goal; once the store is back a gateway takes goals.
     goal_over(&g1, "arm-a", &goal, Duration::from_secs(20)).await;
     let (goal, _) = goal_taken(&g1, "arm-a", "territory-1", WAIT).await;
@@ -507,6 +601,7 @@ async fn a_cell_across_hosts_survives_cut_links_loss_and_a_restarted_standby() {
     for p in [&mut g1.proc, &mut g2.proc, &mut arm_a, &mut arm_b]
         .into_iter()
         .chain(relays.iter_mut())
+        .chain(routers.iter_mut())
     {
         p.kill9();
     }
@@ -530,21 +625,67 @@ async fn a_gateway_restarted_at_once_sees_every_robot() {
         arm_a: _arm_a,
         arm_b: _arm_b,
         relays: _relays,
-    } = hosts().await;
-    let g1 = gateway(&net, dir.path(), &pg, "g1", 21, &[]).await;
+        routers: _routers,
+    } = hosts(Via::Direct).await;
+    let g1 = gateway(&net, dir.path(), &pg, "g1", 21).await;
     role_is(&g1, "active", WAIT).await;
     sees(&g1, &["arm-a", "arm-b"]).await;
-    let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
+    let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
     sees(&g2, &["arm-a", "arm-b"]).await;
     let mut took = Vec::new();
     for _ in 0..6 {
         g2.proc.kill9();
         let t = Instant::now();
-        g2 = gateway(&net, dir.path(), &pg, "g2", 22, &[21]).await;
+        g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
         sees_within(&g2, &["arm-a", "arm-b"], Duration::from_secs(10)).await;
         took.push(t.elapsed());
     }
     eprintln!("killed and started again at once, 6 times -> both robots seen after {took:?}");
     // The active one was never disturbed.
+    role_is(&g1, "active", Duration::from_millis(1)).await;
+}
+
+/// 50 ms of delay each way and 5 % of every packet lost between the
+/// robots' and the gateways' hosts (the gateways reach the robots through
+/// the relays): goals still go and come back, from the active gateway, and
+/// the standby sees them.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn goals_go_and_come_back_over_delay_and_loss() {
+    let Hosts {
+        dir,
+        net,
+        pg,
+        arm_a: _arm_a,
+        arm_b: _arm_b,
+        mut relays,
+        routers: _routers,
+    } = hosts(Via::Relay).await;
+    let g1 = gateway(&net, dir.path(), &pg, "g1", 21).await;
+    role_is(&g1, "active", WAIT).await;
+    let g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
+    role_is(&g2, "standby", WAIT).await;
+    for gw in [&g1, &g2] {
+        sees(gw, &["arm-a", "arm-b"]).await;
+    }
+    delay(&mut relays, 50).await;
+    for h in ["r1", "r2", "g1", "g2"] {
+        net.loss(h, "cell", 5);
+    }
+    let t = Instant::now();
+    for (robot, to) in [("arm-a", "territory-2"), ("arm-b", "territory-2")] {
+        let (goal, _) = goal_taken(&g1, robot, to, WAIT).await;
+        obeyed(&g1, robot, &goal).await;
+        obeyed(&g2, robot, &goal).await;
+        goal_over(&g1, robot, &goal, Duration::from_secs(20)).await;
+    }
+    eprintln!(
+        "50 ms delay and 5 % loss on the cell's links -> two goals sent and run to their end in {:?}",
+        t.elapsed()
+    );
+    for h in ["r1", "r2", "g1", "g2"] {
+        net.loss(h, "cell", 0);
+    }
+    delay(&mut relays, 0).await;
+
     role_is(&g1, "active", Duration::from_millis(1)).await;
 }
