@@ -126,6 +126,27 @@ enum Cmd {
         /// log in to every one, the others to the first that answers.
         #[arg(long, value_name = "ENDPOINT", default_value = "tcp/127.0.0.1:7447")]
         connect: Vec<String>,
+        /// With `tls/` endpoints: how long the certificates are valid, days
+        /// (1 to 3650).
+        #[arg(long, value_name = "DAYS", default_value_t = haptic_runtime::acl::tls::DEFAULT_CERT_DAYS)]
+        cert_days: u32,
+    },
+    /// Renews one user's certificate (or the router's, as `router`) in a
+    /// cell provisioned with `tls/` endpoints, signed by the cell's
+    /// authority (`ca.key` in DIR): only that user's `.pem` and `.key`
+    /// change; every other file and every password stay.
+    #[command(
+        after_help = "Example:\n  haptic-gateway renew-certificate --out /etc/haptic/zenoh robot-1 --cert-days 365"
+    )]
+    RenewCertificate {
+        /// The cell's directory, as given to `provision --out`.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// The user (or `router`).
+        user: String,
+        /// How long the new certificate is valid, days (1 to 3650).
+        #[arg(long, value_name = "DAYS", default_value_t = haptic_runtime::acl::tls::DEFAULT_CERT_DAYS)]
+        cert_days: u32,
     },
 }
 
@@ -220,6 +241,7 @@ fn start(cli: Cli) -> Result<()> {
             ros2_user_topics,
             listen,
             connect,
+            cert_days,
         }) => {
             let on = ros2_domain.is_some()
                 || ros2_servo_topic.is_some()
@@ -241,7 +263,8 @@ fn start(cli: Cli) -> Result<()> {
                 sensor_drivers,
                 ros2,
             };
-            let done = haptic_runtime::acl::provision(&out, &cell, &listen, &connect)?;
+            let done =
+                haptic_runtime::acl::provision_with(&out, &cell, &listen, &connect, cert_days)?;
             let mut o = std::io::stdout().lock();
             let w = done
                 .clients
@@ -254,6 +277,19 @@ fn start(cli: Cli) -> Result<()> {
             for (user, path) in done.clients {
                 writeln!(o, "{user:<w$}  {}", path.display())?;
             }
+            return Ok(());
+        }
+        Some(Cmd::RenewCertificate {
+            out,
+            user,
+            cert_days,
+        }) => {
+            let path = haptic_runtime::acl::renew_certificate(&out, &user, cert_days)?;
+            writeln!(
+                std::io::stdout(),
+                "{user}'s certificate renewed, valid {cert_days} days: {} (restart its session to use it)",
+                path.display()
+            )?;
             return Ok(());
         }
         Some(Cmd::Router) => {

@@ -26,3 +26,4 @@ mod sources;
 mod support;
 mod system;
 mod tidy;
+mod tls;

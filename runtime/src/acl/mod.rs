@@ -59,6 +59,7 @@ macro_rules! policy {
 
 mod haptic;
 mod ros;
+pub mod tls;
 
 /// The identities of a cell.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -127,6 +128,17 @@ pub enum AclError {
     Random(String),
     #[error("ROS 2: {0}")]
     Ros2(String),
+    #[error("endpoint {0}: a cell is all TLS (`tls/...`) or all TCP (`tcp/...`)")]
+    MixedTransports(String),
+    #[error("TLS: {0}")]
+    Tls(#[from] tls::TlsError),
+    #[error("reading {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("`{0}` is not a user of this cell (no {0}.json5 in its directory)")]
+    NoSuchUser(String),
 }
 
 /// The user name of robot `robot`'s sensor driver.
@@ -252,11 +264,15 @@ pub struct Rule {
     pub key_exprs: Vec<String>,
 }
 
-/// Who a policy is for: user names.
+/// Who a policy is for: user names, and over TLS the same names as the
+/// common names of their certificates (Zenoh ANDs a subject's fields: both
+/// must match).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct Subject {
     pub id: String,
     pub usernames: Vec<String>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub cert_common_names: Vec<String>,
 }
 
 impl Subject {
@@ -264,6 +280,7 @@ impl Subject {
         Subject {
             id: id.to_owned(),
             usernames: usernames.to_vec(),
+            cert_common_names: Vec::new(),
         }
     }
 }
@@ -369,19 +386,83 @@ impl Provisioned {
 /// all of them (no router dials another: see `dials_every_router`); robots, sensor drivers and ROS
 /// users stay clients of the first that answers (give a host's own with
 /// `--connect`).
+///
+/// With `tls/` endpoints the cell speaks Zenoh over mutual TLS: `provision`
+/// also writes a certificate authority of the cell's own (`ca.pem`, its key
+/// `ca.key`), the router's certificate (`router.pem`, `router.key`, naming
+/// every host of `listen` and `connect`) and one per user (`<user>.pem`,
+/// `<user>.key`, its common name the user name), each valid `cert_days`
+/// ([`tls::CERT_DAYS`]); keys are mode 0600. The ACL then asks for both the
+/// password's user name and the certificate's common name
+/// ([`Subject::cert_common_names`]), and the router closes a link when its
+/// peer's certificate expires. [`renew_certificate`] renews one user's.
 pub fn provision(
     dir: &Path,
     cell: &Cell,
     listen: &[String],
     connect: &[String],
 ) -> Result<Provisioned, AclError> {
+    provision_with(dir, cell, listen, connect, tls::DEFAULT_CERT_DAYS)
+}
+
+/// The hosts the router's certificate names, one a line (for renewing it).
+const ROUTER_HOSTS: &str = "router-hosts.txt";
+
+/// Whether these endpoints ask for TLS: all `tls/`, or none.
+fn speaks_tls(listen: &[String], connect: &[String]) -> Result<bool, AclError> {
+    let all: Vec<&String> = listen.iter().chain(connect).collect();
+    let tls = all.iter().any(|e| e.starts_with("tls/"));
+    match all.iter().find(|e| e.starts_with("tls/") != tls) {
+        Some(e) if tls => Err(AclError::MixedTransports((*e).clone())),
+        _ => Ok(tls),
+    }
+}
+
+/// [`provision`], with certificates valid `cert_days` when the endpoints
+/// are TLS.
+pub fn provision_with(
+    dir: &Path,
+    cell: &Cell,
+    listen: &[String],
+    connect: &[String],
+    cert_days: u32,
+) -> Result<Provisioned, AclError> {
     let users = cell.users()?;
-    let acl = access_control(cell)?;
+    let mut acl = access_control(cell)?;
     let werr = |path: &Path| {
         let path = path.to_path_buf();
         move |source| AclError::Write { path, source }
     };
     std::fs::create_dir_all(dir).map_err(werr(dir))?;
+    let tls = speaks_tls(listen, connect)?;
+    let authority = if tls {
+        // Both names must match: the password's and the certificate's.
+        for s in &mut acl.subjects {
+            s.cert_common_names = s.usernames.clone();
+        }
+        let ca = tls::Authority::create(cert_days)?;
+        let ca_path = dir.join("ca.pem");
+        write_file(&ca_path, &ca.certificate_pem, false).map_err(werr(&ca_path))?;
+        let key_path = dir.join("ca.key");
+        write_file(&key_path, &ca.key_pem, true).map_err(werr(&key_path))?;
+        let mut hosts: Vec<String> = listen
+            .iter()
+            .chain(connect)
+            .filter_map(|e| tls::endpoint_host(e))
+            .collect();
+        hosts.sort();
+        hosts.dedup();
+        if hosts.is_empty() {
+            hosts.push("localhost".into());
+        }
+        let router = ca.issue("router", &hosts, cert_days)?;
+        write_issued(dir, "router", &router)?;
+        let hosts_path = dir.join(ROUTER_HOSTS);
+        write_file(&hosts_path, &(hosts.join("\n") + "\n"), false).map_err(werr(&hosts_path))?;
+        Some(ca)
+    } else {
+        None
+    };
     let mut dictionary = String::new();
     let mut clients = Vec::new();
     for (user, kind) in &users {
@@ -404,6 +485,19 @@ pub fn provision(
                 "link": { "tx": { "lease": 3000, "keep_alive": 4 } },
             },
         });
+        if let Some(ca) = &authority {
+            let issued = ca.issue(user, &[], cert_days)?;
+            write_issued(dir, user, &issued)?;
+            client["transport"]["link"]["tls"] = json!({
+                "root_ca_certificate": dir.join("ca.pem").display().to_string(),
+                "connect_certificate": dir.join(format!("{user}.pem")).display().to_string(),
+                "connect_private_key": dir.join(format!("{user}.key")).display().to_string(),
+                // Without it the client sends no certificate.
+                "enable_mtls": true,
+                "verify_name_on_connect": true,
+                "close_link_on_expiration": true,
+            });
+        }
         let how = if dials {
             // A router of its own that nobody can reach: it has no
             // dictionary and no access control, so it must not listen.
@@ -433,6 +527,16 @@ pub fn provision(
         },
         "access_control": acl.to_json(),
     });
+    let mut router = router;
+    if tls {
+        router["transport"]["link"]["tls"] = json!({
+            "root_ca_certificate": dir.join("ca.pem").display().to_string(),
+            "listen_certificate": dir.join("router.pem").display().to_string(),
+            "listen_private_key": dir.join("router.key").display().to_string(),
+            "enable_mtls": true,
+            "close_link_on_expiration": true,
+        });
+    }
     let router_path = dir.join("router.json5");
     let text = format!(
         "// The cell's Zenoh router (haptic-gateway provision): authentication and a default-deny ACL.\n// zenohd -c {0}, or haptic-gateway --zenoh-config {0}\n{1}\n",
@@ -460,16 +564,80 @@ fn dials_every_router(kind: &str) -> bool {
 }
 
 fn write_private(path: &Path, text: &str) -> std::io::Result<()> {
+    write_file(path, text, true)
+}
+
+/// Writes `text` to `path`, mode 0600 when `private` (also when the file
+/// was there before with another mode), 0644 otherwise.
+fn write_file(path: &Path, text: &str, private: bool) -> std::io::Result<()> {
     let mut options = std::fs::OpenOptions::new();
     options.write(true).create(true).truncate(true);
     #[cfg(unix)]
     {
         use std::os::unix::fs::OpenOptionsExt;
-        options.mode(0o600);
+        options.mode(if private { 0o600 } else { 0o644 });
     }
     let mut f = options.open(path)?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        f.set_permissions(std::fs::Permissions::from_mode(if private {
+            0o600
+        } else {
+            0o644
+        }))?;
+    }
     f.write_all(text.as_bytes())?;
     f.sync_all()
+}
+
+/// `<name>.pem` (its certificate) and `<name>.key` (mode 0600) in `dir`.
+fn write_issued(dir: &Path, name: &str, issued: &tls::Issued) -> Result<(), AclError> {
+    for (path, text, private) in [
+        (
+            dir.join(format!("{name}.pem")),
+            &issued.certificate_pem,
+            false,
+        ),
+        (dir.join(format!("{name}.key")), &issued.key_pem, true),
+    ] {
+        write_file(&path, text, private).map_err(|source| AclError::Write {
+            path: path.clone(),
+            source,
+        })?;
+    }
+    Ok(())
+}
+
+/// Renews `user`'s certificate in a cell provisioned with TLS into `dir`,
+/// valid `cert_days`, signed by the cell's authority (`ca.pem`, `ca.key`):
+/// only `<user>.pem` and `<user>.key` change, every other file and every
+/// password stay. The user's session picks the new files up when it next
+/// opens its link (restart it).
+pub fn renew_certificate(dir: &Path, user: &str, cert_days: u32) -> Result<PathBuf, AclError> {
+    let read = |name: &str| {
+        let path = dir.join(name);
+        std::fs::read_to_string(&path).map_err(|source| AclError::Read { path, source })
+    };
+    if user != "router" && !dir.join(format!("{user}.json5")).is_file() {
+        return Err(AclError::NoSuchUser(user.to_owned()));
+    }
+    let ca_pem = read("ca.pem")?;
+    let ca_key = read("ca.key")?;
+    let ca = tls::Authority::load(&ca_pem, &ca_key, &dir.join("ca.key").display().to_string())?;
+    let hosts = if user == "router" {
+        // The names it was provisioned with, one a line.
+        read(ROUTER_HOSTS)?
+            .lines()
+            .map(str::to_owned)
+            .filter(|l| !l.is_empty())
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let issued = ca.issue(user, &hosts, cert_days)?;
+    write_issued(dir, user, &issued)?;
+    Ok(dir.join(format!("{user}.pem")))
 }
 
 #[cfg(test)]
@@ -644,6 +812,103 @@ mod tests {
                 .to_string()
                 .contains("robot-9")
         );
+    }
+
+    #[test]
+    fn with_tls_endpoints_every_user_gets_a_certificate_and_the_acl_asks_for_both_names() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let p = provision_with(
+            d,
+            &cell(),
+            &["tls/0.0.0.0:7447".into()],
+            &["tls/router.local:7447".into(), "tls/10.0.0.2:7447".into()],
+            30,
+        )
+        .unwrap();
+        let mode = |name: &str| {
+            std::fs::metadata(d.join(name))
+                .unwrap()
+                .permissions()
+                .mode()
+                & 0o777
+        };
+        for key in ["ca.key", "router.key", "robot-1.key", "gateway-1.key"] {
+            assert_eq!(mode(key), 0o600, "{key}");
+        }
+        assert_eq!(mode("ca.pem"), 0o644);
+        assert_eq!(
+            std::fs::read_to_string(d.join("router-hosts.txt")).unwrap(),
+            "10.0.0.2\nrouter.local\n"
+        );
+        // Zenoh reads every file as configuration.
+        let router = zenoh::Config::from_file(&p.router).unwrap();
+        let get = |c: &zenoh::Config, key: &str| -> Value {
+            serde_json::from_str(&c.get_json(key).unwrap()).unwrap()
+        };
+        assert_eq!(get(&router, "transport/link/tls/enable_mtls"), json!(true));
+        assert_eq!(
+            get(&router, "transport/link/tls/close_link_on_expiration"),
+            json!(true)
+        );
+        let subjects = get(&router, "access_control/subjects");
+        for s in subjects.as_array().unwrap() {
+            assert_eq!(s["usernames"], s["cert_common_names"], "{s}");
+        }
+        let robot = zenoh::Config::from_file(p.client("robot-1").unwrap()).unwrap();
+        assert_eq!(
+            get(&robot, "transport/link/tls/connect_certificate"),
+            json!(d.join("robot-1.pem").display().to_string())
+        );
+        for key in ["verify_name_on_connect", "enable_mtls"] {
+            assert_eq!(
+                get(&robot, &format!("transport/link/tls/{key}")),
+                json!(true),
+                "{key}"
+            );
+        }
+        // One user renewed: only its files change.
+        let before = |name: &str| std::fs::read(d.join(name)).unwrap();
+        let (r1_pem, r2_pem, ca, dict) = (
+            before("robot-1.pem"),
+            before("robot-2.pem"),
+            before("ca.pem"),
+            before("users.txt"),
+        );
+        renew_certificate(d, "robot-1", 365).unwrap();
+        assert_ne!(before("robot-1.pem"), r1_pem);
+        assert_eq!(
+            (before("robot-2.pem"), before("ca.pem"), before("users.txt")),
+            (r2_pem, ca, dict)
+        );
+        renew_certificate(d, "router", 365).unwrap();
+        let e = renew_certificate(d, "nobody", 365).unwrap_err().to_string();
+        assert!(e.contains("`nobody` is not a user"), "{e}");
+        let e = renew_certificate(d, "robot-1", 0).unwrap_err().to_string();
+        assert!(e.contains("1 to 3650"), "{e}");
+        // A cell is all TLS or all TCP.
+        let e = provision(
+            d,
+            &cell(),
+            &["tls/0.0.0.0:7447".into()],
+            &["tcp/10.0.0.1:7447".into()],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("tcp/10.0.0.1:7447"), "{e}");
+        // Without TLS, no certificate and no common names.
+        let plain = tempfile::tempdir().unwrap();
+        let p = provision(
+            plain.path(),
+            &cell(),
+            &["tcp/0.0.0.0:7447".into()],
+            &["tcp/10.0.0.1:7447".into()],
+        )
+        .unwrap();
+        assert!(!plain.path().join("ca.pem").exists());
+        let router = std::fs::read_to_string(&p.router).unwrap();
+        assert!(!router.contains("cert_common_names"));
     }
 
     #[test]
