@@ -128,6 +128,19 @@ async fn talk(dir: &Path, scheme: &str, addr: std::net::SocketAddr) -> Vec<u8> {
     seen.lock().unwrap().clone()
 }
 
+/// A TLS cell of [`cell`] in `dir`, its router on loopback, certificates
+/// valid 30 days.
+fn provision_tls(dir: &Path) {
+    provision_with(
+        dir,
+        &cell(),
+        &["tls/127.0.0.1:0".into()],
+        &["tls/127.0.0.1:7447".into()],
+        30,
+    )
+    .unwrap();
+}
+
 fn contains(hay: &[u8], needle: &[u8]) -> bool {
     hay.windows(needle.len()).any(|w| w == needle)
 }
@@ -135,14 +148,7 @@ fn contains(hay: &[u8], needle: &[u8]) -> bool {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_tls_cell_admits_only_its_users_and_carries_no_plaintext() {
     let dir = tempfile::tempdir().unwrap();
-    provision_with(
-        dir.path(),
-        &cell(),
-        &["tls/127.0.0.1:0".into()],
-        &["tls/127.0.0.1:7447".into()],
-        30,
-    )
-    .unwrap();
+    provision_tls(dir.path());
     let (_router, addr) = router(dir.path(), "tls").await;
 
     // Its users talk, and the wire carries no key expression.
@@ -163,14 +169,7 @@ async fn a_tls_cell_admits_only_its_users_and_carries_no_plaintext() {
     // Another cell's workstation (its authority not this one's) cannot
     // connect, nor this cell's without its certificate.
     let other = tempfile::tempdir().unwrap();
-    provision_with(
-        other.path(),
-        &cell(),
-        &["tls/127.0.0.1:0".into()],
-        &["tls/127.0.0.1:7447".into()],
-        30,
-    )
-    .unwrap();
+    provision_tls(other.path());
     assert!(
         user(other.path(), "ws", "tls", addr, |_| {}).await.is_err(),
         "a certificate of another authority connected"
