@@ -393,8 +393,23 @@ async fn hosts(via: Via) -> Hosts {
     }
 }
 
+/// The cell's two gateways: g1 active, g2 its standby, both seeing both
+/// robots.
+async fn two_gateways(h: &Hosts) -> (Gw, Gw) {
+    let g1 = gateway(&h.net, h.dir.path(), &h.pg, "g1", 21).await;
+    role_is(&g1, "active", WAIT).await;
+    let g2 = gateway(&h.net, h.dir.path(), &h.pg, "g2", 22).await;
+    role_is(&g2, "standby", WAIT).await;
+    for gw in [&g1, &g2] {
+        sees(gw, &["arm-a", "arm-b"]).await;
+    }
+    (g1, g2)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_cell_across_hosts_survives_cut_links_a_hung_killed_or_restarted_gateway_and_store() {
+    let h = hosts(Via::Direct).await;
+    let (mut g1, mut g2) = two_gateways(&h).await;
     let Hosts {
         dir,
         net,
@@ -403,15 +418,8 @@ async fn a_cell_across_hosts_survives_cut_links_a_hung_killed_or_restarted_gatew
         mut arm_b,
         mut relays,
         mut routers,
-    } = hosts(Via::Direct).await;
+    } = h;
     let zenoh = dir.path().join("zenoh");
-    let mut g1 = gateway(&net, dir.path(), &pg, "g1", 21).await;
-    role_is(&g1, "active", WAIT).await;
-    let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
-    role_is(&g2, "standby", WAIT).await;
-    for gw in [&g1, &g2] {
-        sees(gw, &["arm-a", "arm-b"]).await;
-    }
     // 0. Between hosts the credentials and the access control hold: from a
     // gateway's host, the official Python client cannot connect to a
     // robot's router without a password or with a wrong one, a
@@ -616,27 +624,13 @@ async fn a_cell_across_hosts_survives_cut_links_a_hung_killed_or_restarted_gatew
 /// `gateway/src/witness.rs`). How long each took is printed.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_gateway_restarted_at_once_sees_every_robot() {
-    // The robots and relays run until the end (a field left out here
-    // would be dropped, and its process killed, at once).
-    let Hosts {
-        dir,
-        net,
-        pg,
-        arm_a: _arm_a,
-        arm_b: _arm_b,
-        relays: _relays,
-        routers: _routers,
-    } = hosts(Via::Direct).await;
-    let g1 = gateway(&net, dir.path(), &pg, "g1", 21).await;
-    role_is(&g1, "active", WAIT).await;
-    sees(&g1, &["arm-a", "arm-b"]).await;
-    let mut g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
-    sees(&g2, &["arm-a", "arm-b"]).await;
+    let h = hosts(Via::Direct).await;
+    let (g1, mut g2) = two_gateways(&h).await;
     let mut took = Vec::new();
     for _ in 0..6 {
         g2.proc.kill9();
         let t = Instant::now();
-        g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
+        g2 = gateway(&h.net, h.dir.path(), &h.pg, "g2", 22).await;
         sees_within(&g2, &["arm-a", "arm-b"], Duration::from_secs(10)).await;
         took.push(t.elapsed());
     }
@@ -651,25 +645,11 @@ async fn a_gateway_restarted_at_once_sees_every_robot() {
 /// the standby sees them.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn goals_go_and_come_back_over_delay_and_loss() {
-    let Hosts {
-        dir,
-        net,
-        pg,
-        arm_a: _arm_a,
-        arm_b: _arm_b,
-        mut relays,
-        routers: _routers,
-    } = hosts(Via::Relay).await;
-    let g1 = gateway(&net, dir.path(), &pg, "g1", 21).await;
-    role_is(&g1, "active", WAIT).await;
-    let g2 = gateway(&net, dir.path(), &pg, "g2", 22).await;
-    role_is(&g2, "standby", WAIT).await;
-    for gw in [&g1, &g2] {
-        sees(gw, &["arm-a", "arm-b"]).await;
-    }
-    delay(&mut relays, 50).await;
-    for h in ["r1", "r2", "g1", "g2"] {
-        net.loss(h, "cell", 5);
+    let mut h = hosts(Via::Relay).await;
+    let (g1, g2) = two_gateways(&h).await;
+    delay(&mut h.relays, 50).await;
+    for host in ["r1", "r2", "g1", "g2"] {
+        h.net.loss(host, "cell", 5);
     }
     let t = Instant::now();
     for (robot, to) in [("arm-a", "territory-2"), ("arm-b", "territory-2")] {
@@ -682,10 +662,10 @@ async fn goals_go_and_come_back_over_delay_and_loss() {
         "50 ms delay and 5 % loss on the cell's links -> two goals sent and run to their end in {:?}",
         t.elapsed()
     );
-    for h in ["r1", "r2", "g1", "g2"] {
-        net.loss(h, "cell", 0);
+    for host in ["r1", "r2", "g1", "g2"] {
+        h.net.loss(host, "cell", 0);
     }
-    delay(&mut relays, 0).await;
+    delay(&mut h.relays, 0).await;
 
     role_is(&g1, "active", Duration::from_millis(1)).await;
 }

@@ -516,7 +516,7 @@ pub fn provision_with(
     }
     let users_path = dir.join("users.txt");
     write_private(&users_path, &dictionary).map_err(werr(&users_path))?;
-    let router = json!({
+    let mut router = json!({
         "mode": "router",
         "listen": { "endpoints": listen },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
@@ -527,7 +527,6 @@ pub fn provision_with(
         },
         "access_control": acl.to_json(),
     });
-    let mut router = router;
     if tls {
         router["transport"]["link"]["tls"] = json!({
             "root_ca_certificate": dir.join("ca.pem").display().to_string(),
@@ -570,22 +569,19 @@ fn write_private(path: &Path, text: &str) -> std::io::Result<()> {
 /// Writes `text` to `path`, mode 0600 when `private` (also when the file
 /// was there before with another mode), 0644 otherwise.
 fn write_file(path: &Path, text: &str, private: bool) -> std::io::Result<()> {
+    let mode = if private { 0o600 } else { 0o644 };
     let mut options = std::fs::OpenOptions::new();
     options.write(true).create(true).truncate(true);
     #[cfg(unix)]
     {
         use std::os::unix::fs::OpenOptionsExt;
-        options.mode(if private { 0o600 } else { 0o644 });
+        options.mode(mode);
     }
     let mut f = options.open(path)?;
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;
-        f.set_permissions(std::fs::Permissions::from_mode(if private {
-            0o600
-        } else {
-            0o644
-        }))?;
+        f.set_permissions(std::fs::Permissions::from_mode(mode))?;
     }
     f.write_all(text.as_bytes())?;
     f.sync_all()
