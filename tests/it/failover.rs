@@ -21,6 +21,9 @@ use haptic_proto::keys;
 use haptic_proto::msg::{GoalState, GoalStatus};
 use reqwest::StatusCode;
 use std::time::Instant;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::Subscriber;
+use zenoh::sample::Sample;
 
 /// A gateway `id` of the cell whose store is `pg`.
 async fn gateway(dir: &std::path::Path, router: &str, pg: &Postgres, id: &str) -> GatewayProc {
@@ -79,14 +82,18 @@ async fn goal_taken(api: &Api, territory: &str) -> (String, Instant) {
     }
 }
 
-/// The node's status of goal `id`.
-async fn status_of(zws: &ZenohWs, id: &str) -> GoalStatus {
-    let sub = zws
-        .session
+/// The node's goal statuses, from now on (subscribed before a goal is sent,
+/// so that its first status, which may come at once, is not missed).
+async fn statuses(zws: &ZenohWs) -> Subscriber<FifoChannelHandler<Sample>> {
+    zws.session
         .declare_subscriber(keys::goal_status("arm-a"))
         .await
-        .unwrap();
-    crate::support::node::next(&sub, |s: &GoalStatus| s.goal_id == id).await
+        .unwrap()
+}
+
+/// The node's next status of goal `id` on `statuses`.
+async fn status_of(statuses: &Subscriber<FifoChannelHandler<Sample>>, id: &str) -> GoalStatus {
+    crate::support::node::next(statuses, |s: &GoalStatus| s.goal_id == id).await
 }
 
 /// The cell most tests start from: gw-a active, gw-b its standby, both on
@@ -142,6 +149,8 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
         Api::new(&b.base).as_holder(TOKEN),
     );
 
+    let st = statuses(zws).await;
+
     // The standby reads, and sends writes to the active gateway.
     let ready = role_is(b, "standby", Some("gw-a")).await;
     assert_eq!(ready["active_url"], a.base.as_str(), "{ready}");
@@ -185,7 +194,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
     // The active gateway's goal is obeyed.
     let (goal, _) = goal_taken(&api_a, "territory-2").await;
     assert!(goal.starts_with("gw-a-"), "{goal}");
-    let s = status_of(zws, &goal).await;
+    let s = status_of(&st, &goal).await;
     assert_eq!(s.state, GoalState::Active, "{s:?}");
 
     // gw-a hangs: the standby takes over.
@@ -196,7 +205,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
         "gw-a hung (SIGSTOP) -> gw-b took a goal after {:?} (lease 0.6 s, renewed every 0.1 s)",
         taken - hung
     );
-    let s = status_of(zws, &goal_b).await;
+    let s = status_of(&st, &goal_b).await;
     assert_eq!(s.state, GoalState::Active, "{s:?}");
     // A write to the hung gateway waits in its socket; when it resumes,
     // it is refused by gw-a (it has stepped down) or sent with gw-a's old
@@ -217,7 +226,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
             );
         }
         Ok(g) => {
-            let s = status_of(zws, &g.goal_id).await;
+            let s = status_of(&st, &g.goal_id).await;
             assert_eq!(s.state, GoalState::Refused, "{s:?}");
             let why = s.reason.unwrap_or_default();
             assert!(why.contains("fenced: gateway `gw-a`"), "{why}");
@@ -243,7 +252,7 @@ async fn a_standby_takes_over_a_hung_or_killed_gateway_and_the_fence_keeps_one_m
         "gw-b killed (kill -9) -> gw-a took a goal after {:?}",
         taken - killed
     );
-    let s = status_of(zws, &goal_a).await;
+    let s = status_of(&st, &goal_a).await;
     assert_eq!(s.state, GoalState::Active, "{s:?}");
     // Its goal carries its new epoch (above gw-b's), and the node says so.
     let epoch_a = u64::from_str_radix(goal_a.rsplit('-').nth(1).unwrap(), 16).unwrap();

@@ -46,12 +46,6 @@ use std::time::{Duration, Instant};
 const CELL: &str = "10.77.1";
 const STORE: &str = "10.77.2";
 
-/// The management network's /24, this test process's own (the root
-/// namespace joins it, so two test processes must not share one).
-fn mgmt() -> String {
-    format!("10.78.{}", std::process::id() % 250)
-}
-
 /// The cell's router on robot host `host` (the provisioned
 /// `router.json5`, listening on every address of the host).
 async fn router(net: &Net, host: &str, zenoh: &std::path::Path) -> Proc {
@@ -131,7 +125,7 @@ async fn gateway(net: &Net, dir: &std::path::Path, pg: &Postgres, id: &str, n: u
          [http]\nlisten = \"{}.{n}:8080\"\ntoken = {TOKEN:?}\n\n[history]\ndatabase = {:?}\n",
         dir.join("config.json").display().to_string(),
         pg.url,
-        mgmt(),
+        net.here(),
         dir.join("history.sqlite").display().to_string(),
     );
     let path = dir.join("gateway.toml");
@@ -334,8 +328,11 @@ struct Hosts {
 
 async fn hosts(via: Via) -> Hosts {
     let dir = tempfile::tempdir().unwrap();
-    let m = mgmt();
     let mut net = Net::new(&["cell", "store", "mgmt"]);
+    // The management network is the test process's way in: its /24 is
+    // this test's alone (two test processes on one subnet would reach
+    // each other's gateways).
+    let m = net.here().to_owned();
     for h in ["r1", "r2", "g1", "g2", "db"] {
         net.host(h);
     }
@@ -347,7 +344,7 @@ async fn hosts(via: Via) -> Hosts {
         net.join(g, "mgmt", &format!("{m}.{n}/24"));
     }
     net.join("db", "store", &format!("{STORE}.30/24"));
-    net.join_here("mgmt", &format!("{m}.100/24"));
+    net.join_here("mgmt", 100);
     let pg = Postgres::start_in(
         Some(&net.ns("db")),
         &format!("{STORE}.30"),

@@ -7,9 +7,6 @@
 //! kernel has no `netem`.
 
 use std::process::Command;
-use std::sync::atomic::{AtomicU32, Ordering};
-
-static NEXT: AtomicU32 = AtomicU32::new(0);
 
 /// Runs `ip args` (as root), asserting it worked.
 fn ip(args: &[&str]) {
@@ -29,10 +26,60 @@ fn run(tool: &str, args: &[&str]) {
     );
 }
 
+/// How many [`Net`]s can live at once on this machine, across test
+/// processes: each leases one number below this.
+const LEASES: u32 = 250;
+
+/// Leases a number below [`LEASES`] that no other living [`Net`], in this
+/// process or another, holds: the lock of its file in the temporary
+/// directory is held until the returned file is closed. A number whose
+/// namespaces or subnet are still there (left by a test that was killed)
+/// is skipped.
+fn lease() -> (u32, std::fs::File) {
+    let here = String::from_utf8_lossy(
+        &Command::new("ip")
+            .args(["-o", "addr"])
+            .output()
+            .expect("ip -o addr")
+            .stdout,
+    )
+    .into_owned();
+    let namespaces = String::from_utf8_lossy(
+        &Command::new("ip")
+            .args(["netns", "list"])
+            .output()
+            .expect("ip netns list")
+            .stdout,
+    )
+    .into_owned();
+    for n in 0..LEASES {
+        let path = std::env::temp_dir().join(format!("haptic-netns-{n}.lock"));
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        if file.try_lock().is_ok()
+            && !here.contains(&format!(" {}.", Net::subnet_of(n)))
+            && !namespaces.contains(&format!("{}-", Net::tag_of(n)))
+        {
+            return (n, file);
+        }
+    }
+    panic!("all {LEASES} network leases are taken: are that many tests running?");
+}
+
 /// A set of hosts and the networks between them.
 pub struct Net {
-    /// Unique per test: namespaces are `<tag>-<host>`.
+    /// Unique on this machine while the `Net` lives (leased): namespaces
+    /// are `<tag>-<host>`.
     tag: String,
+    /// The /24 of this `Net`'s own (leased with the tag), for the links to
+    /// the test process: see [`Net::here`].
+    here: String,
+    /// Holds the lease.
+    _lease: std::fs::File,
     switch: String,
     hosts: Vec<String>,
     /// Veth ends in this test's own (the root) namespace.
@@ -42,12 +89,14 @@ pub struct Net {
 impl Net {
     /// A switch with one bridge per name in `networks`.
     pub fn new(networks: &[&str]) -> Net {
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let tag = format!("hx{}{n}", std::process::id() % 100_000);
+        let (n, lease) = lease();
+        let tag = Net::tag_of(n);
         let switch = format!("{tag}-sw");
         ip(&["netns", "add", &switch]);
         let net = Net {
             tag,
+            here: Net::subnet_of(n),
+            _lease: lease,
             switch,
             hosts: Vec::new(),
             root_links: Vec::new(),
@@ -57,6 +106,22 @@ impl Net {
             ip(&["-n", &net.switch, "link", "set", b, "up"]);
         }
         net
+    }
+
+    fn tag_of(n: u32) -> String {
+        format!("hx{n}")
+    }
+
+    fn subnet_of(n: u32) -> String {
+        format!("10.78.{n}")
+    }
+
+    /// The first three numbers of a /24 (`10.78.n`) that is this `Net`'s
+    /// alone on the machine: the root namespace, where the test process
+    /// runs, is shared by every test process, so a network the test joins
+    /// ([`Net::join_here`]) must be on a subnet no other test uses.
+    pub fn here(&self) -> &str {
+        &self.here
     }
 
     /// The namespace of `host`.
@@ -84,11 +149,17 @@ impl Net {
         );
     }
 
-    /// Joins the test process itself (the root namespace) to `network`.
-    pub fn join_here(&mut self, network: &str, cidr: &str) {
+    /// Joins the test process itself (the root namespace) to `network`, as
+    /// address `n` of [`Net::here`] (the one network it may join).
+    pub fn join_here(&mut self, network: &str, n: u8) {
+        assert!(
+            self.root_links.is_empty(),
+            "one network joins the test process"
+        );
+        let cidr = format!("{}.{n}/24", self.here);
         let here = format!("{}{network}", self.tag);
         let here = here[..here.len().min(15)].to_owned();
-        self.plug(&here, None, &format!("here-{network}"), network, cidr);
+        self.plug(&here, None, &format!("here-{network}"), network, &cidr);
         self.root_links.push(here);
     }
 
