@@ -41,6 +41,7 @@ struct Cli {
 }
 
 #[derive(Debug, clap::Subcommand)]
+#[expect(clippy::large_enum_variant, reason = "parsed once, at start")]
 enum Cmd {
     /// People's API tokens (`http.tokens_file`): stored as SHA-256 hashes;
     /// a new token is printed once, on stdout.
@@ -74,21 +75,31 @@ enum Cmd {
     /// (only gateways command robots, each robot speaks only for itself,
     /// workstations only read), the password dictionary, and one client
     /// configuration per user, with a random password (files mode 0600).
-    /// Run it again to add a robot or a workstation (every password is
-    /// then new: hand out the files again). With `--ros2-domain` the
-    /// robots' ROS 2 topics cross the router too, under the same rules.
+    /// On a provisioned directory, `--add-robot`, `--add-workstation`,
+    /// `--add-gateway` or `--remove` changes one user: only its files, the
+    /// router's dictionary and rules change (restart the router to load
+    /// them); run it whole again to renew every password. With
+    /// `--ros2-domain` the robots' ROS 2 topics cross the router too,
+    /// under the same rules.
     #[command(
-        after_help = "Examples:\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 \\\n      --robot robot-1 --robot robot-2 --workstation ws-1 \\\n      --listen tcp/0.0.0.0:7447 --connect tcp/router.local:7447\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 --robot robot-1 \\\n      --ros2-domain 0 --ros2-user arm-pc --ros2-user-topic /arm --ros2-user-topic /tf \\\n      (robot-1's ROS 2 topics; arm-pc runs the arm's ROS stack, publishing under /arm and /tf)\n  zenohd -c /etc/haptic/zenoh/router.json5        (or haptic-gateway --zenoh-config .../router.json5)\n  haptic-node run --robot-id robot-1 --zenoh-config /etc/haptic/zenoh/robot-1.json5"
+        after_help = "Examples:\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 \\\n      --robot robot-1 --robot robot-2 --workstation ws-1 \\\n      --listen tcp/0.0.0.0:7447 --connect tcp/router.local:7447\n  haptic-gateway provision --out /etc/haptic/zenoh --gateway gateway-1 --robot robot-1 \\\n      --ros2-domain 0 --ros2-user arm-pc --ros2-user-topic /arm --ros2-user-topic /tf \\\n      (robot-1's ROS 2 topics; arm-pc runs the arm's ROS stack, publishing under /arm and /tf)\n  zenohd -c /etc/haptic/zenoh/router.json5        (or haptic-gateway --zenoh-config .../router.json5)\n  haptic-node run --robot-id robot-1 --zenoh-config /etc/haptic/zenoh/robot-1.json5\n  haptic-gateway provision --out /etc/haptic/zenoh --add-robot robot-3   (then restart the router)\n  haptic-gateway provision --out /etc/haptic/zenoh --remove ws-1"
     )]
+    #[command(group(clap::ArgGroup::new("change").args(["add_robot", "add_workstation", "add_gateway", "remove"])
+        .conflicts_with_all(["gateways", "robots", "workstations", "sensor_drivers", "ros2_domain",
+            "ros2_servo_topic", "ros2_users", "ros2_user_topics", "listen", "connect", "cert_days"])))]
     Provision {
         /// The directory to write into (created if missing).
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
         /// A gateway id (repeatable; at least one).
-        #[arg(long = "gateway", value_name = "ID", required = true)]
+        #[arg(
+            long = "gateway",
+            value_name = "ID",
+            required_unless_present = "change"
+        )]
         gateways: Vec<String>,
         /// A robot id (repeatable; at least one).
-        #[arg(long = "robot", value_name = "ID", required = true)]
+        #[arg(long = "robot", value_name = "ID", required_unless_present = "change")]
         robots: Vec<String>,
         /// A workstation name: a read-only user (repeatable).
         #[arg(long = "workstation", value_name = "NAME")]
@@ -130,6 +141,19 @@ enum Cmd {
         /// (1 to 3650).
         #[arg(long, value_name = "DAYS", default_value_t = haptic_runtime::acl::tls::DEFAULT_CERT_DAYS)]
         cert_days: u32,
+        /// Adds this robot to the cell provisioned in DIR.
+        #[arg(long, value_name = "ID")]
+        add_robot: Option<String>,
+        /// Adds this workstation (a read-only user) to the cell in DIR.
+        #[arg(long, value_name = "NAME")]
+        add_workstation: Option<String>,
+        /// Adds this gateway to the cell in DIR.
+        #[arg(long, value_name = "ID")]
+        add_gateway: Option<String>,
+        /// Removes this user (of any kind; a robot takes its sensor driver
+        /// with it) from the cell in DIR, deleting its files.
+        #[arg(long, value_name = "NAME")]
+        remove: Option<String>,
     },
     /// Renews one user's certificate (or the router's, as `router`) in a
     /// cell provisioned with `tls/` endpoints, signed by the cell's
@@ -242,7 +266,33 @@ fn start(cli: Cli) -> Result<()> {
             listen,
             connect,
             cert_days,
+            add_robot,
+            add_workstation,
+            add_gateway,
+            remove,
         }) => {
+            use haptic_runtime::acl::Change;
+            let change = add_robot
+                .map(Change::AddRobot)
+                .or(add_workstation.map(Change::AddWorkstation))
+                .or(add_gateway.map(Change::AddGateway))
+                .or(remove.map(Change::Remove));
+            if let Some(change) = change {
+                let done = haptic_runtime::acl::amend(&out, &change)?;
+                let mut o = std::io::stdout().lock();
+                for (user, path) in &done.added {
+                    writeln!(o, "added    {user}  {}", path.display())?;
+                }
+                for user in &done.removed {
+                    writeln!(o, "removed  {user}")?;
+                }
+                writeln!(
+                    o,
+                    "router   {}  (restart the cell's routers to load the new users and rules)",
+                    done.router.display()
+                )?;
+                return Ok(());
+            }
             let on = ros2_domain.is_some()
                 || ros2_servo_topic.is_some()
                 || !ros2_users.is_empty()

@@ -53,10 +53,12 @@ pub fn default_listen_help(cmd: clap::Command, endpoint: &str) -> clap::Command 
     })
 }
 
-/// The transports this build of Zenoh has (the `transport_*` features).
-const TRANSPORTS: &[&str] = &["tcp"];
+/// The transports this build of Zenoh has (the `transport_*` features of
+/// the workspace's `zenoh` dependency: a test checks they agree).
+const TRANSPORTS: &[&str] = &["tcp", "tls"];
 
-/// Checks one endpoint: `tcp/<host>:<port>`, with an optional `#config`.
+/// Checks one endpoint: `tcp/<host>:<port>` (or `tls/`), with an optional
+/// `#config`.
 fn check_endpoint(option: &'static str, value: &str) -> Result<(), ZenohArgsError> {
     let bad = |why: String| ZenohArgsError::Option {
         option,
@@ -292,6 +294,23 @@ mod tests {
             listen: vec![listen.into()],
             ..ZenohArgs::default()
         }
+    }
+
+    #[test]
+    fn the_transports_accepted_are_the_ones_built_in() {
+        let manifest = include_str!("../../Cargo.toml");
+        let line = manifest
+            .lines()
+            .find(|l| l.starts_with("zenoh = "))
+            .expect("the workspace's zenoh dependency");
+        let built: Vec<&str> = line
+            .split('"')
+            .filter_map(|w| w.strip_prefix("transport_"))
+            .collect();
+        assert_eq!(built, TRANSPORTS, "{line}");
+        args("tls/127.0.0.1:7447")
+            .to_config("tcp/127.0.0.1:0")
+            .unwrap();
     }
 
     #[test]

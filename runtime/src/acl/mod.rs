@@ -41,10 +41,9 @@
 //! services and robot-to-robot are not tried there).
 
 use haptic_proto::keys::{Leaf, check_id};
-use serde::Serialize;
-use serde_json::{Value, json};
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::path::PathBuf;
 
 /// A [`Policy`] of string-likes: `policy!(id, [subjects], [rules])`.
 macro_rules! policy {
@@ -58,11 +57,16 @@ macro_rules! policy {
 }
 
 mod haptic;
+mod provision;
 mod ros;
 pub mod tls;
 
+pub use provision::{
+    Amended, Change, Manifest, Provisioned, amend, provision, provision_with, renew_certificate,
+};
+
 /// The identities of a cell.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Cell {
     /// Gateway ids; each logs in as its id.
     pub gateways: Vec<String>,
@@ -79,7 +83,7 @@ pub struct Cell {
 
 /// A cell's ROS 2 domain: its robots publish with the default namespace
 /// (`[ros2] namespace` unset) and on one servo topic.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RosCell {
     /// ROS_DOMAIN_ID, 0 to 232.
     pub domain_id: u32,
@@ -139,6 +143,12 @@ pub enum AclError {
     },
     #[error("`{0}` is not a user of this cell (no {0}.json5 in its directory)")]
     NoSuchUser(String),
+    #[error(
+        "{}: no such file: the cell was provisioned by an older haptic-gateway; provision it once more (every password is then new)", .0.display()
+    )]
+    NoManifest(PathBuf),
+    #[error("{}: {why}", path.display())]
+    BadManifest { path: PathBuf, why: String },
 }
 
 /// The user name of robot `robot`'s sensor driver.
@@ -355,292 +365,12 @@ pub fn access_control(cell: &Cell) -> Result<AccessControl, AclError> {
     Ok(acl)
 }
 
-/// What [`provision`] wrote.
-#[derive(Debug, Clone)]
-pub struct Provisioned {
-    /// The router's configuration (ACL, and the dictionary of passwords).
-    pub router: PathBuf,
-    /// Each user's client configuration, by user name.
-    pub clients: Vec<(String, PathBuf)>,
-}
-
-impl Provisioned {
-    /// The client configuration of `user`.
-    pub fn client(&self, user: &str) -> Option<&Path> {
-        self.clients
-            .iter()
-            .find(|(u, _)| u == user)
-            .map(|(_, p)| p.as_path())
-    }
-}
-
-/// Writes a cell's Zenoh files into `dir`: `router.json5` (listening on
-/// `listen`, authentication and the ACL), `users.txt` (one `user:password`
-/// per line, read only by the router) and one `<user>.json5` per user with
-/// its own credentials. Passwords are random (24 bytes, hex); the files
-/// holding them are mode 0600. Run again to rotate every password.
-///
-/// With one `connect` endpoint every user is a client of that router. With
-/// several, they are the cell's routers (each host its own, say, running
-/// `router.json5`): gateways and workstations, who need every robot, dial
-/// all of them (no router dials another: see `dials_every_router`); robots, sensor drivers and ROS
-/// users stay clients of the first that answers (give a host's own with
-/// `--connect`).
-///
-/// With `tls/` endpoints the cell speaks Zenoh over mutual TLS: `provision`
-/// also writes a certificate authority of the cell's own (`ca.pem`, its key
-/// `ca.key`), the router's certificate (`router.pem`, `router.key`, naming
-/// every host of `listen` and `connect`) and one per user (`<user>.pem`,
-/// `<user>.key`, its common name the user name), each valid `cert_days`
-/// ([`tls::CERT_DAYS`]); keys are mode 0600. The ACL then asks for both the
-/// password's user name and the certificate's common name
-/// ([`Subject::cert_common_names`]), and the router closes a link when its
-/// peer's certificate expires. [`renew_certificate`] renews one user's.
-pub fn provision(
-    dir: &Path,
-    cell: &Cell,
-    listen: &[String],
-    connect: &[String],
-) -> Result<Provisioned, AclError> {
-    provision_with(dir, cell, listen, connect, tls::DEFAULT_CERT_DAYS)
-}
-
-/// The hosts the router's certificate names, one a line (for renewing it).
-const ROUTER_HOSTS: &str = "router-hosts.txt";
-
-/// Whether these endpoints ask for TLS: all `tls/`, or none.
-fn speaks_tls(listen: &[String], connect: &[String]) -> Result<bool, AclError> {
-    let all: Vec<&String> = listen.iter().chain(connect).collect();
-    let tls = all.iter().any(|e| e.starts_with("tls/"));
-    match all.iter().find(|e| e.starts_with("tls/") != tls) {
-        Some(e) if tls => Err(AclError::MixedTransports((*e).clone())),
-        _ => Ok(tls),
-    }
-}
-
-/// [`provision`], with certificates valid `cert_days` when the endpoints
-/// are TLS.
-pub fn provision_with(
-    dir: &Path,
-    cell: &Cell,
-    listen: &[String],
-    connect: &[String],
-    cert_days: u32,
-) -> Result<Provisioned, AclError> {
-    let users = cell.users()?;
-    let mut acl = access_control(cell)?;
-    let werr = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| AclError::Write { path, source }
-    };
-    std::fs::create_dir_all(dir).map_err(werr(dir))?;
-    let tls = speaks_tls(listen, connect)?;
-    let authority = if tls {
-        // Both names must match: the password's and the certificate's.
-        for s in &mut acl.subjects {
-            s.cert_common_names = s.usernames.clone();
-        }
-        let ca = tls::Authority::create(cert_days)?;
-        let ca_path = dir.join("ca.pem");
-        write_file(&ca_path, &ca.certificate_pem, false).map_err(werr(&ca_path))?;
-        let key_path = dir.join("ca.key");
-        write_file(&key_path, &ca.key_pem, true).map_err(werr(&key_path))?;
-        let mut hosts: Vec<String> = listen
-            .iter()
-            .chain(connect)
-            .filter_map(|e| tls::endpoint_host(e))
-            .collect();
-        hosts.sort();
-        hosts.dedup();
-        if hosts.is_empty() {
-            hosts.push("localhost".into());
-        }
-        let router = ca.issue("router", &hosts, cert_days)?;
-        write_issued(dir, "router", &router)?;
-        let hosts_path = dir.join(ROUTER_HOSTS);
-        write_file(&hosts_path, &(hosts.join("\n") + "\n"), false).map_err(werr(&hosts_path))?;
-        Some(ca)
-    } else {
-        None
-    };
-    let mut dictionary = String::new();
-    let mut clients = Vec::new();
-    for (user, kind) in &users {
-        let mut raw = [0u8; 24];
-        getrandom::fill(&mut raw).map_err(|e| AclError::Random(e.to_string()))?;
-        let password: String = raw.iter().map(|b| format!("{b:02x}")).collect();
-        dictionary.push_str(&format!("{user}:{password}\n"));
-        let dials = connect.len() > 1 && dials_every_router(kind);
-        let mut client = json!({
-            "mode": if dials { "router" } else { "client" },
-            "connect": {
-                "endpoints": connect,
-                "timeout_ms": -1,
-                "exit_on_failure": false,
-                "retry": { "period_init_ms": 100, "period_max_ms": 1000, "period_increase_factor": 2.0 },
-            },
-            "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
-            "transport": {
-                "auth": { "usrpwd": { "user": user, "password": password } },
-                "link": { "tx": { "lease": 3000, "keep_alive": 4 } },
-            },
-        });
-        if let Some(ca) = &authority {
-            let issued = ca.issue(user, &[], cert_days)?;
-            write_issued(dir, user, &issued)?;
-            client["transport"]["link"]["tls"] = json!({
-                "root_ca_certificate": dir.join("ca.pem").display().to_string(),
-                "connect_certificate": dir.join(format!("{user}.pem")).display().to_string(),
-                "connect_private_key": dir.join(format!("{user}.key")).display().to_string(),
-                // Without it the client sends no certificate.
-                "enable_mtls": true,
-                "verify_name_on_connect": true,
-                "close_link_on_expiration": true,
-            });
-        }
-        let how = if dials {
-            // A router of its own that nobody can reach: it has no
-            // dictionary and no access control, so it must not listen.
-            client["listen"] = json!({ "endpoints": [] });
-            "a router of its own that listens nowhere and logs in to every router of the cell"
-        } else {
-            "a client of the cell's router"
-        };
-        let path = dir.join(format!("{user}.json5"));
-        let text = format!(
-            "// The Zenoh session of {kind} `{user}` (haptic-gateway provision), {how}: keep it private.\n{}\n",
-            serde_json::to_string_pretty(&client).unwrap_or_default()
-        );
-        write_private(&path, &text).map_err(werr(&path))?;
-        clients.push((user.clone(), path));
-    }
-    let users_path = dir.join("users.txt");
-    write_private(&users_path, &dictionary).map_err(werr(&users_path))?;
-    let mut router = json!({
-        "mode": "router",
-        "listen": { "endpoints": listen },
-        "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
-        "transport": {
-            "auth": { "usrpwd": { "dictionary_file": users_path.display().to_string() } },
-            "link": { "tx": { "lease": 3000, "keep_alive": 4,
-                "queue": { "congestion_control": { "block": { "wait_before_close": 250000 } } } } },
-        },
-        "access_control": acl.to_json(),
-    });
-    if tls {
-        router["transport"]["link"]["tls"] = json!({
-            "root_ca_certificate": dir.join("ca.pem").display().to_string(),
-            "listen_certificate": dir.join("router.pem").display().to_string(),
-            "listen_private_key": dir.join("router.key").display().to_string(),
-            "enable_mtls": true,
-            "close_link_on_expiration": true,
-        });
-    }
-    let router_path = dir.join("router.json5");
-    let text = format!(
-        "// The cell's Zenoh router (haptic-gateway provision): authentication and a default-deny ACL.\n// zenohd -c {0}, or haptic-gateway --zenoh-config {0}\n{1}\n",
-        router_path.display(),
-        serde_json::to_string_pretty(&router).unwrap_or_default()
-    );
-    write_private(&router_path, &text).map_err(werr(&router_path))?;
-    Ok(Provisioned {
-        router: router_path,
-        clients,
-    })
-}
-
-/// Whether a user of this kind ([`Cell::users`]) reaches every robot of a
-/// cell with several routers by dialing each of them: gateways and
-/// workstations do. Authentication is one-way (the router that accepts a
-/// link learns who opened it; the opener learns nothing), so a router can
-/// enforce the ACL only on links it accepted: the cell's routers never dial
-/// each other, and whoever needs all of them logs in to each, under its own
-/// rules. Traffic between two routers through such a user's router is
-/// checked under that user's rules too, so it carries only what that user
-/// may send (a robot's data does not cross from one router to another).
-fn dials_every_router(kind: &str) -> bool {
-    matches!(kind, "gateway" | "workstation")
-}
-
-fn write_private(path: &Path, text: &str) -> std::io::Result<()> {
-    write_file(path, text, true)
-}
-
-/// Writes `text` to `path`, mode 0600 when `private` (also when the file
-/// was there before with another mode), 0644 otherwise.
-fn write_file(path: &Path, text: &str, private: bool) -> std::io::Result<()> {
-    let mode = if private { 0o600 } else { 0o644 };
-    let mut options = std::fs::OpenOptions::new();
-    options.write(true).create(true).truncate(true);
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::OpenOptionsExt;
-        options.mode(mode);
-    }
-    let mut f = options.open(path)?;
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        f.set_permissions(std::fs::Permissions::from_mode(mode))?;
-    }
-    f.write_all(text.as_bytes())?;
-    f.sync_all()
-}
-
-/// `<name>.pem` (its certificate) and `<name>.key` (mode 0600) in `dir`.
-fn write_issued(dir: &Path, name: &str, issued: &tls::Issued) -> Result<(), AclError> {
-    for (path, text, private) in [
-        (
-            dir.join(format!("{name}.pem")),
-            &issued.certificate_pem,
-            false,
-        ),
-        (dir.join(format!("{name}.key")), &issued.key_pem, true),
-    ] {
-        write_file(&path, text, private).map_err(|source| AclError::Write {
-            path: path.clone(),
-            source,
-        })?;
-    }
-    Ok(())
-}
-
-/// Renews `user`'s certificate in a cell provisioned with TLS into `dir`,
-/// valid `cert_days`, signed by the cell's authority (`ca.pem`, `ca.key`):
-/// only `<user>.pem` and `<user>.key` change, every other file and every
-/// password stay. The user's session picks the new files up when it next
-/// opens its link (restart it).
-pub fn renew_certificate(dir: &Path, user: &str, cert_days: u32) -> Result<PathBuf, AclError> {
-    let read = |name: &str| {
-        let path = dir.join(name);
-        std::fs::read_to_string(&path).map_err(|source| AclError::Read { path, source })
-    };
-    if user != "router" && !dir.join(format!("{user}.json5")).is_file() {
-        return Err(AclError::NoSuchUser(user.to_owned()));
-    }
-    let ca_pem = read("ca.pem")?;
-    let ca_key = read("ca.key")?;
-    let ca = tls::Authority::load(&ca_pem, &ca_key, &dir.join("ca.key").display().to_string())?;
-    let hosts = if user == "router" {
-        // The names it was provisioned with, one a line.
-        read(ROUTER_HOSTS)?
-            .lines()
-            .map(str::to_owned)
-            .filter(|l| !l.is_empty())
-            .collect()
-    } else {
-        Vec::new()
-    };
-    let issued = ca.issue(user, &hosts, cert_days)?;
-    write_issued(dir, user, &issued)?;
-    Ok(dir.join(format!("{user}.pem")))
-}
-
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+    use serde_json::json;
 
-    fn cell() -> Cell {
+    pub(crate) fn cell() -> Cell {
         Cell {
             gateways: vec!["gateway-1".into()],
             robots: vec!["robot-1".into(), "robot-2".into()],
@@ -808,176 +538,5 @@ mod tests {
                 .to_string()
                 .contains("robot-9")
         );
-    }
-
-    #[test]
-    fn with_tls_endpoints_every_user_gets_a_certificate_and_the_acl_asks_for_both_names() {
-        use std::os::unix::fs::PermissionsExt;
-        let dir = tempfile::tempdir().unwrap();
-        let d = dir.path();
-        let p = provision_with(
-            d,
-            &cell(),
-            &["tls/0.0.0.0:7447".into()],
-            &["tls/router.local:7447".into(), "tls/10.0.0.2:7447".into()],
-            30,
-        )
-        .unwrap();
-        let mode = |name: &str| {
-            std::fs::metadata(d.join(name))
-                .unwrap()
-                .permissions()
-                .mode()
-                & 0o777
-        };
-        for key in ["ca.key", "router.key", "robot-1.key", "gateway-1.key"] {
-            assert_eq!(mode(key), 0o600, "{key}");
-        }
-        assert_eq!(mode("ca.pem"), 0o644);
-        assert_eq!(
-            std::fs::read_to_string(d.join("router-hosts.txt")).unwrap(),
-            "10.0.0.2\nrouter.local\n"
-        );
-        // Zenoh reads every file as configuration.
-        let router = zenoh::Config::from_file(&p.router).unwrap();
-        let get = |c: &zenoh::Config, key: &str| -> Value {
-            serde_json::from_str(&c.get_json(key).unwrap()).unwrap()
-        };
-        assert_eq!(get(&router, "transport/link/tls/enable_mtls"), json!(true));
-        assert_eq!(
-            get(&router, "transport/link/tls/close_link_on_expiration"),
-            json!(true)
-        );
-        let subjects = get(&router, "access_control/subjects");
-        for s in subjects.as_array().unwrap() {
-            assert_eq!(s["usernames"], s["cert_common_names"], "{s}");
-        }
-        let robot = zenoh::Config::from_file(p.client("robot-1").unwrap()).unwrap();
-        assert_eq!(
-            get(&robot, "transport/link/tls/connect_certificate"),
-            json!(d.join("robot-1.pem").display().to_string())
-        );
-        for key in ["verify_name_on_connect", "enable_mtls"] {
-            assert_eq!(
-                get(&robot, &format!("transport/link/tls/{key}")),
-                json!(true),
-                "{key}"
-            );
-        }
-        // One user renewed: only its files change.
-        let before = |name: &str| std::fs::read(d.join(name)).unwrap();
-        let (r1_pem, r2_pem, ca, dict) = (
-            before("robot-1.pem"),
-            before("robot-2.pem"),
-            before("ca.pem"),
-            before("users.txt"),
-        );
-        renew_certificate(d, "robot-1", 365).unwrap();
-        assert_ne!(before("robot-1.pem"), r1_pem);
-        assert_eq!(
-            (before("robot-2.pem"), before("ca.pem"), before("users.txt")),
-            (r2_pem, ca, dict)
-        );
-        renew_certificate(d, "router", 365).unwrap();
-        let e = renew_certificate(d, "nobody", 365).unwrap_err().to_string();
-        assert!(e.contains("`nobody` is not a user"), "{e}");
-        let e = renew_certificate(d, "robot-1", 0).unwrap_err().to_string();
-        assert!(e.contains("1 to 3650"), "{e}");
-        // A cell is all TLS or all TCP.
-        let e = provision(
-            d,
-            &cell(),
-            &["tls/0.0.0.0:7447".into()],
-            &["tcp/10.0.0.1:7447".into()],
-        )
-        .unwrap_err()
-        .to_string();
-        assert!(e.contains("tcp/10.0.0.1:7447"), "{e}");
-        // Without TLS, no certificate and no common names.
-        let plain = tempfile::tempdir().unwrap();
-        let p = provision(
-            plain.path(),
-            &cell(),
-            &["tcp/0.0.0.0:7447".into()],
-            &["tcp/10.0.0.1:7447".into()],
-        )
-        .unwrap();
-        assert!(!plain.path().join("ca.pem").exists());
-        let router = std::fs::read_to_string(&p.router).unwrap();
-        assert!(!router.contains("cert_common_names"));
-    }
-
-    #[test]
-    fn with_several_routers_gateways_and_workstations_dial_every_one_and_listen_nowhere() {
-        let dir = tempfile::tempdir().unwrap();
-        let routers = [
-            "tcp/10.0.0.1:7447".to_owned(),
-            "tcp/10.0.0.2:7447".to_owned(),
-        ];
-        let p = provision(dir.path(), &cell(), &["tcp/0.0.0.0:7447".into()], &routers).unwrap();
-        let session = |user: &str| {
-            let c = zenoh::Config::from_file(p.client(user).unwrap()).unwrap();
-            let get =
-                |key: &str| -> Value { serde_json::from_str(&c.get_json(key).unwrap()).unwrap() };
-            (
-                get("mode"),
-                get("listen/endpoints"),
-                get("connect/endpoints"),
-            )
-        };
-        for user in ["gateway-1", "ws-1"] {
-            assert_eq!(
-                session(user),
-                (json!("router"), json!([]), json!(routers)),
-                "{user}"
-            );
-        }
-        for user in ["robot-1", "sensor-robot-2", "ros-pc"] {
-            let (mode, _, connect) = session(user);
-            assert_eq!((mode, connect), (json!("client"), json!(routers)), "{user}");
-        }
-        // With one router, everyone is its client.
-        let one = provision(
-            dir.path(),
-            &cell(),
-            &["tcp/0.0.0.0:7447".into()],
-            &routers[..1],
-        )
-        .unwrap();
-        let c = zenoh::Config::from_file(one.client("gateway-1").unwrap()).unwrap();
-        assert_eq!(c.get_json("mode").unwrap(), "\"client\"");
-    }
-
-    #[test]
-    fn provisioned_files_hold_private_random_passwords_and_load_in_zenoh() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = provision(
-            dir.path(),
-            &cell(),
-            &["tcp/127.0.0.1:0".into()],
-            &["tcp/127.0.0.1:7447".into()],
-        )
-        .unwrap();
-        let users = std::fs::read_to_string(dir.path().join("users.txt")).unwrap();
-        assert_eq!(users.lines().count(), 6);
-        let mut passwords: Vec<&str> = users
-            .lines()
-            .map(|l| l.split(':').nth(1).unwrap())
-            .collect();
-        passwords.dedup();
-        assert_eq!(passwords.len(), 6);
-        for (_, path) in &p.clients {
-            zenoh::Config::from_file(path).unwrap();
-        }
-        zenoh::Config::from_file(&p.router).unwrap();
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            let mode = std::fs::metadata(dir.path().join("users.txt"))
-                .unwrap()
-                .permissions()
-                .mode();
-            assert_eq!(mode & 0o077, 0, "{mode:o}");
-        }
     }
 }

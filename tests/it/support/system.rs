@@ -58,7 +58,10 @@ impl Router {
         (Router::open(&p.router, "tcp/127.0.0.1:0").await, p)
     }
 
-    async fn open(file: &Path, listen: &str) -> Router {
+    /// The router configured by `file` (a provisioned `router.json5`),
+    /// listening on `listen` instead of the file's endpoints; a restart
+    /// reads the file again.
+    pub async fn open(file: &Path, listen: &str) -> Router {
         let mut c = zenoh::Config::from_file(file).unwrap();
         c.insert_json5("listen/endpoints", &json!([listen]).to_string())
             .unwrap();
