@@ -37,8 +37,10 @@ struct Cli {
     /// the demo's Zenoh router; `[ros2]` of the node configuration).
     #[arg(long)]
     ros2: bool,
-    /// Where the gateway's Zenoh router listens (connect Zenoh clients here).
-    #[arg(long, default_value = "tcp/127.0.0.1:7447", value_name = "ENDPOINT")]
+    /// Where the gateway's Zenoh router listens (connect Zenoh clients here,
+    /// with the workstation's client file the demo prints). `tls/`: Zenoh
+    /// over mutual TLS, the demo's own certificates; `tcp/`: in clear.
+    #[arg(long, default_value = "tls/127.0.0.1:7447", value_name = "ENDPOINT")]
     zenoh_listen: String,
     /// Gateway configuration (TOML); the paper's two territories when omitted.
     #[arg(long, value_name = "FILE")]

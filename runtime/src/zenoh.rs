@@ -136,7 +136,59 @@ impl ZenohArgs {
                 serde_json::json!(self.multicast_scouting),
             )?;
         }
+        log_certificates(&c);
         Ok(c)
+    }
+}
+
+/// Logs a certificate of this session's (`transport/link/tls`'s connect
+/// or listen certificate) that has expired, is not valid yet or expires
+/// within [`crate::acl::tls::WARN_DAYS`]: once, when the configuration is
+/// made. A peer refuses such a certificate at the handshake, and on the
+/// refused side Zenoh logs only a timeout. The session is opened anyway
+/// (it keeps retrying: the node's safety reflex needs no network).
+fn log_certificates(c: &zenoh::Config) {
+    use crate::acl::tls::{Standing, read_validity};
+    for key in ["connect_certificate", "listen_certificate"] {
+        let Ok(json) = c.get_json(&format!("transport/link/tls/{key}")) else {
+            continue;
+        };
+        let Ok(Some(path)) = serde_json::from_str::<Option<String>>(&json) else {
+            continue;
+        };
+        let validity = std::fs::read(&path)
+            .map_err(|e| e.to_string())
+            .and_then(|pem| read_validity(&pem, &path).map_err(|e| e.to_string()));
+        let v = match validity {
+            Ok(v) => v,
+            Err(e) => {
+                tracing::error!("TLS {key} {path}: {e}");
+                continue;
+            }
+        };
+        let days = |d: std::time::Duration| d.as_secs_f64() / 86_400.0;
+        let renew = format!(
+            "renew it: haptic-gateway renew-certificate --out <cell directory> {}",
+            v.common_name
+        );
+        match v.at(std::time::SystemTime::now()) {
+            Standing::Expired(ago) => tracing::error!(
+                "TLS certificate {path} (`{}`) expired {:.1} days ago: the cell's router refuses this session; {renew}",
+                v.common_name,
+                days(ago)
+            ),
+            Standing::NotYetValid(until) => tracing::error!(
+                "TLS certificate {path} (`{}`) is valid only in {:.1} days (is this clock right?): the cell's router refuses this session",
+                v.common_name,
+                days(until)
+            ),
+            Standing::ExpiresSoon(left) => tracing::warn!(
+                "TLS certificate {path} (`{}`) expires in {:.1} days; {renew}",
+                v.common_name,
+                days(left)
+            ),
+            Standing::Valid => {}
+        }
     }
 }
 

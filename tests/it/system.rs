@@ -550,14 +550,30 @@ async fn the_demo_runs_its_tour_and_stops_on_ctrl_c() {
         "--tour",
         "--http-listen",
         "127.0.0.1:0",
+        // The default transport (TLS), on a free port.
         "--zenoh-listen",
-        "tcp/127.0.0.1:0",
+        "tls/127.0.0.1:0",
     ]
     .iter()
     .map(|s| s.to_string())
     .collect();
     let mut demo = Proc::spawn("haptic-demo", "haptic-demo", &args);
     let base = http_base(&mut demo).await;
+    // A workstation logs in over TLS with the file the banner names.
+    let word = |l: String, n: usize| l.split_whitespace().nth(n).unwrap().to_owned();
+    let endpoint = word(
+        demo.wait_line(WAIT, |l| l.trim_start().starts_with("zenoh "))
+            .await,
+        1,
+    );
+    assert!(endpoint.starts_with("tls/"), "{endpoint}");
+    let file = word(
+        demo.wait_line(WAIT, |l| l.trim_start().starts_with("workstation "))
+            .await,
+        1,
+    );
+    let ws = ZenohWs::open_as(&endpoint, &file).await;
+    ws.state_until("robot-1", |s| s.tared).await;
     let mut outcomes = Vec::new();
     loop {
         let l = demo

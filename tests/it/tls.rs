@@ -403,3 +403,299 @@ async fn a_robot_added_to_a_running_cell_comes_online_and_the_others_keep_their_
     arm_2.kill9();
     router.stop().await;
 }
+
+/// A provisioned client file of `user` in `z`, written as `name` into
+/// `to` with `change` made to it (the file is JSON after its comment line).
+fn client_file(
+    z: &Path,
+    user: &str,
+    to: &Path,
+    name: &str,
+    change: impl FnOnce(&mut serde_json::Value),
+) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(z.join(format!("{user}.json5"))).unwrap();
+    let json: String = text.lines().filter(|l| !l.starts_with("//")).collect();
+    let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    change(&mut v);
+    let path = to.join(name);
+    std::fs::write(&path, v.to_string()).unwrap();
+    path
+}
+
+/// The cell across two hosts of the test's own (network namespaces on one
+/// network): the router on one, robot arm-1 (the node) and the
+/// workstation (the official Python client) on the other. The workstation
+/// hears the robot; a client without a certificate, with one of another
+/// cell's authority or with an expired one of this cell's cannot connect
+/// (and with the expired one the router and the refused node both log
+/// why); and every frame
+/// on the router's interface (read from a raw socket in its namespace)
+/// carries no key expression or user name.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_tls_cell_across_two_hosts_admits_only_its_certificates_and_its_link_carries_no_plaintext()
+ {
+    use crate::support::netns::Net;
+    use crate::support::procs::Proc;
+    let dir = tempfile::tempdir().unwrap();
+    let z = dir.path().join("zenoh");
+    let mut net = Net::new(&["lan"]);
+    for h in ["router", "robot"] {
+        net.host(h);
+    }
+    net.join("router", "lan", "10.77.3.1/24");
+    net.join("robot", "lan", "10.77.3.2/24");
+    provision_with(
+        &z,
+        &cell(),
+        &["tls/0.0.0.0:7447".into()],
+        &["tls/10.77.3.1:7447".into()],
+        30,
+    )
+    .unwrap();
+    let python = crate::support::python();
+    let script = crate::support::root().join("tests/python/tls_hosts.py");
+    let py = |host: &str, args: &[&str]| {
+        let mut c = net.command(host, &python);
+        c.arg(&script).args(args);
+        c
+    };
+    let wire = dir.path().join("wire.bin");
+    let mut capture = Proc::spawn_command(
+        "capture",
+        &mut py("router", &["capture", "lan", &wire.display().to_string()]),
+        true,
+    );
+    capture.wait_line(WAIT, |l| l == "capturing").await;
+    let mut c = net.command("router", &crate::support::bin("haptic-gateway"));
+    c.arg("--zenoh-config")
+        .arg(z.join("router.json5"))
+        .arg("router");
+    let mut router = Proc::spawn_command("router", &mut c, false);
+    router
+        .wait_line(WAIT, |l| l.starts_with("Zenoh router"))
+        .await;
+    let mut c = net.command("robot", &crate::support::bin("haptic-node"));
+    c.args(["run", "--robot-id", "arm-1", "--zenoh-config"])
+        .arg(z.join("arm-1.json5"));
+    let mut robot = Proc::spawn_command("arm-1", &mut c, false);
+
+    // The workstation hears the robot.
+    let ws = z.join("ws.json5").display().to_string();
+    let key = "haptic/v1/robot/arm-1/state";
+    let mut listen = Proc::spawn_command("ws", &mut py("robot", &["listen", &ws, key]), false);
+    listen
+        .wait_line(Duration::from_secs(30), |l| l.starts_with("heard"))
+        .await;
+
+    // Refused: no certificate; another cell's authority; an expired one.
+    let other = tempfile::tempdir().unwrap();
+    provision_tls(other.path());
+    let cases = dir.path().join("cases");
+    std::fs::create_dir_all(&cases).unwrap();
+    let ca = haptic_runtime::acl::tls::Authority::load(
+        &std::fs::read_to_string(z.join("ca.pem")).unwrap(),
+        &std::fs::read_to_string(z.join("ca.key")).unwrap(),
+        "ca.key",
+    )
+    .unwrap();
+    let day = Duration::from_secs(86_400);
+    let now = std::time::SystemTime::now();
+    let expired = ca
+        .issue_valid("arm-1", &[], now - 30 * day, now - day)
+        .unwrap();
+    let (pem, keyfile) = (cases.join("expired.pem"), cases.join("expired.key"));
+    std::fs::write(&pem, &expired.certificate_pem).unwrap();
+    std::fs::write(&keyfile, &expired.key_pem).unwrap();
+    let refused = [
+        (
+            "no certificate",
+            client_file(&z, "ws", &cases, "none.json5", |v| {
+                let tls = v["transport"]["link"]["tls"].as_object_mut().unwrap();
+                tls.remove("connect_certificate");
+                tls.remove("connect_private_key");
+            }),
+        ),
+        (
+            "another cell's authority",
+            client_file(other.path(), "ws", &cases, "other.json5", |v| {
+                v["connect"]["endpoints"] = json!(["tls/10.77.3.1:7447"]);
+            }),
+        ),
+    ];
+    for (case, file) in &refused {
+        let mut p = Proc::spawn_command(
+            case,
+            &mut py("robot", &["connect", &file.display().to_string()]),
+            false,
+        );
+        let line = p
+            .wait_line(Duration::from_secs(20), |l| l.starts_with('{'))
+            .await;
+        let said: serde_json::Value = serde_json::from_str(&line).unwrap();
+        assert_eq!(said["connected"], false, "{case}: {line}\n{}", p.tail());
+        eprintln!("{case}: refused ({})", said["error"]);
+    }
+    // A node with an expired certificate of this cell's: refused, and both
+    // sides say why (the router through Zenoh, the node by itself, since
+    // Zenoh's client side logs only a timeout).
+    let file = client_file(&z, "arm-1", &cases, "expired.json5", |v| {
+        let tls = &mut v["transport"]["link"]["tls"];
+        tls["connect_certificate"] = json!(pem.display().to_string());
+        tls["connect_private_key"] = json!(keyfile.display().to_string());
+    });
+    let mut c = net.command("robot", &crate::support::bin("haptic-node"));
+    c.args(["run", "--robot-id", "arm-1", "--zenoh-config"])
+        .arg(&file);
+    let mut stale = Proc::spawn_command("arm-1 (expired)", &mut c, false);
+    let node_says = stale
+        .wait_line(WAIT, |l| l.contains("TLS certificate"))
+        .await;
+    assert!(
+        node_says.contains("expired 1.0 days ago") && node_says.contains("renew-certificate"),
+        "{node_says}"
+    );
+    let router_says = router
+        .wait_line(WAIT, |l| l.contains("certificate expired"))
+        .await;
+    eprintln!(
+        "an expired certificate: the node says {node_says:?}\nthe router says {router_says:?}"
+    );
+    stale.kill9();
+    // The running robot was never disturbed.
+    let mut listen = Proc::spawn_command("ws", &mut py("robot", &["listen", &ws, key]), false);
+    listen
+        .wait_line(Duration::from_secs(30), |l| l.starts_with("heard"))
+        .await;
+
+    capture.send_line("stop");
+    capture.wait_line(WAIT, |l| l.starts_with("kept")).await;
+    let bytes = std::fs::read(&wire).unwrap();
+    assert!(bytes.len() > 5000, "{} bytes captured", bytes.len());
+    // They are the hosts' packets: the robot host's address is in them.
+    assert!(
+        contains(&bytes, &[10, 77, 3, 2]),
+        "no packet of the robot host"
+    );
+    for plain in [&b"haptic/v1"[..], b"arm-1", b"usrpwd"] {
+        assert!(
+            !contains(&bytes, plain),
+            "{:?} in clear on the wire",
+            String::from_utf8_lossy(plain)
+        );
+    }
+    eprintln!(
+        "{} bytes on the router's interface, no key expression or user name in them",
+        bytes.len()
+    );
+    robot.kill9();
+    router.kill9();
+    drop(net);
+}
+
+/// Steady traffic both ways over one TLS link each (the gateway puts goals
+/// on the robot while the robot publishes states to it): every message
+/// arrives and neither link closes (the robot's liveliness token never
+/// goes). Zenoh 1.10.2's TLS link read and wrote one stream at once
+/// (eclipse-zenoh/zenoh#2557) and closed such links within seconds; the
+/// workspace builds a patched copy (`vendor/zenoh-link-tls`).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tls_links_carry_traffic_both_ways_without_closing() {
+    use zenoh::Wait;
+    use zenoh::qos::CongestionControl;
+    use zenoh::sample::SampleKind;
+    // At 1 kHz each way, as a robot's wrench and a gateway's commands
+    // might (well below what the links carry: no congestion).
+    const N: usize = 3_000;
+    let dir = tempfile::tempdir().unwrap();
+    provision_tls(dir.path());
+    let cell_router = router(dir.path(), "tls").await;
+    let at = address_of(&cell_router);
+    let gw = user(dir.path(), "gw", "tls", at, |_| {}).await.unwrap();
+    let robot = user(dir.path(), "arm-1", "tls", at, |_| {}).await.unwrap();
+    let (goal, state) = ("haptic/v1/robot/arm-1/goal", "haptic/v1/robot/arm-1/state");
+    let _token = robot
+        .liveliness()
+        .declare_token("haptic/v1/robot/arm-1/alive")
+        .await
+        .unwrap();
+    let alive = gw
+        .liveliness()
+        .declare_subscriber("haptic/v1/robot/arm-1/alive")
+        .history(true)
+        .await
+        .unwrap();
+    let first = tokio::time::timeout(WAIT, alive.recv_async())
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(first.kind(), SampleKind::Put);
+    // Counted in the subscribers' callbacks (never blocking Zenoh's
+    // receiving tasks), sent from blocking threads (a put blocked by
+    // congestion blocks its thread, not the test's scheduler).
+    let counter = |s: &zenoh::Session, key: &'static str| {
+        let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<()>();
+        let sub = s
+            .declare_subscriber(key)
+            .callback(move |_| {
+                let _ = tx.send(());
+            })
+            .wait()
+            .unwrap();
+        let counted = tokio::spawn(async move {
+            let mut n = 0;
+            while n < N {
+                match tokio::time::timeout(Duration::from_secs(20), rx.recv()).await {
+                    Ok(Some(())) => n += 1,
+                    _ => break,
+                }
+            }
+            n
+        });
+        (sub, counted)
+    };
+    let (_goals, got_goals) = counter(&robot, goal);
+    let (_states, got_states) = counter(&gw, state);
+    // Both subscriptions known to the router before anything is sent.
+    let publisher = |s: &zenoh::Session, key: &'static str| {
+        s.declare_publisher(key)
+            .congestion_control(CongestionControl::Block)
+            .wait()
+            .unwrap()
+    };
+    let (to_robot, to_gw) = (publisher(&gw, goal), publisher(&robot, state));
+    tokio::time::timeout(WAIT, async {
+        while !(to_robot.matching_status().await.unwrap().matching()
+            && to_gw.matching_status().await.unwrap().matching())
+        {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    })
+    .await
+    .expect("the subscriptions reached the router");
+    let t = std::time::Instant::now();
+    let send = |p: zenoh::pubsub::Publisher<'static>| {
+        tokio::task::spawn_blocking(move || {
+            for _ in 0..N {
+                p.put(vec![0x5au8; 512]).wait().unwrap();
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        })
+    };
+    let (a, b) = (send(to_robot), send(to_gw));
+    tokio::time::timeout(Duration::from_secs(60), async {
+        a.await.unwrap();
+        b.await.unwrap();
+    })
+    .await
+    .expect("the puts were sent");
+    let (g, s) = (got_goals.await.unwrap(), got_states.await.unwrap());
+    eprintln!(
+        "over TLS, {N} messages of 512 bytes each way at 1 kHz at once: {g} goals and {s} states arrived in {:?}",
+        t.elapsed()
+    );
+    assert_eq!((g, s), (N, N), "messages lost: a link closed");
+    assert!(
+        alive.try_recv().unwrap().is_none(),
+        "the robot's token went: its link closed"
+    );
+}

@@ -33,6 +33,80 @@ pub enum TlsError {
     AuthorityKey { path: String, why: String },
     #[error("making the certificate of {who}: {why}")]
     Make { who: String, why: String },
+    #[error("the certificate {path}: {why}")]
+    Read { path: String, why: String },
+}
+
+/// Warn of a certificate this many days before it expires.
+pub const WARN_DAYS: u64 = 30;
+
+/// What a certificate says of itself.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Validity {
+    pub common_name: String,
+    pub not_before: std::time::SystemTime,
+    pub not_after: std::time::SystemTime,
+}
+
+/// The validity of the (first) certificate in `pem` (`path` names it in
+/// errors).
+pub fn read_validity(pem: &[u8], path: &str) -> Result<Validity, TlsError> {
+    let bad = |why: String| TlsError::Read {
+        path: path.into(),
+        why,
+    };
+    let (_, pem) = x509_parser::pem::parse_x509_pem(pem).map_err(|e| bad(e.to_string()))?;
+    let cert = pem.parse_x509().map_err(|e| bad(e.to_string()))?;
+    let at = |t: x509_parser::time::ASN1Time| {
+        let s = t.timestamp();
+        let magnitude = std::time::Duration::from_secs(s.unsigned_abs());
+        if s >= 0 {
+            std::time::UNIX_EPOCH + magnitude
+        } else {
+            std::time::UNIX_EPOCH - magnitude
+        }
+    };
+    let common_name = cert
+        .subject()
+        .iter_common_name()
+        .next()
+        .and_then(|cn| cn.as_str().ok())
+        .unwrap_or("")
+        .to_owned();
+    Ok(Validity {
+        common_name,
+        not_before: at(cert.validity().not_before),
+        not_after: at(cert.validity().not_after),
+    })
+}
+
+/// What is wrong with a certificate at `now`, if anything.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Standing {
+    /// Expired this long ago: a peer refuses it.
+    Expired(std::time::Duration),
+    /// Valid only in this long: a peer refuses it (a clock behind?).
+    NotYetValid(std::time::Duration),
+    /// Valid, and expires within [`WARN_DAYS`]: in this long.
+    ExpiresSoon(std::time::Duration),
+    Valid,
+}
+
+impl Validity {
+    pub fn at(&self, now: std::time::SystemTime) -> Standing {
+        if let Ok(ago) = now.duration_since(self.not_after) {
+            Standing::Expired(ago)
+        } else if let Ok(until) = self.not_before.duration_since(now) {
+            Standing::NotYetValid(until)
+        } else {
+            let left = self.not_after.duration_since(now).unwrap_or_default();
+            if left.as_secs() < WARN_DAYS * 86_400 {
+                Standing::ExpiresSoon(left)
+            } else {
+                Standing::Valid
+            }
+        }
+    }
 }
 
 /// A certificate and its private key, both PEM.
@@ -122,6 +196,26 @@ impl Authority {
     /// naming `hosts` (DNS names or IP addresses, as clients dial them), or
     /// a client's.
     pub fn issue(&self, name: &str, hosts: &[String], days: u32) -> Result<Issued, TlsError> {
+        let mut params = CertificateParams::default();
+        validity(&mut params, days)?;
+        self.issue_valid(
+            name,
+            hosts,
+            params.not_before.into(),
+            params.not_after.into(),
+        )
+    }
+
+    /// [`Authority::issue`], valid from `not_before` to `not_after`
+    /// whatever they are (drills: a certificate that has expired, or is
+    /// not valid yet).
+    pub fn issue_valid(
+        &self,
+        name: &str,
+        hosts: &[String],
+        not_before: std::time::SystemTime,
+        not_after: std::time::SystemTime,
+    ) -> Result<Issued, TlsError> {
         let make = |e: rcgen::Error| TlsError::Make {
             who: name.into(),
             why: e.to_string(),
@@ -141,7 +235,8 @@ impl Authority {
                 ExtendedKeyUsagePurpose::ClientAuth,
             ]
         };
-        validity(&mut params, days)?;
+        params.not_before = not_before.into();
+        params.not_after = not_after.into();
         let key = KeyPair::generate().map_err(make)?;
         let cert = params.signed_by(&key, &self.issuer).map_err(make)?;
         Ok(Issued {
@@ -181,6 +276,34 @@ mod tests {
         assert_eq!(endpoint_host("tls/[::1]:7447").as_deref(), Some("::1"));
         assert_eq!(endpoint_host("tls/0.0.0.0:7447"), None);
         assert_eq!(endpoint_host("tcp/10.0.0.5:7447"), None);
+    }
+
+    #[test]
+    fn a_certificate_says_when_it_expires_and_is_judged_at_a_time() {
+        let ca = Authority::create(30).unwrap();
+        let day = std::time::Duration::from_secs(86_400);
+        let now = std::time::SystemTime::now();
+        let issued = ca.issue_valid("ws", &[], now - 2 * day, now - day).unwrap();
+        let v = read_validity(issued.certificate_pem.as_bytes(), "ws.pem").unwrap();
+        assert_eq!(v.common_name, "ws");
+        // Certificates keep whole seconds.
+        let secs =
+            |t: std::time::SystemTime| t.duration_since(std::time::UNIX_EPOCH).unwrap().as_secs();
+        assert_eq!(secs(v.not_after), secs(now - day));
+        assert!(matches!(v.at(now), Standing::Expired(ago) if ago.as_secs() >= 86_399));
+        assert!(matches!(v.at(now - 3 * day), Standing::NotYetValid(_)));
+        assert!(matches!(
+            v.at(now - day - 10 * day / 24 / 60),
+            Standing::ExpiresSoon(_)
+        ));
+        let year = ca.issue("ws", &[], 365).unwrap();
+        let v = read_validity(year.certificate_pem.as_bytes(), "ws.pem").unwrap();
+        assert_eq!(v.at(now), Standing::Valid);
+        assert!(matches!(v.at(now + 340 * day), Standing::ExpiresSoon(_)));
+        let e = read_validity(b"not a certificate", "/x/ws.pem")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/x/ws.pem"), "{e}");
     }
 
     #[test]
