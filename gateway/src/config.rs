@@ -59,9 +59,11 @@ haptic_proto::section! {
         /// A client must send its request's headers within this, s: also
         /// a kept-alive connection idle between requests is closed after it.
         pub header_read_timeout_s: f64 = 10.0; range(0.1, 300.0),
-        /// HTTP connections open at once at most; one more is answered 503
-        /// and closed (idle sockets cannot use up the file descriptors the
-        /// Zenoh session needs). Above `max_streams`: the rest is for
+        /// HTTP connections open at once at most; one more closes the one
+        /// idle longest (no request in progress), or, when every one is
+        /// busy, is answered 503 and closed (idle sockets cannot use up the
+        /// file descriptors the Zenoh session needs, nor keep a request
+        /// out). Above `max_streams`: the rest is for
         /// requests, so that a goal or a reset finds a connection while
         /// every stream slot is taken (the gateway raises its open-files
         /// limit to the system's hard limit at start).

@@ -635,7 +635,9 @@ async fn the_live_stream_keeps_a_slaps_spike_and_the_dashboard_is_served() {
 
 /// The listener's limits: a connection that sends no request headers in
 /// time is closed, also a kept-alive one idle between requests, and one
-/// more than the cap is answered 503 at once; the API serves on.
+/// more than the cap closes the one idle longest and is served (every
+/// connection busy, it would be answered 503: `gateway/src/http/serve.rs`'s
+/// tests); the API serves on.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn idle_and_excess_connections_are_closed_and_the_api_serves_on() {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -660,18 +662,25 @@ async fn idle_and_excess_connections_are_closed_and_the_api_serves_on() {
     let mut buf = vec![0u8; 4096];
     let n = timeout(WAIT, kept.read(&mut buf)).await.unwrap().unwrap();
     assert!(String::from_utf8_lossy(&buf[..n]).starts_with("HTTP/1.1 200"));
-    // One more than the cap: 503, a problem document, closed.
+    // One more than the cap: the first idle socket (idle longest) is
+    // closed for it, and it is served.
     let mut extra = TcpStream::connect(addr).await.unwrap();
+    extra
+        .write_all(b"GET /healthz HTTP/1.1\r\nhost: x\r\nconnection: close\r\n\r\n")
+        .await
+        .unwrap();
     let mut answer = Vec::new();
     timeout(WAIT, extra.read_to_end(&mut answer))
         .await
         .unwrap()
         .unwrap();
     let answer = String::from_utf8_lossy(&answer);
-    assert!(answer.starts_with("HTTP/1.1 503"), "{answer}");
-    assert!(answer.contains("too many connections"), "{answer}");
-    // The idle ones, and the kept-alive one, are closed by the gateway.
-    for s in idle.iter_mut().chain(std::iter::once(&mut kept)) {
+    assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
+    let first = timeout(WAIT, idle[0].read(&mut buf)).await.unwrap();
+    assert!(matches!(first, Ok(0) | Err(_)), "{first:?}");
+    // The other idle ones, and the kept-alive one, are closed by the
+    // gateway in time.
+    for s in idle.iter_mut().skip(1).chain(std::iter::once(&mut kept)) {
         let closed = timeout(WAIT, s.read(&mut buf)).await.unwrap();
         assert!(matches!(closed, Ok(0) | Err(_)), "{closed:?}");
     }
@@ -792,7 +801,9 @@ async fn a_token_added_or_removed_takes_effect_on_a_running_gateway_and_cuts_its
 }
 
 /// Writes are never starved by reads: with every stream slot taken (40,
-/// from four client addresses) and 1 000 idle sockets open, an operator's
+/// from four client addresses) and 1 000 idle sockets open (more than
+/// `http.max_connections`, 512 here: each new one closes the one idle
+/// longest), an operator's
 /// reset still finds a connection and the robot's answer; one stream more
 /// is 503 with `Retry-After`, and one address cannot take more than its
 /// share. The reset's delay is printed; what is asserted is its answer.
@@ -805,7 +816,7 @@ async fn every_stream_slot_taken_and_idle_sockets_leave_the_reset_path_open() {
     let cell = Cell::with_robot_where(dir.path(), "arm-r", |c| {
         c.http.max_streams = 40;
         c.http.max_streams_per_client = 10;
-        c.http.max_connections = 2048;
+        c.http.max_connections = 512;
     })
     .await;
     let gw = &cell.gw;

@@ -2,8 +2,12 @@
 //! must send its request headers within `header_read_timeout` (also while
 //! a kept-alive connection sits idle between requests: hyper restarts the
 //! timer after each response), and at most `max_connections` are open at
-//! once; one more is answered 503 (a problem document; over TLS, no
-//! answer) and closed at once.
+//! once. When they all are, a new connection closes the one that has been
+//! idle longest (no request in progress: it never sent one, or it is kept
+//! alive between two): sockets that only sit open cannot keep a request
+//! out, however many there are. Only when every connection is busy (a
+//! request or a stream in progress on each) is one more answered 503 (a
+//! problem document; over TLS, no answer) and closed at once.
 //! So idle or slow sockets cannot use up the process's file descriptors,
 //! which the gateway's Zenoh session (its router, in the demo) needs too.
 
@@ -147,6 +151,114 @@ impl StreamBudget {
     }
 }
 
+/// The open connections and whether each has a request in progress.
+#[derive(Debug, Default)]
+struct Pool {
+    open: std::sync::Mutex<std::collections::HashMap<u64, Conn>>,
+}
+
+#[derive(Debug)]
+struct Conn {
+    /// Requests in progress (their responses not yet all sent).
+    busy: usize,
+    /// Since when none has been.
+    idle_since: std::time::Instant,
+    close: Arc<tokio::sync::Notify>,
+}
+
+impl Pool {
+    fn lock(&self) -> std::sync::MutexGuard<'_, std::collections::HashMap<u64, Conn>> {
+        self.open.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Room for connection `id`: at most `max` open, closing the one idle
+    /// longest if they all are. False if every one is busy.
+    fn admit(&self, id: u64, max: usize, close: Arc<tokio::sync::Notify>) -> bool {
+        let mut open = self.lock();
+        if open.len() >= max {
+            let idlest = open
+                .iter()
+                .filter(|(_, c)| c.busy == 0)
+                .min_by_key(|(_, c)| c.idle_since)
+                .map(|(id, _)| *id);
+            match idlest.and_then(|i| open.remove(&i)) {
+                Some(c) => c.close.notify_one(),
+                None => return false,
+            }
+        }
+        open.insert(
+            id,
+            Conn {
+                busy: 0,
+                idle_since: std::time::Instant::now(),
+                close,
+            },
+        );
+        true
+    }
+
+    fn gone(&self, id: u64) {
+        self.lock().remove(&id);
+    }
+
+    /// A request on `id` begins: busy until the guard (kept by its
+    /// response's body) is dropped.
+    fn begin(self: &Arc<Pool>, id: u64) -> Busy {
+        if let Some(c) = self.lock().get_mut(&id) {
+            c.busy += 1;
+        }
+        Busy {
+            pool: self.clone(),
+            id,
+        }
+    }
+}
+
+/// A request in progress (see [`Pool::begin`]).
+#[derive(Debug)]
+struct Busy {
+    pool: Arc<Pool>,
+    id: u64,
+}
+
+impl Drop for Busy {
+    fn drop(&mut self) {
+        if let Some(c) = self.pool.lock().get_mut(&self.id) {
+            c.busy = c.busy.saturating_sub(1);
+            if c.busy == 0 {
+                c.idle_since = std::time::Instant::now();
+            }
+        }
+    }
+}
+
+/// A response body holding its request's [`Busy`] until it is sent (or
+/// dropped): a stream keeps its connection busy for as long as it runs.
+struct Tracked {
+    inner: axum::body::Body,
+    _busy: Busy,
+}
+
+impl http_body::Body for Tracked {
+    type Data = axum::body::Bytes;
+    type Error = axum::Error;
+
+    fn poll_frame(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Option<Result<http_body::Frame<Self::Data>, Self::Error>>> {
+        std::pin::Pin::new(&mut self.inner).poll_frame(cx)
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.inner.is_end_stream()
+    }
+
+    fn size_hint(&self) -> http_body::SizeHint {
+        self.inner.size_hint()
+    }
+}
+
 /// How long the connections still open get to finish at shutdown.
 const DRAIN: Duration = Duration::from_secs(5);
 
@@ -158,7 +270,8 @@ pub async fn serve(
     limits: Limits,
     shutdown: impl Future<Output = ()>,
 ) {
-    let permits = Arc::new(Semaphore::new(limits.max_connections));
+    let pool = Arc::new(Pool::default());
+    let mut next_id = 0u64;
     let graceful = GracefulShutdown::new();
     let mut http = hyper::server::conn::http1::Builder::new();
     http.timer(TokioTimer::new())
@@ -182,26 +295,52 @@ pub async fn serve(
             () = &mut shutdown => break,
         };
         let _ = stream.set_nodelay(true);
-        let Ok(permit) = permits.clone().try_acquire_owned() else {
+        next_id += 1;
+        let id = next_id;
+        let close = Arc::new(tokio::sync::Notify::new());
+        if !pool.admit(id, limits.max_connections, close.clone()) {
             warn_throttled!(
                 refused,
-                "HTTP: {} connections open, the most allowed: {peer} answered 503",
+                "HTTP: {} connections open, each busy, the most allowed: {peer} answered 503",
                 limits.max_connections
             );
             if limits.tls.is_none() {
                 tokio::spawn(too_many(stream, limits.max_connections));
             }
             continue;
-        };
+        }
         let client = ClientAddr(peer.ip());
-        let service = TowerToHyperService::new(router.clone().layer(axum::Extension(client)));
+        let tracked = pool.clone();
+        let service =
+            TowerToHyperService::new(router.clone().layer(axum::Extension(client)).layer(
+                axum::middleware::from_fn(
+                    move |request: axum::extract::Request, next: axum::middleware::Next| {
+                        let busy = tracked.begin(id);
+                        async move {
+                            let (parts, body) = next.run(request).await.into_parts();
+                            axum::response::Response::from_parts(
+                                parts,
+                                axum::body::Body::new(Tracked {
+                                    inner: body,
+                                    _busy: busy,
+                                }),
+                            )
+                        }
+                    },
+                ),
+            ));
+        let pool = pool.clone();
         match &limits.tls {
             None => {
                 let conn = graceful.watch(http.serve_connection(TokioIo::new(stream), service));
                 tokio::spawn(async move {
-                    // A timed-out or reset connection is the client's business.
-                    let _ = conn.await;
-                    drop(permit);
+                    // A timed-out or reset connection is the client's
+                    // business; an idle one closed for a new one too.
+                    tokio::select! {
+                        _ = conn => {}
+                        () = close.notified() => {}
+                    }
+                    pool.gone(id);
                 });
             }
             Some(tls) => {
@@ -210,14 +349,21 @@ pub async fn serve(
                 let watcher = graceful.watcher();
                 let handshake = limits.header_read_timeout;
                 tokio::spawn(async move {
-                    // The handshake within the header timeout too.
-                    if let Ok(Ok(tls)) =
-                        tokio::time::timeout(handshake, acceptor.accept(stream)).await
-                    {
-                        let conn = watcher.watch(http.serve_connection(TokioIo::new(tls), service));
-                        let _ = conn.await;
+                    let served = async {
+                        // The handshake within the header timeout too.
+                        if let Ok(Ok(tls)) =
+                            tokio::time::timeout(handshake, acceptor.accept(stream)).await
+                        {
+                            let conn =
+                                watcher.watch(http.serve_connection(TokioIo::new(tls), service));
+                            let _ = conn.await;
+                        }
+                    };
+                    tokio::select! {
+                        () = served => {}
+                        () = close.notified() => {}
                     }
-                    drop(permit);
+                    pool.gone(id);
                 });
             }
         }
@@ -328,6 +474,88 @@ mod tests {
         assert!(!String::from_utf8_lossy(&got).contains("200"), "{got:?}");
         let _ = stop.send(());
         tokio::time::timeout(wait, server).await.unwrap().unwrap();
+    }
+
+    /// One request on a new connection: its status line.
+    async fn status_of(addr: std::net::SocketAddr, path: &str) -> String {
+        let mut c = tokio::net::TcpStream::connect(addr).await.unwrap();
+        c.write_all(
+            format!("GET {path} HTTP/1.1\r\nhost: x\r\nconnection: close\r\n\r\n").as_bytes(),
+        )
+        .await
+        .unwrap();
+        let mut got = Vec::new();
+        let _ = tokio::time::timeout(Duration::from_secs(10), c.read_to_end(&mut got))
+            .await
+            .unwrap();
+        String::from_utf8_lossy(&got)
+            .lines()
+            .next()
+            .unwrap_or("")
+            .to_owned()
+    }
+
+    #[tokio::test]
+    async fn idle_sockets_give_way_to_a_request_and_busy_ones_do_not() {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let release = Arc::new(Semaphore::new(0));
+        let (entered, mut inside) = tokio::sync::mpsc::unbounded_channel::<()>();
+        let held = release.clone();
+        let router = Router::new()
+            .route("/healthz", get(|| async { "ok" }))
+            .route(
+                "/slow",
+                get(move || {
+                    let (held, entered) = (held.clone(), entered.clone());
+                    async move {
+                        let _ = entered.send(());
+                        let _ = held.acquire().await;
+                        "done"
+                    }
+                }),
+            );
+        let limits = Limits {
+            header_read_timeout: Duration::from_secs(30),
+            max_connections: 4,
+            tls: None,
+        };
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(serve(listener, router, limits, async {
+            let _ = stopped.await;
+        }));
+        // Forty sockets that only sit open: each new one closes the idlest.
+        let mut idle = Vec::new();
+        for _ in 0..40 {
+            idle.push(tokio::net::TcpStream::connect(addr).await.unwrap());
+        }
+        assert_eq!(status_of(addr, "/healthz").await, "HTTP/1.1 200 OK");
+        // Four requests in progress: nothing idle to close, so one more is
+        // refused, and answered again once they are done.
+        let mut slow = Vec::new();
+        for _ in 0..4 {
+            slow.push(tokio::spawn(status_of(addr, "/slow")));
+            tokio::time::timeout(Duration::from_secs(10), inside.recv())
+                .await
+                .unwrap();
+        }
+        assert!(
+            status_of(addr, "/healthz")
+                .await
+                .starts_with("HTTP/1.1 503"),
+            "a fifth connection while four are busy"
+        );
+        release.add_permits(4);
+        for s in slow {
+            assert_eq!(s.await.unwrap(), "HTTP/1.1 200 OK");
+        }
+        assert_eq!(status_of(addr, "/healthz").await, "HTTP/1.1 200 OK");
+        drop(idle);
+        let _ = stop.send(());
+        tokio::time::timeout(Duration::from_secs(10), server)
+            .await
+            .unwrap()
+            .unwrap();
     }
 
     #[test]
