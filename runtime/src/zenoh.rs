@@ -173,12 +173,12 @@ fn log_certificates(c: &zenoh::Config) {
         );
         match v.at(std::time::SystemTime::now()) {
             Standing::Expired(ago) => tracing::error!(
-                "TLS certificate {path} (`{}`) expired {:.1} days ago: the cell's router refuses this session; {renew}",
+                "TLS certificate {path} (`{}`) expired {:.1} days ago: every peer refuses it at the handshake; {renew}",
                 v.common_name,
                 days(ago)
             ),
             Standing::NotYetValid(until) => tracing::error!(
-                "TLS certificate {path} (`{}`) is valid only in {:.1} days (is this clock right?): the cell's router refuses this session",
+                "TLS certificate {path} (`{}`) is valid only in {:.1} days (is this clock right?): every peer refuses it at the handshake",
                 v.common_name,
                 days(until)
             ),
