@@ -329,44 +329,39 @@ pub async fn serve(
                     },
                 ),
             ));
-        let pool = pool.clone();
-        match &limits.tls {
+        // The connection served to its end (a timed-out or reset one is the
+        // client's business), or until it is closed for a new one.
+        let served: std::pin::Pin<Box<dyn Future<Output = ()> + Send>> = match &limits.tls {
             None => {
                 let conn = graceful.watch(http.serve_connection(TokioIo::new(stream), service));
-                tokio::spawn(async move {
-                    // A timed-out or reset connection is the client's
-                    // business; an idle one closed for a new one too.
-                    tokio::select! {
-                        _ = conn => {}
-                        () = close.notified() => {}
-                    }
-                    pool.gone(id);
-                });
+                Box::pin(async move {
+                    let _ = conn.await;
+                })
             }
             Some(tls) => {
                 let acceptor = tokio_rustls::TlsAcceptor::from(tls.clone());
                 let http = http.clone();
                 let watcher = graceful.watcher();
                 let handshake = limits.header_read_timeout;
-                tokio::spawn(async move {
-                    let served = async {
-                        // The handshake within the header timeout too.
-                        if let Ok(Ok(tls)) =
-                            tokio::time::timeout(handshake, acceptor.accept(stream)).await
-                        {
-                            let conn =
-                                watcher.watch(http.serve_connection(TokioIo::new(tls), service));
-                            let _ = conn.await;
-                        }
-                    };
-                    tokio::select! {
-                        () = served => {}
-                        () = close.notified() => {}
+                Box::pin(async move {
+                    // The handshake within the header timeout too.
+                    if let Ok(Ok(tls)) =
+                        tokio::time::timeout(handshake, acceptor.accept(stream)).await
+                    {
+                        let conn = watcher.watch(http.serve_connection(TokioIo::new(tls), service));
+                        let _ = conn.await;
                     }
-                    pool.gone(id);
-                });
+                })
             }
-        }
+        };
+        let pool = pool.clone();
+        tokio::spawn(async move {
+            tokio::select! {
+                () = served => {}
+                () = close.notified() => {}
+            }
+            pool.gone(id);
+        });
     }
     let _ = tokio::time::timeout(DRAIN, graceful.shutdown()).await;
 }

@@ -93,6 +93,24 @@ fn speaks_tls(listen: &[String], connect: &[String]) -> Result<bool, AclError> {
     }
 }
 
+/// A manifest checked before anything is written: its users, its ACL and
+/// whether it speaks TLS, worked out once for everything written from it.
+struct Checked {
+    users: Vec<(String, &'static str)>,
+    acl: super::AccessControl,
+    tls: bool,
+}
+
+impl Manifest {
+    fn check(&self) -> Result<Checked, AclError> {
+        Ok(Checked {
+            users: self.cell.users()?,
+            acl: access_control(&self.cell)?,
+            tls: speaks_tls(&self.listen, &self.connect)?,
+        })
+    }
+}
+
 fn write_error(path: &Path) -> impl FnOnce(std::io::Error) -> AclError + use<> {
     let path = path.to_path_buf();
     move |source| AclError::Write { path, source }
@@ -118,10 +136,9 @@ pub fn provision_with(
         connect: connect.to_vec(),
         cert_days,
     };
-    let users = cell.users()?;
-    access_control(cell)?;
+    let checked = manifest.check()?;
     std::fs::create_dir_all(dir).map_err(write_error(dir))?;
-    let authority = if speaks_tls(listen, connect)? {
+    let authority = if checked.tls {
         let ca = tls::Authority::create(cert_days)?;
         let ca_path = dir.join("ca.pem");
         write_file(&ca_path, &ca.certificate_pem, false).map_err(write_error(&ca_path))?;
@@ -148,7 +165,7 @@ pub fn provision_with(
     };
     let mut passwords = BTreeMap::new();
     let mut clients = Vec::new();
-    for (user, kind) in &users {
+    for (user, kind) in &checked.users {
         let password = new_password()?;
         clients.push((
             user.clone(),
@@ -156,7 +173,7 @@ pub fn provision_with(
         ));
         passwords.insert(user.clone(), password);
     }
-    let router = write_router(dir, &manifest, &passwords)?;
+    let router = write_router(dir, &manifest, checked, &passwords)?;
     Ok(Provisioned { router, clients })
 }
 
@@ -229,15 +246,14 @@ pub fn amend(dir: &Path, change: &Change) -> Result<Amended, AclError> {
                 .retain(|r| r != name && super::sensor_user(r) != *name);
         }
     }
-    let after = manifest.cell.users()?;
-    access_control(&manifest.cell)?;
-    let authority = if speaks_tls(&manifest.listen, &manifest.connect)? {
+    let checked = manifest.check()?;
+    let authority = if checked.tls {
         Some(authority(dir)?)
     } else {
         None
     };
     let mut added = Vec::new();
-    for (user, kind) in &after {
+    for (user, kind) in &checked.users {
         if !before.contains_key(user) {
             let password = new_password()?;
             let path = write_user(dir, &manifest, user, kind, &password, authority.as_ref())?;
@@ -247,7 +263,7 @@ pub fn amend(dir: &Path, change: &Change) -> Result<Amended, AclError> {
     }
     let mut removed = Vec::new();
     for user in before.keys() {
-        if !after.iter().any(|(u, _)| u == user) {
+        if !checked.users.iter().any(|(u, _)| u == user) {
             for file in [
                 format!("{user}.json5"),
                 format!("{user}.pem"),
@@ -265,7 +281,7 @@ pub fn amend(dir: &Path, change: &Change) -> Result<Amended, AclError> {
             removed.push(user.clone());
         }
     }
-    let router = write_router(dir, &manifest, &passwords)?;
+    let router = write_router(dir, &manifest, checked, &passwords)?;
     Ok(Amended {
         router,
         added,
@@ -336,15 +352,20 @@ fn write_user(
     Ok(path)
 }
 
-/// The router's dictionary (`passwords`), its configuration (the ACL of
-/// `manifest`'s cell) and the manifest, written into `dir`.
+/// The router's dictionary (`passwords`, in the order of `checked`'s
+/// users), its configuration (`checked`'s ACL) and the manifest, written
+/// into `dir`.
 fn write_router(
     dir: &Path,
     manifest: &Manifest,
+    checked: Checked,
     passwords: &BTreeMap<String, String>,
 ) -> Result<PathBuf, AclError> {
-    let tls = speaks_tls(&manifest.listen, &manifest.connect)?;
-    let mut acl = access_control(&manifest.cell)?;
+    let Checked {
+        users,
+        mut acl,
+        tls,
+    } = checked;
     if tls {
         // Both names must match: the password's and the certificate's.
         for s in &mut acl.subjects {
@@ -352,9 +373,7 @@ fn write_router(
         }
     }
     // In the order of the cell's users.
-    let dictionary: String = manifest
-        .cell
-        .users()?
+    let dictionary: String = users
         .iter()
         .filter_map(|(u, _)| passwords.get(u).map(|p| format!("{u}:{p}\n")))
         .collect();
