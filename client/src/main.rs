@@ -11,6 +11,7 @@
 mod api;
 mod config;
 mod events;
+mod foxglove;
 mod robots;
 mod workspace;
 mod zenoh;
@@ -132,6 +133,15 @@ pub(crate) enum Cmd {
     Config {
         #[command(subcommand)]
         op: ConfigOp,
+    },
+    /// The gateway's Foxglove view for a Foxglove app on this machine:
+    /// listens on loopback and passes each connection to the gateway with
+    /// the token (a Foxglove app sends none). Runs until stopped.
+    Foxglove {
+        /// Where the app connects (loopback only: whoever connects reads
+        /// with the token).
+        #[arg(long, default_value = "127.0.0.1:8765")]
+        listen: String,
     },
 }
 
@@ -310,6 +320,7 @@ async fn run(cli: Cli) -> Result<(), Failure> {
         Cmd::Reset { robot, reason } => robots::reset(&api, robot, reason).await,
         Cmd::Touch { robot, kind } => robots::touch(&api, robot, kind).await,
         Cmd::Config { op } => config::config(&api, op, cli.json).await,
+        Cmd::Foxglove { listen } => foxglove::foxglove(&api, listen, cli.json).await,
     }
 }
 

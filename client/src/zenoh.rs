@@ -31,6 +31,7 @@ fn gateway_only(cmd: &Cmd) -> Option<&'static str> {
         Cmd::Config { .. } | Cmd::Teach { .. } | Cmd::Workspace { .. } => {
             Some("the shared configuration is the gateway's")
         }
+        Cmd::Foxglove { .. } => Some("the Foxglove view is the gateway's"),
     }
 }
 

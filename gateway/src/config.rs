@@ -86,10 +86,13 @@ haptic_proto::section! {
 haptic_proto::section! {
     /// The live Foxglove view (the Foxglove WebSocket protocol, read-only).
     pub struct FoxgloveConfig {
-        /// The IP address and port to serve it on, e.g. 127.0.0.1:8765;
-        /// absent: not served. It has no authentication: an address that
-        /// is not loopback needs `http.anonymous_reads` (anyone may read
-        /// the same over HTTP then).
+        /// The IP address and port of the Foxglove server, e.g.
+        /// 127.0.0.1:8765 (port 0: any free one); absent: not served.
+        /// Viewers also reach it through the HTTP listener at GET
+        /// /api/v1/foxglove, with the token any read needs. Its own port
+        /// has no authentication: an address that is not loopback needs
+        /// `http.anonymous_reads` (anyone may read the same over HTTP
+        /// then) and no HTTPS.
         pub listen: Option<String> = None; chars(1, 64),
     }
 }
@@ -242,9 +245,10 @@ impl GatewayConfig {
                     problems.push(FieldProblem {
                         field: "foxglove.listen".into(),
                         message: format!(
-                            "`{addr}` is not loopback, and the Foxglove view has no authentication \
-                             while http.anonymous_reads is false: serve it on 127.0.0.1 (reach it \
-                             through an SSH tunnel) or allow anonymous reads"
+                            "`{addr}` is not loopback, and the Foxglove server's own port has no \
+                             authentication while http.anonymous_reads is false: serve it on \
+                             127.0.0.1; viewers reach it through the HTTP listener \
+                             (GET /api/v1/foxglove with a token, or `haptic foxglove`)"
                         ),
                     });
                 }
@@ -252,9 +256,9 @@ impl GatewayConfig {
                     problems.push(FieldProblem {
                         field: "foxglove.listen".into(),
                         message: format!(
-                            "`{addr}` is not loopback, and the Foxglove view is not encrypted while \
-                             the HTTP API is (https): serve it on 127.0.0.1 and reach it through an \
-                             SSH tunnel"
+                            "`{addr}` is not loopback, and the Foxglove server's own port is not \
+                             encrypted while the HTTP API is (https): serve it on 127.0.0.1; \
+                             viewers reach it through the HTTPS listener (wss://.../api/v1/foxglove)"
                         ),
                     });
                 }

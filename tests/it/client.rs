@@ -656,3 +656,26 @@ async fn a_place_is_taught_exported_and_imported_into_a_twin_cell_from_the_termi
     h.stop().await;
     gw.stop().await;
 }
+
+/// `haptic foxglove` lends its token to whoever connects, so it listens on
+/// loopback only; against a gateway that serves no Foxglove view it says
+/// so before listening.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn foxglove_listens_on_loopback_only_and_names_a_gateway_without_the_view() {
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start(dir.path()).await;
+    let url = format!("http://{}", gw.running.http_addr);
+    let out = haptic(&url, Some(TOKEN), &["foxglove", "--listen", "0.0.0.0:8765"]).await;
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("`0.0.0.0:8765` is not loopback"), "{err}");
+    let out = haptic(&url, Some(TOKEN), &["foxglove", "--listen", "127.0.0.1:0"]).await;
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("serves no Foxglove view"), "{err}");
+    let out = haptic(&url, Some("wrong"), &["foxglove"]).await;
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("this bearer token is not valid"), "{err}");
+    gw.stop().await;
+}

@@ -418,3 +418,180 @@ async fn foxglove_shows_a_stroke_and_a_slap_on_a_simulated_robot() {
     h.stop().await;
     gw.stop().await;
 }
+
+/// A WebSocket through the gateway's HTTP listener (`GET
+/// /api/v1/foxglove`), with `token` as a bearer token when given.
+async fn through_the_door(
+    url: &str,
+    protocol: &str,
+    token: Option<&str>,
+) -> Result<Ws, tokio_tungstenite::tungstenite::Error> {
+    let mut r = url.into_client_request().unwrap();
+    r.headers_mut()
+        .insert("Sec-WebSocket-Protocol", protocol.parse().unwrap());
+    if let Some(t) = token {
+        r.headers_mut()
+            .insert("Authorization", format!("Bearer {t}").parse().unwrap());
+    }
+    timeout(WAIT, tokio_tungstenite::connect_async(r))
+        .await
+        .expect("an answer to the upgrade")
+        .map(|(ws, _)| ws)
+}
+
+/// The HTTP status a refused upgrade got.
+fn refused(r: Result<Ws, tokio_tungstenite::tungstenite::Error>) -> u16 {
+    match r {
+        Err(tokio_tungstenite::tungstenite::Error::Http(response)) => response.status().as_u16(),
+        Err(e) => panic!("refused otherwise: {e}"),
+        Ok(_) => panic!("the upgrade was accepted"),
+    }
+}
+
+/// Subscribes to `/<robot>/wrench` once it is advertised and returns its
+/// first message's force: the view streams.
+async fn first_wrench(ws: &mut Ws, robot: &str) -> Value {
+    let topic = format!("/{robot}/wrench");
+    let channel = timeout(WAIT, async {
+        loop {
+            let Message::Text(text) = ws.next().await.unwrap().unwrap() else {
+                continue;
+            };
+            let v: Value = serde_json::from_str(&text).unwrap();
+            if v["op"] == "advertise"
+                && let Some(c) = v["channels"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|c| c["topic"] == topic.as_str())
+            {
+                return c["id"].clone();
+            }
+        }
+    })
+    .await
+    .expect("the wrench channel advertised");
+    let subscribe = json!({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": channel}]});
+    ws.send(Message::Text(subscribe.to_string().into()))
+        .await
+        .unwrap();
+    let subs = HashMap::from([(1, "wrench")]);
+    next(ws, &subs).await.json()["force"].clone()
+}
+
+/// With reads closed, the Foxglove view is reached through the HTTP
+/// listener only with a token (its own port is on loopback): refused
+/// without one, served with a viewer's, cut off within a second of that
+/// token's removal; and `haptic foxglove` gives a Foxglove app, which sends
+/// no credentials, the view on its own machine with the holder's token.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_reads_closed_the_foxglove_view_needs_a_token_and_a_removed_one_is_cut_off() {
+    use crate::support::procs::Proc;
+    use std::time::Instant;
+    let dir = tempfile::tempdir().unwrap();
+    let gw = Gateway::start_with(dir.path(), |c| {
+        c.foxglove.listen = Some("127.0.0.1:0".into());
+        c.http.anonymous_reads = false;
+    })
+    .await;
+    let mut events = gw.running.events.subscribe();
+    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
+    event(&mut events, |e| {
+        e.kind() == EventKind::Presence && e.robot == "arm-a"
+    })
+    .await;
+    let door = format!("ws://{}/api/v1/foxglove", gw.running.http_addr);
+
+    // No token, a wrong one, the legacy subprotocol: refused, each saying so.
+    assert_eq!(
+        refused(through_the_door(&door, "foxglove.sdk.v1", None).await),
+        401
+    );
+    assert_eq!(
+        refused(through_the_door(&door, "foxglove.sdk.v1", Some("not-a-token")).await),
+        401
+    );
+    assert_eq!(
+        refused(through_the_door(&door, "foxglove.websocket.v1", Some(&gw.vic)).await),
+        400
+    );
+    // Not an upgrade at all: a problem naming what is missing.
+    let r = reqwest::Client::new()
+        .get(door.replace("ws://", "http://"))
+        .bearer_auth(&gw.vic)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 400);
+    let problem: Value = r.json().await.unwrap();
+    assert!(
+        problem["detail"].as_str().unwrap().contains("Upgrade"),
+        "{problem}"
+    );
+
+    // A viewer's token: the view, as on its own port.
+    let mut ws = through_the_door(&door, "foxglove.sdk.v1", Some(&gw.vic))
+        .await
+        .expect("a viewer let in");
+    let force = first_wrench(&mut ws, "arm-a").await;
+    assert!(force["z"].is_number(), "{force}");
+
+    // `haptic foxglove` with the operator's token: an app connects to it
+    // with nothing but the address.
+    let token_file = dir.path().join("alice.token");
+    std::fs::write(&token_file, &gw.alice).unwrap();
+    let mut forwarder = Proc::spawn(
+        "haptic foxglove",
+        "haptic",
+        &[
+            "--url".into(),
+            format!("http://{}", gw.running.http_addr),
+            "--token-file".into(),
+            token_file.display().to_string(),
+            "--json".into(),
+            "foxglove".into(),
+            "--listen".into(),
+            "127.0.0.1:0".into(),
+        ],
+    );
+    let line = forwarder
+        .wait_line(WAIT, |l| l.contains("\"listen\""))
+        .await;
+    let said: Value = serde_json::from_str(&line).unwrap();
+    assert_eq!(
+        (said["name"].as_str(), said["role"].as_str()),
+        (Some("alice"), Some("operator"))
+    );
+    let local = said["listen"].as_str().unwrap().to_owned();
+    let mut app = through_the_door(&local, "foxglove.sdk.v1", None)
+        .await
+        .expect("the app let in through haptic foxglove");
+    let force = first_wrench(&mut app, "arm-a").await;
+    assert!(force["z"].is_number(), "{force}");
+
+    // The viewer's token removed: their view ends; alice's goes on.
+    let removed = Instant::now();
+    assert!(haptic_gateway::people::remove(&dir.path().join("tokens.toml"), "vic").unwrap());
+    let ended = timeout(Duration::from_secs(5), async {
+        while let Some(Ok(_)) = ws.next().await {}
+    })
+    .await;
+    assert!(
+        ended.is_ok(),
+        "the removed viewer's Foxglove view is still open"
+    );
+    eprintln!(
+        "a removed token's Foxglove view ended after {:?}",
+        removed.elapsed()
+    );
+    let subs = HashMap::from([(1, "wrench")]);
+    next(&mut app, &subs).await;
+    assert_eq!(
+        refused(through_the_door(&door, "foxglove.sdk.v1", Some(&gw.vic)).await),
+        401
+    );
+
+    drop(forwarder);
+    h.stop().await;
+    gw.stop().await;
+}

@@ -26,6 +26,7 @@ pub mod auth;
 mod config;
 pub mod error;
 mod events;
+mod foxglove;
 pub use events::sse_frame;
 mod gestures;
 mod health;
@@ -76,6 +77,10 @@ pub struct AppState {
     pub closing: watch::Receiver<bool>,
     /// When the lease was last renewed (with a shared store).
     pub lease_renewed: Option<crate::runtime::lease::Renewed>,
+    /// Where the gateway's Foxglove server answers (on loopback when it
+    /// listens on every address), for `GET /api/v1/foxglove`; `None`: not
+    /// served.
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 impl std::ops::Deref for AppState {
@@ -191,6 +196,7 @@ fn api() -> (Router<AppState>, utoipa::openapi::OpenApi) {
         .routes(routes!(workspace::teach_place))
         .routes(routes!(events::events))
         .routes(routes!(events::stream))
+        .routes(routes!(foxglove::foxglove))
         .split_for_parts()
 }
 

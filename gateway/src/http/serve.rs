@@ -17,7 +17,6 @@ use axum::http::StatusCode;
 use axum::response::IntoResponse;
 use haptic_runtime::{Throttle, warn_throttled};
 use hyper_util::rt::{TokioIo, TokioTimer};
-use hyper_util::server::graceful::GracefulShutdown;
 use hyper_util::service::TowerToHyperService;
 use std::future::Future;
 use std::sync::Arc;
@@ -262,6 +261,33 @@ impl http_body::Body for Tracked {
 /// How long the connections still open get to finish at shutdown.
 const DRAIN: Duration = Duration::from_secs(5);
 
+/// Serves one connection with upgrades (a WebSocket handed to its
+/// handler, see `http::foxglove`) until it ends or `stop` turns true; then
+/// it finishes the request in progress and closes. `_open` is dropped with
+/// it: [`serve`] waits for every one at shutdown.
+async fn drive<I, S>(
+    http: &hyper::server::conn::http1::Builder,
+    io: I,
+    service: S,
+    mut stop: tokio::sync::watch::Receiver<bool>,
+    _open: tokio::sync::mpsc::Sender<()>,
+) where
+    I: hyper::rt::Read + hyper::rt::Write + Unpin + Send + 'static,
+    S: hyper::service::HttpService<hyper::body::Incoming> + Send,
+    S::Future: Send + 'static,
+    S::Error: Into<Box<dyn std::error::Error + Send + Sync>>,
+    S::ResBody: Send + 'static,
+    <S::ResBody as http_body::Body>::Error: Into<Box<dyn std::error::Error + Send + Sync>>,
+{
+    let conn = http.serve_connection(io, service).with_upgrades();
+    tokio::pin!(conn);
+    tokio::select! {
+        _ = conn.as_mut() => return,
+        _ = stop.wait_for(|s| *s) => conn.as_mut().graceful_shutdown(),
+    }
+    let _ = conn.await;
+}
+
 /// Serves `router` on `listener` until `shutdown`, then lets the open
 /// connections finish (at most 5 s).
 pub async fn serve(
@@ -272,7 +298,10 @@ pub async fn serve(
 ) {
     let pool = Arc::new(Pool::default());
     let mut next_id = 0u64;
-    let graceful = GracefulShutdown::new();
+    // Shutdown for every connection, and each one's mark: when every
+    // sender is gone, every connection has ended.
+    let (stop, stopping) = tokio::sync::watch::channel(false);
+    let (open, mut all_ended) = tokio::sync::mpsc::channel::<()>(1);
     let mut http = hyper::server::conn::http1::Builder::new();
     http.timer(TokioTimer::new())
         .header_read_timeout(limits.header_read_timeout)
@@ -331,25 +360,21 @@ pub async fn serve(
             ));
         // The connection served to its end (a timed-out or reset one is the
         // client's business), or until it is closed for a new one.
+        let http = http.clone();
+        let (stopping, open) = (stopping.clone(), open.clone());
         let served: std::pin::Pin<Box<dyn Future<Output = ()> + Send>> = match &limits.tls {
-            None => {
-                let conn = graceful.watch(http.serve_connection(TokioIo::new(stream), service));
-                Box::pin(async move {
-                    let _ = conn.await;
-                })
-            }
+            None => Box::pin(async move {
+                drive(&http, TokioIo::new(stream), service, stopping, open).await;
+            }),
             Some(tls) => {
                 let acceptor = tokio_rustls::TlsAcceptor::from(tls.clone());
-                let http = http.clone();
-                let watcher = graceful.watcher();
                 let handshake = limits.header_read_timeout;
                 Box::pin(async move {
                     // The handshake within the header timeout too.
                     if let Ok(Ok(tls)) =
                         tokio::time::timeout(handshake, acceptor.accept(stream)).await
                     {
-                        let conn = watcher.watch(http.serve_connection(TokioIo::new(tls), service));
-                        let _ = conn.await;
+                        drive(&http, TokioIo::new(tls), service, stopping, open).await;
                     }
                 })
             }
@@ -363,7 +388,9 @@ pub async fn serve(
             pool.gone(id);
         });
     }
-    let _ = tokio::time::timeout(DRAIN, graceful.shutdown()).await;
+    let _ = stop.send(true);
+    drop(open);
+    let _ = tokio::time::timeout(DRAIN, all_ended.recv()).await;
 }
 
 /// The answer to a connection over the limit, written without reading the

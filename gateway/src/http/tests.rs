@@ -210,6 +210,7 @@ fn gateway(online: &[&str]) -> Gateway {
         streams: Arc::new(crate::http::serve::StreamBudget::new(64, 64)),
         closing: tokio::sync::watch::channel(false).1,
         lease_renewed: None,
+        foxglove: None,
     };
     Gateway {
         app: super::app(state, 64 * 1024, Duration::from_secs(5)),

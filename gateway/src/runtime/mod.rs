@@ -397,6 +397,15 @@ impl Gateway {
             live: live.clone(),
             sse: sse.clone(),
             lease_renewed: claiming.as_ref().map(|c| c.renewed.clone()),
+            foxglove: foxglove_addr.map(|a| match a.ip() {
+                ip if ip.is_unspecified() && ip.is_ipv4() => {
+                    std::net::SocketAddr::from((std::net::Ipv4Addr::LOCALHOST, a.port()))
+                }
+                ip if ip.is_unspecified() => {
+                    std::net::SocketAddr::from((std::net::Ipv6Addr::LOCALHOST, a.port()))
+                }
+                _ => a,
+            }),
         };
         let router = crate::http::app(
             state.clone(),

@@ -101,6 +101,30 @@ pub struct Ends {
     )>,
 }
 
+impl Ends {
+    /// Resolves when a stream opened now must end: the gateway closing, or
+    /// its token taken away (for what is not an event stream: the Foxglove
+    /// view's WebSocket, `http::foxglove`).
+    pub async fn reached(self) {
+        let Ends {
+            mut closing,
+            access,
+        } = self;
+        let revoked = async move {
+            match access {
+                Some((mut people, key)) => {
+                    let _ = people.wait_for(|p| !p.holds(&key)).await;
+                }
+                None => std::future::pending().await,
+            }
+        };
+        tokio::select! {
+            _ = closing.wait_for(|c| *c) => {}
+            () = revoked => {}
+        }
+    }
+}
+
 /// A client's stream: `first` (a backlog, say), then the channel's frames
 /// that `keep` accepts (and every keep-alive), until `ends` says so.
 /// A client that lags is told so and goes on with what is still there.
