@@ -141,53 +141,123 @@ impl ZenohArgs {
     }
 }
 
-/// Logs a certificate of this session's (`transport/link/tls`'s connect
-/// or listen certificate) that has expired, is not valid yet or expires
-/// within [`crate::acl::tls::WARN_DAYS`]: once, when the configuration is
-/// made. A peer refuses such a certificate at the handshake, and on the
-/// refused side Zenoh logs only a timeout. The session is opened anyway
-/// (it keeps retrying: the node's safety reflex needs no network).
-fn log_certificates(c: &zenoh::Config) {
+/// How often a running process looks at its certificates again.
+pub const CERTIFICATES_EVERY: std::time::Duration = std::time::Duration::from_secs(6 * 3600);
+
+/// This session's certificate files (`transport/link/tls`'s connect and
+/// listen certificates): the key and the path of each.
+fn certificates(c: &zenoh::Config) -> Vec<(&'static str, String)> {
+    ["connect_certificate", "listen_certificate"]
+        .into_iter()
+        .filter_map(|key| {
+            let json = c.get_json(&format!("transport/link/tls/{key}")).ok()?;
+            let path = serde_json::from_str::<Option<String>>(&json).ok()??;
+            Some((key, path))
+        })
+        .collect()
+}
+
+/// What to log of the certificate in the file at `path` (read as `pem`)
+/// at `now`: an error when it has expired or is not valid yet (a peer
+/// refuses it at the handshake), a warning when it expires within
+/// [`crate::acl::tls::WARN_DAYS`], nothing when it is good.
+fn certificate_line(
+    key: &str,
+    path: &str,
+    pem: std::io::Result<Vec<u8>>,
+    now: std::time::SystemTime,
+) -> Option<(tracing::Level, String)> {
     use crate::acl::tls::{Standing, read_validity};
-    for key in ["connect_certificate", "listen_certificate"] {
-        let Ok(json) = c.get_json(&format!("transport/link/tls/{key}")) else {
-            continue;
-        };
-        let Ok(Some(path)) = serde_json::from_str::<Option<String>>(&json) else {
-            continue;
-        };
-        let validity = std::fs::read(&path)
-            .map_err(|e| e.to_string())
-            .and_then(|pem| read_validity(&pem, &path).map_err(|e| e.to_string()));
-        let v = match validity {
-            Ok(v) => v,
-            Err(e) => {
-                tracing::error!("TLS {key} {path}: {e}");
-                continue;
-            }
-        };
-        let days = |d: std::time::Duration| d.as_secs_f64() / 86_400.0;
-        let renew = format!(
-            "renew it: haptic-gateway renew-certificate --out <cell directory> {}",
-            v.common_name
-        );
-        match v.at(std::time::SystemTime::now()) {
-            Standing::Expired(ago) => tracing::error!(
-                "TLS certificate {path} (`{}`) expired {:.1} days ago: every peer refuses it at the handshake; {renew}",
+    let validity = pem
+        .map_err(|e| e.to_string())
+        .and_then(|pem| read_validity(&pem, path).map_err(|e| e.to_string()));
+    let v = match validity {
+        Ok(v) => v,
+        Err(e) => return Some((tracing::Level::ERROR, format!("TLS {key} {path}: {e}"))),
+    };
+    let days = |d: std::time::Duration| d.as_secs_f64() / 86_400.0;
+    let renew = format!(
+        "renew it: haptic-gateway renew-certificate --out <cell directory> {}",
+        v.common_name
+    );
+    match v.at(now) {
+        Standing::Expired(ago) => Some((
+            tracing::Level::ERROR,
+            format!(
+                "TLS certificate {path} (`{}`) expired {:.1} days ago: every peer refuses it at the handshake (links already open stay up until they close); {renew}",
                 v.common_name,
                 days(ago)
             ),
-            Standing::NotYetValid(until) => tracing::error!(
+        )),
+        Standing::NotYetValid(until) => Some((
+            tracing::Level::ERROR,
+            format!(
                 "TLS certificate {path} (`{}`) is valid only in {:.1} days (is this clock right?): every peer refuses it at the handshake",
                 v.common_name,
                 days(until)
             ),
-            Standing::ExpiresSoon(left) => tracing::warn!(
+        )),
+        Standing::ExpiresSoon(left) => Some((
+            tracing::Level::WARN,
+            format!(
                 "TLS certificate {path} (`{}`) expires in {:.1} days; {renew}",
                 v.common_name,
                 days(left)
             ),
-            Standing::Valid => {}
+        )),
+        Standing::Valid => None,
+    }
+}
+
+/// Logs this session's certificates that are not good now (see
+/// [`certificate_line`]). The session is opened anyway (it keeps
+/// retrying: the node's safety reflex needs no network). On the refused
+/// side Zenoh logs only a timeout, so this is the line that says why.
+fn log_certificates(c: &zenoh::Config) {
+    for (key, path) in certificates(c) {
+        match certificate_line(
+            key,
+            &path,
+            std::fs::read(&path),
+            std::time::SystemTime::now(),
+        ) {
+            Some((tracing::Level::ERROR, line)) => tracing::error!("{line}"),
+            Some((_, line)) => tracing::warn!("{line}"),
+            None => {}
+        }
+    }
+}
+
+/// Looks at the certificates of `config` again every
+/// [`CERTIFICATES_EVERY`] while the process runs (they are logged when the
+/// configuration is made, see [`ZenohArgs::to_config`]): one that expires
+/// while the process runs is said before and when it does, and the links
+/// that reconnect after it fail. Dropping the guard stops it.
+pub fn watch_certificates(config: &zenoh::Config) -> CertificateWatch {
+    let c = config.clone();
+    if certificates(&c).is_empty() {
+        return CertificateWatch(None);
+    }
+    CertificateWatch(Some(tokio::spawn(async move {
+        let mut every = tokio::time::interval(CERTIFICATES_EVERY);
+        every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        // The first tick is now: logged already.
+        every.tick().await;
+        loop {
+            every.tick().await;
+            log_certificates(&c);
+        }
+    })))
+}
+
+/// The task of [`watch_certificates`], stopped when dropped.
+#[derive(Debug)]
+pub struct CertificateWatch(Option<tokio::task::JoinHandle<()>>);
+
+impl Drop for CertificateWatch {
+    fn drop(&mut self) {
+        if let Some(t) = self.0.take() {
+            t.abort();
         }
     }
 }
@@ -211,6 +281,7 @@ pub async fn router(
             ),
         });
     }
+    let _certificates = watch_certificates(&config);
     let session = zenoh::open(config).await.doing("opening the router")?;
     let locators = session.info().locators().await;
     ready(
@@ -340,6 +411,48 @@ fn first_line(s: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A certificate that is good at start and expires while the process
+    /// runs is said on a later look: a warning within WARN_DAYS, an error
+    /// once it has expired, naming the command that renews it.
+    #[test]
+    fn a_certificate_expiring_while_running_is_said_on_a_later_look() {
+        use std::time::{Duration, SystemTime};
+        let day = Duration::from_secs(86_400);
+        let ca = crate::acl::tls::Authority::create(400).unwrap();
+        let start = SystemTime::now();
+        let cert = ca
+            .issue_valid("arm-1", &[], start - day, start + 40 * day)
+            .unwrap();
+        let pem = || Ok(cert.certificate_pem.clone().into_bytes());
+        let at = |t| certificate_line("connect_certificate", "arm-1.pem", pem(), t);
+        assert_eq!(at(start), None, "good at start");
+        let (level, line) = at(start + 15 * day).expect("said within WARN_DAYS");
+        assert_eq!(level, tracing::Level::WARN);
+        assert!(line.contains("expires in 25.0 days"), "{line}");
+        let (level, line) = at(start + 41 * day).expect("said once expired");
+        assert_eq!(level, tracing::Level::ERROR);
+        assert!(line.contains("expired 1.0 days ago"), "{line}");
+        assert!(
+            line.contains("renew-certificate --out <cell directory> arm-1"),
+            "{line}"
+        );
+        // The watch looks every few hours, well within the warning's
+        // window: the warning comes before the end.
+        assert!(CERTIFICATES_EVERY < Duration::from_secs(crate::acl::tls::WARN_DAYS * 86_400));
+        let (level, line) = certificate_line(
+            "listen_certificate",
+            "gone.pem",
+            Err(std::io::Error::from(std::io::ErrorKind::NotFound)),
+            start,
+        )
+        .expect("a file that cannot be read is said");
+        assert_eq!(level, tracing::Level::ERROR);
+        assert!(
+            line.starts_with("TLS listen_certificate gone.pem: "),
+            "{line}"
+        );
+    }
 
     fn args(listen: &str) -> ZenohArgs {
         ZenohArgs {

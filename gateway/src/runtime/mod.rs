@@ -176,6 +176,8 @@ pub struct Gateway {
     claiming: Option<crate::runtime::lease::Claiming>,
     /// Without a shared store: the sender of the fixed role (active).
     _fixed_role: Option<tokio::sync::watch::Sender<crate::lease::Role>>,
+    /// The Zenoh certificates, looked at again while it runs.
+    _certificates: haptic_runtime::zenoh::CertificateWatch,
 }
 
 /// What the tokens file's watcher needs.
@@ -358,6 +360,7 @@ impl Gateway {
                 (Some(tx), rx)
             }
         };
+        let certificates = haptic_runtime::zenoh::watch_certificates(&opts.zenoh);
         let session = zenoh::open(opts.zenoh).await.doing("opening the session")?;
         let (closing_tx, closing_rx) = tokio::sync::watch::channel(false);
         let (people_tx, people_rx) = tokio::sync::watch::channel(Arc::new(people));
@@ -480,6 +483,7 @@ impl Gateway {
             retention_s,
             claiming,
             _fixed_role: fixed_role,
+            _certificates: certificates,
         })
     }
 
@@ -514,6 +518,7 @@ impl Gateway {
             retention_s,
             claiming,
             _fixed_role,
+            _certificates,
         } = self;
         let tokens_task = tokens
             .map(|t| tokio::spawn(tokens::watch(t.file, t.admin, t.tx, closing_tx.subscribe())));

@@ -145,6 +145,7 @@ pub async fn run(
         haptic_runtime::ros2::enable_timestamping(&mut zconfig)
             .doing("turning on the timestamps")?;
     }
+    let _certificates = haptic_runtime::zenoh::watch_certificates(&zconfig);
     let session = zenoh::open(zconfig).await.doing("opening the session")?;
     // What the key table says a node puts, each with its key's delivery
     // class.
