@@ -492,6 +492,8 @@ async fn with_reads_closed_the_foxglove_view_needs_a_token_and_a_removed_one_is_
     let gw = Gateway::start_with(dir.path(), |c| {
         c.foxglove.listen = Some("127.0.0.1:0".into());
         c.http.anonymous_reads = false;
+        // Every client here is 127.0.0.1: two views at once.
+        c.http.max_streams_per_client = 2;
     })
     .await;
     let mut events = gw.running.events.subscribe();
@@ -568,6 +570,11 @@ async fn with_reads_closed_the_foxglove_view_needs_a_token_and_a_removed_one_is_
         .expect("the app let in through haptic foxglove");
     let force = first_wrench(&mut app, "arm-a").await;
     assert!(force["z"].is_number(), "{force}");
+    // Each view holds a stream slot: a third from the same address waits.
+    assert_eq!(
+        refused(through_the_door(&door, "foxglove.sdk.v1", Some(&gw.alice)).await),
+        503
+    );
 
     // The viewer's token removed: their view ends; alice's goes on.
     let removed = Instant::now();
