@@ -81,7 +81,7 @@ pub(crate) async fn foxglove(api: &Api, listen: &str, json: bool) -> Result<(), 
         );
     } else {
         say!(
-            "Foxglove: in the Foxglove app, Open connection > Foxglove WebSocket > ws://{local} (the view of {}, as {} the {}; Ctrl-C to stop)",
+            "Foxglove: in the Foxglove app, Open connection > Foxglove WebSocket > ws://{local} (the view of {}, with the token of `{}`, a {}; Ctrl-C to stop)",
             api.base,
             me.name,
             me.role
