@@ -126,7 +126,9 @@ impl Witness {
         gone
     }
 
-    /// Whether `robot` is online by its states (its token not seen).
+    /// Whether `robot` is online by its states (its token not seen): what
+    /// the unit tests look at.
+    #[cfg(test)]
     pub fn by_states(&self, robot: &str) -> bool {
         self.heard.get(robot).is_some_and(|h| h.online)
     }
