@@ -50,25 +50,10 @@ impl Api {
                     .map_err(|e| self.unreachable(e))?;
             }
         }
-        let status = r.status();
-        if status.is_success() {
+        if r.status().is_success() {
             return Ok(r);
         }
-        let text = r.text().await.unwrap_or_default();
-        let why = match serde_json::from_str::<Problem>(&text) {
-            Ok(p) => match &p.field {
-                Some(f) if !f.is_empty() => {
-                    format!("{} ({}): {f}: {}", p.title, p.status, p.detail)
-                }
-                _ => format!("{} ({}): {}", p.title, p.status, p.detail),
-            },
-            Err(_) => format!("HTTP {status}: {text}"),
-        };
-        Err(if status.is_server_error() {
-            Failure::Gateway(why)
-        } else {
-            Failure::Refused(why)
-        })
+        Err(failure(r).await)
     }
 
     pub(crate) async fn get<T: serde::de::DeserializeOwned>(
@@ -121,4 +106,26 @@ pub(crate) fn urlencode(s: &str) -> String {
             b => format!("%{b:02X}"),
         })
         .collect()
+}
+
+/// What a response that is not a success says: a 4xx is refused, a 5xx
+/// the gateway's failure, each with its problem's title, status, field
+/// and detail.
+pub(crate) async fn failure(r: reqwest::Response) -> Failure {
+    let status = r.status();
+    let text = r.text().await.unwrap_or_default();
+    let why = match serde_json::from_str::<Problem>(&text) {
+        Ok(p) => match &p.field {
+            Some(f) if !f.is_empty() => {
+                format!("{} ({}): {f}: {}", p.title, p.status, p.detail)
+            }
+            _ => format!("{} ({}): {}", p.title, p.status, p.detail),
+        },
+        Err(_) => format!("HTTP {status}: {text}"),
+    };
+    if status.is_server_error() {
+        Failure::Gateway(why)
+    } else {
+        Failure::Refused(why)
+    }
 }

@@ -57,16 +57,21 @@ pub(crate) async fn foxglove(api: &Api, listen: &str, json: bool) -> Result<(), 
     // The token and the view, before anything listens: 401/403 and 404
     // (no Foxglove view) are said now, not at the app's first connection.
     let me: haptic_proto::api::WhoAmI = api.get("/api/v1/whoami").await?.0;
-    match api.send(api.http.get(format!("{}{ROUTE}", api.base))).await {
-        // What a request that is not an upgrade gets where it is served.
-        Err(Failure::Refused(why)) if why.contains("(400)") => {}
-        Err(e) => return Err(e),
-        Ok(r) => {
-            return Err(Failure::Gateway(format!(
-                "{ROUTE} answered {} to a request that is not a WebSocket upgrade: not a haptic gateway?",
-                r.status()
-            )));
-        }
+    // Where it is served, a request that is not an upgrade is a 400.
+    let probe = api.http.get(format!("{}{ROUTE}", api.base));
+    let probe = match &api.token {
+        Some(t) => probe.bearer_auth(t),
+        None => probe,
+    };
+    let r = probe.send().await.map_err(|e| api.unreachable(e))?;
+    if r.status().is_success() {
+        return Err(Failure::Gateway(format!(
+            "{ROUTE} answered {} to a request that is not a WebSocket upgrade: not a haptic gateway?",
+            r.status()
+        )));
+    }
+    if r.status() != reqwest::StatusCode::BAD_REQUEST {
+        return Err(crate::api::failure(r).await);
     }
     let listener = tokio::net::TcpListener::bind(addr)
         .await
