@@ -49,7 +49,13 @@ impl Received {
 
 /// The next binary message, by its subscription id (text messages, such as
 /// new advertisements, are skipped).
-async fn next(ws: &mut Ws, subs: &HashMap<u32, &'static str>) -> Received {
+async fn next<S>(
+    ws: &mut tokio_tungstenite::WebSocketStream<S>,
+    subs: &HashMap<u32, &'static str>,
+) -> Received
+where
+    S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin,
+{
     loop {
         let m = timeout(WAIT, ws.next())
             .await
@@ -450,7 +456,10 @@ fn refused(r: Result<Ws, tokio_tungstenite::tungstenite::Error>) -> u16 {
 
 /// Subscribes to `/<robot>/wrench` once it is advertised and returns its
 /// first message's force: the view streams.
-async fn first_wrench(ws: &mut Ws, robot: &str) -> Value {
+async fn first_wrench<S>(ws: &mut tokio_tungstenite::WebSocketStream<S>, robot: &str) -> Value
+where
+    S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin,
+{
     let topic = format!("/{robot}/wrench");
     let channel = timeout(WAIT, async {
         loop {
@@ -599,6 +608,82 @@ async fn with_reads_closed_the_foxglove_view_needs_a_token_and_a_removed_one_is_
     );
 
     drop(forwarder);
+    h.stop().await;
+    gw.stop().await;
+}
+
+/// Over HTTPS the door is `wss://`, with the same token: a client that
+/// trusts the listener's certificate is refused without a token and gets
+/// the view with a viewer's.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn over_https_the_foxglove_view_is_wss_with_the_token() {
+    use rustls::pki_types::ServerName;
+    let dir = tempfile::tempdir().unwrap();
+    let cert = rcgen::generate_simple_self_signed(vec!["localhost".into()]).unwrap();
+    let (cert_file, key_file) = (dir.path().join("http.pem"), dir.path().join("http.key"));
+    std::fs::write(&cert_file, cert.cert.pem()).unwrap();
+    std::fs::write(&key_file, cert.signing_key.serialize_pem()).unwrap();
+    let gw = Gateway::start_with(dir.path(), |c| {
+        c.foxglove.listen = Some("127.0.0.1:0".into());
+        c.http.anonymous_reads = false;
+        c.http.tls_certificate = Some(cert_file.display().to_string());
+        c.http.tls_private_key = Some(key_file.display().to_string());
+    })
+    .await;
+    let mut events = gw.running.events.subscribe();
+    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
+    event(&mut events, |e| {
+        e.kind() == EventKind::Presence && e.robot == "arm-a"
+    })
+    .await;
+    let mut roots = rustls::RootCertStore::empty();
+    roots.add(cert.cert.der().clone()).unwrap();
+    // ring, as the gateway's listener (serve.rs::tls_config).
+    #[allow(deprecated)]
+    let provider = rustls::crypto::ring::default_provider();
+    let tls = rustls::ClientConfig::builder_with_provider(std::sync::Arc::new(provider))
+        .with_safe_default_protocol_versions()
+        .unwrap()
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    let connector = tokio_rustls::TlsConnector::from(std::sync::Arc::new(tls));
+    let connect = async |token: Option<&str>| {
+        let tcp = tokio::net::TcpStream::connect(gw.running.http_addr)
+            .await
+            .unwrap();
+        let stream = connector
+            .connect(ServerName::try_from("localhost").unwrap(), tcp)
+            .await
+            .expect("the TLS handshake with the HTTPS listener");
+        let mut r = format!(
+            "wss://localhost:{}/api/v1/foxglove",
+            gw.running.http_addr.port()
+        )
+        .into_client_request()
+        .unwrap();
+        r.headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        if let Some(t) = token {
+            r.headers_mut()
+                .insert("Authorization", format!("Bearer {t}").parse().unwrap());
+        }
+        timeout(WAIT, tokio_tungstenite::client_async(r, stream))
+            .await
+            .expect("an answer to the upgrade")
+    };
+    match connect(None).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(r)) => assert_eq!(r.status(), 401),
+        other => panic!("without a token: {:?}", other.map(|(_, r)| r.status())),
+    }
+    let (mut ws, response) = connect(Some(&gw.vic))
+        .await
+        .expect("a viewer let in over wss");
+    assert_eq!(
+        response.headers()["sec-websocket-protocol"],
+        "foxglove.sdk.v1"
+    );
+    let force = first_wrench(&mut ws, "arm-a").await;
+    assert!(force["z"].is_number(), "{force}");
     h.stop().await;
     gw.stop().await;
 }
