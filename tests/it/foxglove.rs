@@ -105,23 +105,34 @@ async fn until(
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn foxglove_shows_a_stroke_and_a_slap_on_a_simulated_robot() {
-    let dir = tempfile::tempdir().unwrap();
-    let gw = Gateway::start_with(dir.path(), |c| {
+/// A gateway serving the Foxglove view on a free loopback port (its
+/// configuration changed by `edit` too), with robot `arm-a` seen online.
+async fn viewed_cell(
+    dir: &std::path::Path,
+    edit: impl FnOnce(&mut haptic_gateway::config::GatewayConfig),
+) -> (Gateway, Harness) {
+    let gw = Gateway::start_with(dir, |c| {
         c.foxglove.listen = Some("127.0.0.1:0".into());
+        edit(c);
     })
     .await;
-    let addr = gw
-        .running
-        .foxglove_addr
-        .expect("the Foxglove view is served");
     let mut events = gw.running.events.subscribe();
     let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
     event(&mut events, |e| {
         e.kind() == EventKind::Presence && e.robot == "arm-a"
     })
     .await;
+    (gw, h)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn foxglove_shows_a_stroke_and_a_slap_on_a_simulated_robot() {
+    let dir = tempfile::tempdir().unwrap();
+    let (gw, h) = viewed_cell(dir.path(), |_| {}).await;
+    let addr = gw
+        .running
+        .foxglove_addr
+        .expect("the Foxglove view is served");
 
     // The legacy subprotocol is refused; the SDK's is accepted.
     let request = |protocol: &str| {
@@ -498,17 +509,10 @@ async fn with_reads_closed_the_foxglove_view_needs_a_token_and_a_removed_one_is_
     use crate::support::procs::Proc;
     use std::time::Instant;
     let dir = tempfile::tempdir().unwrap();
-    let gw = Gateway::start_with(dir.path(), |c| {
-        c.foxglove.listen = Some("127.0.0.1:0".into());
+    let (gw, h) = viewed_cell(dir.path(), |c| {
         c.http.anonymous_reads = false;
         // Every client here is 127.0.0.1: two views at once.
         c.http.max_streams_per_client = 2;
-    })
-    .await;
-    let mut events = gw.running.events.subscribe();
-    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
-    event(&mut events, |e| {
-        e.kind() == EventKind::Presence && e.robot == "arm-a"
     })
     .await;
     let door = format!("ws://{}/api/v1/foxglove", gw.running.http_addr);
@@ -623,17 +627,10 @@ async fn over_https_the_foxglove_view_is_wss_with_the_token() {
     let (cert_file, key_file) = (dir.path().join("http.pem"), dir.path().join("http.key"));
     std::fs::write(&cert_file, cert.cert.pem()).unwrap();
     std::fs::write(&key_file, cert.signing_key.serialize_pem()).unwrap();
-    let gw = Gateway::start_with(dir.path(), |c| {
-        c.foxglove.listen = Some("127.0.0.1:0".into());
+    let (gw, h) = viewed_cell(dir.path(), |c| {
         c.http.anonymous_reads = false;
         c.http.tls_certificate = Some(cert_file.display().to_string());
         c.http.tls_private_key = Some(key_file.display().to_string());
-    })
-    .await;
-    let mut events = gw.running.events.subscribe();
-    let h = Harness::launch("arm-a", |_| {}, None, gw.running.locators.clone()).await;
-    event(&mut events, |e| {
-        e.kind() == EventKind::Presence && e.robot == "arm-a"
     })
     .await;
     let mut roots = rustls::RootCertStore::empty();

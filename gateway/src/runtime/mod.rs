@@ -400,14 +400,15 @@ impl Gateway {
             live: live.clone(),
             sse: sse.clone(),
             lease_renewed: claiming.as_ref().map(|c| c.renewed.clone()),
-            foxglove: foxglove_addr.map(|a| match a.ip() {
-                ip if ip.is_unspecified() && ip.is_ipv4() => {
-                    std::net::SocketAddr::from((std::net::Ipv4Addr::LOCALHOST, a.port()))
+            foxglove: foxglove_addr.map(|mut a| {
+                if a.ip().is_unspecified() {
+                    a.set_ip(if a.is_ipv4() {
+                        std::net::Ipv4Addr::LOCALHOST.into()
+                    } else {
+                        std::net::Ipv6Addr::LOCALHOST.into()
+                    });
                 }
-                ip if ip.is_unspecified() => {
-                    std::net::SocketAddr::from((std::net::Ipv6Addr::LOCALHOST, a.port()))
-                }
-                _ => a,
+                a
             }),
         };
         let router = crate::http::app(
