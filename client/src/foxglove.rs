@@ -9,7 +9,7 @@
 use crate::{Failure, api::Api, say};
 use std::net::SocketAddr;
 use std::time::Duration;
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::io::AsyncWriteExt;
 use tokio::net::TcpStream;
 
 /// The gateway's route.
@@ -114,30 +114,13 @@ pub(crate) async fn foxglove(api: &Api, listen: &str, json: bool) -> Result<(), 
     }
 }
 
-/// Reads an HTTP head (up to the blank line) from `from`: the head's
-/// length and everything read.
+/// Reads an HTTP head (up to the blank line) from `from`, within
+/// [`HEAD_WITHIN`]: the head's length and everything read.
 async fn head(from: &mut TcpStream, what: &str) -> Result<(usize, Vec<u8>), String> {
-    let mut buf = Vec::with_capacity(1024);
-    let read = async {
-        loop {
-            if let Some(end) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
-                return Ok(end + 4);
-            }
-            if buf.len() > MAX_HEAD {
-                return Err(format!("{what} is longer than {MAX_HEAD} bytes"));
-            }
-            let mut chunk = [0u8; 4096];
-            match from.read(&mut chunk).await {
-                Ok(0) => return Err(format!("closed before the end of {what}")),
-                Ok(n) => buf.extend_from_slice(&chunk[..n]),
-                Err(e) => return Err(format!("reading {what}: {e}")),
-            }
-        }
-    };
-    let end = tokio::time::timeout(HEAD_WITHIN, read)
+    tokio::time::timeout(HEAD_WITHIN, haptic_runtime::http_head::read(from, MAX_HEAD))
         .await
-        .map_err(|_| format!("{what} did not come within {HEAD_WITHIN:?}"))??;
-    Ok((end, buf))
+        .map_err(|_| format!("{what} did not come within {HEAD_WITHIN:?}"))?
+        .map_err(|e| format!("{what}: {e}"))
 }
 
 /// One app connection: its upgrade request to the gateway's route with
@@ -157,13 +140,14 @@ async fn relay(mut app: TcpStream, up: &Upstream) -> Result<(), String> {
         if ["host", "authorization", "cookie"].contains(&name.as_str()) {
             continue;
         }
-        out.extend_from_slice(h.name.as_bytes());
-        out.extend_from_slice(b": ");
-        out.extend_from_slice(h.value);
-        out.extend_from_slice(b"\r\n");
+        haptic_runtime::http_head::push_header(&mut out, h.name.as_bytes(), h.value);
     }
     if let Some(t) = &up.token {
-        out.extend_from_slice(format!("authorization: Bearer {t}\r\n").as_bytes());
+        haptic_runtime::http_head::push_header(
+            &mut out,
+            b"authorization",
+            format!("Bearer {t}").as_bytes(),
+        );
     }
     out.extend_from_slice(b"\r\n");
     out.extend_from_slice(&request[end..]);

@@ -5,6 +5,7 @@
 //! these; the pure crates (`haptic-proto`, `haptic-core`) never do.
 
 pub mod acl;
+pub mod http_head;
 pub mod ros2;
 pub mod throttle;
 pub mod zenoh;

@@ -19,10 +19,11 @@ use axum::extract::{Extension, Request, State};
 use axum::http::{HeaderName, HeaderValue, StatusCode, header};
 use axum::response::Response;
 use haptic_proto::api;
+use haptic_runtime::http_head;
 use hyper_util::rt::TokioIo;
 use std::net::SocketAddr;
 use std::time::Duration;
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::io::AsyncWriteExt;
 
 /// The request headers passed to the Foxglove server: what a WebSocket
 /// handshake needs. `Authorization` and `Cookie` are the gateway's alone.
@@ -136,39 +137,18 @@ async fn handshake(
     for name in PASSED_UP {
         for value in headers.get_all(&name) {
             // A header value holds no CR or LF (the http crate refuses them).
-            head.extend_from_slice(name.as_str().as_bytes());
-            head.extend_from_slice(b": ");
-            head.extend_from_slice(value.as_bytes());
-            head.extend_from_slice(b"\r\n");
+            http_head::push_header(&mut head, name.as_str().as_bytes(), value.as_bytes());
         }
     }
     head.extend_from_slice(b"\r\n");
-    let mut buf = Vec::with_capacity(1024);
     let read = async {
         server.write_all(&head).await?;
-        loop {
-            if let Some(end) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
-                return Ok(end + 4);
-            }
-            if buf.len() > MAX_HEAD {
-                return Err(std::io::Error::other(format!(
-                    "answered with a head longer than {MAX_HEAD} bytes"
-                )));
-            }
-            let mut chunk = [0u8; 4096];
-            let n = server.read(&mut chunk).await?;
-            if n == 0 {
-                return Err(std::io::Error::other(
-                    "closed the connection without answering",
-                ));
-            }
-            buf.extend_from_slice(&chunk[..n]);
-        }
+        http_head::read(&mut server, MAX_HEAD).await
     };
-    let end = tokio::time::timeout(ANSWER, read)
+    let (end, buf) = tokio::time::timeout(ANSWER, read)
         .await
         .map_err(|_| unreachable(format!("did not answer within {ANSWER:?}")))?
-        .map_err(|e| unreachable(e.to_string()))?;
+        .map_err(|e| unreachable(format!("failed the handshake: {e}")))?;
     let mut parsed = [httparse::EMPTY_HEADER; 32];
     let mut answer = httparse::Response::new(&mut parsed);
     let status = match answer.parse(&buf[..end]) {
