@@ -136,7 +136,7 @@ impl ZenohArgs {
                 serde_json::json!(self.multicast_scouting),
             )?;
         }
-        log_certificates(&c);
+        log_certificates(&certificates(&c));
         Ok(c)
     }
 }
@@ -213,14 +213,9 @@ fn certificate_line(
 /// [`certificate_line`]). The session is opened anyway (it keeps
 /// retrying: the node's safety reflex needs no network). On the refused
 /// side Zenoh logs only a timeout, so this is the line that says why.
-fn log_certificates(c: &zenoh::Config) {
-    for (key, path) in certificates(c) {
-        match certificate_line(
-            key,
-            &path,
-            std::fs::read(&path),
-            std::time::SystemTime::now(),
-        ) {
+fn log_certificates(files: &[(&'static str, String)]) {
+    for (key, path) in files {
+        match certificate_line(key, path, std::fs::read(path), std::time::SystemTime::now()) {
             Some((tracing::Level::ERROR, line)) => tracing::error!("{line}"),
             Some((_, line)) => tracing::warn!("{line}"),
             None => {}
@@ -234,8 +229,8 @@ fn log_certificates(c: &zenoh::Config) {
 /// while the process runs is said before and when it does, and the links
 /// that reconnect after it fail. Dropping the guard stops it.
 pub fn watch_certificates(config: &zenoh::Config) -> CertificateWatch {
-    let c = config.clone();
-    if certificates(&c).is_empty() {
+    let files = certificates(config);
+    if files.is_empty() {
         return CertificateWatch(None);
     }
     CertificateWatch(Some(tokio::spawn(async move {
@@ -245,7 +240,7 @@ pub fn watch_certificates(config: &zenoh::Config) -> CertificateWatch {
         every.tick().await;
         loop {
             every.tick().await;
-            log_certificates(&c);
+            log_certificates(&files);
         }
     })))
 }
